@@ -1,0 +1,5 @@
+import sys
+
+from tubeplan.cli import main
+
+sys.exit(main())

@@ -1,0 +1,71 @@
+"""The paper's tracking experiment (section 5): many reference trajectories, a disturbance
+protocol, total tracking error and tube statistics, as plain data."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from tubeplan.provenance import provenance
+from tubeplan.sim.closed_loop import LinearFeedback, feedforward_controller, simulate
+from tubeplan.sim.disturbances import make_disturbance
+from tubeplan.sim.reference import lqr_gain, sample_references
+from tubeplan.systems import get_system
+
+
+def run_tracking_experiment(
+    system_name: str,
+    controller: str = "lqr",
+    runs: int = 100,
+    horizon: float = 10.0,
+    dt: float = 0.01,
+    disturbance: str = "paper",
+    sigma: float = 1.0,
+    seed: int = 0,
+) -> dict[str, Any]:
+    """Run the experiment and return a JSON-ready report (schema: ``config``, ``summary``,
+    ``runs`` with one entry per run, ``provenance``)."""
+    if runs < 1:
+        raise ValueError(f"runs must be at least 1, got {runs}")
+    system = get_system(system_name)
+    nominal = sample_references(system, runs, horizon=horizon, dt=dt, seed=seed)
+    if controller == "lqr":
+        law = LinearFeedback(-lqr_gain(system))
+    elif controller == "open-loop":
+        law = feedforward_controller
+    else:
+        raise ValueError(f"unknown controller {controller!r}; known: lqr, open-loop")
+    noise = make_disturbance(disturbance, runs, system.p, sigma, horizon, seed=seed + 1)
+    result = simulate(system, law, nominal, noise, horizon, dt)
+    position = system.output("position")
+    tracking = result.tracking_error(position)
+    max_position = result.max_deviation(position)
+    max_input = result.max_deviation(system.output("input"))
+    inside_domain = result.inside_box(system.X, system.dynamics_states)
+    inputs_inside = result.inputs_inside(system.U)
+    config = dict(system=system_name, controller=controller, runs=runs, horizon=horizon, dt=dt,
+                  disturbance=disturbance, sigma=sigma, seed=seed)
+    return {
+        "config": config,
+        "summary": {
+            "tracking_error_mean": float(np.mean(tracking)),
+            "tracking_error_std": float(np.std(tracking)),
+            "max_position_deviation_median": float(np.median(max_position)),
+            "max_position_deviation_max": float(np.max(max_position)),
+            "max_input_deviation_max": float(np.max(max_input)),
+            "inside_domain_fraction": float(np.mean(inside_domain)),
+            "inputs_inside_fraction": float(np.mean(inputs_inside)),
+        },
+        "runs": [
+            {
+                "tracking_error": float(tracking[i]),
+                "max_position_deviation": float(max_position[i]),
+                "max_input_deviation": float(max_input[i]),
+                "inside_domain": bool(inside_domain[i]),
+                "inputs_inside": bool(inputs_inside[i]),
+            }
+            for i in range(runs)
+        ],
+        "provenance": provenance(config, seed),
+    }

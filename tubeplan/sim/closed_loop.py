@@ -1,0 +1,270 @@
+"""Batched closed-loop simulation with fixed-step RK4.
+
+The actual state x follows xdot = f(x) + B(x) u + Bw(x) w with u = controller(x, x*, u*)
+and w = disturbance(t, x).  The nominal (x*, u*) is either a nominal input signal u*(t)
+whose state x* is integrated alongside with the same RK4 steps (so x(0) = x*(0), w = 0
+and u = u* at x = x* reproduce x* exactly), or a tabulated trajectory that is
+interpolated at the stage times.  The controller and disturbance are evaluated at every
+RK4 stage, i.e. the loop is simulated in continuous time.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass
+
+import numpy as np
+
+from tubeplan.systems.base import Box, ControlAffineSystem, OutputMap
+
+Controller = Callable[[np.ndarray, np.ndarray, np.ndarray], np.ndarray]
+"""u(x (batch, n), x_ref (batch, n), u_ref (batch, m)) -> (batch, m)."""
+Disturbance = Callable[[float, np.ndarray], np.ndarray]
+"""w(t, x (batch, n)) -> (batch, p)."""
+
+
+def rk4_step(rhs: Callable[[float, np.ndarray], np.ndarray], t: float, y: np.ndarray, dt: float) -> np.ndarray:
+    """One classical Runge-Kutta step of y' = rhs(t, y); any array shape."""
+    k1 = rhs(t, y)
+    k2 = rhs(t + dt / 2, y + dt / 2 * k1)
+    k3 = rhs(t + dt / 2, y + dt / 2 * k2)
+    k4 = rhs(t + dt, y + dt * k3)
+    return y + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+
+
+def time_grid(horizon: float, dt: float) -> np.ndarray:
+    """0, dt, ..., horizon; ``horizon`` must be a whole number of steps (to 1e-9)."""
+    if not (np.isfinite(horizon) and np.isfinite(dt)) or horizon <= 0 or dt <= 0:
+        raise ValueError(f"horizon and dt must be positive and finite, got {horizon} and {dt}")
+    steps = round(horizon / dt)
+    if steps < 1 or abs(steps * dt - horizon) > 1e-9 * max(1.0, horizon):
+        raise ValueError(f"horizon {horizon} is not a whole number of steps of {dt}")
+    return np.arange(steps + 1) * dt
+
+
+# ---- nominal trajectories ------------------------------------------------------------------
+@dataclass(frozen=True)
+class NominalInput:
+    """A nominal input signal u*(t) from x*(0); x* is integrated with the simulation.
+
+    x0: (n,) or (batch, n); input_signal(t) -> (m,) or (batch, m).  With ``hold`` the signal
+    is sampled at the start of each simulation step and held over its RK4 stages (a
+    zero-order hold, for inputs tabulated on the simulation grid).
+    """
+
+    x0: np.ndarray
+    input_signal: Callable[[float], np.ndarray]
+    hold: bool = False
+
+
+@dataclass(frozen=True)
+class TabulatedNominal:
+    """A nominal trajectory on knots: t (K,), x (K, n) or (batch, K, n), u (K, m) or (batch, K, m).
+
+    x* is a cubic Hermite interpolant whose knot slopes are the dynamics, f(x*) + B(x*) u*,
+    and u* is piecewise linear; outside [t0, tK] both are held at the end values.
+    """
+
+    t: np.ndarray
+    x: np.ndarray
+    u: np.ndarray
+
+
+def piecewise_constant_signal(t_knots: np.ndarray, u_knots: np.ndarray) -> Callable[[float], np.ndarray]:
+    """u(t) = u_knots[k] on [t_k, t_{k+1}); held at the last value after the end.
+
+    t_knots (K+1,), u_knots (K, m) or (batch, K, m).
+    """
+    t_knots = np.asarray(t_knots, dtype=float)
+    u_knots = np.asarray(u_knots, dtype=float)
+
+    def signal(t: float) -> np.ndarray:
+        index = int(np.clip(np.searchsorted(t_knots, t, side="right") - 1, 0, u_knots.shape[-2] - 1))
+        return u_knots[..., index, :]
+
+    return signal
+
+
+# ---- results ---------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class SimulationResult:
+    """Trajectories on the time grid: t (T+1,), x, x_ref (batch, T+1, n), u, u_ref (batch, T+1, m),
+    w (batch, T+1, p)."""
+
+    t: np.ndarray
+    x: np.ndarray
+    u: np.ndarray
+    w: np.ndarray
+    x_ref: np.ndarray
+    u_ref: np.ndarray
+
+    @property
+    def runs(self) -> int:
+        return self.x.shape[0]
+
+    def deviation(self, output: OutputMap) -> np.ndarray:
+        """||z(t) - z*(t)|| for z = C x + D u, shape (batch, T+1)."""
+        error = output.evaluate(self.x - self.x_ref, self.u - self.u_ref)
+        return np.linalg.norm(error, axis=-1)
+
+    def max_deviation(self, output: OutputMap) -> np.ndarray:
+        """Largest deviation of the output over time, shape (batch,)."""
+        return self.deviation(output).max(axis=1)
+
+    def tracking_error(self, output: OutputMap) -> np.ndarray:
+        """The paper's total tracking error: (1/T) * integral of ||z - z*|| dt (trapezoid), (batch,)."""
+        deviation = self.deviation(output)
+        return np.trapezoid(deviation, self.t, axis=1) / (self.t[-1] - self.t[0])
+
+    def inside_tubes(self, system: ControlAffineSystem, radii: Mapping[str, float]) -> dict[str, np.ndarray]:
+        """Per named output (e.g. ``{"position": 0.5}``), whether each run kept ||z - z*|| <= radius
+        at all grid times, (batch,) bool."""
+        return {name: self.max_deviation(system.output(name)) <= radius for name, radius in radii.items()}
+
+    def inside_box(self, box: Box, states: tuple[int, ...] | None = None) -> np.ndarray:
+        """Whether each run's state stayed in ``box`` (on ``states`` only, if given), (batch,) bool."""
+        indices = list(range(self.x.shape[-1])) if states is None else list(states)
+        low, high = box.low[indices], box.high[indices]
+        values = self.x[..., indices]
+        return np.all((values >= low) & (values <= high), axis=(1, 2))
+
+    def inputs_inside(self, box: Box) -> np.ndarray:
+        """Whether each run's input stayed in ``box`` at all grid times, (batch,) bool."""
+        return np.all(box.contains(self.u), axis=1)
+
+
+# ---- simulation ------------------------------------------------------------------------------
+def _as_batch(array: np.ndarray, runs: int, size: int, what: str) -> np.ndarray:
+    array = np.asarray(array, dtype=float)
+    if array.shape == (size,):
+        return np.broadcast_to(array, (runs, size)).copy()
+    if array.shape == (runs, size):
+        return array
+    raise ValueError(f"{what} must have shape ({size},) or ({runs}, {size}), got {array.shape}")
+
+
+class _HermiteNominal:
+    def __init__(self, system: ControlAffineSystem, nominal: TabulatedNominal, runs: int) -> None:
+        t = np.asarray(nominal.t, dtype=float)
+        if t.ndim != 1 or t.size < 2 or np.any(np.diff(t) <= 0):
+            raise ValueError("tabulated nominal times must be strictly increasing, at least two knots")
+        x = np.asarray(nominal.x, dtype=float)
+        u = np.asarray(nominal.u, dtype=float)
+        x = np.broadcast_to(x, (runs, t.size, system.n)) if x.ndim == 2 else x
+        u = np.broadcast_to(u, (runs, t.size, system.m)) if u.ndim == 2 else u
+        if x.shape != (runs, t.size, system.n) or u.shape != (runs, t.size, system.m):
+            raise ValueError(
+                f"tabulated nominal x must be ({t.size}, {system.n}) and u ({t.size}, {system.m}) "
+                f"(or with a leading batch of {runs}), got {x.shape} and {u.shape}"
+            )
+        self.t, self.x, self.u = t, x, u
+        flat_x = x.reshape(-1, system.n)
+        self.slope = system.xdot(flat_x, u.reshape(-1, system.m)).reshape(x.shape)
+
+    def __call__(self, t: float) -> tuple[np.ndarray, np.ndarray]:
+        t = float(np.clip(t, self.t[0], self.t[-1]))
+        k = int(np.clip(np.searchsorted(self.t, t, side="right") - 1, 0, self.t.size - 2))
+        h = self.t[k + 1] - self.t[k]
+        s = (t - self.t[k]) / h
+        h00, h10 = 2 * s**3 - 3 * s**2 + 1, s**3 - 2 * s**2 + s
+        h01, h11 = -2 * s**3 + 3 * s**2, s**3 - s**2
+        x = (
+            h00 * self.x[:, k] + h10 * h * self.slope[:, k] + h01 * self.x[:, k + 1] + h11 * h * self.slope[:, k + 1]
+        )
+        u = (1 - s) * self.u[:, k] + s * self.u[:, k + 1]
+        return x, u
+
+
+def simulate(
+    system: ControlAffineSystem,
+    controller: Controller,
+    nominal: NominalInput | TabulatedNominal,
+    disturbance: Disturbance,
+    horizon: float,
+    dt: float = 0.01,
+    x0: np.ndarray | None = None,
+    runs: int | None = None,
+) -> SimulationResult:
+    """Simulate ``runs`` closed loops over [0, horizon] with RK4 steps of ``dt``.
+
+    x0 (n,) or (runs, n) is the actual initial state; it defaults to x*(0).  ``runs`` is
+    taken from the batch of x0 or of the nominal when not given.
+    """
+    t_grid = time_grid(horizon, dt)
+    if runs is None:
+        candidates = [np.shape(x0)[0] if x0 is not None and np.ndim(x0) == 2 else None]
+        if isinstance(nominal, NominalInput) and np.ndim(nominal.x0) == 2:
+            candidates.append(np.shape(nominal.x0)[0])
+        if isinstance(nominal, TabulatedNominal) and np.ndim(nominal.x) == 3:
+            candidates.append(np.shape(nominal.x)[0])
+        runs = next((c for c in candidates if c is not None), 1)
+    n, m, p = system.n, system.m, system.p
+
+    held_input: list[np.ndarray] = []  # the sample of the current step when ``hold`` is set
+    if isinstance(nominal, NominalInput):
+        x_ref0 = _as_batch(nominal.x0, runs, n, "nominal x0")
+
+        def reference(t: float, x_ref: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+            if nominal.hold:
+                return x_ref, held_input[0]
+            return x_ref, _as_batch(nominal.input_signal(t), runs, m, "nominal input")
+
+        integrate_reference = True
+    elif isinstance(nominal, TabulatedNominal):
+        table = _HermiteNominal(system, nominal, runs)
+        x_ref0 = table(0.0)[0]
+
+        def reference(t: float, x_ref: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+            return table(t)
+
+        integrate_reference = False
+    else:
+        raise TypeError(f"nominal must be NominalInput or TabulatedNominal, got {type(nominal).__name__}")
+
+    x_start = x_ref0.copy() if x0 is None else _as_batch(x0, runs, n, "x0")
+    system._check_numpy(x_start, n, "initial state")
+
+    def closed_loop(t: float, x_ref: np.ndarray, x: np.ndarray):
+        x_ref_t, u_ref_t = reference(t, x_ref)
+        u = _as_batch(controller(x, x_ref_t, u_ref_t), runs, m, "controller output")
+        w = _as_batch(disturbance(t, x), runs, p, "disturbance")
+        return x_ref_t, u_ref_t, u, w
+
+    def rhs(t: float, stacked: np.ndarray) -> np.ndarray:
+        x_ref, x = stacked[0], stacked[1]
+        x_ref_t, u_ref_t, u, w = closed_loop(t, x_ref, x)
+        ref_rate = system.xdot(x_ref_t, u_ref_t) if integrate_reference else np.zeros_like(x_ref)
+        return np.stack([ref_rate, system.xdot(x, u, w)])
+
+    steps = t_grid.size
+    xs = np.empty((runs, steps, n))
+    x_refs = np.empty((runs, steps, n))
+    us = np.empty((runs, steps, m))
+    u_refs = np.empty((runs, steps, m))
+    ws = np.empty((runs, steps, p))
+    state = np.stack([x_ref0, x_start])
+    hold = isinstance(nominal, NominalInput) and nominal.hold
+    for k, t in enumerate(t_grid):
+        if hold:
+            held_input[:] = [_as_batch(nominal.input_signal(t), runs, m, "nominal input")]
+        x_ref_t, u_ref_t, u, w = closed_loop(t, state[0], state[1])
+        xs[:, k], x_refs[:, k], us[:, k], u_refs[:, k], ws[:, k] = state[1], x_ref_t, u, u_ref_t, w
+        if k + 1 < steps:
+            state = rk4_step(rhs, t, state, dt)
+    return SimulationResult(t=t_grid, x=xs, u=us, w=ws, x_ref=x_refs, u_ref=u_refs)
+
+
+# ---- simple controllers -----------------------------------------------------------------------
+def feedforward_controller(x: np.ndarray, x_ref: np.ndarray, u_ref: np.ndarray) -> np.ndarray:
+    """u = u*: open loop."""
+    return np.array(u_ref, copy=True)
+
+
+@dataclass(frozen=True)
+class LinearFeedback:
+    """u = u* + K (x - x*) with a constant gain K (m, n)."""
+
+    gain: np.ndarray
+
+    def __call__(self, x: np.ndarray, x_ref: np.ndarray, u_ref: np.ndarray) -> np.ndarray:
+        return u_ref + (x - x_ref) @ np.asarray(self.gain).T
