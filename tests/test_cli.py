@@ -7,6 +7,7 @@ import subprocess
 import sys
 
 import pytest
+import torch
 
 import tubeplan
 from tubeplan.cli import main
@@ -73,3 +74,50 @@ def test_simulate_bad_arguments_are_clear_errors(capsys):
     assert "runs must be at least 1" in capsys.readouterr().err
     assert main(["simulate", "pvtol", "--horizon", "1", "--dt", "0.3"]) == 2
     assert "whole number of steps" in capsys.readouterr().err
+
+
+def test_train_verify_and_resume_tiny(tmp_path, capsys):
+    out = tmp_path / "model.safetensors"
+    args = ["train", "pvtol", "--output", "position,input", "--samples", "512", "--epochs", "2",
+            "--verify-samples", "2000", "--seed", "3", "--out", str(out)]
+    config = tmp_path / "train.yaml"
+    config.write_text("batch_size: 256\nmining_samples: 256\nhidden: [16, 16]\n")
+    assert main(args + ["--config", str(config)]) == 0
+    text = capsys.readouterr().out
+    assert "verification on 2000 fresh samples" in text and "position" in text
+    assert out.exists() and out.with_suffix(".ckpt").exists()
+    from tubeplan.certify.model_file import load_model
+
+    model = load_model(out)
+    assert model.record["config"]["outputs"] == ["position", "input"]
+    assert set(model.tubes) >= {"position", "input", "phi"}
+    assert model.record["verification"]["samples"] == 2000
+    # the verifier's JSON is data, and the same seed gives the same report
+    assert main(["verify", str(out), "--samples", "1000", "--json"]) == 0
+    first = json.loads(capsys.readouterr().out)
+    assert main(["verify", str(out), "--samples", "1000", "--json"]) == 0
+    assert json.loads(capsys.readouterr().out) == first
+    assert 0.0 <= first["q_not_negative_fraction"] <= 1.0
+    # resume from the checkpoint to 3 epochs gives the same weights as training 3 epochs at once
+    assert main(args[:-2] + ["--config", str(config), "--epochs", "3", "--resume", "--out", str(out)]) == 0
+    straight = tmp_path / "straight.safetensors"
+    assert main(args[:-2] + ["--config", str(config), "--epochs", "3", "--out", str(straight)]) == 0
+    capsys.readouterr()
+    a, b = load_model(out), load_model(straight)
+    for (name, p), (_, q) in zip(a.metric.state_dict().items(), b.metric.state_dict().items()):
+        assert torch.equal(p, q), name
+
+
+def test_train_config_errors_name_the_file_and_field(tmp_path, capsys):
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("lam: -1\n")
+    assert main(["train", "pvtol", "--config", str(bad), "--out", str(tmp_path / "m")]) == 2
+    err = capsys.readouterr().err
+    assert str(bad) in err and "'lam'" in err
+    bad.write_text("learning_rate: 0.1\n")
+    assert main(["train", "pvtol", "--config", str(bad), "--out", str(tmp_path / "m")]) == 2
+    assert "'learning_rate'" in capsys.readouterr().err
+    assert main(["train", "pvtol", "--output", "altitude", "--out", str(tmp_path / "m")]) == 2
+    assert "unknown output 'altitude'" in capsys.readouterr().err
+    assert main(["verify", str(tmp_path / "none.safetensors")]) == 2
+    assert "model file not found" in capsys.readouterr().err

@@ -90,6 +90,112 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     return 0
 
 
+def _read_train_config(args: argparse.Namespace):
+    import yaml
+    from pydantic import ValidationError
+
+    from tubeplan.certify.trainer import TrainConfig
+
+    values: dict = {}
+    if args.config:
+        path = Path(args.config)
+        if not path.is_file():
+            raise CommandError(f"{path}: config file not found")
+        try:
+            loaded = yaml.safe_load(path.read_text()) or {}
+        except yaml.YAMLError as error:
+            raise CommandError(f"{path}: not valid YAML ({str(error).splitlines()[0]})") from None
+        if not isinstance(loaded, dict):
+            raise CommandError(f"{path}: expected a mapping of settings at the top level")
+        values.update(loaded)
+    values["system"] = args.system
+    for key in ("method", "seed", "epochs", "samples", "objective"):
+        if getattr(args, key, None) is not None:
+            values[key] = getattr(args, key)
+    if args.output:
+        values["outputs"] = [part.strip() for part in args.output.split(",") if part.strip()]
+    try:
+        config = TrainConfig(**values)
+    except ValidationError as error:
+        first = error.errors()[0]
+        field = ".".join(str(p) for p in first["loc"])
+        raise CommandError(f"{args.config or 'arguments'}: field {field!r}: {first['msg']}") from None
+    from tubeplan.systems import get_system
+
+    get_system(config.system).output(config.outputs)  # unknown outputs fail before training
+    return config
+
+
+def cmd_train(args: argparse.Namespace) -> int:
+    import torch
+    from tqdm import tqdm
+
+    from tubeplan.certify.checkpoint import load_checkpoint, save_checkpoint
+    from tubeplan.certify.model_file import LearnedModel, save_model
+    from tubeplan.certify.trainer import train
+    from tubeplan.certify.verify import verify
+    from tubeplan.provenance import provenance
+    from tubeplan.systems import get_system
+
+    config = _read_train_config(args)
+    out = Path(args.out)
+    checkpoint = out.with_suffix(".ckpt")
+    state = None
+    if args.resume and checkpoint.exists():
+        state = load_checkpoint(checkpoint, config)
+        print(f"resuming from {checkpoint} at epoch {state.epoch}")
+    torch.set_num_threads(max(1, torch.get_num_threads()))
+    bar = tqdm(total=config.epochs, desc="epochs", unit="epoch", initial=state.epoch if state else 0)
+
+    def on_epoch(current):
+        save_checkpoint(checkpoint, config, current)
+        last = current.history[-1]
+        bar.set_postfix({k: f"{v:.3g}" for k, v in last.items() if k not in ("epoch",)})
+        bar.update(1)
+
+    state = train(config, state, on_epoch=on_epoch)
+    bar.close()
+    system = get_system(config.system)
+    model = LearnedModel(system, state.metric.double(), state.controller.double(), config.lam, config.sigma,
+                         config.w_lb, {"config": config.model_dump(), "history": state.history,
+                                       "provenance": provenance(config.model_dump(), config.seed)})
+    report = verify(model, samples=args.verify_samples)
+    model.record["verification"] = report
+    model.record["tubes"] = {name: by_budget[str(args.budget)] for name, by_budget in report["tubes"].items()}
+    model.record["tube_budget"] = args.budget
+    save_model(out, model)
+    print(f"wrote {out}")
+    _print_report(report, args.budget)
+    return 0
+
+
+def _print_report(report: dict, budget: float) -> None:
+    print(f"verification on {report['samples']} fresh samples (seed {report['seed']}, float64), "
+          f"lambda {report['lam']:g}, sigma {report['sigma']:g}")
+    print(f"  Q not negative definite at {report['q_not_negative_fraction']:.2%} of samples; "
+          f"C3 violated at {report['c3_violation_fraction']:.2%}; max |C4| {report['c4_max_abs']:.3g}")
+    print(f"  {'output':<10} {'tube radius':>12} {'C1 viol.':>9} {'C2 viol.':>9}   (budget {budget:g})")
+    for name, by_budget in report["tubes"].items():
+        tube = by_budget[str(budget)]
+        print(f"  {name:<10} {tube['alpha'] * report['sigma']:>12.4g} {tube['c1_violation']:>9.2%} "
+              f"{tube['c2_violation']:>9.2%}")
+
+
+def cmd_verify(args: argparse.Namespace) -> int:
+    from tubeplan.certify.model_file import load_model
+    from tubeplan.certify.verify import DEFAULT_BUDGETS, verify
+
+    model = load_model(args.model)
+    budgets = tuple(sorted(set(DEFAULT_BUDGETS) | {args.budget}))
+    report = verify(model, samples=args.samples, seed=args.seed, budgets=budgets,
+                    outputs=args.outputs.split(",") if args.outputs else None)
+    if args.json:
+        print(json.dumps(report, indent=2))
+    else:
+        _print_report(report, args.budget)
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="tubeplan",
@@ -126,6 +232,30 @@ def build_parser() -> argparse.ArgumentParser:
     simulate.add_argument("--json", action="store_true", help="print the full report as JSON")
     simulate.add_argument("--out", help="write the report (JSON) to this file")
     simulate.set_defaults(handler=cmd_simulate)
+
+    train = commands.add_parser("train", help="train an NN-RCCM controller and metric, then verify it")
+    train.add_argument("system")
+    train.add_argument("--method", choices=["nnrccm"], default=None)
+    train.add_argument("--output", help="training output z, e.g. position or position,input")
+    train.add_argument("--objective", choices=["eigen", "paper"], default=None)
+    train.add_argument("--config", help="YAML file of training settings (TrainConfig fields)")
+    train.add_argument("--seed", type=int)
+    train.add_argument("--epochs", type=int)
+    train.add_argument("--samples", type=int)
+    train.add_argument("--verify-samples", type=int, default=100_000)
+    train.add_argument("--budget", type=float, default=0.01, help="violation budget of the recorded tubes")
+    train.add_argument("--resume", action="store_true", help="continue from OUT's checkpoint")
+    train.add_argument("--out", required=True)
+    train.set_defaults(handler=cmd_train)
+
+    verify = commands.add_parser("verify", help="check a model's conditions on fresh samples")
+    verify.add_argument("model")
+    verify.add_argument("--samples", type=int, default=100_000)
+    verify.add_argument("--seed", type=int, default=2024)
+    verify.add_argument("--budget", type=float, default=0.01)
+    verify.add_argument("--outputs", help="comma-separated outputs (default: position, input, each state)")
+    verify.add_argument("--json", action="store_true")
+    verify.set_defaults(handler=cmd_verify)
     return parser
 
 

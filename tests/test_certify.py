@@ -1,0 +1,241 @@
+"""The certificate: C1..C4 against slow per-sample references and finite differences, exact
+tubes (scale invariance, brute-force agreement), model files and their errors."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+import torch
+from torch.autograd.functional import jacobian
+
+from tubeplan.certify.conditions import (
+    annihilator,
+    c1_matrix,
+    c2_matrix,
+    ccm_matrices,
+    mu_requirement,
+    output_requirement,
+    sample_terms,
+)
+from tubeplan.certify.model_file import LearnedModel, ModelFileError, load_model, save_model
+from tubeplan.certify.networks import DualMetric, TrackingController
+from tubeplan.certify.tubes import certified_tube, draw_samples, requirements
+from tubeplan.systems import get_system
+
+LAM = 0.5
+
+
+@pytest.fixture(scope="module", params=["pvtol", "two_link_arm"])
+def setup(request):
+    system = get_system(request.param)
+    torch.manual_seed(0)
+    metric = DualMetric(system, 0.1, (16, 16)).double()
+    controller = TrackingController(system, (16, 16)).double()
+    samples = draw_samples(system, 6, np.random.default_rng(1))
+    return system, metric, controller, samples
+
+
+def reference_terms(system, metric, controller, x, x_ref, u_ref, w, lam):
+    """Slow and obvious: one sample at a time, full Jacobians, explicit formulas."""
+    u = controller(x, x_ref, u_ref)
+    K = jacobian(lambda z: controller(z, x_ref, u_ref), x)
+    A = jacobian(lambda z: system.xdot(z, u.detach(), w), x)
+    xdot = system.xdot(x, u, w)
+    dW = jacobian(metric, x)  # (n, n, n)
+    Wdot = sum(dW[:, :, k] * xdot[k] for k in range(system.n))
+    W = metric(x)
+    M = torch.linalg.inv(W)
+    Acl = A + system.B(x) @ K
+    Q = Acl.T @ M + M @ Acl - M @ Wdot @ M + lam * M
+    C1 = torch.zeros(system.n + system.p, system.n + system.p, dtype=x.dtype)
+    C1[: system.n, : system.n] = Q
+    C1[: system.n, system.n:] = M @ system.Bw(x)
+    C1[system.n:, : system.n] = (M @ system.Bw(x)).T
+    C1[system.n:, system.n:] = -1.0 * torch.eye(system.p)
+    return dict(K=K, A=A, W=W, M=M, Wdot=Wdot, Q=Q, C1=C1)
+
+
+def test_c1_terms_match_a_slow_reference(setup):
+    system, metric, controller, s = setup
+    terms = sample_terms(system, metric, controller, s.x, s.x_ref, s.u_ref, s.w, LAM)
+    c1 = c1_matrix(terms, 1.0)
+    for i in range(len(s)):
+        ref = reference_terms(system, metric, controller, s.x[i], s.x_ref[i], s.u_ref[i], s.w[i], LAM)
+        for key in ("K", "A", "W", "M", "Wdot", "Q"):
+            torch.testing.assert_close(getattr(terms, key)[i], ref[key], atol=1e-10, rtol=1e-9)
+        torch.testing.assert_close(c1[i], ref["C1"], atol=1e-10, rtol=1e-9)
+
+
+def test_terms_match_finite_differences(setup):
+    system, metric, controller, s = setup
+    terms = sample_terms(system, metric, controller, s.x, s.x_ref, s.u_ref, s.w, LAM)
+    h = 1e-6
+    with torch.no_grad():
+        for i in range(3):
+            x, xr, ur, w = s.x[i], s.x_ref[i], s.u_ref[i], s.w[i]
+            u = controller(x, xr, ur)
+            xdot = system.xdot(x, u, w)
+            Wdot_fd = (metric(x + h * xdot) - metric(x - h * xdot)) / (2 * h)
+            torch.testing.assert_close(terms.Wdot[i], Wdot_fd, atol=1e-6, rtol=1e-6)
+            for k in range(system.n):
+                e = torch.zeros(system.n, dtype=x.dtype)
+                e[k] = h
+                K_fd = (controller(x + e, xr, ur) - controller(x - e, xr, ur)) / (2 * h)
+                A_fd = (system.xdot(x + e, u, w) - system.xdot(x - e, u, w)) / (2 * h)
+                torch.testing.assert_close(terms.K[i][:, k], K_fd, atol=1e-6, rtol=1e-6)
+                torch.testing.assert_close(terms.A[i][:, k], A_fd, atol=1e-6, rtol=1e-6)
+
+
+def test_ccm_conditions_match_a_slow_reference(setup):
+    system, metric, controller, s = setup
+    c3, c4 = ccm_matrices(system, metric, s.x, LAM)
+    Bp = torch.as_tensor(annihilator(system))
+    for i in range(len(s)):
+        x = s.x[i]
+        W = metric(x)
+        dW = jacobian(metric, x)
+        f = system.f(x)
+        dfdx = jacobian(system.f, x)
+        dfW = sum(dW[:, :, k] * f[k] for k in range(system.n))
+        expected_c3 = Bp.T @ (-dfW + dfdx @ W + W @ dfdx.T + 2 * LAM * W) @ Bp
+        torch.testing.assert_close(c3[i], expected_c3, atol=1e-9, rtol=1e-9)
+        B = system.B(x)
+        dB = jacobian(system.B, x)  # (n, m, n)
+        for j in range(system.m):
+            dbW = sum(dW[:, :, k] * B[k, j] for k in range(system.n))
+            expected = Bp.T @ (dbW - dB[:, j, :] @ W - W @ dB[:, j, :].T) @ Bp
+            torch.testing.assert_close(c4[i, j], expected, atol=1e-9, rtol=1e-9)
+
+
+def test_c4_vanishes_by_construction_for_pvtol():
+    system = get_system("pvtol")
+    torch.manual_seed(3)
+    metric = DualMetric(system, 0.1, (16,)).double()
+    assert metric.structure.c4_by_construction
+    samples = draw_samples(system, 50, np.random.default_rng(2))
+    _, c4 = ccm_matrices(system, metric, samples.x, LAM)
+    assert torch.count_nonzero(c4) == 0
+    # and the metric ignores positions (translation invariance)
+    shifted = samples.x.clone()
+    shifted[:, :2] += 3.0
+    torch.testing.assert_close(metric(shifted), metric(samples.x))
+
+
+def test_metric_is_symmetric_and_bounded_below(setup):
+    system, metric, _, s = setup
+    W = metric(s.x)
+    torch.testing.assert_close(W, W.transpose(-1, -2))
+    assert torch.linalg.eigvalsh(W)[:, 0].min() >= 0.1 - 1e-12
+
+
+def test_controller_returns_u_ref_at_zero_error(setup):
+    system, _, controller, s = setup
+    torch.testing.assert_close(controller(s.x_ref, s.x_ref, s.u_ref), s.u_ref)
+
+
+def test_mu_requirement_is_the_schur_complement_threshold(setup):
+    """C1 with mu = mu_i is singular-negative: lambda_max = 0 exactly at the threshold."""
+    system, metric, controller, s = setup
+    terms = sample_terms(system, metric, controller, s.x, s.x_ref, s.u_ref, s.w, LAM)
+    # make Q negative definite by a large lambda so every sample has a finite mu_i
+    from tubeplan.certify.tubes import at_lambda
+
+    terms = at_lambda(terms, LAM, -200.0)
+    negative, mu = mu_requirement(terms)
+    assert bool(negative.all())
+    top = torch.linalg.eigvalsh(c1_matrix(terms, mu[:, None, None]))[..., -1]
+    torch.testing.assert_close(top, torch.zeros_like(top), atol=1e-7, rtol=0)
+    assert bool((torch.linalg.eigvalsh(c1_matrix(terms, 1.01 * mu[:, None, None]))[..., -1] < 0).all())
+
+
+def test_output_requirement_is_the_c2_threshold(setup):
+    system, metric, controller, s = setup
+    terms = sample_terms(system, metric, controller, s.x, s.x_ref, s.u_ref, s.w, LAM)
+    output = system.output("position,input")
+    b = output_requirement(terms, output, LAM)
+    at = torch.linalg.eigvalsh(c2_matrix(terms, output, LAM, b[:, None, None], 0.0))[..., 0]
+    torch.testing.assert_close(at, torch.zeros_like(at), atol=1e-8, rtol=0)
+    below = torch.linalg.eigvalsh(c2_matrix(terms, output, LAM, 0.99 * b[:, None, None], 0.0))[..., 0]
+    assert bool((below < 0).all())
+
+
+def test_exact_tube_is_invariant_to_metric_scale_and_beats_a_brute_force_search(setup):
+    system, metric, controller, s = setup
+    terms = sample_terms(system, metric, controller, s.x, s.x_ref, s.u_ref, s.w, LAM)
+    from tubeplan.certify.tubes import at_lambda
+
+    terms = at_lambda(terms, LAM, -200.0)
+    req = requirements(system, terms, ["position"], 1.0)
+    tube = certified_tube(req, "position")
+    # rescaling: mu -> c mu, b -> b / c leaves sqrt(mu* b*) unchanged
+    for c in (0.1, 3.0):
+        scaled = type(req)(req.lam, req.q_negative, c * req.mu, {"position": req.b["position"] / c}, req.q_max)
+        assert certified_tube(scaled, "position").alpha == pytest.approx(tube.alpha, rel=1e-12)
+    # brute force over scales: alpha(c) = max(c mu*, b*/c) is never below the closed form
+    scales = np.geomspace(1e-3, 1e3, 20001)
+    brute = np.max([scales * req.mu.max(), req.b["position"].max() / scales], axis=0).min()
+    assert brute == pytest.approx(tube.alpha, rel=1e-3) and brute >= tube.alpha * (1 - 1e-12)
+
+
+def test_tube_budget_and_uncertifiable_samples():
+    from tubeplan.certify.tubes import Requirements
+
+    mu = np.array([0.5, 1.0, 2.0, np.inf])
+    b = np.array([1.0, 1.0, 4.0, 1.0])
+    req = Requirements(1.0, np.isfinite(mu), mu, {"z": b}, np.zeros(4))
+    assert certified_tube(req, "z", 0.0).alpha == float("inf")
+    tube = certified_tube(req, "z", 0.5)
+    # the "higher" quantiles at 50%: mu* = 2 (one sample above), b* = 1 (one sample above)
+    assert tube.alpha == pytest.approx(np.sqrt(2.0 * 1.0)) and tube.c1_violation == 0.25 and tube.c2_violation == 0.25
+    assert certified_tube(req, "z", 0.5).q_not_negative == 0.25
+
+
+# ---- model files ---------------------------------------------------------------------------
+def _tiny_model():
+    system = get_system("pvtol")
+    torch.manual_seed(0)
+    metric = DualMetric(system, 0.1, (8,)).double()
+    controller = TrackingController(system, (8,)).double()
+    return LearnedModel(system, metric, controller, 0.5, 1.0, 0.1,
+                        {"config": {"hidden": [8], "error_box": 1.0}, "tubes": {"position": {"alpha": 1.0}}})
+
+
+def test_model_round_trip_and_numpy_controller(tmp_path):
+    model = _tiny_model()
+    path = tmp_path / "m.safetensors"
+    save_model(path, model)
+    loaded = load_model(path)
+    assert loaded.system.name == "pvtol" and loaded.lam == 0.5 and loaded.tubes["position"]["alpha"] == 1.0
+    samples = draw_samples(model.system, 20, np.random.default_rng(0))
+    torch.testing.assert_close(loaded.W(samples.x), model.W(samples.x))
+    torch.testing.assert_close(loaded.u(samples.x, samples.x_ref, samples.u_ref),
+                               model.u(samples.x, samples.x_ref, samples.u_ref))
+    fast = loaded.numpy_controller()
+    np.testing.assert_allclose(
+        fast(samples.x.numpy(), samples.x_ref.numpy(), samples.u_ref.numpy()),
+        model.u(samples.x, samples.x_ref, samples.u_ref).detach().numpy(), atol=1e-12)
+    single = fast(samples.x[0].numpy(), samples.x_ref[0].numpy(), samples.u_ref[0].numpy())
+    assert single.shape == (2,)
+
+
+def test_bad_model_files_are_clear_errors(tmp_path):
+    with pytest.raises(ModelFileError, match="not found"):
+        load_model(tmp_path / "missing.safetensors")
+    good = tmp_path / "m.safetensors"
+    save_model(good, _tiny_model())
+    truncated = tmp_path / "truncated.safetensors"
+    truncated.write_bytes(good.read_bytes()[:100])
+    with pytest.raises(ModelFileError, match="not a readable model file"):
+        load_model(truncated)
+    garbage = tmp_path / "garbage.safetensors"
+    garbage.write_text("hello")
+    with pytest.raises(ModelFileError, match="truncated|not a readable"):
+        load_model(garbage)
+    from safetensors.torch import save_file
+
+    foreign = tmp_path / "foreign.safetensors"
+    save_file({"a": torch.zeros(2)}, foreign)
+    with pytest.raises(ModelFileError, match="not a tubeplan model"):
+        load_model(foreign)

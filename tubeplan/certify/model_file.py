@@ -1,0 +1,139 @@
+"""Model files: safetensors (no code runs on load) with a JSON metadata record.
+
+The record ("tubeplan" key) holds: format, system, sets, lam, sigma, w_lb, network sizes, the
+tubes per output, the verification report, the training config, seed, history and provenance.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from safetensors import SafetensorError
+from safetensors.torch import load as load_tensors
+from safetensors.torch import save as save_tensors
+
+from tubeplan.certify.networks import DualMetric, TrackingController
+from tubeplan.io import atomic_write_bytes
+from tubeplan.systems import get_system
+from tubeplan.systems.base import ControlAffineSystem
+
+FORMAT = "tubeplan-model/1"
+
+
+class ModelFileError(ValueError):
+    """A model file that is missing, truncated, foreign or inconsistent."""
+
+
+@dataclass
+class LearnedModel:
+    """A trained controller and dual metric with their certificate.
+
+    ``controller(x, x_ref, u_ref)`` and ``metric(x)`` are batched torch callables;
+    :meth:`numpy_controller` is the fast path for control loops.
+    """
+
+    system: ControlAffineSystem
+    metric: DualMetric
+    controller: TrackingController
+    lam: float
+    sigma: float
+    w_lb: float
+    record: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def tubes(self) -> dict[str, dict[str, Any]]:
+        """Verified tubes per output name (alpha, radius = alpha sigma, violation fractions)."""
+        return self.record.get("tubes", {})
+
+    def W(self, x: torch.Tensor) -> torch.Tensor:
+        return self.metric(x)
+
+    def u(self, x: torch.Tensor, x_ref: torch.Tensor, u_ref: torch.Tensor) -> torch.Tensor:
+        return self.controller(x, x_ref, u_ref)
+
+    def numpy_controller(self) -> NumpyController:
+        return NumpyController.from_module(self.controller)
+
+
+def _mlp_layers(sequential: torch.nn.Sequential) -> list[tuple[np.ndarray, np.ndarray]]:
+    return [(m.weight.detach().double().numpy().copy(), m.bias.detach().double().numpy().copy())
+            for m in sequential if isinstance(m, torch.nn.Linear)]
+
+
+@dataclass
+class NumpyController:
+    """The tracking controller in numpy (float64, tanh MLPs): (batch, n) or (n,) arrays."""
+
+    state_index: np.ndarray
+    phi1: list[tuple[np.ndarray, np.ndarray]]
+    phi2: list[tuple[np.ndarray, np.ndarray]]
+    n: int
+    m: int
+    width: int
+
+    @classmethod
+    def from_module(cls, module: TrackingController) -> NumpyController:
+        return cls(module.state_index.numpy().copy(), _mlp_layers(module.phi1), _mlp_layers(module.phi2),
+                   module.n, module.m, module.width)
+
+    @staticmethod
+    def _mlp(layers, h):
+        for weight, bias in layers[:-1]:
+            h = np.tanh(h @ weight.T + bias)
+        weight, bias = layers[-1]
+        return h @ weight.T + bias
+
+    def __call__(self, x: np.ndarray, x_ref: np.ndarray, u_ref: np.ndarray) -> np.ndarray:
+        error = x - x_ref
+        features = np.concatenate([x[..., self.state_index], error], axis=-1)
+        batch = x.shape[:-1]
+        phi1 = self._mlp(self.phi1, features).reshape(*batch, self.width, self.n)
+        phi2 = self._mlp(self.phi2, features).reshape(*batch, self.m, self.width)
+        hidden = np.tanh(np.einsum("...ij,...j->...i", phi1, error))
+        return u_ref + np.einsum("...ij,...j->...i", phi2, hidden)
+
+
+def save_model(path: str | Path, model: LearnedModel) -> None:
+    """Write the model atomically."""
+    tensors = {f"metric.{k}": v.detach().contiguous() for k, v in model.metric.state_dict().items()}
+    tensors.update({f"controller.{k}": v.detach().contiguous() for k, v in model.controller.state_dict().items()})
+    record = dict(model.record)
+    record.update(format=FORMAT, system=model.system.name, lam=model.lam, sigma=model.sigma, w_lb=model.w_lb,
+                  system_description=model.system.describe())
+    atomic_write_bytes(path, save_tensors(tensors, metadata={"tubeplan": json.dumps(record, allow_nan=True)}))
+
+
+def load_model(path: str | Path) -> LearnedModel:
+    """Read a model file; a missing, truncated or foreign file raises :class:`ModelFileError`."""
+    path = Path(path)
+    if not path.is_file():
+        raise ModelFileError(f"{path}: model file not found")
+    data = path.read_bytes()
+    try:
+        tensors = load_tensors(data)
+        header_length = int.from_bytes(data[:8], "little")
+        metadata = json.loads(data[8:8 + header_length]).get("__metadata__", {})
+    except (SafetensorError, ValueError, UnicodeDecodeError) as error:
+        raise ModelFileError(f"{path}: not a readable model file ({error})") from None
+    if "tubeplan" not in metadata:
+        raise ModelFileError(f"{path}: a safetensors file without tubeplan metadata (not a tubeplan model)")
+    record = json.loads(metadata["tubeplan"])
+    if record.get("format") != FORMAT:
+        raise ModelFileError(f"{path}: format {record.get('format')!r}, expected {FORMAT!r}")
+    system = get_system(record["system"])
+    hidden = tuple(record["config"]["hidden"])
+    metric = DualMetric(system, record["w_lb"], hidden).double()
+    controller = TrackingController(system, hidden).double()
+    try:
+        metric.load_state_dict({k[7:]: v.double() for k, v in tensors.items() if k.startswith("metric.")})
+        controller.load_state_dict({k[11:]: v.double() for k, v in tensors.items() if k.startswith("controller.")})
+    except RuntimeError as error:
+        raise ModelFileError(f"{path}: weights do not match the recorded networks ({error})") from None
+    metric.eval()
+    controller.eval()
+    return LearnedModel(system, metric, controller, record["lam"], record["sigma"], record["w_lb"], record)

@@ -1,0 +1,188 @@
+"""Joint training of the controller and the dual metric (NN-RCCM), judged by verified tubes.
+
+Two objectives:
+- ``paper``: eq. 16 of the paper, random-projection penalties L_PD on -C1, C2, -C3, the
+  Frobenius norm of C4 and alpha, with trainable positive alpha and mu.
+- ``eigen`` (default): hinges on eigenvalues, relu(lambda_max(C1) + margin) and
+  relu(lambda_max(C3) + margin), with mu fixed to 1 (the metric's scale is free, DESIGN.md
+  section 5) and a smooth maximum (power mean) of the per-sample tube requirement
+  b_i = lambda_max(Ccl W Ccl^T) / lambda for the training output; violating samples from a
+  fresh draw are mined into the training set after every epoch.
+The training loss is not the goal: :mod:`tubeplan.certify.verify` is.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Literal
+
+import numpy as np
+import torch
+from pydantic import BaseModel, ConfigDict, Field
+
+from tubeplan.certify.conditions import c1_matrix, c2_matrix, ccm_matrices, output_requirement, sample_terms
+from tubeplan.certify.networks import DualMetric, TrackingController
+from tubeplan.certify.tubes import Samples, draw_samples
+from tubeplan.systems import get_system
+from tubeplan.systems.base import ControlAffineSystem
+
+
+class TrainConfig(BaseModel):
+    """Training settings; the defaults are the paper's hyperparameters where it has them."""
+
+    model_config = ConfigDict(extra="forbid")
+
+    system: str = "pvtol"
+    method: Literal["nnrccm"] = "nnrccm"
+    outputs: list[str] = Field(default_factory=lambda: ["position"], min_length=1)
+    """Training output z: one or more named outputs stacked (``position``, ``input``, ...)."""
+    objective: Literal["eigen", "paper"] = "eigen"
+    lam: float = Field(0.5, gt=0)
+    w_lb: float = Field(0.1, gt=0)
+    sigma: float = Field(1.0, ge=0)
+    lr: float = Field(1e-3, gt=0)
+    samples: int = Field(130_000, ge=1)
+    batch_size: int = Field(1024, ge=1)
+    epochs: int = Field(15, ge=0)
+    error_box: float = Field(1.0, gt=0)
+    """Half-width of the box of x - x* in every state."""
+    margin: float = Field(0.01, ge=0)
+    """Eigenvalue margin of the hinges (eigen objective)."""
+    tube_weight: float = Field(0.05, ge=0)
+    tube_power: float = Field(8.0, ge=1)
+    projections: int = Field(16, ge=1)
+    """Random unit vectors per sample for L_PD (paper objective)."""
+    mining_samples: int = Field(20_000, ge=0)
+    """Fresh samples checked after each epoch; the violating ones join the training set."""
+    hidden: list[int] = Field(default_factory=lambda: [128, 128])
+    seed: int = 0
+
+
+@dataclass
+class TrainingState:
+    metric: DualMetric
+    controller: TrackingController
+    log_alpha: torch.nn.Parameter
+    log_mu: torch.nn.Parameter
+    optimiser: torch.optim.Optimizer
+    epoch: int = 0
+    history: list[dict[str, float]] = field(default_factory=list)
+    mined: Samples | None = None
+    """Violating samples added to the training set so far (kept in checkpoints)."""
+
+
+def build_state(config: TrainConfig, system: ControlAffineSystem) -> TrainingState:
+    torch.manual_seed(config.seed)
+    metric = DualMetric(system, config.w_lb, tuple(config.hidden))
+    controller = TrackingController(system, tuple(config.hidden))
+    log_alpha = torch.nn.Parameter(torch.tensor(0.0))
+    log_mu = torch.nn.Parameter(torch.tensor(0.0))
+    params = list(metric.parameters()) + list(controller.parameters()) + [log_alpha, log_mu]
+    optimiser = torch.optim.Adam(params, lr=config.lr)
+    return TrainingState(metric, controller, log_alpha, log_mu, optimiser)
+
+
+def _l_pd(matrix: torch.Tensor, generator: torch.Generator, count: int) -> torch.Tensor:
+    """The paper's L_PD: mean over random unit vectors of max(0, -eta^T X eta), per sample."""
+    eta = torch.randn(matrix.shape[0], count, matrix.shape[-1], generator=generator, dtype=matrix.dtype)
+    eta = eta / eta.norm(dim=-1, keepdim=True)
+    quad = torch.einsum("bki,bij,bkj->bk", eta, matrix, eta)
+    return torch.relu(-quad).mean(dim=-1)
+
+
+def batch_loss(config: TrainConfig, system: ControlAffineSystem, state: TrainingState, batch: Samples,
+               generator: torch.Generator) -> tuple[torch.Tensor, dict[str, float]]:
+    """Loss of one batch and live statistics (violation fractions of this batch)."""
+    terms = sample_terms(system, state.metric, state.controller, batch.x, batch.x_ref, batch.u_ref, batch.w,
+                         config.lam)
+    c3, c4 = ccm_matrices(system, state.metric, batch.x, config.lam)
+    output = system.output(config.outputs)
+    c4_penalty = c4.flatten(-2).norm(dim=-1).sum(dim=-1).mean() if not state.metric.structure.c4_by_construction \
+        else torch.zeros(())
+    if config.objective == "paper":
+        alpha, mu = state.log_alpha.exp(), state.log_mu.exp()
+        c1 = c1_matrix(terms, mu)
+        c2 = c2_matrix(terms, output, config.lam, alpha, mu)
+        loss = (_l_pd(-c1, generator, config.projections) + _l_pd(c2, generator, config.projections)
+                + _l_pd(-c3, generator, config.projections)).mean() + c4_penalty + alpha
+        c1_max = torch.linalg.eigvalsh(c1.detach())[..., -1]
+        b = output_requirement(terms, output, config.lam).detach()
+        stats = {"c2_viol": float(((b > alpha.detach()) | (alpha.detach() < mu.detach())).float().mean())}
+    else:
+        c1 = c1_matrix(terms, 1.0)
+        c1_max = torch.linalg.eigvalsh(c1)[..., -1]
+        c3_max = torch.linalg.eigvalsh(c3)[..., -1]
+        b = output_requirement(terms, output, config.lam)
+        soft_max_b = b.pow(config.tube_power).mean().pow(1.0 / config.tube_power)
+        loss = (torch.relu(c1_max + config.margin).mean() + torch.relu(c3_max + config.margin).mean()
+                + c4_penalty + config.tube_weight * soft_max_b)
+        stats = {"tube": float(math.sqrt(float(b.detach().max())))}
+        c1_max = c1_max.detach()
+    stats["c1_viol"] = float((c1_max > 0).float().mean())
+    stats["c3_viol"] = float((torch.linalg.eigvalsh(c3.detach())[..., -1] >= 0).float().mean())
+    stats["loss"] = float(loss.detach())
+    return loss, stats
+
+
+def violating(config: TrainConfig, system: ControlAffineSystem, state: TrainingState, samples: Samples) -> torch.Tensor:
+    """Boolean mask of samples where C1 (mu = 1, with the margin) or C3 fails."""
+    masks = []
+    for start in range(0, len(samples), 4096):
+        part = samples.subset(slice(start, start + 4096))
+        terms = sample_terms(system, state.metric, state.controller, part.x, part.x_ref, part.u_ref, part.w, config.lam)
+        c3, _ = ccm_matrices(system, state.metric, part.x, config.lam)
+        with torch.no_grad():
+            bad = (torch.linalg.eigvalsh(c1_matrix(terms, 1.0))[..., -1] > -config.margin) | (
+                torch.linalg.eigvalsh(c3)[..., -1] > -config.margin)
+        masks.append(bad)
+    return torch.cat(masks)
+
+
+def train(
+    config: TrainConfig,
+    state: TrainingState | None = None,
+    on_epoch: Callable[[TrainingState], None] | None = None,
+    progress: Callable[[dict[str, float]], None] | None = None,
+) -> TrainingState:
+    """Train for ``config.epochs`` (continuing from ``state.epoch`` when resuming).
+
+    ``on_epoch`` is called after each epoch (the CLI writes a checkpoint there) and
+    ``progress`` after each batch with the live statistics.  Deterministic for a seed.
+    """
+    system = get_system(config.system)
+    state = state or build_state(config, system)
+    rng = np.random.default_rng(config.seed)
+    base = draw_samples(system, config.samples, rng, config.error_box, config.sigma, dtype=torch.float32)
+    generator = torch.Generator().manual_seed(config.seed)
+    for epoch in range(state.epoch, config.epochs):
+        # Each epoch's randomness derives from (seed, epoch), so a resumed run repeats it exactly.
+        epoch_rng = np.random.default_rng([config.seed, epoch])
+        if config.mining_samples and epoch > 0:
+            fresh = draw_samples(system, config.mining_samples, epoch_rng, config.error_box, config.sigma,
+                                 dtype=torch.float32)
+            bad = fresh.subset(violating(config, system, state, fresh))
+            state.mined = bad if state.mined is None else state.mined.cat(bad)
+        data = base if state.mined is None else base.cat(state.mined)
+        generator.manual_seed(config.seed * 1000 + epoch)
+        order = torch.randperm(len(data), generator=generator)
+        totals: dict[str, float] = {}
+        batches = 0
+        for start in range(0, len(data), config.batch_size):
+            batch = data.subset(order[start:start + config.batch_size])
+            loss, stats = batch_loss(config, system, state, batch, generator)
+            state.optimiser.zero_grad()
+            loss.backward()
+            state.optimiser.step()
+            batches += 1
+            for key, value in stats.items():
+                totals[key] = totals.get(key, 0.0) + value
+            if progress:
+                progress(stats)
+        state.epoch = epoch + 1
+        state.history.append({"epoch": epoch + 1, "samples": len(data),
+                              **{k: v / max(batches, 1) for k, v in totals.items()}})
+        if on_epoch:
+            on_epoch(state)
+    return state

@@ -1,0 +1,131 @@
+"""Exact tubes from fixed networks (DESIGN.md section 5) and the samples they are judged on.
+
+With the networks fixed, C1 holds at a sample iff Q < 0 and mu >= mu_i, and C2 iff
+alpha >= mu and alpha >= b_i.  Rescaling the metric (M -> c M) multiplies every mu_i by c and
+every b_i by 1 / c, so the best tube over a set of samples is alpha = sqrt(mu* b*) with
+mu* and b* the largest requirements over the samples that are to be certified.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+
+from tubeplan.certify.conditions import SampleTerms, mu_requirement, output_requirement
+from tubeplan.systems.base import ControlAffineSystem
+
+
+@dataclass(frozen=True)
+class Samples:
+    """Training or verification samples: x, x_ref (N, n), u_ref (N, m), w (N, p)."""
+
+    x: torch.Tensor
+    x_ref: torch.Tensor
+    u_ref: torch.Tensor
+    w: torch.Tensor
+
+    def __len__(self) -> int:
+        return self.x.shape[0]
+
+    def subset(self, index) -> Samples:
+        return Samples(self.x[index], self.x_ref[index], self.u_ref[index], self.w[index])
+
+    def cat(self, other: Samples) -> Samples:
+        return Samples(*(torch.cat([a, b]) for a, b in zip(
+            (self.x, self.x_ref, self.u_ref, self.w), (other.x, other.x_ref, other.u_ref, other.w))))
+
+
+def draw_samples(
+    system: ControlAffineSystem,
+    count: int,
+    rng: np.random.Generator,
+    error_box: float | np.ndarray = 1.0,
+    sigma: float | None = None,
+    dtype: torch.dtype = torch.float64,
+) -> Samples:
+    """The paper's public-code sampling: x* uniform in X, u* uniform in U, x = x* + e with e
+    uniform in [-error_box, error_box]^n, w uniform in the ball of radius sigma."""
+    sigma = system.sigma if sigma is None else sigma
+    x_ref = system.X.sample(rng, count)
+    u_ref = system.U.sample(rng, count)
+    half = np.broadcast_to(np.asarray(error_box, dtype=float), (system.n,))
+    x = x_ref + rng.uniform(-1.0, 1.0, (count, system.n)) * half
+    direction = rng.standard_normal((count, system.p))
+    direction /= np.linalg.norm(direction, axis=1, keepdims=True)
+    radius = sigma * rng.random((count, 1)) ** (1.0 / system.p)
+    w = direction * radius
+    as_tensor = lambda a: torch.as_tensor(a, dtype=dtype)  # noqa: E731
+    return Samples(as_tensor(x), as_tensor(x_ref), as_tensor(u_ref), as_tensor(w))
+
+
+@dataclass(frozen=True)
+class Requirements:
+    """Per-sample requirements at one lambda: q_negative (N,) bool, mu (N,) (inf where Q is not
+    negative definite), b (output name -> (N,)), q_max (N,) the largest eigenvalue of Q."""
+
+    lam: float
+    q_negative: np.ndarray
+    mu: np.ndarray
+    b: dict[str, np.ndarray]
+    q_max: np.ndarray
+
+
+def requirements(system: ControlAffineSystem, terms: SampleTerms, outputs: list[str], lam: float) -> Requirements:
+    with torch.no_grad():
+        negative, mu = mu_requirement(terms)
+        q_max = torch.linalg.eigvalsh(terms.Q)[..., -1]
+        b = {name: output_requirement(terms, system.output(name), lam).numpy() for name in outputs}
+    return Requirements(lam, negative.numpy(), mu.numpy(), b, q_max.numpy())
+
+
+def at_lambda(terms: SampleTerms, lam_old: float, lam_new: float) -> SampleTerms:
+    """The same terms with Q recomputed for another contraction rate (Q is affine in lambda)."""
+    Q = terms.Q + (lam_new - lam_old) * terms.M
+    return SampleTerms(terms.u, terms.K, terms.A, terms.B, terms.Bw, terms.W, terms.M, terms.Wdot, Q)
+
+
+@dataclass(frozen=True)
+class Tube:
+    """A certified tube for one output at one lambda and a violation budget.
+
+    alpha: the gain (radius = alpha sigma); scale: the metric rescaling c that attains it;
+    mu: the C1 multiplier of the rescaled metric (= alpha); c1_violation, c2_violation: the
+    fractions of samples that violate C1 and C2 with these values.
+    """
+
+    output: str
+    lam: float
+    alpha: float
+    mu: float
+    scale: float
+    c1_violation: float
+    c2_violation: float
+    q_not_negative: float
+
+    def as_dict(self) -> dict[str, float | str]:
+        return dict(self.__dict__)
+
+
+def certified_tube(req: Requirements, output: str, budget: float = 0.0) -> Tube:
+    """Smallest alpha certified on all but a fraction ``budget`` of the samples for each of C1
+    and C2 (budget 0: on every sample; infinite when some Q is not negative definite)."""
+    mu_star = float(np.quantile(req.mu, 1.0 - budget, method="higher")) if budget > 0 else float(np.max(req.mu))
+    b = req.b[output]
+    b_star = float(np.quantile(b, 1.0 - budget, method="higher")) if budget > 0 else float(np.max(b))
+    if not np.isfinite(mu_star):
+        alpha, scale = float("inf"), float("nan")
+    else:
+        alpha = float(np.sqrt(mu_star * b_star))
+        scale = float(np.sqrt(b_star / mu_star)) if mu_star > 0 else float("inf")
+    return Tube(
+        output=output,
+        lam=req.lam,
+        alpha=alpha,
+        mu=alpha,
+        scale=scale,
+        c1_violation=float(np.mean(req.mu > mu_star)),
+        c2_violation=float(np.mean(b > b_star)),
+        q_not_negative=float(np.mean(~req.q_negative)),
+    )

@@ -1,0 +1,83 @@
+"""Verification of a trained model on fresh samples (float64) and its exact tubes.
+
+The report (plain data) holds, for each output and each violation budget, the smallest
+certified tube with the fractions of samples that violate C1 and C2 at that tube; the
+fraction where Q is not negative definite (uncertifiable points); the C3 violation fraction
+and the largest |C4| entry; a lambda sweep; and whether the sampled error box covers the
+region the per-state tubes allow (DESIGN.md section 5: otherwise the check argues in a circle).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+import torch
+
+from tubeplan.certify.conditions import ccm_matrices, sample_terms
+from tubeplan.certify.tubes import Samples, at_lambda, certified_tube, draw_samples, requirements
+
+DEFAULT_BUDGETS = (0.0, 0.001, 0.01)
+
+
+def _terms_in_chunks(model, samples: Samples, lam: float, chunk: int = 4096):
+    """Concatenated SampleTerms over chunks (float64, no graph)."""
+    from tubeplan.certify.conditions import SampleTerms
+
+    parts = []
+    c3_max, c4_max = [], []
+    for start in range(0, len(samples), chunk):
+        part = samples.subset(slice(start, start + chunk))
+        terms = sample_terms(model.system, model.metric, model.controller, part.x, part.x_ref, part.u_ref, part.w, lam)
+        c3, c4 = ccm_matrices(model.system, model.metric, part.x, lam)
+        with torch.no_grad():
+            parts.append(SampleTerms(*(t.detach() for t in (terms.u, terms.K, terms.A, terms.B, terms.Bw, terms.W,
+                                                             terms.M, terms.Wdot, terms.Q))))
+            c3_max.append(torch.linalg.eigvalsh(c3)[..., -1])
+            c4_max.append(c4.abs().flatten(1).max(dim=1).values)
+    joined = SampleTerms(*(torch.cat([getattr(p, name) for p in parts]) for name in
+                           ("u", "K", "A", "B", "Bw", "W", "M", "Wdot", "Q")))
+    return joined, torch.cat(c3_max).numpy(), torch.cat(c4_max).numpy()
+
+
+def verify(
+    model,
+    samples: int = 100_000,
+    seed: int = 2024,
+    outputs: list[str] | None = None,
+    budgets: tuple[float, ...] = DEFAULT_BUDGETS,
+    error_box: float | None = None,
+    lambdas: tuple[float, ...] = (),
+) -> dict[str, Any]:
+    """Check the conditions on ``samples`` fresh samples (seed distinct from training)."""
+    system = model.system
+    outputs = outputs or ["position", "input", *system.state_names]
+    error_box = float(model.record.get("config", {}).get("error_box", 1.0)) if error_box is None else error_box
+    rng = np.random.default_rng([seed, 7919])  # never the training stream
+    fresh = draw_samples(system, samples, rng, error_box, model.sigma, dtype=torch.float64)
+    with torch.enable_grad():
+        terms, c3_max, c4_max = _terms_in_chunks(model, fresh, model.lam)
+    req = requirements(system, terms, outputs, model.lam)
+    m_scale = torch.linalg.eigvalsh(terms.M)[..., -1].numpy()
+    tubes = {name: {str(b): certified_tube(req, name, b).as_dict() for b in budgets} for name in outputs}
+    sweep = {}
+    for lam in lambdas:
+        other = requirements(system, at_lambda(terms, model.lam, lam), outputs, lam)
+        sweep[str(lam)] = {name: certified_tube(other, name, budgets[-1]).alpha for name in outputs}
+    state_radii = {s: tubes[s][str(budgets[-1])]["alpha"] * model.sigma for s in system.state_names if s in tubes}
+    covered = {s: bool(r <= error_box) for s, r in state_radii.items()}
+    return {
+        "samples": samples,
+        "seed": seed,
+        "error_box": error_box,
+        "lam": model.lam,
+        "sigma": model.sigma,
+        "q_not_negative_fraction": float(np.mean(~req.q_negative)),
+        "worst_q_eigenvalue": float(np.max(req.q_max)),
+        "worst_q_relative_to_m": float(np.max(req.q_max / m_scale)),
+        "c3_violation_fraction": float(np.mean(c3_max >= 0)),
+        "c4_max_abs": float(np.max(c4_max)),
+        "tubes": tubes,
+        "lambda_sweep": sweep,
+        "error_box_covers_state_tubes": covered,
+    }
