@@ -48,8 +48,16 @@ class TrainConfig(BaseModel):
     epochs: int = Field(15, ge=0)
     error_box: float = Field(1.0, gt=0)
     """Half-width of the box of x - x* in every state."""
+    clip_to_domain: bool = True
+    """Draw x inside X (on the dynamics states) as well: the conditions are needed where the
+    actual state can be, the certified domain, not beyond it."""
     margin: float = Field(0.01, ge=0)
     """Eigenvalue margin of the hinges (eigen objective)."""
+    lam_margin: float = Field(0.1, ge=0)
+    """The eigen objective trains C1 and C3 at lam + lam_margin, a margin relative to M."""
+    c3_weight: float = Field(0.1, ge=0)
+    tube_warmup: float = Field(0.3, ge=0, le=1)
+    """Fraction of the epochs over which the tube weight ramps up from 0 (conditions first)."""
     tube_weight: float = Field(0.05, ge=0)
     tube_power: float = Field(8.0, ge=1)
     projections: int = Field(16, ge=1)
@@ -93,11 +101,13 @@ def _l_pd(matrix: torch.Tensor, generator: torch.Generator, count: int) -> torch
 
 
 def batch_loss(config: TrainConfig, system: ControlAffineSystem, state: TrainingState, batch: Samples,
-               generator: torch.Generator) -> tuple[torch.Tensor, dict[str, float]]:
+               generator: torch.Generator, tube_weight: float | None = None) -> tuple[torch.Tensor, dict[str, float]]:
     """Loss of one batch and live statistics (violation fractions of this batch)."""
+    tube_weight = config.tube_weight if tube_weight is None else tube_weight
+    lam_train = config.lam + (config.lam_margin if config.objective == "eigen" else 0.0)
     terms = sample_terms(system, state.metric, state.controller, batch.x, batch.x_ref, batch.u_ref, batch.w,
-                         config.lam)
-    c3, c4 = ccm_matrices(system, state.metric, batch.x, config.lam)
+                         lam_train)
+    c3, c4 = ccm_matrices(system, state.metric, batch.x, lam_train)
     output = system.output(config.outputs)
     c4_penalty = c4.flatten(-2).norm(dim=-1).sum(dim=-1).mean() if not state.metric.structure.c4_by_construction \
         else torch.zeros(())
@@ -114,10 +124,10 @@ def batch_loss(config: TrainConfig, system: ControlAffineSystem, state: Training
         c1 = c1_matrix(terms, 1.0)
         c1_max = torch.linalg.eigvalsh(c1)[..., -1]
         c3_max = torch.linalg.eigvalsh(c3)[..., -1]
-        b = output_requirement(terms, output, config.lam)
+        b = output_requirement(terms, output, config.lam)  # the tube is judged at lam itself
         soft_max_b = b.pow(config.tube_power).mean().pow(1.0 / config.tube_power)
-        loss = (torch.relu(c1_max + config.margin).mean() + torch.relu(c3_max + config.margin).mean()
-                + c4_penalty + config.tube_weight * soft_max_b)
+        loss = (torch.relu(c1_max + config.margin).mean() + config.c3_weight * torch.relu(c3_max + config.margin).mean()
+                + c4_penalty + tube_weight * soft_max_b)
         stats = {"tube": float(math.sqrt(float(b.detach().max())))}
         c1_max = c1_max.detach()
     stats["c1_viol"] = float((c1_max > 0).float().mean())
@@ -131,8 +141,9 @@ def violating(config: TrainConfig, system: ControlAffineSystem, state: TrainingS
     masks = []
     for start in range(0, len(samples), 4096):
         part = samples.subset(slice(start, start + 4096))
-        terms = sample_terms(system, state.metric, state.controller, part.x, part.x_ref, part.u_ref, part.w, config.lam)
-        c3, _ = ccm_matrices(system, state.metric, part.x, config.lam)
+        lam = config.lam + (config.lam_margin if config.objective == "eigen" else 0.0)
+        terms = sample_terms(system, state.metric, state.controller, part.x, part.x_ref, part.u_ref, part.w, lam)
+        c3, _ = ccm_matrices(system, state.metric, part.x, lam)
         with torch.no_grad():
             bad = (torch.linalg.eigvalsh(c1_matrix(terms, 1.0))[..., -1] > -config.margin) | (
                 torch.linalg.eigvalsh(c3)[..., -1] > -config.margin)
@@ -154,14 +165,15 @@ def train(
     system = get_system(config.system)
     state = state or build_state(config, system)
     rng = np.random.default_rng(config.seed)
-    base = draw_samples(system, config.samples, rng, config.error_box, config.sigma, dtype=torch.float32)
+    base = draw_samples(system, config.samples, rng, config.error_box, config.sigma, dtype=torch.float32,
+                        clip_to_domain=config.clip_to_domain)
     generator = torch.Generator().manual_seed(config.seed)
     for epoch in range(state.epoch, config.epochs):
         # Each epoch's randomness derives from (seed, epoch), so a resumed run repeats it exactly.
         epoch_rng = np.random.default_rng([config.seed, epoch])
         if config.mining_samples and epoch > 0:
             fresh = draw_samples(system, config.mining_samples, epoch_rng, config.error_box, config.sigma,
-                                 dtype=torch.float32)
+                                 dtype=torch.float32, clip_to_domain=config.clip_to_domain)
             bad = fresh.subset(violating(config, system, state, fresh))
             state.mined = bad if state.mined is None else state.mined.cat(bad)
         data = base if state.mined is None else base.cat(state.mined)
@@ -171,7 +183,9 @@ def train(
         batches = 0
         for start in range(0, len(data), config.batch_size):
             batch = data.subset(order[start:start + config.batch_size])
-            loss, stats = batch_loss(config, system, state, batch, generator)
+            warm = config.tube_warmup * config.epochs
+            ramp = 1.0 if warm <= 0 else min(1.0, (epoch + start / len(data)) / warm)
+            loss, stats = batch_loss(config, system, state, batch, generator, config.tube_weight * ramp)
             state.optimiser.zero_grad()
             loss.backward()
             state.optimiser.step()

@@ -44,14 +44,25 @@ def draw_samples(
     error_box: float | np.ndarray = 1.0,
     sigma: float | None = None,
     dtype: torch.dtype = torch.float64,
+    clip_to_domain: bool = False,
 ) -> Samples:
     """The paper's public-code sampling: x* uniform in X, u* uniform in U, x = x* + e with e
-    uniform in [-error_box, error_box]^n, w uniform in the ball of radius sigma."""
+    uniform in [-error_box, error_box]^n, w uniform in the ball of radius sigma.
+
+    With ``clip_to_domain`` x is uniform in the intersection of that box with X on the states
+    the dynamics depend on (the certified domain, where the planner keeps the actual state),
+    so no condition is demanded outside X.
+    """
     sigma = system.sigma if sigma is None else sigma
     x_ref = system.X.sample(rng, count)
     u_ref = system.U.sample(rng, count)
     half = np.broadcast_to(np.asarray(error_box, dtype=float), (system.n,))
-    x = x_ref + rng.uniform(-1.0, 1.0, (count, system.n)) * half
+    low, high = x_ref - half, x_ref + half
+    if clip_to_domain:
+        states = list(system.dynamics_states)
+        low[:, states] = np.maximum(low[:, states], system.X.low[states])
+        high[:, states] = np.minimum(high[:, states], system.X.high[states])
+    x = low + (high - low) * rng.random((count, system.n))
     direction = rng.standard_normal((count, system.p))
     direction /= np.linalg.norm(direction, axis=1, keepdims=True)
     radius = sigma * rng.random((count, 1)) ** (1.0 / system.p)
@@ -119,13 +130,15 @@ def certified_tube(req: Requirements, output: str, budget: float = 0.0) -> Tube:
     else:
         alpha = float(np.sqrt(mu_star * b_star))
         scale = float(np.sqrt(b_star / mu_star)) if mu_star > 0 else float("inf")
+    # Where more than the budget of samples has Q not negative definite, nothing is certified.
+    c1_violation = float(np.mean(req.mu > mu_star)) if np.isfinite(mu_star) else float(np.mean(~req.q_negative))
     return Tube(
         output=output,
         lam=req.lam,
         alpha=alpha,
         mu=alpha,
         scale=scale,
-        c1_violation=float(np.mean(req.mu > mu_star)),
+        c1_violation=c1_violation,
         c2_violation=float(np.mean(b > b_star)),
         q_not_negative=float(np.mean(~req.q_negative)),
     )

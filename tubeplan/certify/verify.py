@@ -52,9 +52,11 @@ def verify(
     """Check the conditions on ``samples`` fresh samples (seed distinct from training)."""
     system = model.system
     outputs = outputs or ["position", "input", *system.state_names]
-    error_box = float(model.record.get("config", {}).get("error_box", 1.0)) if error_box is None else error_box
+    config = model.record.get("config", {})
+    error_box = float(config.get("error_box", 1.0)) if error_box is None else error_box
+    clip = bool(config.get("clip_to_domain", False))
     rng = np.random.default_rng([seed, 7919])  # never the training stream
-    fresh = draw_samples(system, samples, rng, error_box, model.sigma, dtype=torch.float64)
+    fresh = draw_samples(system, samples, rng, error_box, model.sigma, dtype=torch.float64, clip_to_domain=clip)
     with torch.enable_grad():
         terms, c3_max, c4_max = _terms_in_chunks(model, fresh, model.lam)
     req = requirements(system, terms, outputs, model.lam)
@@ -65,11 +67,16 @@ def verify(
         other = requirements(system, at_lambda(terms, model.lam, lam), outputs, lam)
         sweep[str(lam)] = {name: certified_tube(other, name, budgets[-1]).alpha for name in outputs}
     state_radii = {s: tubes[s][str(budgets[-1])]["alpha"] * model.sigma for s in system.state_names if s in tubes}
-    covered = {s: bool(r <= error_box) for s, r in state_radii.items()}
+    # The sampled pairs cover a state's tube when the box is at least the tube radius, or (with
+    # samples drawn inside X) when the box spans that state's whole range in X.
+    width = system.X.high - system.X.low
+    covered = {s: bool(r <= error_box or (clip and error_box >= width[system.state_index(s)]))
+               for s, r in state_radii.items()}
     return {
         "samples": samples,
         "seed": seed,
         "error_box": error_box,
+        "clip_to_domain": clip,
         "lam": model.lam,
         "sigma": model.sigma,
         "q_not_negative_fraction": float(np.mean(~req.q_negative)),
