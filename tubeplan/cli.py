@@ -196,6 +196,59 @@ def cmd_verify(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_plan(args: argparse.Namespace) -> int:
+    from tubeplan.certify.model_file import load_model
+    from tubeplan.evaluate.plan_run import resolve_model_path, run_plan
+    from tubeplan.planning.scenario import load_scenario
+    from tubeplan.plots.plan_figures import save_plan_figures
+
+    scenario_path = Path(args.scenario)
+    scenario = load_scenario(scenario_path)
+    model_path = resolve_model_path(scenario, scenario_path, args.model)
+    model = load_model(model_path)
+    record = run_plan(scenario, model, model_path, str(scenario_path), closed_loop=not args.no_closed_loop)
+    out = Path(args.out) if args.out else Path("runs") / scenario.name
+    atomic_write_json(out / "plan.json", record)
+    figures = save_plan_figures(record, out)
+    timings = record["timings"]
+    print(f"{scenario.name}: {record['status']}" + (f" ({record['reason']})" if record["reason"] else ""))
+    print(f"  tubes: position {record['tubes']['position']:.3g} m, input {record['tubes']['input']:.3g} N "
+          f"(model {model_path})")
+    print(f"  planning {timings['planning_total']:.3f} s (OMPL {timings['seed']:.3f}, Ipopt {timings['solve']:.3f}, "
+          f"dense check {timings['check']:.3f})")
+    if record["nominal"]:
+        print(f"  final time {record['nominal']['final_time']:.2f} s, cost {record['nominal']['cost']:.2f}, "
+              f"clearance {record['min_clearance']:.3f} m")
+    loop = record.get("closed_loop")
+    if loop:
+        for kind, data in loop["kinds"].items():
+            print(f"  closed loop {kind:<11} max position deviation {data['max_position_deviation']:.3f} "
+                  f"(tube {data['position_tube']:.3f}), max input deviation {data['max_input_deviation']:.3f} "
+                  f"(tube {data['input_tube']:.3f}), exits {data['position_tube_exits'] + data['input_tube_exits']}, "
+                  f"collisions {data['collisions']}, domain exits {data['domain_exits']}")
+    for note in record["domain_notes"]:
+        print(f"  note: {note}")
+    print(f"  wrote {out / 'plan.json'}, {', '.join(figures)}")
+    return 0 if record["status"] == "solved" else 1
+
+
+def cmd_render(args: argparse.Namespace) -> int:
+    from tubeplan.plots.plan_figures import save_plan_figures
+
+    path = Path(args.plan)
+    if not path.is_file():
+        raise CommandError(f"{path}: plan file not found")
+    try:
+        record = json.loads(path.read_text())
+    except json.JSONDecodeError as error:
+        raise CommandError(f"{path}: not valid JSON ({error.msg} at line {error.lineno})") from None
+    if not isinstance(record, dict) or "scenario" not in record or "status" not in record:
+        raise CommandError(f"{path}: not a tubeplan plan file (no 'scenario' and 'status')")
+    figures = save_plan_figures(record, Path(args.out) if args.out else path.parent)
+    print(f"wrote {', '.join(figures)}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="tubeplan",
@@ -256,6 +309,18 @@ def build_parser() -> argparse.ArgumentParser:
     verify.add_argument("--outputs", help="comma-separated outputs (default: position, input, each state)")
     verify.add_argument("--json", action="store_true")
     verify.set_defaults(handler=cmd_verify)
+
+    plan = commands.add_parser("plan", help="plan a PVTOL scenario with tube-tightened constraints and fly it")
+    plan.add_argument("scenario")
+    plan.add_argument("--model", help="model file (default: the scenario's, else the shipped NN-RCCM-P model)")
+    plan.add_argument("--out", help="output folder (default runs/<scenario name>)")
+    plan.add_argument("--no-closed-loop", action="store_true", help="skip the closed-loop check")
+    plan.set_defaults(handler=cmd_plan)
+
+    render = commands.add_parser("render", help="redraw the figures of a plan file")
+    render.add_argument("plan")
+    render.add_argument("--out", help="output folder (default: next to the plan file)")
+    render.set_defaults(handler=cmd_render)
     return parser
 
 

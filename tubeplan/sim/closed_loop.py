@@ -62,12 +62,15 @@ class TabulatedNominal:
     """A nominal trajectory on knots: t (K,), x (K, n) or (batch, K, n), u (K, m) or (batch, K, m).
 
     x* is a cubic Hermite interpolant whose knot slopes are the dynamics, f(x*) + B(x*) u*,
-    and u* is piecewise linear; outside [t0, tK] both are held at the end values.
+    and u* is piecewise linear, or with ``hold_input`` constant at u_k on [t_k, t_k+1) (then
+    the slope at the right end of an interval uses u_k too); outside [t0, tK] both are held
+    at the end values.
     """
 
     t: np.ndarray
     x: np.ndarray
     u: np.ndarray
+    hold_input: bool = False
 
 
 def piecewise_constant_signal(t_knots: np.ndarray, u_knots: np.ndarray) -> Callable[[float], np.ndarray]:
@@ -157,9 +160,12 @@ class _HermiteNominal:
                 f"tabulated nominal x must be ({t.size}, {system.n}) and u ({t.size}, {system.m}) "
                 f"(or with a leading batch of {runs}), got {x.shape} and {u.shape}"
             )
-        self.t, self.x, self.u = t, x, u
+        self.t, self.x, self.u, self.hold = t, x, u, nominal.hold_input
         flat_x = x.reshape(-1, system.n)
         self.slope = system.xdot(flat_x, u.reshape(-1, system.m)).reshape(x.shape)
+        # With a held input, the slope at the right end of interval k uses u_k.
+        previous_u = np.concatenate([u[:, :1], u[:, :-1]], axis=1)
+        self.slope_left = system.xdot(flat_x, previous_u.reshape(-1, system.m)).reshape(x.shape)
 
     def __call__(self, t: float) -> tuple[np.ndarray, np.ndarray]:
         t = float(np.clip(t, self.t[0], self.t[-1]))
@@ -168,10 +174,9 @@ class _HermiteNominal:
         s = (t - self.t[k]) / h
         h00, h10 = 2 * s**3 - 3 * s**2 + 1, s**3 - 2 * s**2 + s
         h01, h11 = -2 * s**3 + 3 * s**2, s**3 - s**2
-        x = (
-            h00 * self.x[:, k] + h10 * h * self.slope[:, k] + h01 * self.x[:, k + 1] + h11 * h * self.slope[:, k + 1]
-        )
-        u = (1 - s) * self.u[:, k] + s * self.u[:, k + 1]
+        right_slope = self.slope_left[:, k + 1] if self.hold else self.slope[:, k + 1]
+        x = h00 * self.x[:, k] + h10 * h * self.slope[:, k] + h01 * self.x[:, k + 1] + h11 * h * right_slope
+        u = self.u[:, k] if self.hold else (1 - s) * self.u[:, k] + s * self.u[:, k + 1]
         return x, u
 
 

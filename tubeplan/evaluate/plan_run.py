@@ -1,0 +1,147 @@
+"""Scenario -> tubes -> plan -> closed-loop check -> plain-data plan record.
+
+The plan record (JSON) has: ``scenario`` (the validated scenario), ``model`` (path, method,
+tubes used), ``status``, ``reason``, ``timings`` (seed, solve, check, total planning, closed
+loop; seconds), ``nominal`` (t, x, u, final_time, cost, substeps), ``bounds`` (the tightened
+limits), ``domain_notes``, ``min_clearance``, ``attempts``, ``seed_path``, ``closed_loop``
+(per disturbance kind: runs, max position and input deviation against the tubes, tube exits,
+collisions with the true obstacles, domain exits, and the trajectories of a few runs) and
+``provenance``.
+"""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import shapely
+
+from tubeplan.io import MODELS_DIR, PROJECT_ROOT
+from tubeplan.planning.scenario import Scenario, ScenarioError, check_geometry
+from tubeplan.planning.trajectory import PlanResult, PlanningTubes, dense_states, plan_trajectory
+from tubeplan.provenance import provenance
+from tubeplan.sim.closed_loop import TabulatedNominal, simulate
+from tubeplan.sim.disturbances import ConstantDisturbance, PaperProtocolDisturbance, SinusoidalWind
+
+DEFAULT_MODEL = "pvtol_nnrccm_p.safetensors"
+
+
+def resolve_model_path(scenario: Scenario, scenario_path: Path | None, override: str | None) -> Path:
+    """The model named by --model, the scenario, or the shipped default (in that order)."""
+    name = override or scenario.model
+    if name is None:
+        return MODELS_DIR / DEFAULT_MODEL
+    candidate = Path(name)
+    if candidate.is_absolute():
+        return candidate
+    for base in ([scenario_path.parent] if scenario_path else []) + [Path.cwd(), PROJECT_ROOT]:
+        if (base / candidate).exists():
+            return base / candidate
+    return candidate
+
+
+def tubes_from_model(model, sigma: float, source: str) -> PlanningTubes:
+    """Radii alpha * sigma from the model's verified tubes; sigma above the certified one fails."""
+    if sigma > model.sigma + 1e-12:
+        raise ScenarioError(f"{source}: field 'sigma': {sigma:g} exceeds the disturbance bound {model.sigma:g} "
+                            "the model was certified for")
+    tubes = model.tubes
+    missing = [name for name in ("position", "input") if name not in tubes]
+    if missing:
+        raise ScenarioError(f"{source}: the model has no verified {' or '.join(missing)} tube; "
+                            "refine it with `tubeplan refine MODEL --outputs position,input,...`")
+    states = {name: float(tubes[name]["alpha"]) * sigma for name in model.system.state_names if name in tubes}
+    return PlanningTubes(float(tubes["position"]["alpha"]) * sigma, float(tubes["input"]["alpha"]) * sigma, states)
+
+
+def closed_loop_check(model, scenario: Scenario, plan: PlanResult, tubes: PlanningTubes, keep_runs: int = 3
+                      ) -> dict[str, Any]:
+    """Fly the plan with the model's controller under each disturbance kind."""
+    system = model.system
+    options = scenario.closed_loop
+    runs, sigma = options.runs, scenario.sigma
+    # Whole simulation steps per plan interval, so the held input switches exactly at the knots.
+    intervals = plan.u.shape[0]
+    per_interval = max(1, int(np.ceil(plan.final_time / intervals / options.dt)))
+    steps = intervals * per_interval
+    dt = plan.final_time / steps
+    # The nominal between knots restarts from each planned knot (the vehicle is open-loop
+    # unstable: re-integrating from x_0 alone would drift away from the plan).
+    x_dense = dense_states(system, plan.x, plan.u, plan.final_time, per_interval)
+    u_dense = np.repeat(plan.u, per_interval, axis=0)
+    u_dense = np.concatenate([u_dense, u_dense[-1:]])
+    nominal = TabulatedNominal(t=np.linspace(0.0, plan.final_time, steps + 1), x=x_dense, u=u_dense,
+                               hold_input=True)
+    controller = model.numpy_controller()
+    obstacles = scenario.obstacle_union()
+    kinds = {
+        "paper": PaperProtocolDisturbance(runs, system.p, sigma, plan.final_time, seed=options.seed),
+        "constant+x": ConstantDisturbance(runs, system.p, sigma, direction=np.ones(system.p)),
+        "constant-x": ConstantDisturbance(runs, system.p, sigma, direction=-np.ones(system.p)),
+        "wind": SinusoidalWind(runs, system.p, sigma, seed=options.seed + 1),
+    }
+    report: dict[str, Any] = {"runs_per_kind": runs, "dt": dt, "kinds": {}}
+    for kind, disturbance in kinds.items():
+        result = simulate(system, controller, nominal, disturbance, plan.final_time, dt, runs=runs)
+        position = result.max_deviation(system.output("position"))
+        inputs = result.max_deviation(system.output("input"))
+        points = shapely.points(result.x[..., :2].reshape(-1, 2))
+        distance = (shapely.distance(obstacles, points).reshape(runs, -1).min(axis=1)
+                    if not obstacles.is_empty else np.full(runs, np.inf))
+        collided = distance <= scenario.vehicle_radius
+        inside_domain = result.inside_box(system.X, system.dynamics_states)
+        report["kinds"][kind] = {
+            "max_position_deviation": float(position.max()),
+            "position_tube": tubes.position,
+            "position_tube_exits": int(np.sum(position > tubes.position)),
+            "max_input_deviation": float(inputs.max()),
+            "input_tube": tubes.input,
+            "input_tube_exits": int(np.sum(inputs > tubes.input)),
+            "collisions": int(np.sum(collided)),
+            "min_clearance": float(distance.min()),
+            "domain_exits": int(np.sum(~inside_domain)),
+            "input_limit_exits": int(np.sum(~result.inputs_inside(system.U))),
+            "trajectories": result.x[:keep_runs, :: max(1, steps // 400), :2].tolist(),
+        }
+    kinds_report = report["kinds"].values()
+    report["all_inside_tubes"] = all(k["position_tube_exits"] == 0 and k["input_tube_exits"] == 0 for k in kinds_report)
+    report["collisions"] = sum(k["collisions"] for k in kinds_report)
+    report["domain_exits"] = sum(k["domain_exits"] for k in kinds_report)
+    return report
+
+
+def run_plan(scenario: Scenario, model, model_path: Path, source: str, closed_loop: bool = True) -> dict[str, Any]:
+    """Plan one scenario with one model and return the plan record (plain data)."""
+    tubes = tubes_from_model(model, scenario.sigma, source)
+    check_geometry(scenario, tubes.position + scenario.vehicle_radius, source)
+    started = time.perf_counter()
+    plan = plan_trajectory(model.system, scenario, tubes)
+    planning_time = time.perf_counter() - started
+    record: dict[str, Any] = {
+        "scenario": scenario.model_dump(mode="json"),
+        "scenario_file": source,
+        "model": {"path": str(model_path), "method": model.record.get("config", {}).get("method"),
+                  "tube_budget": model.record.get("tube_budget")},
+        "tubes": {"position": tubes.position, "input": tubes.input, "states": tubes.states},
+        "status": plan.status,
+        "reason": plan.reason,
+        "timings": {**plan.timings, "planning_total": planning_time},
+        "attempts": plan.attempts,
+        "bounds": plan.bounds,
+        "domain_notes": plan.domain_notes,
+        "min_clearance": plan.min_clearance,
+        "seed_path": None if plan.seed_points is None else plan.seed_points.tolist(),
+        "nominal": None,
+        "closed_loop": None,
+    }
+    if plan.solved:
+        record["nominal"] = {"t": plan.t.tolist(), "x": plan.x.tolist(), "u": plan.u.tolist(),
+                             "final_time": plan.final_time, "cost": plan.cost, "substeps": plan.substeps}
+        if closed_loop and scenario.closed_loop.runs > 0:
+            started = time.perf_counter()
+            record["closed_loop"] = closed_loop_check(model, scenario, plan, tubes)
+            record["timings"]["closed_loop"] = time.perf_counter() - started
+    record["provenance"] = provenance({"scenario": source, "model": str(model_path)}, scenario.planner.seed)
+    return record

@@ -1,0 +1,230 @@
+"""Planning scenarios for PVTOL: a typed schema (pydantic) and the geometric checks on it.
+
+YAML turns into :class:`Scenario` at the CLI edge (:func:`load_scenario`); every error names
+the file, the field and the reason.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Annotated, Literal
+
+import numpy as np
+import shapely
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
+from shapely.geometry import Point, Polygon, box
+
+FiniteFloat = Annotated[float, Field(allow_inf_nan=False)]
+Point2 = tuple[FiniteFloat, FiniteFloat]
+
+
+class _Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+class Circle(_Strict):
+    type: Literal["circle"] = "circle"
+    center: Point2
+    radius: FiniteFloat = Field(gt=0)
+
+    def geometry(self) -> Polygon:
+        return Point(self.center).buffer(self.radius, quad_segs=64)
+
+
+class Box(_Strict):
+    """Axis-aligned box."""
+
+    type: Literal["box"] = "box"
+    min: Point2
+    max: Point2
+
+    @model_validator(mode="after")
+    def _ordered(self) -> Box:
+        if not (self.min[0] < self.max[0] and self.min[1] < self.max[1]):
+            raise ValueError(f"box min {list(self.min)} must be below max {list(self.max)} in both coordinates")
+        return self
+
+    def geometry(self) -> Polygon:
+        return box(self.min[0], self.min[1], self.max[0], self.max[1])
+
+
+class ConvexPolygon(_Strict):
+    type: Literal["polygon"] = "polygon"
+    vertices: list[Point2] = Field(min_length=3)
+
+    @model_validator(mode="after")
+    def _convex(self) -> ConvexPolygon:
+        polygon = Polygon(self.vertices)
+        if not polygon.is_valid or polygon.area <= 1e-12:
+            raise ValueError("polygon is degenerate or self-intersecting")
+        if abs(polygon.convex_hull.area - polygon.area) > 1e-9 * max(1.0, polygon.area):
+            raise ValueError("polygon is not convex")
+        return self
+
+    def geometry(self) -> Polygon:
+        return shapely.geometry.polygon.orient(Polygon(self.vertices), sign=1.0)
+
+    def halfplanes(self) -> tuple[np.ndarray, np.ndarray]:
+        """A (k, 2), b (k,) with the polygon = {p : A p <= b}, rows of unit norm."""
+        coords = np.asarray(self.geometry().exterior.coords)[:-1]
+        edges = np.roll(coords, -1, axis=0) - coords
+        normals = np.stack([edges[:, 1], -edges[:, 0]], axis=1)  # outward for counter-clockwise
+        normals /= np.linalg.norm(normals, axis=1, keepdims=True)
+        return normals, np.einsum("ij,ij->i", normals, coords)
+
+
+Obstacle = Annotated[Circle | Box | ConvexPolygon, Field(discriminator="type")]
+
+
+class Workspace(_Strict):
+    x: Point2
+    """Bounds of the horizontal position px."""
+    z: Point2
+    """Bounds of the vertical position pz."""
+
+    @model_validator(mode="after")
+    def _ordered(self) -> Workspace:
+        for name, (low, high) in (("x", self.x), ("z", self.z)):
+            if not low < high:
+                raise ValueError(f"workspace {name} bounds [{low}, {high}] are empty")
+        return self
+
+    def geometry(self) -> Polygon:
+        return box(self.x[0], self.z[0], self.x[1], self.z[1])
+
+
+class Endpoint(_Strict):
+    position: Point2
+    state: list[FiniteFloat] | None = None
+    """Full PVTOL state [px, pz, phi, vx, vz, phidot]; default: hover at ``position``."""
+
+    @field_validator("state")
+    @classmethod
+    def _six(cls, value):
+        if value is not None and len(value) != 6:
+            raise ValueError(f"state must have 6 entries [px, pz, phi, vx, vz, phidot], got {len(value)}")
+        return value
+
+    def full_state(self) -> np.ndarray:
+        if self.state is not None:
+            return np.asarray(self.state, dtype=float)
+        return np.array([self.position[0], self.position[1], 0.0, 0.0, 0.0, 0.0])
+
+
+class Goal(Endpoint):
+    tolerance: FiniteFloat = Field(0.1, gt=0)
+    """Largest distance between the final nominal position and the goal position."""
+
+
+class PlannerOptions(_Strict):
+    knots: int = Field(40, ge=4, le=2000)
+    """Multiple-shooting intervals of the trajectory optimisation."""
+    substeps: int = Field(2, ge=1, le=20)
+    """RK4 steps per interval."""
+    time_weight: FiniteFloat = Field(10.0, ge=0)
+    """Cost weight on the final time (the cost is the integral of ||u - u_hover||^2 plus this times T)."""
+    max_time: FiniteFloat = Field(60.0, gt=0)
+    """Upper bound on the final time in seconds."""
+    ompl_planner: Literal["RRTConnect", "RRTstar", "PRM", "BITstar", "KPIECE1"] = "RRTConnect"
+    ompl_time: FiniteFloat = Field(0.5, gt=0)
+    """Time budget of the OMPL search in seconds."""
+    cruise_speed: FiniteFloat = Field(1.0, gt=0)
+    """Speed used to time-parameterise the seed path."""
+    clearance_margin: FiniteFloat = Field(0.03, ge=0)
+    """Extra clearance (m) at the knots and substeps, for the corner cutting between them."""
+    ipopt_max_iter: int = Field(1000, ge=1)
+    ipopt_time: FiniteFloat = Field(5.0, gt=0)
+    """CPU-time limit of one Ipopt solve in seconds."""
+    retries: int = Field(2, ge=0, le=10)
+    """Extra attempts (new seed, 1.5x knots) after a failed solve or a collision between knots."""
+    seed: int = 0
+
+
+class ClosedLoopOptions(_Strict):
+    runs: int = Field(10, ge=0, le=10_000)
+    """Runs per disturbance kind (paper protocol, constant push each way, sinusoidal wind)."""
+    dt: FiniteFloat = Field(0.01, gt=0)
+    seed: int = 0
+
+
+class Scenario(_Strict):
+    name: str
+    workspace: Workspace
+    start: Endpoint
+    goal: Goal
+    obstacles: list[Obstacle] = Field(default_factory=list)
+    vehicle_radius: FiniteFloat = Field(0.0, ge=0)
+    sigma: FiniteFloat = Field(1.0, ge=0)
+    model: str | None = None
+    """Model file (relative to the scenario file, then to the repository); default: the shipped
+    PVTOL NN-RCCM-P model."""
+    planner: PlannerOptions = Field(default_factory=PlannerOptions)
+    closed_loop: ClosedLoopOptions = Field(default_factory=ClosedLoopOptions)
+    expect: Literal["solvable", "infeasible", "unknown"] = "unknown"
+    """What the scenario's author expects; benchmarks compare it with the outcome."""
+
+    def obstacle_union(self):
+        return shapely.union_all([o.geometry() for o in self.obstacles]) if self.obstacles else Polygon()
+
+
+class ScenarioError(ValueError):
+    """A scenario that cannot be used; the message names the file, the field and the reason."""
+
+
+def _location(loc) -> str:
+    parts = []
+    for item in loc:
+        if isinstance(item, int):
+            parts.append(f"[{item}]")
+        elif item in ("circle", "box", "polygon") and parts and parts[-1].startswith("["):
+            continue  # pydantic's discriminator tag
+        else:
+            parts.append(("." if parts else "") + str(item))
+    return "".join(parts)
+
+
+def parse_scenario(data: object, source: str) -> Scenario:
+    """Validate plain data (from YAML) into a Scenario; errors name ``source`` and the field."""
+    if not isinstance(data, dict):
+        raise ScenarioError(f"{source}: expected a mapping at the top level, got {type(data).__name__}")
+    try:
+        return Scenario.model_validate(data)
+    except ValidationError as error:
+        first = error.errors()[0]
+        field = _location(first["loc"]) or "(top level)"
+        message = first["msg"].removeprefix("Value error, ")
+        if first["type"] == "extra_forbidden":
+            message = "unknown key"
+        raise ScenarioError(f"{source}: field '{field}': {message}") from None
+
+
+def load_scenario(path: str | Path) -> Scenario:
+    import yaml
+
+    path = Path(path)
+    if not path.is_file():
+        raise ScenarioError(f"{path}: scenario file not found")
+    try:
+        data = yaml.safe_load(path.read_text())
+    except yaml.YAMLError as error:
+        raise ScenarioError(f"{path}: not valid YAML ({str(error).splitlines()[0]})") from None
+    return parse_scenario(data, str(path))
+
+
+def check_geometry(scenario: Scenario, inflation: float, source: str) -> None:
+    """Start and goal inside the workspace and clear of the obstacles inflated by ``inflation``
+    (tube radius + vehicle radius); raises :class:`ScenarioError`."""
+    workspace = scenario.workspace.geometry()
+    inflated = scenario.obstacle_union().buffer(inflation, quad_segs=32) if scenario.obstacles else Polygon()
+    for field, endpoint in (("start", scenario.start), ("goal", scenario.goal)):
+        point = Point(endpoint.position)
+        if not workspace.buffer(1e-9).contains(point):
+            raise ScenarioError(f"{source}: field '{field}.position': {list(endpoint.position)} lies outside the workspace")
+        if not inflated.is_empty and inflated.contains(point):
+            raise ScenarioError(
+                f"{source}: field '{field}.position': {list(endpoint.position)} lies inside an obstacle inflated by "
+                f"{inflation:.3g} (tube radius + vehicle radius)")
+        if endpoint.state is not None and not math.isclose(endpoint.state[0], endpoint.position[0]) or (
+                endpoint.state is not None and not math.isclose(endpoint.state[1], endpoint.position[1])):
+            raise ScenarioError(f"{source}: field '{field}.state': its position differs from '{field}.position'")

@@ -1,0 +1,119 @@
+"""Figures of a plan record (see :mod:`tubeplan.evaluate.plan_run`); drawing only, no computing
+beyond geometry for display."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+from matplotlib.patches import Polygon as PolygonPatch  # noqa: E402
+from shapely.geometry import LineString  # noqa: E402
+
+from tubeplan.planning.scenario import Scenario  # noqa: E402
+
+
+def _fill(ax, geometry, **style):
+    geometries = getattr(geometry, "geoms", [geometry])
+    handles = []
+    for g in geometries:
+        if g.is_empty or g.geom_type != "Polygon":
+            continue
+        handles.append(ax.add_patch(PolygonPatch(np.asarray(g.exterior.coords), closed=True, **style)))
+        style = {**style, "label": None}  # one legend entry per kind
+    return handles
+
+
+def workspace_figure(record: dict[str, Any], ax=None):
+    """Obstacles, their inflation, the nominal path with its position tube, closed-loop runs."""
+    scenario = Scenario.model_validate(record["scenario"])
+    if ax is None:
+        _, ax = plt.subplots(figsize=(6.5, 6.5))
+    ws = scenario.workspace
+    ax.set_xlim(*ws.x)
+    ax.set_ylim(*ws.z)
+    ax.set_aspect("equal")
+    obstacles = scenario.obstacle_union()
+    inflation = record["bounds"].get("inflation", 0.0) if record.get("bounds") else 0.0
+    if not obstacles.is_empty:
+        _fill(ax, obstacles.buffer(inflation), facecolor="#f4c7c3", edgecolor="#d9534f", lw=0.8, ls="--",
+              label=f"inflated by {inflation:.2f} m")
+        _fill(ax, obstacles, facecolor="#555555", edgecolor="black", lw=0.8, label="obstacles")
+    if record.get("seed_path"):
+        seed = np.asarray(record["seed_path"])
+        ax.plot(seed[:, 0], seed[:, 1], color="#999999", lw=1, ls=":", label="OMPL seed")
+    nominal = record.get("nominal")
+    if nominal:
+        x = np.asarray(nominal["x"])
+        tube = record["tubes"]["position"]
+        band = LineString(x[:, :2]).buffer(tube)
+        _fill(ax, band, facecolor="#9ecae1", edgecolor="none", alpha=0.6, label=f"position tube {tube:.2f} m")
+        ax.plot(x[:, 0], x[:, 1], color="#08519c", lw=1.5, ls="--", label="nominal")
+    loop = record.get("closed_loop")
+    if loop:
+        for index, (kind, data) in enumerate(loop["kinds"].items()):
+            for run, trajectory in enumerate(data["trajectories"]):
+                path = np.asarray(trajectory)
+                ax.plot(path[:, 0], path[:, 1], lw=0.8, color=f"C{index + 1}", alpha=0.8,
+                        label=f"closed loop ({kind})" if run == 0 else None)
+    ax.plot(*scenario.start.position, "o", color="green", label="start")
+    ax.plot(*scenario.goal.position, "*", color="gold", markersize=14, markeredgecolor="black", label="goal")
+    ax.set_xlabel("px (m)")
+    ax.set_ylabel("pz (m)")
+    ax.set_title(f"{scenario.name}: {record['status']}")
+    ax.legend(loc="upper left", fontsize=7)
+    return ax
+
+
+def input_figure(record: dict[str, Any], axes=None):
+    """Nominal inputs over time with the tightened bounds and the input tube."""
+    nominal = record.get("nominal")
+    if axes is None:
+        _, axes = plt.subplots(2, 1, figsize=(7, 4.5), sharex=True)
+    if not nominal:
+        axes[0].set_title(f"no trajectory ({record['status']})")
+        return axes
+    t = np.asarray(nominal["t"])
+    u = np.asarray(nominal["u"])
+    tube = record["tubes"]["input"]
+    bounds = record["bounds"]
+    for j, ax in enumerate(axes):
+        ax.stairs(u[:, j], t, color="#08519c", lw=1.5, label="nominal u*")
+        ax.fill_between(t[:-1], u[:, j] - tube, u[:, j] + tube, step="post", color="#9ecae1", alpha=0.6,
+                        label=f"input tube {tube:.2f}")
+        ax.axhline(bounds["u_low"][j], color="#d9534f", ls="--", lw=1, label="U shrunk by the tube")
+        ax.axhline(bounds["u_high"][j], color="#d9534f", ls="--", lw=1)
+        ax.axhline(bounds["u_low"][j] - tube, color="black", lw=0.8, label="U")
+        ax.axhline(bounds["u_high"][j] + tube, color="black", lw=0.8)
+        ax.set_ylabel(f"u{j + 1} (N)")
+    axes[-1].set_xlabel("t (s)")
+    axes[0].legend(loc="upper right", fontsize=7, ncol=2)
+    return axes
+
+
+def save_plan_figures(record: dict[str, Any], directory) -> list[str]:
+    """Write workspace.png and inputs.png into ``directory``; returns the paths."""
+    from pathlib import Path
+
+    directory = Path(directory)
+    directory.mkdir(parents=True, exist_ok=True)
+    paths = []
+    figure, ax = plt.subplots(figsize=(6.5, 6.5))
+    workspace_figure(record, ax)
+    figure.tight_layout()
+    paths.append(str(directory / "workspace.png"))
+    figure.savefig(paths[-1], dpi=120)
+    plt.close(figure)
+    figure, axes = plt.subplots(2, 1, figsize=(7, 4.5), sharex=True)
+    input_figure(record, axes)
+    figure.tight_layout()
+    paths.append(str(directory / "inputs.png"))
+    figure.savefig(paths[-1], dpi=120)
+    plt.close(figure)
+    return paths
+
+
+__all__ = ["input_figure", "save_plan_figures", "workspace_figure"]
