@@ -19,6 +19,8 @@ class SeedPath:
 
     points: np.ndarray | None
     reason: str = ""
+    proven_infeasible: bool = False
+    """True when no path can exist (not merely none found in the time budget)."""
 
 
 _PLANNERS = {"RRTConnect", "RRTstar", "PRM", "BITstar", "KPIECE1"}
@@ -42,11 +44,20 @@ def seed_path(
     ou.setLogLevel(ou.LogLevel.LOG_NONE)
     ou.RNG.setSeed(int(seed) + 1)  # OMPL treats seed 0 as "unseeded"
     if free_space.is_empty:
-        return SeedPath(None, "no free space is left once the obstacles are inflated by the tube")
+        return SeedPath(None, "no free space is left once the obstacles are inflated by the tube",
+                        proven_infeasible=True)
     shapely.prepare(free_space)
     for name, point in (("start", start), ("goal", goal)):
         if not shapely.contains_xy(free_space, *point):
-            return SeedPath(None, f"the {name} lies outside the free space once obstacles are inflated by the tube")
+            return SeedPath(None, f"the {name}'s tube does not fit: it lies outside the free space once the "
+                                  "obstacles and the workspace edges are inflated by the tube", proven_infeasible=True)
+    # An exact answer before any search: start and goal in different connected parts of the
+    # free space means no path exists at all.
+    parts = list(getattr(free_space, "geoms", [free_space]))
+    start_part = next(i for i, part in enumerate(parts) if shapely.contains_xy(part, *start))
+    if not shapely.contains_xy(parts[start_part], *goal):
+        return SeedPath(None, "the inflated obstacles separate the start from the goal: "
+                              "no path exists for this tube size", proven_infeasible=True)
     min_x, min_z, max_x, max_z = free_space.bounds
     space = ob.RealVectorStateSpace(2)
     bounds = ob.RealVectorBounds(2)
@@ -58,7 +69,7 @@ def seed_path(
     setup = og.SimpleSetup(space)
     setup.setStateValidityChecker(lambda state: bool(shapely.contains_xy(free_space, state[0], state[1])))
     extent = max(max_x - min_x, max_z - min_z)
-    setup.getSpaceInformation().setStateValidityCheckingResolution(min(0.01, 0.02 / max(extent, 1e-9)))
+    setup.getSpaceInformation().setStateValidityCheckingResolution(min(0.05, 0.05 / max(extent, 1e-9)))
     start_state = space.allocState()
     start_state[0], start_state[1] = start
     goal_state = space.allocState()

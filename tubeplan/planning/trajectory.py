@@ -158,8 +158,11 @@ def plan_trajectory(system: ControlAffineSystem, scenario: Scenario, tubes: Plan
                          options.ompl_time, seed_value)
         timings["seed"] += time.perf_counter() - started
         if seed.points is None:
-            attempts.append({"seed": seed_value, "knots": knots, "status": "no_seed_path", "reason": seed.reason})
-            last = PlanResult("no_seed_path", seed.reason)
+            status = "infeasible" if seed.proven_infeasible else "no_seed_path"
+            attempts.append({"seed": seed_value, "knots": knots, "status": status, "reason": seed.reason})
+            last = PlanResult(status, seed.reason)
+            if seed.proven_infeasible:
+                break  # another seed cannot help
             continue
         started = time.perf_counter()
         solution = _solve(system, scenario, seed.points, knots, u_low, u_high, x_low, x_high, inflation)
@@ -251,7 +254,7 @@ def _solve(system, scenario: Scenario, seed_points, knots, u_low, u_high, x_low,
         A, b = polygon.halfplanes()
         lam = opti.variable(A.shape[0], count)
         duals.append((lam, A, b))
-        opti.subject_to(lam >= 0)
+        opti.subject_to(ca.vec(lam) >= 0)
         # distance(p, polygon) >= d  <=  exists lam >= 0: (A p - b)^T lam >= d, ||A^T lam|| <= 1
         opti.subject_to(ca.sum1(lam * (ca.mtimes(ca.DM(A), positions) - ca.repmat(ca.DM(b), 1, count)))
                         >= inflation + margin)

@@ -1,0 +1,12 @@
+# A wall across the whole workspace: no plan exists, and tubeplan must say so.
+name: wall
+workspace: {x: [-1.0, 11.0], z: [-4.0, 4.0]}
+start: {position: [0.0, 0.0]}
+goal: {position: [10.0, 0.0], tolerance: 0.1}
+obstacles:
+  - {type: box, min: [4.5, -4.0], max: [5.5, 4.0]}
+vehicle_radius: 0.1
+sigma: 1.0
+planner: {knots: 40, ompl_time: 0.3, seed: 0}
+closed_loop: {runs: 10, seed: 0}
+expect: infeasible

@@ -1,0 +1,209 @@
+"""Planning: scenario validation errors, solved plans that satisfy their constraints, proven
+infeasibility, and the plan/render commands."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+import shapely
+import torch
+import yaml
+
+from tubeplan.certify.model_file import LearnedModel, save_model
+from tubeplan.certify.networks import DualMetric, TrackingController
+from tubeplan.cli import main
+from tubeplan.planning.scenario import ScenarioError, check_geometry, load_scenario, parse_scenario
+from tubeplan.planning.trajectory import PlanningTubes, dense_states, plan_trajectory
+from tubeplan.systems import get_system
+
+ROOT = Path(__file__).resolve().parent.parent
+PVTOL = get_system("pvtol")
+TUBES = PlanningTubes(position=0.3, input=0.3, states={"phi": 0.2, "vx": 0.5, "vz": 0.4, "phidot": 2.0})
+
+
+def base_scenario(**changes):
+    data = {
+        "name": "test",
+        "workspace": {"x": [-1.0, 9.0], "z": [-3.0, 3.0]},
+        "start": {"position": [0.0, 0.0]},
+        "goal": {"position": [8.0, 0.0], "tolerance": 0.1},
+        "obstacles": [{"type": "circle", "center": [4.0, 0.2], "radius": 0.8},
+                      {"type": "polygon", "vertices": [[6.0, -3.0], [7.0, -3.0], [7.0, -1.0]]}],
+        "vehicle_radius": 0.05,
+        "planner": {"knots": 30, "seed": 0},
+    }
+    data.update(changes)
+    return data
+
+
+# ---- validation ----------------------------------------------------------------------------
+@pytest.mark.parametrize("change, field, reason", [
+    ({"colour": "red"}, "colour", "unknown key"),
+    ({"vehicle_radius": "wide"}, "vehicle_radius", "valid number"),
+    ({"sigma": float("nan")}, "sigma", "finite"),
+    ({"obstacles": [{"type": "circle", "center": [1, 1], "radius": -1}]}, "obstacles[0].radius", "greater than 0"),
+    ({"obstacles": [{"type": "polygon", "vertices": [[0, 0], [1, 1], [2, 2]]}]}, "obstacles[0]", "degenerate"),
+    ({"obstacles": [{"type": "polygon", "vertices": [[0, 0], [4, 0], [1, 1], [0, 4]]}]}, "obstacles[0]", "not convex"),
+    ({"obstacles": [{"type": "box", "min": [2, 2], "max": [1, 3]}]}, "obstacles[0]", "below max"),
+    ({"obstacles": [{"type": "hexagon"}]}, "obstacles[0]", "tag"),
+    ({"workspace": {"x": [1, 0], "z": [0, 1]}}, "workspace", "empty"),
+    ({"start": {"position": [0, 0], "state": [0, 0, 0]}}, "start.state", "6 entries"),
+    ({"planner": {"knots": 2}}, "planner.knots", "greater than or equal to 4"),
+])
+def test_bad_fields_name_the_source_field_and_reason(change, field, reason):
+    with pytest.raises(ScenarioError) as error:
+        parse_scenario(base_scenario(**change), "s.yaml")
+    message = str(error.value)
+    assert message.startswith("s.yaml: field ") and f"'{field}'" in message and reason in message
+
+
+def test_geometry_errors():
+    scenario = parse_scenario(base_scenario(start={"position": [-5.0, 0.0]}), "s.yaml")
+    with pytest.raises(ScenarioError, match="'start.position'.*outside the workspace"):
+        check_geometry(scenario, 0.3, "s.yaml")
+    scenario = parse_scenario(base_scenario(goal={"position": [4.0, 1.2]}), "s.yaml")
+    check_geometry(scenario, 0.1, "s.yaml")  # clear of the bare obstacle
+    with pytest.raises(ScenarioError, match="'goal.position'.*inside an obstacle inflated"):
+        check_geometry(scenario, 0.5, "s.yaml")
+
+
+def test_file_errors(tmp_path):
+    with pytest.raises(ScenarioError, match="not found"):
+        load_scenario(tmp_path / "none.yaml")
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("name: [unclosed\n")
+    with pytest.raises(ScenarioError, match=f"{bad}: not valid YAML"):
+        load_scenario(bad)
+    bad.write_text("- just a list\n")
+    with pytest.raises(ScenarioError, match="mapping at the top level"):
+        load_scenario(bad)
+
+
+def test_shipped_scenarios_are_valid():
+    names = sorted(p.stem for p in (ROOT / "scenarios").glob("*.yaml"))
+    assert {"zhao2022", "narrow_gap", "corridor", "cluttered", "wall"} <= set(names)
+    for name in names:
+        load_scenario(ROOT / "scenarios" / f"{name}.yaml")
+
+
+# ---- solved plans satisfy their constraints -----------------------------------------------
+@pytest.fixture(scope="module")
+def solved():
+    scenario = parse_scenario(base_scenario(), "s.yaml")
+    return scenario, plan_trajectory(PVTOL, scenario, TUBES)
+
+
+def test_plan_is_solved_and_deterministic(solved):
+    scenario, plan = solved
+    assert plan.status == "solved", plan.reason
+    again = plan_trajectory(PVTOL, scenario, TUBES)
+    np.testing.assert_array_equal(plan.x, again.x)
+    np.testing.assert_array_equal(plan.u, again.u)
+
+
+def test_plan_satisfies_dynamics_limits_and_endpoints(solved):
+    scenario, plan = solved
+    u_hover = PVTOL.equilibrium_input()
+    # inputs inside U shrunk by the input tube
+    assert np.all(plan.u >= PVTOL.U.low + TUBES.input - 1e-6) and np.all(plan.u <= PVTOL.U.high - TUBES.input + 1e-6)
+    # states inside X shrunk by the per-state tubes (phidot's tube is too large: kept in X)
+    for name, radius in (("phi", 0.2), ("vx", 0.5), ("vz", 0.4)):
+        i = PVTOL.state_index(name)
+        assert np.all(np.abs(plan.x[:, i]) <= PVTOL.X.high[i] - radius + 1e-6)
+    assert np.all(np.abs(plan.x[:, 5]) <= PVTOL.X.high[5] + 1e-6)
+    assert any("phidot" in note for note in plan.domain_notes)
+    np.testing.assert_allclose(plan.x[0], [0, 0, 0, 0, 0, 0], atol=1e-8)
+    assert np.linalg.norm(plan.x[-1, :2] - [8.0, 0.0]) <= 0.1 + 1e-6
+    np.testing.assert_allclose(plan.x[-1, 2:], 0.0, atol=1e-6)
+    # multiple-shooting defects: each knot follows from the previous one under the dynamics
+    fine = dense_states(PVTOL, plan.x, plan.u, plan.final_time, plan.substeps)
+    h = plan.final_time / plan.u.shape[0]
+    for k in range(plan.u.shape[0]):
+        state = plan.x[k]
+        for _ in range(plan.substeps):
+            from tubeplan.sim.closed_loop import rk4_step
+
+            state = rk4_step(lambda t, y, k=k: PVTOL.xdot(y, plan.u[k]), 0.0, state, h / plan.substeps)
+        np.testing.assert_allclose(state, plan.x[k + 1], atol=1e-6)
+    assert fine.shape[0] == plan.u.shape[0] * plan.substeps + 1
+    assert plan.cost > 0 and plan.final_time > 0 and not np.allclose(plan.u, u_hover)
+
+
+def test_plan_keeps_the_tube_clear_of_obstacles_between_knots(solved):
+    scenario, plan = solved
+    inflation = TUBES.position + scenario.vehicle_radius
+    dense = dense_states(PVTOL, plan.x, plan.u, plan.final_time, 50)
+    distance = shapely.distance(scenario.obstacle_union(), shapely.points(dense[:, :2]))
+    assert distance.min() >= inflation - 1e-4
+    assert plan.min_clearance >= inflation - 1e-4
+
+
+def test_wall_is_reported_infeasible_with_its_reason():
+    scenario = load_scenario(ROOT / "scenarios" / "wall.yaml")
+    plan = plan_trajectory(PVTOL, scenario, TUBES)
+    assert plan.status == "infeasible" and not plan.solved
+    assert "separate the start from the goal" in plan.reason
+
+
+def test_gap_feasibility_depends_on_the_tube():
+    scenario = load_scenario(ROOT / "scenarios" / "narrow_gap.yaml")
+    assert plan_trajectory(PVTOL, scenario, TUBES).solved
+    wide = PlanningTubes(position=1.2, input=0.3, states=TUBES.states)
+    assert plan_trajectory(PVTOL, scenario, wide).status == "infeasible"
+
+
+def test_input_tube_larger_than_the_input_set():
+    scenario = parse_scenario(base_scenario(), "s.yaml")
+    plan = plan_trajectory(PVTOL, scenario, PlanningTubes(0.3, 1.5, TUBES.states))
+    assert plan.status == "tube_too_large" and "input tube" in plan.reason
+
+
+# ---- commands ------------------------------------------------------------------------------
+@pytest.fixture(scope="module")
+def fixture_model(tmp_path_factory):
+    """A model file with small networks and tube values set by hand (a fixture for the planner's
+    mechanics, not a certified model)."""
+    torch.manual_seed(0)
+    model = LearnedModel(PVTOL, DualMetric(PVTOL, 0.1, (8,)).double(), TrackingController(PVTOL, (8,)).double(),
+                         0.5, 1.0, 0.1, {"config": {"hidden": [8], "method": "nnrccm"},
+                                         "tubes": {"position": {"alpha": 0.3}, "input": {"alpha": 0.3},
+                                                   "phi": {"alpha": 0.2}, "vx": {"alpha": 0.5},
+                                                   "vz": {"alpha": 0.4}, "phidot": {"alpha": 2.0}}})
+    path = tmp_path_factory.mktemp("model") / "fixture.safetensors"
+    save_model(path, model)
+    return path
+
+
+def test_plan_and_render_commands(tmp_path, fixture_model, capsys):
+    scenario = tmp_path / "s.yaml"
+    scenario.write_text(yaml.safe_dump(base_scenario()))
+    out = tmp_path / "out"
+    assert main(["plan", str(scenario), "--model", str(fixture_model), "--out", str(out), "--no-closed-loop"]) == 0
+    record = json.loads((out / "plan.json").read_text())
+    assert record["status"] == "solved" and record["tubes"]["position"] == pytest.approx(0.3)
+    assert set(record["timings"]) >= {"seed", "solve", "check", "planning_total"}
+    assert record["provenance"]["versions"]["casadi"]
+    assert (out / "workspace.png").stat().st_size > 10_000 and (out / "inputs.png").exists()
+    (out / "workspace.png").unlink()
+    assert main(["render", str(out / "plan.json")]) == 0
+    assert (out / "workspace.png").exists()
+    capsys.readouterr()
+
+
+def test_plan_command_errors_are_one_line(tmp_path, fixture_model, capsys):
+    scenario = tmp_path / "s.yaml"
+    scenario.write_text(yaml.safe_dump(base_scenario(sigma=2.0)))
+    assert main(["plan", str(scenario), "--model", str(fixture_model), "--out", str(tmp_path / "o")]) == 2
+    assert "field 'sigma': 2 exceeds the disturbance bound 1" in capsys.readouterr().err
+    scenario.write_text(yaml.safe_dump(base_scenario(obstacles=[{"type": "circle", "center": [0, 0], "radius": -2}])))
+    assert main(["plan", str(scenario), "--model", str(fixture_model)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "obstacles[0].radius" in err and "Traceback" not in err
+    scenario.write_text(yaml.safe_dump(base_scenario(model="missing.safetensors")))
+    assert main(["plan", str(scenario)]) == 2
+    assert "missing.safetensors: model file not found" in capsys.readouterr().err
+    assert main(["render", str(tmp_path / "nothing.json")]) == 2
+    assert "plan file not found" in capsys.readouterr().err
