@@ -61,7 +61,15 @@ def cmd_fit_ground_effect(args: argparse.Namespace) -> int:
 def cmd_simulate(args: argparse.Namespace) -> int:
     from tubeplan.evaluate.tracking import run_tracking_experiment
 
+    model = None
+    if args.model:
+        from tubeplan.certify.model_file import load_model
+
+        model = load_model(args.model)
+        if model.system.name != args.system:
+            raise CommandError(f"{args.model}: a model of {model.system.name}, not {args.system}")
     report = run_tracking_experiment(
+        model=model,
         system_name=args.system,
         controller=args.controller,
         runs=args.runs,
@@ -77,7 +85,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         print(json.dumps(report, indent=2))
     else:
         summary = report["summary"]
-        print(f"{args.system}, controller {args.controller}, {args.runs} runs of {args.horizon:g} s, "
+        print(f"{args.system}, controller {report['config']['controller']}, {args.runs} runs of {args.horizon:g} s, "
               f"disturbance {args.disturbance} (sigma {args.sigma:g}), seed {args.seed}")
         print(f"  total position tracking error: {summary['tracking_error_mean']:.4f} "
               f"+- {summary['tracking_error_std']:.4f}")
@@ -85,6 +93,8 @@ def cmd_simulate(args: argparse.Namespace) -> int:
               f"worst {summary['max_position_deviation_max']:.4f}")
         print(f"  runs inside the certified domain X: {summary['inside_domain_fraction']:.0%}, "
               f"inputs inside U: {summary['inputs_inside_fraction']:.0%}")
+        for name, radius in summary["tube_radii"].items():
+            print(f"  {name} tube {radius:.4g}: {summary['tube_exits'][name]} of {args.runs} runs left it")
         if args.out:
             print(f"  wrote {args.out}")
     return 0
@@ -133,7 +143,7 @@ def cmd_train(args: argparse.Namespace) -> int:
     from tubeplan.certify.checkpoint import load_checkpoint, save_checkpoint
     from tubeplan.certify.model_file import LearnedModel, save_model
     from tubeplan.certify.trainer import train
-    from tubeplan.certify.verify import verify
+    from tubeplan.certify.verify import select_lambda, verify
     from tubeplan.provenance import provenance
     from tubeplan.systems import get_system
 
@@ -159,6 +169,11 @@ def cmd_train(args: argparse.Namespace) -> int:
     model = LearnedModel(system, state.metric.double(), state.controller.double(), config.lam, config.sigma,
                          config.w_lb, {"config": config.model_dump(), "history": state.history,
                                        "provenance": provenance(config.model_dump(), config.seed)})
+    candidates = tuple(sorted({round(config.lam * f, 6) for f in (0.2, 0.4, 0.6, 0.8, 1.0)}))
+    best_lam, scores = select_lambda(model, candidates, config.outputs, budget=args.budget)
+    model.record["lambda_selection"] = {"trained_at": config.lam, "scores": scores, "chosen": best_lam}
+    model.lam = best_lam
+    print(f"contraction rate for the certificate: {best_lam:g} (selection set; trained at {config.lam:g})")
     report = verify(model, samples=args.verify_samples)
     model.record["verification"] = report
     model.record["tubes"] = {name: by_budget[str(args.budget)] for name, by_budget in report["tubes"].items()}
@@ -193,6 +208,60 @@ def cmd_verify(args: argparse.Namespace) -> int:
         print(json.dumps(report, indent=2))
     else:
         _print_report(report, args.budget)
+    return 0
+
+
+def cmd_refine(args: argparse.Namespace) -> int:
+    from tubeplan.certify.model_file import load_model, save_model
+    from tubeplan.certify.verify import verify
+
+    model = load_model(args.model)
+    if args.lam is not None:
+        if args.lam <= 0:
+            raise CommandError(f"--lam must be positive, got {args.lam}")
+        model.lam = args.lam
+    outputs = [part.strip() for part in args.outputs.split(",") if part.strip()]
+    for name in outputs:
+        model.system.output(name)  # unknown names fail before any work
+    budget = float(model.record.get("tube_budget", args.budget)) if args.budget is None else args.budget
+    report = verify(model, samples=args.samples, seed=args.seed, outputs=outputs,
+                    budgets=(0.0, budget), lambdas=tuple(args.lambdas or ()))
+    tubes = dict(model.record.get("tubes", {}))
+    tubes.update({name: report["tubes"][name][str(budget)] for name in outputs})
+    model.record["tubes"] = tubes
+    model.record.setdefault("refinements", []).append(report)
+    save_model(args.out or args.model, model)
+    _print_report(report, budget)
+    if report["lambda_sweep"]:
+        print("  lambda sweep (tube radius at the same budget):")
+        for lam, values in report["lambda_sweep"].items():
+            print(f"    lambda {lam}: " + ", ".join(f"{k} {v * report['sigma']:.4g}" for k, v in values.items()))
+    print(f"wrote {args.out or args.model}")
+    return 0
+
+
+def cmd_benchmark(args: argparse.Namespace) -> int:
+    from tubeplan.certify.model_file import load_model
+    from tubeplan.evaluate import benchmarks
+    from tubeplan.evaluate.plan_run import DEFAULT_MODEL
+
+    model_path = Path(args.model) if args.model else MODELS_DIR / DEFAULT_MODEL
+    model = load_model(model_path)
+    if args.what == "controller":
+        result = benchmarks.controller_cost(model, repeats=args.repeats)
+        print(f"controller cost per call, one state, {result['calls']} calls ({model_path}):")
+        for name in ("numpy", "torch"):
+            print(f"  {name:<6} median {result[name]['median_s'] * 1e6:8.2f} us   p90 {result[name]['p90_s'] * 1e6:8.2f} us")
+        print(f"  ratio torch / numpy: {result['torch']['median_s'] / result['numpy']['median_s']:.1f}")
+    else:
+        paths = [Path(p) for p in args.scenarios] or sorted(Path("scenarios").glob("*.yaml"))
+        rows = benchmarks.planning_time(paths, model, model_path, repeats=args.repeats)
+        print(f"scenario file to solved trajectory, {args.repeats} runs each ({model_path}):")
+        print(f"  {'scenario':<14} {'status':<14} {'median':>8} {'min':>8} {'max':>8} {'OMPL':>8} {'Ipopt':>8} {'check':>8}")
+        for row in rows:
+            print(f"  {row['scenario']:<14} {row['status']:<14} {row['median_s']:8.3f} {row['min_s']:8.3f} "
+                  f"{row['max_s']:8.3f} {row['seed_median_s']:8.3f} {row['solve_median_s']:8.3f} "
+                  f"{row['check_median_s']:8.3f}")
     return 0
 
 
@@ -276,6 +345,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     simulate.add_argument("system")
     simulate.add_argument("--controller", default="lqr", choices=["lqr", "open-loop"])
+    simulate.add_argument("--model", help="use this learned model's controller (and check its tubes)")
     simulate.add_argument("--runs", type=int, default=100)
     simulate.add_argument("--horizon", type=float, default=10.0)
     simulate.add_argument("--dt", type=float, default=0.01)
@@ -309,6 +379,24 @@ def build_parser() -> argparse.ArgumentParser:
     verify.add_argument("--outputs", help="comma-separated outputs (default: position, input, each state)")
     verify.add_argument("--json", action="store_true")
     verify.set_defaults(handler=cmd_verify)
+
+    refine = commands.add_parser("refine", help="exact tubes for named outputs with the networks fixed")
+    refine.add_argument("model")
+    refine.add_argument("--outputs", required=True, help="comma-separated: position, input, a state name, all")
+    refine.add_argument("--samples", type=int, default=100_000)
+    refine.add_argument("--seed", type=int, default=2024)
+    refine.add_argument("--budget", type=float, default=None, help="violation budget (default: the model's)")
+    refine.add_argument("--lambdas", type=float, nargs="*", help="also report the tubes at these contraction rates")
+    refine.add_argument("--lam", type=float, help="certify at this contraction rate instead of the model's")
+    refine.add_argument("--out", help="write the refined model here instead of in place")
+    refine.set_defaults(handler=cmd_refine)
+
+    bench = commands.add_parser("benchmark", help="print measured speed figures (medians)")
+    bench.add_argument("what", choices=["controller", "plan"])
+    bench.add_argument("scenarios", nargs="*", help="scenario files for `plan` (default: scenarios/*.yaml)")
+    bench.add_argument("--model", help="model file (default: the shipped NN-RCCM-P model)")
+    bench.add_argument("--repeats", type=int, default=5)
+    bench.set_defaults(handler=cmd_benchmark)
 
     plan = commands.add_parser("plan", help="plan a PVTOL scenario with tube-tightened constraints and fly it")
     plan.add_argument("scenario")

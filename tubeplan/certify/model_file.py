@@ -81,21 +81,33 @@ class NumpyController:
         return cls(module.state_index.numpy().copy(), _mlp_layers(module.phi1), _mlp_layers(module.phi2),
                    module.n, module.m, module.width)
 
-    @staticmethod
-    def _mlp(layers, h):
-        for weight, bias in layers[:-1]:
-            h = np.tanh(h @ weight.T + bias)
-        weight, bias = layers[-1]
-        return h @ weight.T + bias
+    def __post_init__(self) -> None:
+        # phi1 and phi2 read the same features: one fused network (block-diagonal after the first
+        # layer) halves the number of small matrix products, which dominate the cost per call.
+        first = (np.vstack([self.phi1[0][0], self.phi2[0][0]]), np.concatenate([self.phi1[0][1], self.phi2[0][1]]))
+        rest = []
+        for (w1, b1), (w2, b2) in zip(self.phi1[1:], self.phi2[1:]):
+            fused = np.zeros((w1.shape[0] + w2.shape[0], w1.shape[1] + w2.shape[1]))
+            fused[: w1.shape[0], : w1.shape[1]] = w1
+            fused[w1.shape[0]:, w1.shape[1]:] = w2
+            rest.append((np.ascontiguousarray(fused.T), np.concatenate([b1, b2])))
+        self._first = (np.ascontiguousarray(first[0].T), first[1])
+        self._rest = rest
+        self._split = self.width * self.n
 
     def __call__(self, x: np.ndarray, x_ref: np.ndarray, u_ref: np.ndarray) -> np.ndarray:
         error = x - x_ref
         features = np.concatenate([x[..., self.state_index], error], axis=-1)
+        h = np.tanh(features @ self._first[0] + self._first[1])
+        for index, (weight_t, bias) in enumerate(self._rest):
+            h = h @ weight_t + bias
+            if index < len(self._rest) - 1:
+                np.tanh(h, out=h)
         batch = x.shape[:-1]
-        phi1 = self._mlp(self.phi1, features).reshape(*batch, self.width, self.n)
-        phi2 = self._mlp(self.phi2, features).reshape(*batch, self.m, self.width)
-        hidden = np.tanh(np.einsum("...ij,...j->...i", phi1, error))
-        return u_ref + np.einsum("...ij,...j->...i", phi2, hidden)
+        phi1 = h[..., : self._split].reshape(*batch, self.width, self.n)
+        phi2 = h[..., self._split:].reshape(*batch, self.m, self.width)
+        hidden = np.tanh(phi1 @ error[..., None])
+        return u_ref + (phi2 @ hidden)[..., 0]
 
 
 def save_model(path: str | Path, model: LearnedModel) -> None:

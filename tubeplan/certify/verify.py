@@ -88,3 +88,29 @@ def verify(
         "lambda_sweep": sweep,
         "error_box_covers_state_tubes": covered,
     }
+
+
+def select_lambda(
+    model,
+    candidates: tuple[float, ...],
+    outputs: list[str],
+    samples: int = 20_000,
+    seed: int = 99,
+    budget: float = 0.01,
+) -> tuple[float, dict[str, float]]:
+    """The contraction rate among ``candidates`` whose largest tube over ``outputs`` is smallest,
+    judged on a selection set of its own (seed distinct from training and verification), so the
+    verification that follows stays on samples that played no part in the choice."""
+    system = model.system
+    config = model.record.get("config", {})
+    rng = np.random.default_rng([seed, 104729])
+    selection = draw_samples(system, samples, rng, float(config.get("error_box", 1.0)), model.sigma,
+                             dtype=torch.float64, clip_to_domain=bool(config.get("clip_to_domain", False)))
+    with torch.enable_grad():
+        terms, _, _ = _terms_in_chunks(model, selection, model.lam)
+    scores = {}
+    for lam in candidates:
+        req = requirements(system, at_lambda(terms, model.lam, lam), outputs, lam)
+        scores[lam] = max(certified_tube(req, name, budget).alpha for name in outputs)
+    best = min(scores, key=lambda lam: scores[lam])
+    return best, {str(k): v for k, v in scores.items()}

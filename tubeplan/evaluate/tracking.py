@@ -23,14 +23,24 @@ def run_tracking_experiment(
     disturbance: str = "paper",
     sigma: float = 1.0,
     seed: int = 0,
+    model=None,
 ) -> dict[str, Any]:
     """Run the experiment and return a JSON-ready report (schema: ``config``, ``summary``,
-    ``runs`` with one entry per run, ``provenance``)."""
+    ``runs`` with one entry per run, ``provenance``).  With ``model`` (a learned model) its
+    controller is used and the runs are checked against its position and input tubes."""
     if runs < 1:
         raise ValueError(f"runs must be at least 1, got {runs}")
-    system = get_system(system_name)
+    system = model.system if model is not None else get_system(system_name)
     nominal = sample_references(system, runs, horizon=horizon, dt=dt, seed=seed)
-    if controller == "lqr":
+    tube_radii: dict[str, float] = {}
+    if model is not None:
+        if sigma > model.sigma + 1e-12:
+            raise ValueError(f"sigma {sigma:g} exceeds the disturbance bound {model.sigma:g} the model was certified for")
+        law = model.numpy_controller()
+        controller = "model"
+        tube_radii = {name: float(model.tubes[name]["alpha"]) * sigma for name in ("position", "input")
+                      if name in model.tubes}
+    elif controller == "lqr":
         law = LinearFeedback(-lqr_gain(system))
     elif controller == "open-loop":
         law = feedforward_controller
@@ -44,7 +54,8 @@ def run_tracking_experiment(
     max_input = result.max_deviation(system.output("input"))
     inside_domain = result.inside_box(system.X, system.dynamics_states)
     inputs_inside = result.inputs_inside(system.U)
-    config = dict(system=system_name, controller=controller, runs=runs, horizon=horizon, dt=dt,
+    inside_tubes = result.inside_tubes(system, tube_radii)
+    config = dict(system=system.name, controller=controller, runs=runs, horizon=horizon, dt=dt,
                   disturbance=disturbance, sigma=sigma, seed=seed)
     return {
         "config": config,
@@ -56,6 +67,8 @@ def run_tracking_experiment(
             "max_input_deviation_max": float(np.max(max_input)),
             "inside_domain_fraction": float(np.mean(inside_domain)),
             "inputs_inside_fraction": float(np.mean(inputs_inside)),
+            "tube_radii": tube_radii,
+            "tube_exits": {name: int(np.sum(~inside)) for name, inside in inside_tubes.items()},
         },
         "runs": [
             {

@@ -1,0 +1,58 @@
+"""Benchmarks that print figures (medians of repeated runs, measured side by side)."""
+
+from __future__ import annotations
+
+import statistics
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+
+def controller_cost(model, repeats: int = 2000, seed: int = 0) -> dict[str, Any]:
+    """Seconds per call of the numpy controller and of the torch controller, one state each."""
+    system = model.system
+    rng = np.random.default_rng(seed)
+    x_ref = system.X.sample(rng, repeats)
+    x = x_ref + rng.uniform(-0.3, 0.3, x_ref.shape)
+    u_ref = system.U.sample(rng, repeats)
+    fast = model.numpy_controller()
+    timings: dict[str, list[float]] = {"numpy": [], "torch": []}
+    xt, xrt, urt = (torch.as_tensor(a) for a in (x, x_ref, u_ref))
+    for _ in range(3):  # warm-up
+        fast(x[0], x_ref[0], u_ref[0])
+    with torch.no_grad():
+        for i in range(repeats):
+            start = time.perf_counter()
+            fast(x[i], x_ref[i], u_ref[i])
+            timings["numpy"].append(time.perf_counter() - start)
+            start = time.perf_counter()
+            model.controller(xt[i], xrt[i], urt[i])
+            timings["torch"].append(time.perf_counter() - start)
+    return {name: {"median_s": statistics.median(values), "p90_s": float(np.quantile(values, 0.9))}
+            for name, values in timings.items()} | {"calls": repeats}
+
+
+def planning_time(scenario_paths: list[Path], model, model_path: Path, repeats: int = 5) -> list[dict[str, Any]]:
+    """Median and spread of scenario-file-to-solved-trajectory time (OMPL + Ipopt + dense check,
+    no plotting, no closed loop) per scenario, with each stage's median."""
+    from tubeplan.evaluate.plan_run import run_plan
+    from tubeplan.planning.scenario import load_scenario
+
+    rows = []
+    for path in scenario_paths:
+        totals, stages, statuses = [], {"seed": [], "solve": [], "check": []}, set()
+        for _ in range(repeats):
+            start = time.perf_counter()
+            scenario = load_scenario(path)
+            record = run_plan(scenario, model, model_path, str(path), closed_loop=False)
+            totals.append(time.perf_counter() - start)
+            statuses.add(record["status"])
+            for key in stages:
+                stages[key].append(record["timings"][key])
+        rows.append({"scenario": path.stem, "status": "/".join(sorted(statuses)),
+                     "median_s": statistics.median(totals), "min_s": min(totals), "max_s": max(totals),
+                     **{f"{k}_median_s": statistics.median(v) for k, v in stages.items()}})
+    return rows
