@@ -6,3 +6,10 @@ try:
     __version__ = version("tubeplan")
 except PackageNotFoundError:  # running from a source tree that was not installed
     __version__ = "0+unknown"
+
+
+def load_model(path):
+    """Load a tubeplan model file (see :func:`tubeplan.certify.model_file.load_model`)."""
+    from tubeplan.certify.model_file import load_model as _load_model
+
+    return _load_model(path)

@@ -56,8 +56,9 @@ class TrainConfig(BaseModel):
     lam_margin: float = Field(0.1, ge=0)
     """The eigen objective trains C1 and C3 at lam + lam_margin, a margin relative to M."""
     c3_weight: float = Field(0.1, ge=0)
-    tube_warmup: float = Field(0.3, ge=0, le=1)
-    """Fraction of the epochs over which the tube weight ramps up from 0 (conditions first)."""
+    tube_warmup_epochs: float = Field(5.0, ge=0)
+    """Epochs over which the tube weight ramps up from 0 (the conditions first); counted in
+    absolute epochs so that resuming with more epochs continues the same schedule."""
     tube_weight: float = Field(0.05, ge=0)
     tube_power: float = Field(8.0, ge=1)
     projections: int = Field(16, ge=1)
@@ -183,7 +184,7 @@ def train(
         batches = 0
         for start in range(0, len(data), config.batch_size):
             batch = data.subset(order[start:start + config.batch_size])
-            warm = config.tube_warmup * config.epochs
+            warm = config.tube_warmup_epochs
             ramp = 1.0 if warm <= 0 else min(1.0, (epoch + start / len(data)) / warm)
             loss, stats = batch_loss(config, system, state, batch, generator, config.tube_weight * ramp)
             state.optimiser.zero_grad()

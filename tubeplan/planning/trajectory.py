@@ -208,7 +208,13 @@ def _solve(system, scenario: Scenario, seed_points, knots, u_low, u_high, x_low,
     # Seed: positions along the path at cruise speed, level attitude, hover thrust.
     path = resample(seed_points, N + 1)
     length = float(np.sum(np.linalg.norm(np.diff(seed_points, axis=0), axis=1)))
-    T_guess = float(np.clip(length / options.cruise_speed, 0.5, options.max_time))
+    # At level attitude the body velocities are the inertial ones: time the seed so that it
+    # respects the tightened vx and vz bounds (with a little slack) as well as the cruise speed.
+    steps = np.abs(np.diff(path, axis=0))
+    speed_limits = 0.8 * np.array([x_high[3] if np.isfinite(x_high[3]) else np.inf,
+                                   x_high[4] if np.isfinite(x_high[4]) else np.inf])
+    T_bounds = float(np.sum(np.max(steps / np.maximum(speed_limits, 1e-6), axis=1)))
+    T_guess = float(np.clip(max(length / options.cruise_speed, T_bounds), 0.5, options.max_time))
     velocity = np.gradient(path, T_guess / N, axis=0)
     X_guess = np.zeros((N + 1, n))
     X_guess[:, :2] = path
