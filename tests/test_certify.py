@@ -239,3 +239,19 @@ def test_bad_model_files_are_clear_errors(tmp_path):
     save_file({"a": torch.zeros(2)}, foreign)
     with pytest.raises(ModelFileError, match="not a tubeplan model"):
         load_model(foreign)
+
+
+@pytest.mark.parametrize("objective", ["eigen", "paper"])
+def test_training_reduces_the_loss_and_is_deterministic(objective):
+    from tubeplan.certify.trainer import TrainConfig, train
+
+    config = TrainConfig(objective=objective, samples=512, batch_size=128, epochs=4, mining_samples=128,
+                         hidden=[16, 16], tube_warmup_epochs=0, seed=5)
+    first = train(config)
+    losses = [entry["loss"] for entry in first.history]
+    assert losses[-1] < losses[0]
+    again = train(config)
+    for p, q in zip(first.metric.parameters(), again.metric.parameters()):
+        assert torch.equal(p, q)
+    for p, q in zip(first.controller.parameters(), again.controller.parameters()):
+        assert torch.equal(p, q)

@@ -207,3 +207,26 @@ def test_plan_command_errors_are_one_line(tmp_path, fixture_model, capsys):
     assert "missing.safetensors: model file not found" in capsys.readouterr().err
     assert main(["render", str(tmp_path / "nothing.json")]) == 2
     assert "plan file not found" in capsys.readouterr().err
+
+
+@pytest.mark.slow
+def test_shipped_model_plans_the_light_wind_scenario_and_stays_in_its_tubes(tmp_path):
+    """The README's main job: solved, and every closed-loop run stays inside the verified
+    position and input tubes without collision."""
+    from tubeplan.certify.model_file import load_model
+    from tubeplan.evaluate.plan_run import DEFAULT_MODEL, run_plan
+
+    model_path = ROOT / "models" / DEFAULT_MODEL
+    model = load_model(model_path)
+    scenario = load_scenario(ROOT / "scenarios" / "zhao2022_light_wind.yaml")
+    scenario = scenario.model_copy(update={"closed_loop": scenario.closed_loop.model_copy(update={"runs": 3})})
+    record = run_plan(scenario, model, model_path, "zhao2022_light_wind.yaml")
+    assert record["status"] == "solved", record["reason"]
+    loop = record["closed_loop"]
+    assert loop["all_inside_tubes"] and loop["collisions"] == 0
+    for kind in loop["kinds"].values():
+        assert kind["max_position_deviation"] <= record["tubes"]["position"]
+        assert kind["max_input_deviation"] <= record["tubes"]["input"]
+    # at the paper's sigma = 1 the verified input tube does not fit inside U: reported, not solved
+    heavy = load_scenario(ROOT / "scenarios" / "zhao2022.yaml")
+    assert run_plan(heavy, model, model_path, "zhao2022.yaml", closed_loop=False)["status"] == "tube_too_large"

@@ -82,30 +82,28 @@ class NumpyController:
                    module.n, module.m, module.width)
 
     def __post_init__(self) -> None:
-        # phi1 and phi2 read the same features: one fused network (block-diagonal after the first
-        # layer) halves the number of small matrix products, which dominate the cost per call.
-        first = (np.vstack([self.phi1[0][0], self.phi2[0][0]]), np.concatenate([self.phi1[0][1], self.phi2[0][1]]))
-        rest = []
-        for (w1, b1), (w2, b2) in zip(self.phi1[1:], self.phi2[1:]):
-            fused = np.zeros((w1.shape[0] + w2.shape[0], w1.shape[1] + w2.shape[1]))
-            fused[: w1.shape[0], : w1.shape[1]] = w1
-            fused[w1.shape[0]:, w1.shape[1]:] = w2
-            rest.append((np.ascontiguousarray(fused.T), np.concatenate([b1, b2])))
-        self._first = (np.ascontiguousarray(first[0].T), first[1])
-        self._rest = rest
-        self._split = self.width * self.n
+        # phi1 and phi2 read the same features: their first layers are fused into one product;
+        # the later layers stay separate (a block-diagonal product costs more than two halves).
+        self._first_t = np.ascontiguousarray(np.vstack([self.phi1[0][0], self.phi2[0][0]]).T)
+        self._first_b = np.concatenate([self.phi1[0][1], self.phi2[0][1]])
+        self._hidden = self.phi1[0][0].shape[0]
+        self._rest1 = [(np.ascontiguousarray(w.T), b) for w, b in self.phi1[1:]]
+        self._rest2 = [(np.ascontiguousarray(w.T), b) for w, b in self.phi2[1:]]
+
+    @staticmethod
+    def _tail(h, layers):
+        for weight_t, bias in layers[:-1]:
+            h = np.tanh(h @ weight_t + bias)
+        weight_t, bias = layers[-1]
+        return h @ weight_t + bias
 
     def __call__(self, x: np.ndarray, x_ref: np.ndarray, u_ref: np.ndarray) -> np.ndarray:
         error = x - x_ref
         features = np.concatenate([x[..., self.state_index], error], axis=-1)
-        h = np.tanh(features @ self._first[0] + self._first[1])
-        for index, (weight_t, bias) in enumerate(self._rest):
-            h = h @ weight_t + bias
-            if index < len(self._rest) - 1:
-                np.tanh(h, out=h)
+        h = np.tanh(features @ self._first_t + self._first_b)
         batch = x.shape[:-1]
-        phi1 = h[..., : self._split].reshape(*batch, self.width, self.n)
-        phi2 = h[..., self._split:].reshape(*batch, self.m, self.width)
+        phi1 = self._tail(h[..., : self._hidden], self._rest1).reshape(*batch, self.width, self.n)
+        phi2 = self._tail(h[..., self._hidden:], self._rest2).reshape(*batch, self.m, self.width)
         hidden = np.tanh(phi1 @ error[..., None])
         return u_ref + (phi2 @ hidden)[..., 0]
 
