@@ -265,6 +265,54 @@ def cmd_benchmark(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_batch(args: argparse.Namespace) -> int:
+    from tqdm import tqdm
+
+    from tubeplan.evaluate.batch import expand_scenarios, run_batch
+    from tubeplan.evaluate.plan_run import DEFAULT_MODEL
+    from tubeplan.plots.batch_figures import save_batch_figures
+
+    scenarios = expand_scenarios(args.scenarios)
+    if not scenarios:
+        raise CommandError(f"no scenario files match {' '.join(args.scenarios)}")
+    models = [Path(m) for m in (args.model or [str(MODELS_DIR / DEFAULT_MODEL)])]
+    out = Path(args.out)
+    bar = tqdm(total=len(scenarios) * len(models), desc="pairs", unit="pair")
+
+    def progress(row, counts):
+        bar.set_postfix(solved=counts["solved"], failed=counts["failed"])
+        bar.update(1)
+
+    rows, summary = run_batch(scenarios, models, out, jobs=args.jobs, closed_loop_runs=args.closed_loop_runs,
+                              time_limit=args.time_limit, progress=progress)
+    bar.close()
+    figures = save_batch_figures(rows, out)
+    print(f"{len(rows)} pairs ({len(scenarios)} scenarios x {len(models)} models) in {out}")
+    print(f"  {'model':<28} {'solved':>8} {'rate':>6} {'median s':>9} {'p90 s':>7} {'tube exits':>10}")
+    for entry in summary:
+        median = "-" if entry["planning_median_s"] is None else f"{entry['planning_median_s']:.3f}"
+        p90 = "-" if entry["planning_p90_s"] is None else f"{entry['planning_p90_s']:.3f}"
+        print(f"  {entry['model']:<28} {entry['solved']:>4}/{entry['pairs']:<3} {entry['feasibility_rate']:>6.0%} "
+              f"{median:>9} {p90:>7} {entry['tube_exits']:>10}   {entry['statuses']}")
+    print(f"  wrote results.csv, results.json, summary.csv, summary.json, rows.jsonl, "
+          f"{', '.join(Path(f).name for f in figures)}")
+    return 0
+
+
+def cmd_generate(args: argparse.Namespace) -> int:
+    import yaml
+
+    from tubeplan.io import atomic_write_text
+    from tubeplan.planning.generate import generate
+
+    scenarios = generate(args.kind, args.count, args.seed, args.low, args.high)
+    out = Path(args.out)
+    for data in scenarios:
+        atomic_write_text(out / f"{data['name']}.yaml", yaml.safe_dump(data, sort_keys=False))
+    print(f"wrote {len(scenarios)} {args.kind} scenarios to {out}")
+    return 0
+
+
 def cmd_plan(args: argparse.Namespace) -> int:
     from tubeplan.certify.model_file import load_model
     from tubeplan.evaluate.plan_run import resolve_model_path, run_plan
@@ -397,6 +445,26 @@ def build_parser() -> argparse.ArgumentParser:
     bench.add_argument("--model", help="model file (default: the shipped NN-RCCM-P model)")
     bench.add_argument("--repeats", type=int, default=5)
     bench.set_defaults(handler=cmd_benchmark)
+
+    batch = commands.add_parser("batch", help="plan every scenario with every model (feasibility table)")
+    batch.add_argument("scenarios", nargs="+", help="scenario files, folders or globs")
+    batch.add_argument("--model", action="append", help="model file (repeat for several; default: the shipped one)")
+    batch.add_argument("--jobs", type=int, default=1, help="worker processes")
+    batch.add_argument("--out", required=True, help="output folder (a rerun skips the pairs already done)")
+    batch.add_argument("--closed-loop-runs", type=int, help="override the runs per disturbance kind")
+    batch.add_argument("--time-limit", type=float, default=120.0, help="seconds per pair before it times out")
+    batch.set_defaults(handler=cmd_batch)
+
+    scenarios_cmd = commands.add_parser("scenarios", help="scenario tools")
+    scenario_verbs = scenarios_cmd.add_subparsers(dest="verb", metavar="VERB", required=True)
+    generate = scenario_verbs.add_parser("generate", help="write generated scenarios of controlled difficulty")
+    generate.add_argument("--kind", required=True, choices=["gap", "forest", "corridor"])
+    generate.add_argument("--count", type=int, required=True)
+    generate.add_argument("--seed", type=int, default=0)
+    generate.add_argument("--low", type=float, help="easiest difficulty (gap/corridor: widest is --high)")
+    generate.add_argument("--high", type=float)
+    generate.add_argument("--out", required=True)
+    generate.set_defaults(handler=cmd_generate)
 
     plan = commands.add_parser("plan", help="plan a PVTOL scenario with tube-tightened constraints and fly it")
     plan.add_argument("scenario")

@@ -148,6 +148,15 @@ class ClosedLoopOptions(_Strict):
     seed: int = 0
 
 
+class GeneratorInfo(_Strict):
+    """How a generated scenario was made (``tubeplan scenarios generate``)."""
+
+    kind: str
+    difficulty: FiniteFloat
+    """Gap or corridor width in m, or the number of trees."""
+    seed: int
+
+
 class Scenario(_Strict):
     name: str
     workspace: Workspace
@@ -163,6 +172,7 @@ class Scenario(_Strict):
     closed_loop: ClosedLoopOptions = Field(default_factory=ClosedLoopOptions)
     expect: Literal["solvable", "infeasible", "unknown"] = "unknown"
     """What the scenario's author expects; benchmarks compare it with the outcome."""
+    generator: GeneratorInfo | None = None
 
     def obstacle_union(self):
         return shapely.union_all([o.geometry() for o in self.obstacles]) if self.obstacles else Polygon()

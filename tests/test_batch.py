@@ -1,0 +1,104 @@
+"""Batch evaluation: isolation of bad pairs, resumability, determinism; the scenario generator."""
+
+from __future__ import annotations
+
+import csv
+import json
+
+import pytest
+import torch
+import yaml
+
+from tubeplan.certify.model_file import LearnedModel, save_model
+from tubeplan.certify.networks import DualMetric, TrackingController
+from tubeplan.cli import main
+from tubeplan.evaluate.batch import COLUMNS, expand_scenarios, run_batch
+from tubeplan.planning.generate import generate
+from tubeplan.planning.scenario import parse_scenario
+from tubeplan.systems import get_system
+
+
+@pytest.mark.parametrize("kind", ["gap", "forest", "corridor"])
+def test_generated_scenarios_are_valid_and_seeded(kind):
+    first = generate(kind, 4, seed=3)
+    assert [s["generator"]["difficulty"] for s in first] == sorted(s["generator"]["difficulty"] for s in first)
+    for data in first:
+        parse_scenario(data, data["name"])
+    assert generate(kind, 4, seed=3) == first and generate(kind, 4, seed=4) != first
+
+
+def test_gap_difficulty_is_the_gap_width():
+    for data in generate("gap", 3, seed=0, low=1.0, high=2.0):
+        lower, upper = data["obstacles"]
+        assert upper["min"][1] - lower["max"][1] == pytest.approx(data["generator"]["difficulty"])
+
+
+def test_generator_errors():
+    with pytest.raises(ValueError, match="unknown scenario kind"):
+        generate("maze", 2, 0)
+    with pytest.raises(ValueError, match="count"):
+        generate("gap", 0, 0)
+
+
+@pytest.fixture(scope="module")
+def fixture_model(tmp_path_factory):
+    """Small networks with tube values set by hand: exercises the batch mechanics only."""
+    pvtol = get_system("pvtol")
+    torch.manual_seed(0)
+    model = LearnedModel(pvtol, DualMetric(pvtol, 0.1, (8,)).double(), TrackingController(pvtol, (8,)).double(),
+                         0.5, 1.0, 0.1, {"config": {"hidden": [8], "method": "nnrccm"},
+                                         "tubes": {"position": {"alpha": 0.3}, "input": {"alpha": 0.3},
+                                                   "phi": {"alpha": 0.2}, "vx": {"alpha": 0.5},
+                                                   "vz": {"alpha": 0.4}, "phidot": {"alpha": 2.0}}})
+    path = tmp_path_factory.mktemp("model") / "fixture.safetensors"
+    save_model(path, model)
+    return path
+
+
+def test_batch_isolates_bad_pairs_resumes_and_is_deterministic(tmp_path, fixture_model):
+    folder = tmp_path / "scenarios"
+    for data in generate("gap", 3, seed=1, low=0.6, high=2.5):
+        data["closed_loop"]["runs"] = 0
+        folder.mkdir(exist_ok=True)
+        (folder / f"{data['name']}.yaml").write_text(yaml.safe_dump(data))
+    (folder / "broken.yaml").write_text("name: [unclosed\n")
+    scenarios = expand_scenarios([str(folder)])
+    missing_model = tmp_path / "missing.safetensors"
+    out = tmp_path / "out"
+    rows, summary = run_batch(scenarios, [fixture_model, missing_model], out)
+    assert len(rows) == 8
+    by_status = {}
+    for row in rows:
+        by_status.setdefault(row["status"], []).append(row)
+    broken = [r for r in rows if r["scenario"] == "broken"]
+    assert all(r["status"] == "invalid_input" and "not valid YAML" in r["reason"] for r in broken)
+    assert all(r["status"] == "invalid_input" and "model file not found" in r["reason"]
+               for r in rows if r["model"] == "missing" and r["scenario"] != "broken")
+    good = [r for r in rows if r["model"] == "fixture" and r["scenario"] != "broken"]
+    assert [r["status"] for r in good] == ["infeasible", "solved", "solved"]  # gap widths 0.6, 1.55, 2.5
+    with open(out / "results.csv") as stream:
+        table = list(csv.DictReader(stream))
+    assert list(table[0]) == COLUMNS and len(table) == 8
+    summary_by_model = {s["model"]: s for s in summary}
+    assert summary_by_model["fixture"]["solved"] == 2 and summary_by_model["missing"]["solved"] == 0
+    # a rerun skips every pair and gives the same table
+    journal_lines = (out / "rows.jsonl").read_text().count("\n")
+    again, _ = run_batch(scenarios, [fixture_model, missing_model], out)
+    assert (out / "rows.jsonl").read_text().count("\n") == journal_lines
+    assert again == rows
+    # a fresh run gives the same statuses, costs and final times
+    fresh, _ = run_batch(scenarios, [fixture_model, missing_model], tmp_path / "fresh")
+    key = lambda r: (r["scenario"], r["model"], r["status"], r["cost"], r["final_time"])  # noqa: E731
+    assert [key(r) for r in fresh] == [key(r) for r in rows]
+
+
+def test_batch_command_with_two_workers(tmp_path, fixture_model, capsys):
+    folder = tmp_path / "s"
+    assert main(["scenarios", "generate", "--kind", "gap", "--count", "2", "--seed", "2", "--out", str(folder)]) == 0
+    out = tmp_path / "out"
+    assert main(["batch", str(folder), "--model", str(fixture_model), "--jobs", "2", "--closed-loop-runs", "0",
+                 "--out", str(out)]) == 0
+    printed = capsys.readouterr().out
+    assert "2 pairs (2 scenarios x 1 models)" in printed
+    assert json.loads((out / "summary.json").read_text())[0]["pairs"] == 2
+    assert (out / "feasibility.png").exists() and (out / "planning_time.png").exists()
