@@ -169,11 +169,12 @@ def cmd_train(args: argparse.Namespace) -> int:
     model = LearnedModel(system, state.metric.double(), state.controller.double(), config.lam, config.sigma,
                          config.w_lb, {"config": config.model_dump(), "history": state.history,
                                        "provenance": provenance(config.model_dump(), config.seed)})
-    candidates = tuple(sorted({round(config.lam * f, 6) for f in (0.2, 0.4, 0.6, 0.8, 1.0)}))
-    best_lam, scores = select_lambda(model, candidates, config.outputs, budget=args.budget)
-    model.record["lambda_selection"] = {"trained_at": config.lam, "scores": scores, "chosen": best_lam}
-    model.lam = best_lam
-    print(f"contraction rate for the certificate: {best_lam:g} (selection set; trained at {config.lam:g})")
+    if config.method == "nnrccm":
+        candidates = tuple(sorted({round(config.lam * f, 6) for f in (0.2, 0.4, 0.6, 0.8, 1.0)}))
+        best_lam, scores = select_lambda(model, candidates, config.outputs, budget=args.budget)
+        model.record["lambda_selection"] = {"trained_at": config.lam, "scores": scores, "chosen": best_lam}
+        model.lam = best_lam
+        print(f"contraction rate for the certificate: {best_lam:g} (selection set; trained at {config.lam:g})")
     report = verify(model, samples=args.verify_samples)
     model.record["verification"] = report
     model.record["tubes"] = {name: by_budget[str(args.budget)] for name, by_budget in report["tubes"].items()}
@@ -185,6 +186,12 @@ def cmd_train(args: argparse.Namespace) -> int:
 
 
 def _print_report(report: dict, budget: float) -> None:
+    ccm = report.get("ccm")
+    if ccm:
+        tube = ccm["tubes"].get(str(budget)) or next(iter(ccm["tubes"].values()))
+        print(f"NN-CCM certificate: CCM condition violated at {ccm['ccm_violation_fraction']:.2%}; tube for all "
+              f"states sqrt(w_bar / w_lb) eps / lambda = {tube['tube_all_states']:.4g} (w_bar {tube['w_bar']:.4g}), "
+              f"with w_ub: {ccm['tube_with_w_ub']:.4g}")
     print(f"verification on {report['samples']} fresh samples (seed {report['seed']}, float64), "
           f"lambda {report['lam']:g}, sigma {report['sigma']:g}")
     print(f"  Q not negative definite at {report['q_not_negative_fraction']:.2%} of samples; "
@@ -406,7 +413,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     train = commands.add_parser("train", help="train an NN-RCCM controller and metric, then verify it")
     train.add_argument("system")
-    train.add_argument("--method", choices=["nnrccm"], default=None)
+    train.add_argument("--method", choices=["nnrccm", "nnccm"], default=None)
     train.add_argument("--output", help="training output z, e.g. position or position,input")
     train.add_argument("--objective", choices=["eigen", "paper"], default=None)
     train.add_argument("--config", help="YAML file of training settings (TrainConfig fields)")

@@ -35,7 +35,11 @@ class TrainConfig(BaseModel):
     model_config = ConfigDict(extra="forbid")
 
     system: str = "pvtol"
-    method: Literal["nnrccm"] = "nnrccm"
+    method: Literal["nnrccm", "nnccm"] = "nnrccm"
+    """nnrccm: the robust conditions C1 (with w) and the tube; nnccm: the C3M-style baseline
+    (contraction at rate 2 lambda without disturbance, C3, C4 and W <= w_ub I)."""
+    w_ub: float = Field(10.0, gt=0)
+    """Upper bound on W for NN-CCM (C3M's default); its tube is sqrt(w_ub / w_lb) eps / lambda."""
     outputs: list[str] = Field(default_factory=lambda: ["position"], min_length=1)
     """Training output z: one or more named outputs stacked (``position``, ``input``, ...)."""
     objective: Literal["eigen", "paper"] = "eigen"
@@ -112,6 +116,19 @@ def batch_loss(config: TrainConfig, system: ControlAffineSystem, state: Training
     output = system.output(config.outputs)
     c4_penalty = c4.flatten(-2).norm(dim=-1).sum(dim=-1).mean() if not state.metric.structure.c4_by_construction \
         else torch.zeros(())
+    if config.method == "nnccm":
+        # CCM: Acl^T M + M Acl + Mdot + 2 lambda M < 0 along the undisturbed closed loop.
+        ccm_terms = sample_terms(system, state.metric, state.controller, batch.x, batch.x_ref, batch.u_ref,
+                                 torch.zeros_like(batch.w), lam_train)
+        ccm_max = torch.linalg.eigvalsh(ccm_terms.Q + lam_train * ccm_terms.M)[..., -1]
+        c3_max = torch.linalg.eigvalsh(c3)[..., -1]
+        w_max = torch.linalg.eigvalsh(ccm_terms.W)[..., -1]
+        loss = (torch.relu(ccm_max + config.margin).mean() + torch.relu(c3_max + config.margin).mean()
+                + c4_penalty + torch.relu(w_max - config.w_ub).mean())
+        stats = {"ccm_viol": float((ccm_max.detach() > 0).float().mean()),
+                 "w_max": float(w_max.detach().max()),
+                 "c3_viol": float((c3_max.detach() >= 0).float().mean()), "loss": float(loss.detach())}
+        return loss, stats
     if config.objective == "paper":
         alpha, mu = state.log_alpha.exp(), state.log_mu.exp()
         c1 = c1_matrix(terms, mu)
@@ -146,8 +163,13 @@ def violating(config: TrainConfig, system: ControlAffineSystem, state: TrainingS
         terms = sample_terms(system, state.metric, state.controller, part.x, part.x_ref, part.u_ref, part.w, lam)
         c3, _ = ccm_matrices(system, state.metric, part.x, lam)
         with torch.no_grad():
-            bad = (torch.linalg.eigvalsh(c1_matrix(terms, 1.0))[..., -1] > -config.margin) | (
-                torch.linalg.eigvalsh(c3)[..., -1] > -config.margin)
+            if config.method == "nnccm":
+                zero_w = sample_terms(system, state.metric, state.controller, part.x, part.x_ref, part.u_ref,
+                                      torch.zeros_like(part.w), lam)
+                first = torch.linalg.eigvalsh(zero_w.Q + lam * zero_w.M)[..., -1]
+            else:
+                first = torch.linalg.eigvalsh(c1_matrix(terms, 1.0))[..., -1]
+            bad = (first > -config.margin) | (torch.linalg.eigvalsh(c3)[..., -1] > -config.margin)
         masks.append(bad)
     return torch.cat(masks)
 

@@ -72,7 +72,11 @@ def verify(
     width = system.X.high - system.X.low
     covered = {s: bool(r <= error_box or (clip and error_box >= width[system.state_index(s)]))
                for s, r in state_radii.items()}
+    report_ccm = None
+    if config.get("method") == "nnccm":
+        report_ccm = ccm_report(model, fresh, budgets)
     return {
+        "ccm": report_ccm,
         "samples": samples,
         "seed": seed,
         "error_box": error_box,
@@ -114,3 +118,32 @@ def select_lambda(
         scores[lam] = max(certified_tube(req, name, budget).alpha for name in outputs)
     best = min(scores, key=lambda lam: scores[lam])
     return best, {str(k): v for k, v in scores.items()}
+
+
+def ccm_report(model, samples: Samples, budgets: tuple[float, ...]) -> dict[str, Any]:
+    """The NN-CCM certificate: the CCM condition at rate 2 lambda without disturbance, and the
+    tube for all states sqrt(w_bar / w_lb) eps / lambda with eps = sigma max ||Bw(x)|| and w_bar
+    the largest eigenvalue of W over the samples (at each budget) and the training bound w_ub."""
+    system = model.system
+    zero = Samples(samples.x, samples.x_ref, samples.u_ref, torch.zeros_like(samples.w))
+    with torch.enable_grad():
+        terms, _, _ = _terms_in_chunks(model, zero, model.lam)
+    with torch.no_grad():
+        ccm_max = torch.linalg.eigvalsh(terms.Q + model.lam * terms.M)[..., -1].numpy()
+        w_max = torch.linalg.eigvalsh(terms.W)[..., -1].numpy()
+        bw_norm = torch.linalg.matrix_norm(terms.Bw, ord=2).numpy()
+    eps = model.sigma * float(np.max(bw_norm))
+    w_ub = float(model.record.get("config", {}).get("w_ub", np.nan))
+    violation = float(np.mean(ccm_max >= 0))
+    tubes = {}
+    for budget in budgets:
+        w_bar = float(np.quantile(w_max, 1 - budget, method="higher")) if budget > 0 else float(np.max(w_max))
+        # Where the CCM condition fails at more than the budget of samples, nothing is certified.
+        tube = float(np.sqrt(w_bar / model.w_lb) * eps / model.lam) if violation <= budget else float("inf")
+        tubes[str(budget)] = {"w_bar": w_bar, "tube_all_states": tube, "w_violation": float(np.mean(w_max > w_bar))}
+    return {
+        "ccm_violation_fraction": violation,
+        "eps": eps,
+        "tube_with_w_ub": float(np.sqrt(w_ub / model.w_lb) * eps / model.lam) if np.isfinite(w_ub) else None,
+        "tubes": tubes,
+    }
