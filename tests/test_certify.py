@@ -255,3 +255,24 @@ def test_training_reduces_the_loss_and_is_deterministic(objective):
         assert torch.equal(p, q)
     for p, q in zip(first.controller.parameters(), again.controller.parameters()):
         assert torch.equal(p, q)
+
+
+def test_nnccm_baseline_trains_and_reports_the_ccm_tube():
+    from tubeplan.certify.trainer import TrainConfig, train
+    from tubeplan.certify.verify import verify
+
+    config = TrainConfig(method="nnccm", samples=512, batch_size=128, epochs=3, mining_samples=0,
+                         hidden=[16, 16], seed=1)
+    state = train(config)
+    losses = [entry["loss"] for entry in state.history]
+    assert losses[-1] < losses[0]
+    model = LearnedModel(get_system("pvtol"), state.metric.double(), state.controller.double(), config.lam,
+                         config.sigma, config.w_lb, {"config": config.model_dump()})
+    report = verify(model, samples=500, outputs=["position"])
+    ccm = report["ccm"]
+    assert ccm["eps"] == pytest.approx(1.0)  # PVTOL's Bw has unit norm: eps = sigma
+    assert ccm["tube_with_w_ub"] == pytest.approx(20.0)  # sqrt(10 / 0.1) / 0.5, the C3M defaults
+    for tube in ccm["tubes"].values():
+        certified = ccm["ccm_violation_fraction"] <= float(next(k for k, v in ccm["tubes"].items() if v is tube))
+        expected = np.sqrt(tube["w_bar"] / 0.1) / 0.5 if certified else float("inf")
+        assert tube["tube_all_states"] == pytest.approx(expected)
