@@ -6,16 +6,12 @@ import csv
 import json
 
 import pytest
-import torch
 import yaml
 
-from tubeplan.certify.model_file import LearnedModel, save_model
-from tubeplan.certify.networks import DualMetric, TrackingController
 from tubeplan.cli import main
 from tubeplan.evaluate.batch import COLUMNS, expand_scenarios, run_batch
 from tubeplan.planning.generate import generate
 from tubeplan.planning.scenario import parse_scenario
-from tubeplan.systems import get_system
 
 
 @pytest.mark.parametrize("kind", ["gap", "forest", "corridor"])
@@ -38,21 +34,6 @@ def test_generator_errors():
         generate("maze", 2, 0)
     with pytest.raises(ValueError, match="count"):
         generate("gap", 0, 0)
-
-
-@pytest.fixture(scope="module")
-def fixture_model(tmp_path_factory):
-    """Small networks with tube values set by hand: exercises the batch mechanics only."""
-    pvtol = get_system("pvtol")
-    torch.manual_seed(0)
-    model = LearnedModel(pvtol, DualMetric(pvtol, 0.1, (8,)).double(), TrackingController(pvtol, (8,)).double(),
-                         0.5, 1.0, 0.1, {"config": {"hidden": [8], "method": "nnrccm"},
-                                         "tubes": {"position": {"alpha": 0.3}, "input": {"alpha": 0.3},
-                                                   "phi": {"alpha": 0.2}, "vx": {"alpha": 0.5},
-                                                   "vz": {"alpha": 0.4}, "phidot": {"alpha": 2.0}}})
-    path = tmp_path_factory.mktemp("model") / "fixture.safetensors"
-    save_model(path, model)
-    return path
 
 
 def test_batch_isolates_bad_pairs_resumes_and_is_deterministic(tmp_path, fixture_model):

@@ -9,11 +9,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 import shapely
-import torch
 import yaml
 
-from tubeplan.certify.model_file import LearnedModel, save_model
-from tubeplan.certify.networks import DualMetric, TrackingController
 from tubeplan.cli import main
 from tubeplan.planning.scenario import ScenarioError, check_geometry, load_scenario, parse_scenario
 from tubeplan.planning.trajectory import PlanningTubes, dense_states, plan_trajectory
@@ -162,21 +159,6 @@ def test_input_tube_larger_than_the_input_set():
 
 
 # ---- commands ------------------------------------------------------------------------------
-@pytest.fixture(scope="module")
-def fixture_model(tmp_path_factory):
-    """A model file with small networks and tube values set by hand (a fixture for the planner's
-    mechanics, not a certified model)."""
-    torch.manual_seed(0)
-    model = LearnedModel(PVTOL, DualMetric(PVTOL, 0.1, (8,)).double(), TrackingController(PVTOL, (8,)).double(),
-                         0.5, 1.0, 0.1, {"config": {"hidden": [8], "method": "nnrccm"},
-                                         "tubes": {"position": {"alpha": 0.3}, "input": {"alpha": 0.3},
-                                                   "phi": {"alpha": 0.2}, "vx": {"alpha": 0.5},
-                                                   "vz": {"alpha": 0.4}, "phidot": {"alpha": 2.0}}})
-    path = tmp_path_factory.mktemp("model") / "fixture.safetensors"
-    save_model(path, model)
-    return path
-
-
 def test_plan_and_render_commands(tmp_path, fixture_model, capsys):
     scenario = tmp_path / "s.yaml"
     scenario.write_text(yaml.safe_dump(base_scenario()))

@@ -19,7 +19,6 @@ from typing import Any
 import casadi as ca
 import numpy as np
 import shapely
-from shapely.geometry import Polygon
 
 from tubeplan.planning.scenario import Circle, ConvexPolygon, Scenario
 from tubeplan.planning.seed import resample, seed_path

@@ -1,0 +1,26 @@
+"""Shared fixtures."""
+
+from __future__ import annotations
+
+import pytest
+import torch
+
+from tubeplan.certify.model_file import LearnedModel, save_model
+from tubeplan.certify.networks import DualMetric, TrackingController
+from tubeplan.systems import get_system
+
+
+@pytest.fixture(scope="session")
+def fixture_model(tmp_path_factory):
+    """A PVTOL model file with small networks and tube values set by hand: it exercises the
+    planner's and the batch's mechanics; it is not a certified model."""
+    pvtol = get_system("pvtol")
+    torch.manual_seed(0)
+    model = LearnedModel(pvtol, DualMetric(pvtol, 0.1, (8,)).double(), TrackingController(pvtol, (8,)).double(),
+                         0.5, 1.0, 0.1, {"config": {"hidden": [8], "method": "nnrccm"},
+                                         "tubes": {"position": {"alpha": 0.3}, "input": {"alpha": 0.3},
+                                                   "phi": {"alpha": 0.2}, "vx": {"alpha": 0.5},
+                                                   "vz": {"alpha": 0.4}, "phidot": {"alpha": 2.0}}})
+    path = tmp_path_factory.mktemp("model") / "fixture.safetensors"
+    save_model(path, model)
+    return path
