@@ -124,7 +124,6 @@ def ccm_report(model, samples: Samples, budgets: tuple[float, ...]) -> dict[str,
     """The NN-CCM certificate: the CCM condition at rate 2 lambda without disturbance, and the
     tube for all states sqrt(w_bar / w_lb) eps / lambda with eps = sigma max ||Bw(x)|| and w_bar
     the largest eigenvalue of W over the samples (at each budget) and the training bound w_ub."""
-    system = model.system
     zero = Samples(samples.x, samples.x_ref, samples.u_ref, torch.zeros_like(samples.w))
     with torch.enable_grad():
         terms, _, _ = _terms_in_chunks(model, zero, model.lam)
