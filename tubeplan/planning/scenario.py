@@ -131,7 +131,7 @@ class PlannerOptions(_Strict):
     """Time budget of the OMPL search in seconds."""
     cruise_speed: FiniteFloat = Field(1.0, gt=0)
     """Speed used to time-parameterise the seed path."""
-    clearance_margin: FiniteFloat = Field(0.03, ge=0)
+    clearance_margin: FiniteFloat = Field(0.05, ge=0)
     """Extra clearance (m) at the knots and substeps, for the corner cutting between them."""
     ipopt_max_iter: int = Field(1000, ge=1)
     ipopt_time: FiniteFloat = Field(5.0, gt=0)

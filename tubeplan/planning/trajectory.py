@@ -149,6 +149,7 @@ def plan_trajectory(system: ControlAffineSystem, scenario: Scenario, tubes: Plan
     timings = {"seed": 0.0, "solve": 0.0, "check": 0.0}
     attempts: list[dict[str, Any]] = []
     knots = options.knots
+    margin = options.clearance_margin
     last: PlanResult | None = None
     for attempt in range(options.retries + 1):
         seed_value = options.seed + attempt
@@ -164,7 +165,7 @@ def plan_trajectory(system: ControlAffineSystem, scenario: Scenario, tubes: Plan
                 break  # another seed cannot help
             continue
         started = time.perf_counter()
-        solution = _solve(system, scenario, seed.points, knots, u_low, u_high, x_low, x_high, inflation)
+        solution = _solve(system, scenario, seed.points, knots, u_low, u_high, x_low, x_high, inflation, margin)
         timings["solve"] += time.perf_counter() - started
         if solution.status != "solved":
             attempts.append({"seed": seed_value, "knots": knots, "status": solution.status, "reason": solution.reason})
@@ -184,9 +185,11 @@ def plan_trajectory(system: ControlAffineSystem, scenario: Scenario, tubes: Plan
         if clearance < inflation - 1e-4 or not inside:
             reason = (f"the nominal path comes within {clearance:.3g} of an obstacle between knots "
                       f"(needs {inflation:.3g})" if inside else "the nominal path leaves the workspace between knots")
-            attempts.append({"seed": seed_value, "knots": knots, "status": "collision_between_knots", "reason": reason})
+            attempts.append({"seed": seed_value, "knots": knots, "status": "collision_between_knots", "reason": reason,
+                             "clearance_margin": margin})
             last = PlanResult("collision_between_knots", reason)
-            knots = int(round(knots * 1.5))
+            # the corner cut is known now: retry with a margin that covers it (and some)
+            margin = margin + 1.5 * max(inflation - clearance, 0.0) + 0.01
             continue
         attempts.append({"seed": seed_value, "knots": knots, "status": "solved", "reason": ""})
         solution.attempts, solution.timings, solution.domain_notes, solution.bounds = attempts, timings, notes, bounds
@@ -197,7 +200,8 @@ def plan_trajectory(system: ControlAffineSystem, scenario: Scenario, tubes: Plan
     return last
 
 
-def _solve(system, scenario: Scenario, seed_points, knots, u_low, u_high, x_low, x_high, inflation) -> PlanResult:
+def _solve(system, scenario: Scenario, seed_points, knots, u_low, u_high, x_low, x_high, inflation,
+           margin: float) -> PlanResult:
     options = scenario.planner
     n, m, N = system.n, system.m, knots
     u_hover = system.equilibrium_input()
@@ -234,7 +238,6 @@ def _solve(system, scenario: Scenario, seed_points, knots, u_low, u_high, x_low,
     # clearance that absorbs the corner cutting left between them (checked densely afterwards).
     positions = ca.horzcat(X[:2, :], inner_positions) if options.substeps > 1 else X[:2, :]
     count = positions.shape[1]
-    margin = options.clearance_margin
     ws = scenario.workspace
     opti.subject_to(opti.bounded(ws.x[0] + inflation + margin, positions[0, :], ws.x[1] - inflation - margin))
     opti.subject_to(opti.bounded(ws.z[0] + inflation + margin, positions[1, :], ws.z[1] - inflation - margin))
