@@ -74,8 +74,10 @@ def _empty_row(scenario: Path, model: Path) -> dict[str, Any]:
     return row
 
 
-def run_pair(scenario_file: str, model_file: str, closed_loop_runs: int | None, time_limit: float) -> dict[str, Any]:
-    """Plan one pair and summarise it as a row; never raises."""
+def run_pair(scenario_file: str, model_file: str, closed_loop_runs: int | None, time_limit: float,
+             plans_dir: str | None = None) -> dict[str, Any]:
+    """Plan one pair and summarise it as a row; never raises.  With ``plans_dir`` the full plan
+    record is kept there as <scenario>__<model>.json."""
     import torch
 
     from tubeplan.certify.model_file import ModelFileError
@@ -109,6 +111,8 @@ def run_pair(scenario_file: str, model_file: str, closed_loop_runs: int | None, 
     finally:
         signal.setitimer(signal.ITIMER_REAL, 0)
         signal.signal(signal.SIGALRM, previous)
+    if plans_dir is not None:
+        atomic_write_json(Path(plans_dir) / f"{row['scenario']}__{row['model']}.json", record)
     timings = record["timings"]
     row.update(
         status=record["status"], reason=record["reason"], seed_s=timings.get("seed"), solve_s=timings.get("solve"),
@@ -203,12 +207,13 @@ def run_batch(
         if progress:
             progress(row, counts)
 
+    plans_dir = str(out / "plans")
     if jobs <= 1:
         for scenario, model in todo:
-            record(run_pair(scenario, model, closed_loop_runs, time_limit))
+            record(run_pair(scenario, model, closed_loop_runs, time_limit, plans_dir))
     elif todo:
         with ProcessPoolExecutor(max_workers=jobs, mp_context=get_context("spawn")) as pool:
-            futures = {pool.submit(run_pair, s, m, closed_loop_runs, time_limit): (s, m) for s, m in todo}
+            futures = {pool.submit(run_pair, s, m, closed_loop_runs, time_limit, plans_dir): (s, m) for s, m in todo}
             for future in as_completed(futures):
                 scenario, model = futures[future]
                 try:

@@ -103,7 +103,7 @@ def closed_loop_check(model, scenario: Scenario, plan: PlanResult, tubes: Planni
             "min_clearance": float(distance.min()),
             "domain_exits": int(np.sum(~inside_domain)),
             "input_limit_exits": int(np.sum(~result.inputs_inside(system.U))),
-            "trajectories": result.x[:keep_runs, :: max(1, steps // 400), :2].tolist(),
+            "trajectories": result.x[:keep_runs, np.unique(np.r_[0:steps:max(1, steps // 400), steps]), :2].tolist(),
         }
     kinds_report = report["kinds"].values()
     report["all_inside_tubes"] = all(k["position_tube_exits"] == 0 and k["input_tube_exits"] == 0 for k in kinds_report)

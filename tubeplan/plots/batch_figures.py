@@ -51,9 +51,42 @@ def timing_figure(rows: list[dict[str, Any]], ax=None):
     return ax
 
 
+def gallery_figure(records: list[dict[str, Any]], columns: int = 2):
+    """Up to four plan records side by side (workspace, tube, closed-loop runs)."""
+    from tubeplan.plots.plan_figures import workspace_figure
+
+    records = records[:4]
+    rows_count = max(1, (len(records) + columns - 1) // columns)
+    figure, axes = plt.subplots(rows_count, columns, figsize=(5.5 * columns, 5.5 * rows_count), squeeze=False)
+    for ax, record in zip(axes.ravel(), records):
+        workspace_figure(record, ax)
+        ax.set_title(f"{record['scenario']['name']} / {Path(record['model']['path']).stem}: {record['status']}",
+                     fontsize=9)
+        ax.get_legend().remove()
+    for ax in axes.ravel()[len(records):]:
+        ax.axis("off")
+    figure.tight_layout()
+    return figure
+
+
 def save_batch_figures(rows: list[dict[str, Any]], directory) -> list[str]:
+    import json
+
     directory = Path(directory)
     paths = []
+    solved = [r for r in rows if r["status"] == "solved"]
+    # a spread of solved plans: every k-th one, so the gallery spans the difficulty range
+    chosen = solved[:: max(1, len(solved) // 4)][:4]
+    records = []
+    for row in chosen:
+        path = directory / "plans" / f"{row['scenario']}__{row['model']}.json"
+        if path.exists():
+            records.append(json.loads(path.read_text()))
+    if records:
+        figure = gallery_figure(records)
+        paths.append(str(directory / "gallery.png"))
+        figure.savefig(paths[-1], dpi=100)
+        plt.close(figure)
     for name, draw in (("feasibility.png", feasibility_figure), ("planning_time.png", timing_figure)):
         figure, ax = plt.subplots(figsize=(7, 4))
         draw(rows, ax)
