@@ -312,7 +312,7 @@ def cmd_generate(args: argparse.Namespace) -> int:
     from tubeplan.io import atomic_write_text
     from tubeplan.planning.generate import generate
 
-    scenarios = generate(args.kind, args.count, args.seed, args.low, args.high)
+    scenarios = generate(args.kind, args.count, args.seed, args.low, args.high, sigma=args.sigma)
     out = Path(args.out)
     for data in scenarios:
         atomic_write_text(out / f"{data['name']}.yaml", yaml.safe_dump(data, sort_keys=False))
@@ -470,6 +470,7 @@ def build_parser() -> argparse.ArgumentParser:
     generate.add_argument("--seed", type=int, default=0)
     generate.add_argument("--low", type=float, help="easiest difficulty (gap/corridor: widest is --high)")
     generate.add_argument("--high", type=float)
+    generate.add_argument("--sigma", type=float, default=1.0, help="disturbance bound of the scenarios")
     generate.add_argument("--out", required=True)
     generate.set_defaults(handler=cmd_generate)
 

@@ -70,6 +70,9 @@ class TrainConfig(BaseModel):
     mining_samples: int = Field(20_000, ge=0)
     """Fresh samples checked after each epoch; the violating ones join the training set."""
     hidden: list[int] = Field(default_factory=lambda: [128, 128])
+    init_from: str | None = None
+    """A model file whose networks start the training (same sizes), e.g. an NN-CCM model: a
+    metric that already contracts robustly, which the tube objective then shapes."""
     seed: int = 0
 
 
@@ -186,7 +189,16 @@ def train(
     ``progress`` after each batch with the live statistics.  Deterministic for a seed.
     """
     system = get_system(config.system)
-    state = state or build_state(config, system)
+    if state is None:
+        state = build_state(config, system)
+        if config.init_from:
+            from tubeplan.certify.model_file import load_model
+
+            start = load_model(config.init_from)
+            if start.system.name != system.name:
+                raise ValueError(f"{config.init_from}: a model of {start.system.name}, not {system.name}")
+            state.metric.load_state_dict({k: v.float() for k, v in start.metric.state_dict().items()})
+            state.controller.load_state_dict({k: v.float() for k, v in start.controller.state_dict().items()})
     rng = np.random.default_rng(config.seed)
     base = draw_samples(system, config.samples, rng, config.error_box, config.sigma, dtype=torch.float32,
                         clip_to_domain=config.clip_to_domain)

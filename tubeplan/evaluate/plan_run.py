@@ -83,15 +83,26 @@ def closed_loop_check(model, scenario: Scenario, plan: PlanResult, tubes: Planni
         "wind": SinusoidalWind(runs, system.p, sigma, seed=options.seed + 1),
     }
     report: dict[str, Any] = {"runs_per_kind": runs, "dt": dt, "kinds": {}}
-    for kind, disturbance in kinds.items():
-        result = simulate(system, controller, nominal, disturbance, plan.final_time, dt, runs=runs)
-        position = result.max_deviation(system.output("position"))
-        inputs = result.max_deviation(system.output("input"))
-        points = shapely.points(result.x[..., :2].reshape(-1, 2))
-        distance = (shapely.distance(obstacles, points).reshape(runs, -1).min(axis=1)
-                    if not obstacles.is_empty else np.full(runs, np.inf))
+    # All kinds in one batched simulation: the per-step Python work is shared.
+    names = list(kinds)
+
+    def stacked(t: float, x: np.ndarray) -> np.ndarray:
+        return np.concatenate([kinds[name](t, x[i * runs:(i + 1) * runs]) for i, name in enumerate(names)])
+
+    everything = simulate(system, controller, nominal, stacked, plan.final_time, dt, runs=runs * len(names))
+    all_position = everything.max_deviation(system.output("position"))
+    all_inputs = everything.max_deviation(system.output("input"))
+    points = shapely.points(everything.x[..., :2].reshape(-1, 2))
+    all_distance = (shapely.distance(obstacles, points).reshape(runs * len(names), -1).min(axis=1)
+                    if not obstacles.is_empty else np.full(runs * len(names), np.inf))
+    all_inside = everything.inside_box(system.X, system.dynamics_states)
+    all_inputs_inside = everything.inputs_inside(system.U)
+    for index, kind in enumerate(names):
+        part = slice(index * runs, (index + 1) * runs)
+        position, inputs, distance = all_position[part], all_inputs[part], all_distance[part]
         collided = distance <= scenario.vehicle_radius
-        inside_domain = result.inside_box(system.X, system.dynamics_states)
+        inside_domain = all_inside[part]
+        x_part = everything.x[part]
         report["kinds"][kind] = {
             "max_position_deviation": float(position.max()),
             "position_tube": tubes.position,
@@ -102,8 +113,8 @@ def closed_loop_check(model, scenario: Scenario, plan: PlanResult, tubes: Planni
             "collisions": int(np.sum(collided)),
             "min_clearance": float(distance.min()),
             "domain_exits": int(np.sum(~inside_domain)),
-            "input_limit_exits": int(np.sum(~result.inputs_inside(system.U))),
-            "trajectories": result.x[:keep_runs, np.unique(np.r_[0:steps:max(1, steps // 400), steps]), :2].tolist(),
+            "input_limit_exits": int(np.sum(~all_inputs_inside[part])),
+            "trajectories": x_part[:keep_runs, np.unique(np.r_[0:steps:max(1, steps // 400), steps]), :2].tolist(),
         }
     kinds_report = report["kinds"].values()
     report["all_inside_tubes"] = all(k["position_tube_exits"] == 0 and k["input_tube_exits"] == 0 for k in kinds_report)

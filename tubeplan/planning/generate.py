@@ -89,9 +89,11 @@ def corridor_scenario(index: int, width: float, rng: np.random.Generator) -> dic
     return data
 
 
-def generate(kind: str, count: int, seed: int, low: float | None = None, high: float | None = None) -> list[dict]:
+def generate(kind: str, count: int, seed: int, low: float | None = None, high: float | None = None,
+             sigma: float = 1.0) -> list[dict]:
     """``count`` scenarios of ``kind`` with the difficulty spread evenly over [low, high]
-    (defaults: gap width 0.6..3.0 m, 4..30 trees, corridor width 0.8..3.0 m)."""
+    (defaults: gap width 0.6..3.0 m, 4..30 trees, corridor width 0.8..3.0 m) and the
+    disturbance bound ``sigma``."""
     if kind not in KINDS:
         raise ValueError(f"unknown scenario kind {kind!r}; known: {', '.join(KINDS)}")
     if count < 1:
@@ -108,6 +110,7 @@ def generate(kind: str, count: int, seed: int, low: float | None = None, high: f
     for index, level in enumerate(levels):
         level = int(round(level)) if kind == "forest" else round(float(level), 4)
         data = builder(index, level, rng)
+        data["sigma"] = float(sigma)
         parse_scenario(data, data["name"])  # every generated file is valid
         scenarios.append(data)
     return scenarios
