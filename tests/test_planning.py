@@ -110,7 +110,7 @@ def test_plan_satisfies_dynamics_limits_and_endpoints(solved):
     for name, radius in (("phi", 0.2), ("vx", 0.5), ("vz", 0.4)):
         i = PVTOL.state_index(name)
         assert np.all(np.abs(plan.x[:, i]) <= PVTOL.X.high[i] - radius + 1e-6)
-    assert np.all(np.abs(plan.x[:, 5]) <= PVTOL.X.high[5] + 1e-6)
+    assert np.all(np.abs(plan.x[:, 5]) <= 0.9 * PVTOL.X.high[5] + 1e-6)  # fallback: 10% inside X
     assert any("phidot" in note for note in plan.domain_notes)
     np.testing.assert_allclose(plan.x[0], [0, 0, 0, 0, 0, 0], atol=1e-8)
     assert np.linalg.norm(plan.x[-1, :2] - [8.0, 0.0]) <= 0.1 + 1e-6

@@ -264,9 +264,12 @@ def cmd_benchmark(args: argparse.Namespace) -> int:
         paths = [Path(p) for p in args.scenarios] or sorted(Path("scenarios").glob("*.yaml"))
         rows = benchmarks.planning_time(paths, model, model_path, repeats=args.repeats)
         print(f"scenario file to solved trajectory, {args.repeats} runs each ({model_path}):")
-        print(f"  {'scenario':<14} {'status':<14} {'median':>8} {'min':>8} {'max':>8} {'OMPL':>8} {'Ipopt':>8} {'check':>8}")
+        print(f"  {'scenario':<20} {'status':<14} {'median':>8} {'min':>8} {'max':>8} {'OMPL':>8} {'Ipopt':>8} {'check':>8}")
         for row in rows:
-            print(f"  {row['scenario']:<14} {row['status']:<14} {row['median_s']:8.3f} {row['min_s']:8.3f} "
+            if "median_s" not in row:
+                print(f"  {row['scenario']:<20} {row['status']:<14} {row['reason']}")
+                continue
+            print(f"  {row['scenario']:<20} {row['status']:<14} {row['median_s']:8.3f} {row['min_s']:8.3f} "
                   f"{row['max_s']:8.3f} {row['seed_median_s']:8.3f} {row['solve_median_s']:8.3f} "
                   f"{row['check_median_s']:8.3f}")
     return 0

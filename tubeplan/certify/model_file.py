@@ -84,7 +84,12 @@ class NumpyController:
     def __post_init__(self) -> None:
         # phi1 and phi2 read the same features: their first layers are fused into one product;
         # the later layers stay separate (a block-diagonal product costs more than two halves).
-        self._first_t = np.ascontiguousarray(np.vstack([self.phi1[0][0], self.phi2[0][0]]).T)
+        first = np.vstack([self.phi1[0][0], self.phi2[0][0]])  # (2H, k + n) on [x[state_index], e]
+        # Read [x, e] directly: zero rows for the states the networks ignore (no gather per call).
+        full = np.zeros((2 * self.n, first.shape[0]))
+        full[self.state_index] = first[:, : len(self.state_index)].T
+        full[self.n:] = first[:, len(self.state_index):].T
+        self._first_t = full
         self._first_b = np.concatenate([self.phi1[0][1], self.phi2[0][1]])
         self._hidden = self.phi1[0][0].shape[0]
         self._rest1 = [(np.ascontiguousarray(w.T), b) for w, b in self.phi1[1:]]
@@ -99,13 +104,13 @@ class NumpyController:
 
     def __call__(self, x: np.ndarray, x_ref: np.ndarray, u_ref: np.ndarray) -> np.ndarray:
         error = x - x_ref
-        features = np.concatenate([x[..., self.state_index], error], axis=-1)
-        h = np.tanh(features @ self._first_t + self._first_b)
+        h = np.tanh(np.concatenate([x, error], axis=-1) @ self._first_t + self._first_b)
         batch = x.shape[:-1]
         phi1 = self._tail(h[..., : self._hidden], self._rest1).reshape(*batch, self.width, self.n)
         phi2 = self._tail(h[..., self._hidden:], self._rest2).reshape(*batch, self.m, self.width)
-        hidden = np.tanh(phi1 @ error[..., None])
-        return u_ref + (phi2 @ hidden)[..., 0]
+        if not batch:  # one state: plain matrix-vector products
+            return u_ref + phi2 @ np.tanh(phi1 @ error)
+        return u_ref + (phi2 @ np.tanh(phi1 @ error[..., None]))[..., 0]
 
 
 def save_model(path: str | Path, model: LearnedModel) -> None:

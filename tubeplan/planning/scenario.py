@@ -133,6 +133,9 @@ class PlannerOptions(_Strict):
     """Speed used to time-parameterise the seed path."""
     clearance_margin: FiniteFloat = Field(0.05, ge=0)
     """Extra clearance (m) at the knots and substeps, for the corner cutting between them."""
+    domain_fallback: FiniteFloat = Field(0.1, ge=0, lt=1)
+    """For a state whose tube is too large to tighten X by, keep the nominal this fraction of
+    X's half-width inside X instead (room for the controller; not a certificate)."""
     ipopt_max_iter: int = Field(1000, ge=1)
     ipopt_time: FiniteFloat = Field(5.0, gt=0)
     """CPU-time limit of one Ipopt solve in seconds."""

@@ -105,9 +105,11 @@ def dense_states(system: ControlAffineSystem, x_knots: np.ndarray, u: np.ndarray
     return np.array(states)
 
 
-def tightened_bounds(system: ControlAffineSystem, tubes: PlanningTubes) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, list[str]]:
+def tightened_bounds(system: ControlAffineSystem, tubes: PlanningTubes, fallback_fraction: float = 0.1
+                     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, list[str]]:
     """u bounds shrunk by the input tube; bounds on the dynamics states shrunk by their tubes
-    where the tube leaves room (else left at X, with a note)."""
+    where the tube leaves room, else shrunk by ``fallback_fraction`` of the half-width (room for
+    the controller, not a certificate) with a note."""
     u_low = system.U.low + tubes.input
     u_high = system.U.high - tubes.input
     x_low = np.full(system.n, -np.inf)
@@ -120,10 +122,11 @@ def tightened_bounds(system: ControlAffineSystem, tubes: PlanningTubes) -> tuple
         if radius < half:
             x_low[i], x_high[i] = system.X.low[i] + radius, system.X.high[i] - radius
         else:
-            x_low[i], x_high[i] = system.X.low[i], system.X.high[i]
+            margin = fallback_fraction * half
+            x_low[i], x_high[i] = system.X.low[i] + margin, system.X.high[i] - margin
             notes.append(f"{name}: tube radius {radius:.3g} is not below the half-width {half:.3g} of X, so "
-                         f"staying inside the certified domain is not certified for {name}; the nominal is "
-                         "kept inside X itself and the closed-loop runs check it")
+                         f"staying inside the certified domain is not certified for {name}; the nominal keeps "
+                         f"{margin:.3g} inside X and the closed-loop runs check it")
     return u_low, u_high, x_low, x_high, notes
 
 
@@ -131,7 +134,7 @@ def plan_trajectory(system: ControlAffineSystem, scenario: Scenario, tubes: Plan
     """Seed with OMPL, solve with Ipopt, check densely; retries on failure."""
     options = scenario.planner
     inflation = tubes.position + scenario.vehicle_radius
-    u_low, u_high, x_low, x_high, notes = tightened_bounds(system, tubes)
+    u_low, u_high, x_low, x_high, notes = tightened_bounds(system, tubes, options.domain_fallback)
     bounds = {"u_low": u_low.tolist(), "u_high": u_high.tolist(),
               "x_low": [None if not np.isfinite(v) else float(v) for v in x_low],
               "x_high": [None if not np.isfinite(v) else float(v) for v in x_high],
