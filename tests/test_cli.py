@@ -121,3 +121,32 @@ def test_train_config_errors_name_the_file_and_field(tmp_path, capsys):
     assert "unknown output 'altitude'" in capsys.readouterr().err
     assert main(["verify", str(tmp_path / "none.safetensors")]) == 2
     assert "model file not found" in capsys.readouterr().err
+
+
+def test_refine_updates_tubes_at_another_rate(tmp_path, capsys):
+    from tubeplan.certify.model_file import load_model
+
+    out = tmp_path / "model.safetensors"
+    config = tmp_path / "train.yaml"
+    config.write_text("batch_size: 256\nmining_samples: 0\nhidden: [16, 16]\n")
+    assert main(["train", "pvtol", "--samples", "512", "--epochs", "1", "--verify-samples", "1000",
+                 "--config", str(config), "--out", str(out)]) == 0
+    refined = tmp_path / "refined.safetensors"
+    assert main(["refine", str(out), "--outputs", "position,phi", "--samples", "1000", "--lam", "0.2",
+                 "--lambdas", "0.1", "--out", str(refined)]) == 0
+    printed = capsys.readouterr().out
+    assert "lambda sweep" in printed and "lambda 0.1:" in printed
+    model = load_model(refined)
+    assert model.lam == 0.2 and model.tubes["position"]["lam"] == 0.2 and model.tubes["phi"]["lam"] == 0.2
+    assert model.tubes["input"]["lam"] != 0.2  # outputs not refined keep their certificate
+    assert len(model.record["refinements"]) == 1
+    assert main(["refine", str(out), "--outputs", "altitude"]) == 2
+    assert "unknown output 'altitude'" in capsys.readouterr().err
+
+
+def test_benchmark_commands_print_figures(capsys):
+    assert main(["benchmark", "controller", "--repeats", "50"]) == 0
+    text = capsys.readouterr().out
+    assert "numpy  median" in text and "ratio torch / numpy" in text
+    assert main(["benchmark", "plan", "scenarios/wall.yaml", "--repeats", "1"]) == 0
+    assert "infeasible" in capsys.readouterr().out
