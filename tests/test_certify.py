@@ -275,3 +275,20 @@ def test_nnccm_baseline_trains_and_reports_the_ccm_tube():
         certified = ccm["ccm_violation_fraction"] <= float(next(k for k, v in ccm["tubes"].items() if v is tube))
         expected = np.sqrt(tube["w_bar"] / 0.1) / 0.5 if certified else float("inf")
         assert tube["tube_all_states"] == pytest.approx(expected)
+
+
+def test_lipschitz_grid_report_follows_proposition_one():
+    from tubeplan.certify.verify import lipschitz_report
+
+    model = _tiny_model()
+    report = lipschitz_report(model, samples=200)
+    S, L, lam, mu = report["sup_norms"], report["lipschitz"], model.lam, report["mu"]
+    expected = L["Mdot"] + 2 * (S["M"] * L["A"] + S["A"] * L["M"] + S["M"] * S["B"] * L["K"] + S["B"] * S["K"] * L["M"]
+                                + S["M"] * S["K"] * L["B"] + lam / 2 * L["M"] + S["M"] * L["M"] * S["Bw"] ** 2 / mu)
+    assert report["lipschitz_c1"] == pytest.approx(expected)
+    assert L["B"] == 0.0  # PVTOL's B is constant
+    assert S["Bw"] == pytest.approx(1.0)
+    if report["worst_margin"] <= 0:
+        assert report["grid_spacing"] is None and "certifies nothing" in report["verdict"]
+    else:
+        assert report["grid_spacing"] == pytest.approx(report["worst_margin"] / report["lipschitz_c1"])

@@ -201,6 +201,10 @@ def _print_report(report: dict, budget: float) -> None:
         tube = by_budget[str(budget)]
         print(f"  {name:<10} {tube['alpha'] * report['sigma']:>12.4g} {tube['c1_violation']:>9.2%} "
               f"{tube['c2_violation']:>9.2%}")
+    grid = report.get("lipschitz_grid")
+    if grid:
+        print(f"  Proposition 1 (Lipschitz grid, constants estimated on {grid['samples']} samples): "
+              f"L_C1 ~ {grid['lipschitz_c1']:.3g}, worst margin {grid['worst_margin']:.3g}: {grid['verdict']}")
 
 
 def cmd_verify(args: argparse.Namespace) -> int:

@@ -14,7 +14,7 @@ from typing import Any
 import numpy as np
 import torch
 
-from tubeplan.certify.conditions import ccm_matrices, sample_terms
+from tubeplan.certify.conditions import ccm_matrices, mu_requirement, sample_terms
 from tubeplan.certify.tubes import Samples, at_lambda, certified_tube, draw_samples, requirements
 
 DEFAULT_BUDGETS = (0.0, 0.001, 0.01)
@@ -77,6 +77,7 @@ def verify(
         report_ccm = ccm_report(model, fresh, budgets)
     return {
         "ccm": report_ccm,
+        "lipschitz_grid": lipschitz_report(model, samples=min(samples, 2000), seed=seed),
         "samples": samples,
         "seed": seed,
         "error_box": error_box,
@@ -146,3 +147,73 @@ def ccm_report(model, samples: Samples, budgets: tuple[float, ...]) -> dict[str,
         "tube_with_w_ub": float(np.sqrt(w_ub / model.w_lb) * eps / model.lam) if np.isfinite(w_ub) else None,
         "tubes": tubes,
     }
+
+
+def lipschitz_report(model, samples: int = 2000, seed: int = 31, step: float = 1e-4,
+                     budget_mu: float | None = None) -> dict[str, Any]:
+    """The grid argument of the paper's Proposition 1, with its constants estimated on samples.
+
+    Sup norms S and Lipschitz constants L of M, Mdot, A, B, Bw and K are estimated as the
+    largest norms and largest finite-difference slopes (random unit directions in the joint
+    space of x, x*, u*, w) seen on ``samples`` points: these are lower bounds of the true
+    constants, so the grid that results is optimistic.  With mu = ``budget_mu`` (default: the
+    largest mu_i where Q < 0), C1 holds on the whole box if lambda_max(C1) < -L tau at every grid
+    point of spacing tau; the report gives the margin, L_C1, the spacing that margin allows
+    and the number of grid points it would take.
+    """
+    system = model.system
+    config = model.record.get("config", {})
+    rng = np.random.default_rng([seed, 15485863])
+    base = draw_samples(system, samples, rng, float(config.get("error_box", 1.0)), model.sigma,
+                        dtype=torch.float64, clip_to_domain=bool(config.get("clip_to_domain", False)))
+    dims = 2 * system.n + system.m + system.p
+    direction = torch.as_tensor(rng.standard_normal((samples, dims)))
+    direction = direction / direction.norm(dim=1, keepdim=True)
+    n, m = system.n, system.m
+    moved = Samples(base.x + step * direction[:, :n], base.x_ref + step * direction[:, n:2 * n],
+                    base.u_ref + step * direction[:, 2 * n:2 * n + m], base.w + step * direction[:, 2 * n + m:])
+    with torch.enable_grad():
+        t0, _, _ = _terms_in_chunks(model, base, model.lam)
+        t1, _, _ = _terms_in_chunks(model, moved, model.lam)
+    Mdot0 = -t0.M @ t0.Wdot @ t0.M
+    Mdot1 = -t1.M @ t1.Wdot @ t1.M
+
+    def sup(a):
+        return float(torch.linalg.matrix_norm(a, ord=2).max())
+
+    def lip(a, b):
+        return float((torch.linalg.matrix_norm(b - a, ord=2) / step).max())
+
+    S = {"M": sup(t0.M), "A": sup(t0.A), "B": sup(t0.B), "Bw": sup(t0.Bw), "K": sup(t0.K)}
+    L = {"M": lip(t0.M, t1.M), "Mdot": lip(Mdot0, Mdot1), "A": lip(t0.A, t1.A), "B": lip(t0.B, t1.B),
+         "Bw": lip(t0.Bw, t1.Bw), "K": lip(t0.K, t1.K)}
+    negative, mu_i = mu_requirement(t0)
+    finite = mu_i[negative]
+    mu = float(budget_mu) if budget_mu is not None else (float(finite.max()) if len(finite) else float("inf"))
+    L_c1 = L["Mdot"] + 2 * (S["M"] * L["A"] + S["A"] * L["M"] + S["M"] * S["B"] * L["K"] + S["B"] * S["K"] * L["M"]
+                            + S["M"] * S["K"] * L["B"] + model.lam / 2 * L["M"] + S["M"] * L["M"] * S["Bw"] ** 2 / mu)
+    from tubeplan.certify.conditions import c1_matrix
+
+    if np.isfinite(mu):
+        with torch.no_grad():
+            top = torch.linalg.eigvalsh(c1_matrix(t0, mu))[..., -1]
+        margin = float(-top.max())
+    else:  # Q is negative definite at no sample: no mu makes C1 hold anywhere
+        margin = float("-inf")
+    # the box the grid has to cover: dynamics states of x, the error box, U and W
+    states = list(system.dynamics_states)
+    widths = np.concatenate([(system.X.high - system.X.low)[states],
+                             np.full(system.n, 2 * float(config.get("error_box", 1.0))),
+                             system.U.high - system.U.low, np.full(system.p, 2 * model.sigma)])
+    if margin > 0 and np.isfinite(L_c1) and L_c1 > 0:
+        tau = margin / L_c1
+        log10_points = float(np.sum(np.log10(np.maximum(widths / tau, 1.0))))
+        verdict = (f"a grid of spacing {tau:.3g} (about 10^{log10_points:.0f} points) would certify C1 on the box, "
+                   "with these optimistic constants")
+    else:
+        tau, log10_points = None, None
+        verdict = "C1 fails or has no margin at sampled points, so the grid argument certifies nothing"
+    return {"samples": samples, "sup_norms": S, "lipschitz": L, "mu": mu, "lipschitz_c1": L_c1,
+            "worst_margin": margin, "grid_spacing": tau, "log10_grid_points": log10_points,
+            "grid_dimensions": int(widths.size), "verdict": verdict,
+            "note": "constants estimated on samples (lower bounds of the true ones): the grid is optimistic"}
