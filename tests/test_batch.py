@@ -83,3 +83,21 @@ def test_batch_command_with_two_workers(tmp_path, fixture_model, capsys):
     assert "2 pairs (2 scenarios x 1 models)" in printed
     assert json.loads((out / "summary.json").read_text())[0]["pairs"] == 2
     assert (out / "feasibility.png").exists() and (out / "planning_time.png").exists()
+
+
+def test_batch_on_a_local_dask_cluster_matches_the_local_pool(tmp_path, fixture_model):
+    pytest.importorskip("dask.distributed", reason="the dask engine is optional: pip install 'tubeplan[distributed]'")
+    folder = tmp_path / "s"
+    folder.mkdir()
+    for data in generate("gap", 2, seed=5, low=1.0, high=2.5):
+        data["closed_loop"]["runs"] = 0
+        (folder / f"{data['name']}.yaml").write_text(yaml.safe_dump(data))
+    (folder / "broken.yaml").write_text("workspace: 3\n")
+    scenarios = expand_scenarios([str(folder)])
+    local, _ = run_batch(scenarios, [fixture_model], tmp_path / "local", jobs=1)
+    dask_rows, _ = run_batch(scenarios, [fixture_model], tmp_path / "dask", jobs=2, engine="dask")
+    key = lambda r: (r["scenario"], r["status"], r["cost"], r["final_time"])  # noqa: E731
+    assert [key(r) for r in dask_rows] == [key(r) for r in local]
+    assert any(r["status"] == "invalid_input" for r in dask_rows)
+    with pytest.raises(ValueError, match="unknown batch engine"):
+        run_batch(scenarios, [fixture_model], tmp_path / "x", engine="spark")

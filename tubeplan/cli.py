@@ -298,7 +298,8 @@ def cmd_batch(args: argparse.Namespace) -> int:
         bar.update(1)
 
     rows, summary = run_batch(scenarios, models, out, jobs=args.jobs, closed_loop_runs=args.closed_loop_runs,
-                              time_limit=args.time_limit, progress=progress)
+                              time_limit=args.time_limit, progress=progress, engine=args.engine,
+                              scheduler=args.scheduler)
     bar.close()
     figures = save_batch_figures(rows, out)
     print(f"{len(rows)} pairs ({len(scenarios)} scenarios x {len(models)} models) in {out}")
@@ -467,6 +468,9 @@ def build_parser() -> argparse.ArgumentParser:
     batch.add_argument("--out", required=True, help="output folder (a rerun skips the pairs already done)")
     batch.add_argument("--closed-loop-runs", type=int, help="override the runs per disturbance kind")
     batch.add_argument("--time-limit", type=float, default=120.0, help="seconds per pair before it times out")
+    batch.add_argument("--engine", choices=["local", "dask"], default="local",
+                       help="local process pool (default) or a Dask cluster")
+    batch.add_argument("--scheduler", help="address of a running Dask scheduler (default: a local cluster)")
     batch.set_defaults(handler=cmd_batch)
 
     scenarios_cmd = commands.add_parser("scenarios", help="scenario tools")

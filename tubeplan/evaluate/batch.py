@@ -21,6 +21,7 @@ import io
 import json
 import signal
 import statistics
+import threading
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from multiprocessing import get_context
 from pathlib import Path
@@ -87,8 +88,12 @@ def run_pair(scenario_file: str, model_file: str, closed_loop_runs: int | None, 
     torch.set_num_threads(1)
     scenario_path, model_path = Path(scenario_file), Path(model_file)
     row = _empty_row(scenario_path, model_path)
-    previous = signal.signal(signal.SIGALRM, _alarm)
-    signal.setitimer(signal.ITIMER_REAL, time_limit)
+    # The alarm needs the main thread (true in pool workers); elsewhere (a Dask worker thread)
+    # the Ipopt and OMPL time limits still bound each pair.
+    use_alarm = threading.current_thread() is threading.main_thread()
+    previous = signal.signal(signal.SIGALRM, _alarm) if use_alarm else None
+    if use_alarm:
+        signal.setitimer(signal.ITIMER_REAL, time_limit)
     try:
         scenario = load_scenario(scenario_path)
         row["expect"] = scenario.expect
@@ -109,8 +114,9 @@ def run_pair(scenario_file: str, model_file: str, closed_loop_runs: int | None, 
         row.update(status="crashed", reason=f"{type(error).__name__}: {error}")
         return row
     finally:
-        signal.setitimer(signal.ITIMER_REAL, 0)
-        signal.signal(signal.SIGALRM, previous)
+        if use_alarm:
+            signal.setitimer(signal.ITIMER_REAL, 0)
+            signal.signal(signal.SIGALRM, previous)
     if plans_dir is not None:
         atomic_write_json(Path(plans_dir) / f"{row['scenario']}__{row['model']}.json", record)
     timings = record["timings"]
@@ -187,8 +193,17 @@ def run_batch(
     closed_loop_runs: int | None = None,
     time_limit: float = 120.0,
     progress: Callable[[dict[str, Any], dict[str, int]], None] | None = None,
+    engine: str = "local",
+    scheduler: str | None = None,
 ) -> tuple[list[dict[str, Any]], list[dict[str, Any]]]:
-    """Run every pair not yet in ``out/rows.jsonl``; write results.csv/json and summary.csv/json."""
+    """Run every pair not yet in ``out/rows.jsonl``; write results.csv/json and summary.csv/json.
+
+    ``engine`` "local" uses a process pool of ``jobs`` workers; "dask" submits the pairs to a
+    Dask cluster: the one at ``scheduler`` (an address such as tcp://host:8786, for several
+    machines that share the scenario and model paths) or a local cluster of ``jobs`` workers.
+    """
+    if engine not in ("local", "dask"):
+        raise ValueError(f"unknown batch engine {engine!r}; known: local, dask")
     out.mkdir(parents=True, exist_ok=True)
     journal = out / "rows.jsonl"
     done = _read_done(journal)
@@ -208,10 +223,14 @@ def run_batch(
             progress(row, counts)
 
     plans_dir = str(out / "plans")
-    if jobs <= 1:
+    if not todo:
+        pass
+    elif engine == "dask":
+        _run_on_dask(todo, jobs, scheduler, (closed_loop_runs, time_limit, plans_dir), record)
+    elif jobs <= 1:
         for scenario, model in todo:
             record(run_pair(scenario, model, closed_loop_runs, time_limit, plans_dir))
-    elif todo:
+    else:
         with ProcessPoolExecutor(max_workers=jobs, mp_context=get_context("spawn")) as pool:
             futures = {pool.submit(run_pair, s, m, closed_loop_runs, time_limit, plans_dir): (s, m) for s, m in todo}
             for future in as_completed(futures):
@@ -231,3 +250,26 @@ def run_batch(
                        "tube_exits", "collisions"]
     atomic_write_text(out / "summary.csv", _csv(summary, summary_columns))
     return rows, summary
+
+
+def _run_on_dask(todo, jobs: int, scheduler: str | None, arguments: tuple, record) -> None:
+    try:
+        from dask.distributed import Client, LocalCluster, as_completed as dask_completed
+    except ImportError:
+        raise ValueError("the dask engine needs dask[distributed]: pip install 'tubeplan[distributed]'") from None
+    cluster = None if scheduler else LocalCluster(n_workers=max(1, jobs), threads_per_worker=1, processes=True,
+                                                   dashboard_address=None)
+    try:
+        with Client(scheduler or cluster) as client:
+            futures = {client.submit(run_pair, s, m, *arguments, pure=False): (s, m) for s, m in todo}
+            for future in dask_completed(futures):
+                scenario, model = futures[future]
+                try:
+                    row = future.result()
+                except Exception as error:  # the worker died or the task could not run
+                    row = _empty_row(Path(scenario), Path(model))
+                    row.update(status="crashed", reason=f"worker failed: {type(error).__name__}: {error}")
+                record(row)
+    finally:
+        if cluster is not None:
+            cluster.close()
