@@ -331,7 +331,7 @@ def cmd_generate(args: argparse.Namespace) -> int:
 def cmd_plan(args: argparse.Namespace) -> int:
     from tubeplan.certify.model_file import load_model
     from tubeplan.evaluate.plan_run import resolve_model_path, run_plan
-    from tubeplan.planning.scenario import load_scenario
+    from tubeplan.io import load_scenario
     from tubeplan.plots.plan_figures import save_plan_figures
 
     scenario_path = Path(args.scenario)

@@ -39,3 +39,20 @@ def atomic_write_text(path: str | os.PathLike, text: str) -> None:
 
 def atomic_write_json(path: str | os.PathLike, data: Any) -> None:
     atomic_write_text(path, json.dumps(data, indent=2, sort_keys=False, allow_nan=False) + "\n")
+
+
+def load_scenario(path: str | os.PathLike):
+    """Read a scenario YAML file into a validated :class:`tubeplan.planning.scenario.Scenario`;
+    a missing file, bad YAML or a bad field raises ``ScenarioError`` naming the file."""
+    import yaml
+
+    from tubeplan.planning.scenario import ScenarioError, parse_scenario
+
+    path = Path(path)
+    if not path.is_file():
+        raise ScenarioError(f"{path}: scenario file not found")
+    try:
+        data = yaml.safe_load(path.read_text())
+    except yaml.YAMLError as error:
+        raise ScenarioError(f"{path}: not valid YAML ({str(error).splitlines()[0]})") from None
+    return parse_scenario(data, str(path))

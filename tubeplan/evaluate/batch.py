@@ -83,7 +83,8 @@ def run_pair(scenario_file: str, model_file: str, closed_loop_runs: int | None, 
 
     from tubeplan.certify.model_file import ModelFileError
     from tubeplan.evaluate.plan_run import run_plan
-    from tubeplan.planning.scenario import ScenarioError, load_scenario
+    from tubeplan.io import load_scenario
+    from tubeplan.planning.scenario import ScenarioError
 
     torch.set_num_threads(1)
     scenario_path, model_path = Path(scenario_file), Path(model_file)

@@ -1,13 +1,13 @@
 """Planning scenarios for PVTOL: a typed schema (pydantic) and the geometric checks on it.
 
-YAML turns into :class:`Scenario` at the CLI edge (:func:`load_scenario`); every error names
-the file, the field and the reason.
+Files are read at the edge (:func:`tubeplan.io.load_scenario`) and turned into a
+:class:`Scenario` here by :func:`parse_scenario`; every error names the file, the field and
+the reason.
 """
 
 from __future__ import annotations
 
 import math
-from pathlib import Path
 from typing import Annotated, Literal
 
 import numpy as np
@@ -210,19 +210,6 @@ def parse_scenario(data: object, source: str) -> Scenario:
         if first["type"] == "extra_forbidden":
             message = "unknown key"
         raise ScenarioError(f"{source}: field '{field}': {message}") from None
-
-
-def load_scenario(path: str | Path) -> Scenario:
-    import yaml
-
-    path = Path(path)
-    if not path.is_file():
-        raise ScenarioError(f"{path}: scenario file not found")
-    try:
-        data = yaml.safe_load(path.read_text())
-    except yaml.YAMLError as error:
-        raise ScenarioError(f"{path}: not valid YAML ({str(error).splitlines()[0]})") from None
-    return parse_scenario(data, str(path))
 
 
 def check_geometry(scenario: Scenario, inflation: float, source: str) -> None:
