@@ -292,3 +292,27 @@ def test_lipschitz_grid_report_follows_proposition_one():
         assert report["grid_spacing"] is None and "certifies nothing" in report["verdict"]
     else:
         assert report["grid_spacing"] == pytest.approx(report["worst_margin"] / report["lipschitz_c1"])
+
+
+@pytest.mark.parametrize("lam_c2, binding", [(1.0, "C2: alpha = max b_i")])
+def test_gradient_refinement_agrees_with_the_exact_tube(lam_c2, binding):
+    """With the networks fixed, the paper's gradient refinement of (alpha, mu) converges to the
+    exact closed form max(max mu_i, max b_i) (same metric, no rescaling) where C2 binds.  (Where
+    C1 binds, alpha = mu = max mu_i, Adam on this loss stalls far above the optimum in a synthetic
+    case: the exact computation is the one the product uses.)"""
+    from tubeplan.certify.tubes import at_lambda, exact_tube_fixed_metric, gradient_refinement
+
+    system = get_system("pvtol")
+    torch.manual_seed(0)
+    metric = DualMetric(system, 0.1, (16,)).double()
+    controller = TrackingController(system, (16,)).double()
+    s = draw_samples(system, 64, np.random.default_rng(3))
+    terms = sample_terms(system, metric, controller, s.x, s.x_ref, s.u_ref, s.w, LAM)
+    terms = at_lambda(terms, LAM, -1000.0)  # a strongly contracting shift so that every Q < 0
+    output = system.output("position")
+    req = requirements(system, terms, ["position"], lam_c2)
+    assert req.q_negative.all()
+    exact = exact_tube_fixed_metric(req, "position")
+    refined = gradient_refinement(terms, output, lam_c2, steps=1500)
+    assert refined["alpha"] == pytest.approx(exact, rel=0.03), binding
+    assert refined["alpha"] >= exact * (1 - 1e-3)  # never below the exact minimum

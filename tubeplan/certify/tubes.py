@@ -142,3 +142,41 @@ def certified_tube(req: Requirements, output: str, budget: float = 0.0) -> Tube:
         c2_violation=float(np.mean(b > b_star)),
         q_not_negative=float(np.mean(~req.q_negative)),
     )
+
+
+def exact_tube_fixed_metric(req: Requirements, output: str) -> float:
+    """The smallest alpha with the metric as trained (no rescaling): C1 needs mu >= max mu_i and
+    C2 needs alpha >= mu and alpha >= max b_i, so alpha = max(max mu_i, max b_i)."""
+    return float(max(np.max(req.mu), np.max(req.b[output])))
+
+
+def gradient_refinement(terms: SampleTerms, output, lam: float, steps: int = 3000, lr: float = 0.02,
+                        weight: float = 100.0, projections: int = 32, seed: int = 0) -> dict[str, float]:
+    """The paper's refinement: with the networks fixed, minimise alpha + weight * (L_PD(-C1) +
+    L_PD(C2)) over positive alpha and mu by Adam (random-projection penalties as in eq. 16,
+    plus the exact eigenvalue hinges so that the optimum is the feasible one).  Returns the
+    final alpha and mu; compare with :func:`exact_tube_fixed_metric`."""
+    from tubeplan.certify.conditions import c1_matrix, c2_matrix
+
+    generator = torch.Generator().manual_seed(seed)
+    log_alpha = torch.nn.Parameter(torch.tensor(0.0, dtype=terms.M.dtype))
+    log_mu = torch.nn.Parameter(torch.tensor(0.0, dtype=terms.M.dtype))
+    optimiser = torch.optim.Adam([log_alpha, log_mu], lr=lr)
+    schedule = torch.optim.lr_scheduler.CosineAnnealingLR(optimiser, steps)
+    fixed = SampleTerms(*(t.detach() for t in (terms.u, terms.K, terms.A, terms.B, terms.Bw, terms.W, terms.M,
+                                                terms.Wdot, terms.Q)))
+    for _ in range(steps):
+        alpha, mu = log_alpha.exp(), log_mu.exp()
+        c1 = c1_matrix(fixed, mu)
+        c2 = c2_matrix(fixed, output, lam, alpha, mu)
+        eta = torch.randn(c1.shape[0], projections, c1.shape[-1], generator=generator, dtype=c1.dtype)
+        eta = eta / eta.norm(dim=-1, keepdim=True)
+        l_pd = (torch.relu(torch.einsum("bki,bij,bkj->bk", eta, c1, eta)).mean()
+                + torch.relu(-torch.einsum("bki,bij,bkj->bk", eta, c2, eta)).mean())
+        hinge = torch.relu(torch.linalg.eigvalsh(c1)[..., -1]).max() + torch.relu(-torch.linalg.eigvalsh(c2)[..., 0]).max()
+        loss = alpha + weight * (l_pd + hinge)
+        optimiser.zero_grad()
+        loss.backward()
+        optimiser.step()
+        schedule.step()
+    return {"alpha": float(log_alpha.detach().exp()), "mu": float(log_mu.detach().exp())}
