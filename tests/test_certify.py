@@ -313,6 +313,6 @@ def test_gradient_refinement_agrees_with_the_exact_tube(lam_c2, binding):
     req = requirements(system, terms, ["position"], lam_c2)
     assert req.q_negative.all()
     exact = exact_tube_fixed_metric(req, "position")
-    refined = gradient_refinement(terms, output, lam_c2, steps=1500)
+    refined = gradient_refinement(terms, output, lam_c2, steps=400)
     assert refined["alpha"] == pytest.approx(exact, rel=0.03), binding
     assert refined["alpha"] >= exact * (1 - 1e-3)  # never below the exact minimum
