@@ -15,6 +15,6 @@ obstacles:
   - {type: box, min: [8.5, -3.0], max: [10.0, -0.5]}
 vehicle_radius: 0.1
 sigma: 0.2               # lighter than the paper's 1: the shipped model's input tube fits U only below ~0.6
-planner: {knots: 50, time_weight: 10.0, seed: 0}
+planner: {knots: 40, time_weight: 10.0, seed: 0}
 closed_loop: {runs: 10, seed: 0}
 expect: solvable
