@@ -124,6 +124,14 @@ def _read_train_config(args: argparse.Namespace):
             values[key] = getattr(args, key)
     if args.output:
         values["outputs"] = [part.strip() for part in args.output.split(",") if part.strip()]
+    if values.get("init_from") and not Path(values["init_from"]).is_absolute():
+        from tubeplan.io import PROJECT_ROOT
+
+        # relative to the working folder, else to the config file, else to the repository
+        bases = [Path.cwd()] + ([Path(args.config).parent] if args.config else []) + [PROJECT_ROOT]
+        found = next((base / values["init_from"] for base in bases if (base / values["init_from"]).exists()), None)
+        if found is not None:
+            values["init_from"] = str(found)
     try:
         config = TrainConfig(**values)
     except ValidationError as error:
