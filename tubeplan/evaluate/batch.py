@@ -224,14 +224,12 @@ def run_batch(
             progress(row, counts)
 
     plans_dir = str(out / "plans")
-    if not todo:
-        pass
-    elif engine == "dask":
+    if todo and engine == "dask":
         _run_on_dask(todo, jobs, scheduler, (closed_loop_runs, time_limit, plans_dir), record)
-    elif jobs <= 1:
+    elif todo and jobs <= 1:
         for scenario, model in todo:
             record(run_pair(scenario, model, closed_loop_runs, time_limit, plans_dir))
-    else:
+    elif todo:
         with ProcessPoolExecutor(max_workers=jobs, mp_context=get_context("spawn")) as pool:
             futures = {pool.submit(run_pair, s, m, closed_loop_runs, time_limit, plans_dir): (s, m) for s, m in todo}
             for future in as_completed(futures):
