@@ -190,6 +190,10 @@ def test_plan_command_errors_are_one_line(tmp_path, fixture_model, capsys):
     assert "missing.safetensors: model file not found" in capsys.readouterr().err
     assert main(["render", str(tmp_path / "nothing.json")]) == 2
     assert "plan file not found" in capsys.readouterr().err
+    broken = tmp_path / "broken.json"
+    broken.write_text("{")
+    assert main(["render", str(broken)]) == 2
+    assert f"{broken}: not valid JSON" in capsys.readouterr().err
 
 
 @pytest.mark.slow

@@ -101,20 +101,15 @@ def cmd_simulate(args: argparse.Namespace) -> int:
 
 
 def _read_train_config(args: argparse.Namespace):
-    import yaml
     from pydantic import ValidationError
 
     from tubeplan.certify.trainer import TrainConfig
+    from tubeplan.io import read_data_file
 
     values: dict = {}
     if args.config:
         path = Path(args.config)
-        if not path.is_file():
-            raise CommandError(f"{path}: config file not found")
-        try:
-            loaded = yaml.safe_load(path.read_text()) or {}
-        except yaml.YAMLError as error:
-            raise CommandError(f"{path}: not valid YAML ({str(error).splitlines()[0]})") from None
+        loaded = read_data_file(path, "config", CommandError) or {}
         if not isinstance(loaded, dict):
             raise CommandError(f"{path}: expected a mapping of settings at the top level")
         values.update(loaded)
@@ -375,13 +370,10 @@ def cmd_plan(args: argparse.Namespace) -> int:
 def cmd_render(args: argparse.Namespace) -> int:
     from tubeplan.plots.plan_figures import save_plan_figures
 
+    from tubeplan.io import read_data_file
+
     path = Path(args.plan)
-    if not path.is_file():
-        raise CommandError(f"{path}: plan file not found")
-    try:
-        record = json.loads(path.read_text())
-    except json.JSONDecodeError as error:
-        raise CommandError(f"{path}: not valid JSON ({error.msg} at line {error.lineno})") from None
+    record = read_data_file(path, "plan", CommandError)
     if not isinstance(record, dict) or "scenario" not in record or "status" not in record:
         raise CommandError(f"{path}: not a tubeplan plan file (no 'scenario' and 'status')")
     figures = save_plan_figures(record, Path(args.out) if args.out else path.parent)

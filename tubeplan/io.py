@@ -41,18 +41,29 @@ def atomic_write_json(path: str | os.PathLike, data: Any) -> None:
     atomic_write_text(path, json.dumps(data, indent=2, sort_keys=False, allow_nan=False) + "\n")
 
 
-def load_scenario(path: str | os.PathLike):
-    """Read a scenario YAML file into a validated :class:`tubeplan.planning.scenario.Scenario`;
-    a missing file, bad YAML or a bad field raises ``ScenarioError`` naming the file."""
+def read_data_file(path: str | os.PathLike, what: str, error: type[Exception] = ValueError) -> Any:
+    """Parse a YAML or JSON file (by its suffix; YAML otherwise). A missing file or a parse error
+    raises ``error`` with one line naming the file and the reason."""
     import yaml
-
-    from tubeplan.planning.scenario import ScenarioError, parse_scenario
 
     path = Path(path)
     if not path.is_file():
-        raise ScenarioError(f"{path}: scenario file not found")
+        raise error(f"{path}: {what} file not found")
+    text = path.read_text()
+    if path.suffix == ".json":
+        try:
+            return json.loads(text)
+        except json.JSONDecodeError as problem:
+            raise error(f"{path}: not valid JSON ({problem.msg} at line {problem.lineno})") from None
     try:
-        data = yaml.safe_load(path.read_text())
-    except yaml.YAMLError as error:
-        raise ScenarioError(f"{path}: not valid YAML ({str(error).splitlines()[0]})") from None
-    return parse_scenario(data, str(path))
+        return yaml.safe_load(text)
+    except yaml.YAMLError as problem:
+        raise error(f"{path}: not valid YAML ({str(problem).splitlines()[0]})") from None
+
+
+def load_scenario(path: str | os.PathLike):
+    """Read a scenario YAML file into a validated :class:`tubeplan.planning.scenario.Scenario`;
+    a missing file, bad YAML or a bad field raises ``ScenarioError`` naming the file."""
+    from tubeplan.planning.scenario import ScenarioError, parse_scenario
+
+    return parse_scenario(read_data_file(path, "scenario", ScenarioError), str(path))
