@@ -114,9 +114,21 @@ def _read_train_config(args: argparse.Namespace):
             raise CommandError(f"{path}: expected a mapping of settings at the top level")
         values.update(loaded)
     values["system"] = args.system
-    for key in ("method", "seed", "epochs", "samples", "objective"):
+    for key in ("method", "seed", "epochs", "samples", "objective", "degree", "grid", "lambdas"):
         if getattr(args, key, None) is not None:
             values[key] = getattr(args, key)
+    if values.get("method") == "rccm":
+        from tubeplan.certify.rccm import RCCMConfig
+
+        schema = RCCMConfig
+        for key in ("epochs", "samples", "objective"):  # options of the learned methods only
+            if getattr(args, key, None) is not None:
+                raise CommandError(f"--{key} applies to the learned methods, not to --method rccm")
+    else:
+        schema = TrainConfig
+        for key in ("degree", "grid", "lambdas"):
+            if getattr(args, key, None) is not None:
+                raise CommandError(f"--{key} applies to --method rccm only")
     if args.output:
         values["outputs"] = [part.strip() for part in args.output.split(",") if part.strip()]
     if values.get("init_from") and not Path(values["init_from"]).is_absolute():
@@ -128,7 +140,7 @@ def _read_train_config(args: argparse.Namespace):
         if found is not None:
             values["init_from"] = str(found)
     try:
-        config = TrainConfig(**values)
+        config = schema(**values)
     except ValidationError as error:
         first = error.errors()[0]
         field = ".".join(str(p) for p in first["loc"])
@@ -151,6 +163,10 @@ def cmd_train(args: argparse.Namespace) -> int:
     from tubeplan.systems import get_system
 
     config = _read_train_config(args)
+    if args.budget is None:
+        args.budget = 0.0 if config.method == "rccm" else 0.01
+    if config.method == "rccm":
+        return _train_rccm(config, args)
     out = Path(args.out)
     checkpoint = out.with_suffix(".ckpt")
     state = None
@@ -188,6 +204,46 @@ def cmd_train(args: argparse.Namespace) -> int:
     return 0
 
 
+def _train_rccm(config, args: argparse.Namespace) -> int:
+    """RCCM-P: the SDP metric search with its lambda line search, then the same verification."""
+    import torch
+
+    from tubeplan.certify.model_file import RCCMModel, save_model
+    from tubeplan.certify.polynomial import PolynomialMetric
+    from tubeplan.certify.rccm import metric_states, search_metric
+    from tubeplan.certify.verify import verify
+    from tubeplan.provenance import provenance
+    from tubeplan.systems import get_system
+
+    system = get_system(config.system)
+    sigma = system.sigma if config.sigma is None else config.sigma
+    print(f"RCCM-P SDP: {system.name}, degree {config.degree} in "
+          f"{', '.join(system.state_names[i] for i in metric_states(system))}, "
+          f"grid {config.grid} per state, output {'+'.join(config.outputs)}, sigma {sigma:g}")
+
+    def on_solve(result):
+        print(f"  lambda {result.lam:g}: {result.status}, alpha on the grid {result.alpha:.4g} "
+              f"({result.seconds:.1f} s)", flush=True)
+
+    search = search_metric(config, on_solve=on_solve)
+    best = search.best
+    metric = PolynomialMetric(search.basis, torch.as_tensor(best.W_coefficients), torch.as_tensor(best.Y_coefficients))
+    record = {"config": config.model_dump() | {"error_box": 1.0, "clip_to_domain": True},
+              "sdp": {"solves": [s.summary() for s in search.solves], "chosen_lam": best.lam,
+                      "grid_alpha": best.alpha, "grid_mu": best.mu},
+              "provenance": provenance(config.model_dump(), config.seed)}
+    model = RCCMModel(system, metric, best.lam, sigma, config.w_min, record)
+    report = verify(model, samples=args.verify_samples)
+    model.record["verification"] = report
+    model.record["tubes"] = {name: by_budget[str(args.budget)] for name, by_budget in report["tubes"].items()}
+    model.record["tube_budget"] = args.budget
+    out = Path(args.out)
+    save_model(out, model)
+    print(f"wrote {out}")
+    _print_report(report, args.budget)
+    return 0
+
+
 def _print_report(report: dict, budget: float) -> None:
     ccm = report.get("ccm")
     if ccm:
@@ -199,6 +255,9 @@ def _print_report(report: dict, budget: float) -> None:
           f"lambda {report['lam']:g}, sigma {report['sigma']:g}")
     print(f"  Q not negative definite at {report['q_not_negative_fraction']:.2%} of samples; "
           f"C3 violated at {report['c3_violation_fraction']:.2%}; max |C4| {report['c4_max_abs']:.3g}")
+    if report.get("gain") == "explicit":
+        print("  (explicit gain K = Y W^-1: the certificate is C1 and C2; C3 and C4, the conditions under which "
+              "a learned controller can realise such a gain, are reported for comparison only)")
     print(f"  {'output':<10} {'tube radius':>12} {'C1 viol.':>9} {'C2 viol.':>9}   (budget {budget:g})")
     for name, by_budget in report["tubes"].items():
         tube = by_budget[str(budget)]
@@ -419,17 +478,24 @@ def build_parser() -> argparse.ArgumentParser:
     simulate.add_argument("--out", help="write the report (JSON) to this file")
     simulate.set_defaults(handler=cmd_simulate)
 
-    train = commands.add_parser("train", help="train an NN-RCCM controller and metric, then verify it")
+    train = commands.add_parser("train", help="train an NN-RCCM controller and metric (or search an RCCM-P "
+                                                 "metric by SDP), then verify it")
     train.add_argument("system")
-    train.add_argument("--method", choices=["nnrccm", "nnccm"], default=None)
+    train.add_argument("--method", choices=["nnrccm", "nnccm", "rccm"], default=None,
+                       help="nnrccm (default), the NN-CCM baseline, or the SDP-searched RCCM-P baseline")
     train.add_argument("--output", help="training output z, e.g. position or position,input")
     train.add_argument("--objective", choices=["eigen", "paper"], default=None)
     train.add_argument("--config", help="YAML file of training settings (TrainConfig fields)")
     train.add_argument("--seed", type=int)
     train.add_argument("--epochs", type=int)
     train.add_argument("--samples", type=int)
+    train.add_argument("--degree", type=int, help="rccm: total degree of W and Y")
+    train.add_argument("--grid", type=int, help="rccm: grid points per metric state")
+    train.add_argument("--lambdas", type=float, nargs="+", help="rccm: contraction rates of the line search")
     train.add_argument("--verify-samples", type=int, default=100_000)
-    train.add_argument("--budget", type=float, default=0.01, help="violation budget of the recorded tubes")
+    train.add_argument("--budget", type=float, default=None,
+                       help="violation budget of the recorded tubes (default 0.01; 0 for rccm, whose grid "
+                            "certificate must hold at every fresh sample)")
     train.add_argument("--resume", action="store_true", help="continue from OUT's checkpoint")
     train.add_argument("--out", required=True)
     train.set_defaults(handler=cmd_train)

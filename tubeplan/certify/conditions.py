@@ -60,15 +60,23 @@ def _sym(a: torch.Tensor) -> torch.Tensor:
     return 0.5 * (a + a.transpose(-1, -2))
 
 
-def sample_terms(system, metric, controller, x, x_ref, u_ref, w, lam: float) -> SampleTerms:
-    """Evaluate the closed-loop quantities at a batch of samples (N, n), (N, n), (N, m), (N, p)."""
+def sample_terms(system, metric, controller, x, x_ref, u_ref, w, lam: float, gain=None) -> SampleTerms:
+    """Evaluate the closed-loop quantities at a batch of samples (N, n), (N, n), (N, m), (N, p).
+
+    K is du/dx of ``controller`` by autograd, or ``gain(x)`` (n,) -> (m, n) where the
+    controller's differential gain is given directly (RCCM-P: K(x) = Y(x) W(x)^-1 along the
+    geodesic, whatever x*).
+    """
 
     def per_sample(xi, xri, uri, wi):
-        def control(z):
-            u = controller(z, xri, uri)
-            return u, u
+        if gain is None:
+            def control(z):
+                u = controller(z, xri, uri)
+                return u, u
 
-        K, u = jacrev(control, has_aux=True)(xi)
+            K, u = jacrev(control, has_aux=True)(xi)
+        else:
+            K, u = gain(xi), controller(xi, xri, uri)
 
         def closed_rate(z):  # u and w held fixed: A = d xdot / dx
             rate = system.xdot(z, u, wi)

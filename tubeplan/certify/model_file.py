@@ -17,7 +17,9 @@ from safetensors import SafetensorError
 from safetensors.torch import load as load_tensors
 from safetensors.torch import save as save_tensors
 
+from tubeplan.certify.geodesic import GeodesicController
 from tubeplan.certify.networks import DualMetric, TrackingController
+from tubeplan.certify.polynomial import DifferentialGainController, PolynomialBasis, PolynomialMetric
 from tubeplan.io import atomic_write_bytes
 from tubeplan.systems import get_system
 from tubeplan.systems.base import ControlAffineSystem
@@ -113,11 +115,16 @@ class NumpyController:
         return u_ref + (phi2 @ np.tanh(phi1 @ error[..., None]))[..., 0]
 
 
-def save_model(path: str | Path, model: LearnedModel) -> None:
+def save_model(path: str | Path, model: LearnedModel | RCCMModel) -> None:
     """Write the model atomically."""
-    tensors = {f"metric.{k}": v.detach().contiguous() for k, v in model.metric.state_dict().items()}
-    tensors.update({f"controller.{k}": v.detach().contiguous() for k, v in model.controller.state_dict().items()})
     record = dict(model.record)
+    if isinstance(model, RCCMModel):
+        tensors = {"metric.W_coefficients": model.metric.W_coefficients.contiguous(),
+                   "metric.Y_coefficients": model.metric.Y_coefficients.contiguous()}
+        record["basis"] = model.metric.basis.as_dict()
+    else:
+        tensors = {f"metric.{k}": v.detach().contiguous() for k, v in model.metric.state_dict().items()}
+        tensors.update({f"controller.{k}": v.detach().contiguous() for k, v in model.controller.state_dict().items()})
     record.update(format=FORMAT, system=model.system.name, lam=model.lam, sigma=model.sigma, w_lb=model.w_lb,
                   system_description=model.system.describe())
     atomic_write_bytes(path, save_tensors(tensors, metadata={"tubeplan": json.dumps(record, allow_nan=True)}))
@@ -141,6 +148,8 @@ def load_model(path: str | Path) -> LearnedModel:
     if record.get("format") != FORMAT:
         raise ModelFileError(f"{path}: format {record.get('format')!r}, expected {FORMAT!r}")
     system = get_system(record["system"])
+    if record.get("config", {}).get("method") == "rccm":
+        return _load_rccm(path, system, tensors, record)
     hidden = tuple(record["config"]["hidden"])
     metric = DualMetric(system, record["w_lb"], hidden).double()
     controller = TrackingController(system, hidden).double()
@@ -152,3 +161,60 @@ def load_model(path: str | Path) -> LearnedModel:
     metric.eval()
     controller.eval()
     return LearnedModel(system, metric, controller, record["lam"], record["sigma"], record["w_lb"], record)
+
+
+def _load_rccm(path: Path, system: ControlAffineSystem, tensors: dict, record: dict) -> RCCMModel:
+    try:
+        b = record["basis"]
+        basis = PolynomialBasis(tuple(b["states"]), tuple(b["centre"]), tuple(b["half_width"]), int(b["degree"]))
+        W, Y = tensors["metric.W_coefficients"], tensors["metric.Y_coefficients"]
+    except KeyError as error:
+        raise ModelFileError(f"{path}: RCCM model without {error.args[0]!r}") from None
+    n, m = system.n, system.m
+    if W.shape != (basis.size, n, n) or Y.shape != (basis.size, m, n):
+        raise ModelFileError(f"{path}: coefficient shapes {tuple(W.shape)}, {tuple(Y.shape)} do not match a degree "
+                             f"{basis.degree} basis for {system.name}")
+    return RCCMModel(system, PolynomialMetric(basis, W.double(), Y.double()), record["lam"], record["sigma"],
+                     record["w_lb"], record)
+
+
+@dataclass
+class RCCMModel:
+    """An RCCM-P model: polynomial dual metric W(x) and gain K(x) = Y(x) W(x)^-1 found by the SDP
+    of :mod:`tubeplan.certify.rccm`, and the online geodesic controller.
+
+    ``u(x, x_ref, u_ref)`` and :meth:`numpy_controller` solve the geodesic problem (CasADi/Ipopt)
+    at every call; ``controller`` is the first-order form u* + K(x)(x - x*) that the verifier
+    uses only through its gain.
+    """
+
+    system: ControlAffineSystem
+    metric: PolynomialMetric
+    lam: float
+    sigma: float
+    w_lb: float
+    record: dict[str, Any] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        self.controller = DifferentialGainController(self.metric)
+
+    @property
+    def tubes(self) -> dict[str, dict[str, Any]]:
+        return self.record.get("tubes", {})
+
+    def gain(self, x: torch.Tensor) -> torch.Tensor:
+        """K(x) = Y(x) W(x)^-1, (..., n) -> (..., m, n)."""
+        return self.metric.gain(x)
+
+    def W(self, x: torch.Tensor) -> torch.Tensor:
+        return self.metric(x)
+
+    def numpy_controller(self, **options) -> GeodesicController:
+        """A fresh geodesic controller (it keeps warm starts per batch row)."""
+        return GeodesicController(self.system, self.metric.basis, self.metric.W_coefficients.numpy(),
+                                  self.metric.Y_coefficients.numpy(), **options)
+
+    def u(self, x: torch.Tensor, x_ref: torch.Tensor, u_ref: torch.Tensor) -> torch.Tensor:
+        law = self.numpy_controller()
+        return torch.as_tensor(law(x.detach().double().numpy(), x_ref.detach().double().numpy(),
+                                   u_ref.detach().double().numpy()))

@@ -28,7 +28,8 @@ def _terms_in_chunks(model, samples: Samples, lam: float, chunk: int = 4096):
     c3_max, c4_max = [], []
     for start in range(0, len(samples), chunk):
         part = samples.subset(slice(start, start + chunk))
-        terms = sample_terms(model.system, model.metric, model.controller, part.x, part.x_ref, part.u_ref, part.w, lam)
+        terms = sample_terms(model.system, model.metric, model.controller, part.x, part.x_ref, part.u_ref, part.w, lam,
+                             gain=getattr(model, "gain", None))
         c3, c4 = ccm_matrices(model.system, model.metric, part.x, lam)
         with torch.no_grad():
             parts.append(SampleTerms(*(t.detach() for t in (terms.u, terms.K, terms.A, terms.B, terms.Bw, terms.W,
@@ -70,12 +71,16 @@ def verify(
     # The sampled pairs cover a state's tube when the box is at least the tube radius, or (with
     # samples drawn inside X) when the box spans that state's whole range in X.
     width = system.X.high - system.X.low
-    covered = {s: bool(r <= error_box or (clip and error_box >= width[system.state_index(s)]))
+    # A gain that depends on x alone (RCCM-P) makes the conditions independent of x*: then
+    # every pair is covered once x ranges over X, whatever the box of x - x*.
+    reference_free = getattr(model, "gain", None) is not None and clip
+    covered = {s: bool(reference_free or r <= error_box or (clip and error_box >= width[system.state_index(s)]))
                for s, r in state_radii.items()}
     report_ccm = None
     if config.get("method") == "nnccm":
         report_ccm = ccm_report(model, fresh, budgets)
     return {
+        "gain": "explicit" if getattr(model, "gain", None) is not None else "autograd",
         "ccm": report_ccm,
         "lipschitz_grid": lipschitz_report(model, samples=min(samples, 2000), seed=seed),
         "samples": samples,

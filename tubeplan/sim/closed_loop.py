@@ -189,12 +189,18 @@ def simulate(
     dt: float = 0.01,
     x0: np.ndarray | None = None,
     runs: int | None = None,
+    control_hold: bool | None = None,
 ) -> SimulationResult:
     """Simulate ``runs`` closed loops over [0, horizon] with RK4 steps of ``dt``.
 
     x0 (n,) or (runs, n) is the actual initial state; it defaults to x*(0).  ``runs`` is
-    taken from the batch of x0 or of the nominal when not given.
+    taken from the batch of x0 or of the nominal when not given.  With ``control_hold`` the
+    controller runs once per step and its output is held over the step (a digital controller
+    at rate 1 / dt); the default is the controller's own ``sample_and_hold`` attribute (False
+    when absent: the controller is evaluated at every RK4 stage).
     """
+    if control_hold is None:
+        control_hold = bool(getattr(controller, "sample_and_hold", False))
     t_grid = time_grid(horizon, dt)
     if runs is None:
         candidates = [np.shape(x0)[0] if x0 is not None and np.ndim(x0) == 2 else None]
@@ -229,9 +235,14 @@ def simulate(
     x_start = x_ref0.copy() if x0 is None else _as_batch(x0, runs, n, "x0")
     system._check_numpy(x_start, n, "initial state")
 
+    held_control: list[np.ndarray] = []  # the controller's output of the current step (control_hold)
+
     def closed_loop(t: float, x_ref: np.ndarray, x: np.ndarray):
         x_ref_t, u_ref_t = reference(t, x_ref)
-        u = _as_batch(controller(x, x_ref_t, u_ref_t), runs, m, "controller output")
+        if held_control:
+            u = held_control[0]
+        else:
+            u = _as_batch(controller(x, x_ref_t, u_ref_t), runs, m, "controller output")
         w = _as_batch(disturbance(t, x), runs, p, "disturbance")
         return x_ref_t, u_ref_t, u, w
 
@@ -252,8 +263,11 @@ def simulate(
     for k, t in enumerate(t_grid):
         if hold:
             held_input[:] = [_as_batch(nominal.input_signal(t), runs, m, "nominal input")]
+        held_control.clear()
         x_ref_t, u_ref_t, u, w = closed_loop(t, state[0], state[1])
         xs[:, k], x_refs[:, k], us[:, k], u_refs[:, k], ws[:, k] = state[1], x_ref_t, u, u_ref_t, w
+        if control_hold:
+            held_control.append(u)
         if k + 1 < steps:
             state = rk4_step(rhs, t, state, dt)
     return SimulationResult(t=t_grid, x=xs, u=us, w=ws, x_ref=x_refs, u_ref=u_refs)

@@ -1,0 +1,219 @@
+"""RCCM-P baseline: polynomial metric, SDP data against a direct evaluation, the solved
+certificate on and off its grid, the geodesic controller, model files and the CLI."""
+
+from __future__ import annotations
+
+import casadi as ca
+import numpy as np
+import pytest
+import torch
+
+from tubeplan.certify.geodesic import GeodesicController, chebyshev_matrices, clenshaw_curtis
+from tubeplan.certify.model_file import ModelFileError, RCCMModel, load_model, save_model
+from tubeplan.certify.polynomial import PolynomialMetric
+from tubeplan.certify.rccm import (
+    GridPoints,
+    RCCMConfig,
+    _c1_data,
+    affinity_defect,
+    build_problem,
+    grid_points,
+    make_basis,
+    metric_states,
+    search_metric,
+)
+from tubeplan.certify.verify import verify
+from tubeplan.cli import main
+from tubeplan.sim.closed_loop import NominalInput, simulate
+from tubeplan.systems import get_system
+
+PVTOL = get_system("pvtol")
+SMALL = RCCMConfig(degree=2, grid=4, lambdas=[1.2])
+
+
+@pytest.fixture(scope="module")
+def small_model():
+    search = search_metric(SMALL)
+    metric = PolynomialMetric(search.basis, torch.as_tensor(search.best.W_coefficients),
+                              torch.as_tensor(search.best.Y_coefficients))
+    record = {"config": SMALL.model_dump() | {"error_box": 1.0, "clip_to_domain": True}}
+    return search, RCCMModel(PVTOL, metric, search.best.lam, 1.0, SMALL.w_min, record)
+
+
+def test_metric_states_of_pvtol_are_phi_and_vx():
+    assert [PVTOL.state_names[i] for i in metric_states(PVTOL)] == ["phi", "vx"]
+
+
+def test_basis_backends_agree_and_gradient_matches_finite_differences():
+    basis = make_basis(PVTOL, 4)
+    assert basis.size == 15 and basis.exponents[0].tolist() == [0, 0]
+    rng = np.random.default_rng(0)
+    x = PVTOL.X.sample(rng, 5)
+    values = basis.values(x)
+    assert np.allclose(values, basis.torch_values(torch.as_tensor(x)).numpy(), atol=1e-14)
+    point = ca.SX.sym("x", PVTOL.n)
+    casadi_values = ca.Function("m", [point], [ca.vertcat(*basis.casadi_values(point))])
+    assert np.allclose(values[0], np.asarray(casadi_values(x[0])).ravel(), atol=1e-14)
+    h = 1e-6
+    for j, state in enumerate(basis.states):
+        step = np.zeros(PVTOL.n)
+        step[state] = h
+        numeric = (basis.values(x + step) - basis.values(x - step)) / (2 * h)
+        assert np.allclose(basis.gradient(x)[..., j], numeric, atol=1e-7)
+
+
+def test_sdp_data_equal_a_direct_evaluation_of_the_dual_inequalities():
+    lam = 0.9
+    rng = np.random.default_rng(1)
+    basis = make_basis(PVTOL, 2)
+    x = PVTOL.X.sample(rng, 1)
+    w = rng.uniform(-1, 1, (1, 1))
+    linear, constant, dim = _c1_data(PVTOL, basis, GridPoints(x, w, x), lam)
+    problem = build_problem(PVTOL, RCCMConfig(degree=2, grid=2, lambdas=[lam]), lam)
+    theta = rng.standard_normal(dim)
+    W_c, Y_c, mu, _ = problem.unpack(theta)
+    # direct: W, Y, Wdot (finite differences of W along xdot), A by CasADi
+    W = np.einsum("k,kij->ij", basis.values(x)[0], W_c)
+    Y = np.einsum("k,kij->ij", basis.values(x)[0], Y_c)
+    u = np.zeros(2)
+    xdot = PVTOL.xdot(x[0], u, w[0])
+    h = 1e-6
+    W_at = lambda z: np.einsum("k,kij->ij", basis.values(z), W_c)  # noqa: E731
+    Wdot = (W_at(x[0] + h * xdot) - W_at(x[0] - h * xdot)) / (2 * h)
+    A = np.asarray(PVTOL.casadi_functions["A"](x[0], u, w[0]))
+    B, Bw = PVTOL.B(x[0]), PVTOL.Bw(x[0])
+    top = A @ W + B @ Y
+    direct = np.block([[top + top.T - Wdot + lam * W, Bw], [Bw.T, -mu * np.eye(1)]])
+    assert np.allclose((linear[0] @ theta + constant[0]).reshape(7, 7), direct, atol=1e-6)
+
+
+def test_vertex_enumeration_is_exact_for_pvtol():
+    assert affinity_defect(PVTOL, SMALL, 1.2) < 1e-10
+    points = grid_points(PVTOL, 3, 1.0)
+    assert len(points.x_grid) == 9 and len(points.x) == 9 * 8  # vertices of (vz, phidot, w)
+
+
+def test_solved_sdp_holds_on_its_grid_and_is_verified_off_it(small_model):
+    search, model = small_model
+    best = search.best
+    assert best.status in ("optimal", "optimal_inaccurate") and 0 < best.alpha < 1.0
+    data = build_problem(PVTOL, SMALL, best.lam)
+    theta = np.concatenate([
+        np.stack([W[np.triu_indices(6)] for W in best.W_coefficients]).ravel(),
+        best.Y_coefficients.ravel(), [best.mu, best.alpha]])
+    # the symmetric packing of unpack(): upper triangle row by row
+    W_back, _, _, _ = data.unpack(theta)
+    assert np.allclose(W_back, best.W_coefficients)
+    c1 = (np.einsum("pij,j->pi", data.c1_linear, theta) + data.c1_constant).reshape(-1, 7, 7)
+    assert np.linalg.eigvalsh(c1).max() < 1e-6
+    report = verify(model, samples=4000, outputs=["position", "input"])
+    assert report["gain"] == "explicit"
+    assert report["q_not_negative_fraction"] == 0.0
+    tube = report["tubes"]["position"]["0.0"]
+    # off the grid the certificate costs a little: within 25 % of the grid's alpha here
+    assert best.alpha * 0.9 < tube["alpha"] < best.alpha * 1.25
+    assert tube["c1_violation"] == 0.0 and tube["c2_violation"] == 0.0
+
+
+def test_clenshaw_curtis_integrates_polynomials_exactly():
+    s, weights = clenshaw_curtis(9)
+    assert s[0] == pytest.approx(0.0) and s[-1] == pytest.approx(1.0)
+    for k in range(9):
+        assert weights @ s ** k == pytest.approx(1.0 / (k + 1), abs=1e-12)
+    T, dT = chebyshev_matrices(4, s)
+    h = 1e-6
+    Tp, _ = chebyshev_matrices(4, s + h)
+    Tm, _ = chebyshev_matrices(4, s - h)
+    assert np.allclose(dT, (Tp - Tm) / (2 * h), atol=1e-6)
+
+
+def test_constant_metric_geodesic_is_the_straight_line():
+    basis = make_basis(PVTOL, 0)
+    rng = np.random.default_rng(2)
+    root = rng.standard_normal((6, 6))
+    W = root @ root.T + np.eye(6)
+    Y = rng.standard_normal((2, 6))
+    law = GeodesicController(PVTOL, basis, W[None], Y[None])
+    x_ref = np.array([0.0, 0.0, 0.1, 0.5, 0.0, 0.0])
+    x = x_ref + np.array([0.2, -0.1, 0.05, 0.1, -0.2, 0.1])
+    u = law(x, x_ref, np.zeros(2))
+    assert np.allclose(u, Y @ np.linalg.solve(W, x - x_ref), atol=1e-7)
+    solution, energy = law.geodesic(x, x_ref)
+    e = x - x_ref
+    assert energy == pytest.approx(e @ np.linalg.solve(W, e), rel=1e-7)
+    assert np.allclose(law.curve(solution, np.array([0.0, 0.5, 1.0])), [x_ref, (x + x_ref) / 2, x], atol=1e-8)
+
+
+def test_geodesic_controller_on_the_solved_metric(small_model):
+    _, model = small_model
+    law = model.numpy_controller()
+    x_ref = np.array([0.0, 0.0, 0.2, 1.0, 0.3, 0.1])
+    u_ref = PVTOL.equilibrium_input()
+    assert np.array_equal(law(x_ref, x_ref, u_ref), u_ref)
+    x = x_ref + np.array([0.3, -0.3, 0.3, -0.4, 0.3, -0.3])
+    solution, energy = law.geodesic(x, x_ref, row=5)
+    assert np.allclose(law.curve(solution, np.array([0.0, 1.0])), [x_ref, x], atol=1e-7)
+    straight = law.straight_line(x_ref, x)
+    straight_energy = float(law._feedback(straight)[1])
+    assert energy <= straight_energy + 1e-9  # a geodesic is no longer than the straight line
+    batch = law(np.stack([x, x_ref]), np.stack([x_ref, x_ref]), np.stack([u_ref, u_ref]))
+    assert batch.shape == (2, 2) and np.array_equal(batch[1], u_ref)
+    assert law.stats.failures == 0
+
+
+def test_control_hold_evaluates_the_controller_once_per_step():
+    calls = []
+
+    def counting(x, x_ref, u_ref):
+        calls.append(1)
+        return u_ref
+
+    nominal = NominalInput(PVTOL.equilibrium_state, lambda t: PVTOL.equilibrium_input())
+    zero = lambda t, x: np.zeros((x.shape[0], 1))  # noqa: E731
+    simulate(PVTOL, counting, nominal, zero, 0.1, 0.01, control_hold=True)
+    held = len(calls)
+    calls.clear()
+    simulate(PVTOL, counting, nominal, zero, 0.1, 0.01)
+    assert held == 11 and len(calls) == 11 + 4 * 10
+
+
+def test_rccm_model_round_trip_and_clear_errors(small_model, tmp_path):
+    _, model = small_model
+    path = tmp_path / "rccm.safetensors"
+    save_model(path, model)
+    back = load_model(path)
+    assert isinstance(back, RCCMModel)
+    x = torch.as_tensor(PVTOL.X.sample(np.random.default_rng(3), 4))
+    assert torch.allclose(back.W(x), model.W(x)) and torch.allclose(back.gain(x), model.gain(x))
+    broken = RCCMModel(PVTOL, model.metric, model.lam, 1.0, 1e-3, {"config": {"method": "rccm"}})
+    save_model(path, broken)
+    record_path = tmp_path / "no_basis.safetensors"
+    data = path.read_bytes().replace(b'\\"basis\\"', b'\\"bases\\"')  # same length: the header stays valid
+    assert data != path.read_bytes()
+    record_path.write_bytes(data)
+    with pytest.raises(ModelFileError, match="without 'basis'"):
+        load_model(record_path)
+
+
+def test_cli_train_rccm_writes_a_verified_model(tmp_path, capsys):
+    out = tmp_path / "rccm.safetensors"
+    code = main(["train", "pvtol", "--method", "rccm", "--degree", "2", "--grid", "4", "--lambdas", "1.0", "1.2",
+                 "--verify-samples", "2000", "--out", str(out)])
+    assert code == 0
+    text = capsys.readouterr().out
+    assert "lambda 1: " in text and "lambda 1.2: " in text and "explicit gain" in text
+    model = load_model(out)
+    assert model.record["sdp"]["chosen_lam"] in (1.0, 1.2)
+    assert model.record["tube_budget"] == 0.0
+    # a 4 x 4 grid of degree 2 is coarse: Q may fail at an odd fresh sample off the grid, and the
+    # recorded tube at budget 0 is then infinite with that fraction beside it (never hidden)
+    position = model.tubes["position"]
+    assert position["q_not_negative"] < 0.01
+    assert (position["alpha"] < 1.0) == (position["q_not_negative"] == 0.0)
+
+
+def test_cli_rejects_options_of_the_other_methods(tmp_path, capsys):
+    assert main(["train", "pvtol", "--method", "rccm", "--epochs", "3", "--out", str(tmp_path / "m")]) == 2
+    assert "--epochs applies to the learned methods" in capsys.readouterr().err
+    assert main(["train", "pvtol", "--degree", "3", "--out", str(tmp_path / "m")]) == 2
+    assert "--degree applies to --method rccm only" in capsys.readouterr().err

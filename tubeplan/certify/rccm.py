@@ -1,0 +1,329 @@
+"""RCCM-P baseline: a robust control contraction metric found by convex optimisation (Zhao et al.
+2022), the paper's third row.
+
+The dual metric W(x) and Y(x) = K(x) W(x) are polynomials in the metric states: the unactuated
+states that the dynamics depend on (PVTOL: phi and vx).  For a fixed contraction rate lambda the
+two RCCM inequalities in dual variables (DESIGN.md section 4) are linear in the coefficients and
+in (mu, alpha):
+
+    C1d = [[A W + B Y + (A W + B Y)^T - Wdot + lambda W, Bw], [Bw^T, -mu I]]  <= 0
+    C2d = [[lambda W, (C W + D Y)^T], [C W + D Y, alpha I]]                   >= 0,  alpha >= mu
+
+(C2d is the Schur form of C2; its (alpha - mu) I block is the scalar alpha >= mu.)  They are
+enforced on a grid over the metric states times the vertices of the box of the remaining
+dynamics states and of the disturbance box: C1d is affine in each of those separately when W
+depends on the metric states only (checked numerically when the problem is built), so its
+vertices cover the box exactly; only the metric states need a grid, and the result is checked
+off the grid by the verifier.  alpha is minimised by an SDP (cvxpy with Clarabel or SCS), for
+each lambda of a line search.  The tube of output z is alpha sigma.
+"""
+
+from __future__ import annotations
+
+import itertools
+import time
+import warnings
+from dataclasses import dataclass, field
+from typing import Literal
+
+import numpy as np
+from pydantic import BaseModel, ConfigDict, Field
+
+from tubeplan.certify.polynomial import PolynomialBasis
+from tubeplan.systems import get_system
+from tubeplan.systems.base import ControlAffineSystem
+
+
+class RCCMConfig(BaseModel):
+    """Settings of the SDP metric search; the defaults reproduce the figures of DESIGN.md section 9."""
+
+    model_config = ConfigDict(extra="forbid")
+
+    system: str = "pvtol"
+    method: Literal["rccm"] = "rccm"
+    outputs: list[str] = Field(default_factory=lambda: ["position", "input"], min_length=1)
+    """Output z whose gain alpha is minimised (stacked): ``position,input`` gives a plannable
+    design; ``position`` alone buys a smaller position tube with unbounded gains."""
+    degree: int = Field(4, ge=0, le=8)
+    """Total degree of W and Y in the metric states."""
+    grid: int = Field(9, ge=2, le=60)
+    """Grid points per metric state (end points included)."""
+    lambdas: list[float] = Field(default_factory=lambda: [1.2], min_length=1)
+    """Contraction rates of the line search; the one with the smallest alpha is kept."""
+    sigma: float | None = Field(None, ge=0)
+    """Disturbance bound (default: the system's)."""
+    w_min: float = Field(1e-3, gt=0)
+    """W >= w_min I at the grid points (strict positivity)."""
+    margin: float = Field(0.0, ge=0)
+    """C1d <= -margin I at the grid points."""
+    solver: Literal["CLARABEL", "SCS"] = "CLARABEL"
+    seed: int = 0
+    """Unused by the SDP (deterministic); recorded for the model file's provenance."""
+
+
+def metric_states(system: ControlAffineSystem) -> tuple[int, ...]:
+    """The unactuated states that the dynamics depend on (PVTOL: phi, vx)."""
+    actuated = set(system.actuated_states)
+    return tuple(i for i in system.dynamics_states if i not in actuated)
+
+
+def check_structure(system: ControlAffineSystem) -> None:
+    """The dual inequalities are linear in (W, Y) and free of u only when B is constant and W
+    depends on unactuated states (then d_b W = 0 and Wdot does not involve u)."""
+    if not system.input_matrix_is_constant:
+        raise NotImplementedError(f"{system.name}: the RCCM SDP here needs a constant input matrix B")
+    if not metric_states(system):
+        raise NotImplementedError(f"{system.name}: no unactuated state enters the dynamics; nothing to grid")
+
+
+def make_basis(system: ControlAffineSystem, degree: int) -> PolynomialBasis:
+    states = metric_states(system)
+    return PolynomialBasis(states, tuple(float(system.X.center[i]) for i in states),
+                           tuple(float(system.X.half_width[i]) for i in states), degree)
+
+
+def _symmetric_basis(n: int) -> np.ndarray:
+    """(n (n + 1) / 2, n, n) unit symmetric matrices."""
+    out = []
+    for i in range(n):
+        for j in range(i, n):
+            e = np.zeros((n, n))
+            e[i, j] = e[j, i] = 1.0
+            out.append(e)
+    return np.array(out)
+
+
+@dataclass(frozen=True)
+class GridPoints:
+    """The points where the inequalities are imposed: x (P, n) and w (P, p) for C1d (grid x
+    vertices), x_grid (G, n) for C2d and W > 0."""
+
+    x: np.ndarray
+    w: np.ndarray
+    x_grid: np.ndarray
+
+
+def grid_points(system: ControlAffineSystem, grid: int, sigma: float) -> GridPoints:
+    states = metric_states(system)
+    others = [i for i in system.dynamics_states if i not in states]
+    axes = [np.linspace(system.X.low[i], system.X.high[i], grid) for i in states]
+    base = np.tile(system.X.center, (grid ** len(states), 1))
+    for column, values in zip(states, (a.ravel() for a in np.meshgrid(*axes, indexing="ij"))):
+        base[:, column] = values
+    corners = list(itertools.product(*([system.X.low[i], system.X.high[i]] for i in others),
+                                     *([-sigma, sigma] for _ in range(system.p))))
+    xs, ws = [], []
+    for corner in corners:
+        x = base.copy()
+        x[:, others] = corner[: len(others)]
+        xs.append(x)
+        ws.append(np.tile(corner[len(others):], (len(base), 1)))
+    return GridPoints(np.concatenate(xs), np.concatenate(ws).reshape(-1, system.p), base)
+
+
+@dataclass
+class DualProblemData:
+    """The inequalities as affine maps of theta = [W coefficients, Y coefficients, mu, alpha]:
+    C1d(point) = reshape(c1_linear[point] @ theta + c1_constant[point]) and likewise C2d."""
+
+    basis: PolynomialBasis
+    n: int
+    m: int
+    p: int
+    k: int
+    c1_linear: np.ndarray  # (P, (n + p)^2, dim)
+    c1_constant: np.ndarray  # (P, (n + p)^2)
+    c2_linear: np.ndarray  # (G, (n + k)^2, dim)
+    w_linear: np.ndarray  # (G, n^2, dim)
+    dim: int
+
+    def unpack(self, theta: np.ndarray) -> tuple[np.ndarray, np.ndarray, float, float]:
+        """theta -> W coefficients (K, n, n), Y coefficients (K, m, n), mu, alpha."""
+        K, n, m = self.basis.size, self.n, self.m
+        sym = _symmetric_basis(n)
+        nw = K * len(sym)
+        W = np.einsum("ks,sij->kij", theta[:nw].reshape(K, len(sym)), sym)
+        Y = theta[nw:nw + K * m * n].reshape(K, m, n)
+        return W, Y, float(theta[-2]), float(theta[-1])
+
+
+def _c1_data(system, basis, points: GridPoints, lam: float):
+    n, m, p = system.n, system.m, system.p
+    K = basis.size
+    sym = _symmetric_basis(n)
+    ny = m * n
+    dim = K * len(sym) + K * ny + 2
+    funcs = system.casadi_functions
+    u0 = np.zeros(m)
+    P = len(points.x)
+    A = np.array([np.asarray(funcs["A"](x, u0, w)) for x, w in zip(points.x, points.w)])
+    B = np.asarray(system.B(points.x[0]))
+    Bw = system.Bw(points.x)  # (P, n, p)
+    xdot = system.xdot(points.x, np.tile(u0, (P, 1)), points.w)  # metric states: free of u
+    mvals = basis.values(points.x)  # (P, K)
+    mdot = np.einsum("pkd,pd->pk", basis.gradient(points.x), xdot[:, list(basis.states)])
+    AE = np.einsum("pij,sjk->psik", A, sym)
+    T = AE + AE.transpose(0, 1, 3, 2) + lam * sym[None]  # (P, S, n, n)
+    w_part = mvals[:, :, None, None, None] * T[:, None] - mdot[:, :, None, None, None] * sym[None, None]
+    unit_y = np.eye(ny).reshape(ny, m, n)
+    BE = np.einsum("ij,sjk->sik", B, unit_y)  # (ny, n, n)
+    y_part = mvals[:, :, None, None, None] * (BE + BE.transpose(0, 2, 1))[None, None]
+    size = n + p
+    linear = np.zeros((P, size, size, dim))
+    linear[:, :n, :n, : K * len(sym)] = w_part.reshape(P, K * len(sym), n, n).transpose(0, 2, 3, 1)
+    linear[:, :n, :n, K * len(sym): K * len(sym) + K * ny] = y_part.reshape(P, K * ny, n, n).transpose(0, 2, 3, 1)
+    linear[:, n:, n:, -2] = -np.eye(p)
+    constant = np.zeros((P, size, size))
+    constant[:, :n, n:] = Bw
+    constant[:, n:, :n] = Bw.transpose(0, 2, 1)
+    return linear.reshape(P, size * size, dim), constant.reshape(P, size * size), dim
+
+
+def _c2_data(system, basis, x_grid, output, lam, dim):
+    n, m = system.n, system.m
+    K = basis.size
+    sym = _symmetric_basis(n)
+    ny = m * n
+    k = output.C.shape[0]
+    G = len(x_grid)
+    mvals = basis.values(x_grid)
+    size = n + k
+    linear = np.zeros((G, size, size, dim))
+    # W part: top-left lambda W, bottom-left C W
+    top = lam * mvals[:, :, None, None, None] * sym[None, None]  # (G, K, S, n, n)
+    bottom = mvals[:, :, None, None, None] * np.einsum("ij,sjk->sik", output.C, sym)[None, None]
+    nw = K * len(sym)
+    linear[:, :n, :n, :nw] = top.reshape(G, nw, n, n).transpose(0, 2, 3, 1)
+    lower = bottom.reshape(G, nw, k, n).transpose(0, 2, 3, 1)
+    linear[:, n:, :n, :nw] = lower
+    linear[:, :n, n:, :nw] = lower.transpose(0, 2, 1, 3)
+    unit_y = np.eye(ny).reshape(ny, m, n)
+    dy = mvals[:, :, None, None, None] * np.einsum("ij,sjk->sik", output.D, unit_y)[None, None]  # (G, K, ny, k, n)
+    lower_y = dy.reshape(G, K * ny, k, n).transpose(0, 2, 3, 1)
+    linear[:, n:, :n, nw:nw + K * ny] = lower_y
+    linear[:, :n, n:, nw:nw + K * ny] = lower_y.transpose(0, 2, 1, 3)
+    linear[:, n:, n:, -1] = np.eye(k)
+    w_linear = np.zeros((G, n, n, dim))
+    w_linear[..., :nw] = (mvals[:, :, None, None, None] * sym[None, None]).reshape(G, nw, n, n).transpose(0, 2, 3, 1)
+    return linear.reshape(G, size * size, dim), w_linear.reshape(G, n * n, dim), k
+
+
+def build_problem(system: ControlAffineSystem, config: RCCMConfig, lam: float) -> DualProblemData:
+    check_structure(system)
+    sigma = system.sigma if config.sigma is None else config.sigma
+    basis = make_basis(system, config.degree)
+    points = grid_points(system, config.grid, sigma)
+    c1_linear, c1_constant, dim = _c1_data(system, basis, points, lam)
+    output = system.output(config.outputs)
+    c2_linear, w_linear, k = _c2_data(system, basis, points.x_grid, output, lam, dim)
+    return DualProblemData(basis, system.n, system.m, system.p, k, c1_linear, c1_constant, c2_linear, w_linear, dim)
+
+
+def affinity_defect(system: ControlAffineSystem, config: RCCMConfig, lam: float, trials: int = 8,
+                    seed: int = 0) -> float:
+    """Largest relative deviation of C1d from affinity in each vertex coordinate (other dynamics
+    states and w), at random points; ~1e-15 when vertex enumeration is exact."""
+    check_structure(system)
+    rng = np.random.default_rng(seed)
+    basis = make_basis(system, config.degree)
+    sigma = system.sigma if config.sigma is None else config.sigma
+    states = metric_states(system)
+    others = [i for i in system.dynamics_states if i not in states]
+    worst = 0.0
+    for _ in range(trials):
+        x = system.X.sample(rng, 1)[0]
+        w = rng.uniform(-sigma, sigma, system.p)
+        for coordinate in range(len(others) + system.p):
+            triple = []
+            for value in (-1.0, 0.0, 1.0):
+                xi, wi = x.copy(), w.copy()
+                if coordinate < len(others):
+                    i = others[coordinate]
+                    xi[i] = system.X.center[i] + value * system.X.half_width[i]
+                else:
+                    wi[coordinate - len(others)] = value * sigma
+                lin, const, _ = _c1_data(system, basis, GridPoints(xi[None], wi[None], xi[None]), lam)
+                triple.append(np.concatenate([lin[0].ravel(), const[0]]))
+            lo, mid, hi = triple
+            scale = max(np.abs(lo).max(), np.abs(hi).max(), 1e-12)
+            worst = max(worst, float(np.abs(mid - 0.5 * (lo + hi)).max() / scale))
+    return worst
+
+
+@dataclass
+class SDPResult:
+    """One solve at one lambda."""
+
+    lam: float
+    status: str
+    alpha: float
+    mu: float
+    seconds: float
+    W_coefficients: np.ndarray | None = None
+    Y_coefficients: np.ndarray | None = None
+
+    def summary(self) -> dict:
+        return {"lam": self.lam, "status": self.status, "alpha": self.alpha, "mu": self.mu, "seconds": self.seconds}
+
+
+def solve_sdp(system: ControlAffineSystem, config: RCCMConfig, lam: float) -> SDPResult:
+    """Minimise alpha subject to C1d <= -margin I, C2d >= 0, alpha >= mu, W >= w_min I on the grid."""
+    import cvxpy as cp
+
+    start = time.perf_counter()
+    data = build_problem(system, config, lam)
+    theta = cp.Variable(data.dim)
+    n, p, k = data.n, data.p, data.k
+    constraints = []
+    size1 = n + p
+    eye1 = np.eye(size1)
+    for lin, const in zip(data.c1_linear, data.c1_constant):
+        S = cp.reshape(lin @ theta + const, (size1, size1), order="C")
+        constraints.append(0.5 * (S + S.T) + config.margin * eye1 << 0)
+    size2 = n + k
+    for lin in data.c2_linear:
+        S = cp.reshape(lin @ theta, (size2, size2), order="C")
+        constraints.append(0.5 * (S + S.T) >> 0)
+    for lin in data.w_linear:
+        S = cp.reshape(lin @ theta, (n, n), order="C")
+        constraints.append(0.5 * (S + S.T) >> config.w_min * np.eye(n))
+    constraints.append(theta[-1] >= theta[-2])
+    constraints.append(theta[-2] >= 0)
+    problem = cp.Problem(cp.Minimize(theta[-1]), constraints)
+    try:
+        with warnings.catch_warnings():  # an inaccurate solve is reported by its status, then verified
+            warnings.simplefilter("ignore", UserWarning)
+            problem.solve(solver=config.solver)
+    except cp.error.SolverError as error:
+        return SDPResult(lam, f"solver_error: {error}", float("inf"), float("inf"), time.perf_counter() - start)
+    seconds = time.perf_counter() - start
+    if theta.value is None or problem.status not in ("optimal", "optimal_inaccurate"):
+        return SDPResult(lam, str(problem.status), float("inf"), float("inf"), seconds)
+    W, Y, mu, alpha = data.unpack(np.asarray(theta.value))
+    return SDPResult(lam, str(problem.status), alpha, mu, seconds, W, Y)
+
+
+@dataclass
+class SearchResult:
+    """The line search over lambda: every solve, and the best one."""
+
+    basis: PolynomialBasis
+    best: SDPResult
+    solves: list[SDPResult] = field(default_factory=list)
+
+
+def search_metric(config: RCCMConfig, on_solve=None) -> SearchResult:
+    """Solve the SDP at every lambda of ``config.lambdas`` and keep the smallest alpha."""
+    system = get_system(config.system)
+    check_structure(system)
+    solves = []
+    for lam in config.lambdas:
+        result = solve_sdp(system, config, lam)
+        solves.append(result)
+        if on_solve is not None:
+            on_solve(result)
+    feasible = [s for s in solves if s.W_coefficients is not None]
+    if not feasible:
+        raise RuntimeError("no lambda gave a feasible SDP: " + "; ".join(f"{s.lam:g}: {s.status}" for s in solves))
+    best = min(feasible, key=lambda s: s.alpha)
+    return SearchResult(make_basis(system, config.degree), best, solves)
