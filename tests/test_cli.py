@@ -147,6 +147,7 @@ def test_refine_updates_tubes_at_another_rate(tmp_path, capsys):
 def test_benchmark_commands_print_figures(capsys):
     assert main(["benchmark", "controller", "--repeats", "50"]) == 0
     text = capsys.readouterr().out
-    assert "numpy  median" in text and "ratio torch / numpy" in text
+    lines = [line for line in text.splitlines() if "median" in line]
+    assert len(lines) == 2 and "(torch)" in lines[1] and "x1.0 of the first" in lines[0]
     assert main(["benchmark", "plan", "scenarios/wall.yaml", "--repeats", "1"]) == 0
     assert "infeasible" in capsys.readouterr().out

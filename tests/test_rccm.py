@@ -217,3 +217,13 @@ def test_cli_rejects_options_of_the_other_methods(tmp_path, capsys):
     assert "--epochs applies to the learned methods" in capsys.readouterr().err
     assert main(["train", "pvtol", "--degree", "3", "--out", str(tmp_path / "m")]) == 2
     assert "--degree applies to --method rccm only" in capsys.readouterr().err
+
+
+def test_controller_benchmark_compares_rccm_and_learned_side_by_side(small_model, tmp_path, capsys):
+    _, model = small_model
+    path = tmp_path / "rccm.safetensors"
+    save_model(path, model)
+    assert main(["benchmark", "controller", "--model", "models/pvtol_nnrccm_p.safetensors", "--model", str(path),
+                 "--repeats", "40"]) == 0
+    lines = [line for line in capsys.readouterr().out.splitlines() if "median" in line]
+    assert len(lines) == 3 and str(path) in lines[1] and "(torch)" in lines[2]  # no torch row for the geodesic one

@@ -318,26 +318,34 @@ def cmd_benchmark(args: argparse.Namespace) -> int:
     from tubeplan.evaluate import benchmarks
     from tubeplan.evaluate.plan_run import DEFAULT_MODEL
 
-    model_path = Path(args.model) if args.model else MODELS_DIR / DEFAULT_MODEL
-    model = load_model(model_path)
+    model_paths = [Path(m) for m in (args.model or [str(MODELS_DIR / DEFAULT_MODEL)])]
+    models = {str(path): load_model(path) for path in model_paths}
     if args.what == "controller":
-        result = benchmarks.controller_cost(model, repeats=args.repeats)
-        print(f"controller cost per call, one state, {result['calls']} calls ({model_path}):")
-        for name in ("numpy", "torch"):
-            print(f"  {name:<6} median {result[name]['median_s'] * 1e6:8.2f} us   p90 {result[name]['p90_s'] * 1e6:8.2f} us")
-        print(f"  ratio torch / numpy: {result['torch']['median_s'] / result['numpy']['median_s']:.1f}")
-    else:
-        paths = [Path(p) for p in args.scenarios] or sorted(Path("scenarios").glob("*.yaml"))
-        rows = benchmarks.planning_time(paths, model, model_path, repeats=args.repeats)
-        print(f"scenario file to solved trajectory, {args.repeats} runs each ({model_path}):")
-        print(f"  {'scenario':<20} {'status':<14} {'median':>8} {'min':>8} {'max':>8} {'OMPL':>8} {'Ipopt':>8} {'check':>8}")
-        for row in rows:
-            if "median_s" not in row:
-                print(f"  {row['scenario']:<20} {row['status']:<14} {row['reason']}")
-                continue
-            print(f"  {row['scenario']:<20} {row['status']:<14} {row['median_s']:8.3f} {row['min_s']:8.3f} "
-                  f"{row['max_s']:8.3f} {row['seed_median_s']:8.3f} {row['solve_median_s']:8.3f} "
-                  f"{row['check_median_s']:8.3f}")
+        repeats = args.repeats if args.repeats is not None else 2000
+        result = benchmarks.controller_cost(models, repeats=repeats)
+        print(f"controller cost per call, one state per call along a tracking run, {result['calls']} calls, "
+              "the controllers taking turns in blocks:")
+        names = [k for k in result if k != "calls"]
+        base = result[names[0]]["median_s"]
+        for name in names:
+            r = result[name]
+            print(f"  {name:<45} median {r['median_s'] * 1e6:10.1f} us   p10 {r['p10_s'] * 1e6:10.1f}   "
+                  f"p90 {r['p90_s'] * 1e6:10.1f}   x{r['median_s'] / base:.1f} of the first")
+        return 0
+    model_path = model_paths[0]
+    model = models[str(model_path)]
+    args.repeats = args.repeats if args.repeats is not None else 5
+    paths = [Path(p) for p in args.scenarios] or sorted(Path("scenarios").glob("*.yaml"))
+    rows = benchmarks.planning_time(paths, model, model_path, repeats=args.repeats)
+    print(f"scenario file to solved trajectory, {args.repeats} runs each ({model_path}):")
+    print(f"  {'scenario':<20} {'status':<14} {'median':>8} {'min':>8} {'max':>8} {'OMPL':>8} {'Ipopt':>8} {'check':>8}")
+    for row in rows:
+        if "median_s" not in row:
+            print(f"  {row['scenario']:<20} {row['status']:<14} {row['reason']}")
+            continue
+        print(f"  {row['scenario']:<20} {row['status']:<14} {row['median_s']:8.3f} {row['min_s']:8.3f} "
+              f"{row['max_s']:8.3f} {row['seed_median_s']:8.3f} {row['solve_median_s']:8.3f} "
+              f"{row['check_median_s']:8.3f}")
     return 0
 
 
@@ -523,8 +531,11 @@ def build_parser() -> argparse.ArgumentParser:
     bench = commands.add_parser("benchmark", help="print measured speed figures (medians)")
     bench.add_argument("what", choices=["controller", "plan"])
     bench.add_argument("scenarios", nargs="*", help="scenario files for `plan` (default: scenarios/*.yaml)")
-    bench.add_argument("--model", help="model file (default: the shipped NN-RCCM-P model)")
-    bench.add_argument("--repeats", type=int, default=5)
+    bench.add_argument("--model", action="append",
+                       help="model file (repeat to compare controllers side by side; default: the shipped "
+                            "NN-RCCM-P model)")
+    bench.add_argument("--repeats", type=int, help="calls (controller, default 2000) or runs per scenario "
+                                                    "(plan, default 5)")
     bench.set_defaults(handler=cmd_benchmark)
 
     batch = commands.add_parser("batch", help="plan every scenario with every model (feasibility table)")

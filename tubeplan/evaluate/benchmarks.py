@@ -11,32 +11,56 @@ import numpy as np
 import torch
 
 
-def controller_cost(model, repeats: int = 2000, seed: int = 0) -> dict[str, Any]:
-    """Seconds per call of the numpy controller and of the torch controller, one state each."""
-    system = model.system
+def controller_cost(models: dict[str, Any], repeats: int = 2000, seed: int = 0, blocks: int = 10) -> dict[str, Any]:
+    """Seconds per call of each model's numpy controller (and, for the learned ones, of the torch
+    controller) on the same states, one state per call, in ``blocks`` blocks of consecutive calls
+    that the models take in turns, so that they share the machine's state.
+
+    The states follow a tracking run (a reference from the paper's generator and a smooth error
+    of up to 0.3 per state), as a control loop calls its controller: the geodesic controller's
+    warm start is part of its design.
+    """
+    from tubeplan.sim.reference import sample_references
+
+    first = next(iter(models.values()))
+    system = first.system
+    dt = 0.01
+    reference = sample_references(system, 1, horizon=repeats * dt, dt=dt, seed=seed)
+    from tubeplan.sim.closed_loop import simulate
+
+    hover = simulate(system, lambda x, xr, ur: ur, reference, lambda t, x: np.zeros((1, system.p)), repeats * dt, dt)
+    x_ref, u_ref = hover.x_ref[0, :repeats], hover.u_ref[0, :repeats]
     rng = np.random.default_rng(seed)
-    x_ref = system.X.sample(rng, repeats)
-    x = x_ref + rng.uniform(-0.3, 0.3, x_ref.shape)
-    u_ref = system.U.sample(rng, repeats)
-    fast = model.numpy_controller()
-    timings: dict[str, list[float]] = {"numpy": [], "torch": []}
-    xt, xrt, urt = (torch.as_tensor(a) for a in (x, x_ref, u_ref))
-    for _ in range(3):  # warm-up
-        fast(x[0], x_ref[0], u_ref[0])
-    # The arguments are split per call beforehand so that only the controller is timed.
+    phase = rng.uniform(0, 2 * np.pi, system.n)
+    t = np.arange(repeats)[:, None] * dt
+    x = np.clip(x_ref + 0.3 * np.sin(0.7 * t + phase), system.X.low, system.X.high)
     states = [(x[i].copy(), x_ref[i].copy(), u_ref[i].copy()) for i in range(repeats)]
-    tensors = [(xt[i].clone(), xrt[i].clone(), urt[i].clone()) for i in range(repeats)]
-    for args in states:
-        start = time.perf_counter()
-        fast(*args)
-        timings["numpy"].append(time.perf_counter() - start)
+    laws = {name: model.numpy_controller() for name, model in models.items()}
+    timings: dict[str, list[float]] = {name: [] for name in laws}
+    torch_models = {name: m for name, m in models.items() if isinstance(getattr(m, "controller", None), torch.nn.Module)
+                    and not hasattr(m, "gain")}
+    timings |= {f"{name} (torch)": [] for name in torch_models}
+    for law in laws.values():  # warm-up
+        law(*states[0])
+    # Blocks of consecutive calls, the controllers taking turns block by block: side by side in one
+    # run, without one controller's solver evicting the other's caches at every call.
+    block = max(1, repeats // blocks)
     with torch.no_grad():
-        for args in tensors:
-            start = time.perf_counter()
-            model.controller(*args)
-            timings["torch"].append(time.perf_counter() - start)
-    return {name: {"median_s": statistics.median(values), "p90_s": float(np.quantile(values, 0.9))}
-            for name, values in timings.items()} | {"calls": repeats}
+        for first_call in range(0, repeats, block):
+            chunk = states[first_call:first_call + block]
+            for name, law in laws.items():
+                for args in chunk:
+                    start = time.perf_counter()
+                    law(*args)
+                    timings[name].append(time.perf_counter() - start)
+            for name, model in torch_models.items():
+                for args in chunk:
+                    tensors = tuple(torch.as_tensor(a) for a in args)
+                    start = time.perf_counter()
+                    model.controller(*tensors)
+                    timings[f"{name} (torch)"].append(time.perf_counter() - start)
+    return {name: {"median_s": statistics.median(values), "p10_s": float(np.quantile(values, 0.1)),
+                   "p90_s": float(np.quantile(values, 0.9))} for name, values in timings.items()} | {"calls": repeats}
 
 
 def planning_time(scenario_paths: list[Path], model, model_path: Path, repeats: int = 5) -> list[dict[str, Any]]:
