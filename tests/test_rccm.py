@@ -227,3 +227,14 @@ def test_controller_benchmark_compares_rccm_and_learned_side_by_side(small_model
                  "--repeats", "40"]) == 0
     lines = [line for line in capsys.readouterr().out.splitlines() if "median" in line]
     assert len(lines) == 3 and str(path) in lines[1] and "(torch)" in lines[2]  # no torch row for the geodesic one
+
+
+def test_tube_table_lists_every_method_side_by_side(capsys):
+    shipped = ["models/pvtol_nnrccm_p.safetensors", "models/pvtol_nnccm.safetensors", "models/pvtol_rccm_p.safetensors"]
+    assert main(["benchmark", "tubes", *[arg for path in shipped for arg in ("--model", path)]]) == 0
+    text = capsys.readouterr().out
+    rows = {line.split()[0]: line.split() for line in text.splitlines() if line.strip().startswith("models/")}
+    assert [rows[path][1] for path in shipped] == ["nnrccm", "nnccm", "rccm"]
+    recorded = load_model(shipped[2]).tubes["position"]["alpha"]
+    assert float(rows[shipped[2]][5]) == pytest.approx(recorded, rel=1e-3)  # the position column
+    assert "its own CCM tube for all states" in text

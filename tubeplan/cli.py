@@ -332,6 +332,9 @@ def cmd_benchmark(args: argparse.Namespace) -> int:
             print(f"  {name:<45} median {r['median_s'] * 1e6:10.1f} us   p10 {r['p10_s'] * 1e6:10.1f}   "
                   f"p90 {r['p90_s'] * 1e6:10.1f}   x{r['median_s'] / base:.1f} of the first")
         return 0
+    if args.what == "tubes":
+        _print_tube_table(models)
+        return 0
     model_path = model_paths[0]
     model = models[str(model_path)]
     args.repeats = args.repeats if args.repeats is not None else 5
@@ -347,6 +350,31 @@ def cmd_benchmark(args: argparse.Namespace) -> int:
               f"{row['max_s']:8.3f} {row['seed_median_s']:8.3f} {row['solve_median_s']:8.3f} "
               f"{row['check_median_s']:8.3f}")
     return 0
+
+
+def _print_tube_table(models: dict) -> None:
+    """The verified tubes recorded in each model file, side by side (radius at the model's sigma)."""
+    names: list[str] = []
+    for model in models.values():
+        names += [name for name in model.tubes if name not in names]
+    print("verified tube radii recorded in the model files (tubeplan verify MODEL re-checks them):")
+    header = f"  {'model':<45} {'method':<7} {'lambda':>6} {'budget':>6}  {'Q not ND':>8}"
+    print(header + "".join(f" {name:>9}" for name in names))
+    for path, model in models.items():
+        config = model.record.get("config", {})
+        verification = model.record.get("verification", {})
+        row = (f"  {path:<45} {config.get('method', '?'):<7} {model.lam:>6.3g} "
+               f"{model.record.get('tube_budget', float('nan')):>6.3g}  "
+               f"{verification.get('q_not_negative_fraction', float('nan')):>8.2%}")
+        for name in names:
+            tube = model.tubes.get(name)
+            row += f" {tube['alpha'] * model.sigma:>9.4g}" if tube else f" {'-':>9}"
+        print(row)
+        ccm = verification.get("ccm")
+        if ccm:
+            budget = str(model.record.get("tube_budget"))
+            tube = ccm["tubes"].get(budget) or next(iter(ccm["tubes"].values()))
+            print(f"  {'':<45} its own CCM tube for all states: {tube['tube_all_states']:.4g}")
 
 
 def cmd_batch(args: argparse.Namespace) -> int:
@@ -529,7 +557,7 @@ def build_parser() -> argparse.ArgumentParser:
     refine.set_defaults(handler=cmd_refine)
 
     bench = commands.add_parser("benchmark", help="print measured speed figures (medians)")
-    bench.add_argument("what", choices=["controller", "plan"])
+    bench.add_argument("what", choices=["controller", "plan", "tubes"])
     bench.add_argument("scenarios", nargs="*", help="scenario files for `plan` (default: scenarios/*.yaml)")
     bench.add_argument("--model", action="append",
                        help="model file (repeat to compare controllers side by side; default: the shipped "
