@@ -238,3 +238,13 @@ def test_tube_table_lists_every_method_side_by_side(capsys):
     recorded = load_model(shipped[2]).tubes["position"]["alpha"]
     assert float(rows[shipped[2]][5]) == pytest.approx(recorded, rel=1e-3)  # the position column
     assert "its own CCM tube for all states" in text
+
+
+def test_a_system_the_vertex_argument_does_not_cover_is_refused(tmp_path, capsys):
+    # the quadrotor's dual C1 is not affine in its attitude states: gridding only the metric
+    # states would certify nothing between the vertices
+    assert main(["train", "quadrotor", "--method", "rccm", "--degree", "1", "--grid", "2",
+                 "--out", str(tmp_path / "q.safetensors")]) == 2
+    err = capsys.readouterr().err
+    assert "not affine in each of" in err and "Traceback" not in err
+    assert not (tmp_path / "q.safetensors").exists()

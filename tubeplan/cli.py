@@ -455,11 +455,17 @@ def cmd_plan(args: argparse.Namespace) -> int:
             print(f"  closed loop {kind:<11} max position deviation {data['max_position_deviation']:.3f} "
                   f"(tube {data['position_tube']:.3f}), max input deviation {data['max_input_deviation']:.3f} "
                   f"(tube {data['input_tube']:.3f}), exits {data['position_tube_exits'] + data['input_tube_exits']}, "
-                  f"collisions {data['collisions']}, domain exits {data['domain_exits']}")
+                  f"collisions {data['collisions']}, domain exits {data['domain_exits']}"
+                  + _exits_by_state(data))
     for note in record["domain_notes"]:
         print(f"  note: {note}")
     print(f"  wrote {out / 'plan.json'}, {', '.join(figures)}")
     return 0 if record["status"] == "solved" else 1
+
+
+def _exits_by_state(data: dict) -> str:
+    by_state = {name: count for name, count in data.get("domain_exits_by_state", {}).items() if count}
+    return f" ({', '.join(f'{name} {count}' for name, count in by_state.items())})" if by_state else ""
 
 
 def cmd_render(args: argparse.Namespace) -> int:

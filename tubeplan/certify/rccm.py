@@ -316,6 +316,12 @@ def search_metric(config: RCCMConfig, on_solve=None) -> SearchResult:
     """Solve the SDP at every lambda of ``config.lambdas`` and keep the smallest alpha."""
     system = get_system(config.system)
     check_structure(system)
+    defect = affinity_defect(system, config, config.lambdas[0])
+    if defect > 1e-8:
+        others = [system.state_names[i] for i in system.dynamics_states if i not in metric_states(system)]
+        raise NotImplementedError(
+            f"{system.name}: the dual C1 is not affine in each of {', '.join(others)} and w (defect {defect:.2g}), "
+            "so their vertices do not cover the box; this SDP grids only the metric states")
     solves = []
     for lam in config.lambdas:
         result = solve_sdp(system, config, lam)

@@ -5,7 +5,8 @@ tubes used), ``status``, ``reason``, ``timings`` (seed, solve, check, total plan
 loop; seconds), ``nominal`` (t, x, u, final_time, cost, substeps), ``bounds`` (the tightened
 limits), ``domain_notes``, ``min_clearance``, ``attempts``, ``seed_path``, ``closed_loop``
 (per disturbance kind: runs, max position and input deviation against the tubes, tube exits,
-collisions with the true obstacles, domain exits, and the trajectories of a few runs) and
+collisions with the true obstacles, domain exits (also per dynamics state), the largest
+deviation of each dynamics state, and the trajectories of a few runs) and
 ``provenance``.
 """
 
@@ -96,6 +97,10 @@ def closed_loop_check(model, scenario: Scenario, plan: PlanResult, tubes: Planni
     all_distance = (shapely.distance(obstacles, points).reshape(runs * len(names), -1).min(axis=1)
                     if not obstacles.is_empty else np.full(runs * len(names), np.inf))
     all_inside = everything.inside_box(system.X, system.dynamics_states)
+    # per dynamics state: the largest deviation from the nominal and whether the run left X there
+    state_deviation = {system.state_names[i]: np.abs(everything.x[..., i] - everything.x_ref[..., i]).max(axis=1)
+                       for i in system.dynamics_states}
+    state_inside = {system.state_names[i]: everything.inside_box(system.X, (i,)) for i in system.dynamics_states}
     all_inputs_inside = everything.inputs_inside(system.U)
     for index, kind in enumerate(names):
         part = slice(index * runs, (index + 1) * runs)
@@ -113,6 +118,8 @@ def closed_loop_check(model, scenario: Scenario, plan: PlanResult, tubes: Planni
             "collisions": int(np.sum(collided)),
             "min_clearance": float(distance.min()),
             "domain_exits": int(np.sum(~inside_domain)),
+            "domain_exits_by_state": {name: int(np.sum(~inside[part])) for name, inside in state_inside.items()},
+            "max_state_deviation": {name: float(d[part].max()) for name, d in state_deviation.items()},
             "input_limit_exits": int(np.sum(~all_inputs_inside[part])),
             "trajectories": x_part[:keep_runs, np.unique(np.r_[0:steps:max(1, steps // 400), steps]), :2].tolist(),
         }
