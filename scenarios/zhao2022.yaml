@@ -1,6 +1,9 @@
 # The published reference scenario of Zhao et al. (2022), "Tube-certified trajectory tracking
 # for nonlinear systems with robust control contraction metrics": four circular obstacles of
-# radius 0.8 between the start (0, 0) and the goal (10, 10).
+# radius 0.8 between the start (0, 0) and the goal (10, 10), at the paper's sigma = 1.
+# It is flown with the RCCM-P model (Zhao et al.'s own method, found here by a gridded SDP): the
+# learned NN-RCCM-P model's verified input tube (1.51 N) does not fit inside U at sigma = 1, and
+# `tubeplan plan scenarios/zhao2022.yaml --model models/pvtol_nnrccm_p.safetensors` says so.
 name: zhao2022
 workspace:
   x: [-1.0, 12.0]        # px bounds (m)
@@ -17,7 +20,7 @@ obstacles:
   - {type: circle, center: [11.0, 5.0], radius: 0.8}
 vehicle_radius: 0.0      # added to the position tube when obstacles are inflated
 sigma: 1.0               # disturbance bound ||w|| <= sigma; must not exceed the model's
-# model: models/pvtol_nnrccm_p.safetensors   # default: the shipped PVTOL NN-RCCM-P model
+model: models/pvtol_rccm_p.safetensors   # default would be the shipped PVTOL NN-RCCM-P model
 planner:
   knots: 40              # multiple-shooting intervals
   substeps: 2            # RK4 steps per interval
@@ -26,8 +29,11 @@ planner:
   ompl_planner: RRTConnect
   ompl_time: 0.5
   seed: 0
+  domain_fallback: 0.4   # RCCM-P's vz and phidot tubes exceed X's half-widths: keep the nominal
+                         # 40% of the half-width inside X (room for the controller, not a certificate)
 closed_loop:
-  runs: 10               # per disturbance kind: paper protocol, constant push (+x, -x), wind
+  runs: 5                # per disturbance kind: paper protocol, constant push (+x, -x), wind
+                         # (the geodesic controller solves an NLP per step: about 4 ms)
   dt: 0.01
   seed: 0
 expect: solvable

@@ -248,3 +248,37 @@ def test_a_system_the_vertex_argument_does_not_cover_is_refused(tmp_path, capsys
     err = capsys.readouterr().err
     assert "not affine in each of" in err and "Traceback" not in err
     assert not (tmp_path / "q.safetensors").exists()
+
+
+def test_published_scenario_plans_with_the_shipped_rccm_model():
+    from pathlib import Path
+
+    from tubeplan.evaluate.plan_run import resolve_model_path, run_plan
+    from tubeplan.io import load_scenario
+
+    path = Path(__file__).resolve().parents[1] / "scenarios" / "zhao2022.yaml"
+    scenario = load_scenario(path)
+    model_path = resolve_model_path(scenario, path, None)
+    model = load_model(model_path)
+    assert isinstance(model, RCCMModel)
+    record = run_plan(scenario, model, model_path, str(path), closed_loop=False)
+    assert record["status"] == "solved", record["reason"]
+    u = np.array(record["nominal"]["u"])
+    bounds = record["bounds"]
+    assert np.all(u >= np.array(bounds["u_low"]) - 1e-6) and np.all(u <= np.array(bounds["u_high"]) + 1e-6)
+    assert record["min_clearance"] >= record["tubes"]["position"]
+
+
+@pytest.mark.slow
+def test_geodesic_controller_keeps_the_shipped_rccm_tube_under_the_paper_protocol():
+    from tubeplan.sim.disturbances import make_disturbance
+    from tubeplan.sim.reference import sample_references
+
+    model = load_model("models/pvtol_rccm_p.safetensors")
+    nominal = sample_references(PVTOL, 2, horizon=1.5, dt=0.01, seed=3)
+    noise = make_disturbance("paper", 2, 1, 1.0, 1.5, seed=4)
+    result = simulate(PVTOL, model.numpy_controller(), nominal, noise, 1.5, 0.01)
+    deviation = result.max_deviation(PVTOL.output("position"))
+    assert np.all(deviation > 0) and np.all(deviation <= model.tubes["position"]["alpha"] * model.sigma)
+    inputs = result.max_deviation(PVTOL.output("input"))
+    assert np.all(inputs <= model.tubes["input"]["alpha"] * model.sigma)
