@@ -15,8 +15,8 @@ from tubeplan.certify.rccm import (
     GridPoints,
     RCCMConfig,
     _c1_data,
-    affinity_defect,
     build_problem,
+    classify_coordinates,
     grid_points,
     make_basis,
     metric_states,
@@ -87,10 +87,17 @@ def test_sdp_data_equal_a_direct_evaluation_of_the_dual_inequalities():
     assert np.allclose((linear[0] @ theta + constant[0]).reshape(7, 7), direct, atol=1e-6)
 
 
-def test_vertex_enumeration_is_exact_for_pvtol():
-    assert affinity_defect(PVTOL, SMALL, 1.2) < 1e-10
-    points = grid_points(PVTOL, 3, 1.0)
+def test_coordinates_are_gridded_where_the_dual_inequality_is_not_affine():
+    coordinates = classify_coordinates(PVTOL, make_basis(PVTOL, 2), 1.0, 1.2)
+    assert coordinates.describe(PVTOL) == {"grid": ["phi", "vx"], "vertex": ["vz", "phidot", "w0"], "unused": []}
+    points = grid_points(PVTOL, 3, 1.0, coordinates)
     assert len(points.x_grid) == 9 and len(points.x) == 9 * 8  # vertices of (vz, phidot, w)
+    quadrotor = get_system("quadrotor")
+    constant = classify_coordinates(quadrotor, make_basis(quadrotor, 0), 1.0, 1.0)
+    # the attitude enters through sin and cos, f linearly; with a constant W and a constant Bw
+    # neither v nor w enters C1d at all
+    assert constant.describe(quadrotor) == {"grid": ["phi", "theta"], "vertex": ["f"],
+                                            "unused": ["w0", "w1", "w2"]}
 
 
 def test_solved_sdp_holds_on_its_grid_and_is_verified_off_it(small_model):
@@ -238,16 +245,6 @@ def test_tube_table_lists_every_method_side_by_side(capsys):
     recorded = load_model(shipped[2]).tubes["position"]["alpha"]
     assert float(rows[shipped[2]][5]) == pytest.approx(recorded, rel=1e-3)  # the position column
     assert "its own CCM tube for all states" in text
-
-
-def test_a_system_the_vertex_argument_does_not_cover_is_refused(tmp_path, capsys):
-    # the quadrotor's dual C1 is not affine in its attitude states: gridding only the metric
-    # states would certify nothing between the vertices
-    assert main(["train", "quadrotor", "--method", "rccm", "--degree", "1", "--grid", "2",
-                 "--out", str(tmp_path / "q.safetensors")]) == 2
-    err = capsys.readouterr().err
-    assert "not affine in each of" in err and "Traceback" not in err
-    assert not (tmp_path / "q.safetensors").exists()
 
 
 def test_published_scenario_plans_with_the_shipped_rccm_model():

@@ -226,10 +226,13 @@ def _train_rccm(config, args: argparse.Namespace) -> int:
               f"({result.seconds:.1f} s)", flush=True)
 
     search = search_metric(config, on_solve=on_solve)
+    print(f"  gridded: {', '.join(search.coordinates['grid']) or '-'}; vertices: "
+          f"{', '.join(search.coordinates['vertex']) or '-'}")
     best = search.best
     metric = PolynomialMetric(search.basis, torch.as_tensor(best.W_coefficients), torch.as_tensor(best.Y_coefficients))
     record = {"config": config.model_dump() | {"error_box": 1.0, "clip_to_domain": True},
               "sdp": {"solves": [s.summary() for s in search.solves], "chosen_lam": best.lam,
+                      "coordinates": search.coordinates,
                       "grid_alpha": best.alpha, "grid_mu": best.mu},
               "provenance": provenance(config.model_dump(), config.seed)}
     model = RCCMModel(system, metric, best.lam, sigma, config.w_min, record)

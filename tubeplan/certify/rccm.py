@@ -10,11 +10,11 @@ in (mu, alpha):
     C2d = [[lambda W, (C W + D Y)^T], [C W + D Y, alpha I]]                   >= 0,  alpha >= mu
 
 (C2d is the Schur form of C2; its (alpha - mu) I block is the scalar alpha >= mu.)  They are
-enforced on a grid over the metric states times the vertices of the box of the remaining
-dynamics states and of the disturbance box: C1d is affine in each of those separately when W
-depends on the metric states only (checked numerically when the problem is built), so its
-vertices cover the box exactly; only the metric states need a grid, and the result is checked
-off the grid by the verifier.  alpha is minimised by an SDP (cvxpy with Clarabel or SCS), for
+enforced on a grid over the states where C1d is not affine (PVTOL: phi and vx, which W depends
+on; Quadrotor with a constant W: the attitude phi, theta) times the vertices of the box of the
+dynamics states and disturbances in which it is affine (PVTOL: vz, phidot, w): along each of
+those the vertices cover the box exactly.  Which is which is found numerically when the problem
+is built (:func:`classify_coordinates`); the result is checked off the grid by the verifier.  alpha is minimised by an SDP (cvxpy with Clarabel or SCS), for
 each lambda of a line search.  The tube of output z is alpha sigma.
 """
 
@@ -103,22 +103,93 @@ class GridPoints:
     x_grid: np.ndarray
 
 
-def grid_points(system: ControlAffineSystem, grid: int, sigma: float) -> GridPoints:
-    states = metric_states(system)
-    others = [i for i in system.dynamics_states if i not in states]
-    axes = [np.linspace(system.X.low[i], system.X.high[i], grid) for i in states]
-    base = np.tile(system.X.center, (grid ** len(states), 1))
-    for column, values in zip(states, (a.ravel() for a in np.meshgrid(*axes, indexing="ij"))):
+@dataclass(frozen=True)
+class Coordinates:
+    """How each coordinate of (x, w) is covered: ``grid`` (states where C1d is not affine: a
+    grid of ``grid`` points each), ``vertex`` (C1d affine in each: both ends of the box, exact),
+    ``unused`` (C1d does not depend on them: the centre).  Indices into x; ``w_vertex`` and
+    ``w_unused`` index the disturbance."""
+
+    grid: tuple[int, ...]
+    vertex: tuple[int, ...]
+    w_vertex: tuple[int, ...]
+    w_unused: tuple[int, ...] = ()
+
+    def describe(self, system: ControlAffineSystem) -> dict[str, list[str]]:
+        names = system.state_names
+        return {"grid": [names[i] for i in self.grid], "vertex": [names[i] for i in self.vertex]
+                + [f"w{j}" for j in self.w_vertex], "unused": [f"w{j}" for j in self.w_unused]}
+
+
+def coordinate_defects(system: ControlAffineSystem, basis: PolynomialBasis, sigma: float, lam: float,
+                       trials: int = 8, seed: int = 0) -> dict[tuple[str, int], tuple[float, float]]:
+    """Per coordinate ("x", i) of the dynamics states and ("w", j) of the disturbance: the largest
+    relative deviation of C1d's data from affinity along it (~1e-15 when affine) and its largest
+    relative change (0 when C1d does not depend on it), at random points."""
+    rng = np.random.default_rng(seed)
+    keys = [("x", i) for i in system.dynamics_states] + [("w", j) for j in range(system.p)]
+    result = {key: (0.0, 0.0) for key in keys}
+    for _ in range(trials):
+        x = system.X.sample(rng, 1)[0]
+        w = rng.uniform(-sigma, sigma, system.p)
+        for key in keys:
+            triple = []
+            for value in (-1.0, 0.0, 1.0):
+                xi, wi = x.copy(), w.copy()
+                if key[0] == "x":
+                    xi[key[1]] = system.X.center[key[1]] + value * system.X.half_width[key[1]]
+                else:
+                    wi[key[1]] = value * sigma
+                lin, const, _ = _c1_data(system, basis, GridPoints(xi[None], wi[None], xi[None]), lam)
+                triple.append(np.concatenate([lin[0].ravel(), const[0]]))
+            lo, mid, hi = triple
+            scale = max(np.abs(lo).max(), np.abs(hi).max(), 1e-12)
+            defect = float(np.abs(mid - 0.5 * (lo + hi)).max() / scale)
+            change = float(np.abs(hi - lo).max() / scale)
+            old = result[key]
+            result[key] = (max(old[0], defect), max(old[1], change))
+    return result
+
+
+def classify_coordinates(system: ControlAffineSystem, basis: PolynomialBasis, sigma: float, lam: float,
+                         tol: float = 1e-9) -> Coordinates:
+    """Grid the states where C1d is not affine (and those W depends on), take the vertices of the
+    others it depends on, and the centre of those it does not."""
+    defects = coordinate_defects(system, basis, sigma, lam)
+    grid, vertex, w_vertex, w_unused = [], [], [], []
+    for (kind, index), (defect, change) in defects.items():
+        if kind == "x":
+            if defect > tol or (index in basis.states and basis.degree > 0):
+                grid.append(index)
+            elif change > tol:
+                vertex.append(index)
+        else:
+            (w_vertex if change > tol or defect > tol else w_unused).append(index)
+    if any(defects[("w", j)][0] > tol for j in range(system.p)):
+        raise NotImplementedError(f"{system.name}: the dual C1 is not affine in the disturbance")
+    return Coordinates(tuple(grid), tuple(vertex), tuple(w_vertex), tuple(w_unused))
+
+
+def grid_points(system: ControlAffineSystem, grid: int, sigma: float, coordinates: Coordinates) -> GridPoints:
+    """C1d points: the grid over ``coordinates.grid`` times the vertices of the vertex states and
+    of the disturbance box; C2d and W > 0 points: the grid alone."""
+    gridded = list(coordinates.grid)
+    axes = [np.linspace(system.X.low[i], system.X.high[i], grid) for i in gridded]
+    base = np.tile(system.X.center, (grid ** len(gridded), 1))
+    for column, values in zip(gridded, (a.ravel() for a in np.meshgrid(*axes, indexing="ij"))):
         base[:, column] = values
-    corners = list(itertools.product(*([system.X.low[i], system.X.high[i]] for i in others),
-                                     *([-sigma, sigma] for _ in range(system.p))))
+    vertex = list(coordinates.vertex)
+    corners = list(itertools.product(*([system.X.low[i], system.X.high[i]] for i in vertex),
+                                     *([-sigma, sigma] for _ in coordinates.w_vertex)))
     xs, ws = [], []
     for corner in corners:
         x = base.copy()
-        x[:, others] = corner[: len(others)]
+        x[:, vertex] = corner[: len(vertex)]
+        w = np.zeros((len(base), system.p))
+        w[:, list(coordinates.w_vertex)] = corner[len(vertex):]
         xs.append(x)
-        ws.append(np.tile(corner[len(others):], (len(base), 1)))
-    return GridPoints(np.concatenate(xs), np.concatenate(ws).reshape(-1, system.p), base)
+        ws.append(w)
+    return GridPoints(np.concatenate(xs), np.concatenate(ws), base)
 
 
 @dataclass
@@ -212,42 +283,12 @@ def build_problem(system: ControlAffineSystem, config: RCCMConfig, lam: float) -
     check_structure(system)
     sigma = system.sigma if config.sigma is None else config.sigma
     basis = make_basis(system, config.degree)
-    points = grid_points(system, config.grid, sigma)
+    coordinates = classify_coordinates(system, basis, sigma, lam)
+    points = grid_points(system, config.grid, sigma, coordinates)
     c1_linear, c1_constant, dim = _c1_data(system, basis, points, lam)
     output = system.output(config.outputs)
     c2_linear, w_linear, k = _c2_data(system, basis, points.x_grid, output, lam, dim)
     return DualProblemData(basis, system.n, system.m, system.p, k, c1_linear, c1_constant, c2_linear, w_linear, dim)
-
-
-def affinity_defect(system: ControlAffineSystem, config: RCCMConfig, lam: float, trials: int = 8,
-                    seed: int = 0) -> float:
-    """Largest relative deviation of C1d from affinity in each vertex coordinate (other dynamics
-    states and w), at random points; ~1e-15 when vertex enumeration is exact."""
-    check_structure(system)
-    rng = np.random.default_rng(seed)
-    basis = make_basis(system, config.degree)
-    sigma = system.sigma if config.sigma is None else config.sigma
-    states = metric_states(system)
-    others = [i for i in system.dynamics_states if i not in states]
-    worst = 0.0
-    for _ in range(trials):
-        x = system.X.sample(rng, 1)[0]
-        w = rng.uniform(-sigma, sigma, system.p)
-        for coordinate in range(len(others) + system.p):
-            triple = []
-            for value in (-1.0, 0.0, 1.0):
-                xi, wi = x.copy(), w.copy()
-                if coordinate < len(others):
-                    i = others[coordinate]
-                    xi[i] = system.X.center[i] + value * system.X.half_width[i]
-                else:
-                    wi[coordinate - len(others)] = value * sigma
-                lin, const, _ = _c1_data(system, basis, GridPoints(xi[None], wi[None], xi[None]), lam)
-                triple.append(np.concatenate([lin[0].ravel(), const[0]]))
-            lo, mid, hi = triple
-            scale = max(np.abs(lo).max(), np.abs(hi).max(), 1e-12)
-            worst = max(worst, float(np.abs(mid - 0.5 * (lo + hi)).max() / scale))
-    return worst
 
 
 @dataclass
@@ -310,18 +351,16 @@ class SearchResult:
     basis: PolynomialBasis
     best: SDPResult
     solves: list[SDPResult] = field(default_factory=list)
+    coordinates: dict[str, list[str]] = field(default_factory=dict)
+    """Which states were gridded, which taken at their vertices (see :class:`Coordinates`)."""
 
 
 def search_metric(config: RCCMConfig, on_solve=None) -> SearchResult:
     """Solve the SDP at every lambda of ``config.lambdas`` and keep the smallest alpha."""
     system = get_system(config.system)
     check_structure(system)
-    defect = affinity_defect(system, config, config.lambdas[0])
-    if defect > 1e-8:
-        others = [system.state_names[i] for i in system.dynamics_states if i not in metric_states(system)]
-        raise NotImplementedError(
-            f"{system.name}: the dual C1 is not affine in each of {', '.join(others)} and w (defect {defect:.2g}), "
-            "so their vertices do not cover the box; this SDP grids only the metric states")
+    sigma = system.sigma if config.sigma is None else config.sigma
+    coordinates = classify_coordinates(system, make_basis(system, config.degree), sigma, config.lambdas[0])
     solves = []
     for lam in config.lambdas:
         result = solve_sdp(system, config, lam)
@@ -332,4 +371,4 @@ def search_metric(config: RCCMConfig, on_solve=None) -> SearchResult:
     if not feasible:
         raise RuntimeError("no lambda gave a feasible SDP: " + "; ".join(f"{s.lam:g}: {s.status}" for s in solves))
     best = min(feasible, key=lambda s: s.alpha)
-    return SearchResult(make_basis(system, config.degree), best, solves)
+    return SearchResult(make_basis(system, config.degree), best, solves, coordinates.describe(system))
