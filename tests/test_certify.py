@@ -122,6 +122,22 @@ def test_c4_vanishes_by_construction_for_pvtol():
     torch.testing.assert_close(metric(shifted), metric(samples.x))
 
 
+def test_metric_of_the_unactuated_states_only_ignores_vz_and_phidot(tmp_path):
+    system = get_system("pvtol")
+    torch.manual_seed(4)
+    metric = DualMetric(system, 0.1, (16,), unactuated_only=True).double()
+    samples = draw_samples(system, 20, np.random.default_rng(5))
+    moved = samples.x.clone()
+    moved[:, 4:] += 0.3  # vz, phidot: actuated
+    torch.testing.assert_close(metric(moved), metric(samples.x))
+    _, c4 = ccm_matrices(system, metric, samples.x, LAM)
+    assert torch.count_nonzero(c4) == 0
+    model = LearnedModel(system, metric, TrackingController(system, (16,)).double(), 0.5, 1.0, 0.1,
+                         {"config": {"hidden": [16], "metric_unactuated_only": True}})
+    save_model(tmp_path / "m.safetensors", model)
+    torch.testing.assert_close(load_model(tmp_path / "m.safetensors").W(samples.x), metric(samples.x))
+
+
 def test_metric_is_symmetric_and_bounded_below(setup):
     system, metric, _, s = setup
     W = metric(s.x)

@@ -277,6 +277,8 @@ def cmd_verify(args: argparse.Namespace) -> int:
     from tubeplan.certify.verify import DEFAULT_BUDGETS, verify
 
     model = load_model(args.model)
+    if args.budget is None:  # the budget the model's tubes were recorded at
+        args.budget = float(model.record.get("tube_budget", 0.01))
     budgets = tuple(sorted(set(DEFAULT_BUDGETS) | {args.budget}))
     report = verify(model, samples=args.samples, seed=args.seed, budgets=budgets,
                     outputs=args.outputs.split(",") if args.outputs else None)
@@ -549,7 +551,8 @@ def build_parser() -> argparse.ArgumentParser:
     verify.add_argument("model")
     verify.add_argument("--samples", type=int, default=100_000)
     verify.add_argument("--seed", type=int, default=2024)
-    verify.add_argument("--budget", type=float, default=0.01)
+    verify.add_argument("--budget", type=float, default=None,
+                        help="violation budget of the printed tubes (default: the model's, 0.01 or 0 for rccm)")
     verify.add_argument("--outputs", help="comma-separated outputs (default: position, input, each state)")
     verify.add_argument("--json", action="store_true")
     verify.set_defaults(handler=cmd_verify)

@@ -151,7 +151,8 @@ def load_model(path: str | Path) -> LearnedModel:
     if record.get("config", {}).get("method") == "rccm":
         return _load_rccm(path, system, tensors, record)
     hidden = tuple(record["config"]["hidden"])
-    metric = DualMetric(system, record["w_lb"], hidden).double()
+    metric = DualMetric(system, record["w_lb"], hidden,
+                        bool(record["config"].get("metric_unactuated_only", False))).double()
     controller = TrackingController(system, hidden).double()
     try:
         metric.load_state_dict({k[7:]: v.double() for k, v in tensors.items() if k.startswith("metric.")})

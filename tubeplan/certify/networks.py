@@ -40,24 +40,27 @@ class MetricStructure:
     c4_by_construction: bool
 
     @classmethod
-    def for_system(cls, system: ControlAffineSystem) -> MetricStructure:
+    def for_system(cls, system: ControlAffineSystem, unactuated_only: bool = False) -> MetricStructure:
+        """``unactuated_only``: every block of W reads only the unactuated states (as the RCCM-P
+        SDP metric W(phi, vx) does), so that Wdot never involves the input."""
         actuated = tuple(system.actuated_states)
         unactuated = tuple(i for i in range(system.n) if i not in actuated)
         dynamics = tuple(system.dynamics_states)
         if system.input_matrix_is_constant and len(actuated) == system.m:
-            inputs = tuple(i for i in dynamics if i not in actuated)
-            return cls(unactuated, actuated, inputs or dynamics[:1], dynamics, True)
+            inputs = tuple(i for i in dynamics if i not in actuated) or dynamics[:1]
+            return cls(unactuated, actuated, inputs, inputs if unactuated_only else dynamics, True)
         return cls(unactuated, actuated, dynamics, dynamics, False)
 
 
 class DualMetric(nn.Module):
     """W(x) = L L^T + w_lb I.  forward: (..., n) -> (..., n, n), symmetric, >= w_lb I."""
 
-    def __init__(self, system: ControlAffineSystem, w_lb: float = 0.1, hidden: tuple[int, ...] = (128, 128)) -> None:
+    def __init__(self, system: ControlAffineSystem, w_lb: float = 0.1, hidden: tuple[int, ...] = (128, 128),
+                 unactuated_only: bool = False) -> None:
         super().__init__()
         self.n = system.n
         self.w_lb = float(w_lb)
-        self.structure = MetricStructure.for_system(system)
+        self.structure = MetricStructure.for_system(system, unactuated_only)
         s = self.structure
         self.register_buffer("order", torch.tensor(s.unactuated + s.actuated), persistent=False)
         self.register_buffer("inverse_order", torch.argsort(self.order), persistent=False)

@@ -70,6 +70,9 @@ class TrainConfig(BaseModel):
     mining_samples: int = Field(20_000, ge=0)
     """Fresh samples checked after each epoch; the violating ones join the training set."""
     hidden: list[int] = Field(default_factory=lambda: [128, 128])
+    metric_unactuated_only: bool = False
+    """Let every block of W read only the unactuated states (PVTOL: phi, vx), like the RCCM-P
+    metric, so that Wdot does not involve the controller."""
     init_from: str | None = None
     """A model file whose networks start the training (same sizes), e.g. an NN-CCM model: a
     metric that already contracts robustly, which the tube objective then shapes."""
@@ -91,7 +94,7 @@ class TrainingState:
 
 def build_state(config: TrainConfig, system: ControlAffineSystem) -> TrainingState:
     torch.manual_seed(config.seed)
-    metric = DualMetric(system, config.w_lb, tuple(config.hidden))
+    metric = DualMetric(system, config.w_lb, tuple(config.hidden), config.metric_unactuated_only)
     controller = TrackingController(system, tuple(config.hidden))
     log_alpha = torch.nn.Parameter(torch.tensor(0.0))
     log_mu = torch.nn.Parameter(torch.tensor(0.0))
