@@ -332,3 +332,20 @@ def test_gradient_refinement_agrees_with_the_exact_tube(lam_c2, binding):
     refined = gradient_refinement(terms, output, lam_c2, steps=400)
     assert refined["alpha"] == pytest.approx(exact, rel=0.03), binding
     assert refined["alpha"] >= exact * (1 - 1e-3)  # never below the exact minimum
+
+
+@pytest.mark.parametrize("name", ["pvtol", "quadrotor", "neural_lander", "two_link_arm"])
+def test_conditions_evaluate_in_float32_as_in_float64(name):
+    """Training runs in float32: every system's terms must evaluate there (the arm's state-
+    dependent B once tripped torch's dtype handling under vmap(jacfwd)) and agree with float64."""
+    system = get_system(name)
+    torch.manual_seed(0)
+    metric, controller = DualMetric(system, 0.1, (16,)), TrackingController(system, (16,))
+    s = draw_samples(system, 8, np.random.default_rng(2), dtype=torch.float32)
+    single = sample_terms(system, metric, controller, s.x, s.x_ref, s.u_ref, s.w, LAM)
+    metric64, controller64 = metric.double(), controller.double()
+    double = sample_terms(system, metric64, controller64, s.x.double(), s.x_ref.double(), s.u_ref.double(),
+                          s.w.double(), LAM)
+    assert single.Q.dtype == torch.float32 and single.A.dtype == torch.float32
+    torch.testing.assert_close(single.A.double(), double.A, rtol=1e-4, atol=1e-4)
+    torch.testing.assert_close(single.Q.double(), double.Q, rtol=2e-3, atol=2e-3)

@@ -165,10 +165,12 @@ class ControlAffineSystem(ABC):
         if isinstance(x, torch.Tensor):
             self._check_torch(x, self.n, "state")
             self._check_torch(u, self.m, "input")
-            rhs = self.f(x) + (self.B(x) @ u.unsqueeze(-1)).squeeze(-1)
+            # Broadcast-and-sum rather than @: under vmap(jacfwd(.)) torch 2.13 gives some
+            # tangents float64 (scalar arithmetic), which matmul refuses and sum promotes.
+            rhs = self.f(x) + (self.B(x) * u.unsqueeze(-2)).sum(-1)
             if w is not None:
                 self._check_torch(w, self.p, "disturbance")
-                rhs = rhs + (self.Bw(x) @ w.unsqueeze(-1)).squeeze(-1)
+                rhs = rhs + (self.Bw(x) * w.unsqueeze(-2)).sum(-1)
             return rhs
         x = self._check_numpy(x, self.n, "state")
         u = self._check_numpy(u, self.m, "input")
