@@ -349,3 +349,26 @@ def test_conditions_evaluate_in_float32_as_in_float64(name):
     assert single.Q.dtype == torch.float32 and single.A.dtype == torch.float32
     torch.testing.assert_close(single.A.double(), double.A, rtol=1e-4, atol=1e-4)
     torch.testing.assert_close(single.Q.double(), double.Q, rtol=2e-3, atol=2e-3)
+
+
+def test_cosine_schedule_runs_from_lr_to_lr_final():
+    from tubeplan.certify.trainer import TrainConfig, learning_rate
+
+    config = TrainConfig(lr=1e-3, lr_final=1e-5, lr_schedule="cosine", epochs=5)
+    rates = [learning_rate(config, epoch) for epoch in range(5)]
+    assert rates[0] == pytest.approx(1e-3) and rates[-1] == pytest.approx(1e-5)
+    assert all(a > b for a, b in zip(rates, rates[1:]))
+    assert rates[2] == pytest.approx(0.5 * (1e-3 + 1e-5))
+    assert learning_rate(TrainConfig(lr=1e-3, epochs=5), 3) == 1e-3
+
+
+def test_power_mean_is_a_smooth_maximum_that_does_not_overflow():
+    from tubeplan.certify.trainer import power_mean
+
+    values = torch.tensor([1.0, 2.0, 4.0])
+    assert float(power_mean(values, 8.0).detach()) == pytest.approx(float(values.pow(8).mean().pow(1 / 8)), rel=1e-6)
+    huge = torch.tensor([3e5, 1e5, 2e5], dtype=torch.float32, requires_grad=True)
+    result = power_mean(huge, 8.0)
+    result.backward()
+    assert torch.isfinite(result) and 2e5 < float(result.detach()) <= 3e5
+    assert torch.isfinite(huge.grad).all()

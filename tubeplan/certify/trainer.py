@@ -22,7 +22,15 @@ import numpy as np
 import torch
 from pydantic import BaseModel, ConfigDict, Field
 
-from tubeplan.certify.conditions import c1_matrix, c2_matrix, ccm_matrices, output_requirement, sample_terms
+from tubeplan.certify.conditions import (
+    SampleTerms,
+    c1_matrix,
+    c2_matrix,
+    ccm_matrices,
+    mu_requirement,
+    output_requirement,
+    sample_terms,
+)
 from tubeplan.certify.networks import DualMetric, TrackingController
 from tubeplan.certify.tubes import Samples, draw_samples
 from tubeplan.systems import get_system
@@ -47,6 +55,10 @@ class TrainConfig(BaseModel):
     w_lb: float = Field(0.1, gt=0)
     sigma: float = Field(1.0, ge=0)
     lr: float = Field(1e-3, gt=0)
+    lr_schedule: Literal["constant", "cosine"] = "constant"
+    """cosine: the learning rate falls from lr to lr_final along half a cosine over the epochs,
+    so that the last epochs settle the margins instead of trading them against the tube."""
+    lr_final: float = Field(1e-5, ge=0)
     samples: int = Field(130_000, ge=1)
     batch_size: int = Field(1024, ge=1)
     epochs: int = Field(15, ge=0)
@@ -59,6 +71,11 @@ class TrainConfig(BaseModel):
     """Eigenvalue margin of the hinges (eigen objective)."""
     lam_margin: float = Field(0.1, ge=0)
     """The eigen objective trains C1 and C3 at lam + lam_margin, a margin relative to M."""
+    train_mu: bool = False
+    """Eigen objective: mu is trained (positive, log-parametrised) instead of fixed at 1, and the
+    tube term is mu times the smooth maximum of b_i (alpha^2 = mu* b* at the best scale). The
+    metric's scale is only free up to w_lb, so a starting metric (init_from) whose mu
+    requirement is far from 1 keeps its scale; mu then starts at that requirement."""
     c3_weight: float = Field(0.1, ge=0)
     tube_warmup_epochs: float = Field(5.0, ge=0)
     """Epochs over which the tube weight ramps up from 0 (the conditions first); counted in
@@ -103,6 +120,21 @@ def build_state(config: TrainConfig, system: ControlAffineSystem) -> TrainingSta
     return TrainingState(metric, controller, log_alpha, log_mu, optimiser)
 
 
+def _largest_eigenvalues(matrix: torch.Tensor) -> torch.Tensor:
+    """lambda_max of symmetric (N, k, k) -> (N,), in float64: float32 eigh fails to converge on
+    the ill-conditioned matrices that large gains produce. Non-finite input is a clear error."""
+    if not torch.isfinite(matrix).all():
+        raise FloatingPointError("training diverged: non-finite entries in the condition matrices")
+    return torch.linalg.eigvalsh(matrix.double())[..., -1].to(matrix.dtype)
+
+
+def power_mean(values: torch.Tensor, power: float) -> torch.Tensor:
+    """(mean values^p)^(1/p) of positive (N,) values, a smooth maximum; scaled by the (constant)
+    largest value so that values^p cannot overflow float32."""
+    scale = values.detach().max()
+    return scale * (values / scale).pow(power).mean().pow(1.0 / power)
+
+
 def _l_pd(matrix: torch.Tensor, generator: torch.Generator, count: int) -> torch.Tensor:
     """The paper's L_PD: mean over random unit vectors of max(0, -eta^T X eta), per sample."""
     eta = torch.randn(matrix.shape[0], count, matrix.shape[-1], generator=generator, dtype=matrix.dtype)
@@ -126,9 +158,9 @@ def batch_loss(config: TrainConfig, system: ControlAffineSystem, state: Training
         # CCM: Acl^T M + M Acl + Mdot + 2 lambda M < 0 along the undisturbed closed loop.
         ccm_terms = sample_terms(system, state.metric, state.controller, batch.x, batch.x_ref, batch.u_ref,
                                  torch.zeros_like(batch.w), lam_train)
-        ccm_max = torch.linalg.eigvalsh(ccm_terms.Q + lam_train * ccm_terms.M)[..., -1]
-        c3_max = torch.linalg.eigvalsh(c3)[..., -1]
-        w_max = torch.linalg.eigvalsh(ccm_terms.W)[..., -1]
+        ccm_max = _largest_eigenvalues(ccm_terms.Q + lam_train * ccm_terms.M)
+        c3_max = _largest_eigenvalues(c3)
+        w_max = _largest_eigenvalues(ccm_terms.W)
         loss = (torch.relu(ccm_max + config.margin).mean() + torch.relu(c3_max + config.margin).mean()
                 + c4_penalty + torch.relu(w_max - config.w_ub).mean())
         stats = {"ccm_viol": float((ccm_max.detach() > 0).float().mean()),
@@ -141,23 +173,38 @@ def batch_loss(config: TrainConfig, system: ControlAffineSystem, state: Training
         c2 = c2_matrix(terms, output, config.lam, alpha, mu)
         loss = (_l_pd(-c1, generator, config.projections) + _l_pd(c2, generator, config.projections)
                 + _l_pd(-c3, generator, config.projections)).mean() + c4_penalty + alpha
-        c1_max = torch.linalg.eigvalsh(c1.detach())[..., -1]
+        c1_max = _largest_eigenvalues(c1.detach())
         b = output_requirement(terms, output, config.lam).detach()
         stats = {"c2_viol": float(((b > alpha.detach()) | (alpha.detach() < mu.detach())).float().mean())}
     else:
-        c1 = c1_matrix(terms, 1.0)
-        c1_max = torch.linalg.eigvalsh(c1)[..., -1]
-        c3_max = torch.linalg.eigvalsh(c3)[..., -1]
+        mu = state.log_mu.exp() if config.train_mu else 1.0
+        c1 = c1_matrix(terms, mu)
+        c1_max = _largest_eigenvalues(c1)
+        c3_max = _largest_eigenvalues(c3)
         b = output_requirement(terms, output, config.lam)  # the tube is judged at lam itself
-        soft_max_b = b.pow(config.tube_power).mean().pow(1.0 / config.tube_power)
+        soft_max_b = power_mean(b, config.tube_power)
         loss = (torch.relu(c1_max + config.margin).mean() + config.c3_weight * torch.relu(c3_max + config.margin).mean()
-                + c4_penalty + tube_weight * soft_max_b)
-        stats = {"tube": float(math.sqrt(float(b.detach().max())))}
+                + c4_penalty + tube_weight * mu * soft_max_b)
+        stats = {"tube": float(math.sqrt(float(mu) * float(b.detach().max())))}
+        if config.train_mu:
+            stats["mu"] = float(mu)
         c1_max = c1_max.detach()
     stats["c1_viol"] = float((c1_max > 0).float().mean())
-    stats["c3_viol"] = float((torch.linalg.eigvalsh(c3.detach())[..., -1] >= 0).float().mean())
+    stats["c3_viol"] = float((_largest_eigenvalues(c3.detach()) >= 0).float().mean())
     stats["loss"] = float(loss.detach())
     return loss, stats
+
+
+def _starting_log_mu(config: TrainConfig, system: ControlAffineSystem, state: TrainingState) -> torch.Tensor:
+    """log of the 99th percentile of the finite mu_i of the starting networks on a draw of their own."""
+    probe = draw_samples(system, 4096, np.random.default_rng([config.seed, 104729]), config.error_box, config.sigma,
+                         dtype=torch.float32, clip_to_domain=config.clip_to_domain)
+    terms = sample_terms(system, state.metric, state.controller, probe.x, probe.x_ref, probe.u_ref, probe.w,
+                         config.lam + config.lam_margin)
+    _, mu = mu_requirement(SampleTerms(*(t.detach() for t in (terms.u, terms.K, terms.A, terms.B, terms.Bw,
+                                                               terms.W, terms.M, terms.Wdot, terms.Q))))
+    finite = mu[torch.isfinite(mu)]
+    return torch.log(torch.quantile(finite, 0.99)) if finite.numel() else torch.tensor(0.0)
 
 
 def violating(config: TrainConfig, system: ControlAffineSystem, state: TrainingState, samples: Samples) -> torch.Tensor:
@@ -172,12 +219,21 @@ def violating(config: TrainConfig, system: ControlAffineSystem, state: TrainingS
             if config.method == "nnccm":
                 zero_w = sample_terms(system, state.metric, state.controller, part.x, part.x_ref, part.u_ref,
                                       torch.zeros_like(part.w), lam)
-                first = torch.linalg.eigvalsh(zero_w.Q + lam * zero_w.M)[..., -1]
+                first = _largest_eigenvalues(zero_w.Q + lam * zero_w.M)
             else:
-                first = torch.linalg.eigvalsh(c1_matrix(terms, 1.0))[..., -1]
-            bad = (first > -config.margin) | (torch.linalg.eigvalsh(c3)[..., -1] > -config.margin)
+                mu = state.log_mu.exp() if config.train_mu else 1.0
+                first = _largest_eigenvalues(c1_matrix(terms, mu))
+            bad = (first > -config.margin) | (_largest_eigenvalues(c3) > -config.margin)
         masks.append(bad)
     return torch.cat(masks)
+
+
+def learning_rate(config: TrainConfig, epoch: int) -> float:
+    """The rate of one epoch: a function of the epoch alone, so that resuming repeats it."""
+    if config.lr_schedule == "constant" or config.epochs <= 1:
+        return config.lr
+    progress = epoch / (config.epochs - 1)
+    return config.lr_final + 0.5 * (config.lr - config.lr_final) * (1.0 + math.cos(math.pi * progress))
 
 
 def train(
@@ -202,6 +258,9 @@ def train(
                 raise ValueError(f"{config.init_from}: a model of {start.system.name}, not {system.name}")
             state.metric.load_state_dict({k: v.float() for k, v in start.metric.state_dict().items()})
             state.controller.load_state_dict({k: v.float() for k, v in start.controller.state_dict().items()})
+            if config.train_mu and config.objective == "eigen":
+                with torch.no_grad():
+                    state.log_mu.copy_(_starting_log_mu(config, system, state))
     rng = np.random.default_rng(config.seed)
     base = draw_samples(system, config.samples, rng, config.error_box, config.sigma, dtype=torch.float32,
                         clip_to_domain=config.clip_to_domain)
@@ -215,6 +274,8 @@ def train(
             bad = fresh.subset(violating(config, system, state, fresh))
             state.mined = bad if state.mined is None else state.mined.cat(bad)
         data = base if state.mined is None else base.cat(state.mined)
+        for group in state.optimiser.param_groups:
+            group["lr"] = learning_rate(config, epoch)
         generator.manual_seed(config.seed * 1000 + epoch)
         order = torch.randperm(len(data), generator=generator)
         totals: dict[str, float] = {}
