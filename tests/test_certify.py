@@ -372,3 +372,26 @@ def test_power_mean_is_a_smooth_maximum_that_does_not_overflow():
     result.backward()
     assert torch.isfinite(result) and 2e5 < float(result.detach()) <= 3e5
     assert torch.isfinite(huge.grad).all()
+
+
+def test_trained_mu_starts_at_the_starting_networks_requirement():
+    from pathlib import Path
+
+    from tubeplan.certify.trainer import TrainConfig, train
+
+    start = Path(__file__).resolve().parents[1] / "models" / "pvtol_nnrccm_p.safetensors"
+    config = TrainConfig(samples=256, batch_size=128, epochs=0, mining_samples=0, train_mu=True, init_from=str(start),
+                         outputs=["position", "input"], seed=3)
+    fresh = train(config)  # zero epochs: only the initialisation
+    system = get_system("pvtol")
+    probe = draw_samples(system, 4096, np.random.default_rng([3, 104729]), 1.0, 1.0, dtype=torch.float32,
+                         clip_to_domain=True)
+    terms = sample_terms(system, fresh.metric, fresh.controller, probe.x, probe.x_ref, probe.u_ref, probe.w,
+                         config.lam + config.lam_margin)
+    _, mu = mu_requirement(terms)
+    mu = mu.detach()
+    expected = torch.quantile(mu[torch.isfinite(mu)], 0.99)
+    assert 0.1 < float(expected) < 10
+    assert float(fresh.log_mu.detach().exp()) == pytest.approx(float(expected), rel=1e-4)
+    trained = train(config.model_copy(update={"epochs": 1}))
+    assert np.isfinite(trained.history[0]["loss"]) and trained.history[0]["mu"] > 0

@@ -185,9 +185,10 @@ def batch_loss(config: TrainConfig, system: ControlAffineSystem, state: Training
         soft_max_b = power_mean(b, config.tube_power)
         loss = (torch.relu(c1_max + config.margin).mean() + config.c3_weight * torch.relu(c3_max + config.margin).mean()
                 + c4_penalty + tube_weight * mu * soft_max_b)
-        stats = {"tube": float(math.sqrt(float(mu) * float(b.detach().max())))}
+        mu_value = float(mu.detach()) if isinstance(mu, torch.Tensor) else mu
+        stats = {"tube": math.sqrt(mu_value * float(b.detach().max()))}
         if config.train_mu:
-            stats["mu"] = float(mu)
+            stats["mu"] = mu_value
         c1_max = c1_max.detach()
     stats["c1_viol"] = float((c1_max > 0).float().mean())
     stats["c3_viol"] = float((_largest_eigenvalues(c3.detach()) >= 0).float().mean())
