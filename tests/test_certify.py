@@ -395,3 +395,24 @@ def test_trained_mu_starts_at_the_starting_networks_requirement():
     assert float(fresh.log_mu.detach().exp()) == pytest.approx(float(expected), rel=1e-4)
     trained = train(config.model_copy(update={"epochs": 1}))
     assert np.isfinite(trained.history[0]["loss"]) and trained.history[0]["mu"] > 0
+
+
+def test_state_anchored_samples_put_more_states_near_the_boundary_of_the_domain():
+    from tubeplan.certify.trainer import TrainConfig, draw_training_samples
+
+    system = get_system("pvtol")
+    vz = system.state_index("vz")
+    near_edge = {}
+    for fraction in (0.0, 1.0):
+        config = TrainConfig(samples=40_000, state_anchored_fraction=fraction)
+        s = draw_training_samples(config, system, np.random.default_rng(0))
+        assert len(s) == 40_000
+        states = list(system.dynamics_states)
+        x, x_ref = s.x.numpy(), s.x_ref.numpy()
+        for pair in (x, x_ref):  # both ends of every pair inside X on the dynamics states
+            assert np.all(pair[:, states] >= system.X.low[states] - 1e-6)
+            assert np.all(pair[:, states] <= system.X.high[states] + 1e-6)
+        assert np.abs(x - x_ref).max() <= 1.0 + 1e-6
+        near_edge[fraction] = float(np.mean(np.abs(x[:, vz]) > 0.8))
+    assert near_edge[1.0] == pytest.approx(0.2, abs=0.01)  # uniform in X = [-1, 1]
+    assert near_edge[0.0] < 0.15

@@ -65,6 +65,12 @@ class TrainConfig(BaseModel):
     error_box: float = Field(1.0, gt=0)
     """Half-width of the box of x - x* in every state."""
     clip_to_domain: bool = True
+    state_anchored_fraction: float = Field(0.0, ge=0, le=1)
+    """Share of the training samples drawn with the roles of x and x* swapped (x uniform in X,
+    x* uniform in the error box around it, inside X): the same pairs, with more of them where x
+    is near the boundary of X. The paper's draw is thinnest there, and that is where the tail
+    of the C1 requirement sits (PVTOL: |vz| near 1). Mining and verification keep the paper's
+    draw."""
     """Draw x inside X (on the dynamics states) as well: the conditions are needed where the
     actual state can be, the certified domain, not beyond it."""
     margin: float = Field(0.01, ge=0)
@@ -237,6 +243,18 @@ def learning_rate(config: TrainConfig, epoch: int) -> float:
     return config.lr_final + 0.5 * (config.lr - config.lr_final) * (1.0 + math.cos(math.pi * progress))
 
 
+def draw_training_samples(config: TrainConfig, system: ControlAffineSystem, rng: np.random.Generator) -> Samples:
+    """The fixed training set: the paper's draw, and the state-anchored share with x and x* swapped."""
+    anchored = int(round(config.state_anchored_fraction * config.samples))
+    base = draw_samples(system, config.samples - anchored, rng, config.error_box, config.sigma, dtype=torch.float32,
+                        clip_to_domain=config.clip_to_domain)
+    if not anchored:
+        return base
+    swapped = draw_samples(system, anchored, rng, config.error_box, config.sigma, dtype=torch.float32,
+                           clip_to_domain=config.clip_to_domain)
+    return base.cat(Samples(swapped.x_ref, swapped.x, swapped.u_ref, swapped.w))
+
+
 def train(
     config: TrainConfig,
     state: TrainingState | None = None,
@@ -263,8 +281,7 @@ def train(
                 with torch.no_grad():
                     state.log_mu.copy_(_starting_log_mu(config, system, state))
     rng = np.random.default_rng(config.seed)
-    base = draw_samples(system, config.samples, rng, config.error_box, config.sigma, dtype=torch.float32,
-                        clip_to_domain=config.clip_to_domain)
+    base = draw_training_samples(config, system, rng)
     generator = torch.Generator().manual_seed(config.seed)
     for epoch in range(state.epoch, config.epochs):
         # Each epoch's randomness derives from (seed, epoch), so a resumed run repeats it exactly.
