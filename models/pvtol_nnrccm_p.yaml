@@ -1,7 +1,10 @@
-# Training settings of models/pvtol_nnrccm_p.safetensors (TrainConfig fields; the rest default).
-# It starts from the NN-CCM model, whose metric already contracts robustly, and shapes it with
-# the tube objective; train that one first (see models/README.md).
+# Stage 2 of models/pvtol_nnrccm_p.safetensors (TrainConfig fields; the rest default): continue
+# from stage 1 (models/pvtol_nnrccm_p_stage1.yaml, written to runs/) at a third of its rate.
 outputs: [position, input]
-epochs: 15
-init_from: models/pvtol_nnccm.safetensors
-tube_warmup_epochs: 3
+epochs: 20
+init_from: runs/pvtol_nnrccm_p_stage1.safetensors
+tube_warmup_epochs: 0
+lr_schedule: cosine
+lr: 0.0001
+tube_weight: 0.02
+state_anchored_fraction: 0.5
