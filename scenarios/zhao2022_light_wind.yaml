@@ -26,6 +26,8 @@ planner:
   ompl_planner: RRTConnect
   ompl_time: 0.5
   seed: 0
+  domain_fallback: 0.25  # the phidot tube exceeds X's half-width: keep the nominal 25% of it inside
+                         # X (room for the controller, not a certificate; 0.1 let 9 of 10 runs leave)
 closed_loop:
   runs: 10               # per disturbance kind: paper protocol, constant push (+x, -x), wind
   dt: 0.01
