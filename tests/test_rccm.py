@@ -279,3 +279,10 @@ def test_geodesic_controller_keeps_the_shipped_rccm_tube_under_the_paper_protoco
     assert np.all(deviation > 0) and np.all(deviation <= model.tubes["position"]["alpha"] * model.sigma)
     inputs = result.max_deviation(PVTOL.output("input"))
     assert np.all(inputs <= model.tubes["input"]["alpha"] * model.sigma)
+
+
+def test_an_sdp_too_large_to_build_is_refused_before_it_is_allocated():
+    from tubeplan.certify.rccm import RCCMConfig, build_problem
+
+    with pytest.raises(ValueError, match=r"quadrotor: the gridded SDP would need about \d+ GiB.*lower --grid"):
+        build_problem(get_system("quadrotor"), RCCMConfig(system="quadrotor"), 1.0)

@@ -279,12 +279,28 @@ def _c2_data(system, basis, x_grid, output, lam, dim):
     return linear.reshape(G, size * size, dim), w_linear.reshape(G, n * n, dim), k
 
 
+MAX_PROBLEM_BYTES = 4 * 2**30
+"""The largest coefficient array the SDP builder allocates (float64) before it refuses."""
+
+
+def _check_problem_size(system: ControlAffineSystem, basis: PolynomialBasis, points: int, config: RCCMConfig) -> None:
+    n, m, p = system.n, system.m, system.p
+    symmetric = n * (n + 1) // 2
+    dim = basis.size * (symmetric + m * n) + 2
+    largest = max(points * (n + p) ** 2 * dim, points * symmetric * n * n) * 8
+    if largest > MAX_PROBLEM_BYTES:
+        raise ValueError(f"{system.name}: the gridded SDP would need about {largest / 2**30:.0f} GiB "
+                         f"({points:,} inequality points of size {n + p}, {dim:,} unknowns); "
+                         f"lower --grid (now {config.grid}) or --degree (now {config.degree})")
+
+
 def build_problem(system: ControlAffineSystem, config: RCCMConfig, lam: float) -> DualProblemData:
     check_structure(system)
     sigma = system.sigma if config.sigma is None else config.sigma
     basis = make_basis(system, config.degree)
     coordinates = classify_coordinates(system, basis, sigma, lam)
     points = grid_points(system, config.grid, sigma, coordinates)
+    _check_problem_size(system, basis, len(points.x), config)
     c1_linear, c1_constant, dim = _c1_data(system, basis, points, lam)
     output = system.output(config.outputs)
     c2_linear, w_linear, k = _c2_data(system, basis, points.x_grid, output, lam, dim)
