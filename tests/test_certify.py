@@ -416,3 +416,15 @@ def test_state_anchored_samples_put_more_states_near_the_boundary_of_the_domain(
         near_edge[fraction] = float(np.mean(np.abs(x[:, vz]) > 0.8))
     assert near_edge[1.0] == pytest.approx(0.2, abs=0.01)  # uniform in X = [-1, 1]
     assert near_edge[0.0] < 0.15
+
+
+def test_non_finite_condition_matrices_stop_training_with_a_clear_error():
+    from tubeplan.certify.trainer import _largest_eigenvalues
+
+    good = torch.diag(torch.tensor([1.0, -2.0])).expand(3, 2, 2).to(torch.float32)
+    assert _largest_eigenvalues(good).dtype == torch.float32
+    torch.testing.assert_close(_largest_eigenvalues(good), torch.ones(3))
+    bad = good.clone()
+    bad[1, 0, 0] = float("nan")
+    with pytest.raises(RuntimeError, match="training diverged"):
+        _largest_eigenvalues(bad)

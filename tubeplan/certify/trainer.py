@@ -65,14 +65,14 @@ class TrainConfig(BaseModel):
     error_box: float = Field(1.0, gt=0)
     """Half-width of the box of x - x* in every state."""
     clip_to_domain: bool = True
+    """Draw x inside X (on the dynamics states) as well: the conditions are needed where the
+    actual state can be, the certified domain, not beyond it."""
     state_anchored_fraction: float = Field(0.0, ge=0, le=1)
     """Share of the training samples drawn with the roles of x and x* swapped (x uniform in X,
     x* uniform in the error box around it, inside X): the same pairs, with more of them where x
     is near the boundary of X. The paper's draw is thinnest there, and that is where the tail
     of the C1 requirement sits (PVTOL: |vz| near 1). Mining and verification keep the paper's
     draw."""
-    """Draw x inside X (on the dynamics states) as well: the conditions are needed where the
-    actual state can be, the certified domain, not beyond it."""
     margin: float = Field(0.01, ge=0)
     """Eigenvalue margin of the hinges (eigen objective)."""
     lam_margin: float = Field(0.1, ge=0)
@@ -130,7 +130,7 @@ def _largest_eigenvalues(matrix: torch.Tensor) -> torch.Tensor:
     """lambda_max of symmetric (N, k, k) -> (N,), in float64: float32 eigh fails to converge on
     the ill-conditioned matrices that large gains produce. Non-finite input is a clear error."""
     if not torch.isfinite(matrix).all():
-        raise FloatingPointError("training diverged: non-finite entries in the condition matrices")
+        raise RuntimeError("training diverged: non-finite entries in the condition matrices")
     return torch.linalg.eigvalsh(matrix.double())[..., -1].to(matrix.dtype)
 
 
