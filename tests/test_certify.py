@@ -256,7 +256,7 @@ def test_bad_model_files_are_clear_errors(tmp_path):
         load_model(foreign)
 
 
-@pytest.mark.parametrize("objective", ["eigen", "paper"])
+@pytest.mark.parametrize("objective", ["eigen", "paper", "tail"])
 def test_training_reduces_the_loss_and_is_deterministic(objective):
     from tubeplan.certify.trainer import TrainConfig, train
 
@@ -428,3 +428,38 @@ def test_non_finite_condition_matrices_stop_training_with_a_clear_error():
     bad[1, 0, 0] = float("nan")
     with pytest.raises(RuntimeError, match="training diverged"):
         _largest_eigenvalues(bad)
+
+
+def test_upper_tail_mean_is_the_mean_of_the_largest_share():
+    from tubeplan.certify.trainer import _upper_tail_mean
+
+    values = torch.arange(1.0, 101.0)  # 1..100
+    assert float(_upper_tail_mean(values, 0.02)) == pytest.approx(99.5)
+    assert float(_upper_tail_mean(values, 0.001)) == pytest.approx(100.0)  # at least one sample
+    assert float(_upper_tail_mean(values, 1.0)) == pytest.approx(50.5)
+
+
+def test_differentiable_mu_equals_the_verifier_requirement_and_has_its_gradient(setup):
+    """The tail objective's mu_i is the verifier's mu_i where Q < 0, and d mu_i / d lambda matches
+    finite differences (Q is affine in lambda: Q(lambda + s) = Q + s M)."""
+    from dataclasses import replace
+
+    from tubeplan.certify.trainer import _differentiable_mu
+
+    system, metric, controller, s = setup
+    terms = sample_terms(system, metric, controller, s.x, s.x_ref, s.u_ref, s.w, LAM)
+    terms = replace(terms, **{k: getattr(terms, k).detach() for k in ("u", "K", "A", "B", "Bw", "W", "M", "Wdot", "Q")})
+    shift = torch.tensor(-200.0, dtype=torch.float64, requires_grad=True)  # every Q negative definite
+    shifted = replace(terms, Q=terms.Q + shift * terms.M)
+    negative, reference = mu_requirement(shifted)
+    mu, usable = _differentiable_mu(shifted, negative)
+    assert bool(usable.all())
+    torch.testing.assert_close(mu, reference)
+    mu.sum().backward()
+    step = 1e-4
+    plus = mu_requirement(replace(terms, Q=terms.Q + (-200.0 + step) * terms.M))[1]
+    minus = mu_requirement(replace(terms, Q=terms.Q + (-200.0 - step) * terms.M))[1]
+    assert float(shift.grad) == pytest.approx(float((plus - minus).sum() / (2 * step)), rel=1e-5)
+    # samples where Q is not (safely) negative definite are masked out, with mu_i = 0 there
+    masked, _ = _differentiable_mu(terms, torch.zeros(len(s.x), dtype=torch.bool))
+    assert bool((masked == 0).all())

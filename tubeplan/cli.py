@@ -190,7 +190,7 @@ def cmd_train(args: argparse.Namespace) -> int:
                                        "provenance": provenance(config.model_dump(), config.seed)})
     if config.method == "nnrccm":
         # up to the rate C1 was trained at (lam + lam_margin for the eigen objective)
-        top = config.lam + (config.lam_margin if config.objective == "eigen" else 0.0)
+        top = config.lam + (config.lam_margin if config.objective != "paper" else 0.0)
         candidates = tuple(sorted({round(config.lam * f, 6) for f in (0.2, 0.4, 0.6, 0.8, 1.0)}
                                   | {round(0.5 * (config.lam + top), 6), round(top, 6)}))
         best_lam, scores = select_lambda(model, candidates, config.outputs, budget=args.budget)

@@ -104,14 +104,28 @@ class NumpyController:
         weight_t, bias = layers[-1]
         return h @ weight_t + bias
 
+    def _one_state(self, x: np.ndarray, x_ref: np.ndarray, u_ref: np.ndarray) -> np.ndarray:
+        # The per-call overhead of numpy dominates at this size: no ellipsis reshapes, no
+        # batch bookkeeping, just the matrix-vector products.
+        error = x - x_ref
+        h = np.tanh(np.concatenate((x, error)) @ self._first_t + self._first_b)
+        h1, h2 = h[: self._hidden], h[self._hidden:]
+        for weight_t, bias in self._rest1[:-1]:
+            h1 = np.tanh(h1 @ weight_t + bias)
+        for weight_t, bias in self._rest2[:-1]:
+            h2 = np.tanh(h2 @ weight_t + bias)
+        phi1 = (h1 @ self._rest1[-1][0] + self._rest1[-1][1]).reshape(self.width, self.n)
+        phi2 = (h2 @ self._rest2[-1][0] + self._rest2[-1][1]).reshape(self.m, self.width)
+        return u_ref + phi2 @ np.tanh(phi1 @ error)
+
     def __call__(self, x: np.ndarray, x_ref: np.ndarray, u_ref: np.ndarray) -> np.ndarray:
+        if x.ndim == 1 and x_ref.ndim == 1:
+            return self._one_state(x, x_ref, u_ref)
         error = x - x_ref
         h = np.tanh(np.concatenate([x, error], axis=-1) @ self._first_t + self._first_b)
         batch = x.shape[:-1]
         phi1 = self._tail(h[..., : self._hidden], self._rest1).reshape(*batch, self.width, self.n)
         phi2 = self._tail(h[..., self._hidden:], self._rest2).reshape(*batch, self.m, self.width)
-        if not batch:  # one state: plain matrix-vector products
-            return u_ref + phi2 @ np.tanh(phi1 @ error)
         return u_ref + (phi2 @ np.tanh(phi1 @ error[..., None]))[..., 0]
 
 

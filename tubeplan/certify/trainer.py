@@ -50,7 +50,13 @@ class TrainConfig(BaseModel):
     """Upper bound on W for NN-CCM (C3M's default); its tube is sqrt(w_ub / w_lb) eps / lambda."""
     outputs: list[str] = Field(default_factory=lambda: ["position"], min_length=1)
     """Training output z: one or more named outputs stacked (``position``, ``input``, ...)."""
-    objective: Literal["eigen", "paper"] = "eigen"
+    objective: Literal["eigen", "paper", "tail"] = "eigen"
+    """eigen: C1 hinged with mu = 1 and a smooth maximum of b_i; tail: the certified tube itself,
+    sqrt(CVaR(mu_i) CVaR(b_i)) over the top ``tail_fraction`` of each batch, with Q hinged."""
+    tail_fraction: float = Field(0.02, gt=0, le=1)
+    """Tail objective: the share of each batch whose mean requirement (mu_i and b_i, each) is
+    minimised. The verified tube at a violation budget is set by that quantile, not by the
+    largest sample, so training the maximum spends the networks on samples the budget drops."""
     lam: float = Field(0.5, gt=0)
     w_lb: float = Field(0.1, gt=0)
     sigma: float = Field(1.0, ge=0)
@@ -141,6 +147,24 @@ def power_mean(values: torch.Tensor, power: float) -> torch.Tensor:
     return scale * (values / scale).pow(power).mean().pow(1.0 / power)
 
 
+def _upper_tail_mean(values: torch.Tensor, fraction: float) -> torch.Tensor:
+    """Mean of the largest ceil(fraction N) of (N,) values (their conditional value at risk)."""
+    count = max(1, math.ceil(fraction * values.shape[0]))
+    return values.topk(min(count, values.shape[0])).values.mean()
+
+
+def _differentiable_mu(terms: SampleTerms, usable: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """mu_i = lambda_max(Bw^T M (-Q)^-1 M Bw) with its gradient, (N,), and the (N,) mask of the
+    samples where it is defined (Q safely negative definite); elsewhere mu_i is 0."""
+    eye = torch.eye(terms.Q.shape[-1], dtype=terms.Q.dtype)
+    safe_Q = torch.where(usable[:, None, None], terms.Q, -eye)
+    MBw = terms.M @ terms.Bw
+    inner = MBw.transpose(-1, -2) @ torch.linalg.solve(-safe_Q, MBw)
+    inner = 0.5 * (inner + inner.transpose(-1, -2))
+    mu = torch.linalg.eigvalsh(inner.double())[..., -1].to(inner.dtype)
+    return torch.where(usable, mu, torch.zeros_like(mu)), usable
+
+
 def _l_pd(matrix: torch.Tensor, generator: torch.Generator, count: int) -> torch.Tensor:
     """The paper's L_PD: mean over random unit vectors of max(0, -eta^T X eta), per sample."""
     eta = torch.randn(matrix.shape[0], count, matrix.shape[-1], generator=generator, dtype=matrix.dtype)
@@ -153,7 +177,7 @@ def batch_loss(config: TrainConfig, system: ControlAffineSystem, state: Training
                generator: torch.Generator, tube_weight: float | None = None) -> tuple[torch.Tensor, dict[str, float]]:
     """Loss of one batch and live statistics (violation fractions of this batch)."""
     tube_weight = config.tube_weight if tube_weight is None else tube_weight
-    lam_train = config.lam + (config.lam_margin if config.objective == "eigen" else 0.0)
+    lam_train = config.lam + (config.lam_margin if config.objective != "paper" else 0.0)
     terms = sample_terms(system, state.metric, state.controller, batch.x, batch.x_ref, batch.u_ref, batch.w,
                          lam_train)
     c3, c4 = ccm_matrices(system, state.metric, batch.x, lam_train)
@@ -182,6 +206,17 @@ def batch_loss(config: TrainConfig, system: ControlAffineSystem, state: Training
         c1_max = _largest_eigenvalues(c1.detach())
         b = output_requirement(terms, output, config.lam).detach()
         stats = {"c2_viol": float(((b > alpha.detach()) | (alpha.detach() < mu.detach())).float().mean())}
+    elif config.objective == "tail":
+        q_max = _largest_eigenvalues(terms.Q)
+        c3_max = _largest_eigenvalues(c3)
+        mu_i, usable = _differentiable_mu(terms, q_max.detach() < -config.margin)
+        b = output_requirement(terms, output, lam_train)
+        tube = torch.sqrt(_upper_tail_mean(mu_i[usable], config.tail_fraction) * _upper_tail_mean(b, config.tail_fraction)) \
+            if usable.any() else torch.zeros(())
+        loss = (torch.relu(q_max + config.margin).mean()
+                + config.c3_weight * torch.relu(c3_max + config.margin).mean() + c4_penalty + tube_weight * tube)
+        stats = {"tube": float(tube.detach()), "q_viol": float((q_max.detach() >= 0).float().mean())}
+        c1_max = q_max.detach()
     else:
         mu = state.log_mu.exp() if config.train_mu else 1.0
         c1 = c1_matrix(terms, mu)
@@ -219,7 +254,7 @@ def violating(config: TrainConfig, system: ControlAffineSystem, state: TrainingS
     masks = []
     for start in range(0, len(samples), 4096):
         part = samples.subset(slice(start, start + 4096))
-        lam = config.lam + (config.lam_margin if config.objective == "eigen" else 0.0)
+        lam = config.lam + (config.lam_margin if config.objective != "paper" else 0.0)
         terms = sample_terms(system, state.metric, state.controller, part.x, part.x_ref, part.u_ref, part.w, lam)
         c3, _ = ccm_matrices(system, state.metric, part.x, lam)
         with torch.no_grad():
@@ -227,6 +262,8 @@ def violating(config: TrainConfig, system: ControlAffineSystem, state: TrainingS
                 zero_w = sample_terms(system, state.metric, state.controller, part.x, part.x_ref, part.u_ref,
                                       torch.zeros_like(part.w), lam)
                 first = _largest_eigenvalues(zero_w.Q + lam * zero_w.M)
+            elif config.objective == "tail":
+                first = _largest_eigenvalues(terms.Q)
             else:
                 mu = state.log_mu.exp() if config.train_mu else 1.0
                 first = _largest_eigenvalues(c1_matrix(terms, mu))
