@@ -1,10 +1,14 @@
-# Stage 2 of models/pvtol_nnrccm_p.safetensors (TrainConfig fields; the rest default): continue
-# from stage 1 (models/pvtol_nnrccm_p_stage1.yaml, written to runs/) at a third of its rate.
+# Stage 5 (last) of models/pvtol_nnrccm_p.safetensors: the tail objective from stage 4, with
+# half the training pairs state-anchored (x uniform in X, x* around it) and tube weight 0.3.
 outputs: [position, input]
-epochs: 20
-init_from: runs/pvtol_nnrccm_p_stage1.safetensors
+objective: tail
+epochs: 10
+init_from: runs/pvtol_nnrccm_p_stage4.safetensors
 tube_warmup_epochs: 0
 lr_schedule: cosine
 lr: 0.0001
-tube_weight: 0.02
+lam: 0.5
+lam_margin: 0.05
+tube_weight: 0.3
+tail_fraction: 0.02
 state_anchored_fraction: 0.5

@@ -214,6 +214,10 @@ def test_shipped_model_plans_the_light_wind_scenario_and_stays_in_its_tubes(tmp_
     for kind in loop["kinds"].values():
         assert kind["max_position_deviation"] <= record["tubes"]["position"]
         assert kind["max_input_deviation"] <= record["tubes"]["input"]
-    # at the paper's sigma = 1 the verified input tube does not fit inside U: reported, not solved
-    heavy = load_scenario(ROOT / "scenarios" / "zhao2022.yaml")
-    assert run_plan(heavy, model, model_path, "zhao2022.yaml", closed_loop=False)["status"] == "tube_too_large"
+    # at the paper's sigma = 1 the verified input tube fits inside U: the tightened input bounds
+    # keep room for the nominal (the position tube is what the obstacles then decide on)
+    from tubeplan.evaluate.plan_run import tubes_from_model
+    from tubeplan.planning.trajectory import tightened_bounds
+
+    u_low, u_high, *_ = tightened_bounds(PVTOL, tubes_from_model(model, 1.0, str(model_path)))
+    assert np.all(u_high - u_low > 0.5)

@@ -189,7 +189,7 @@ def cmd_train(args: argparse.Namespace) -> int:
                          config.w_lb, {"config": config.model_dump(), "history": state.history,
                                        "provenance": provenance(config.model_dump(), config.seed)})
     if config.method == "nnrccm":
-        # up to the rate C1 was trained at (lam + lam_margin for the eigen objective)
+        # up to the rate C1 was trained at (lam + lam_margin for the eigen and tail objectives)
         top = config.lam + (config.lam_margin if config.objective != "paper" else 0.0)
         candidates = tuple(sorted({round(config.lam * f, 6) for f in (0.2, 0.4, 0.6, 0.8, 1.0)}
                                   | {round(0.5 * (config.lam + top), 6), round(top, 6)}))
@@ -534,7 +534,7 @@ def build_parser() -> argparse.ArgumentParser:
     train.add_argument("--method", choices=["nnrccm", "nnccm", "rccm"], default=None,
                        help="nnrccm (default), the NN-CCM baseline, or the SDP-searched RCCM-P baseline")
     train.add_argument("--output", help="training output z, e.g. position or position,input")
-    train.add_argument("--objective", choices=["eigen", "paper"], default=None)
+    train.add_argument("--objective", choices=["eigen", "tail", "paper"], default=None)
     train.add_argument("--config", help="YAML file of training settings (TrainConfig fields)")
     train.add_argument("--seed", type=int)
     train.add_argument("--epochs", type=int)

@@ -8,6 +8,12 @@ Two objectives:
   section 5) and a smooth maximum (power mean) of the per-sample tube requirement
   b_i = lambda_max(Ccl W Ccl^T) / lambda for the training output; violating samples from a
   fresh draw are mined into the training set after every epoch.
+- ``tail``: the certified tube itself. At a violation budget the verifier's tube is
+  sqrt(quantile(mu_i) quantile(b_i)) (DESIGN.md section 5), so this objective computes mu_i by
+  its Schur complement wherever Q is safely negative definite, hinges lambda_max(Q) elsewhere,
+  and minimises sqrt(CVaR(mu_i) CVaR(b_i)) over the top ``tail_fraction`` of each batch: the
+  samples that set the tube, rather than the single worst one that the budget drops anyway.
+  It is meant to refine a model that already satisfies the conditions (an ``eigen`` model).
 The training loss is not the goal: :mod:`tubeplan.certify.verify` is.
 """
 
