@@ -1,9 +1,9 @@
 # The published reference scenario of Zhao et al. (2022), "Tube-certified trajectory tracking
 # for nonlinear systems with robust control contraction metrics": four circular obstacles of
 # radius 0.8 between the start (0, 0) and the goal (10, 10), at the paper's sigma = 1.
-# It is flown with the RCCM-P model (Zhao et al.'s own method, found here by a gridded SDP): the
-# learned NN-RCCM-P model's verified input tube (1.05 N) does not fit inside U at sigma = 1, and
-# `tubeplan plan scenarios/zhao2022.yaml --model models/pvtol_nnrccm_p.safetensors` says so.
+# It is flown with the RCCM-P model (Zhao et al.'s own method, found here by a gridded SDP), whose
+# tubes hold at every sample. The learned NN-RCCM-P model plans the same scenario in
+# scenarios/zhao2022_nnrccm.yaml, with a longer time limit: its vz tube leaves the nominal a slow climb.
 name: zhao2022
 workspace:
   x: [-1.0, 12.0]        # px bounds (m)

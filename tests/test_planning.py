@@ -221,3 +221,25 @@ def test_shipped_model_plans_the_light_wind_scenario_and_stays_in_its_tubes(tmp_
 
     u_low, u_high, *_ = tightened_bounds(PVTOL, tubes_from_model(model, 1.0, str(model_path)))
     assert np.all(u_high - u_low > 0.5)
+
+
+def test_published_scenario_at_sigma_one_plans_and_flies_with_the_learned_model():
+    """scenarios/zhao2022_nnrccm.yaml: the learned model's verified tubes at sigma = 1 leave a plan,
+    and one closed-loop run per disturbance kind stays inside both tubes without collision."""
+    from tubeplan.certify.model_file import load_model
+    from tubeplan.evaluate.plan_run import resolve_model_path, run_plan
+
+    path = ROOT / "scenarios" / "zhao2022_nnrccm.yaml"
+    scenario = load_scenario(path)
+    scenario = scenario.model_copy(update={"closed_loop": scenario.closed_loop.model_copy(update={"runs": 1})})
+    model_path = resolve_model_path(scenario, path, None)
+    model = load_model(model_path)
+    assert scenario.sigma == 1.0 and model.record["config"]["objective"] == "tail"
+    record = run_plan(scenario, model, model_path, str(path))
+    assert record["status"] == "solved", record["reason"]
+    u = np.array(record["nominal"]["u"])
+    assert np.all(u >= np.array(record["bounds"]["u_low"]) - 1e-6)
+    assert np.all(u <= np.array(record["bounds"]["u_high"]) + 1e-6)
+    assert record["min_clearance"] >= record["tubes"]["position"]
+    loop = record["closed_loop"]
+    assert loop["all_inside_tubes"] and loop["collisions"] == 0
