@@ -439,12 +439,12 @@ def test_upper_tail_mean_is_the_mean_of_the_largest_share():
     assert float(_upper_tail_mean(values, 1.0)) == pytest.approx(50.5)
 
 
-def test_differentiable_mu_equals_the_verifier_requirement_and_has_its_gradient(setup):
+def test_schur_mu_equals_the_verifier_requirement_and_has_its_gradient(setup):
     """The tail objective's mu_i is the verifier's mu_i where Q < 0, and d mu_i / d lambda matches
     finite differences (Q is affine in lambda: Q(lambda + s) = Q + s M)."""
     from dataclasses import replace
 
-    from tubeplan.certify.trainer import _differentiable_mu
+    from tubeplan.certify.conditions import schur_mu
 
     system, metric, controller, s = setup
     terms = sample_terms(system, metric, controller, s.x, s.x_ref, s.u_ref, s.w, LAM)
@@ -452,8 +452,8 @@ def test_differentiable_mu_equals_the_verifier_requirement_and_has_its_gradient(
     shift = torch.tensor(-200.0, dtype=torch.float64, requires_grad=True)  # every Q negative definite
     shifted = replace(terms, Q=terms.Q + shift * terms.M)
     negative, reference = mu_requirement(shifted)
-    mu, usable = _differentiable_mu(shifted, negative)
-    assert bool(usable.all())
+    assert bool(negative.all())
+    mu = schur_mu(shifted, negative)
     torch.testing.assert_close(mu, reference)
     mu.sum().backward()
     step = 1e-4
@@ -461,5 +461,5 @@ def test_differentiable_mu_equals_the_verifier_requirement_and_has_its_gradient(
     minus = mu_requirement(replace(terms, Q=terms.Q + (-200.0 - step) * terms.M))[1]
     assert float(shift.grad) == pytest.approx(float((plus - minus).sum() / (2 * step)), rel=1e-5)
     # samples where Q is not (safely) negative definite are masked out, with mu_i = 0 there
-    masked, _ = _differentiable_mu(terms, torch.zeros(len(s.x), dtype=torch.bool))
+    masked = schur_mu(terms, torch.zeros(len(s.x), dtype=torch.bool))
     assert bool((masked == 0).all())

@@ -157,7 +157,7 @@ def cmd_train(args: argparse.Namespace) -> int:
 
     from tubeplan.certify.checkpoint import load_checkpoint, save_checkpoint
     from tubeplan.certify.model_file import LearnedModel, save_model
-    from tubeplan.certify.trainer import train
+    from tubeplan.certify.trainer import train, training_rate
     from tubeplan.certify.verify import select_lambda, verify
     from tubeplan.provenance import provenance
     from tubeplan.systems import get_system
@@ -189,8 +189,7 @@ def cmd_train(args: argparse.Namespace) -> int:
                          config.w_lb, {"config": config.model_dump(), "history": state.history,
                                        "provenance": provenance(config.model_dump(), config.seed)})
     if config.method == "nnrccm":
-        # up to the rate C1 was trained at (lam + lam_margin for the eigen and tail objectives)
-        top = config.lam + (config.lam_margin if config.objective != "paper" else 0.0)
+        top = training_rate(config)  # up to the rate C1 was trained at
         candidates = tuple(sorted({round(config.lam * f, 6) for f in (0.2, 0.4, 0.6, 0.8, 1.0)}
                                   | {round(0.5 * (config.lam + top), 6), round(top, 6)}))
         best_lam, scores = select_lambda(model, candidates, config.outputs, budget=args.budget)

@@ -147,14 +147,22 @@ def ccm_matrices(system: ControlAffineSystem, metric, x: torch.Tensor, lam: floa
     return vmap(per_sample)(x)
 
 
-def mu_requirement(terms: SampleTerms) -> tuple[torch.Tensor, torch.Tensor]:
-    """Per sample: (Q negative definite?, mu_i = lambda_max(Bw^T M (-Q)^-1 M Bw), inf where not)."""
-    eigenvalues = torch.linalg.eigvalsh(terms.Q)
-    negative = eigenvalues[..., -1] < 0
-    safe_Q = torch.where(negative[:, None, None], terms.Q, -torch.eye(terms.Q.shape[-1], dtype=terms.Q.dtype))
+def schur_mu(terms: SampleTerms, usable: torch.Tensor) -> torch.Tensor:
+    """mu_i = lambda_max(Bw^T M (-Q)^-1 M Bw), differentiable, (N,), at the samples where the (N,)
+    mask ``usable`` says Q is negative definite; 0 elsewhere (Q is replaced by -I there so that
+    the solve stays finite)."""
+    eye = torch.eye(terms.Q.shape[-1], dtype=terms.Q.dtype)
+    safe_Q = torch.where(usable[:, None, None], terms.Q, -eye)
     MBw = terms.M @ terms.Bw
     inner = MBw.transpose(-1, -2) @ torch.linalg.solve(-safe_Q, MBw)
     mu = torch.linalg.eigvalsh(_sym(inner))[..., -1]
+    return torch.where(usable, mu, torch.zeros_like(mu))
+
+
+def mu_requirement(terms: SampleTerms) -> tuple[torch.Tensor, torch.Tensor]:
+    """Per sample: (Q negative definite?, mu_i = lambda_max(Bw^T M (-Q)^-1 M Bw), inf where not)."""
+    negative = torch.linalg.eigvalsh(terms.Q)[..., -1] < 0
+    mu = schur_mu(terms, negative)
     return negative, torch.where(negative, mu, torch.full_like(mu, float("inf")))
 
 

@@ -36,6 +36,7 @@ from tubeplan.certify.conditions import (
     mu_requirement,
     output_requirement,
     sample_terms,
+    schur_mu,
 )
 from tubeplan.certify.networks import DualMetric, TrackingController
 from tubeplan.certify.tubes import Samples, draw_samples
@@ -153,22 +154,16 @@ def power_mean(values: torch.Tensor, power: float) -> torch.Tensor:
     return scale * (values / scale).pow(power).mean().pow(1.0 / power)
 
 
+def training_rate(config: TrainConfig) -> float:
+    """The contraction rate C1 and C3 are trained at: lam + lam_margin, except for the paper's
+    objective, which trains at lam itself."""
+    return config.lam + (config.lam_margin if config.objective != "paper" else 0.0)
+
+
 def _upper_tail_mean(values: torch.Tensor, fraction: float) -> torch.Tensor:
     """Mean of the largest ceil(fraction N) of (N,) values (their conditional value at risk)."""
     count = max(1, math.ceil(fraction * values.shape[0]))
     return values.topk(min(count, values.shape[0])).values.mean()
-
-
-def _differentiable_mu(terms: SampleTerms, usable: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-    """mu_i = lambda_max(Bw^T M (-Q)^-1 M Bw) with its gradient, (N,), and the (N,) mask of the
-    samples where it is defined (Q safely negative definite); elsewhere mu_i is 0."""
-    eye = torch.eye(terms.Q.shape[-1], dtype=terms.Q.dtype)
-    safe_Q = torch.where(usable[:, None, None], terms.Q, -eye)
-    MBw = terms.M @ terms.Bw
-    inner = MBw.transpose(-1, -2) @ torch.linalg.solve(-safe_Q, MBw)
-    inner = 0.5 * (inner + inner.transpose(-1, -2))
-    mu = torch.linalg.eigvalsh(inner.double())[..., -1].to(inner.dtype)
-    return torch.where(usable, mu, torch.zeros_like(mu)), usable
 
 
 def _l_pd(matrix: torch.Tensor, generator: torch.Generator, count: int) -> torch.Tensor:
@@ -183,7 +178,7 @@ def batch_loss(config: TrainConfig, system: ControlAffineSystem, state: Training
                generator: torch.Generator, tube_weight: float | None = None) -> tuple[torch.Tensor, dict[str, float]]:
     """Loss of one batch and live statistics (violation fractions of this batch)."""
     tube_weight = config.tube_weight if tube_weight is None else tube_weight
-    lam_train = config.lam + (config.lam_margin if config.objective != "paper" else 0.0)
+    lam_train = training_rate(config)
     terms = sample_terms(system, state.metric, state.controller, batch.x, batch.x_ref, batch.u_ref, batch.w,
                          lam_train)
     c3, c4 = ccm_matrices(system, state.metric, batch.x, lam_train)
@@ -215,14 +210,15 @@ def batch_loss(config: TrainConfig, system: ControlAffineSystem, state: Training
     elif config.objective == "tail":
         q_max = _largest_eigenvalues(terms.Q)
         c3_max = _largest_eigenvalues(c3)
-        mu_i, usable = _differentiable_mu(terms, q_max.detach() < -config.margin)
+        usable = q_max.detach() < -config.margin
+        mu_i = schur_mu(terms, usable)
         b = output_requirement(terms, output, lam_train)
         tube = torch.sqrt(_upper_tail_mean(mu_i[usable], config.tail_fraction) * _upper_tail_mean(b, config.tail_fraction)) \
             if usable.any() else torch.zeros(())
         loss = (torch.relu(q_max + config.margin).mean()
                 + config.c3_weight * torch.relu(c3_max + config.margin).mean() + c4_penalty + tube_weight * tube)
-        stats = {"tube": float(tube.detach()), "q_viol": float((q_max.detach() >= 0).float().mean())}
-        c1_max = q_max.detach()
+        stats = {"tube": float(tube.detach())}
+        c1_max = q_max.detach()  # C1 fails for every mu where Q is not negative definite
     else:
         mu = state.log_mu.exp() if config.train_mu else 1.0
         c1 = c1_matrix(terms, mu)
@@ -260,7 +256,7 @@ def violating(config: TrainConfig, system: ControlAffineSystem, state: TrainingS
     masks = []
     for start in range(0, len(samples), 4096):
         part = samples.subset(slice(start, start + 4096))
-        lam = config.lam + (config.lam_margin if config.objective != "paper" else 0.0)
+        lam = training_rate(config)
         terms = sample_terms(system, state.metric, state.controller, part.x, part.x_ref, part.u_ref, part.w, lam)
         c3, _ = ccm_matrices(system, state.metric, part.x, lam)
         with torch.no_grad():
