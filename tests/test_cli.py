@@ -151,3 +151,27 @@ def test_benchmark_commands_print_figures(capsys):
     assert len(lines) == 2 and "(torch)" in lines[1] and "x1.0 of the first" in lines[0]
     assert main(["benchmark", "plan", "scenarios/wall.yaml", "--repeats", "1"]) == 0
     assert "infeasible" in capsys.readouterr().out
+
+
+def test_from_scratch_script_chains_its_stages_and_its_configs_parse():
+    """scripts/train_pvtol_from_scratch.sh: each stage's config starts from the previous stage's
+    output, and every config is a valid TrainConfig (training itself is a benchmark, not a test)."""
+    import re
+    import shlex
+    from pathlib import Path
+
+    import yaml
+
+    from tubeplan.certify.trainer import TrainConfig
+
+    root = Path(__file__).resolve().parents[1]
+    script = (root / "scripts" / "train_pvtol_from_scratch.sh").read_text()
+    calls = [shlex.split(line) for line in script.splitlines() if line.startswith('"${train[@]}"')]
+    assert len(calls) == 4 and "nnccm" in calls[0]
+    previous = calls[0][calls[0].index("--out") + 1]
+    for call in calls[1:]:
+        config = yaml.safe_load((root / call[call.index("--config") + 1]).read_text())
+        TrainConfig(**config)
+        assert config["init_from"] == previous
+        previous = call[call.index("--out") + 1]
+    assert re.search(r'out="\$\{1:-models/pvtol_nnrccm_p_quick.safetensors\}"', script)
