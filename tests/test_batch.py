@@ -46,7 +46,7 @@ def test_batch_isolates_bad_pairs_resumes_and_is_deterministic(tmp_path, fixture
     scenarios = expand_scenarios([str(folder)])
     missing_model = tmp_path / "missing.safetensors"
     out = tmp_path / "out"
-    rows, summary = run_batch(scenarios, [fixture_model, missing_model], out)
+    rows, summary = run_batch(scenarios, [fixture_model, missing_model], out, trust_unverified=True)
     assert len(rows) == 8
     by_status = {}
     for row in rows:
@@ -64,11 +64,11 @@ def test_batch_isolates_bad_pairs_resumes_and_is_deterministic(tmp_path, fixture
     assert summary_by_model["fixture"]["solved"] == 2 and summary_by_model["missing"]["solved"] == 0
     # a rerun skips every pair and gives the same table
     journal_lines = (out / "rows.jsonl").read_text().count("\n")
-    again, _ = run_batch(scenarios, [fixture_model, missing_model], out)
+    again, _ = run_batch(scenarios, [fixture_model, missing_model], out, trust_unverified=True)
     assert (out / "rows.jsonl").read_text().count("\n") == journal_lines
     assert again == rows
     # a fresh run gives the same statuses, costs and final times
-    fresh, _ = run_batch(scenarios, [fixture_model, missing_model], tmp_path / "fresh")
+    fresh, _ = run_batch(scenarios, [fixture_model, missing_model], tmp_path / "fresh", trust_unverified=True)
     key = lambda r: (r["scenario"], r["model"], r["status"], r["cost"], r["final_time"])  # noqa: E731
     assert [key(r) for r in fresh] == [key(r) for r in rows]
 
@@ -78,7 +78,7 @@ def test_batch_command_with_two_workers(tmp_path, fixture_model, capsys):
     assert main(["scenarios", "generate", "--kind", "gap", "--count", "2", "--seed", "2", "--out", str(folder)]) == 0
     out = tmp_path / "out"
     assert main(["batch", str(folder), "--model", str(fixture_model), "--jobs", "2", "--closed-loop-runs", "0",
-                 "--out", str(out)]) == 0
+                 "--out", str(out), "--trust-unverified"]) == 0
     printed = capsys.readouterr().out
     assert "2 pairs (2 scenarios x 1 models)" in printed
     assert json.loads((out / "summary.json").read_text())[0]["pairs"] == 2
@@ -94,8 +94,9 @@ def test_batch_on_a_local_dask_cluster_matches_the_local_pool(tmp_path, fixture_
         (folder / f"{data['name']}.yaml").write_text(yaml.safe_dump(data))
     (folder / "broken.yaml").write_text("workspace: 3\n")
     scenarios = expand_scenarios([str(folder)])
-    local, _ = run_batch(scenarios, [fixture_model], tmp_path / "local", jobs=1)
-    dask_rows, _ = run_batch(scenarios, [fixture_model], tmp_path / "dask", jobs=2, engine="dask")
+    local, _ = run_batch(scenarios, [fixture_model], tmp_path / "local", jobs=1, trust_unverified=True)
+    dask_rows, _ = run_batch(scenarios, [fixture_model], tmp_path / "dask", jobs=2, engine="dask",
+                          trust_unverified=True)
     key = lambda r: (r["scenario"], r["status"], r["cost"], r["final_time"])  # noqa: E731
     assert [key(r) for r in dask_rows] == [key(r) for r in local]
     assert any(r["status"] == "invalid_input" for r in dask_rows)

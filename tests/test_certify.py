@@ -283,7 +283,7 @@ def test_nnccm_baseline_trains_and_reports_the_ccm_tube():
     assert losses[-1] < losses[0]
     model = LearnedModel(get_system("pvtol"), state.metric.double(), state.controller.double(), config.lam,
                          config.sigma, config.w_lb, {"config": config.model_dump()})
-    report = verify(model, samples=500, outputs=["position"])
+    report = verify(model, samples=500, outputs=["position"], falsifier=None)
     ccm = report["ccm"]
     assert ccm["eps"] == pytest.approx(1.0)  # PVTOL's Bw has unit norm: eps = sigma
     assert ccm["tube_with_w_ub"] == pytest.approx(20.0)  # sqrt(10 / 0.1) / 0.5, the C3M defaults

@@ -79,12 +79,13 @@ def test_simulate_bad_arguments_are_clear_errors(capsys):
 def test_train_verify_and_resume_tiny(tmp_path, capsys):
     out = tmp_path / "model.safetensors"
     args = ["train", "pvtol", "--output", "position,input", "--samples", "512", "--epochs", "2",
-            "--verify-samples", "2000", "--seed", "3", "--out", str(out)]
+            "--verify-samples", "2000", "--falsifier-starts", "32", "--falsifier-iters", "5", "--seed", "3",
+            "--out", str(out)]
     config = tmp_path / "train.yaml"
     config.write_text("batch_size: 256\nmining_samples: 256\nhidden: [16, 16]\n")
     assert main(args + ["--config", str(config)]) == 0
     text = capsys.readouterr().out
-    assert "verification on 2000 fresh samples" in text and "position" in text
+    assert "verification on 2,000 fresh samples" in text and "position" in text
     assert out.exists() and out.with_suffix(".ckpt").exists()
     from tubeplan.certify.model_file import load_model
 
@@ -93,11 +94,14 @@ def test_train_verify_and_resume_tiny(tmp_path, capsys):
     assert set(model.tubes) >= {"position", "input", "phi"}
     assert model.record["verification"]["samples"] == 2000
     # the verifier's JSON is data, and the same seed gives the same report
-    assert main(["verify", str(out), "--samples", "1000", "--json"]) == 0
+    quick = ["--falsifier-starts", "32", "--falsifier-iters", "5"]
+    assert main(["verify", str(out), "--samples", "1000", "--json", *quick]) == 0
     first = json.loads(capsys.readouterr().out)
-    assert main(["verify", str(out), "--samples", "1000", "--json"]) == 0
-    assert json.loads(capsys.readouterr().out) == first
-    assert 0.0 <= first["q_not_negative_fraction"] <= 1.0
+    first.pop("seconds"), first["falsifier"].pop("seconds")
+    assert main(["verify", str(out), "--samples", "1000", "--json", *quick]) == 0
+    again = json.loads(capsys.readouterr().out)
+    again.pop("seconds"), again["falsifier"].pop("seconds")
+    assert again == first
     # resume from the checkpoint to 3 epochs gives the same weights as training 3 epochs at once
     assert main(args[:-2] + ["--config", str(config), "--epochs", "3", "--resume", "--out", str(out)]) == 0
     straight = tmp_path / "straight.safetensors"
@@ -130,10 +134,10 @@ def test_refine_updates_tubes_at_another_rate(tmp_path, capsys):
     config = tmp_path / "train.yaml"
     config.write_text("batch_size: 256\nmining_samples: 0\nhidden: [16, 16]\n")
     assert main(["train", "pvtol", "--samples", "512", "--epochs", "1", "--verify-samples", "1000",
-                 "--config", str(config), "--out", str(out)]) == 0
+                 "--falsifier-starts", "0", "--config", str(config), "--out", str(out)]) == 0
     refined = tmp_path / "refined.safetensors"
     assert main(["refine", str(out), "--outputs", "position,phi", "--samples", "1000", "--lam", "0.2",
-                 "--lambdas", "0.1", "--out", str(refined)]) == 0
+                 "--lambdas", "0.1", "--falsifier-starts", "0", "--out", str(refined)]) == 0
     printed = capsys.readouterr().out
     assert "lambda sweep" in printed and "lambda 0.1:" in printed
     model = load_model(refined)

@@ -164,7 +164,8 @@ def test_plan_and_render_commands(tmp_path, fixture_model, capsys):
     scenario = tmp_path / "s.yaml"
     scenario.write_text(yaml.safe_dump(base_scenario()))
     out = tmp_path / "out"
-    assert main(["plan", str(scenario), "--model", str(fixture_model), "--out", str(out), "--no-closed-loop"]) == 0
+    assert main(["plan", str(scenario), "--model", str(fixture_model), "--out", str(out), "--no-closed-loop",
+                 "--trust-unverified"]) == 0  # the fixture's tubes are set by hand
     record = json.loads((out / "plan.json").read_text())
     assert record["status"] == "solved" and record["tubes"]["position"] == pytest.approx(0.3)
     assert set(record["timings"]) >= {"seed", "solve", "check", "planning_total"}
@@ -179,10 +180,11 @@ def test_plan_and_render_commands(tmp_path, fixture_model, capsys):
 def test_plan_command_errors_are_one_line(tmp_path, fixture_model, capsys):
     scenario = tmp_path / "s.yaml"
     scenario.write_text(yaml.safe_dump(base_scenario(sigma=2.0)))
-    assert main(["plan", str(scenario), "--model", str(fixture_model), "--out", str(tmp_path / "o")]) == 2
+    trust = "--trust-unverified"  # the fixture's tubes are set by hand: the errors under test come first
+    assert main(["plan", str(scenario), "--model", str(fixture_model), "--out", str(tmp_path / "o"), trust]) == 2
     assert "field 'sigma': 2 exceeds the disturbance bound 1" in capsys.readouterr().err
     scenario.write_text(yaml.safe_dump(base_scenario(obstacles=[{"type": "circle", "center": [0, 0], "radius": -2}])))
-    assert main(["plan", str(scenario), "--model", str(fixture_model)]) == 2
+    assert main(["plan", str(scenario), "--model", str(fixture_model), trust]) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "obstacles[0].radius" in err and "Traceback" not in err
     scenario.write_text(yaml.safe_dump(base_scenario(model="missing.safetensors")))

@@ -113,7 +113,8 @@ def test_solved_sdp_holds_on_its_grid_and_is_verified_off_it(small_model):
     assert np.allclose(W_back, best.W_coefficients)
     c1 = (np.einsum("pij,j->pi", data.c1_linear, theta) + data.c1_constant).reshape(-1, 7, 7)
     assert np.linalg.eigvalsh(c1).max() < 1e-6
-    report = verify(model, samples=4000, outputs=["position", "input"])
+    # uniform random samples off the grid (the falsifier finds worse points: see test_falsifier)
+    report = verify(model, samples=4000, outputs=["position", "input"], falsifier=None, boundary_fraction=0.0)
     assert report["gain"] == "explicit"
     assert report["q_not_negative_fraction"] == 0.0
     tube = report["tubes"]["position"]["0.0"]
@@ -205,7 +206,7 @@ def test_rccm_model_round_trip_and_clear_errors(small_model, tmp_path):
 def test_cli_train_rccm_writes_a_verified_model(tmp_path, capsys):
     out = tmp_path / "rccm.safetensors"
     code = main(["train", "pvtol", "--method", "rccm", "--degree", "2", "--grid", "4", "--lambdas", "1.0", "1.2",
-                 "--verify-samples", "2000", "--out", str(out)])
+                 "--verify-samples", "2000", "--falsifier-starts", "32", "--falsifier-iters", "5", "--out", str(out)])
     assert code == 0
     text = capsys.readouterr().out
     assert "lambda 1: " in text and "lambda 1.2: " in text and "explicit gain" in text

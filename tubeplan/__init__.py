@@ -8,8 +8,8 @@ except PackageNotFoundError:  # running from a source tree that was not installe
     __version__ = "0+unknown"
 
 
-def load_model(path):
+def load_model(path, trust_unverified: bool = False):
     """Load a tubeplan model file (see :func:`tubeplan.certify.model_file.load_model`)."""
     from tubeplan.certify.model_file import load_model as _load_model
 
-    return _load_model(path)
+    return _load_model(path, trust_unverified=trust_unverified)

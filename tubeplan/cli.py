@@ -196,7 +196,7 @@ def cmd_train(args: argparse.Namespace) -> int:
         model.record["lambda_selection"] = {"trained_at": config.lam, "scores": scores, "chosen": best_lam}
         model.lam = best_lam
         print(f"contraction rate for the certificate: {best_lam:g} (selection set; trained at {config.lam:g})")
-    report = verify(model, samples=args.verify_samples)
+    report = verify(model, samples=args.verify_samples, falsifier=_falsifier_settings(args))
     model.record["verification"] = report
     model.record["tubes"] = {name: by_budget[str(args.budget)] for name, by_budget in report["tubes"].items()}
     model.record["tube_budget"] = args.budget
@@ -238,7 +238,7 @@ def _train_rccm(config, args: argparse.Namespace) -> int:
                       "grid_alpha": best.alpha, "grid_mu": best.mu},
               "provenance": provenance(config.model_dump(), config.seed)}
     model = RCCMModel(system, metric, best.lam, sigma, config.w_min, record)
-    report = verify(model, samples=args.verify_samples)
+    report = verify(model, samples=args.verify_samples, falsifier=_falsifier_settings(args))
     model.record["verification"] = report
     model.record["tubes"] = {name: by_budget[str(args.budget)] for name, by_budget in report["tubes"].items()}
     model.record["tube_budget"] = args.budget
@@ -249,6 +249,34 @@ def _train_rccm(config, args: argparse.Namespace) -> int:
     return 0
 
 
+def _falsifier_settings(args: argparse.Namespace):
+    """The falsifier of ``verify``, ``train`` and ``refine``: --quick, or --falsifier-starts S
+    (0: none) and --falsifier-iters I."""
+    from tubeplan.certify.falsifier import FalsifierSettings
+
+    if getattr(args, "quick", False):
+        return FalsifierSettings.quick(seed=args.seed if getattr(args, "seed", None) is not None else 0)
+    starts = args.falsifier_starts
+    if starts is not None and starts < 0:
+        raise CommandError(f"--falsifier-starts must be >= 0, got {starts}")
+    if args.falsifier_iters is not None and args.falsifier_iters < 0:
+        raise CommandError(f"--falsifier-iters must be >= 0, got {args.falsifier_iters}")
+    if starts == 0:
+        return None
+    return FalsifierSettings.scaled(starts or 10_000, iters=50 if args.falsifier_iters is None else args.falsifier_iters)
+
+
+def _add_falsifier_options(parser: argparse.ArgumentParser, default_starts: int | None = None) -> None:
+    parser.add_argument("--falsifier-starts", type=int, default=default_starts,
+                        help="starts of the gradient falsifier on lambda_max(Q) (a quarter as many on mu, a "
+                             "tenth on each output; default 10,000; 0 turns it off)")
+    parser.add_argument("--falsifier-iters", type=int, help="ascent steps per start (default 50)")
+
+
+def _vector(values) -> str:
+    return "[" + ", ".join(f"{v:.3g}" for v in values) + "]"
+
+
 def _print_report(report: dict, budget: float) -> None:
     ccm = report.get("ccm")
     if ccm:
@@ -256,18 +284,54 @@ def _print_report(report: dict, budget: float) -> None:
         print(f"NN-CCM certificate: CCM condition violated at {ccm['ccm_violation_fraction']:.2%}; tube for all "
               f"states sqrt(w_bar / w_lb) eps / lambda = {tube['tube_all_states']:.4g} (w_bar {tube['w_bar']:.4g}), "
               f"with w_ub: {ccm['tube_with_w_ub']:.4g}")
-    print(f"verification on {report['samples']} fresh samples (seed {report['seed']}, float64), "
-          f"lambda {report['lam']:g}, sigma {report['sigma']:g}")
-    print(f"  Q not negative definite at {report['q_not_negative_fraction']:.2%} of samples; "
-          f"C3 violated at {report['c3_violation_fraction']:.2%}; max |C4| {report['c4_max_abs']:.3g}")
+    falsifier = report.get("falsifier")
+    seconds = report.get("seconds", {})
+    print(f"verification on {report['samples']:,} fresh samples ({report.get('boundary_fraction', 0):.0%} of them on "
+          f"faces and corners of the domain; seed {report['seed']}, float64), lambda {report['lam']:g}, "
+          f"sigma {report['sigma']:g}: {seconds.get('sampling', float('nan')):.0f} s")
+    if falsifier:
+        settings = falsifier["settings"]
+        print(f"  falsifier: projected {settings['method']} ascent, {settings['iters']} steps, "
+              f"{settings['starts']:,} starts on lambda_max(Q), {settings['mu_starts']:,} on mu, "
+              f"{settings['output_starts']:,} per output ({falsifier['points']:,} end points): "
+              f"{falsifier['seconds']:.0f} s")
+    else:
+        print("  falsifier: not run (random samples only: a budget-0 row then is a sampling statement)")
+    budget0 = report.get("budget0")
+    if budget0 and not budget0["certified"]:
+        point = budget0["worst_q_point"]
+        print(f"  BUDGET 0: NO TUBE. Q is not negative definite at {budget0['q_failures_random']:,} random samples"
+              f" and {budget0['q_failures_falsifier']:,} falsifier points; worst lambda_max(Q) = "
+              f"{budget0['worst_q_eigenvalue']:+.4g} at x = {_vector(point['x'])}, x* = {_vector(point['x_ref'])}, "
+              f"u* = {_vector(point['u_ref'])}, w = {_vector(point['w'])}")
+    elif budget0:
+        print(f"  budget 0: C1 and C2 hold at every one of {budget0['points']:,} points (samples and falsifier "
+              f"end points); worst lambda_max(Q) {budget0['worst_q_eigenvalue']:+.4g}")
+    boundary = report.get("q_not_negative_fraction_boundary")
+    print(f"  Q not negative definite at {report['q_not_negative_fraction']:.3%} of the uniform samples"
+          + (f" and {boundary:.3%} of those on faces and corners; " if boundary is not None else "; ")
+          + (f"C3 violated at {report['c3_violation_fraction']:.2%} and max |C4| {report['c4_max_abs']:.3g} "
+             f"(on {report.get('c3_c4_samples', report['samples']):,})" if report.get("c3_violation_fraction")
+             is not None else "C3 and C4 not checked"))
     if report.get("gain") == "explicit":
         print("  (explicit gain K = Y W^-1: the certificate is C1 and C2; C3 and C4, the conditions under which "
               "a learned controller can realise such a gain, are reported for comparison only)")
-    print(f"  {'output':<10} {'tube radius':>12} {'C1 viol.':>9} {'C2 viol.':>9}   (budget {budget:g})")
+    budgets = sorted({float(b) for by_budget in report["tubes"].values() for b in by_budget} | {budget})
+    header = "".join(f" {('budget 0' if b == 0 else f'{b:.1%} statistical'):>26}" for b in budgets)
+    print(f"  {'output':<10}{header}")
+    print(f"  {'':<10}" + "".join(f" {'radius (C1 / C2 viol.)':>26}" for _ in budgets))
     for name, by_budget in report["tubes"].items():
-        tube = by_budget[str(budget)]
-        print(f"  {name:<10} {tube['alpha'] * report['sigma']:>12.4g} {tube['c1_violation']:>9.2%} "
-              f"{tube['c2_violation']:>9.2%}")
+        cells = []
+        for b in budgets:
+            tube = by_budget.get(str(b))
+            if tube is None:
+                cells.append(f" {'-':>26}")
+            elif not np.isfinite(tube["alpha"]):
+                cells.append(f" {'none':>26}")
+            else:
+                cells.append(f" {tube['alpha'] * report['sigma']:>9.4g} ({tube['c1_violation']:.2%} / "
+                             f"{tube['c2_violation']:.2%})".rjust(27))
+        print(f"  {name:<10}" + "".join(cells))
     grid = report.get("lipschitz_grid")
     if grid:
         print(f"  Proposition 1 (Lipschitz grid, constants estimated on {grid['samples']} samples): "
@@ -275,19 +339,34 @@ def _print_report(report: dict, budget: float) -> None:
 
 
 def cmd_verify(args: argparse.Namespace) -> int:
-    from tubeplan.certify.model_file import load_model
+    from tubeplan.certify.model_file import load_model, save_model
     from tubeplan.certify.verify import DEFAULT_BUDGETS, verify
 
-    model = load_model(args.model)
+    model = load_model(args.model, trust_unverified=args.trust_unverified)
     if args.budget is None:  # the budget the model's tubes were recorded at
         args.budget = float(model.record.get("tube_budget", 0.01))
     budgets = tuple(sorted(set(DEFAULT_BUDGETS) | {args.budget}))
-    report = verify(model, samples=args.samples, seed=args.seed, budgets=budgets,
-                    outputs=args.outputs.split(",") if args.outputs else None)
+    samples = args.samples if args.samples is not None else (100_000 if args.quick else 1_000_000)
+    if samples < 1:
+        raise CommandError(f"--samples must be positive, got {samples}")
+    outputs = args.outputs.split(",") if args.outputs else None
+    for name in outputs or []:
+        model.system.output(name)  # unknown names fail before any work
+    report = verify(model, samples=samples, seed=args.seed, budgets=budgets, outputs=outputs,
+                    falsifier=_falsifier_settings(args))
+    if args.record:
+        if outputs is not None:
+            raise CommandError("--record verifies every output; drop --outputs")
+        model.record["verification"] = report
+        model.record["tubes"] = {name: by_budget[str(args.budget)] for name, by_budget in report["tubes"].items()}
+        model.record["tube_budget"] = args.budget
+        save_model(args.model, model)
     if args.json:
         print(json.dumps(report, indent=2))
     else:
         _print_report(report, args.budget)
+        if args.record:
+            print(f"  recorded in {args.model} (tubes at budget {args.budget:g}, tensor digest)")
     return 0
 
 
@@ -295,7 +374,7 @@ def cmd_refine(args: argparse.Namespace) -> int:
     from tubeplan.certify.model_file import load_model, save_model
     from tubeplan.certify.verify import verify
 
-    model = load_model(args.model)
+    model = load_model(args.model, trust_unverified=args.trust_unverified)
     if args.lam is not None:
         if args.lam <= 0:
             raise CommandError(f"--lam must be positive, got {args.lam}")
@@ -305,7 +384,7 @@ def cmd_refine(args: argparse.Namespace) -> int:
         model.system.output(name)  # unknown names fail before any work
     budget = float(model.record.get("tube_budget", args.budget)) if args.budget is None else args.budget
     report = verify(model, samples=args.samples, seed=args.seed, outputs=outputs,
-                    budgets=(0.0, budget), lambdas=tuple(args.lambdas or ()))
+                    budgets=(0.0, budget), lambdas=tuple(args.lambdas or ()), falsifier=_falsifier_settings(args))
     tubes = dict(model.record.get("tubes", {}))
     tubes.update({name: report["tubes"][name][str(budget)] for name in outputs})
     model.record["tubes"] = tubes
@@ -404,7 +483,7 @@ def cmd_batch(args: argparse.Namespace) -> int:
 
     rows, summary = run_batch(scenarios, models, out, jobs=args.jobs, closed_loop_runs=args.closed_loop_runs,
                               time_limit=args.time_limit, progress=progress, engine=args.engine,
-                              scheduler=args.scheduler)
+                              scheduler=args.scheduler, trust_unverified=args.trust_unverified)
     bar.close()
     figures = save_batch_figures(rows, out)
     print(f"{len(rows)} pairs ({len(scenarios)} scenarios x {len(models)} models) in {out}")
@@ -442,8 +521,14 @@ def cmd_plan(args: argparse.Namespace) -> int:
     scenario_path = Path(args.scenario)
     scenario = load_scenario(scenario_path)
     model_path = resolve_model_path(scenario, scenario_path, args.model)
-    model = load_model(model_path)
+    model = load_model(model_path, trust_unverified=args.trust_unverified)
+    claim = None
+    if not args.trust_unverified:
+        from tubeplan.evaluate.claims import backed_claims
+
+        claim = backed_claims(model, str(model_path))
     record = run_plan(scenario, model, model_path, str(scenario_path), closed_loop=not args.no_closed_loop)
+    record["model"]["claim_check"] = claim.as_dict() if claim else "skipped (--trust-unverified)"
     out = Path(args.out) if args.out else Path("runs") / scenario.name
     atomic_write_json(out / "plan.json", record)
     figures = save_plan_figures(record, out)
@@ -451,6 +536,8 @@ def cmd_plan(args: argparse.Namespace) -> int:
     print(f"{scenario.name}: {record['status']}" + (f" ({record['reason']})" if record["reason"] else ""))
     print(f"  tubes: position {record['tubes']['position']:.3g} m, input {record['tubes']['input']:.3g} N "
           f"(model {model_path})")
+    print(f"  certificate: {record['model']['certificate']}"
+          + ("" if claim else " (claim not re-checked: --trust-unverified)"))
     print(f"  planning {timings['planning_total']:.3f} s (OMPL {timings['seed']:.3f}, Ipopt {timings['solve']:.3f}, "
           f"dense check {timings['check']:.3f})")
     if record["nominal"]:
@@ -541,21 +628,31 @@ def build_parser() -> argparse.ArgumentParser:
     train.add_argument("--degree", type=int, help="rccm: total degree of W and Y")
     train.add_argument("--grid", type=int, help="rccm: grid points per metric state")
     train.add_argument("--lambdas", type=float, nargs="+", help="rccm: contraction rates of the line search")
-    train.add_argument("--verify-samples", type=int, default=100_000)
+    train.add_argument("--verify-samples", type=int, default=1_000_000)
     train.add_argument("--budget", type=float, default=None,
                        help="violation budget of the recorded tubes (default 0.01; 0 for rccm, whose grid "
                             "certificate must hold at every fresh sample)")
+    _add_falsifier_options(train)
     train.add_argument("--resume", action="store_true", help="continue from OUT's checkpoint")
     train.add_argument("--out", required=True)
     train.set_defaults(handler=cmd_train)
 
-    verify = commands.add_parser("verify", help="check a model's conditions on fresh samples")
+    verify = commands.add_parser("verify", help="check a model's conditions at budget 0: 10^6 fresh samples "
+                                                "and a gradient falsifier (statistical budget rows beside it)")
     verify.add_argument("model")
-    verify.add_argument("--samples", type=int, default=100_000)
+    verify.add_argument("--samples", type=int, default=None, help="fresh samples (default 1,000,000; --quick 100,000)")
     verify.add_argument("--seed", type=int, default=2024)
     verify.add_argument("--budget", type=float, default=None,
-                        help="violation budget of the printed tubes (default: the model's, 0.01 or 0 for rccm)")
+                        help="the statistical budget recorded with --record (default: the model's, 0.01 or 0 "
+                             "for rccm); budget 0, 0.1% and 1% are always printed")
     verify.add_argument("--outputs", help="comma-separated outputs (default: position, input, each state)")
+    verify.add_argument("--quick", action="store_true",
+                        help="a fast look: 100,000 samples and 512 falsifier starts of 25 steps")
+    _add_falsifier_options(verify)
+    verify.add_argument("--record", action="store_true",
+                        help="write this verification, its tubes and the tensor digest into the model file")
+    verify.add_argument("--trust-unverified", action="store_true",
+                        help="load a file whose tensors do not match its recorded digest")
     verify.add_argument("--json", action="store_true")
     verify.set_defaults(handler=cmd_verify)
 
@@ -568,6 +665,9 @@ def build_parser() -> argparse.ArgumentParser:
     refine.add_argument("--lambdas", type=float, nargs="*", help="also report the tubes at these contraction rates")
     refine.add_argument("--lam", type=float, help="certify at this contraction rate instead of the model's")
     refine.add_argument("--out", help="write the refined model here instead of in place")
+    _add_falsifier_options(refine)
+    refine.add_argument("--trust-unverified", action="store_true",
+                        help="load a file whose tensors do not match its recorded digest")
     refine.set_defaults(handler=cmd_refine)
 
     bench = commands.add_parser("benchmark", help="print measured speed figures (medians)")
@@ -590,6 +690,8 @@ def build_parser() -> argparse.ArgumentParser:
     batch.add_argument("--engine", choices=["local", "dask"], default="local",
                        help="local process pool (default) or a Dask cluster")
     batch.add_argument("--scheduler", help="address of a running Dask scheduler (default: a local cluster)")
+    batch.add_argument("--trust-unverified", action="store_true",
+                       help="use models whose tensors do not match their digest, without re-checking their claims")
     batch.set_defaults(handler=cmd_batch)
 
     scenarios_cmd = commands.add_parser("scenarios", help="scenario tools")
@@ -609,6 +711,9 @@ def build_parser() -> argparse.ArgumentParser:
     plan.add_argument("--model", help="model file (default: the scenario's, else the shipped NN-RCCM-P model)")
     plan.add_argument("--out", help="output folder (default runs/<scenario name>)")
     plan.add_argument("--no-closed-loop", action="store_true", help="skip the closed-loop check")
+    plan.add_argument("--trust-unverified", action="store_true",
+                      help="plan with a model whose tensors do not match its digest, without re-checking its "
+                           "tube claim against its networks")
     plan.set_defaults(handler=cmd_plan)
 
     render = commands.add_parser("render", help="redraw the figures of a plan file")

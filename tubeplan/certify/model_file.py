@@ -6,6 +6,7 @@ tubes per output, the verification report, the training config, seed, history an
 
 from __future__ import annotations
 
+import hashlib
 import json
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -31,6 +32,17 @@ class ModelFileError(ValueError):
     """A model file that is missing, truncated, foreign or inconsistent."""
 
 
+def tensors_digest(tensors: dict[str, torch.Tensor]) -> str:
+    """SHA-256 of the named tensors exactly as stored: names, dtypes, shapes and bytes, in name
+    order.  A tube is a property of exact weights; this is what a verification is bound to."""
+    digest = hashlib.sha256()
+    for name in sorted(tensors):
+        tensor = tensors[name].detach().contiguous().cpu()
+        digest.update(f"{name}|{tensor.dtype}|{tuple(tensor.shape)}|".encode())
+        digest.update(tensor.numpy().tobytes())
+    return digest.hexdigest()
+
+
 @dataclass
 class LearnedModel:
     """A trained controller and dual metric with their certificate.
@@ -46,6 +58,8 @@ class LearnedModel:
     sigma: float
     w_lb: float
     record: dict[str, Any] = field(default_factory=dict)
+    tensors_sha256: str | None = None
+    """The digest of the tensors as loaded (None for a model built in memory)."""
 
     @property
     def tubes(self) -> dict[str, dict[str, Any]]:
@@ -141,11 +155,17 @@ def save_model(path: str | Path, model: LearnedModel | RCCMModel) -> None:
         tensors.update({f"controller.{k}": v.detach().contiguous() for k, v in model.controller.state_dict().items()})
     record.update(format=FORMAT, system=model.system.name, lam=model.lam, sigma=model.sigma, w_lb=model.w_lb,
                   system_description=model.system.describe())
+    if "verification" in record:  # the weights this record's verification was computed with
+        record["integrity"] = {"algorithm": "sha256", "tensors_sha256": tensors_digest(tensors)}
+    else:
+        record.pop("integrity", None)
     atomic_write_bytes(path, save_tensors(tensors, metadata={"tubeplan": json.dumps(record, allow_nan=True)}))
 
 
-def load_model(path: str | Path) -> LearnedModel:
-    """Read a model file; a missing, truncated or foreign file raises :class:`ModelFileError`."""
+def load_model(path: str | Path, trust_unverified: bool = False) -> LearnedModel:
+    """Read a model file; a missing, truncated or foreign file raises :class:`ModelFileError`,
+    and so do tensors that do not match the digest recorded when the file was verified
+    (edited or corrupted weights) unless ``trust_unverified``."""
     path = Path(path)
     if not path.is_file():
         raise ModelFileError(f"{path}: model file not found")
@@ -161,9 +181,16 @@ def load_model(path: str | Path) -> LearnedModel:
     record = json.loads(metadata["tubeplan"])
     if record.get("format") != FORMAT:
         raise ModelFileError(f"{path}: format {record.get('format')!r}, expected {FORMAT!r}")
+    digest = tensors_digest(tensors)
+    recorded = record.get("integrity", {}).get("tensors_sha256")
+    if recorded is not None and recorded != digest and not trust_unverified:
+        raise ModelFileError(f"{path}: its tensors do not match the SHA-256 digest recorded when it was verified "
+                             "(edited or corrupted weights); --trust-unverified loads it anyway")
     system = get_system(record["system"])
     if record.get("config", {}).get("method") == "rccm":
-        return _load_rccm(path, system, tensors, record)
+        model = _load_rccm(path, system, tensors, record)
+        model.tensors_sha256 = digest
+        return model
     hidden = tuple(record["config"]["hidden"])
     metric = DualMetric(system, record["w_lb"], hidden,
                         bool(record["config"].get("metric_unactuated_only", False))).double()
@@ -175,7 +202,7 @@ def load_model(path: str | Path) -> LearnedModel:
         raise ModelFileError(f"{path}: weights do not match the recorded networks ({error})") from None
     metric.eval()
     controller.eval()
-    return LearnedModel(system, metric, controller, record["lam"], record["sigma"], record["w_lb"], record)
+    return LearnedModel(system, metric, controller, record["lam"], record["sigma"], record["w_lb"], record, digest)
 
 
 def _load_rccm(path: Path, system: ControlAffineSystem, tensors: dict, record: dict) -> RCCMModel:
@@ -209,6 +236,7 @@ class RCCMModel:
     sigma: float
     w_lb: float
     record: dict[str, Any] = field(default_factory=dict)
+    tensors_sha256: str | None = None
 
     def __post_init__(self) -> None:
         self.controller = DifferentialGainController(self.metric)

@@ -82,6 +82,22 @@ class Requirements:
     b: dict[str, np.ndarray]
     q_max: np.ndarray
 
+    def __len__(self) -> int:
+        return int(self.mu.shape[0])
+
+    def subset(self, index: np.ndarray) -> Requirements:
+        """The requirements of a subset of the samples (a boolean mask or indices)."""
+        return Requirements(self.lam, self.q_negative[index], self.mu[index],
+                            {name: b[index] for name, b in self.b.items()}, self.q_max[index])
+
+    @classmethod
+    def concatenate(cls, parts: list[Requirements]) -> Requirements:
+        """The requirements of several sample sets at one lambda, in order."""
+        first = parts[0]
+        return cls(first.lam, np.concatenate([p.q_negative for p in parts]), np.concatenate([p.mu for p in parts]),
+                   {name: np.concatenate([p.b[name] for p in parts]) for name in first.b},
+                   np.concatenate([p.q_max for p in parts]))
+
 
 def requirements(system: ControlAffineSystem, terms: SampleTerms, outputs: list[str], lam: float) -> Requirements:
     with torch.no_grad():

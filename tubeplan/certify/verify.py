@@ -4,69 +4,157 @@ The report (plain data) holds, for each output and each violation budget, the sm
 certified tube with the fractions of samples that violate C1 and C2 at that tube; the
 fraction where Q is not negative definite (uncertifiable points); the C3 violation fraction
 and the largest |C4| entry; a lambda sweep; and whether the sampled error box covers the
-region the per-state tubes allow (DESIGN.md section 5: otherwise the check argues in a circle).
+region the per-state tubes allow (DESIGN notes: otherwise the check argues in a circle).
+
+The budget-0 row is the certificate: it must hold at every fresh sample (a share of them on
+the faces and corners of the domain, where the failures live) AND at every point the gradient
+falsifier (:mod:`tubeplan.certify.falsifier`) ends at.  A point where Q is not negative
+definite, found by either, means there is no tube at budget 0.  Rows at a positive budget are
+statistical statements about random samples only, and are labelled so.
 """
 
 from __future__ import annotations
 
+import time
 from typing import Any
 
 import numpy as np
 import torch
 
-from tubeplan.certify.conditions import ccm_matrices, mu_requirement, sample_terms
-from tubeplan.certify.tubes import Samples, at_lambda, certified_tube, draw_samples, requirements
+from tubeplan.certify.conditions import SampleTerms, ccm_matrices, mu_requirement, sample_terms
+from tubeplan.certify.falsifier import FalsifierSettings, SampleDomain, falsify
+from tubeplan.certify.tubes import Requirements, Samples, at_lambda, certified_tube, draw_samples, requirements
 
 DEFAULT_BUDGETS = (0.0, 0.001, 0.01)
 
 
 def _terms_in_chunks(model, samples: Samples, lam: float, chunk: int = 4096):
-    """Concatenated SampleTerms over chunks (float64, no graph)."""
-    from tubeplan.certify.conditions import SampleTerms
-
+    """Concatenated SampleTerms over chunks (float64, no graph); for small sample sets."""
     parts = []
-    c3_max, c4_max = [], []
     for start in range(0, len(samples), chunk):
         part = samples.subset(slice(start, start + chunk))
-        terms = sample_terms(model.system, model.metric, model.controller, part.x, part.x_ref, part.u_ref, part.w, lam,
-                             gain=getattr(model, "gain", None))
-        c3, c4 = ccm_matrices(model.system, model.metric, part.x, lam)
+        with torch.enable_grad():
+            terms = sample_terms(model.system, model.metric, model.controller, part.x, part.x_ref, part.u_ref,
+                                 part.w, lam, gain=getattr(model, "gain", None))
+        parts.append(_detached(terms))
+    return SampleTerms(*(torch.cat([getattr(p, name) for p in parts]) for name in
+                         ("u", "K", "A", "B", "Bw", "W", "M", "Wdot", "Q")))
+
+
+DEFAULT_SAMPLES = 1_000_000
+CCM_CHECK_SAMPLES = 100_000
+"""C3 and C4 are not part of the tube argument (reported for comparison): judged on this many."""
+
+
+def _requirements_in_chunks(model, samples: Samples, lams: tuple[float, ...], outputs: list[str],
+                            chunk: int = 4096, ccm_samples: int = 0
+                            ) -> tuple[dict[float, Requirements], np.ndarray, np.ndarray, np.ndarray]:
+    """Per-sample requirements at each rate of ``lams`` (Q is affine in lambda), the largest
+    eigenvalue of M (N,), and C3's largest eigenvalue and |C4|'s largest entry on the first
+    ``ccm_samples`` samples; only per-sample scalars are kept, so 10^6 samples fit in memory."""
+    system = model.system
+    by_lam: dict[float, list[Requirements]] = {lam: [] for lam in lams}
+    m_scale, c3_max, c4_max = [], [], []
+    gain = getattr(model, "gain", None)
+    for start in range(0, len(samples), chunk):
+        part = samples.subset(slice(start, start + chunk))
+        with torch.enable_grad():
+            terms = sample_terms(system, model.metric, model.controller, part.x, part.x_ref, part.u_ref, part.w,
+                                 model.lam, gain=gain)
+        terms = _detached(terms)
+        for lam in lams:
+            by_lam[lam].append(requirements(system, at_lambda(terms, model.lam, lam), outputs, lam))
         with torch.no_grad():
-            parts.append(SampleTerms(*(t.detach() for t in (terms.u, terms.K, terms.A, terms.B, terms.Bw, terms.W,
-                                                             terms.M, terms.Wdot, terms.Q))))
-            c3_max.append(torch.linalg.eigvalsh(c3)[..., -1])
-            c4_max.append(c4.abs().flatten(1).max(dim=1).values)
-    joined = SampleTerms(*(torch.cat([getattr(p, name) for p in parts]) for name in
-                           ("u", "K", "A", "B", "Bw", "W", "M", "Wdot", "Q")))
-    return joined, torch.cat(c3_max).numpy(), torch.cat(c4_max).numpy()
+            m_scale.append(torch.linalg.eigvalsh(terms.M)[..., -1].numpy())
+        if start < ccm_samples:
+            with torch.enable_grad():
+                c3, c4 = ccm_matrices(system, model.metric, part.x, model.lam)
+            if c3.shape[-1] == 0:  # fully actuated: B_perp is empty and C3, C4 hold vacuously
+                c3_max.append(np.full(len(part), -np.inf))
+                c4_max.append(np.zeros(len(part)))
+                continue
+            with torch.no_grad():
+                c3_max.append(torch.linalg.eigvalsh(c3.detach())[..., -1].numpy())
+                c4_max.append(c4.detach().abs().flatten(1).max(dim=1).values.numpy())
+    joined = {lam: Requirements.concatenate(parts) for lam, parts in by_lam.items()}
+    empty = np.zeros(0)
+    return (joined, np.concatenate(m_scale), np.concatenate(c3_max) if c3_max else empty,
+            np.concatenate(c4_max) if c4_max else empty)
+
+
+def _detached(terms: SampleTerms) -> SampleTerms:
+    return SampleTerms(*(t.detach() for t in (terms.u, terms.K, terms.A, terms.B, terms.Bw, terms.W, terms.M,
+                                               terms.Wdot, terms.Q)))
+
+
+def draw_verification_samples(model, count: int, seed: int, boundary_fraction: float = 0.25,
+                              chunk: int = 65536) -> tuple[Samples, np.ndarray]:
+    """``count`` fresh float64 samples of the model's domain (never the training stream) and a
+    mask (count,) of the uniform ones: a ``boundary_fraction`` share sits on faces and corners
+    (see SampleDomain.sample).  The uniform ones measure violation fractions (a budget is a
+    share of the domain's volume); all of them search for the worst case."""
+    domain = SampleDomain.of_model(model)
+    parts, masks = [], []
+    for index, start in enumerate(range(0, count, chunk)):
+        rng = np.random.default_rng([seed, 7919, index])
+        size = min(chunk, count - start)
+        parts.append(domain.sample(model.system, size, rng, boundary_fraction=boundary_fraction))
+        uniform = domain.split(size, boundary_fraction)[0]
+        masks.append(np.arange(size) < uniform)
+    out = parts[0]
+    for part in parts[1:]:
+        out = out.cat(part)
+    return out, np.concatenate(masks)
 
 
 def verify(
     model,
-    samples: int = 100_000,
+    samples: int = DEFAULT_SAMPLES,
     seed: int = 2024,
     outputs: list[str] | None = None,
     budgets: tuple[float, ...] = DEFAULT_BUDGETS,
     error_box: float | None = None,
     lambdas: tuple[float, ...] = (),
+    falsifier: FalsifierSettings | None = FalsifierSettings(),
+    boundary_fraction: float = 0.25,
 ) -> dict[str, Any]:
-    """Check the conditions on ``samples`` fresh samples (seed distinct from training)."""
+    """Check the conditions on ``samples`` fresh samples (seed distinct from training) and, unless
+    ``falsifier`` is None, at the end points of the gradient falsifier; see the module docstring."""
     system = model.system
     outputs = outputs or ["position", "input", *system.state_names]
     config = model.record.get("config", {})
     error_box = float(config.get("error_box", 1.0)) if error_box is None else error_box
     clip = bool(config.get("clip_to_domain", False))
-    rng = np.random.default_rng([seed, 7919])  # never the training stream
-    fresh = draw_samples(system, samples, rng, error_box, model.sigma, dtype=torch.float64, clip_to_domain=clip)
-    with torch.enable_grad():
-        terms, c3_max, c4_max = _terms_in_chunks(model, fresh, model.lam)
-    req = requirements(system, terms, outputs, model.lam)
-    m_scale = torch.linalg.eigvalsh(terms.M)[..., -1].numpy()
-    tubes = {name: {str(b): certified_tube(req, name, b).as_dict() for b in budgets} for name in outputs}
+    began = time.perf_counter()
+    fresh, uniform = draw_verification_samples(model, samples, seed, boundary_fraction)
+    lams = tuple(dict.fromkeys((model.lam, *lambdas)))
+    by_lam, m_scale, c3_max, c4_max = _requirements_in_chunks(model, fresh, lams, outputs,
+                                                              ccm_samples=min(samples, CCM_CHECK_SAMPLES))
+    req = by_lam[model.lam]
+    measure = req.subset(uniform)  # the statistical rows: shares of the uniform measure
+    sampling_seconds = time.perf_counter() - began
+    falsifier_report = None
+    certificate_req = req
+    points = fresh.subset(slice(0, 0))
+    if falsifier is not None:
+        objectives = ["q", "mu", *(f"b:{name}" for name in outputs)]
+        found = falsify(model, objectives, falsifier, pool=fresh, pool_requirements=req)
+        points = found.points()
+        point_req, _, _, _ = _requirements_in_chunks(model, points, (model.lam,), outputs)
+        certificate_req = Requirements.concatenate([req, point_req[model.lam]])
+        falsifier_report = found.as_dict()
+    tubes: dict[str, dict[str, Any]] = {}
+    for name in outputs:
+        tubes[name] = {}
+        for b in budgets:
+            # Budget 0 is the certificate (samples and falsifier points); the others are statistics.
+            row = certified_tube(certificate_req if b == 0 else measure, name, b).as_dict()
+            row["statistical"] = b > 0
+            tubes[name][str(b)] = row
     sweep = {}
     for lam in lambdas:
-        other = requirements(system, at_lambda(terms, model.lam, lam), outputs, lam)
-        sweep[str(lam)] = {name: certified_tube(other, name, budgets[-1]).alpha for name in outputs}
+        sweep[str(lam)] = {name: certified_tube(by_lam[lam].subset(uniform), name, budgets[-1]).alpha
+                           for name in outputs}
     state_radii = {s: tubes[s][str(budgets[-1])]["alpha"] * model.sigma for s in system.state_names if s in tubes}
     # The sampled pairs cover a state's tube when the box is at least the tube radius, or (with
     # samples drawn inside X) when the box spans that state's whole range in X.
@@ -78,23 +166,48 @@ def verify(
                for s, r in state_radii.items()}
     report_ccm = None
     if config.get("method") == "nnccm":
-        report_ccm = ccm_report(model, fresh, budgets)
+        report_ccm = ccm_report(model, fresh.subset(slice(0, CCM_CHECK_SAMPLES)), budgets)
+    q_failed_random = int(np.sum(~req.q_negative))
+    q_failed_points = int(np.sum(~certificate_req.q_negative)) - q_failed_random
+    worst = int(np.argmax(certificate_req.q_max))
+    worst_point_samples, worst_index = (fresh, worst) if worst < len(req) else (points, worst - len(req))
+    budget0 = {
+        "certified": bool(q_failed_random + q_failed_points == 0),
+        "q_failures_random": q_failed_random,
+        "q_failures_falsifier": q_failed_points,
+        "worst_q_eigenvalue": float(certificate_req.q_max[worst]),
+        "worst_q_point": {"x": worst_point_samples.x[worst_index].tolist(),
+                          "x_ref": worst_point_samples.x_ref[worst_index].tolist(),
+                          "u_ref": worst_point_samples.u_ref[worst_index].tolist(),
+                          "w": worst_point_samples.w[worst_index].tolist()},
+        "points": len(certificate_req),
+    }
     return {
         "gain": "explicit" if getattr(model, "gain", None) is not None else "autograd",
         "ccm": report_ccm,
         "lipschitz_grid": lipschitz_report(model, samples=min(samples, 2000), seed=seed),
         "samples": samples,
+        "boundary_fraction": boundary_fraction,
+        "boundary_samples": int(round(boundary_fraction * samples)),
+        "c3_c4_samples": int(len(c3_max)),
         "seed": seed,
         "error_box": error_box,
         "clip_to_domain": clip,
         "lam": model.lam,
         "sigma": model.sigma,
-        "q_not_negative_fraction": float(np.mean(~req.q_negative)),
+        "uniform_samples": int(np.sum(uniform)),
+        "q_not_negative_fraction": float(np.mean(~measure.q_negative)),
+        "q_not_negative_fraction_boundary": float(np.mean(~req.q_negative[~uniform])) if np.any(~uniform) else None,
         "worst_q_eigenvalue": float(np.max(req.q_max)),
         "worst_q_relative_to_m": float(np.max(req.q_max / m_scale)),
-        "c3_violation_fraction": float(np.mean(c3_max >= 0)),
-        "c4_max_abs": float(np.max(c4_max)),
+        "c3_violation_fraction": float(np.mean(c3_max >= 0)) if len(c3_max) else None,
+        "c4_max_abs": float(np.max(c4_max)) if len(c4_max) else None,
         "tubes": tubes,
+        "budget0": budget0,
+        "falsifier": falsifier_report,
+        "seconds": {"sampling": sampling_seconds,
+                    "falsifier": falsifier_report["seconds"] if falsifier_report else 0.0,
+                    "total": time.perf_counter() - began},
         "lambda_sweep": sweep,
         "error_box_covers_state_tubes": covered,
     }
@@ -116,12 +229,8 @@ def select_lambda(
     rng = np.random.default_rng([seed, 104729])
     selection = draw_samples(system, samples, rng, float(config.get("error_box", 1.0)), model.sigma,
                              dtype=torch.float64, clip_to_domain=bool(config.get("clip_to_domain", False)))
-    with torch.enable_grad():
-        terms, _, _ = _terms_in_chunks(model, selection, model.lam)
-    scores = {}
-    for lam in candidates:
-        req = requirements(system, at_lambda(terms, model.lam, lam), outputs, lam)
-        scores[lam] = max(certified_tube(req, name, budget).alpha for name in outputs)
+    by_lam, _, _, _ = _requirements_in_chunks(model, selection, tuple(candidates), outputs)
+    scores = {lam: max(certified_tube(by_lam[lam], name, budget).alpha for name in outputs) for lam in candidates}
     best = min(scores, key=lambda lam: scores[lam])
     return best, {str(k): v for k, v in scores.items()}
 
@@ -132,7 +241,7 @@ def ccm_report(model, samples: Samples, budgets: tuple[float, ...]) -> dict[str,
     the largest eigenvalue of W over the samples (at each budget) and the training bound w_ub."""
     zero = Samples(samples.x, samples.x_ref, samples.u_ref, torch.zeros_like(samples.w))
     with torch.enable_grad():
-        terms, _, _ = _terms_in_chunks(model, zero, model.lam)
+        terms = _terms_in_chunks(model, zero, model.lam)
     with torch.no_grad():
         ccm_max = torch.linalg.eigvalsh(terms.Q + model.lam * terms.M)[..., -1].numpy()
         w_max = torch.linalg.eigvalsh(terms.W)[..., -1].numpy()
@@ -147,6 +256,7 @@ def ccm_report(model, samples: Samples, budgets: tuple[float, ...]) -> dict[str,
         tube = float(np.sqrt(w_bar / model.w_lb) * eps / model.lam) if violation <= budget else float("inf")
         tubes[str(budget)] = {"w_bar": w_bar, "tube_all_states": tube, "w_violation": float(np.mean(w_max > w_bar))}
     return {
+        "samples": len(samples),
         "ccm_violation_fraction": violation,
         "eps": eps,
         "tube_with_w_ub": float(np.sqrt(w_ub / model.w_lb) * eps / model.lam) if np.isfinite(w_ub) else None,
@@ -178,8 +288,8 @@ def lipschitz_report(model, samples: int = 2000, seed: int = 31, step: float = 1
     moved = Samples(base.x + step * direction[:, :n], base.x_ref + step * direction[:, n:2 * n],
                     base.u_ref + step * direction[:, 2 * n:2 * n + m], base.w + step * direction[:, 2 * n + m:])
     with torch.enable_grad():
-        t0, _, _ = _terms_in_chunks(model, base, model.lam)
-        t1, _, _ = _terms_in_chunks(model, moved, model.lam)
+        t0 = _terms_in_chunks(model, base, model.lam)
+        t1 = _terms_in_chunks(model, moved, model.lam)
     Mdot0 = -t0.M @ t0.Wdot @ t0.M
     Mdot1 = -t1.M @ t1.Wdot @ t1.M
 

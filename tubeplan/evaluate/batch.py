@@ -63,10 +63,16 @@ def _alarm(signum, frame):  # pragma: no cover - runs in workers
 
 
 @functools.lru_cache(maxsize=8)
-def _cached_model(path: str):
+def _cached_model(path: str, trust_unverified: bool = False):
+    """The model, its tube claim re-checked against its networks (cached per digest on disk)
+    unless ``trust_unverified``."""
     from tubeplan.certify.model_file import load_model
+    from tubeplan.evaluate.claims import backed_claims
 
-    return load_model(path)
+    model = load_model(path, trust_unverified=trust_unverified)
+    if not trust_unverified:
+        backed_claims(model, path)
+    return model
 
 
 def _empty_row(scenario: Path, model: Path) -> dict[str, Any]:
@@ -76,12 +82,14 @@ def _empty_row(scenario: Path, model: Path) -> dict[str, Any]:
 
 
 def run_pair(scenario_file: str, model_file: str, closed_loop_runs: int | None, time_limit: float,
-             plans_dir: str | None = None) -> dict[str, Any]:
+             plans_dir: str | None = None, trust_unverified: bool = False) -> dict[str, Any]:
     """Plan one pair and summarise it as a row; never raises.  With ``plans_dir`` the full plan
-    record is kept there as <scenario>__<model>.json."""
+    record is kept there as <scenario>__<model>.json.  A model whose tube claim its networks
+    do not back gives the row status ``claim_not_backed``."""
     import torch
 
     from tubeplan.certify.model_file import ModelFileError
+    from tubeplan.evaluate.claims import ClaimNotBacked
     from tubeplan.evaluate.plan_run import run_plan
     from tubeplan.io import load_scenario
     from tubeplan.planning.scenario import ScenarioError
@@ -103,10 +111,13 @@ def run_pair(scenario_file: str, model_file: str, closed_loop_runs: int | None, 
         if closed_loop_runs is not None:
             scenario = scenario.model_copy(
                 update={"closed_loop": scenario.closed_loop.model_copy(update={"runs": closed_loop_runs})})
-        model = _cached_model(str(model_path))
+        model = _cached_model(str(model_path), trust_unverified)
         record = run_plan(scenario, model, model_path, str(scenario_path))
     except _Timeout:
         row.update(status="timeout", reason=f"no result within {time_limit:g} s")
+        return row
+    except ClaimNotBacked as error:
+        row.update(status="claim_not_backed", reason=str(error))
         return row
     except (ScenarioError, ModelFileError, FileNotFoundError) as error:
         row.update(status="invalid_input", reason=str(error))
@@ -196,6 +207,7 @@ def run_batch(
     progress: Callable[[dict[str, Any], dict[str, int]], None] | None = None,
     engine: str = "local",
     scheduler: str | None = None,
+    trust_unverified: bool = False,
 ) -> tuple[list[dict[str, Any]], list[dict[str, Any]]]:
     """Run every pair not yet in ``out/rows.jsonl``; write results.csv/json and summary.csv/json.
 
@@ -224,14 +236,17 @@ def run_batch(
             progress(row, counts)
 
     plans_dir = str(out / "plans")
+    if todo and not trust_unverified:
+        _warm_claim_cache(sorted({m for _, m in todo}))
+    arguments = (closed_loop_runs, time_limit, plans_dir, trust_unverified)
     if todo and engine == "dask":
-        _run_on_dask(todo, jobs, scheduler, (closed_loop_runs, time_limit, plans_dir), record)
+        _run_on_dask(todo, jobs, scheduler, arguments, record)
     elif todo and jobs <= 1:
         for scenario, model in todo:
-            record(run_pair(scenario, model, closed_loop_runs, time_limit, plans_dir))
+            record(run_pair(scenario, model, *arguments))
     elif todo:
         with ProcessPoolExecutor(max_workers=jobs, mp_context=get_context("spawn")) as pool:
-            futures = {pool.submit(run_pair, s, m, closed_loop_runs, time_limit, plans_dir): (s, m) for s, m in todo}
+            futures = {pool.submit(run_pair, s, m, *arguments): (s, m) for s, m in todo}
             for future in as_completed(futures):
                 scenario, model = futures[future]
                 try:
@@ -249,6 +264,16 @@ def run_batch(
                        "tube_exits", "collisions"]
     atomic_write_text(out / "summary.csv", _csv(summary, summary_columns))
     return rows, summary
+
+
+def _warm_claim_cache(model_files: list[str]) -> None:
+    """Check each model's claim once here, so that the workers read the result from the cache
+    instead of all computing it at once; any failure is left for the pairs to report as rows."""
+    for model_file in model_files:
+        try:
+            _cached_model(model_file)
+        except Exception:  # noqa: BLE001 - reported per pair by run_pair
+            pass
 
 
 def _run_on_dask(todo, jobs: int, scheduler: str | None, arguments: tuple, record) -> None:

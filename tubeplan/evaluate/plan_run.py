@@ -57,6 +57,23 @@ def tubes_from_model(model, sigma: float, source: str) -> PlanningTubes:
     return PlanningTubes(float(tubes["position"]["alpha"]) * sigma, float(tubes["input"]["alpha"]) * sigma, states)
 
 
+def certificate_kind(model) -> str:
+    """What the tubes the planner uses rest on, in words: a budget-0 certificate, or a
+    statistical tube (a share of the domain's volume violates the conditions)."""
+    budget = model.record.get("tube_budget")
+    budget0 = model.record.get("verification", {}).get("budget0")
+    if budget is None:
+        return "unverified: the record's tubes were never checked by the verifier"
+    if float(budget) == 0:
+        if budget0 is not None and not budget0.get("certified", False):
+            return "none: the verifier found points where the conditions fail"
+        return "budget 0: the conditions hold at every verification sample and falsifier point"
+    head = f"statistical: C1 and C2 may fail on {float(budget):.1%} of the domain's volume"
+    if budget0 is not None and not budget0.get("certified", False):
+        return head + "; the verifier finds no budget-0 tube for this model"
+    return head
+
+
 def closed_loop_check(model, scenario: Scenario, plan: PlanResult, tubes: PlanningTubes, keep_runs: int = 3
                       ) -> dict[str, Any]:
     """Fly the plan with the model's controller under each disturbance kind."""
@@ -141,7 +158,7 @@ def run_plan(scenario: Scenario, model, model_path: Path, source: str, closed_lo
         "scenario": scenario.model_dump(mode="json"),
         "scenario_file": source,
         "model": {"path": str(model_path), "method": model.record.get("config", {}).get("method"),
-                  "tube_budget": model.record.get("tube_budget")},
+                  "tube_budget": model.record.get("tube_budget"), "certificate": certificate_kind(model)},
         "tubes": {"position": tubes.position, "input": tubes.input, "states": tubes.states},
         "status": plan.status,
         "reason": plan.reason,

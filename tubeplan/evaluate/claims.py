@@ -1,0 +1,62 @@
+"""The planner's gate: a model's tube claim is re-checked against its networks before it is
+planned with (:func:`tubeplan.certify.claims.check_claims`), and the result is cached per tensor
+digest and claim in the user's cache directory (``$TUBEPLAN_CACHE_DIR``, else
+``$XDG_CACHE_HOME/tubeplan``, else ``~/.cache/tubeplan``)."""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+from pathlib import Path
+
+import tubeplan
+from tubeplan.certify.claims import QUICK_FALSIFIER, QUICK_SAMPLES, ClaimReport, check_claims
+from tubeplan.io import atomic_write_json
+
+PLANNING_OUTPUTS = ("position", "input")
+
+
+class ClaimNotBacked(ValueError):
+    """The record's tube is not what its networks support."""
+
+
+def cache_dir() -> Path:
+    explicit = os.environ.get("TUBEPLAN_CACHE_DIR")
+    if explicit:
+        return Path(explicit)
+    base = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
+    return Path(base) / "tubeplan"
+
+
+def _cache_key(model, outputs: list[str]) -> str:
+    claim = {"digest": model.tensors_sha256, "lam": model.lam, "sigma": model.sigma,
+             "budget": model.record.get("tube_budget"), "tubes": {k: model.tubes.get(k) for k in outputs},
+             "samples": QUICK_SAMPLES, "falsifier": QUICK_FALSIFIER.as_dict(), "version": tubeplan.__version__}
+    return hashlib.sha256(json.dumps(claim, sort_keys=True, default=str).encode()).hexdigest()
+
+
+def backed_claims(model, source: str, outputs: list[str] | None = None, use_cache: bool = True) -> ClaimReport:
+    """The claim check of the tubes the planner uses (position, input and the recorded states),
+    from the cache when this digest and claim were checked before; raises
+    :class:`ClaimNotBacked` naming ``source`` with the claimed and the backed figures."""
+    names = list(outputs or [*PLANNING_OUTPUTS, *(s for s in model.system.state_names if s in model.tubes)])
+    path = cache_dir() / "claims" / f"{_cache_key(model, names)}.json"
+    report = None
+    if use_cache and model.tensors_sha256 and path.is_file():
+        try:
+            report = ClaimReport.from_dict(json.loads(path.read_text()))
+        except (ValueError, KeyError, TypeError):
+            report = None  # a damaged cache entry is recomputed
+    if report is None:
+        report = check_claims(model, names)
+        if use_cache and model.tensors_sha256:
+            try:
+                atomic_write_json(path, report.as_dict())
+            except OSError:
+                pass  # an unwritable cache costs only the time of the next check
+    if not report.backed:
+        first = report.failures()[0]
+        raise ClaimNotBacked(f"{source}: the recorded tube is not backed by the model's networks: "
+                             f"{first.describe(model.sigma)}")
+    return report
