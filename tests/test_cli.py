@@ -179,3 +179,33 @@ def test_from_scratch_script_chains_its_stages_and_its_configs_parse():
         assert config["init_from"] == previous
         previous = call[call.index("--out") + 1]
     assert re.search(r'out="\$\{1:-models/pvtol_nnrccm_p_quick.safetensors\}"', script)
+
+
+def test_attack_command_reports_tightness_and_fails_loudly_above_the_tube(tmp_path, capsys):
+    import shutil
+
+    from safetensors.torch import load as load_tensors
+    from safetensors.torch import save as save_tensors
+
+    from tubeplan.io import MODELS_DIR
+
+    short = ["--restarts", "2", "--iters", "2", "--horizon", "1"]
+    shipped = MODELS_DIR / "pvtol_nnrccm_p.safetensors"
+    assert main(["attack", str(shipped), *short, "--json"]) == 0
+    result = json.loads(capsys.readouterr().out)
+    worst = result["worst"]["position"]
+    assert 0 < worst["deviation"] < worst["tube_radius"]
+    assert worst["tightness"] == pytest.approx(worst["tube_radius"] / worst["deviation"])
+    # a claim edited below what the loop does: the attack exits 1 and says so
+    edited = tmp_path / "edited.safetensors"
+    shutil.copy(shipped, edited)
+    data = edited.read_bytes()
+    header = json.loads(data[8:8 + int.from_bytes(data[:8], "little")])
+    record = json.loads(header["__metadata__"]["tubeplan"])
+    record["tubes"]["position"]["alpha"] = 0.01
+    edited.write_bytes(save_tensors(load_tensors(data), metadata={"tubeplan": json.dumps(record)}))
+    assert main(["attack", str(edited), *short]) == 1
+    captured = capsys.readouterr()
+    assert "tube/worst" in captured.out and "TUBE EXCEEDED: position deviation" in captured.err
+    assert main(["attack", str(shipped), "--nominal", str(tmp_path / "none.json")]) == 2
+    assert "plan file not found" in capsys.readouterr().err

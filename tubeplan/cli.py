@@ -342,6 +342,7 @@ def cmd_verify(args: argparse.Namespace) -> int:
     from tubeplan.certify.model_file import load_model, save_model
     from tubeplan.certify.verify import DEFAULT_BUDGETS, verify
 
+    _single_threaded_torch()
     model = load_model(args.model, trust_unverified=args.trust_unverified)
     if args.budget is None:  # the budget the model's tubes were recorded at
         args.budget = float(model.record.get("tube_budget", 0.01))
@@ -368,6 +369,68 @@ def cmd_verify(args: argparse.Namespace) -> int:
         if args.record:
             print(f"  recorded in {args.model} (tubes at budget {args.budget:g}, tensor digest)")
     return 0
+
+
+def _single_threaded_torch() -> None:
+    """The verifier, falsifier and attack work on batches of small matrices: on a shared 2-core
+    machine one intra-op thread ran them 3-10x faster than two (thread hand-offs dominate)."""
+    import os
+
+    import torch
+
+    if "OMP_NUM_THREADS" not in os.environ:
+        torch.set_num_threads(1)
+
+
+def cmd_attack(args: argparse.Namespace) -> int:
+    from tubeplan.certify.model_file import load_model
+    from tubeplan.io import read_data_file
+    from tubeplan.sim.attack import attack
+
+    _single_threaded_torch()
+    model = load_model(args.model, trust_unverified=args.trust_unverified)
+    nominal: object = args.nominal
+    if args.nominal not in ("hover", "sines"):
+        path = Path(args.nominal)
+        plan = read_data_file(path, "plan", CommandError)
+        if not isinstance(plan, dict) or not isinstance(plan.get("nominal"), dict):
+            raise CommandError(f"{path}: field 'nominal': not a solved plan file (expected hover, sines or a plan.json "
+                               "with a nominal trajectory)")
+        nominal = plan["nominal"]
+    for name, value in (("--restarts", args.restarts), ("--iters", args.iters)):
+        if value is not None and value < 1:
+            raise CommandError(f"{name} must be at least 1, got {value}")
+    outputs = [part.strip() for part in args.outputs.split(",") if part.strip()]
+    for name in outputs:
+        model.system.output(name)
+    result = attack(model, nominal=nominal, outputs=outputs, horizon=args.horizon, dt=args.dt,
+                    restarts=args.restarts, iters=args.iters, seed=args.seed)
+    data = result.as_dict()
+    if args.out:
+        atomic_write_json(args.out, data)
+    exceeded = [w for w in result.worst.values() if w.exceeded]
+    if args.json:
+        print(json.dumps(data, indent=2))
+    else:
+        settings = result.settings
+        how = (f"{settings.restarts} restarts x {settings.iters} steps of gradient ascent through RK4, rounded to "
+               "bang-bang" if settings.method == "gradient" else
+               f"derivative-free search of bang-bang sequences, {settings.budget} runs")
+        print(f"attack on {args.model} ({result.system}, sigma {settings.sigma:g}): nominal {settings.nominal} "
+              f"({settings.nominals}), {settings.horizon:g} s at dt {settings.dt:g}, w piecewise constant on "
+              f"{settings.segment:g} s; {how}, plus constant and sinusoidal pushes; "
+              f"{result.counts.get('simulated_runs', 0)} runs re-simulated in numpy: {result.seconds['total']:.0f} s")
+        print(f"  {'output':<10} {'worst found':>12} {'by':>10} {'at t':>6} {'tube':>9} {'tube/worst':>11}")
+        for name, worst in result.worst.items():
+            tube = "none" if worst.tube_radius is None else f"{worst.tube_radius:.4g}"
+            ratio = "-" if worst.tightness is None else f"{worst.tightness:.2f}"
+            print(f"  {name:<10} {worst.deviation:>12.4g} {worst.kind:>10} {worst.time:>6.2f} {tube:>9} {ratio:>11}")
+        if args.out:
+            print(f"  wrote {args.out}")
+    for worst in exceeded:
+        print(f"tubeplan: TUBE EXCEEDED: {worst.output} deviation {worst.deviation:.4g} > tube {worst.tube_radius:.4g} "
+              f"({worst.kind}, {worst.detail})", file=sys.stderr)
+    return 1 if exceeded else 0
 
 
 def cmd_refine(args: argparse.Namespace) -> int:
@@ -470,6 +533,7 @@ def cmd_batch(args: argparse.Namespace) -> int:
     from tubeplan.evaluate.plan_run import DEFAULT_MODEL
     from tubeplan.plots.batch_figures import save_batch_figures
 
+    _single_threaded_torch()  # the claim checks run here before the pairs are dispatched
     scenarios = expand_scenarios(args.scenarios)
     if not scenarios:
         raise CommandError(f"no scenario files match {' '.join(args.scenarios)}")
@@ -526,6 +590,7 @@ def cmd_plan(args: argparse.Namespace) -> int:
     if not args.trust_unverified:
         from tubeplan.evaluate.claims import backed_claims
 
+        _single_threaded_torch()
         claim = backed_claims(model, str(model_path))
     record = run_plan(scenario, model, model_path, str(scenario_path), closed_loop=not args.no_closed_loop)
     record["model"]["claim_check"] = claim.as_dict() if claim else "skipped (--trust-unverified)"
@@ -715,6 +780,21 @@ def build_parser() -> argparse.ArgumentParser:
                       help="plan with a model whose tensors do not match its digest, without re-checking its "
                            "tube claim against its networks")
     plan.set_defaults(handler=cmd_plan)
+
+    attack_cmd = commands.add_parser("attack", help="the worst-case disturbance in closed loop against the tubes")
+    attack_cmd.add_argument("model")
+    attack_cmd.add_argument("--nominal", default="hover", help="hover (default), sines or a PLAN.json")
+    attack_cmd.add_argument("--outputs", default="position,input", help="comma-separated outputs")
+    attack_cmd.add_argument("--restarts", type=int, help="gradient restarts (default 8; RCCM-P search 4)")
+    attack_cmd.add_argument("--iters", type=int, help="ascent steps per restart (default 30; RCCM-P 10)")
+    attack_cmd.add_argument("--horizon", type=float, help="seconds (default 5; RCCM-P 3; a plan: its length)")
+    attack_cmd.add_argument("--dt", type=float, help="RK4 step (default 0.02)")
+    attack_cmd.add_argument("--seed", type=int, default=0)
+    attack_cmd.add_argument("--json", action="store_true")
+    attack_cmd.add_argument("--out", help="write the result (JSON) here")
+    attack_cmd.add_argument("--trust-unverified", action="store_true",
+                            help="load a file whose tensors do not match its recorded digest")
+    attack_cmd.set_defaults(handler=cmd_attack)
 
     render = commands.add_parser("render", help="redraw the figures of a plan file")
     render.add_argument("plan")
