@@ -1,7 +1,12 @@
-# Settings of models/pvtol_rccm_p.safetensors (RCCMConfig fields; the rest default): the RCCM-P
-# baseline of Zhao et al. (2022) by a gridded SDP, bounding positions only (its input tube is unbounded in practice).
+# Settings of models/pvtol_rccm_p_position.safetensors (RCCMConfig fields; the rest default): the
+# RCCM-P baseline bounding positions only (its input tube is unbounded in practice).  A 9 x 9 grid
+# with margin 0.03 fails C1 between grid points, and W >= 1e-3 I on the grid left W indefinite
+# between them: grid 13 and W >= 0.02 I are what the cell certificate proves.
 method: rccm
 outputs: [position]
-degree: 4                          # W(phi, vx) and Y(phi, vx), total degree 4
-grid: 9                            # 9 x 9 grid over (phi, vx), times the 8 vertices of (vz, phidot, w)
-lambdas: [0.8, 1.0, 1.2, 1.4, 1.7] # line search over the contraction rate
+degree: 4
+grid: 13                           # C1d on a 13 x 13 grid over (phi, vx), times the 8 vertices of (vz, phidot, w)
+c2_grid: 25                        # C2d and W >= w_min I on a 25 x 25 grid
+margin: 0.03
+w_min: 0.02
+lambdas: [1.2]                     # one rate (1.4 was chosen at margin 0; 1.2 is the one certified here)

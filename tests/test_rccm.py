@@ -213,11 +213,23 @@ def test_cli_train_rccm_writes_a_verified_model(tmp_path, capsys):
     model = load_model(out)
     assert model.record["sdp"]["chosen_lam"] in (1.0, 1.2)
     assert model.record["tube_budget"] == 0.0
-    # a 4 x 4 grid of degree 2 is coarse: Q may fail at an odd fresh sample off the grid, and the
-    # recorded tube at budget 0 is then infinite with that fraction beside it (never hidden)
+    # the recorded claim is the cell certificate's over the continuum: finite only where it proves
+    # the conditions (a 4 x 4 grid of degree 2 without margin is coarse; then the tube is infinite)
+    continuum = model.record["verification"]["continuum"]
     position = model.tubes["position"]
-    assert position["q_not_negative"] < 0.01
-    assert (position["alpha"] < 1.0) == (position["q_not_negative"] == 0.0)
+    assert position["basis"].startswith("continuum") and not position["statistical"]
+    assert np.isfinite(position["alpha"]) == (continuum["certified"] and continuum["tubes"]["position"]["certified"])
+    if np.isfinite(position["alpha"]):
+        assert position["alpha"] == pytest.approx(continuum["tubes"]["position"]["alpha"])
+    assert "cell certificate" in text
+
+
+def test_c2_grid_imposes_c2_and_w_on_its_own_grid():
+    config = SMALL.model_copy(update={"c2_grid": 7})
+    data = build_problem(PVTOL, config, 1.0)
+    coarse = build_problem(PVTOL, SMALL, 1.0)
+    assert data.c2_linear.shape[0] == data.w_linear.shape[0] == 7 ** 2
+    assert data.c1_linear.shape == coarse.c1_linear.shape  # C1d stays on the grid times the vertices
 
 
 def test_cli_rejects_options_of_the_other_methods(tmp_path, capsys):

@@ -239,14 +239,39 @@ def _train_rccm(config, args: argparse.Namespace) -> int:
               "provenance": provenance(config.model_dump(), config.seed)}
     model = RCCMModel(system, metric, best.lam, sigma, config.w_min, record)
     report = verify(model, samples=args.verify_samples, falsifier=_falsifier_settings(args))
-    model.record["verification"] = report
-    model.record["tubes"] = {name: by_budget[str(args.budget)] for name, by_budget in report["tubes"].items()}
-    model.record["tube_budget"] = args.budget
+    continuum = _continuum_certificate(model, report, args)
+    _record_verification(model, report, continuum, args.budget)
     out = Path(args.out)
     save_model(out, model)
     print(f"wrote {out}")
     _print_report(report, args.budget)
+    if continuum is not None:
+        _print_continuum(continuum)
     return 0
+
+
+def _continuum_certificate(model, report: dict, args: argparse.Namespace):
+    """RCCM-P: the cell certificate over the continuum (None for learned models or --no-continuum)."""
+    if getattr(model, "gain", None) is None or getattr(args, "no_continuum", False):
+        return None
+    from tubeplan.certify.continuum import certify_continuum
+
+    continuum = certify_continuum(model, outputs=list(report["tubes"]), max_depth=getattr(args, "max_depth", 6))
+    report["continuum"] = continuum.as_dict()
+    return continuum
+
+
+def _record_verification(model, report: dict, continuum, budget: float) -> None:
+    """The verification, and the tubes the planner will use, into the model's record. With a
+    continuum certificate the claim is its tubes at budget 0 (the sampled budget-0 row is only a
+    lower bound of the true requirement), or none where it is not certified."""
+    model.record["verification"] = report
+    if continuum is not None:
+        model.record["tubes"] = _continuum_tubes(continuum, report)
+        model.record["tube_budget"] = 0.0
+    else:
+        model.record["tubes"] = {name: by_budget[str(budget)] for name, by_budget in report["tubes"].items()}
+        model.record["tube_budget"] = budget
 
 
 def _falsifier_settings(args: argparse.Namespace):
@@ -353,22 +378,54 @@ def cmd_verify(args: argparse.Namespace) -> int:
     outputs = args.outputs.split(",") if args.outputs else None
     for name in outputs or []:
         model.system.output(name)  # unknown names fail before any work
+    if args.record and outputs is not None:
+        raise CommandError("--record verifies every output; drop --outputs")
     report = verify(model, samples=samples, seed=args.seed, budgets=budgets, outputs=outputs,
                     falsifier=_falsifier_settings(args))
+    continuum = _continuum_certificate(model, report, args)
     if args.record:
-        if outputs is not None:
-            raise CommandError("--record verifies every output; drop --outputs")
-        model.record["verification"] = report
-        model.record["tubes"] = {name: by_budget[str(args.budget)] for name, by_budget in report["tubes"].items()}
-        model.record["tube_budget"] = args.budget
+        _record_verification(model, report, continuum, args.budget)
         save_model(args.model, model)
     if args.json:
         print(json.dumps(report, indent=2))
     else:
         _print_report(report, args.budget)
+        if continuum is not None:
+            _print_continuum(continuum)
         if args.record:
-            print(f"  recorded in {args.model} (tubes at budget {args.budget:g}, tensor digest)")
+            kind = "the continuum certificate's" if continuum is not None else f"budget {args.budget:g}"
+            print(f"  recorded in {args.model} (tubes: {kind}; tensor digest)")
     return 0
+
+
+def _continuum_tubes(continuum, report: dict) -> dict:
+    """The record's tubes from a continuum certificate: for each output alpha = sqrt(mu b) with the
+    metric scale c = sqrt(b / mu) (c mu = b / c = alpha); infinite where it is not certified."""
+    tubes = {}
+    for name, tube in continuum.tubes.items():
+        certified = continuum.certified and tube.certified
+        alpha = float(tube.alpha) if certified else float("inf")
+        tubes[name] = {"output": name, "lam": continuum.lam, "alpha": alpha, "mu": alpha,
+                       "scale": float(np.sqrt(tube.b / continuum.mu)) if certified else float("nan"),
+                       "c1_violation": 0.0, "c2_violation": 0.0,
+                       "q_not_negative": report["q_not_negative_fraction"], "statistical": False,
+                       "basis": "continuum: cell bounds over the whole domain"}
+    return tubes
+
+
+def _print_continuum(continuum) -> None:
+    c1 = continuum.c1
+    verdict = "CERTIFIED over the continuum" if continuum.certified else "NOT certified over the continuum"
+    print(f"  RCCM-P cell certificate ({', '.join(continuum.coordinates.get('grid', []))} in cells, the vertices of "
+          f"{', '.join(continuum.coordinates.get('vertex', []))}): {verdict}; mu {continuum.mu:.4g}, largest bound of "
+          f"lambda_max(C1d) {continuum.c1_bound:+.3g}, lambda_min(W) >= {continuum.w_bound:.3g}; "
+          f"{c1.evaluated:,} cell bounds, {c1.uncertified} cells left ({c1.violated} with a violated centre): "
+          f"{continuum.seconds:.0f} s")
+    for depth in c1.by_depth:
+        print(f"    depth {depth.get('depth')}: {depth}")
+    for name, tube in continuum.tubes.items():
+        state = "certified" if continuum.certified and tube.certified else "not certified"
+        print(f"    {name:<10} tube {tube.radius:.4g} ({state}; sampled b {tube.b_sampled:.4g}, certified b {tube.b:.4g})")
 
 
 def _single_threaded_torch() -> None:
@@ -698,6 +755,9 @@ def build_parser() -> argparse.ArgumentParser:
                        help="violation budget of the recorded tubes (default 0.01; 0 for rccm, whose grid "
                             "certificate must hold at every fresh sample)")
     _add_falsifier_options(train)
+    train.add_argument("--no-continuum", action="store_true",
+                       help="rccm: skip the cell certificate over the continuum")
+    train.add_argument("--max-depth", type=int, default=6, help="rccm: subdivisions of a cell (default 6)")
     train.add_argument("--resume", action="store_true", help="continue from OUT's checkpoint")
     train.add_argument("--out", required=True)
     train.set_defaults(handler=cmd_train)
@@ -714,6 +774,9 @@ def build_parser() -> argparse.ArgumentParser:
     verify.add_argument("--quick", action="store_true",
                         help="a fast look: 100,000 samples and 512 falsifier starts of 25 steps")
     _add_falsifier_options(verify)
+    verify.add_argument("--no-continuum", action="store_true",
+                        help="RCCM-P: skip the cell certificate over the continuum")
+    verify.add_argument("--max-depth", type=int, default=6, help="RCCM-P: subdivisions of a cell (default 6)")
     verify.add_argument("--record", action="store_true",
                         help="write this verification, its tubes and the tensor digest into the model file")
     verify.add_argument("--trust-unverified", action="store_true",

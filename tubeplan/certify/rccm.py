@@ -47,7 +47,11 @@ class RCCMConfig(BaseModel):
     degree: int = Field(4, ge=0, le=8)
     """Total degree of W and Y in the metric states."""
     grid: int = Field(9, ge=2, le=60)
-    """Grid points per metric state (end points included)."""
+    """Grid points per metric state (end points included) where C1d is imposed."""
+    c2_grid: int | None = Field(None, ge=2, le=100)
+    """Grid points per metric state where C2d and W >= w_min I are imposed (default: ``grid``).
+    They are cheap (no vertices) and have no margin, and their requirement peaks between grid
+    points, so a finer grid costs little and removes most of the off-grid excess."""
     lambdas: list[float] = Field(default_factory=lambda: [1.2], min_length=1)
     """Contraction rates of the line search; the one with the smallest alpha is kept."""
     sigma: float | None = Field(None, ge=0)
@@ -303,7 +307,8 @@ def build_problem(system: ControlAffineSystem, config: RCCMConfig, lam: float) -
     _check_problem_size(system, basis, len(points.x), config)
     c1_linear, c1_constant, dim = _c1_data(system, basis, points, lam)
     output = system.output(config.outputs)
-    c2_linear, w_linear, k = _c2_data(system, basis, points.x_grid, output, lam, dim)
+    c2_points = points.x_grid if config.c2_grid is None else grid_points(system, config.c2_grid, sigma, coordinates).x_grid
+    c2_linear, w_linear, k = _c2_data(system, basis, c2_points, output, lam, dim)
     return DualProblemData(basis, system.n, system.m, system.p, k, c1_linear, c1_constant, c2_linear, w_linear, dim)
 
 

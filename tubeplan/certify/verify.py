@@ -166,7 +166,9 @@ def verify(
                for s, r in state_radii.items()}
     report_ccm = None
     if config.get("method") == "nnccm":
-        report_ccm = ccm_report(model, fresh.subset(slice(0, CCM_CHECK_SAMPLES)), budgets)
+        # a statistical check (shares of samples): on the uniform ones
+        index = torch.as_tensor(np.flatnonzero(uniform)[:CCM_CHECK_SAMPLES])
+        report_ccm = ccm_report(model, fresh.subset(index), budgets)
     q_failed_random = int(np.sum(~req.q_negative))
     q_failed_points = int(np.sum(~certificate_req.q_negative)) - q_failed_random
     worst = int(np.argmax(certificate_req.q_max))
