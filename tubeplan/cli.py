@@ -422,7 +422,9 @@ def _print_continuum(continuum) -> None:
           f"{c1.evaluated:,} cell bounds, {c1.uncertified} cells left ({c1.violated} with a violated centre): "
           f"{continuum.seconds:.0f} s")
     for depth in c1.by_depth:
-        print(f"    depth {depth.get('depth')}: {depth}")
+        widths = " x ".join(f"{2 * h:.3g}" for h in depth.get("half_width", []))
+        print(f"    depth {depth.get('depth')}: cells {widths}: {depth.get('certified', 0):,} of "
+              f"{depth.get('evaluated', 0):,} (cell, vertex) bounds certified")
     for name, tube in continuum.tubes.items():
         state = "certified" if continuum.certified and tube.certified else "not certified"
         print(f"    {name:<10} tube {tube.radius:.4g} ({state}; sampled b {tube.b_sampled:.4g}, certified b {tube.b:.4g})")

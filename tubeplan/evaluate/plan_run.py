@@ -65,9 +65,14 @@ def certificate_kind(model) -> str:
     if budget is None:
         return "unverified: the record's tubes were never checked by the verifier"
     if float(budget) == 0:
+        continuum = model.record.get("verification", {}).get("continuum")
+        if continuum is not None:
+            if continuum.get("certified"):
+                return "budget 0, proven over the continuum by the cell certificate"
+            return "none: the cell certificate does not prove the conditions over the continuum"
         if budget0 is not None and not budget0.get("certified", False):
             return "none: the verifier found points where the conditions fail"
-        return "budget 0: the conditions hold at every verification sample and falsifier point"
+        return "budget 0: the conditions hold at every verification sample and falsifier point (no proof)"
     head = f"statistical: C1 and C2 may fail on {float(budget):.1%} of the domain's volume"
     if budget0 is not None and not budget0.get("certified", False):
         return head + "; the verifier finds no budget-0 tube for this model"
