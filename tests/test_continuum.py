@@ -200,16 +200,22 @@ def test_c1_points_match_sdp_data_and_verifier(shipped):
 
 
 def test_cell_bound_rejects_a_violating_cell(shipped):
-    """The shipped model (margin 0) violates C1d off its grid at phi = pi/3, vx = -0.8 (a fine
-    search over an 81 x 81 grid times the vertices finds +0.055 there)."""
-    model, problem = shipped
+    """A planted violation: the shipped metric with its gain weakened to a tenth (Y / 10) no longer
+    contracts the open-loop-unstable PVTOL in part of X; the bound of a small cell around the worst
+    point of a coarse search is positive and encloses every value sampled in the cell."""
+    model, _ = shipped
+    problem = build_continuum_problem(PVTOL, model.metric.basis, model.metric.W_coefficients.numpy(),
+                                      0.1 * model.metric.Y_coefficients.numpy(), model.lam, model.sigma)
     mu = model.record["sdp"]["grid_mu"]
     vertex = np.array([1.0, math.pi / 3, -1.0])  # vz, phidot, w
-    point = np.array([math.pi / 3, -0.8])
+    phi, vx = np.meshgrid(np.linspace(-0.9, 0.9, 13), np.linspace(-1.8, 1.8, 13), indexing="ij")
+    grid = np.stack([phi.ravel(), vx.ravel()], axis=1)
+    values = [_lambda_max(problem, *_points_in_cell(problem, g, g, vertex, 0), mu)[-1] for g in grid]
+    point = grid[int(np.argmax(values))]
     x, w = _points_in_cell(problem, point, point, vertex, 0)
-    true_value = _lambda_max(problem, x[:1], w[:1], mu)[0]
+    true_value = _lambda_max(problem, x[-1:], w[-1:], mu)[0]
     assert true_value > 0.04
-    low, high = point - np.array([0.004, 0.004]), point + np.array([0.0, 0.004])  # inside X
+    low, high = point - 0.004, point + 0.004
     bounds = cell_bound_c1(problem, low[None], high[None], vertex[None], mu)
     assert bounds.bound[0] > 0
     xs, ws = _points_in_cell(problem, low, high, vertex, 200)
