@@ -281,7 +281,7 @@ def test_certificate_round_trip_and_report(shipped):
     model, problem = shipped
     cert = certify_continuum(model, outputs=["position"], initial_cells=4, max_depth=1, sample_points=9,
                              eps=(0.05,))
-    assert not cert.certified  # margin 0: C1d fails off the grid (and these cells are coarse)
+    assert not cert.certified  # a depth-1 refinement of 4 x 4 cells is far too coarse to prove it
     assert cert.c1.uncertified > 0 and cert.c1.worst and cert.c1.bound > 0
     data = json.loads(json.dumps(cert.as_dict()))
     again = ContinuumCertificate.from_dict(data)
