@@ -463,3 +463,23 @@ def test_schur_mu_equals_the_verifier_requirement_and_has_its_gradient(setup):
     # samples where Q is not (safely) negative definite are masked out, with mu_i = 0 there
     masked = schur_mu(terms, torch.zeros(len(s.x), dtype=torch.bool))
     assert bool((masked == 0).all())
+
+
+def test_consistent_sigma_takes_the_tightest_of_domain_error_set_and_inputs():
+    from tubeplan.certify.tubes import consistent_sigma
+
+    pvtol = get_system("pvtol")
+    alphas = {"phi": 0.1, "vx": 0.5, "vz": 0.5, "phidot": 4.0, "input": 0.5}
+    result = consistent_sigma(pvtol, alphas, error_box=1.0, clipped=True, sigma=1.0)
+    # phidot: 0.75 * (pi / 3) / 4 keeps a quarter of X; its tube fits the +-1 box up to 1 / 4
+    assert result["sigma_c"] == pytest.approx(0.75 * np.pi / 3 / 4)
+    assert result["binding"].startswith("phidot: nominal keeps 25%")
+    assert result["limits"]["phidot: tube inside the error set"] == pytest.approx(0.25)
+    assert result["limits"]["vz: tube inside the error set"] == pytest.approx(1.0 / 0.5)
+    # a box of +-2.5 around x* spans vz's whole range in X (width 2): its tube is always covered
+    wide = consistent_sigma(pvtol, alphas, error_box=2.5, clipped=True, sigma=1.0)
+    assert wide["limits"]["vz: tube inside the error set"] == float("inf")
+    assert result["limits"]["input: nominal keeps 25% of U"] == pytest.approx(0.75 * 1.0 / 0.5)
+    assert result["envelope_at_sigma"]["phidot"] == pytest.approx(np.pi / 3 - 4.0)
+    small = consistent_sigma(pvtol, {k: 0.01 for k in alphas}, error_box=1.0, clipped=True, sigma=1.0)
+    assert small["sigma_c"] == 1.0 and small["binding"] == "the certified sigma"

@@ -357,6 +357,13 @@ def _print_report(report: dict, budget: float) -> None:
                 cells.append(f" {tube['alpha'] * report['sigma']:>9.4g} ({tube['c1_violation']:.2%} / "
                              f"{tube['c2_violation']:.2%})".rjust(27))
         print(f"  {name:<10}" + "".join(cells))
+    consistency = report.get("consistent_sigma")
+    if consistency:
+        kind = "budget 0" if consistency["budget"] == 0 else f"the {consistency['budget']:.1%} statistical tubes"
+        envelope = ", ".join(f"{k} {v:.3g}" for k, v in consistency["envelope_at_sigma"].items())
+        print(f"  consistent sigma (with {kind}): sigma_c = {consistency['sigma_c']:.3g}, bound by "
+              f"{consistency['binding']}; the nominal's room inside X at sigma {report['sigma']:g}: {envelope} "
+              "(negative: none)")
     grid = report.get("lipschitz_grid")
     if grid:
         print(f"  Proposition 1 (Lipschitz grid, constants estimated on {grid['samples']} samples): "

@@ -160,6 +160,44 @@ def certified_tube(req: Requirements, output: str, budget: float = 0.0) -> Tube:
     )
 
 
+def consistent_sigma(system: ControlAffineSystem, alphas: dict[str, float], error_box: float, clipped: bool,
+                     sigma: float, keep: float = 0.25) -> dict[str, object]:
+    """sigma_c: the largest disturbance bound (at most the certified ``sigma``) at which the
+    certificate is self-consistent for tube gains ``alphas`` (radius = alpha sigma):
+
+    (a) every dynamics state's tube lies inside the sampled error set (the box +-error_box, or all
+        of X on a state whose box spans X when samples were clipped to X);
+    (b) X shrunk by the state tubes leaves the nominal ``keep`` of each dynamics state's half-width;
+    (c) U shrunk by the input tube leaves the nominal ``keep`` of U's (smallest) half-width.
+
+    Returns sigma_c, the binding limit, the limit of each condition per state, and the nominal's
+    envelope (half-width left inside X per dynamics state) at sigma_c and at ``sigma``."""
+    limits: dict[str, float] = {}
+    width = system.X.high - system.X.low
+    half = 0.5 * width
+    for i in system.dynamics_states:
+        name = system.state_names[i]
+        alpha = float(alphas.get(name, np.inf))
+        if alpha <= 0:
+            continue
+        spans = clipped and error_box >= width[i]
+        limits[f"{name}: tube inside the error set"] = np.inf if spans else error_box / alpha
+        limits[f"{name}: nominal keeps {keep:.0%} of X"] = (1 - keep) * half[i] / alpha
+    u_alpha = float(alphas.get("input", np.inf))
+    if u_alpha > 0:
+        limits[f"input: nominal keeps {keep:.0%} of U"] = (1 - keep) * float(np.min(system.U.half_width)) / u_alpha
+    binding = min(limits, key=lambda k: limits[k]) if limits else None
+    sigma_c = float(min([sigma, *limits.values()]))
+
+    def envelope(at: float) -> dict[str, float]:
+        return {system.state_names[i]: float(half[i] - float(alphas.get(system.state_names[i], np.inf)) * at)
+                for i in system.dynamics_states}
+
+    return {"sigma_c": sigma_c, "binding": binding if limits and limits[binding] < sigma else "the certified sigma",
+            "limits": {k: float(v) for k, v in limits.items()}, "envelope_at_sigma_c": envelope(sigma_c),
+            "envelope_at_sigma": envelope(sigma), "keep": keep}
+
+
 def exact_tube_fixed_metric(req: Requirements, output: str) -> float:
     """The smallest alpha with the metric as trained (no rescaling): C1 needs mu >= max mu_i and
     C2 needs alpha >= mu and alpha >= max b_i, so alpha = max(max mu_i, max b_i)."""

@@ -23,7 +23,15 @@ import torch
 
 from tubeplan.certify.conditions import SampleTerms, ccm_matrices, mu_requirement, sample_terms
 from tubeplan.certify.falsifier import FalsifierSettings, SampleDomain, falsify
-from tubeplan.certify.tubes import Requirements, Samples, at_lambda, certified_tube, draw_samples, requirements
+from tubeplan.certify.tubes import (
+    Requirements,
+    Samples,
+    at_lambda,
+    certified_tube,
+    consistent_sigma,
+    draw_samples,
+    requirements,
+)
 
 DEFAULT_BUDGETS = (0.0, 0.001, 0.01)
 
@@ -164,6 +172,12 @@ def verify(
     reference_free = getattr(model, "gain", None) is not None and clip
     covered = {s: bool(reference_free or r <= error_box or (clip and error_box >= width[system.state_index(s)]))
                for s, r in state_radii.items()}
+    # Which tubes are the model's: the budget-0 ones where they exist, else the statistical row.
+    claim_budget = 0.0 if all(np.isfinite(tubes[n]["0.0"]["alpha"]) for n in tubes if "0.0" in tubes[n]) \
+        else budgets[-1]
+    consistency = consistent_sigma(system, {n: tubes[n][str(claim_budget)]["alpha"] for n in tubes}, error_box, clip,
+                                   model.sigma)
+    consistency["budget"] = claim_budget
     report_ccm = None
     if config.get("method") == "nnccm":
         # a statistical check (shares of samples): on the uniform ones
@@ -212,6 +226,7 @@ def verify(
                     "total": time.perf_counter() - began},
         "lambda_sweep": sweep,
         "error_box_covers_state_tubes": covered,
+        "consistent_sigma": consistency,
     }
 
 
