@@ -483,3 +483,36 @@ def test_consistent_sigma_takes_the_tightest_of_domain_error_set_and_inputs():
     assert result["envelope_at_sigma"]["phidot"] == pytest.approx(np.pi / 3 - 4.0)
     small = consistent_sigma(pvtol, {k: 0.01 for k in alphas}, error_box=1.0, clipped=True, sigma=1.0)
     assert small["sigma_c"] == 1.0 and small["binding"] == "the certified sigma"
+
+
+def test_counterexample_guided_training_replays_bounded_falsifier_points(tmp_path):
+    import torch
+
+    from tubeplan.certify.checkpoint import load_checkpoint, save_checkpoint
+    from tubeplan.certify.trainer import TrainConfig, counterexamples, train
+
+    config = TrainConfig(samples=512, batch_size=256, epochs=3, mining_samples=0, hidden=[16, 16],
+                         falsifier_starts=48, falsifier_iters=3, replay_size=100, boundary_fraction=0.3, seed=1)
+    state = train(config)
+    assert len(state.replay) == 100  # 3 x 48 counterexamples, the newest 100 kept
+    assert [h["samples"] for h in state.history] == [512 + 48, 512 + 96, 512 + 100]
+    again = train(config)
+    assert all(torch.equal(a, b) for a, b in zip(state.metric.parameters(), again.metric.parameters()))
+    # the falsifier's points are worse for the networks than the random draws it starts from
+    from tubeplan.certify.conditions import sample_terms
+    from tubeplan.certify.tubes import draw_samples
+
+    system = get_system("pvtol")
+    found = counterexamples(config, system, state, seed=5)
+    random = draw_samples(system, 48, np.random.default_rng(5), 1.0, 1.0, dtype=torch.float32, clip_to_domain=True)
+
+    def q_max(samples):
+        terms = sample_terms(system, state.metric, state.controller, samples.x, samples.x_ref, samples.u_ref,
+                             samples.w, config.lam + config.lam_margin)
+        return torch.linalg.eigvalsh(terms.Q.detach())[..., -1]
+
+    assert float(torch.median(q_max(found))) > float(torch.median(q_max(random)))
+    path = tmp_path / "state.ckpt"
+    save_checkpoint(path, config, state)
+    loaded = load_checkpoint(path, config)
+    assert torch.equal(loaded.replay.x, state.replay.x)

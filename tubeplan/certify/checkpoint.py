@@ -24,6 +24,8 @@ def save_checkpoint(path: str | Path, config: TrainConfig, state: TrainingState)
         "log_mu": state.log_mu.detach(),
         "optimiser": state.optimiser.state_dict(),
         "mined": None if state.mined is None else [state.mined.x, state.mined.x_ref, state.mined.u_ref, state.mined.w],
+        "replay": None if state.replay is None else [state.replay.x, state.replay.x_ref, state.replay.u_ref,
+                                                     state.replay.w],
     }
     buffer = io.BytesIO()
     torch.save(payload, buffer)
@@ -47,4 +49,6 @@ def load_checkpoint(path: str | Path, config: TrainConfig) -> TrainingState:
     state.epoch = payload["epoch"]
     state.history = payload["history"]
     state.mined = None if payload["mined"] is None else Samples(*payload["mined"])
+    replay = payload.get("replay")
+    state.replay = None if replay is None else Samples(*replay)
     return state

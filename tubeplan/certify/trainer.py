@@ -19,6 +19,7 @@ The training loss is not the goal: :mod:`tubeplan.certify.verify` is.
 
 from __future__ import annotations
 
+import copy
 import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -88,6 +89,8 @@ class TrainConfig(BaseModel):
     draw."""
     margin: float = Field(0.01, ge=0)
     """Eigenvalue margin of the hinges (eigen objective)."""
+    q_weight: float = Field(1.0, ge=0)
+    """Tail objective: weight of the hinge relu(lambda_max(Q) + margin) against the tube term."""
     lam_margin: float = Field(0.1, ge=0)
     """The eigen objective trains C1 and C3 at lam + lam_margin, a margin relative to M."""
     train_mu: bool = False
@@ -105,6 +108,18 @@ class TrainConfig(BaseModel):
     """Random unit vectors per sample for L_PD (paper objective)."""
     mining_samples: int = Field(20_000, ge=0)
     """Fresh samples checked after each epoch; the violating ones join the training set."""
+    falsifier_starts: int = Field(0, ge=0)
+    """Counterexample-guided training: before each epoch the gradient falsifier climbs
+    lambda_max(Q) (at the training rate) from this many starts on the current networks, and its
+    end points join a replay buffer that is part of the epoch's training set (0: off). Random
+    draws almost never land where the conditions fail; the falsifier goes there."""
+    falsifier_iters: int = Field(15, ge=1)
+    """Ascent steps of each of those searches."""
+    replay_size: int = Field(20_000, ge=1)
+    """Falsifier points kept (the newest); older counterexamples drop out."""
+    boundary_fraction: float = Field(0.0, ge=0, lt=1)
+    """Share of the fixed training set drawn face-heavy (coordinates of x, x* and u* on faces of
+    their intervals, w on the sphere; see SampleDomain.sample), where the failures live."""
     hidden: list[int] = Field(default_factory=lambda: [128, 128])
     metric_unactuated_only: bool = False
     """Let every block of W read only the unactuated states (PVTOL: phi, vx), like the RCCM-P
@@ -126,6 +141,8 @@ class TrainingState:
     history: list[dict[str, float]] = field(default_factory=list)
     mined: Samples | None = None
     """Violating samples added to the training set so far (kept in checkpoints)."""
+    replay: Samples | None = None
+    """The falsifier's counterexamples, the newest ``replay_size`` (kept in checkpoints)."""
 
 
 def build_state(config: TrainConfig, system: ControlAffineSystem) -> TrainingState:
@@ -215,7 +232,7 @@ def batch_loss(config: TrainConfig, system: ControlAffineSystem, state: Training
         b = output_requirement(terms, output, lam_train)
         tube = torch.sqrt(_upper_tail_mean(mu_i[usable], config.tail_fraction) * _upper_tail_mean(b, config.tail_fraction)) \
             if usable.any() else torch.zeros(())
-        loss = (torch.relu(q_max + config.margin).mean()
+        loss = (config.q_weight * torch.relu(q_max + config.margin).mean()
                 + config.c3_weight * torch.relu(c3_max + config.margin).mean() + c4_penalty + tube_weight * tube)
         stats = {"tube": float(tube.detach())}
         c1_max = q_max.detach()  # C1 fails for every mu where Q is not negative definite
@@ -282,11 +299,48 @@ def learning_rate(config: TrainConfig, epoch: int) -> float:
     return config.lr_final + 0.5 * (config.lr - config.lr_final) * (1.0 + math.cos(math.pi * progress))
 
 
+@dataclass
+class _NetworksUnderTraining:
+    """The current networks seen as a model, for the falsifier (rate: the training rate)."""
+
+    system: ControlAffineSystem
+    metric: DualMetric
+    controller: TrackingController
+    lam: float
+    sigma: float
+    record: dict
+
+
+def counterexamples(config: TrainConfig, system: ControlAffineSystem, state: TrainingState, seed: int) -> Samples:
+    """The falsifier's end points on lambda_max(Q) for the current networks, float32."""
+    from tubeplan.certify.falsifier import FalsifierSettings, falsify
+
+    # The falsifier searches in float32 and reports in float64: it gets float64 copies.
+    view = _NetworksUnderTraining(system, copy.deepcopy(state.metric).double(),
+                                  copy.deepcopy(state.controller).double(), training_rate(config), config.sigma,
+                                  {"config": {"error_box": config.error_box, "clip_to_domain": config.clip_to_domain}})
+    settings = FalsifierSettings(starts=config.falsifier_starts, mu_starts=0, output_starts=0,
+                                 iters=config.falsifier_iters, worst_share=0.0, seed=seed)
+    points = falsify(view, ["q"], settings).searches["q"].points
+    return Samples(*(t.detach().float() for t in (points.x, points.x_ref, points.u_ref, points.w)))
+
+
 def draw_training_samples(config: TrainConfig, system: ControlAffineSystem, rng: np.random.Generator) -> Samples:
-    """The fixed training set: the paper's draw, and the state-anchored share with x and x* swapped."""
-    anchored = int(round(config.state_anchored_fraction * config.samples))
-    base = draw_samples(system, config.samples - anchored, rng, config.error_box, config.sigma, dtype=torch.float32,
-                        clip_to_domain=config.clip_to_domain)
+    """The fixed training set: the paper's draw, the state-anchored share with x and x* swapped,
+    and the face-heavy share."""
+    from tubeplan.certify.falsifier import SampleDomain
+
+    faces = int(round(config.boundary_fraction * config.samples))
+    anchored = int(round(config.state_anchored_fraction * (config.samples - faces)))
+    base = draw_samples(system, config.samples - faces - anchored, rng, config.error_box, config.sigma,
+                        dtype=torch.float32, clip_to_domain=config.clip_to_domain)
+    if faces:
+        error = np.full(system.n, config.error_box)
+        clipped = tuple(system.dynamics_states) if config.clip_to_domain else ()
+        domain = SampleDomain(system.X.low.copy(), system.X.high.copy(), error, clipped, system.U.low.copy(),
+                              system.U.high.copy(), config.sigma)
+        drawn = domain.sample(system, faces, rng, boundary_fraction=0.95, corner_fraction=0.05, dtype=torch.float32)
+        base = base.cat(drawn)
     if not anchored:
         return base
     swapped = draw_samples(system, anchored, rng, config.error_box, config.sigma, dtype=torch.float32,
@@ -330,7 +384,14 @@ def train(
                                  dtype=torch.float32, clip_to_domain=config.clip_to_domain)
             bad = fresh.subset(violating(config, system, state, fresh))
             state.mined = bad if state.mined is None else state.mined.cat(bad)
+        if config.falsifier_starts:
+            found = counterexamples(config, system, state, seed=config.seed * 1000 + epoch)
+            state.replay = found if state.replay is None else state.replay.cat(found)
+            if len(state.replay) > config.replay_size:
+                state.replay = state.replay.subset(slice(len(state.replay) - config.replay_size, None))
         data = base if state.mined is None else base.cat(state.mined)
+        if state.replay is not None:
+            data = data.cat(state.replay)
         for group in state.optimiser.param_groups:
             group["lr"] = learning_rate(config, epoch)
         generator.manual_seed(config.seed * 1000 + epoch)
