@@ -218,3 +218,15 @@ def test_requirements_subset_and_concatenate_round_trip():
 
     joined = Requirements.concatenate([req.subset(mask), req.subset(~mask)])
     assert np.array_equal(joined.mu, req.mu) and np.array_equal(joined.b["x1"], req.b["x1"])
+
+
+@pytest.mark.slow
+def test_the_shipped_budget0_model_claim_is_backed_at_budget_zero(tmp_path, monkeypatch):
+    monkeypatch.setenv("TUBEPLAN_CACHE_DIR", str(tmp_path / "cache"))
+    from tubeplan.evaluate.claims import backed_claims
+
+    model = load_model(MODELS_DIR / "pvtol_nnrccm_p_budget0.safetensors")
+    assert model.record["tube_budget"] == 0.0 and model.record["verification"]["budget0"]["certified"]
+    report = backed_claims(model, "budget0")
+    assert report.backed and all(check.budget == 0.0 and check.allowed == 0.0 for check in report.checks)
+    assert report.falsifier_q_failures == 0
