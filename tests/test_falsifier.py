@@ -16,7 +16,7 @@ from safetensors.torch import save as save_tensors
 
 from tubeplan.certify.falsifier import FalsifierSettings, SampleDomain, falsify
 from tubeplan.certify.model_file import ModelFileError, load_model, save_model, tensors_digest
-from tubeplan.certify.verify import _requirements_in_chunks, draw_verification_samples, verify
+from tubeplan.certify.verify import requirements_in_chunks, draw_verification_samples, verify
 from tubeplan.cli import main
 from tubeplan.io import MODELS_DIR
 from tubeplan.systems.base import Box, ControlAffineSystem, as_float_array
@@ -85,7 +85,7 @@ class PlantedModel:
 def test_falsifier_finds_a_planted_violation_that_sampling_misses():
     model = PlantedModel()
     samples, _ = draw_verification_samples(model, 10_000, seed=1)
-    by_lam, _, _, _ = _requirements_in_chunks(model, samples, (model.lam,), ["position"])
+    by_lam, _, _, _ = requirements_in_chunks(model, samples, (model.lam,), ["position"])
     assert by_lam[model.lam].q_negative.all()  # 10^4 samples, faces and corners included, miss it
     settings = FalsifierSettings(starts=64, mu_starts=16, output_starts=8, iters=60, final_step=0.0005, seed=3)
     found = falsify(model, ["q", "mu", "b:position"], settings)
@@ -212,7 +212,7 @@ def test_an_edited_claim_is_refused_and_the_true_one_backed(tmp_path, capsys, mo
 def test_requirements_subset_and_concatenate_round_trip():
     model = PlantedModel()
     samples, _ = draw_verification_samples(model, 200, seed=2)
-    req = _requirements_in_chunks(model, samples, (model.lam,), ["x1"])[0][model.lam]
+    req = requirements_in_chunks(model, samples, (model.lam,), ["x1"])[0][model.lam]
     mask = np.arange(200) < 120
     from tubeplan.certify.tubes import Requirements
 

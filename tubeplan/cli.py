@@ -267,7 +267,7 @@ def _record_verification(model, report: dict, continuum, budget: float) -> None:
     lower bound of the true requirement), or none where it is not certified."""
     model.record["verification"] = report
     if continuum is not None:
-        model.record["tubes"] = _continuum_tubes(continuum, report)
+        model.record["tubes"] = continuum.claimed_tubes(report["q_not_negative_fraction"])
         model.record["tube_budget"] = 0.0
     else:
         model.record["tubes"] = {name: by_budget[str(budget)] for name, by_budget in report["tubes"].items()}
@@ -403,21 +403,6 @@ def cmd_verify(args: argparse.Namespace) -> int:
             kind = "the continuum certificate's" if continuum is not None else f"budget {args.budget:g}"
             print(f"  recorded in {args.model} (tubes: {kind}; tensor digest)")
     return 0
-
-
-def _continuum_tubes(continuum, report: dict) -> dict:
-    """The record's tubes from a continuum certificate: for each output alpha = sqrt(mu b) with the
-    metric scale c = sqrt(b / mu) (c mu = b / c = alpha); infinite where it is not certified."""
-    tubes = {}
-    for name, tube in continuum.tubes.items():
-        certified = continuum.certified and tube.certified
-        alpha = float(tube.alpha) if certified else float("inf")
-        tubes[name] = {"output": name, "lam": continuum.lam, "alpha": alpha, "mu": alpha,
-                       "scale": float(np.sqrt(tube.b / continuum.mu)) if certified else float("nan"),
-                       "c1_violation": 0.0, "c2_violation": 0.0,
-                       "q_not_negative": report["q_not_negative_fraction"], "statistical": False,
-                       "basis": "continuum: cell bounds over the whole domain"}
-    return tubes
 
 
 def _print_continuum(continuum) -> None:

@@ -108,18 +108,18 @@ def check_claims(model, outputs: list[str], samples: int = QUICK_SAMPLES,
                  falsifier: FalsifierSettings = QUICK_FALSIFIER, seed: int = 4099) -> ClaimReport:
     """Check the model's recorded tubes for ``outputs`` against its networks (see the module
     docstring).  Outputs without a recorded tube are not checked (the planner refuses them)."""
-    from tubeplan.certify.verify import _requirements_in_chunks, draw_verification_samples
+    from tubeplan.certify.verify import requirements_in_chunks, draw_verification_samples
 
     began = time.perf_counter()
     budget = float(model.record.get("tube_budget", 0.0))
     claimed = {name: model.tubes[name] for name in outputs if name in model.tubes}
     names = list(claimed)
     fresh, uniform = draw_verification_samples(model, samples, seed)
-    by_lam, _, _, _ = _requirements_in_chunks(model, fresh, (model.lam,), names)
+    by_lam, _, _, _ = requirements_in_chunks(model, fresh, (model.lam,), names)
     req = by_lam[model.lam]
     objectives = ["q"] + (["mu", *(f"b:{name}" for name in names)] if budget == 0 else [])
     found = falsify(model, objectives, falsifier, pool=fresh, pool_requirements=req)
-    point_req, _, _, _ = _requirements_in_chunks(model, found.points(), (model.lam,), names)
+    point_req, _, _, _ = requirements_in_chunks(model, found.points(), (model.lam,), names)
     # A statistical claim is judged on uniform samples (a share of the domain's volume); a
     # certificate on every point, faces, corners and falsifier end points included.
     judged = req.subset(uniform) if budget > 0 else Requirements.concatenate([req, point_req[model.lam]])

@@ -584,6 +584,20 @@ class ContinuumCertificate:
     settings: dict[str, Any] = field(default_factory=dict)
     mu_tried: list[dict[str, Any]] = field(default_factory=list)
 
+    def claimed_tubes(self, q_not_negative: float = 0.0) -> dict[str, dict[str, Any]]:
+        """The tubes a model record claims under this certificate, in the verifier's tube format:
+        alpha = sqrt(mu b) at the metric scale c = sqrt(b / mu) (so c mu = b / c = alpha), and an
+        infinite alpha for an output the certificate does not prove."""
+        tubes = {}
+        for name, tube in self.tubes.items():
+            proven = self.certified and tube.certified
+            alpha = float(tube.alpha) if proven else float("inf")
+            tubes[name] = {"output": name, "lam": self.lam, "alpha": alpha, "mu": alpha,
+                           "scale": float(np.sqrt(tube.b / self.mu)) if proven else float("nan"),
+                           "c1_violation": 0.0, "c2_violation": 0.0, "q_not_negative": q_not_negative,
+                           "statistical": False, "basis": "continuum: cell bounds over the whole domain"}
+        return tubes
+
     def as_dict(self) -> dict[str, Any]:
         return {"certified": self.certified, "mu": self.mu, "mu_sampled": self.mu_sampled, "lam": self.lam,
                 "sigma": self.sigma, "c1": self.c1.as_dict(), "w": self.w.as_dict(),

@@ -27,7 +27,7 @@ import numpy as np
 import torch
 from torch.func import jacrev, vmap
 
-from tubeplan.certify.conditions import mu_requirement, output_requirement, sample_terms
+from tubeplan.certify.conditions import mu_requirement, sample_terms
 from tubeplan.certify.tubes import Requirements, Samples, draw_samples
 from tubeplan.systems.base import ControlAffineSystem
 
@@ -47,14 +47,20 @@ class SampleDomain:
     sigma: float
 
     @classmethod
+    def of_box(cls, system: ControlAffineSystem, error_box: float, clip_to_domain: bool, sigma: float) -> SampleDomain:
+        """The paper's domain: X, U, an error box of half-width ``error_box`` in every state (x
+        also inside X on the dynamics states when ``clip_to_domain``) and the ball of ``sigma``."""
+        error = np.full(system.n, float(error_box))
+        clipped = tuple(system.dynamics_states) if clip_to_domain else ()
+        return cls(system.X.low.copy(), system.X.high.copy(), error, clipped, system.U.low.copy(),
+                   system.U.high.copy(), float(sigma))
+
+    @classmethod
     def of_model(cls, model) -> SampleDomain:
         """The domain a model was trained and verified on (its config's error box and clipping)."""
-        system: ControlAffineSystem = model.system
         config = model.record.get("config", {})
-        error = np.broadcast_to(np.asarray(config.get("error_box", 1.0), dtype=float), (system.n,)).copy()
-        clipped = tuple(system.dynamics_states) if config.get("clip_to_domain", False) else ()
-        return cls(system.X.low.copy(), system.X.high.copy(), error, clipped, system.U.low.copy(),
-                   system.U.high.copy(), float(model.sigma))
+        return cls.of_box(model.system, float(config.get("error_box", 1.0)), bool(config.get("clip_to_domain", False)),
+                          model.sigma)
 
     def x_bounds(self, x_ref: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """Per sample the interval x may take around x_ref (N, n) -> (N, n), (N, n)."""
@@ -300,12 +306,6 @@ def evaluate_objective(model, samples: Samples, objective: str) -> tuple[torch.T
     raise ValueError(f"unknown falsifier objective {objective!r}: use q, mu or b:<output>")
 
 
-def _q_max(model, samples: Samples) -> torch.Tensor:
-    terms = sample_terms(model.system, model.metric, model.controller, samples.x, samples.x_ref, samples.u_ref,
-                         samples.w, model.lam, gain=getattr(model, "gain", None))
-    return torch.linalg.eigvalsh(terms.Q)[..., -1]
-
-
 def _ascend(model, domain: SampleDomain, start: Samples, objective: str, settings: FalsifierSettings
             ) -> tuple[Samples, np.ndarray]:
     """Projected ascent from a chunk of starts: the best point of each start (in the search
@@ -384,7 +384,7 @@ def _final_values(model, points: Samples, objective: str, chunk: int) -> tuple[n
         with torch.enable_grad():
             value, q = evaluate_objective(model, part, objective)
             if objective.startswith("b:"):
-                q = _q_max(model, part)
+                q = evaluate_objective(model, part, "q")[1]
         values.append(value.detach().numpy())
         q_max.append(q.detach().numpy())
     return np.concatenate(values), np.concatenate(q_max)

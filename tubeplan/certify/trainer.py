@@ -308,7 +308,12 @@ class _NetworksUnderTraining:
     controller: TrackingController
     lam: float
     sigma: float
-    record: dict
+
+
+def _training_domain(config: TrainConfig, system: ControlAffineSystem):
+    from tubeplan.certify.falsifier import SampleDomain
+
+    return SampleDomain.of_box(system, config.error_box, config.clip_to_domain, config.sigma)
 
 
 def counterexamples(config: TrainConfig, system: ControlAffineSystem, state: TrainingState, seed: int) -> Samples:
@@ -317,29 +322,23 @@ def counterexamples(config: TrainConfig, system: ControlAffineSystem, state: Tra
 
     # The falsifier searches in float32 and reports in float64: it gets float64 copies.
     view = _NetworksUnderTraining(system, copy.deepcopy(state.metric).double(),
-                                  copy.deepcopy(state.controller).double(), training_rate(config), config.sigma,
-                                  {"config": {"error_box": config.error_box, "clip_to_domain": config.clip_to_domain}})
+                                  copy.deepcopy(state.controller).double(), training_rate(config), config.sigma)
     settings = FalsifierSettings(starts=config.falsifier_starts, mu_starts=0, output_starts=0,
                                  iters=config.falsifier_iters, worst_share=0.0, seed=seed)
-    points = falsify(view, ["q"], settings).searches["q"].points
+    points = falsify(view, ["q"], settings, domain=_training_domain(config, system)).searches["q"].points
     return Samples(*(t.detach().float() for t in (points.x, points.x_ref, points.u_ref, points.w)))
 
 
 def draw_training_samples(config: TrainConfig, system: ControlAffineSystem, rng: np.random.Generator) -> Samples:
     """The fixed training set: the paper's draw, the state-anchored share with x and x* swapped,
     and the face-heavy share."""
-    from tubeplan.certify.falsifier import SampleDomain
-
     faces = int(round(config.boundary_fraction * config.samples))
     anchored = int(round(config.state_anchored_fraction * (config.samples - faces)))
     base = draw_samples(system, config.samples - faces - anchored, rng, config.error_box, config.sigma,
                         dtype=torch.float32, clip_to_domain=config.clip_to_domain)
     if faces:
-        error = np.full(system.n, config.error_box)
-        clipped = tuple(system.dynamics_states) if config.clip_to_domain else ()
-        domain = SampleDomain(system.X.low.copy(), system.X.high.copy(), error, clipped, system.U.low.copy(),
-                              system.U.high.copy(), config.sigma)
-        drawn = domain.sample(system, faces, rng, boundary_fraction=0.95, corner_fraction=0.05, dtype=torch.float32)
+        drawn = _training_domain(config, system).sample(system, faces, rng, boundary_fraction=0.95,
+                                                        corner_fraction=0.05, dtype=torch.float32)
         base = base.cat(drawn)
     if not anchored:
         return base

@@ -54,7 +54,7 @@ CCM_CHECK_SAMPLES = 100_000
 """C3 and C4 are not part of the tube argument (reported for comparison): judged on this many."""
 
 
-def _requirements_in_chunks(model, samples: Samples, lams: tuple[float, ...], outputs: list[str],
+def requirements_in_chunks(model, samples: Samples, lams: tuple[float, ...], outputs: list[str],
                             chunk: int = 4096, ccm_samples: int = 0
                             ) -> tuple[dict[float, Requirements], np.ndarray, np.ndarray, np.ndarray]:
     """Per-sample requirements at each rate of ``lams`` (Q is affine in lambda), the largest
@@ -136,7 +136,7 @@ def verify(
     began = time.perf_counter()
     fresh, uniform = draw_verification_samples(model, samples, seed, boundary_fraction)
     lams = tuple(dict.fromkeys((model.lam, *lambdas)))
-    by_lam, m_scale, c3_max, c4_max = _requirements_in_chunks(model, fresh, lams, outputs,
+    by_lam, m_scale, c3_max, c4_max = requirements_in_chunks(model, fresh, lams, outputs,
                                                               ccm_samples=min(samples, CCM_CHECK_SAMPLES))
     req = by_lam[model.lam]
     measure = req.subset(uniform)  # the statistical rows: shares of the uniform measure
@@ -148,7 +148,7 @@ def verify(
         objectives = ["q", "mu", *(f"b:{name}" for name in outputs)]
         found = falsify(model, objectives, falsifier, pool=fresh, pool_requirements=req)
         points = found.points()
-        point_req, _, _, _ = _requirements_in_chunks(model, points, (model.lam,), outputs)
+        point_req, _, _, _ = requirements_in_chunks(model, points, (model.lam,), outputs)
         certificate_req = Requirements.concatenate([req, point_req[model.lam]])
         falsifier_report = found.as_dict()
     tubes: dict[str, dict[str, Any]] = {}
@@ -246,7 +246,7 @@ def select_lambda(
     rng = np.random.default_rng([seed, 104729])
     selection = draw_samples(system, samples, rng, float(config.get("error_box", 1.0)), model.sigma,
                              dtype=torch.float64, clip_to_domain=bool(config.get("clip_to_domain", False)))
-    by_lam, _, _, _ = _requirements_in_chunks(model, selection, tuple(candidates), outputs)
+    by_lam, _, _, _ = requirements_in_chunks(model, selection, tuple(candidates), outputs)
     scores = {lam: max(certified_tube(by_lam[lam], name, budget).alpha for name in outputs) for lam in candidates}
     best = min(scores, key=lambda lam: scores[lam])
     return best, {str(k): v for k, v in scores.items()}
