@@ -147,7 +147,13 @@ def _read_train_config(args: argparse.Namespace):
         raise CommandError(f"{args.config or 'arguments'}: field {field!r}: {first['msg']}") from None
     from tubeplan.systems import get_system
 
-    get_system(config.system).output(config.outputs)  # unknown outputs fail before training
+    try:
+        if hasattr(config, "build_system"):
+            config.build_system()  # unknown outputs, stray weights and bad domains fail before training
+        else:
+            get_system(config.system).output(config.outputs)
+    except ValueError as error:
+        raise CommandError(f"{args.config or 'arguments'}: {error}") from None
     return config
 
 
@@ -184,7 +190,7 @@ def cmd_train(args: argparse.Namespace) -> int:
 
     state = train(config, state, on_epoch=on_epoch)
     bar.close()
-    system = get_system(config.system)
+    system = config.build_system()
     model = LearnedModel(system, state.metric.double(), state.controller.double(), config.lam, config.sigma,
                          config.w_lb, {"config": config.model_dump(), "history": state.history,
                                        "provenance": provenance(config.model_dump(), config.seed)})
@@ -513,6 +519,40 @@ def cmd_refine(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_export(args: argparse.Namespace) -> int:
+    """The learned controller as an ONNX graph, checked against the numpy controller before it is written."""
+    from tubeplan.certify.model_file import load_model
+    from tubeplan.certify.onnx_export import OPSET, controller_onnx, onnx_parity
+    from tubeplan.io import atomic_write_bytes
+
+    _single_threaded_torch()
+    model = load_model(args.model, trust_unverified=args.trust_unverified)
+    try:
+        data = controller_onnx(model)
+    except ValueError as error:
+        raise CommandError(f"{args.model}: {error}") from None
+    out = Path(args.onnx)
+    if out.is_dir():
+        raise CommandError(f"{out}: a folder; --onnx names the file to write")
+    parity = onnx_parity(model, data, count=10_000, seed=args.seed)
+    # float32 rounding gives about 1e-6 of |u| (docs in tubeplan.certify.onnx_export); 1000x that is a broken graph
+    limit = 1e-3 * max(1.0, parity["max_abs_u"])
+    if not parity["max_abs_difference"] <= limit:
+        raise CommandError(f"{args.model}: the ONNX graph differs from the numpy controller by "
+                           f"{parity['max_abs_difference']:.3g} (more than {limit:.3g}); {out} not written")
+    try:
+        atomic_write_bytes(out, data)
+    except OSError as error:
+        raise CommandError(f"{out}: cannot write the ONNX file ({error.strerror or error})") from None
+    n, m = model.system.n, model.system.m
+    print(f"wrote {out} ({len(data):,} bytes): ONNX opset {OPSET}, float32, x (N, {n}), x_ref (N, {n}), "
+          f"u_ref (N, {m}) -> u (N, {m}), {model.system.name} controller of {args.model}")
+    print(f"  parity with the numpy controller (float64) at {parity['count']:,} random states of the domain "
+          f"(seed {parity['seed']}): max abs difference {parity['max_abs_difference']:.3g} (max |u| "
+          f"{parity['max_abs_u']:.3g})")
+    return 0
+
+
 def cmd_benchmark(args: argparse.Namespace) -> int:
     from tubeplan.certify.model_file import load_model
     from tubeplan.evaluate import benchmarks
@@ -649,11 +689,13 @@ def cmd_plan(args: argparse.Namespace) -> int:
     atomic_write_json(out / "plan.json", record)
     figures = save_plan_figures(record, out)
     timings = record["timings"]
-    print(f"{scenario.name}: {record['status']}" + (f" ({record['reason']})" if record["reason"] else ""))
+    certified = "certified" if record["certification"]["certified"] else "not certified"
+    print(f"{scenario.name}: {record['status']}, {certified}" + (f" ({record['reason']})" if record["reason"] else ""))
     print(f"  tubes: position {record['tubes']['position']:.3g} m, input {record['tubes']['input']:.3g} N "
           f"(model {model_path})")
     print(f"  certificate: {record['model']['certificate']}"
           + ("" if claim else " (claim not re-checked: --trust-unverified)"))
+    print(f"  {record['certification']['reason']}")
     print(f"  planning {timings['planning_total']:.3f} s (OMPL {timings['seed']:.3f}, Ipopt {timings['solve']:.3f}, "
           f"dense check {timings['check']:.3f})")
     if record["nominal"]:

@@ -10,7 +10,6 @@ import torch
 from tubeplan.certify.trainer import TrainConfig, TrainingState, build_state
 from tubeplan.certify.tubes import Samples
 from tubeplan.io import atomic_write_bytes
-from tubeplan.systems import get_system
 
 
 def save_checkpoint(path: str | Path, config: TrainConfig, state: TrainingState) -> None:
@@ -39,7 +38,7 @@ def load_checkpoint(path: str | Path, config: TrainConfig) -> TrainingState:
         raise ValueError(f"{path}: not a readable checkpoint ({error})") from None
     if payload["config"] != config.model_dump() | {"epochs": payload["config"]["epochs"]}:
         raise ValueError(f"{path}: checkpoint was written with another training config")
-    state = build_state(config, get_system(config.system))
+    state = build_state(config, config.build_system())
     state.metric.load_state_dict(payload["metric"])
     state.controller.load_state_dict(payload["controller"])
     with torch.no_grad():

@@ -28,7 +28,7 @@ import torch
 from torch.func import jacrev, vmap
 
 from tubeplan.certify.conditions import mu_requirement, sample_terms
-from tubeplan.certify.tubes import Requirements, Samples, draw_samples
+from tubeplan.certify.tubes import ErrorSet, Requirements, Samples, draw_samples, error_half_widths
 from tubeplan.systems.base import ControlAffineSystem
 
 
@@ -47,10 +47,12 @@ class SampleDomain:
     sigma: float
 
     @classmethod
-    def of_box(cls, system: ControlAffineSystem, error_box: float, clip_to_domain: bool, sigma: float) -> SampleDomain:
-        """The paper's domain: X, U, an error box of half-width ``error_box`` in every state (x
-        also inside X on the dynamics states when ``clip_to_domain``) and the ball of ``sigma``."""
-        error = np.full(system.n, float(error_box))
+    def of_box(cls, system: ControlAffineSystem, error_box: ErrorSet, clip_to_domain: bool,
+               sigma: float) -> SampleDomain:
+        """The system's X (the certified domain), U, the error set ``error_box`` (a half-width in
+        every state, per-state half-widths or ``"full"``; x also inside X on the dynamics states
+        when ``clip_to_domain``) and the ball of ``sigma``."""
+        error = error_half_widths(system, error_box)
         clipped = tuple(system.dynamics_states) if clip_to_domain else ()
         return cls(system.X.low.copy(), system.X.high.copy(), error, clipped, system.U.low.copy(),
                    system.U.high.copy(), float(sigma))
@@ -59,7 +61,7 @@ class SampleDomain:
     def of_model(cls, model) -> SampleDomain:
         """The domain a model was trained and verified on (its config's error box and clipping)."""
         config = model.record.get("config", {})
-        return cls.of_box(model.system, float(config.get("error_box", 1.0)), bool(config.get("clip_to_domain", False)),
+        return cls.of_box(model.system, config.get("error_box", 1.0), bool(config.get("clip_to_domain", False)),
                           model.sigma)
 
     def x_bounds(self, x_ref: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:

@@ -186,7 +186,10 @@ def load_model(path: str | Path, trust_unverified: bool = False) -> LearnedModel
     if recorded is not None and recorded != digest and not trust_unverified:
         raise ModelFileError(f"{path}: its tensors do not match the SHA-256 digest recorded when it was verified "
                              "(edited or corrupted weights); --trust-unverified loads it anyway")
-    system = get_system(record["system"])
+    try:
+        system = get_system(record["system"], record.get("config", {}).get("certified_domain"))
+    except ValueError as error:
+        raise ModelFileError(f"{path}: {error}") from None
     if record.get("config", {}).get("method") == "rccm":
         model = _load_rccm(path, system, tensors, record)
         model.tensors_sha256 = digest

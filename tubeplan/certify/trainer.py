@@ -27,7 +27,7 @@ from typing import Literal
 
 import numpy as np
 import torch
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
 from tubeplan.certify.conditions import (
     SampleTerms,
@@ -57,7 +57,15 @@ class TrainConfig(BaseModel):
     w_ub: float = Field(10.0, gt=0)
     """Upper bound on W for NN-CCM (C3M's default); its tube is sqrt(w_ub / w_lb) eps / lambda."""
     outputs: list[str] = Field(default_factory=lambda: ["position"], min_length=1)
-    """Training output z: one or more named outputs stacked (``position``, ``input``, ...)."""
+    """Training output z: one or more named outputs stacked (``position``, ``input``, or a state
+    by name such as ``phidot``)."""
+    output_weights: dict[str, float] = Field(default_factory=dict)
+    """Weights of the stacked outputs' rows (default 1): the training tube bounds weight x each
+    output's tube, so ``{phidot: 0.5}`` asks for a phidot tube up to twice the others. State rows
+    are how the tubes of the states the planner constrains are kept small enough to plan with."""
+    certified_domain: dict[str, tuple[float, float]] | None = None
+    """X_cert: [low, high] replacing the paper's X on the named states. The certificate is claimed
+    over X_cert, and the planner keeps the actual state in it (default: the paper's X)."""
     objective: Literal["eigen", "paper", "tail"] = "eigen"
     """eigen: C1 hinged with mu = 1 and a smooth maximum of b_i; tail: the certified tube itself,
     sqrt(CVaR(mu_i) CVaR(b_i)) over the top ``tail_fraction`` of each batch, with Q hinged."""
@@ -76,8 +84,10 @@ class TrainConfig(BaseModel):
     samples: int = Field(130_000, ge=1)
     batch_size: int = Field(1024, ge=1)
     epochs: int = Field(15, ge=0)
-    error_box: float = Field(1.0, gt=0)
-    """Half-width of the box of x - x* in every state."""
+    error_box: float | dict[str, float] | Literal["full"] = 1.0
+    """The error set of x - x*: a half-width in every state, per-state half-widths by name (the
+    others 1.0), or ``full`` (x and x* independent in X_cert; needs ``clip_to_domain``). A state's
+    tube must lie inside it for the certificate to cover the actual state (sigma_c)."""
     clip_to_domain: bool = True
     """Draw x inside X (on the dynamics states) as well: the conditions are needed where the
     actual state can be, the certified domain, not beyond it."""
@@ -128,6 +138,26 @@ class TrainConfig(BaseModel):
     """A model file whose networks start the training (same sizes), e.g. an NN-CCM model: a
     metric that already contracts robustly, which the tube objective then shapes."""
     seed: int = 0
+
+    @field_validator("error_box")
+    @classmethod
+    def _positive_error_box(cls, value):
+        values = value.values() if isinstance(value, dict) else [] if value == "full" else [value]
+        if any(not (math.isfinite(v) and v > 0) for v in values):
+            raise ValueError(f"error_box half-widths must be positive and finite, got {value}")
+        return value
+
+    @model_validator(mode="after")
+    def _full_error_set_is_clipped(self) -> TrainConfig:
+        if self.error_box == "full" and not self.clip_to_domain:
+            raise ValueError("error_box 'full' draws x anywhere in X_cert: it needs clip_to_domain true")
+        return self
+
+    def build_system(self) -> ControlAffineSystem:
+        """The system over its certified domain X_cert; unknown names and bad intervals raise."""
+        system = get_system(self.system, {k: list(v) for k, v in (self.certified_domain or {}).items()})
+        system.output(self.outputs, self.output_weights)  # unknown outputs and stray weights fail here
+        return system
 
 
 @dataclass
@@ -199,7 +229,7 @@ def batch_loss(config: TrainConfig, system: ControlAffineSystem, state: Training
     terms = sample_terms(system, state.metric, state.controller, batch.x, batch.x_ref, batch.u_ref, batch.w,
                          lam_train)
     c3, c4 = ccm_matrices(system, state.metric, batch.x, lam_train)
-    output = system.output(config.outputs)
+    output = system.output(config.outputs, config.output_weights)
     c4_penalty = c4.flatten(-2).norm(dim=-1).sum(dim=-1).mean() if not state.metric.structure.c4_by_construction \
         else torch.zeros(())
     if config.method == "nnccm":
@@ -358,7 +388,7 @@ def train(
     ``on_epoch`` is called after each epoch (the CLI writes a checkpoint there) and
     ``progress`` after each batch with the live statistics.  Deterministic for a seed.
     """
-    system = get_system(config.system)
+    system = config.build_system()
     if state is None:
         state = build_state(config, system)
         if config.init_from:

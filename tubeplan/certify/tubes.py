@@ -37,11 +37,36 @@ class Samples:
             (self.x, self.x_ref, self.u_ref, self.w), (other.x, other.x_ref, other.u_ref, other.w))))
 
 
+ErrorSet = float | dict[str, float] | str
+"""The set of x - x* the certificate is claimed over: a half-width for every state, per-state
+half-widths by name (unnamed states keep 1.0, the paper's), or ``"full"``: x and x* independent
+in X (the half-width is X's width, with x clipped to X)."""
+
+
+def error_half_widths(system: ControlAffineSystem, error_set: ErrorSet) -> np.ndarray:
+    """(n,) half-widths of the box of x - x* that ``error_set`` names (see :data:`ErrorSet`)."""
+    if isinstance(error_set, str):
+        if error_set != "full":
+            raise ValueError(f"error set {error_set!r}: expected a half-width, per-state half-widths or 'full'")
+        return np.asarray(system.X.high - system.X.low, dtype=float)
+    if isinstance(error_set, dict):
+        half = np.ones(system.n)
+        for name, value in error_set.items():
+            if not (np.isfinite(value) and value > 0):
+                raise ValueError(f"error set of {name!r} must be a positive half-width, got {value}")
+            half[system.state_index(name)] = float(value)
+        return half
+    value = float(error_set)
+    if not (np.isfinite(value) and value > 0):
+        raise ValueError(f"error box must be a positive half-width, got {value}")
+    return np.full(system.n, value)
+
+
 def draw_samples(
     system: ControlAffineSystem,
     count: int,
     rng: np.random.Generator,
-    error_box: float | np.ndarray = 1.0,
+    error_box: ErrorSet | np.ndarray = 1.0,
     sigma: float | None = None,
     dtype: torch.dtype = torch.float64,
     clip_to_domain: bool = False,
@@ -56,7 +81,8 @@ def draw_samples(
     sigma = system.sigma if sigma is None else sigma
     x_ref = system.X.sample(rng, count)
     u_ref = system.U.sample(rng, count)
-    half = np.broadcast_to(np.asarray(error_box, dtype=float), (system.n,))
+    half = error_box if isinstance(error_box, np.ndarray) else error_half_widths(system, error_box)
+    half = np.broadcast_to(np.asarray(half, dtype=float), (system.n,))
     low, high = x_ref - half, x_ref + half
     if clip_to_domain:
         states = list(system.dynamics_states)
@@ -160,13 +186,13 @@ def certified_tube(req: Requirements, output: str, budget: float = 0.0) -> Tube:
     )
 
 
-def consistent_sigma(system: ControlAffineSystem, alphas: dict[str, float], error_box: float, clipped: bool,
-                     sigma: float, keep: float = 0.25) -> dict[str, object]:
+def consistent_sigma(system: ControlAffineSystem, alphas: dict[str, float], error_box: ErrorSet | np.ndarray,
+                     clipped: bool, sigma: float, keep: float = 0.25) -> dict[str, object]:
     """sigma_c: the largest disturbance bound (at most the certified ``sigma``) at which the
     certificate is self-consistent for tube gains ``alphas`` (radius = alpha sigma):
 
-    (a) every dynamics state's tube lies inside the sampled error set (the box +-error_box, or all
-        of X on a state whose box spans X when samples were clipped to X);
+    (a) every dynamics state's tube lies inside the sampled error set (the box of half-widths
+        ``error_box``, or all of X on a state whose box spans X when samples were clipped to X);
     (b) X shrunk by the state tubes leaves the nominal ``keep`` of each dynamics state's half-width;
     (c) U shrunk by the input tube leaves the nominal ``keep`` of U's (smallest) half-width.
 
@@ -175,13 +201,14 @@ def consistent_sigma(system: ControlAffineSystem, alphas: dict[str, float], erro
     limits: dict[str, float] = {}
     width = system.X.high - system.X.low
     half = 0.5 * width
+    error = error_box if isinstance(error_box, np.ndarray) else error_half_widths(system, error_box)
     for i in system.dynamics_states:
         name = system.state_names[i]
         alpha = float(alphas.get(name, np.inf))
         if alpha <= 0:
             continue
-        spans = clipped and error_box >= width[i]
-        limits[f"{name}: tube inside the error set"] = np.inf if spans else error_box / alpha
+        spans = clipped and error[i] >= width[i]
+        limits[f"{name}: tube inside the error set"] = np.inf if spans else float(error[i]) / alpha
         limits[f"{name}: nominal keeps {keep:.0%} of X"] = (1 - keep) * half[i] / alpha
     u_alpha = float(alphas.get("input", np.inf))
     if u_alpha > 0:

@@ -24,12 +24,14 @@ import torch
 from tubeplan.certify.conditions import SampleTerms, ccm_matrices, mu_requirement, sample_terms
 from tubeplan.certify.falsifier import FalsifierSettings, SampleDomain, falsify
 from tubeplan.certify.tubes import (
+    ErrorSet,
     Requirements,
     Samples,
     at_lambda,
     certified_tube,
     consistent_sigma,
     draw_samples,
+    error_half_widths,
     requirements,
 )
 
@@ -121,7 +123,7 @@ def verify(
     seed: int = 2024,
     outputs: list[str] | None = None,
     budgets: tuple[float, ...] = DEFAULT_BUDGETS,
-    error_box: float | None = None,
+    error_box: ErrorSet | None = None,
     lambdas: tuple[float, ...] = (),
     falsifier: FalsifierSettings | None = FalsifierSettings(),
     boundary_fraction: float = 0.25,
@@ -131,7 +133,8 @@ def verify(
     system = model.system
     outputs = outputs or ["position", "input", *system.state_names]
     config = model.record.get("config", {})
-    error_box = float(config.get("error_box", 1.0)) if error_box is None else error_box
+    error_box = config.get("error_box", 1.0) if error_box is None else error_box
+    error = error_half_widths(system, error_box)
     clip = bool(config.get("clip_to_domain", False))
     began = time.perf_counter()
     fresh, uniform = draw_verification_samples(model, samples, seed, boundary_fraction)
@@ -170,12 +173,13 @@ def verify(
     # A gain that depends on x alone (RCCM-P) makes the conditions independent of x*: then
     # every pair is covered once x ranges over X, whatever the box of x - x*.
     reference_free = getattr(model, "gain", None) is not None and clip
-    covered = {s: bool(reference_free or r <= error_box or (clip and error_box >= width[system.state_index(s)]))
+    covered = {s: bool(reference_free or r <= error[system.state_index(s)]
+                       or (clip and error[system.state_index(s)] >= width[system.state_index(s)]))
                for s, r in state_radii.items()}
     # Which tubes are the model's: the budget-0 ones where they exist, else the statistical row.
     claim_budget = 0.0 if all(np.isfinite(tubes[n]["0.0"]["alpha"]) for n in tubes if "0.0" in tubes[n]) \
         else budgets[-1]
-    consistency = consistent_sigma(system, {n: tubes[n][str(claim_budget)]["alpha"] for n in tubes}, error_box, clip,
+    consistency = consistent_sigma(system, {n: tubes[n][str(claim_budget)]["alpha"] for n in tubes}, error, clip,
                                    model.sigma)
     consistency["budget"] = claim_budget
     report_ccm = None
@@ -208,6 +212,8 @@ def verify(
         "c3_c4_samples": int(len(c3_max)),
         "seed": seed,
         "error_box": error_box,
+        "error_half_widths": error.tolist(),
+        "certified_domain": system.X.as_dict(),
         "clip_to_domain": clip,
         "lam": model.lam,
         "sigma": model.sigma,
@@ -244,7 +250,7 @@ def select_lambda(
     system = model.system
     config = model.record.get("config", {})
     rng = np.random.default_rng([seed, 104729])
-    selection = draw_samples(system, samples, rng, float(config.get("error_box", 1.0)), model.sigma,
+    selection = draw_samples(system, samples, rng, config.get("error_box", 1.0), model.sigma,
                              dtype=torch.float64, clip_to_domain=bool(config.get("clip_to_domain", False)))
     by_lam, _, _, _ = requirements_in_chunks(model, selection, tuple(candidates), outputs)
     scores = {lam: max(certified_tube(by_lam[lam], name, budget).alpha for name in outputs) for lam in candidates}
@@ -296,7 +302,7 @@ def lipschitz_report(model, samples: int = 2000, seed: int = 31, step: float = 1
     system = model.system
     config = model.record.get("config", {})
     rng = np.random.default_rng([seed, 15485863])
-    base = draw_samples(system, samples, rng, float(config.get("error_box", 1.0)), model.sigma,
+    base = draw_samples(system, samples, rng, config.get("error_box", 1.0), model.sigma,
                         dtype=torch.float64, clip_to_domain=bool(config.get("clip_to_domain", False)))
     dims = 2 * system.n + system.m + system.p
     direction = torch.as_tensor(rng.standard_normal((samples, dims)))
@@ -335,7 +341,7 @@ def lipschitz_report(model, samples: int = 2000, seed: int = 31, step: float = 1
     # the box the grid has to cover: dynamics states of x, the error box, U and W
     states = list(system.dynamics_states)
     widths = np.concatenate([(system.X.high - system.X.low)[states],
-                             np.full(system.n, 2 * float(config.get("error_box", 1.0))),
+                             2 * error_half_widths(system, config.get("error_box", 1.0)),
                              system.U.high - system.U.low, np.full(system.p, 2 * model.sigma)])
     if margin > 0 and np.isfinite(L_c1) and L_c1 > 0:
         tau = margin / L_c1

@@ -79,6 +79,35 @@ def certificate_kind(model) -> str:
     return head
 
 
+def plan_certification(model, sigma: float, domain_notes: list[str]) -> dict[str, Any]:
+    """Whether a plan at disturbance bound ``sigma`` is certified end to end: the tubes are
+    budget-0 tubes, ``sigma`` is at most the model's consistent sigma sigma_c (every state's tube
+    inside the error set the conditions were checked on, the nominal left room inside X_cert and
+    U), and no state bound fell back to a margin that is not a certificate. Returns
+    ``certified``, ``sigma``, ``sigma_c``, ``binding`` and ``reason`` (a phrase for the status line)."""
+    verification = model.record.get("verification", {})
+    consistency = verification.get("consistent_sigma")
+    kind = certificate_kind(model)
+    sigma_c = None if consistency is None else float(consistency["sigma_c"])
+    out: dict[str, Any] = {"certified": False, "sigma": float(sigma), "sigma_c": sigma_c,
+                           "binding": None if consistency is None else consistency.get("binding")}
+    if not kind.startswith("budget 0"):
+        out["reason"] = f"not certified: the tubes are not a budget-0 certificate ({kind})"
+    elif consistency is None or float(consistency.get("budget", -1)) != 0:
+        out["reason"] = "not certified: the model's record has no consistent sigma of its budget-0 tubes " \
+                        "(re-verify with `tubeplan verify MODEL --record`)"
+    elif sigma > sigma_c + 1e-12:
+        out["reason"] = (f"not certified: sigma above the model's consistent sigma ({sigma:g} > sigma_c "
+                         f"{sigma_c:.3g}, bound by {out['binding']})")
+    elif domain_notes:
+        out["reason"] = "not certified: a state's tube leaves the nominal no room inside X_cert (see the notes)"
+    else:
+        out["certified"] = True
+        out["reason"] = (f"certified end to end: budget-0 tubes, sigma {sigma:g} <= sigma_c {sigma_c:.3g}, "
+                         "nominal inside the tightened X_cert")
+    return out
+
+
 def closed_loop_check(model, scenario: Scenario, plan: PlanResult, tubes: PlanningTubes, keep_runs: int = 3
                       ) -> dict[str, Any]:
     """Fly the plan with the model's controller under each disturbance kind."""
@@ -165,6 +194,7 @@ def run_plan(scenario: Scenario, model, model_path: Path, source: str, closed_lo
         "model": {"path": str(model_path), "method": model.record.get("config", {}).get("method"),
                   "tube_budget": model.record.get("tube_budget"), "certificate": certificate_kind(model)},
         "tubes": {"position": tubes.position, "input": tubes.input, "states": tubes.states},
+        "certification": plan_certification(model, scenario.sigma, plan.domain_notes),
         "status": plan.status,
         "reason": plan.reason,
         "timings": {**plan.timings, "planning_total": planning_time},

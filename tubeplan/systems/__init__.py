@@ -43,13 +43,14 @@ _FACTORIES: dict[str, Callable[[], ControlAffineSystem]] = {
 SYSTEM_NAMES = tuple(_FACTORIES)
 
 
-def get_system(name: str) -> ControlAffineSystem:
-    """A new instance of the named system; names: pvtol, quadrotor, neural_lander, two_link_arm."""
+def get_system(name: str, certified_domain: dict[str, list[float]] | None = None) -> ControlAffineSystem:
+    """A new instance of the named system; names: pvtol, quadrotor, neural_lander, two_link_arm.
+    ``certified_domain`` replaces X on the named states (see ``ControlAffineSystem.with_domain``)."""
     try:
         factory = _FACTORIES[name]
     except (KeyError, TypeError):
         raise UnknownSystemError(f"unknown system {name!r}; known systems: {', '.join(SYSTEM_NAMES)}") from None
-    return factory()
+    return factory().with_domain(certified_domain)
 
 
 __all__ = [

@@ -11,6 +11,7 @@ planner and the simulator all use the same dynamics.
 
 from __future__ import annotations
 
+import copy
 import functools
 from abc import ABC, abstractmethod
 from collections.abc import Sequence
@@ -290,8 +291,10 @@ class ControlAffineSystem(ABC):
             table[state] = OutputMap(state, eye_n[[i]], zeros_nm[[i]])
         return table
 
-    def output(self, names: str | Sequence[str]) -> OutputMap:
-        """One named output, or several stacked (``"position,input"`` or a list)."""
+    def output(self, names: str | Sequence[str], weights: dict[str, float] | None = None) -> OutputMap:
+        """One named output, or several stacked (``"position,input"`` or a list), each block's rows
+        multiplied by its ``weights`` entry (default 1): the tube of the stacked output bounds
+        weight x the tube of each block, so a weight below 1 lets a block's tube be larger."""
         if isinstance(names, str):
             names = [part.strip() for part in names.split(",") if part.strip()]
         if not names:
@@ -302,16 +305,55 @@ class ControlAffineSystem(ABC):
                 f"{self.name}: unknown output {', '.join(map(repr, unknown))}; "
                 f"known: {', '.join(self.outputs)}"
             )
+        weights = weights or {}
+        stray = sorted(set(weights) - set(names))
+        if stray:
+            raise ValueError(f"{self.name}: output weights for {', '.join(map(repr, stray))}, which is not among "
+                             f"the outputs {', '.join(names)}")
+        bad = {k: v for k, v in weights.items() if not (np.isfinite(v) and v > 0)}
+        if bad:
+            raise ValueError(f"{self.name}: output weights must be positive and finite, got {bad}")
         maps = [self.outputs[name] for name in names]
-        if len(maps) == 1:
+        if len(maps) == 1 and names[0] not in weights:
             return maps[0]
-        return OutputMap("+".join(names), np.vstack([o.C for o in maps]), np.vstack([o.D for o in maps]))
+        scale = [float(weights.get(name, 1.0)) for name in names]
+        label = "+".join(name if name not in weights else f"{scale[i]:g}*{name}" for i, name in enumerate(names))
+        return OutputMap(label, np.vstack([w * o.C for w, o in zip(scale, maps)]),
+                         np.vstack([w * o.D for w, o in zip(scale, maps)]))
 
     def state_index(self, name: str) -> int:
         try:
             return self.state_names.index(name)
         except ValueError:
             raise ValueError(f"{self.name}: unknown state {name!r}; known: {', '.join(self.state_names)}") from None
+
+    # ---- certified domain ---------------------------------------------------------------------
+    def with_domain(self, bounds: dict[str, Sequence[float]] | None) -> ControlAffineSystem:
+        """The same dynamics with X replaced on the named states by ``[low, high]`` (the certified
+        domain X_cert: the set the certificate is claimed on, and the set the planner keeps the
+        actual state in). ``None`` or an empty mapping returns the system itself."""
+        if not bounds:
+            return self
+        low, high = self.X.low.copy(), self.X.high.copy()
+        for name, interval in bounds.items():
+            i = self.state_index(name)
+            values = np.asarray(interval, dtype=float)
+            if values.shape != (2,) or not np.all(np.isfinite(values)) or values[0] >= values[1]:
+                raise ValueError(f"{self.name}: certified domain of {name!r} must be [low, high] with low < high, "
+                                 f"got {list(interval)}")
+            low[i], high[i] = values
+        # A shallow copy keeps the cached CasADi functions (none depends on X); the instance
+        # attribute shadows the class's X.
+        domain = copy.copy(self)
+        domain.X = Box(low, high)  # type: ignore[misc]
+        return domain
+
+    @property
+    def domain_overrides(self) -> dict[str, list[float]]:
+        """The states whose interval in X differs from the paper's (the class's X)."""
+        base = type(self).X
+        return {name: [float(self.X.low[i]), float(self.X.high[i])] for i, name in enumerate(self.state_names)
+                if self.X.low[i] != base.low[i] or self.X.high[i] != base.high[i]}
 
     # ---- description ------------------------------------------------------------------------
     def describe(self) -> dict[str, Any]:
@@ -325,6 +367,7 @@ class ControlAffineSystem(ABC):
             "states": list(self.state_names),
             "inputs": list(self.input_names),
             "X": self.X.as_dict(),
+            "X_overrides": self.domain_overrides,
             "U": self.U.as_dict(),
             "X0": self.X0.as_dict(),
             "Xe0": self.Xe0.as_dict(),
