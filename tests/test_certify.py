@@ -382,7 +382,8 @@ def test_trained_mu_starts_at_the_starting_networks_requirement():
     start = Path(__file__).resolve().parents[1] / "models" / "pvtol_nnrccm_p.safetensors"
     config = TrainConfig(samples=256, batch_size=128, epochs=0, mining_samples=0, train_mu=True, init_from=str(start),
                          outputs=["position", "input"], seed=3)
-    fresh = train(config)  # zero epochs: only the initialisation
+    start_model = load_model(start)
+    fresh = train(config, init=start_model)  # zero epochs: only the initialisation
     system = get_system("pvtol")
     probe = draw_samples(system, 4096, np.random.default_rng([3, 104729]), 1.0, 1.0, dtype=torch.float32,
                          clip_to_domain=True)
@@ -393,7 +394,7 @@ def test_trained_mu_starts_at_the_starting_networks_requirement():
     expected = torch.quantile(mu[torch.isfinite(mu)], 0.99)
     assert 0.1 < float(expected) < 10
     assert float(fresh.log_mu.detach().exp()) == pytest.approx(float(expected), rel=1e-4)
-    trained = train(config.model_copy(update={"epochs": 1}))
+    trained = train(config.model_copy(update={"epochs": 1}), init=start_model)
     assert np.isfinite(trained.history[0]["loss"]) and trained.history[0]["mu"] > 0
 
 

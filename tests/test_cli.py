@@ -152,7 +152,7 @@ def test_benchmark_commands_print_figures(capsys):
     assert main(["benchmark", "controller", "--repeats", "50"]) == 0
     text = capsys.readouterr().out
     lines = [line for line in text.splitlines() if "median" in line]
-    assert len(lines) == 2 and "(torch)" in lines[1] and "x1.0 of the first" in lines[0]
+    assert len(lines) == 3 and "(torch)" in lines[1] and "(onnx)" in lines[2] and "x1.0 of the first" in lines[0]
     assert main(["benchmark", "plan", "scenarios/wall.yaml", "--repeats", "1"]) == 0
     assert "infeasible" in capsys.readouterr().out
 

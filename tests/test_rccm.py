@@ -246,7 +246,8 @@ def test_controller_benchmark_compares_rccm_and_learned_side_by_side(small_model
     assert main(["benchmark", "controller", "--model", "models/pvtol_nnrccm_p.safetensors", "--model", str(path),
                  "--repeats", "40"]) == 0
     lines = [line for line in capsys.readouterr().out.splitlines() if "median" in line]
-    assert len(lines) == 3 and str(path) in lines[1] and "(torch)" in lines[2]  # no torch row for the geodesic one
+    # no torch or onnx row for the geodesic one
+    assert len(lines) == 4 and str(path) in lines[1] and "(torch)" in lines[2] and "(onnx)" in lines[3]
 
 
 def test_tube_table_lists_every_method_side_by_side(capsys):

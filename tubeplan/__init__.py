@@ -13,3 +13,20 @@ def load_model(path, trust_unverified: bool = False):
     from tubeplan.certify.model_file import load_model as _load_model
 
     return _load_model(path, trust_unverified=trust_unverified)
+
+
+def fit(system: str, config=None, **options):
+    """Train (or, for ``method: rccm``, search) a model of ``system``, choose its contraction
+    rate, verify it and record its tubes: see :func:`tubeplan.fitting.fit` for ``options``.
+    ``config`` is a TrainConfig, an RCCMConfig or a mapping of their fields (default: the
+    paper's NN-RCCM settings)."""
+    from tubeplan.certify.rccm import RCCMConfig
+    from tubeplan.certify.trainer import TrainConfig
+    from tubeplan.fitting import fit as _fit
+
+    if config is None or isinstance(config, dict):
+        values = dict(config or {}) | {"system": system}
+        config = RCCMConfig(**values) if values.get("method") == "rccm" else TrainConfig(**values)
+    elif config.system != system:
+        raise ValueError(f"fit({system!r}, ...): the config is for {config.system!r}")
+    return _fit(config, **options)

@@ -158,102 +158,136 @@ def _read_train_config(args: argparse.Namespace):
 
 
 def cmd_train(args: argparse.Namespace) -> int:
+    from tubeplan.fitting import VerificationSettings
+
+    if args.recipe:
+        return _run_recipe(args)
+    if not args.system or not args.out:
+        raise CommandError("train needs SYSTEM and --out (or --recipe FILE)")
+    config = _read_train_config(args)
+    settings = VerificationSettings(samples=args.verify_samples, falsifier=_falsifier_settings(args),
+                                    budget=args.budget, continuum=not getattr(args, "no_continuum", False),
+                                    max_depth=getattr(args, "max_depth", 6))
+    out = Path(args.out)
+    _train_stage(config, settings, out, out.with_suffix(".ckpt"), args.resume)
+    return 0
+
+
+def _train_stage(config, settings, out: Path, checkpoint: Path, resume: bool):
+    """Fit one config (train or search, choose lambda, verify, record), write the model file,
+    print the report; a learned method checkpoints every epoch to ``checkpoint``."""
     import torch
     from tqdm import tqdm
 
     from tubeplan.certify.checkpoint import load_checkpoint, save_checkpoint
-    from tubeplan.certify.model_file import LearnedModel, save_model
-    from tubeplan.certify.trainer import train, training_rate
-    from tubeplan.certify.verify import select_lambda, verify
+    from tubeplan.certify.model_file import save_model
+    from tubeplan.fitting import fit
     from tubeplan.provenance import provenance
-    from tubeplan.systems import get_system
 
-    config = _read_train_config(args)
-    if args.budget is None:
-        args.budget = 0.0 if config.method == "rccm" else 0.01
+    record_provenance = provenance(config.model_dump(), config.seed)
     if config.method == "rccm":
-        return _train_rccm(config, args)
-    out = Path(args.out)
-    checkpoint = out.with_suffix(".ckpt")
-    state = None
-    if args.resume and checkpoint.exists():
-        state = load_checkpoint(checkpoint, config)
-        print(f"resuming from {checkpoint} at epoch {state.epoch}")
-    torch.set_num_threads(max(1, torch.get_num_threads()))
-    bar = tqdm(total=config.epochs, desc="epochs", unit="epoch", initial=state.epoch if state else 0)
+        model = fit(config, verification=settings, log=lambda line: print(line, flush=True),
+                    provenance=record_provenance)
+    else:
+        state = None
+        if resume and checkpoint.exists():
+            try:
+                state = load_checkpoint(checkpoint, config)
+            except ValueError as error:
+                raise CommandError(str(error)) from None
+            print(f"resuming from {checkpoint} at epoch {state.epoch}")
+        init = _load_init_model(config) if state is None else None
+        torch.set_num_threads(max(1, torch.get_num_threads()))
+        bar = tqdm(total=config.epochs, desc="epochs", unit="epoch", initial=state.epoch if state else 0)
 
-    def on_epoch(current):
-        save_checkpoint(checkpoint, config, current)
-        last = current.history[-1]
-        bar.set_postfix({k: f"{v:.3g}" for k, v in last.items() if k not in ("epoch",)})
-        bar.update(1)
+        def on_epoch(current):
+            save_checkpoint(checkpoint, config, current)
+            last = current.history[-1]
+            bar.set_postfix({k: f"{v:.3g}" for k, v in last.items() if k not in ("epoch",)})
+            bar.update(1)
+            if current.epoch == config.epochs:
+                bar.close()
 
-    state = train(config, state, on_epoch=on_epoch)
-    bar.close()
-    system = config.build_system()
-    model = LearnedModel(system, state.metric.double(), state.controller.double(), config.lam, config.sigma,
-                         config.w_lb, {"config": config.model_dump(), "history": state.history,
-                                       "provenance": provenance(config.model_dump(), config.seed)})
-    if config.method == "nnrccm":
-        top = training_rate(config)  # up to the rate C1 was trained at
-        candidates = tuple(sorted({round(config.lam * f, 6) for f in (0.2, 0.4, 0.6, 0.8, 1.0)}
-                                  | {round(0.5 * (config.lam + top), 6), round(top, 6)}))
-        best_lam, scores = select_lambda(model, candidates, config.outputs, budget=args.budget)
-        model.record["lambda_selection"] = {"trained_at": config.lam, "scores": scores, "chosen": best_lam}
-        model.lam = best_lam
-        print(f"contraction rate for the certificate: {best_lam:g} (selection set; trained at {config.lam:g})")
-    report = verify(model, samples=args.verify_samples, falsifier=_falsifier_settings(args))
-    model.record["verification"] = report
-    model.record["tubes"] = {name: by_budget[str(args.budget)] for name, by_budget in report["tubes"].items()}
-    model.record["tube_budget"] = args.budget
+        model = fit(config, verification=settings, init=init, state=state, on_epoch=on_epoch, log=print,
+                    provenance=record_provenance)
+        bar.close()
     save_model(out, model)
     print(f"wrote {out}")
-    _print_report(report, args.budget)
+    report = model.record["verification"]
+    _print_report(report, model.record["tube_budget"])
+    if "continuum" in report:
+        from tubeplan.certify.continuum import ContinuumCertificate
+
+        _print_continuum(ContinuumCertificate.from_dict(report["continuum"]))
+    return model
+
+
+def _run_recipe(args: argparse.Namespace) -> int:
+    """All stages of a recipe in order (see tubeplan.recipes); --resume reuses the stages whose
+    model file exists with the same config, and continues a stage from its checkpoint."""
+    import time
+
+    from tubeplan.certify.falsifier import FalsifierSettings
+    from tubeplan.certify.model_file import ModelFileError, load_model
+    from tubeplan.fitting import VerificationSettings
+    from tubeplan.io import PROJECT_ROOT, read_data_file
+    from tubeplan.recipes import RecipeError, parse_recipe, stage_configs, stage_verification
+
+    path = Path(args.recipe)
+    try:
+        recipe = parse_recipe(read_data_file(path, "recipe", CommandError), str(path))
+    except RecipeError as error:
+        raise CommandError(str(error)) from None
+    if args.system and args.system != recipe.system:
+        raise CommandError(f"{path}: a recipe for {recipe.system!r}, not {args.system!r}")
+    final = Path(args.out) if args.out else (Path(recipe.model) if Path(recipe.model).is_absolute()
+                                             else PROJECT_ROOT / recipe.model)
+    work = Path(args.stages_dir) if args.stages_dir else Path("runs") / "recipes" / path.stem
+    stage_paths = [work / f"{k + 1}-{s.name}.safetensors" for k, s in enumerate(recipe.stages[:-1])] + [final]
+    for stage in recipe.stages:  # a stage's own init_from: relative to the recipe, then the repository
+        named = stage.settings().get("init_from")
+        if named and named != "previous" and not Path(named).is_absolute():
+            found = next((base / named for base in (Path.cwd(), path.parent, PROJECT_ROOT) if (base / named).exists()),
+                         None)
+            if found is not None:
+                setattr(stage, "init_from", str(found))
+    try:
+        configs = stage_configs(recipe, str(path), stage_paths)
+    except RecipeError as error:
+        raise CommandError(str(error)) from None
+    began = time.perf_counter()
+    for index, (stage, config) in enumerate(zip(recipe.stages, configs)):
+        out = stage_paths[index]
+        label = f"stage {index + 1}/{len(configs)} {stage.name!r}"
+        if args.resume and out.exists():
+            try:
+                done = load_model(out)
+            except ModelFileError:
+                done = None
+            recorded = done.record.get("config", {}) if done is not None else {}
+            if done is not None and all(recorded.get(k) == v for k, v in config.model_dump(mode="json").items()):
+                print(f"{label}: reusing {out}")
+                continue
+        verification = stage_verification(recipe, index)
+        falsifier = (FalsifierSettings.scaled(verification.falsifier_starts, iters=verification.falsifier_iters)
+                     if verification.falsifier_starts else None)
+        settings = VerificationSettings(samples=verification.samples, falsifier=falsifier,
+                                        budget=verification.budget)
+        print(f"{label}: training into {out} (verified on {verification.samples:,} samples"
+              f"{', falsifier ' + format(verification.falsifier_starts, ',') + ' starts' if falsifier else ''})",
+              flush=True)
+        _train_stage(config, settings, out, work / f"{index + 1}-{stage.name}.ckpt", args.resume)
+        print(f"{label}: done at {time.perf_counter() - began:.0f} s", flush=True)
     return 0
 
 
-def _train_rccm(config, args: argparse.Namespace) -> int:
-    """RCCM-P: the SDP metric search with its lambda line search, then the same verification."""
-    import torch
+def _load_init_model(config):
+    """The starting networks a config names with init_from (the file read stays at the edge)."""
+    if not getattr(config, "init_from", None):
+        return None
+    from tubeplan.certify.model_file import load_model
 
-    from tubeplan.certify.model_file import RCCMModel, save_model
-    from tubeplan.certify.polynomial import PolynomialMetric
-    from tubeplan.certify.rccm import metric_states, search_metric
-    from tubeplan.certify.verify import verify
-    from tubeplan.provenance import provenance
-    from tubeplan.systems import get_system
-
-    system = get_system(config.system)
-    sigma = system.sigma if config.sigma is None else config.sigma
-    print(f"RCCM-P SDP: {system.name}, degree {config.degree} in "
-          f"{', '.join(system.state_names[i] for i in metric_states(system))}, "
-          f"grid {config.grid} per state, output {'+'.join(config.outputs)}, sigma {sigma:g}")
-
-    def on_solve(result):
-        print(f"  lambda {result.lam:g}: {result.status}, alpha on the grid {result.alpha:.4g} "
-              f"({result.seconds:.1f} s)", flush=True)
-
-    search = search_metric(config, on_solve=on_solve)
-    print(f"  gridded: {', '.join(search.coordinates['grid']) or '-'}; vertices: "
-          f"{', '.join(search.coordinates['vertex']) or '-'}")
-    best = search.best
-    metric = PolynomialMetric(search.basis, torch.as_tensor(best.W_coefficients), torch.as_tensor(best.Y_coefficients))
-    record = {"config": config.model_dump() | {"error_box": 1.0, "clip_to_domain": True},
-              "sdp": {"solves": [s.summary() for s in search.solves], "chosen_lam": best.lam,
-                      "coordinates": search.coordinates,
-                      "grid_alpha": best.alpha, "grid_mu": best.mu},
-              "provenance": provenance(config.model_dump(), config.seed)}
-    model = RCCMModel(system, metric, best.lam, sigma, config.w_min, record)
-    report = verify(model, samples=args.verify_samples, falsifier=_falsifier_settings(args))
-    continuum = _continuum_certificate(model, report, args)
-    _record_verification(model, report, continuum, args.budget)
-    out = Path(args.out)
-    save_model(out, model)
-    print(f"wrote {out}")
-    _print_report(report, args.budget)
-    if continuum is not None:
-        _print_continuum(continuum)
-    return 0
+    return load_model(config.init_from)
 
 
 def _continuum_certificate(model, report: dict, args: argparse.Namespace):
@@ -265,19 +299,6 @@ def _continuum_certificate(model, report: dict, args: argparse.Namespace):
     continuum = certify_continuum(model, outputs=list(report["tubes"]), max_depth=getattr(args, "max_depth", 6))
     report["continuum"] = continuum.as_dict()
     return continuum
-
-
-def _record_verification(model, report: dict, continuum, budget: float) -> None:
-    """The verification, and the tubes the planner will use, into the model's record. With a
-    continuum certificate the claim is its tubes at budget 0 (the sampled budget-0 row is only a
-    lower bound of the true requirement), or none where it is not certified."""
-    model.record["verification"] = report
-    if continuum is not None:
-        model.record["tubes"] = continuum.claimed_tubes(report["q_not_negative_fraction"])
-        model.record["tube_budget"] = 0.0
-    else:
-        model.record["tubes"] = {name: by_budget[str(budget)] for name, by_budget in report["tubes"].items()}
-        model.record["tube_budget"] = budget
 
 
 def _falsifier_settings(args: argparse.Namespace):
@@ -397,7 +418,9 @@ def cmd_verify(args: argparse.Namespace) -> int:
                     falsifier=_falsifier_settings(args))
     continuum = _continuum_certificate(model, report, args)
     if args.record:
-        _record_verification(model, report, continuum, args.budget)
+        from tubeplan.fitting import record_verification
+
+        record_verification(model, report, args.budget, continuum)
         save_model(args.model, model)
     if args.json:
         print(json.dumps(report, indent=2))
@@ -543,7 +566,9 @@ def cmd_export(args: argparse.Namespace) -> int:
     try:
         atomic_write_bytes(out, data)
     except OSError as error:
-        raise CommandError(f"{out}: cannot write the ONNX file ({error.strerror or error})") from None
+        blocker = next((p for p in reversed(out.parents) if p.exists() and not p.is_dir()), None)
+        reason = f"{blocker} is a file, not a folder" if blocker else error.strerror or str(error)
+        raise CommandError(f"{out}: cannot write the ONNX file ({reason})") from None
     n, m = model.system.n, model.system.m
     print(f"wrote {out} ({len(data):,} bytes): ONNX opset {OPSET}, float32, x (N, {n}), x_ref (N, {n}), "
           f"u_ref (N, {m}) -> u (N, {m}), {model.system.name} controller of {args.model}")
@@ -569,8 +594,12 @@ def cmd_benchmark(args: argparse.Namespace) -> int:
         base = result[names[0]]["median_s"]
         for name in names:
             r = result[name]
+            if "unavailable" in r:  # e.g. the onnx row without onnxruntime
+                print(f"  {name:<45} {r['unavailable']}")
+                continue
             print(f"  {name:<45} median {r['median_s'] * 1e6:10.1f} us   p10 {r['p10_s'] * 1e6:10.1f}   "
-                  f"p90 {r['p90_s'] * 1e6:10.1f}   x{r['median_s'] / base:.1f} of the first")
+                  f"p90 {r['p90_s'] * 1e6:10.1f}   x{r['median_s'] / base:.1f} of the first"
+                  + (f", x{r['numpy_ratio']:.2f} of its numpy" if "numpy_ratio" in r else ""))
         return 0
     if args.what == "tubes":
         _print_tube_table(models)
@@ -774,7 +803,9 @@ def build_parser() -> argparse.ArgumentParser:
 
     train = commands.add_parser("train", help="train an NN-RCCM controller and metric (or search an RCCM-P "
                                                  "metric by SDP), then verify it")
-    train.add_argument("system")
+    train.add_argument("system", nargs="?", help="the system (not needed with --recipe)")
+    train.add_argument("--recipe", help="a recipe file: every stage of one model in order (see tubeplan.recipes)")
+    train.add_argument("--stages-dir", help="--recipe: where intermediate stages go (default runs/recipes/NAME)")
     train.add_argument("--method", choices=["nnrccm", "nnccm", "rccm"], default=None,
                        help="nnrccm (default), the NN-CCM baseline, or the SDP-searched RCCM-P baseline")
     train.add_argument("--output", help="training output z, e.g. position or position,input")
@@ -794,8 +825,9 @@ def build_parser() -> argparse.ArgumentParser:
     train.add_argument("--no-continuum", action="store_true",
                        help="rccm: skip the cell certificate over the continuum")
     train.add_argument("--max-depth", type=int, default=6, help="rccm: subdivisions of a cell (default 6)")
-    train.add_argument("--resume", action="store_true", help="continue from OUT's checkpoint")
-    train.add_argument("--out", required=True)
+    train.add_argument("--resume", action="store_true", help="continue from OUT's checkpoint (--recipe: and reuse "
+                                                             "the stages already written with the same config)")
+    train.add_argument("--out", help="the model file to write (--recipe: default the recipe's model)")
     train.set_defaults(handler=cmd_train)
 
     verify = commands.add_parser("verify", help="check a model's conditions at budget 0: 10^6 fresh samples "
@@ -833,6 +865,15 @@ def build_parser() -> argparse.ArgumentParser:
     refine.add_argument("--trust-unverified", action="store_true",
                         help="load a file whose tensors do not match its recorded digest")
     refine.set_defaults(handler=cmd_refine)
+
+    export = commands.add_parser("export", help="write a learned model's tracking controller as an ONNX graph "
+                                                "(float32), checked against the numpy controller")
+    export.add_argument("model")
+    export.add_argument("--onnx", required=True, metavar="OUT.onnx", help="the ONNX file to write")
+    export.add_argument("--seed", type=int, default=0, help="seed of the 10^4 parity states (default 0)")
+    export.add_argument("--trust-unverified", action="store_true",
+                        help="load a file whose tensors do not match its recorded digest")
+    export.set_defaults(handler=cmd_export)
 
     bench = commands.add_parser("benchmark", help="print measured speed figures (medians)")
     bench.add_argument("what", choices=["controller", "plan", "tubes"])

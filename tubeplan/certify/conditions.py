@@ -1,4 +1,4 @@
-"""The certificate's matrix conditions C1..C4 (DESIGN.md section 4), batched with torch.func.
+"""The certificate's matrix conditions C1..C4 (docs/design.md section 4), batched with torch.func.
 
 Per sample (x, x*, u*, w):  u = controller(x, x*, u*), K = du/dx, A = d/dx [f + B u + Bw w]
 with u and w held fixed, Acl = A + B K, Ccl = C + D K, Wdot = dW/dx . xdot, M = W^-1,

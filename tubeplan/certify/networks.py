@@ -4,7 +4,7 @@ u = u* + phi2(x, x - x*) tanh(phi1(x, x - x*) (x - x*)).
 Both networks see only the states the dynamics depend on (translation invariance: PVTOL's
 positions never enter).  When B is constant and its non-zero rows are an invertible block
 (the actuated states), W is built block-triangularly so that its unactuated block depends
-only on unactuated states; then C4 holds by construction (DESIGN.md section 4).
+only on unactuated states; then C4 holds by construction (docs/design.md section 4).
 """
 
 from __future__ import annotations

@@ -3,7 +3,7 @@
 
 The dual metric W(x) and Y(x) = K(x) W(x) are polynomials in the metric states: the unactuated
 states that the dynamics depend on (PVTOL: phi and vx).  For a fixed contraction rate lambda the
-two RCCM inequalities in dual variables (DESIGN.md section 4) are linear in the coefficients and
+two RCCM inequalities in dual variables (docs/design.md section 4) are linear in the coefficients and
 in (mu, alpha):
 
     C1d = [[A W + B Y + (A W + B Y)^T - Wdot + lambda W, Bw], [Bw^T, -mu I]]  <= 0
@@ -35,7 +35,7 @@ from tubeplan.systems.base import ControlAffineSystem
 
 
 class RCCMConfig(BaseModel):
-    """Settings of the SDP metric search; the defaults reproduce the figures of DESIGN.md section 9."""
+    """Settings of the SDP metric search; the defaults reproduce the figures of docs/design.md section 9."""
 
     model_config = ConfigDict(extra="forbid")
 

@@ -4,12 +4,12 @@ Two objectives:
 - ``paper``: eq. 16 of the paper, random-projection penalties L_PD on -C1, C2, -C3, the
   Frobenius norm of C4 and alpha, with trainable positive alpha and mu.
 - ``eigen`` (default): hinges on eigenvalues, relu(lambda_max(C1) + margin) and
-  relu(lambda_max(C3) + margin), with mu fixed to 1 (the metric's scale is free, DESIGN.md
+  relu(lambda_max(C3) + margin), with mu fixed to 1 (the metric's scale is free, docs/design.md
   section 5) and a smooth maximum (power mean) of the per-sample tube requirement
   b_i = lambda_max(Ccl W Ccl^T) / lambda for the training output; violating samples from a
   fresh draw are mined into the training set after every epoch.
 - ``tail``: the certified tube itself. At a violation budget the verifier's tube is
-  sqrt(quantile(mu_i) quantile(b_i)) (DESIGN.md section 5), so this objective computes mu_i by
+  sqrt(quantile(mu_i) quantile(b_i)) (docs/design.md section 5), so this objective computes mu_i by
   its Schur complement wherever Q is safely negative definite, hinges lambda_max(Q) elsewhere,
   and minimises sqrt(CVaR(mu_i) CVaR(b_i)) over the top ``tail_fraction`` of each batch: the
   samples that set the tube, rather than the single worst one that the budget drops anyway.
@@ -123,6 +123,10 @@ class TrainConfig(BaseModel):
     lambda_max(Q) (at the training rate) from this many starts on the current networks, and its
     end points join a replay buffer that is part of the epoch's training set (0: off). Random
     draws almost never land where the conditions fail; the falsifier goes there."""
+    falsifier_tail_starts: int = Field(0, ge=0)
+    """Also climb log mu_i and log b_i of each training output (each block of ``outputs`` on its
+    own, unweighted) from this many starts per objective: the points that set the budget-0 tube,
+    which the tail objective then trains on (0: only lambda_max(Q) is searched)."""
     falsifier_iters: int = Field(15, ge=1)
     """Ascent steps of each of those searches."""
     replay_size: int = Field(20_000, ge=1)
@@ -353,9 +357,11 @@ def counterexamples(config: TrainConfig, system: ControlAffineSystem, state: Tra
     # The falsifier searches in float32 and reports in float64: it gets float64 copies.
     view = _NetworksUnderTraining(system, copy.deepcopy(state.metric).double(),
                                   copy.deepcopy(state.controller).double(), training_rate(config), config.sigma)
-    settings = FalsifierSettings(starts=config.falsifier_starts, mu_starts=0, output_starts=0,
+    tail = config.falsifier_tail_starts
+    settings = FalsifierSettings(starts=config.falsifier_starts, mu_starts=tail, output_starts=tail,
                                  iters=config.falsifier_iters, worst_share=0.0, seed=seed)
-    points = falsify(view, ["q"], settings, domain=_training_domain(config, system)).searches["q"].points
+    objectives = ["q"] + (["mu", *(f"b:{name}" for name in config.outputs)] if tail else [])
+    points = falsify(view, objectives, settings, domain=_training_domain(config, system)).points()
     return Samples(*(t.detach().float() for t in (points.x, points.x_ref, points.u_ref, points.w)))
 
 
@@ -382,23 +388,23 @@ def train(
     state: TrainingState | None = None,
     on_epoch: Callable[[TrainingState], None] | None = None,
     progress: Callable[[dict[str, float]], None] | None = None,
+    init=None,
 ) -> TrainingState:
     """Train for ``config.epochs`` (continuing from ``state.epoch`` when resuming).
 
-    ``on_epoch`` is called after each epoch (the CLI writes a checkpoint there) and
-    ``progress`` after each batch with the live statistics.  Deterministic for a seed.
+    ``init``: a model whose networks (same sizes) start a new training (the model that
+    ``config.init_from`` names; the caller reads the file). ``on_epoch`` is called after each
+    epoch (the CLI writes a checkpoint there) and ``progress`` after each batch with the live
+    statistics.  Deterministic for a seed.
     """
     system = config.build_system()
     if state is None:
         state = build_state(config, system)
-        if config.init_from:
-            from tubeplan.certify.model_file import load_model
-
-            start = load_model(config.init_from)
-            if start.system.name != system.name:
-                raise ValueError(f"{config.init_from}: a model of {start.system.name}, not {system.name}")
-            state.metric.load_state_dict({k: v.float() for k, v in start.metric.state_dict().items()})
-            state.controller.load_state_dict({k: v.float() for k, v in start.controller.state_dict().items()})
+        if init is not None:
+            if init.system.name != system.name:
+                raise ValueError(f"{config.init_from or 'init'}: a model of {init.system.name}, not {system.name}")
+            state.metric.load_state_dict({k: v.float() for k, v in init.metric.state_dict().items()})
+            state.controller.load_state_dict({k: v.float() for k, v in init.controller.state_dict().items()})
             if config.train_mu and config.objective == "eigen":
                 with torch.no_grad():
                     state.log_mu.copy_(_starting_log_mu(config, system, state))
@@ -413,7 +419,7 @@ def train(
                                  dtype=torch.float32, clip_to_domain=config.clip_to_domain)
             bad = fresh.subset(violating(config, system, state, fresh))
             state.mined = bad if state.mined is None else state.mined.cat(bad)
-        if config.falsifier_starts:
+        if config.falsifier_starts or config.falsifier_tail_starts:
             found = counterexamples(config, system, state, seed=config.seed * 1000 + epoch)
             state.replay = found if state.replay is None else state.replay.cat(found)
             if len(state.replay) > config.replay_size:

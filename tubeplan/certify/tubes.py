@@ -1,4 +1,4 @@
-"""Exact tubes from fixed networks (DESIGN.md section 5) and the samples they are judged on.
+"""Exact tubes from fixed networks (docs/design.md section 5) and the samples they are judged on.
 
 With the networks fixed, C1 holds at a sample iff Q < 0 and mu >= mu_i, and C2 iff
 alpha >= mu and alpha >= b_i.  Rescaling the metric (M -> c M) multiplies every mu_i by c and

@@ -4,7 +4,7 @@ The report (plain data) holds, for each output and each violation budget, the sm
 certified tube with the fractions of samples that violate C1 and C2 at that tube; the
 fraction where Q is not negative definite (uncertifiable points); the C3 violation fraction
 and the largest |C4| entry; a lambda sweep; and whether the sampled error box covers the
-region the per-state tubes allow (DESIGN notes: otherwise the check argues in a circle).
+region the per-state tubes allow (docs/design.md section 5: otherwise the check argues in a circle).
 
 The budget-0 row is the certificate: it must hold at every fresh sample (a share of them on
 the faces and corners of the domain, where the failures live) AND at every point the gradient

@@ -19,6 +19,12 @@ def controller_cost(models: dict[str, Any], repeats: int = 2000, seed: int = 0, 
     The states follow a tracking run (a reference from the paper's generator and a smooth error
     of up to 0.3 per state), as a control loop calls its controller: the geodesic controller's
     warm start is part of its design.
+
+    The learned models also get an ``(onnx)`` row: their ``tubeplan export`` graph (float32) in
+    onnxruntime, one (1, n) state per ``session.run``, the float32 arrays made before the clock
+    starts as the torch tensors are; without onnxruntime (or onnx) that row is
+    ``{"unavailable": "onnxruntime not installed"}``.  Every learned row has ``numpy_ratio``: its
+    median over the same model's numpy controller's.
     """
     from tubeplan.sim.reference import sample_references
 
@@ -40,8 +46,14 @@ def controller_cost(models: dict[str, Any], repeats: int = 2000, seed: int = 0, 
     torch_models = {name: m for name, m in models.items() if isinstance(getattr(m, "controller", None), torch.nn.Module)
                     and not hasattr(m, "gain")}
     timings |= {f"{name} (torch)": [] for name in torch_models}
+    sessions, unavailable = _onnx_sessions(torch_models)
+    timings |= {f"{name} (onnx)": [] for name in sessions}
+    feeds = [{"x": x[None].astype(np.float32), "x_ref": xr[None].astype(np.float32),
+              "u_ref": ur[None].astype(np.float32)} for x, xr, ur in states] if sessions else []
     for law in laws.values():  # warm-up
         law(*states[0])
+    for session in sessions.values():
+        session.run(["u"], feeds[0])
     # Blocks of consecutive calls, the controllers taking turns block by block: side by side in one
     # run, without one controller's solver evicting the other's caches at every call.
     block = max(1, repeats // blocks)
@@ -59,8 +71,30 @@ def controller_cost(models: dict[str, Any], repeats: int = 2000, seed: int = 0, 
                     start = time.perf_counter()
                     model.controller(*tensors)
                     timings[f"{name} (torch)"].append(time.perf_counter() - start)
-    return {name: {"median_s": statistics.median(values), "p10_s": float(np.quantile(values, 0.1)),
-                   "p90_s": float(np.quantile(values, 0.9))} for name, values in timings.items()} | {"calls": repeats}
+            for name, session in sessions.items():
+                for feed in feeds[first_call:first_call + block]:
+                    start = time.perf_counter()
+                    session.run(["u"], feed)
+                    timings[f"{name} (onnx)"].append(time.perf_counter() - start)
+    result: dict[str, Any] = {name: {"median_s": statistics.median(values), "p10_s": float(np.quantile(values, 0.1)),
+                                     "p90_s": float(np.quantile(values, 0.9))} for name, values in timings.items()}
+    for name in torch_models:
+        for kind in ("torch", "onnx"):
+            row = result.get(f"{name} ({kind})")
+            if row is not None:
+                row["numpy_ratio"] = row["median_s"] / result[name]["median_s"]
+    result |= {f"{name} (onnx)": {"unavailable": unavailable} for name in torch_models if name not in sessions}
+    return result | {"calls": repeats}
+
+
+def _onnx_sessions(models: dict[str, Any]) -> tuple[dict[str, Any], str]:
+    """onnxruntime sessions on the learned models' exported graphs, or none and the reason."""
+    from tubeplan.certify.onnx_export import OnnxUnavailable, controller_onnx, inference_session
+
+    try:
+        return {name: inference_session(controller_onnx(model)) for name, model in models.items()}, ""
+    except OnnxUnavailable as error:
+        return {}, str(error).split(" (")[0]  # "onnxruntime not installed"
 
 
 def planning_time(scenario_paths: list[Path], model, model_path: Path, repeats: int = 5) -> list[dict[str, Any]]:

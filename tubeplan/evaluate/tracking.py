@@ -1,4 +1,4 @@
-"""The paper's tracking experiment (section 5): many reference trajectories, a disturbance
+"""The paper's tracking experiment (section 4, "Evaluation of Performance"): many reference trajectories, a disturbance
 protocol, total tracking error and tube statistics, as plain data."""
 
 from __future__ import annotations

@@ -1,0 +1,63 @@
+"""tubeplan.fit: the library call that trains, chooses lambda, verifies and records a model."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+import tubeplan
+from tubeplan.certify.model_file import LearnedModel, load_model, save_model
+from tubeplan.certify.trainer import TrainConfig
+from tubeplan.fitting import STATISTICAL_BUDGET, VerificationSettings, fit, lambda_candidates
+
+TINY = dict(samples=256, batch_size=128, epochs=1, mining_samples=0, hidden=[16], outputs=["position", "input"])
+
+
+def same(a, b) -> bool:
+    """Equal records, NaN entries included (NaN != NaN in a plain comparison)."""
+    return json.dumps(a, sort_keys=True) == json.dumps(b, sort_keys=True)
+
+
+QUICK = VerificationSettings(samples=2000, falsifier=None, lambda_selection_samples=500)
+
+
+def test_fit_returns_a_verified_recorded_model(tmp_path):
+    messages: list[str] = []
+    epochs: list[int] = []
+    model = fit(TrainConfig(**TINY, seed=5), verification=QUICK, log=messages.append,
+                on_epoch=lambda state: epochs.append(state.epoch))
+    assert isinstance(model, LearnedModel)
+    assert epochs == [1]
+    assert any("contraction rate" in m for m in messages)
+    assert model.lam in lambda_candidates(TrainConfig(**TINY))
+    report = model.record["verification"]
+    assert report["samples"] == 2000 and report["falsifier"] is None
+    # a 1-epoch model has no budget-0 tube, so the recorded tubes are the statistical 1% row
+    expected_budget = 0.0 if report["budget0"]["certified"] else STATISTICAL_BUDGET
+    assert model.record["tube_budget"] == expected_budget
+    assert same(model.tubes["position"], report["tubes"]["position"][str(expected_budget)])
+    path = tmp_path / "m.safetensors"
+    save_model(path, model)
+    assert same(load_model(path).record["tubes"], model.record["tubes"])
+
+
+def test_fit_is_deterministic_and_takes_its_start_from_init():
+    config = TrainConfig(**TINY, seed=2)
+    first, again = fit(config, verification=QUICK), fit(config, verification=QUICK)
+    assert same(first.record["tubes"], again.record["tubes"])
+    start = first
+    refined = fit(config.model_copy(update={"epochs": 0}), verification=QUICK, init=start)
+    for name, value in start.metric.state_dict().items():  # zero epochs: the starting networks
+        np.testing.assert_allclose(refined.metric.state_dict()[name].numpy(), value.numpy(), rtol=1e-6, atol=1e-7)
+
+
+def test_the_package_entry_builds_the_config_from_a_system_name():
+    direct = fit(TrainConfig(**TINY, seed=4), verification=QUICK)
+    entry = tubeplan.fit("pvtol", dict(TINY, seed=4), verification=QUICK)
+    assert same(entry.record["tubes"], direct.record["tubes"])
+    with pytest.raises(ValueError, match="the config is for 'pvtol'"):
+        tubeplan.fit("quadrotor", TrainConfig(**TINY), verification=QUICK)
+    with pytest.raises(ValueError, match="not among the outputs"):
+        fit(TrainConfig(**TINY, output_weights={"vz": 0.5}), verification=QUICK)

@@ -1,0 +1,99 @@
+"""Recipes: every stage of one model in one file, run by `tubeplan train --recipe`."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+import yaml
+
+from tubeplan.certify.rccm import RCCMConfig
+from tubeplan.certify.trainer import TrainConfig
+from tubeplan.cli import main
+from tubeplan.recipes import RecipeError, parse_recipe, stage_configs, stage_verification
+
+TINY = {"samples": 256, "batch_size": 128, "epochs": 1, "hidden": [16], "mining_samples": 0,
+        "outputs": ["position", "input"]}
+
+
+def recipe_data(**changes):
+    data = {"system": "pvtol", "model": "models/x.safetensors",
+            "stages": [{"name": "start", **TINY}, {"name": "tail", **TINY, "objective": "tail"}]}
+    data.update(changes)
+    return data
+
+
+def test_stages_chain_through_the_previous_output():
+    recipe = parse_recipe(recipe_data(), "r.yaml")
+    paths = [Path("runs/1-start.safetensors"), Path("models/x.safetensors")]
+    first, second = stage_configs(recipe, "r.yaml", paths)
+    assert isinstance(first, TrainConfig) and first.init_from is None
+    assert second.init_from == str(paths[0]) and second.objective == "tail"
+    assert stage_verification(recipe, 0).samples == 20_000 and stage_verification(recipe, 0).falsifier_starts == 0
+    assert stage_verification(recipe, 1).samples == 1_000_000 and stage_verification(recipe, 1).falsifier_starts == 10_000
+
+
+def test_a_stage_may_name_its_own_start_and_an_rccm_stage_needs_none():
+    data = recipe_data(stages=[{"name": "sdp", "method": "rccm", "degree": 2, "grid": 3},
+                               {"name": "from-shipped", **TINY, "init_from": "models/pvtol_nnrccm_p.safetensors"}])
+    recipe = parse_recipe(data, "r.yaml")
+    sdp, learned = stage_configs(recipe, "r.yaml", [Path("a"), Path("b")])
+    assert isinstance(sdp, RCCMConfig)
+    assert learned.init_from == "models/pvtol_nnrccm_p.safetensors"
+
+
+@pytest.mark.parametrize("data, message", [
+    ([1, 2], "expected a mapping"),
+    (recipe_data(stages=[]), "field 'stages'"),
+    (recipe_data(stages=[{"name": "a", **TINY}, {"name": "a", **TINY}]), "repeated: a"),
+    (recipe_data(stages=[{"name": "bad name!", **TINY}]), "field 'stages.0.name'"),
+    (recipe_data(extra=1), "field 'extra'"),
+])
+def test_recipe_errors_name_the_field(data, message):
+    with pytest.raises(RecipeError, match=message) as caught:
+        parse_recipe(data, "r.yaml")
+    assert str(caught.value).startswith("r.yaml: ")
+
+
+@pytest.mark.parametrize("stages, message", [
+    ([{"name": "a", **TINY, "epochs": -1}], r"stage 1 \('a'\): field 'epochs'"),
+    ([{"name": "a", **TINY, "init_from": "previous"}], "the first stage has no previous stage"),
+    ([{"name": "a", **TINY}, {"name": "b", **TINY, "output_weights": {"vz": 2.0}}], r"stage 2 \('b'\).*vz"),
+    ([{"name": "a", **TINY, "system": "quadrotor"}], "the recipe is for 'pvtol'"),
+])
+def test_stage_errors_name_the_stage_and_field(stages, message):
+    recipe = parse_recipe(recipe_data(stages=stages), "r.yaml")
+    with pytest.raises(RecipeError, match=message):
+        stage_configs(recipe, "r.yaml", [Path(f"s{k}") for k in range(len(stages))])
+
+
+def test_train_recipe_runs_every_stage_and_resumes(tmp_path, monkeypatch, capsys):
+    monkeypatch.chdir(tmp_path)
+    data = recipe_data(model=str(tmp_path / "out" / "model.safetensors"))
+    data["stages"][0]["verify"] = {"samples": 1000, "falsifier_starts": 0}
+    data["stages"][1]["verify"] = {"samples": 1000, "falsifier_starts": 8, "falsifier_iters": 2}
+    (tmp_path / "r.yaml").write_text(yaml.safe_dump(data))
+    assert main(["train", "--recipe", "r.yaml"]) == 0
+    out = capsys.readouterr().out
+    assert "stage 1/2 'start': training into runs/recipes/r/1-start.safetensors" in out
+    assert "stage 2/2 'tail': done" in out
+    assert (tmp_path / "out" / "model.safetensors").exists()
+    from tubeplan.certify.model_file import load_model
+
+    final = load_model(tmp_path / "out" / "model.safetensors")
+    assert final.record["config"]["init_from"] == str(Path("runs/recipes/r/1-start.safetensors"))
+    assert final.record["verification"]["falsifier"]["settings"]["starts"] == 8
+    assert main(["train", "--recipe", "r.yaml", "--resume"]) == 0
+    again = capsys.readouterr().out
+    assert "stage 1/2 'start': reusing" in again and "stage 2/2 'tail': reusing" in again
+
+
+def test_train_recipe_bad_input_is_one_line(tmp_path, capsys):
+    (tmp_path / "r.yaml").write_text(yaml.safe_dump(recipe_data(stages=[{"name": "a", **TINY, "lam": -1}])))
+    assert main(["train", "--recipe", str(tmp_path / "r.yaml")]) != 0
+    err = capsys.readouterr().err
+    assert "r.yaml: stage 1 ('a'): field 'lam'" in err and "Traceback" not in err
+    assert main(["train", "--recipe", str(tmp_path / "missing.yaml")]) != 0
+    assert "missing.yaml: recipe file not found" in capsys.readouterr().err
+    assert main(["train"]) != 0
+    assert "train needs SYSTEM and --out (or --recipe FILE)" in capsys.readouterr().err

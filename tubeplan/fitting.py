@@ -1,0 +1,153 @@
+"""The library call that produces a certified model: ``tubeplan.fit(system, config) -> Model``.
+
+    model = tubeplan.fit("pvtol", TrainConfig(outputs=["position", "input"], epochs=20))
+    model.tubes["position"]["alpha"], model.record["verification"]["budget0"]["certified"]
+
+For the learned methods (NN-RCCM, NN-CCM) it trains, chooses the contraction rate on a
+selection set of its own, verifies (budget 0: fresh samples and the gradient falsifier) and
+records the tubes; for RCCM-P it runs the SDP line search, verifies and, where the structure
+allows it, proves the conditions over the continuum. Nothing is written to disk and nothing is
+printed: ``on_epoch`` and ``log`` are the caller's hooks (the CLI writes checkpoints and prints
+there). The one file fit reads is the starting model a config names with ``init_from`` when the
+caller did not pass it as ``init``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+from tubeplan.certify.falsifier import FalsifierSettings
+from tubeplan.certify.model_file import LearnedModel, RCCMModel
+from tubeplan.certify.rccm import RCCMConfig
+from tubeplan.certify.trainer import TrainConfig, TrainingState, train, training_rate
+
+Model = LearnedModel | RCCMModel
+"""What fit returns and load_model reads (see tubeplan.certify.model_file)."""
+
+STATISTICAL_BUDGET = 0.01
+"""The budget of the recorded tubes of a learned model that has no budget-0 tube."""
+
+
+@dataclass(frozen=True)
+class VerificationSettings:
+    """How the fitted model is verified. ``budget`` is the violation budget of the tubes that are
+    recorded for the planner: None records the budget-0 tubes where the verifier finds them (and
+    the 1% statistical row, labelled so, where it does not); RCCM-P always records budget 0."""
+
+    samples: int = 1_000_000
+    falsifier: FalsifierSettings | None = field(default_factory=FalsifierSettings)
+    budget: float | None = None
+    continuum: bool = True
+    """RCCM-P: prove the conditions over the continuum by cell bounds (certify.continuum)."""
+    max_depth: int = 6
+    lambda_selection_samples: int = 20_000
+
+
+def lambda_candidates(config: TrainConfig) -> tuple[float, ...]:
+    """Rates the certificate may be evaluated at: fractions of the trained lam, up to the rate C1
+    was trained at (the training rate includes the margin)."""
+    top = training_rate(config)
+    return tuple(sorted({round(config.lam * f, 6) for f in (0.2, 0.4, 0.6, 0.8, 1.0)}
+                        | {round(0.5 * (config.lam + top), 6), round(top, 6)}))
+
+
+def record_verification(model: Model, report: dict[str, Any], budget: float | None, continuum=None) -> None:
+    """The verification, and the tubes the planner will use, into the model's record. With a
+    continuum certificate the claim is its tubes at budget 0 (the sampled budget-0 row is only a
+    lower bound of the true requirement), or none where it is not certified."""
+    model.record["verification"] = report
+    if continuum is not None:
+        model.record["tubes"] = continuum.claimed_tubes(report["q_not_negative_fraction"])
+        model.record["tube_budget"] = 0.0
+        return
+    if budget is None:
+        budget = 0.0 if report["budget0"]["certified"] else STATISTICAL_BUDGET
+    model.record["tubes"] = {name: by_budget[str(budget)] for name, by_budget in report["tubes"].items()}
+    model.record["tube_budget"] = budget
+
+
+def fit(
+    config: TrainConfig | RCCMConfig,
+    *,
+    verification: VerificationSettings | None = None,
+    init: LearnedModel | None = None,
+    state: TrainingState | None = None,
+    on_epoch: Callable[[TrainingState], None] | None = None,
+    log: Callable[[str], None] | None = None,
+    provenance: dict[str, Any] | None = None,
+) -> Model:
+    """Train (or search) the model ``config`` describes, verify it and record its tubes.
+
+    ``init``: the starting networks (default: the file ``config.init_from`` names, if any);
+    ``state``: a training state to resume; ``on_epoch``: called after each epoch with the state;
+    ``log``: receives one-line progress messages; ``provenance``: stored in the record as is.
+    """
+    verification = verification or VerificationSettings()
+    say = log or (lambda message: None)
+    if isinstance(config, RCCMConfig):
+        return _fit_rccm(config, verification, say, provenance)
+    from tubeplan.certify.verify import select_lambda, verify
+
+    if init is None and config.init_from and state is None:
+        from tubeplan.certify.model_file import load_model
+
+        init = load_model(config.init_from)
+    state = train(config, state, on_epoch=on_epoch, init=init)
+    record: dict[str, Any] = {"config": config.model_dump(), "history": state.history}
+    if provenance is not None:
+        record["provenance"] = provenance
+    model = LearnedModel(config.build_system(), state.metric.double(), state.controller.double(), config.lam,
+                         config.sigma, config.w_lb, record)
+    if config.method == "nnrccm":
+        selection_budget = STATISTICAL_BUDGET if verification.budget is None else verification.budget
+        best, scores = select_lambda(model, lambda_candidates(config), config.outputs, budget=selection_budget,
+                                     samples=verification.lambda_selection_samples)
+        model.record["lambda_selection"] = {"trained_at": config.lam, "scores": scores, "chosen": best}
+        model.lam = best
+        say(f"contraction rate for the certificate: {best:g} (selection set; trained at {config.lam:g})")
+    report = verify(model, samples=verification.samples, falsifier=verification.falsifier)
+    record_verification(model, report, verification.budget)
+    return model
+
+
+def _fit_rccm(config: RCCMConfig, verification: VerificationSettings, say: Callable[[str], None],
+              provenance: dict[str, Any] | None) -> RCCMModel:
+    import torch
+
+    from tubeplan.certify.continuum import certify_continuum
+    from tubeplan.certify.polynomial import PolynomialMetric
+    from tubeplan.certify.rccm import metric_states, search_metric
+    from tubeplan.certify.verify import verify
+    from tubeplan.systems import get_system
+
+    system = get_system(config.system)
+    sigma = system.sigma if config.sigma is None else config.sigma
+    say(f"RCCM-P SDP: {system.name}, degree {config.degree} in "
+        f"{', '.join(system.state_names[i] for i in metric_states(system))}, "
+        f"grid {config.grid} per state, output {'+'.join(config.outputs)}, sigma {sigma:g}")
+
+    def on_solve(result) -> None:
+        say(f"  lambda {result.lam:g}: {result.status}, alpha on the grid {result.alpha:.4g} ({result.seconds:.1f} s)")
+
+    search = search_metric(config, on_solve=on_solve)
+    say(f"  gridded: {', '.join(search.coordinates['grid']) or '-'}; vertices: "
+        f"{', '.join(search.coordinates['vertex']) or '-'}")
+    best = search.best
+    metric = PolynomialMetric(search.basis, torch.as_tensor(best.W_coefficients), torch.as_tensor(best.Y_coefficients))
+    record: dict[str, Any] = {
+        "config": config.model_dump() | {"error_box": 1.0, "clip_to_domain": True},
+        "sdp": {"solves": [s.summary() for s in search.solves], "chosen_lam": best.lam,
+                "coordinates": search.coordinates, "grid_alpha": best.alpha, "grid_mu": best.mu},
+    }
+    if provenance is not None:
+        record["provenance"] = provenance
+    model = RCCMModel(system, metric, best.lam, sigma, config.w_min, record)
+    report = verify(model, samples=verification.samples, falsifier=verification.falsifier)
+    continuum = None
+    if verification.continuum:
+        continuum = certify_continuum(model, outputs=list(report["tubes"]), max_depth=verification.max_depth)
+        report["continuum"] = continuum.as_dict()
+    record_verification(model, report, 0.0 if verification.budget is None else verification.budget, continuum)
+    return model

@@ -1,0 +1,135 @@
+"""Recipes: every stage that makes one shipped model, in order, in one file.
+
+    # recipes/pvtol_example.yaml
+    system: pvtol
+    model: models/pvtol_example.safetensors     # where the last stage is written
+    stages:
+      - name: nnccm-start
+        method: nnccm
+        epochs: 6
+        verify: {samples: 20000, falsifier_starts: 0}
+      - name: tube
+        outputs: [position, input]               # any TrainConfig (or RCCMConfig) field
+        objective: tail
+        epochs: 10                               # init_from: the previous stage's model
+
+Each stage is a training config of its own (the fields of ``TrainConfig``, or of ``RCCMConfig``
+with ``method: rccm``) plus ``name`` and ``verify``; a stage after the first starts from the
+previous stage's model unless it names ``init_from`` itself. Intermediate stages are written to
+``runs/recipes/<recipe>/<k>-<name>.safetensors`` and verified lightly (their ``verify``; default
+20,000 samples, no falsifier); the last stage is verified in full (10^6 samples and the
+falsifier, unless its ``verify`` says otherwise) and only then written to ``model``, so a model
+file never holds a half-trained model. This module parses and validates; the CLI runs stages.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
+
+from tubeplan.certify.rccm import RCCMConfig
+from tubeplan.certify.trainer import TrainConfig
+
+PREVIOUS = "previous"
+
+
+class StageVerification(BaseModel):
+    """How a stage's model is verified (see ``tubeplan verify``)."""
+
+    model_config = ConfigDict(extra="forbid")
+
+    samples: int = Field(1_000_000, ge=1)
+    falsifier_starts: int = Field(10_000, ge=0)
+    falsifier_iters: int = Field(50, ge=1)
+    budget: float | None = Field(None, ge=0, lt=1)
+    """Budget of the recorded tubes; None: budget 0 where a budget-0 tube exists, else 1%."""
+
+
+INTERMEDIATE = StageVerification(samples=20_000, falsifier_starts=0)
+
+
+class Stage(BaseModel):
+    model_config = ConfigDict(extra="allow")
+
+    name: str = Field(min_length=1, pattern=r"^[A-Za-z0-9_.-]+$")
+    verify: StageVerification | None = None
+    """Default: 20,000 samples without the falsifier, except for the last stage (full)."""
+
+    def settings(self) -> dict[str, Any]:
+        """The stage's training fields (everything but ``name`` and ``verify``)."""
+        return dict(self.model_extra or {})
+
+
+class Recipe(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
+    system: str
+    model: str
+    """Where the last stage's model is written (relative to the repository or absolute)."""
+    description: str = ""
+    stages: list[Stage] = Field(min_length=1)
+
+    @field_validator("stages")
+    @classmethod
+    def _unique_names(cls, stages: list[Stage]) -> list[Stage]:
+        names = [s.name for s in stages]
+        duplicated = sorted({n for n in names if names.count(n) > 1})
+        if duplicated:
+            raise ValueError(f"stage names must be unique; repeated: {', '.join(duplicated)}")
+        return stages
+
+
+class RecipeError(ValueError):
+    """A recipe that cannot run: names the file, the stage and the field."""
+
+
+def stage_configs(recipe: Recipe, source: str, stage_paths: list[Path]) -> list[TrainConfig | RCCMConfig]:
+    """Each stage's validated config, with ``init_from`` set to the previous stage's output
+    (``stage_paths[k - 1]``) where the stage does not name one. Raises RecipeError naming the
+    stage and field of the first problem."""
+    configs: list[TrainConfig | RCCMConfig] = []
+    for index, stage in enumerate(recipe.stages):
+        values = stage.settings() | {"system": recipe.system}
+        where = f"{source}: stage {index + 1} ({stage.name!r})"
+        if "system" in stage.settings() and stage.settings()["system"] != recipe.system:
+            raise RecipeError(f"{where}: field 'system': the recipe is for {recipe.system!r}")
+        is_rccm = values.get("method") == "rccm"
+        if not is_rccm and values.get("init_from", PREVIOUS if index else None) == PREVIOUS:
+            if index == 0:
+                raise RecipeError(f"{where}: field 'init_from': the first stage has no previous stage")
+            values["init_from"] = str(stage_paths[index - 1])
+        try:
+            config = RCCMConfig(**values) if is_rccm else TrainConfig(**values)
+            if isinstance(config, TrainConfig):
+                config.build_system()
+        except ValidationError as error:
+            first = error.errors()[0]
+            field = ".".join(str(p) for p in first["loc"])
+            raise RecipeError(f"{where}: field {field!r}: {first['msg']}") from None
+        except ValueError as error:
+            raise RecipeError(f"{where}: {error}") from None
+        configs.append(config)
+    return configs
+
+
+def stage_verification(recipe: Recipe, index: int) -> StageVerification:
+    """A stage's verification settings: its own, else light for intermediate stages and full
+    for the last."""
+    stage = recipe.stages[index]
+    if stage.verify is not None:
+        return stage.verify
+    return StageVerification() if index == len(recipe.stages) - 1 else INTERMEDIATE
+
+
+def parse_recipe(data: Any, source: str) -> Recipe:
+    """A validated recipe from parsed YAML; errors name the file and the field."""
+    if not isinstance(data, dict):
+        raise RecipeError(f"{source}: expected a mapping with system, model and stages")
+    try:
+        return Recipe(**data)
+    except ValidationError as error:
+        first = error.errors()[0]
+        field = ".".join(str(p) for p in first["loc"])
+        raise RecipeError(f"{source}: field {field!r}: {first['msg']}") from None
