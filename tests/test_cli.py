@@ -157,27 +157,26 @@ def test_benchmark_commands_print_figures(capsys):
     assert "infeasible" in capsys.readouterr().out
 
 
-def test_from_scratch_script_chains_its_stages_and_its_configs_parse():
-    """scripts/train_pvtol_from_scratch.sh: each stage's config starts from the previous stage's
-    output, and every config is a valid TrainConfig (training itself is a benchmark, not a test)."""
+def test_from_scratch_script_runs_the_quick_recipe_whose_stages_chain():
+    """scripts/train_pvtol_from_scratch.sh runs recipes/pvtol_nnrccm_p_quick.yaml: an NN-CCM start,
+    then stages that each start from the previous one, every one a valid TrainConfig (training
+    itself is a benchmark, not a test)."""
     import re
-    import shlex
     from pathlib import Path
 
     import yaml
 
-    from tubeplan.certify.trainer import TrainConfig
+    from tubeplan.recipes import parse_recipe, stage_configs
 
     root = Path(__file__).resolve().parents[1]
     script = (root / "scripts" / "train_pvtol_from_scratch.sh").read_text()
-    calls = [shlex.split(line) for line in script.splitlines() if line.startswith('"${train[@]}"')]
-    assert len(calls) == 4 and "nnccm" in calls[0]
-    previous = calls[0][calls[0].index("--out") + 1]
-    for call in calls[1:]:
-        config = yaml.safe_load((root / call[call.index("--config") + 1]).read_text())
-        TrainConfig(**config)
-        assert config["init_from"] == previous
-        previous = call[call.index("--out") + 1]
+    assert "train --recipe recipes/pvtol_nnrccm_p_quick.yaml" in script
+    recipe_file = root / "recipes" / "pvtol_nnrccm_p_quick.yaml"
+    recipe = parse_recipe(yaml.safe_load(recipe_file.read_text()), str(recipe_file))
+    paths = [Path(f"stage{k}.safetensors") for k in range(len(recipe.stages))]
+    configs = stage_configs(recipe, str(recipe_file), paths)
+    assert len(configs) == 4 and configs[0].method == "nnccm" and configs[0].init_from is None
+    assert [c.init_from for c in configs[1:]] == [str(p) for p in paths[:-1]]
     assert re.search(r'out="\$\{1:-models/pvtol_nnrccm_p_quick.safetensors\}"', script)
 
 

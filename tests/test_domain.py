@@ -150,3 +150,34 @@ def test_plan_certification_rule():
     assert not statistical["certified"] and "not a budget-0 certificate" in statistical["reason"]
     unrecorded = plan_certification(_model_with(None), 0.2, [])
     assert not unrecorded["certified"] and "no consistent sigma" in unrecorded["reason"]
+
+
+def test_envelope_rows_read_the_recorded_certificate():
+    from pathlib import Path
+
+    from tubeplan.evaluate.envelope import EnvelopeRow, envelope_row, envelope_table
+
+    models = Path(__file__).resolve().parents[1] / "models"
+    budget0 = load_model(models / "pvtol_nnrccm_p_budget0.safetensors")
+    row = envelope_row("b0", budget0)
+    recorded = budget0.record["verification"]
+    assert row.certificate == "budget 0"
+    assert row.gains["position"] == recorded["tubes"]["position"]["0.0"]["alpha"]
+    assert row.sigma_c == recorded["consistent_sigma"]["sigma_c"]
+    assert EnvelopeRow.from_json(row.to_json()) == row
+    rccm = envelope_row("sdp", load_model(models / "pvtol_rccm_p.safetensors"))
+    assert rccm.certificate == "proven" and rccm.gains["position"] == pytest.approx(0.576, abs=5e-4)
+    # phidot binds: its proven tube against 75% of X's half-width pi/3
+    assert rccm.sigma_c == pytest.approx(0.75 * (np.pi / 3) / rccm.gains["phidot"])
+    table = envelope_table([row, rccm], ("phi", "vx", "vz", "phidot"))
+    assert table.splitlines()[0].startswith("| model | certificate | position | input | phi")
+    assert "| sdp | proven | 0.576 |" in table
+
+
+def test_a_learned_controller_needs_its_position_tube_inside_the_error_set():
+    system = get_system("pvtol")
+    alphas = {"px": 2.5, "pz": 1.0, "phi": 0.1, "vx": 0.1, "vz": 0.1, "phidot": 0.1, "input": 0.1}
+    without = consistent_sigma(system, alphas, 1.0, clipped=True, sigma=1.0)
+    learned = consistent_sigma(system, alphas, 1.0, clipped=True, sigma=1.0, error_states=tuple(range(6)))
+    assert "px: tube inside the error set" not in without["limits"]
+    assert learned["sigma_c"] == pytest.approx(0.4) and learned["binding"] == "px: tube inside the error set"

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -61,3 +62,19 @@ def test_the_package_entry_builds_the_config_from_a_system_name():
         tubeplan.fit("quadrotor", TrainConfig(**TINY), verification=QUICK)
     with pytest.raises(ValueError, match="not among the outputs"):
         fit(TrainConfig(**TINY, output_weights={"vz": 0.5}), verification=QUICK)
+
+
+def test_distill_objective_fits_the_teacher_metric_and_gain():
+    """A hundred steps of the distill objective cut the relative error of W and K against
+    an RCCM-P teacher by more than 3x (measured 0.99 -> 0.14 and 0.56 -> 0.08); without a teacher
+    it is a clear error."""
+    from tubeplan.certify.trainer import train
+
+    teacher = load_model(Path(__file__).resolve().parents[1] / "models" / "pvtol_rccm_p.safetensors")
+    config = TrainConfig(objective="distill", teacher="models/pvtol_rccm_p.safetensors", metric_unactuated_only=True,
+                         samples=2048, batch_size=128, epochs=6, mining_samples=0, lr=3e-3, hidden=[32, 32], seed=1)
+    state = train(config, teacher=teacher)
+    first, last = state.history[0], state.history[-1]
+    assert last["w_fit"] < 0.3 * first["w_fit"] and last["k_fit"] < 0.3 * first["k_fit"]
+    with pytest.raises(ValueError, match="needs a teacher with an explicit gain"):
+        train(config.model_copy(update={"epochs": 1}), teacher=None)

@@ -604,6 +604,19 @@ def cmd_benchmark(args: argparse.Namespace) -> int:
     if args.what == "tubes":
         _print_tube_table(models)
         return 0
+    if args.what == "envelope":
+        from tubeplan.evaluate.envelope import envelope_row, envelope_table
+
+        rows = [envelope_row(path, model) for path, model in models.items()]
+        first = next(iter(models.values())).system
+        states = tuple(first.state_names[i] for i in first.dynamics_states)
+        if args.json:
+            print(json.dumps([row.to_json() for row in rows], indent=2))
+        else:
+            print("tube gains per unit sigma (budget 0 where certified), consistent sigma and the nominal's "
+                  "envelope inside X_cert (from each model's recorded verification):")
+            print(envelope_table(rows, states))
+        return 0
     model_path = model_paths[0]
     model = models[str(model_path)]
     args.repeats = args.repeats if args.repeats is not None else 5
@@ -763,6 +776,35 @@ def cmd_render(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_models_readme(args: argparse.Namespace) -> int:
+    """models/README.md from models/README.template.md, each model file's record (its header only)
+    and the recipes; --check: exit 1 when the file on disk differs from what would be written."""
+    import difflib
+
+    from tubeplan.evaluate.model_table import TEMPLATE_NAME, load_records, load_recipes, models_readme
+    from tubeplan.io import PROJECT_ROOT, atomic_write_text
+
+    models = Path(args.models) if args.models else MODELS_DIR
+    recipes = Path(args.recipes) if args.recipes else PROJECT_ROOT / "recipes"
+    template = models / TEMPLATE_NAME
+    if not template.is_file():
+        raise CommandError(f"{template}: template file not found")
+    text = models_readme(load_records(models), load_recipes(recipes), template.read_text())
+    readme = models / "README.md"
+    current = readme.read_text() if readme.is_file() else ""
+    if args.check:
+        if current == text:
+            print(f"{readme}: up to date")
+            return 0
+        changed = sum(1 for line in difflib.unified_diff(current.splitlines(), text.splitlines(), lineterm="", n=0)
+                      if line[:1] in "+-" and line[:3] not in ("+++", "---"))
+        print(f"{readme}: differs from the generated file ({changed} lines); run `tubeplan models-readme`")
+        return 1
+    atomic_write_text(readme, text)
+    print(f"wrote {readme}" + ("" if current != text else " (unchanged)"))
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="tubeplan",
@@ -809,7 +851,7 @@ def build_parser() -> argparse.ArgumentParser:
     train.add_argument("--method", choices=["nnrccm", "nnccm", "rccm"], default=None,
                        help="nnrccm (default), the NN-CCM baseline, or the SDP-searched RCCM-P baseline")
     train.add_argument("--output", help="training output z, e.g. position or position,input")
-    train.add_argument("--objective", choices=["eigen", "tail", "paper"], default=None)
+    train.add_argument("--objective", choices=["eigen", "tail", "paper", "distill"], default=None)
     train.add_argument("--config", help="YAML file of training settings (TrainConfig fields)")
     train.add_argument("--seed", type=int)
     train.add_argument("--epochs", type=int)
@@ -876,13 +918,15 @@ def build_parser() -> argparse.ArgumentParser:
     export.set_defaults(handler=cmd_export)
 
     bench = commands.add_parser("benchmark", help="print measured speed figures (medians)")
-    bench.add_argument("what", choices=["controller", "plan", "tubes"])
+    bench.add_argument("what", choices=["controller", "plan", "tubes", "envelope"],
+                       help="envelope: tube gains, consistent sigma and the nominal's room inside X_cert")
     bench.add_argument("scenarios", nargs="*", help="scenario files for `plan` (default: scenarios/*.yaml)")
     bench.add_argument("--model", action="append",
                        help="model file (repeat to compare controllers side by side; default: the shipped "
                             "NN-RCCM-P model)")
     bench.add_argument("--repeats", type=int, help="calls (controller, default 2000) or runs per scenario "
                                                     "(plan, default 5)")
+    bench.add_argument("--json", action="store_true", help="envelope: print the rows as JSON")
     bench.set_defaults(handler=cmd_benchmark)
 
     batch = commands.add_parser("batch", help="plan every scenario with every model (feasibility table)")
@@ -940,6 +984,13 @@ def build_parser() -> argparse.ArgumentParser:
     render.add_argument("plan")
     render.add_argument("--out", help="output folder (default: next to the plan file)")
     render.set_defaults(handler=cmd_render)
+
+    readme = commands.add_parser("models-readme", help="write models/README.md: its template with the tube "
+                                                       "tables from every model file's record and the recipes")
+    readme.add_argument("--check", action="store_true", help="write nothing; exit 1 if models/README.md is stale")
+    readme.add_argument("--models", help="the models folder (default: the shipped models/)")
+    readme.add_argument("--recipes", help="the recipes folder (default: the repository's recipes/)")
+    readme.set_defaults(handler=cmd_models_readme)
     return parser
 
 

@@ -94,7 +94,12 @@ def fit(
         from tubeplan.certify.model_file import load_model
 
         init = load_model(config.init_from)
-    state = train(config, state, on_epoch=on_epoch, init=init)
+    teacher = None
+    if config.objective == "distill" and config.teacher:
+        from tubeplan.certify.model_file import load_model
+
+        teacher = load_model(config.teacher)
+    state = train(config, state, on_epoch=on_epoch, init=init, teacher=teacher)
     record: dict[str, Any] = {"config": config.model_dump(), "history": state.history}
     if provenance is not None:
         record["provenance"] = provenance

@@ -44,6 +44,9 @@ class RCCMConfig(BaseModel):
     outputs: list[str] = Field(default_factory=lambda: ["position", "input"], min_length=1)
     """Output z whose gain alpha is minimised (stacked): ``position,input`` gives a plannable
     design; ``position`` alone buys a smaller position tube with unbounded gains."""
+    output_weights: dict[str, float] = Field(default_factory=dict)
+    """Weights of the stacked outputs' rows (default 1), as for the learned methods: weighted
+    state rows (vz, phidot, ...) bound the tubes of the states the planner constrains."""
     degree: int = Field(4, ge=0, le=8)
     """Total degree of W and Y in the metric states."""
     grid: int = Field(9, ge=2, le=60)
@@ -306,7 +309,7 @@ def build_problem(system: ControlAffineSystem, config: RCCMConfig, lam: float) -
     points = grid_points(system, config.grid, sigma, coordinates)
     _check_problem_size(system, basis, len(points.x), config)
     c1_linear, c1_constant, dim = _c1_data(system, basis, points, lam)
-    output = system.output(config.outputs)
+    output = system.output(config.outputs, config.output_weights)
     c2_points = points.x_grid if config.c2_grid is None else grid_points(system, config.c2_grid, sigma, coordinates).x_grid
     c2_linear, w_linear, k = _c2_data(system, basis, c2_points, output, lam, dim)
     return DualProblemData(basis, system.n, system.m, system.p, k, c1_linear, c1_constant, c2_linear, w_linear, dim)

@@ -66,7 +66,7 @@ class TrainConfig(BaseModel):
     certified_domain: dict[str, tuple[float, float]] | None = None
     """X_cert: [low, high] replacing the paper's X on the named states. The certificate is claimed
     over X_cert, and the planner keeps the actual state in it (default: the paper's X)."""
-    objective: Literal["eigen", "paper", "tail"] = "eigen"
+    objective: Literal["eigen", "paper", "tail", "distill"] = "eigen"
     """eigen: C1 hinged with mu = 1 and a smooth maximum of b_i; tail: the certified tube itself,
     sqrt(CVaR(mu_i) CVaR(b_i)) over the top ``tail_fraction`` of each batch, with Q hinged."""
     tail_fraction: float = Field(0.02, gt=0, le=1)
@@ -138,6 +138,11 @@ class TrainConfig(BaseModel):
     metric_unactuated_only: bool = False
     """Let every block of W read only the unactuated states (PVTOL: phi, vx), like the RCCM-P
     metric, so that Wdot does not involve the controller."""
+    teacher: str | None = None
+    """Distill objective: a model with an explicit differential gain (an RCCM-P model file) whose
+    metric W(x) (rescaled so that it clears w_lb) and gain K(x) = Y W^-1 the networks are fitted
+    to: a start at the SDP's frontier that the tail objective then refines under the learned
+    model's own conditions (the caller passes the loaded model to ``train``)."""
     init_from: str | None = None
     """A model file whose networks start the training (same sizes), e.g. an NN-CCM model: a
     metric that already contracts robustly, which the tube objective then shapes."""
@@ -177,6 +182,8 @@ class TrainingState:
     """Violating samples added to the training set so far (kept in checkpoints)."""
     replay: Samples | None = None
     """The falsifier's counterexamples, the newest ``replay_size`` (kept in checkpoints)."""
+    teacher: tuple[object, float] | None = None
+    """Distill objective: the teacher model and the scale of its metric (not checkpointed)."""
 
 
 def build_state(config: TrainConfig, system: ControlAffineSystem) -> TrainingState:
@@ -249,7 +256,20 @@ def batch_loss(config: TrainConfig, system: ControlAffineSystem, state: Training
                  "w_max": float(w_max.detach().max()),
                  "c3_viol": float((c3_max.detach() >= 0).float().mean()), "loss": float(loss.detach())}
         return loss, stats
-    if config.objective == "paper":
+    if config.objective == "distill":
+        if state.teacher is None:
+            raise ValueError("the distill objective needs a teacher model (config.teacher)")
+        teacher, scale = state.teacher
+        with torch.no_grad():
+            x64 = batch.x.double()
+            W_target = (scale * teacher.W(x64)).to(terms.W.dtype)
+            K_target = teacher.gain(x64).to(terms.K.dtype)
+        w_error = (terms.W - W_target).square().sum((-1, -2)) / W_target.square().sum((-1, -2))
+        k_error = (terms.K - K_target).square().sum((-1, -2)) / (1.0 + K_target.square().sum((-1, -2)))
+        loss = w_error.mean() + k_error.mean() + c4_penalty
+        c1_max = _largest_eigenvalues(terms.Q.detach())
+        stats = {"w_fit": float(w_error.detach().mean()), "k_fit": float(k_error.detach().mean())}
+    elif config.objective == "paper":
         alpha, mu = state.log_alpha.exp(), state.log_mu.exp()
         c1 = c1_matrix(terms, mu)
         c2 = c2_matrix(terms, output, config.lam, alpha, mu)
@@ -315,7 +335,7 @@ def violating(config: TrainConfig, system: ControlAffineSystem, state: TrainingS
                 zero_w = sample_terms(system, state.metric, state.controller, part.x, part.x_ref, part.u_ref,
                                       torch.zeros_like(part.w), lam)
                 first = _largest_eigenvalues(zero_w.Q + lam * zero_w.M)
-            elif config.objective == "tail":
+            elif config.objective in ("tail", "distill"):
                 first = _largest_eigenvalues(terms.Q)
             else:
                 mu = state.log_mu.exp() if config.train_mu else 1.0
@@ -323,6 +343,19 @@ def violating(config: TrainConfig, system: ControlAffineSystem, state: TrainingS
             bad = (first > -config.margin) | (_largest_eigenvalues(c3) > -config.margin)
         masks.append(bad)
     return torch.cat(masks)
+
+
+def _teacher_with_scale(config: TrainConfig, system: ControlAffineSystem, teacher, samples: Samples):
+    """The teacher and the factor c that lifts its metric to lambda_min(c W) >= 2 w_lb on the
+    training states (the tube is invariant under W -> c W; the network's W is >= w_lb I)."""
+    if teacher is None or getattr(teacher, "gain", None) is None:
+        raise ValueError(f"the distill objective needs a teacher with an explicit gain (an RCCM-P model), "
+                         f"got {config.teacher!r}")
+    if teacher.system.name != system.name:
+        raise ValueError(f"{config.teacher}: a model of {teacher.system.name}, not {system.name}")
+    with torch.no_grad():
+        smallest = float(torch.linalg.eigvalsh(teacher.W(samples.x[:20_000].double()))[..., 0].min())
+    return teacher, max(1.0, 2.0 * config.w_lb / smallest)
 
 
 def learning_rate(config: TrainConfig, epoch: int) -> float:
@@ -389,11 +422,13 @@ def train(
     on_epoch: Callable[[TrainingState], None] | None = None,
     progress: Callable[[dict[str, float]], None] | None = None,
     init=None,
+    teacher=None,
 ) -> TrainingState:
     """Train for ``config.epochs`` (continuing from ``state.epoch`` when resuming).
 
     ``init``: a model whose networks (same sizes) start a new training (the model that
-    ``config.init_from`` names; the caller reads the file). ``on_epoch`` is called after each
+    ``config.init_from`` names; the caller reads the file); ``teacher``: the model the distill
+    objective fits (``config.teacher``). ``on_epoch`` is called after each
     epoch (the CLI writes a checkpoint there) and ``progress`` after each batch with the live
     statistics.  Deterministic for a seed.
     """
@@ -410,6 +445,8 @@ def train(
                     state.log_mu.copy_(_starting_log_mu(config, system, state))
     rng = np.random.default_rng(config.seed)
     base = draw_training_samples(config, system, rng)
+    if config.objective == "distill":
+        state.teacher = _teacher_with_scale(config, system, teacher, base)
     generator = torch.Generator().manual_seed(config.seed)
     for epoch in range(state.epoch, config.epochs):
         # Each epoch's randomness derives from (seed, epoch), so a resumed run repeats it exactly.

@@ -187,12 +187,15 @@ def certified_tube(req: Requirements, output: str, budget: float = 0.0) -> Tube:
 
 
 def consistent_sigma(system: ControlAffineSystem, alphas: dict[str, float], error_box: ErrorSet | np.ndarray,
-                     clipped: bool, sigma: float, keep: float = 0.25) -> dict[str, object]:
+                     clipped: bool, sigma: float, keep: float = 0.25,
+                     error_states: tuple[int, ...] | None = None) -> dict[str, object]:
     """sigma_c: the largest disturbance bound (at most the certified ``sigma``) at which the
     certificate is self-consistent for tube gains ``alphas`` (radius = alpha sigma):
 
-    (a) every dynamics state's tube lies inside the sampled error set (the box of half-widths
-        ``error_box``, or all of X on a state whose box spans X when samples were clipped to X);
+    (a) every dynamics state's tube (and that of every state in ``error_states``: a learned
+        controller reads x - x* in all states, positions included) lies inside the sampled error
+        set (the box of half-widths ``error_box``, or all of X on a state whose box spans X when
+        samples were clipped to X);
     (b) X shrunk by the state tubes leaves the nominal ``keep`` of each dynamics state's half-width;
     (c) U shrunk by the input tube leaves the nominal ``keep`` of U's (smallest) half-width.
 
@@ -210,6 +213,12 @@ def consistent_sigma(system: ControlAffineSystem, alphas: dict[str, float], erro
         spans = clipped and error[i] >= width[i]
         limits[f"{name}: tube inside the error set"] = np.inf if spans else float(error[i]) / alpha
         limits[f"{name}: nominal keeps {keep:.0%} of X"] = (1 - keep) * half[i] / alpha
+    for i in error_states or ():
+        name = system.state_names[i]
+        alpha = float(alphas.get(name, np.inf))
+        if i in system.dynamics_states or alpha <= 0:
+            continue
+        limits[f"{name}: tube inside the error set"] = float(error[i]) / alpha
     u_alpha = float(alphas.get("input", np.inf))
     if u_alpha > 0:
         limits[f"input: nominal keeps {keep:.0%} of U"] = (1 - keep) * float(np.min(system.U.half_width)) / u_alpha

@@ -180,7 +180,7 @@ def verify(
     claim_budget = 0.0 if all(np.isfinite(tubes[n]["0.0"]["alpha"]) for n in tubes if "0.0" in tubes[n]) \
         else budgets[-1]
     consistency = consistent_sigma(system, {n: tubes[n][str(claim_budget)]["alpha"] for n in tubes}, error, clip,
-                                   model.sigma)
+                                   model.sigma, error_states=None if reference_free else tuple(range(system.n)))
     consistency["budget"] = claim_budget
     report_ccm = None
     if config.get("method") == "nnccm":

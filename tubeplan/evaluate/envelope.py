@@ -1,0 +1,95 @@
+"""The trade-off table of issue 12: for each model, its certified tube gains (position, input and
+each dynamics state), its consistent sigma and the nominal's envelope inside X_cert, as data.
+
+Rows come from the verification a model file records (``tubeplan verify MODEL --record``): the
+budget-0 row where the verifier certified one (or the RCCM-P continuum certificate), else the
+statistical row the record's tubes were taken at, labelled so.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass, field
+from typing import Any
+
+
+@dataclass(frozen=True)
+class EnvelopeRow:
+    """One model: gains per unit sigma (alpha), sigma_c and the envelope (half-width left to the
+    nominal inside X_cert per dynamics state; negative: none) at sigma_c and at ``sigma``."""
+
+    model: str
+    method: str
+    certificate: str
+    """"budget 0", "proven" (continuum), "statistical 1.0%" (no budget-0 tube) or "none"."""
+    gains: dict[str, float]
+    sigma_c: float | None
+    binding: str | None
+    envelope_at_sigma_c: dict[str, float] = field(default_factory=dict)
+    envelope_at_sigma: dict[str, float] = field(default_factory=dict)
+    sigma: float = 1.0
+    x_cert: dict[str, list[float]] = field(default_factory=dict)
+    """The states whose interval differs from the paper's X."""
+
+    def to_json(self) -> dict[str, Any]:
+        return asdict(self)
+
+    @classmethod
+    def from_json(cls, data: dict[str, Any]) -> EnvelopeRow:
+        return cls(**data)
+
+
+def envelope_row(name: str, model) -> EnvelopeRow:
+    """The row of one loaded model (its record's verification and tubes)."""
+    record = model.record
+    verification = record.get("verification", {})
+    continuum = verification.get("continuum")
+    consistency = verification.get("consistent_sigma") or {}
+    names = ("position", "input", *model.system.state_names)
+    if continuum is not None:
+        kind = "proven" if continuum.get("certified") else "none"
+        source = record.get("tubes", {})
+    elif not verification:
+        kind, source = "none", {}
+    else:
+        budget = float(consistency.get("budget", record.get("tube_budget", 0.01)))
+        certified = verification.get("budget0", {}).get("certified", False)
+        kind = "budget 0" if budget == 0 and certified else f"statistical {budget:.1%}"
+        source = {k: v[str(budget)] for k, v in verification.get("tubes", {}).items() if str(budget) in v}
+    gains = {k: float(v["alpha"]) for k, v in source.items() if k in names and math.isfinite(float(v["alpha"]))}
+    sigma_c = consistency.get("sigma_c") if kind != "none" and continuum is None else None
+    if continuum is not None and kind == "proven":
+        from tubeplan.certify.tubes import consistent_sigma
+
+        config = record.get("config", {})
+        consistency = consistent_sigma(model.system, gains, config.get("error_box", 1.0),
+                                       bool(config.get("clip_to_domain", True)), float(model.sigma))
+        sigma_c = consistency["sigma_c"]
+    return EnvelopeRow(
+        model=name, method=str(record.get("config", {}).get("method", "?")), certificate=kind, gains=gains,
+        sigma_c=None if sigma_c is None else float(sigma_c),
+        binding=consistency.get("binding") if sigma_c is not None else None,
+        envelope_at_sigma_c=dict(consistency.get("envelope_at_sigma_c", {})) if sigma_c is not None else {},
+        envelope_at_sigma=dict(consistency.get("envelope_at_sigma", {})) if sigma_c is not None else {},
+        sigma=float(model.sigma), x_cert=model.system.domain_overrides)
+
+
+def envelope_table(rows: list[EnvelopeRow], states: tuple[str, ...]) -> str:
+    """A Markdown table of the rows (the README's trade-off table)."""
+    head = ["model", "certificate", "position", "input", *states, "sigma_c", "envelope at sigma_c",
+            "envelope at sigma 1"]
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+
+    def gain(row: EnvelopeRow, key: str) -> str:
+        return f"{row.gains[key]:.3g}" if key in row.gains else "none"
+
+    def envelope(values: dict[str, float]) -> str:
+        return ", ".join(f"{k} {v:.2f}" if v > 0 else f"{k} none" for k, v in values.items()) or "none"
+
+    for row in rows:
+        cells = [row.model, row.certificate, gain(row, "position"), gain(row, "input"),
+                 *(gain(row, s) for s in states),
+                 "none" if row.sigma_c is None else f"{row.sigma_c:.3f}",
+                 envelope(row.envelope_at_sigma_c), envelope(row.envelope_at_sigma)]
+        lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines)
