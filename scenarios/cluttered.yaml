@@ -15,6 +15,6 @@ obstacles:
   - {type: box, min: [8.5, -3.0], max: [10.0, -0.5]}
 vehicle_radius: 0.1
 sigma: 0.2               # lighter than the paper's 1: the shipped model's input tube fits U only below ~0.9
-planner: {knots: 34, time_weight: 10.0, seed: 0, domain_fallback: 0.25}   # 34: the dense check passes and Ipopt stays under 1 s
+planner: {time_weight: 10.0, seed: 0, domain_fallback: 0.25}   # knots: chosen by the estimated duration
 closed_loop: {runs: 10, seed: 0}
 expect: solvable

@@ -22,8 +22,7 @@ vehicle_radius: 0.0      # added to the position tube when obstacles are inflate
 sigma: 1.0               # disturbance bound ||w|| <= sigma; must not exceed the model's
 model: models/pvtol_rccm_p.safetensors   # default would be the shipped PVTOL NN-RCCM-P model
 planner:
-  knots: 40              # multiple-shooting intervals
-  substeps: 2            # RK4 steps per interval
+  substeps: 1            # RK4 steps per interval (the planner adds one where a knot lands > 1 cm off the fine flight)
   time_weight: 10.0      # cost = integral ||u - u_hover||^2 dt + time_weight * T (Zhao et al.)
   max_time: 60.0
   ompl_planner: RRTConnect

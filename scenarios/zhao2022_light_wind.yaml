@@ -19,10 +19,9 @@ vehicle_radius: 0.0      # added to the position tube when obstacles are inflate
 sigma: 0.2               # a lighter wind than the paper's sigma = 1 (see README, Status)
 # model: models/pvtol_nnrccm_p.safetensors   # default: the shipped PVTOL NN-RCCM-P model
 planner:
-  knots: 40              # multiple-shooting intervals
-  substeps: 2            # RK4 steps per interval
+  substeps: 1            # RK4 steps per interval (the planner adds one where a knot lands > 1 cm off the fine flight)
   time_weight: 10.0      # cost = integral ||u - u_hover||^2 dt + time_weight * T (Zhao et al.)
-  max_time: 120.0        # upper bound on the final time (s)
+  max_time: 120.0        # cap on the final time (s); without it: 3 x the duration estimated from the seed
   ompl_planner: RRTConnect
   ompl_time: 0.5
   seed: 0

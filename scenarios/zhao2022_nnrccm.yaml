@@ -2,7 +2,7 @@
 # planned and flown with the learned NN-RCCM-P model: its verified input tube (0.642 N) fits inside
 # U and its position tube (0.654 m) passes between the obstacles, but its vz tube (0.877 m/s) leaves
 # the nominal only |vz| <= 0.12 m/s inside X, so the climb to the goal needs more than the 60 s of
-# the RCCM-P scenario.
+# the RCCM-P scenario (the planner estimates 86 s from the seed path and chooses its knots by it).
 name: zhao2022_nnrccm
 workspace:
   x: [-1.0, 12.0]        # px bounds (m)
@@ -21,10 +21,9 @@ vehicle_radius: 0.0      # added to the position tube when obstacles are inflate
 sigma: 1.0               # disturbance bound ||w|| <= sigma; must not exceed the model's
 model: models/pvtol_nnrccm_p.safetensors
 planner:
-  knots: 40              # multiple-shooting intervals
-  substeps: 2            # RK4 steps per interval
+  substeps: 1            # RK4 steps per interval (the planner adds one where a knot lands > 1 cm off the fine flight)
   time_weight: 10.0      # cost = integral ||u - u_hover||^2 dt + time_weight * T (Zhao et al.)
-  max_time: 120.0        # the vz tube (0.877) leaves the nominal |vz| <= 0.12 m/s: the climb takes ~96 s
+  max_time: 120.0        # cap: the vz tube (0.877) leaves the nominal |vz| <= 0.12 m/s; the plan takes ~81 s
   ompl_planner: RRTConnect
   ompl_time: 0.5
   seed: 0

@@ -32,7 +32,7 @@ if str(ROOT) not in sys.path:
 from tubeplan.evaluate.model_table import read_record  # noqa: E402
 from tubeplan.recipes import Recipe, parse_recipe, stage_configs, stage_verification  # noqa: E402
 
-IGNORED = {"init_from"}
+IGNORED = {"init_from", "teacher"}  # paths that depend on where a stage ran
 
 
 @dataclass

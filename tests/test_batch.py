@@ -73,6 +73,7 @@ def test_batch_isolates_bad_pairs_resumes_and_is_deterministic(tmp_path, fixture
     assert [key(r) for r in fresh] == [key(r) for r in rows]
 
 
+@pytest.mark.slow
 def test_batch_command_with_two_workers(tmp_path, fixture_model, capsys):
     folder = tmp_path / "s"
     assert main(["scenarios", "generate", "--kind", "gap", "--count", "2", "--seed", "2", "--out", str(folder)]) == 0
@@ -85,6 +86,7 @@ def test_batch_command_with_two_workers(tmp_path, fixture_model, capsys):
     assert (out / "feasibility.png").exists() and (out / "planning_time.png").exists()
 
 
+@pytest.mark.slow
 def test_batch_on_a_local_dask_cluster_matches_the_local_pool(tmp_path, fixture_model):
     pytest.importorskip("dask.distributed", reason="the dask engine is optional: pip install 'tubeplan[distributed]'")
     folder = tmp_path / "s"

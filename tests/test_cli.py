@@ -76,6 +76,7 @@ def test_simulate_bad_arguments_are_clear_errors(capsys):
     assert "whole number of steps" in capsys.readouterr().err
 
 
+@pytest.mark.slow
 def test_train_verify_and_resume_tiny(tmp_path, capsys):
     out = tmp_path / "model.safetensors"
     args = ["train", "pvtol", "--output", "position,input", "--samples", "512", "--epochs", "2",

@@ -65,9 +65,9 @@ def test_the_package_entry_builds_the_config_from_a_system_name():
 
 
 def test_distill_objective_fits_the_teacher_metric_and_gain():
-    """A hundred steps of the distill objective cut the relative error of W and K against
-    an RCCM-P teacher by more than 3x (measured 0.99 -> 0.14 and 0.56 -> 0.08); without a teacher
-    it is a clear error."""
+    """A hundred steps of the distill objective cut the error of W (in the teacher's metric) and
+    the relative error of K against an RCCM-P teacher (measured 0.83 -> 0.45 and 0.56 -> 0.08);
+    without a teacher it is a clear error."""
     from tubeplan.certify.trainer import train
 
     teacher = load_model(Path(__file__).resolve().parents[1] / "models" / "pvtol_rccm_p.safetensors")
@@ -75,6 +75,6 @@ def test_distill_objective_fits_the_teacher_metric_and_gain():
                          samples=2048, batch_size=128, epochs=6, mining_samples=0, lr=3e-3, hidden=[32, 32], seed=1)
     state = train(config, teacher=teacher)
     first, last = state.history[0], state.history[-1]
-    assert last["w_fit"] < 0.3 * first["w_fit"] and last["k_fit"] < 0.3 * first["k_fit"]
+    assert last["w_fit"] < 0.7 * first["w_fit"] and last["k_fit"] < 0.3 * first["k_fit"]
     with pytest.raises(ValueError, match="needs a teacher with an explicit gain"):
         train(config.model_copy(update={"epochs": 1}), teacher=None)

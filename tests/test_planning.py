@@ -225,6 +225,7 @@ def test_shipped_model_plans_the_light_wind_scenario_and_stays_in_its_tubes(tmp_
     assert np.all(u_high - u_low > 0.5)
 
 
+@pytest.mark.slow
 def test_published_scenario_at_sigma_one_plans_and_flies_with_the_learned_model():
     """scenarios/zhao2022_nnrccm.yaml: the learned model's verified tubes at sigma = 1 leave a plan,
     and one closed-loop run per disturbance kind stays inside both tubes without collision."""

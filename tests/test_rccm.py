@@ -203,6 +203,7 @@ def test_rccm_model_round_trip_and_clear_errors(small_model, tmp_path):
         load_model(record_path)
 
 
+@pytest.mark.slow
 def test_cli_train_rccm_writes_a_verified_model(tmp_path, capsys):
     out = tmp_path / "rccm.safetensors"
     code = main(["train", "pvtol", "--method", "rccm", "--degree", "2", "--grid", "4", "--lambdas", "1.0", "1.2",

@@ -117,9 +117,10 @@ def _read_train_config(args: argparse.Namespace):
     for key in ("method", "seed", "epochs", "samples", "objective", "degree", "grid", "lambdas"):
         if getattr(args, key, None) is not None:
             values[key] = getattr(args, key)
-    if values.get("method") == "rccm":
-        from tubeplan.certify.rccm import RCCMConfig
+    from tubeplan.certify.rccm import RCCMConfig
 
+    schema: type[TrainConfig] | type[RCCMConfig]
+    if values.get("method") == "rccm":
         schema = RCCMConfig
         for key in ("epochs", "samples", "objective"):  # options of the learned methods only
             if getattr(args, key, None) is not None:
@@ -131,14 +132,15 @@ def _read_train_config(args: argparse.Namespace):
                 raise CommandError(f"--{key} applies to --method rccm only")
     if args.output:
         values["outputs"] = [part.strip() for part in args.output.split(",") if part.strip()]
-    if values.get("init_from") and not Path(values["init_from"]).is_absolute():
-        from tubeplan.io import PROJECT_ROOT
+    for key in ("init_from", "teacher"):  # model files a config names
+        if values.get(key) and not Path(values[key]).is_absolute():
+            from tubeplan.io import PROJECT_ROOT
 
-        # relative to the working folder, else to the config file, else to the repository
-        bases = [Path.cwd()] + ([Path(args.config).parent] if args.config else []) + [PROJECT_ROOT]
-        found = next((base / values["init_from"] for base in bases if (base / values["init_from"]).exists()), None)
-        if found is not None:
-            values["init_from"] = str(found)
+            # relative to the working folder, else to the config file, else to the repository
+            bases = [Path.cwd()] + ([Path(args.config).parent] if args.config else []) + [PROJECT_ROOT]
+            found = next((base / values[key] for base in bases if (base / values[key]).exists()), None)
+            if found is not None:
+                values[key] = str(found)
     try:
         config = schema(**values)
     except ValidationError as error:
@@ -244,13 +246,14 @@ def _run_recipe(args: argparse.Namespace) -> int:
                                              else PROJECT_ROOT / recipe.model)
     work = Path(args.stages_dir) if args.stages_dir else Path("runs") / "recipes" / path.stem
     stage_paths = [work / f"{k + 1}-{s.name}.safetensors" for k, s in enumerate(recipe.stages[:-1])] + [final]
-    for stage in recipe.stages:  # a stage's own init_from: relative to the recipe, then the repository
-        named = stage.settings().get("init_from")
-        if named and named != "previous" and not Path(named).is_absolute():
-            found = next((base / named for base in (Path.cwd(), path.parent, PROJECT_ROOT) if (base / named).exists()),
-                         None)
-            if found is not None:
-                setattr(stage, "init_from", str(found))
+    for stage in recipe.stages:  # model files a stage names: relative to the recipe, then the repository
+        for key in ("init_from", "teacher"):
+            named = stage.settings().get(key)
+            if named and named != "previous" and not Path(named).is_absolute():
+                found = next((base / named for base in (Path.cwd(), path.parent, PROJECT_ROOT)
+                              if (base / named).exists()), None)
+                if found is not None:
+                    setattr(stage, key, str(found))
     try:
         configs = stage_configs(recipe, str(path), stage_paths)
     except RecipeError as error:
@@ -292,7 +295,7 @@ def _load_init_model(config):
 
 def _continuum_certificate(model, report: dict, args: argparse.Namespace):
     """RCCM-P: the cell certificate over the continuum (None for learned models or --no-continuum)."""
-    if getattr(model, "gain", None) is None or getattr(args, "no_continuum", False):
+    if model.gain is None or getattr(args, "no_continuum", False):
         return None
     from tubeplan.certify.continuum import certify_continuum
 
@@ -417,6 +420,9 @@ def cmd_verify(args: argparse.Namespace) -> int:
     report = verify(model, samples=samples, seed=args.seed, budgets=budgets, outputs=outputs,
                     falsifier=_falsifier_settings(args))
     continuum = _continuum_certificate(model, report, args)
+    from tubeplan.fitting import continuum_consistency
+
+    continuum_consistency(model, report, continuum)
     if args.record:
         from tubeplan.fitting import record_verification
 
@@ -525,7 +531,7 @@ def cmd_refine(args: argparse.Namespace) -> int:
     outputs = [part.strip() for part in args.outputs.split(",") if part.strip()]
     for name in outputs:
         model.system.output(name)  # unknown names fail before any work
-    budget = float(model.record.get("tube_budget", args.budget)) if args.budget is None else args.budget
+    budget = float(model.record.get("tube_budget", 0.01)) if args.budget is None else args.budget
     report = verify(model, samples=args.samples, seed=args.seed, outputs=outputs,
                     budgets=(0.0, budget), lambdas=tuple(args.lambdas or ()), falsifier=_falsifier_settings(args))
     tubes = dict(model.record.get("tubes", {}))
@@ -584,6 +590,8 @@ def cmd_benchmark(args: argparse.Namespace) -> int:
     from tubeplan.evaluate.plan_run import DEFAULT_MODEL
 
     model_paths = [Path(m) for m in (args.model or [str(MODELS_DIR / DEFAULT_MODEL)])]
+    if args.what == "plan" and args.family:
+        return _benchmark_plan_family(args, model_paths)
     models = {str(path): load_model(path) for path in model_paths}
     if args.what == "controller":
         repeats = args.repeats if args.repeats is not None else 2000
@@ -607,15 +615,15 @@ def cmd_benchmark(args: argparse.Namespace) -> int:
     if args.what == "envelope":
         from tubeplan.evaluate.envelope import envelope_row, envelope_table
 
-        rows = [envelope_row(path, model) for path, model in models.items()]
+        envelope_rows = [envelope_row(path, model) for path, model in models.items()]
         first = next(iter(models.values())).system
         states = tuple(first.state_names[i] for i in first.dynamics_states)
         if args.json:
-            print(json.dumps([row.to_json() for row in rows], indent=2))
+            print(json.dumps([row.to_json() for row in envelope_rows], indent=2))
         else:
             print("tube gains per unit sigma (budget 0 where certified), consistent sigma and the nominal's "
                   "envelope inside X_cert (from each model's recorded verification):")
-            print(envelope_table(rows, states))
+            print(envelope_table(envelope_rows, states))
         return 0
     model_path = model_paths[0]
     model = models[str(model_path)]
@@ -631,6 +639,61 @@ def cmd_benchmark(args: argparse.Namespace) -> int:
         print(f"  {row['scenario']:<20} {row['status']:<14} {row['median_s']:8.3f} {row['min_s']:8.3f} "
               f"{row['max_s']:8.3f} {row['seed_median_s']:8.3f} {row['solve_median_s']:8.3f} "
               f"{row['check_median_s']:8.3f}")
+    return 0
+
+
+def _benchmark_plan_family(args: argparse.Namespace, model_paths: list[Path]) -> int:
+    """`benchmark plan --family F`: generated scenarios planned in worker processes; prints the
+    solved fraction among the connected ones, the planning times and the failures by status."""
+    from tubeplan.evaluate.benchmarks import plan_family
+
+    if args.scenarios:
+        raise CommandError("benchmark plan --family generates its scenarios: give no scenario files with it")
+    if args.count is None or args.count < 1:
+        raise CommandError("benchmark plan --family needs --count N (N >= 1)")
+    if args.jobs < 1:
+        raise CommandError(f"--jobs must be at least 1, got {args.jobs}")
+    if args.closed_loop_runs < 0:
+        raise CommandError(f"--closed-loop-runs must be at least 0, got {args.closed_loop_runs}")
+    if not args.trust_unverified:
+        _single_threaded_torch()  # the claim check runs here once, before the workers start
+    results = []
+    for model_path in model_paths:
+        if not model_path.exists():
+            raise CommandError(f"{model_path}: model file not found")
+        result = plan_family(args.family, args.count, args.sigma, model_path, jobs=args.jobs, seed=args.seed,
+                             closed_loop_runs=args.closed_loop_runs, trust_unverified=args.trust_unverified,
+                             low=args.low, high=args.high)
+        results.append(result)
+        summary = result["summary"]
+
+        def seconds(value) -> str:
+            return "-" if value is None else f"{value:.3f}"
+
+        fraction = "-" if summary["solved_fraction"] is None else f"{summary['solved_fraction']:.0%}"
+        print(f"{args.family} x {args.count} at sigma {args.sigma:g}, {model_path} (--jobs {args.jobs}"
+              + (", claim not re-checked: --trust-unverified" if args.trust_unverified else "") + "):")
+        print(f"  connected (inflated free space joins start and goal with room for the tube): "
+              f"{summary['connected']}/{summary['scenarios']}; solved {summary['solved']}/{summary['connected']} "
+              f"({fraction})")
+        print(f"  planning (scenario to checked trajectory, solved): median {seconds(summary['planning_median_s'])} s, "
+              f"p90 {seconds(summary['planning_p90_s'])} s (CPU: median {seconds(summary['planning_cpu_median_s'])} s, "
+              f"p90 {seconds(summary['planning_cpu_p90_s'])} s)")
+        print(f"  failures: {summary['failures']}, median {seconds(summary['failure_median_s'])} s, max "
+              f"{seconds(summary['failure_max_s'])} s (CPU max {seconds(summary['failure_cpu_max_s'])} s)")
+        for status, entry in sorted(summary["failures_by_status"].items()):
+            print(f"  {status}: {entry['count']} ({entry['connected']} connected)")
+            for reason in entry["reasons"]:
+                print(f"    {reason}")
+        loop = summary["closed_loop"]
+        if loop["plans"]:
+            print(f"  closed loop: {loop['plans']} solved plans, {loop['runs']} runs: tube exits {loop['tube_exits']}, "
+                  f"collisions {loop['collisions']}, domain exits {loop['domain_exits']}")
+        else:
+            print("  closed loop: not flown (--closed-loop-runs 0)")
+    if args.out:
+        atomic_write_json(Path(args.out), results[0] if len(results) == 1 else results)
+        print(f"  wrote {args.out}")
     return 0
 
 
@@ -739,10 +802,21 @@ def cmd_plan(args: argparse.Namespace) -> int:
           + ("" if claim else " (claim not re-checked: --trust-unverified)"))
     print(f"  {record['certification']['reason']}")
     print(f"  planning {timings['planning_total']:.3f} s (OMPL {timings['seed']:.3f}, Ipopt {timings['solve']:.3f}, "
-          f"dense check {timings['check']:.3f})")
+          f"dense check {timings['check']:.3f}" + (f"; CPU {timings['cpu']:.3f} s" if "cpu" in timings else "") + ")")
+    horizon = record.get("horizon") or {}
+    if horizon:
+        print(f"  horizon: estimated {horizon['estimated_duration']:.1f} s from the seed path, final time capped at "
+              f"{horizon['time_cap']:.1f} s, {horizon['knots']} knots (chosen by {horizon['knots_chosen_by']})")
     if record["nominal"]:
+        smooth = record.get("smoothness") or {}
         print(f"  final time {record['nominal']['final_time']:.2f} s, cost {record['nominal']['cost']:.2f}, "
-              f"clearance {record['min_clearance']:.3f} m")
+              f"clearance {record['min_clearance']:.3f} m"
+              + (f", input rate rms {smooth['input_rate_rms']:.3g} N/s, attitude reversals "
+                 f"{smooth.get('attitude_reversals', '-')}" if smooth else ""))
+    for attempt in record["attempts"]:
+        if attempt.get("status") != "solved" and attempt.get("reason"):
+            print(f"  attempt (route {attempt.get('route', '-')}, {attempt.get('stage', '-')}): "
+                  f"{attempt.get('ipopt_status', attempt['status'])}; {attempt['reason']}")
     loop = record.get("closed_loop")
     if loop:
         for kind, data in loop["kinds"].items():
@@ -927,6 +1001,19 @@ def build_parser() -> argparse.ArgumentParser:
     bench.add_argument("--repeats", type=int, help="calls (controller, default 2000) or runs per scenario "
                                                     "(plan, default 5)")
     bench.add_argument("--json", action="store_true", help="envelope: print the rows as JSON")
+    bench.add_argument("--family", choices=["forest", "gap", "corridor", "slalom", "window"],
+                       help="plan: generated scenarios of this family instead of files (see --count, --sigma)")
+    bench.add_argument("--count", type=int, help="plan --family: number of scenarios")
+    bench.add_argument("--sigma", type=float, default=1.0, help="plan --family: disturbance bound (default 1)")
+    bench.add_argument("--seed", type=int, default=0, help="plan --family: generator seed (default 0)")
+    bench.add_argument("--low", type=float, help="plan --family: lowest difficulty (as `scenarios generate`)")
+    bench.add_argument("--high", type=float, help="plan --family: highest difficulty")
+    bench.add_argument("--jobs", type=int, default=1, help="plan --family: worker processes (default 1)")
+    bench.add_argument("--closed-loop-runs", type=int, default=1,
+                       help="plan --family: closed-loop runs per disturbance kind of each solved plan (0 skips)")
+    bench.add_argument("--out", help="plan --family: write the rows and the summary here (JSON)")
+    bench.add_argument("--trust-unverified", action="store_true",
+                       help="plan --family: skip the re-check of the model's tube claim")
     bench.set_defaults(handler=cmd_benchmark)
 
     batch = commands.add_parser("batch", help="plan every scenario with every model (feasibility table)")
@@ -946,10 +1033,11 @@ def build_parser() -> argparse.ArgumentParser:
     scenarios_cmd = commands.add_parser("scenarios", help="scenario tools")
     scenario_verbs = scenarios_cmd.add_subparsers(dest="verb", metavar="VERB", required=True)
     generate = scenario_verbs.add_parser("generate", help="write generated scenarios of controlled difficulty")
-    generate.add_argument("--kind", required=True, choices=["gap", "forest", "corridor"])
+    generate.add_argument("--kind", required=True, choices=["gap", "forest", "corridor", "slalom", "window"])
     generate.add_argument("--count", type=int, required=True)
     generate.add_argument("--seed", type=int, default=0)
-    generate.add_argument("--low", type=float, help="easiest difficulty (gap/corridor: widest is --high)")
+    generate.add_argument("--low", type=float, help="lowest difficulty value: gap, corridor or window width or "
+                                                   "slalom opening (m; the narrowest), or the fewest trees")
     generate.add_argument("--high", type=float)
     generate.add_argument("--sigma", type=float, default=1.0, help="disturbance bound of the scenarios")
     generate.add_argument("--out", required=True)

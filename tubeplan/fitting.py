@@ -53,6 +53,19 @@ def lambda_candidates(config: TrainConfig) -> tuple[float, ...]:
                         | {round(0.5 * (config.lam + top), 6), round(top, 6)}))
 
 
+def continuum_consistency(model: Model, report: dict[str, Any], continuum) -> None:
+    """With a continuum certificate, sigma_c is that of its proven tubes (the sampled budget-0
+    tubes lie below them): the report's ``consistent_sigma`` is replaced accordingly."""
+    if continuum is None or not continuum.certified:
+        return
+    from tubeplan.certify.tubes import consistent_sigma
+
+    alphas = {name: tube["alpha"] for name, tube in continuum.claimed_tubes().items()}
+    report["consistent_sigma"] = consistent_sigma(model.system, alphas, report["error_box"],
+                                                  bool(report["clip_to_domain"]), float(model.sigma))
+    report["consistent_sigma"].update(budget=0.0, basis="the continuum certificate's tubes")
+
+
 def record_verification(model: Model, report: dict[str, Any], budget: float | None, continuum=None) -> None:
     """The verification, and the tubes the planner will use, into the model's record. With a
     continuum certificate the claim is its tubes at budget 0 (the sampled budget-0 row is only a
@@ -61,6 +74,7 @@ def record_verification(model: Model, report: dict[str, Any], budget: float | No
     if continuum is not None:
         model.record["tubes"] = continuum.claimed_tubes(report["q_not_negative_fraction"])
         model.record["tube_budget"] = 0.0
+        continuum_consistency(model, report, continuum)
         return
     if budget is None:
         budget = 0.0 if report["budget0"]["certified"] else STATISTICAL_BUDGET
@@ -93,7 +107,10 @@ def fit(
     if init is None and config.init_from and state is None:
         from tubeplan.certify.model_file import load_model
 
-        init = load_model(config.init_from)
+        loaded = load_model(config.init_from)
+        if not isinstance(loaded, LearnedModel):
+            raise ValueError(f"{config.init_from}: an RCCM-P model, whose networks cannot start a training")
+        init = loaded
     teacher = None
     if config.objective == "distill" and config.teacher:
         from tubeplan.certify.model_file import load_model
@@ -154,5 +171,6 @@ def _fit_rccm(config: RCCMConfig, verification: VerificationSettings, say: Calla
     if verification.continuum:
         continuum = certify_continuum(model, outputs=list(report["tubes"]), max_depth=verification.max_depth)
         report["continuum"] = continuum.as_dict()
+        continuum_consistency(model, report, continuum)
     record_verification(model, report, 0.0 if verification.budget is None else verification.budget, continuum)
     return model

@@ -40,10 +40,10 @@ class StageVerification(BaseModel):
 
     model_config = ConfigDict(extra="forbid")
 
-    samples: int = Field(1_000_000, ge=1)
-    falsifier_starts: int = Field(10_000, ge=0)
-    falsifier_iters: int = Field(50, ge=1)
-    budget: float | None = Field(None, ge=0, lt=1)
+    samples: int = Field(default=1_000_000, ge=1)
+    falsifier_starts: int = Field(default=10_000, ge=0)
+    falsifier_iters: int = Field(default=50, ge=1)
+    budget: float | None = Field(default=None, ge=0, lt=1)
     """Budget of the recorded tubes; None: budget 0 where a budget-0 tube exists, else 1%."""
 
 

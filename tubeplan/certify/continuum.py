@@ -29,7 +29,7 @@ import itertools
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 
@@ -134,7 +134,8 @@ def continuum_problem(model: Any) -> ContinuumProblem:
     """The problem of an RCCM-P model (:class:`tubeplan.certify.model_file.RCCMModel`)."""
     metric = getattr(model, "metric", None)
     basis = getattr(metric, "basis", None)
-    if not isinstance(basis, PolynomialBasis) or model.record.get("config", {}).get("method", "rccm") != "rccm":
+    if (metric is None or not isinstance(basis, PolynomialBasis)
+            or model.record.get("config", {}).get("method", "rccm") != "rccm"):
         raise ContinuumError("the continuum certificate applies to RCCM-P models (polynomial W and Y); "
                              f"got {type(model).__name__}")
     return build_continuum_problem(model.system, basis, metric.W_coefficients.numpy(), metric.Y_coefficients.numpy(),
@@ -264,6 +265,20 @@ def _pick(a: Number, index: list[int], axis: int, move_to: int) -> Number:
     return Interval(pick(lo), pick(hi)) if isinstance(a, Interval) else pick(lo)
 
 
+def _at_points(a: Number | None) -> np.ndarray:
+    """``a`` evaluated at points: a float array (an Interval or a missing part raises)."""
+    if not isinstance(a, np.ndarray):
+        raise TypeError(f"expected a float array (values at points), got {type(a).__name__}")
+    return a
+
+
+def _over_cells(a: Number | None) -> Interval:
+    """``a`` enclosed over cells: an Interval (anything else raises)."""
+    if not isinstance(a, Interval):
+        raise TypeError(f"expected an Interval (an enclosure over cells), got {type(a).__name__}")
+    return a
+
+
 def _assemble_c1(S: Number, Bw: Number, mu: float | None) -> Number:
     """[[S, Bw], [Bw^T, -mu I]] over batch axes (mu None: a derivative, whose corner block is 0)."""
     lo_S, hi_S = bounds(S)
@@ -285,7 +300,7 @@ def c1_matrix_points(problem: ContinuumProblem, x: np.ndarray, w: np.ndarray, mu
     x = np.asarray(x, dtype=float)
     parts = c1_parts(problem, [x[:, i] for i in problem.grid], x[:, list(problem.vertex)], np.asarray(w, float),
                      derivatives=False)
-    return _assemble_c1(parts.S, parts.Bw, mu)
+    return _at_points(_assemble_c1(parts.S, parts.Bw, mu))
 
 
 def metric_points(problem: ContinuumProblem, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -293,7 +308,7 @@ def metric_points(problem: ContinuumProblem, x: np.ndarray) -> tuple[np.ndarray,
     x = np.asarray(x, dtype=float)
     components, _ = _state_jets(problem, [x[:, i] for i in problem.grid], x[:, list(problem.vertex)], False)
     W, Y = _metric_jets(problem, components)
-    return W.value, Y.value
+    return _at_points(W.value), _at_points(Y.value)
 
 
 def c2_matrix_from_metric(W: Number, Y: Number, output: OutputMap, lam: float, alpha: float | None) -> Number:
@@ -330,10 +345,11 @@ def mu_requirement_points(problem: ContinuumProblem, x: np.ndarray, w: np.ndarra
     x = np.asarray(x, dtype=float)
     parts = c1_parts(problem, [x[:, i] for i in problem.grid], x[:, list(problem.vertex)], np.asarray(w, float),
                      derivatives=False)
-    S = 0.5 * (parts.S + np.swapaxes(parts.S, -1, -2))
+    S_x, Bw = _at_points(parts.S), _at_points(parts.Bw)
+    S = 0.5 * (S_x + np.swapaxes(S_x, -1, -2))
     negative = np.linalg.eigvalsh(S)[..., -1] < 0
     safe = np.where(negative[:, None, None], S, -np.eye(S.shape[-1]))
-    inner = np.swapaxes(parts.Bw, -1, -2) @ np.linalg.solve(-safe, parts.Bw)
+    inner = np.swapaxes(Bw, -1, -2) @ np.linalg.solve(-safe, Bw)
     mu = np.linalg.eigvalsh(0.5 * (inner + np.swapaxes(inner, -1, -2)))[..., -1]
     return np.where(negative, mu, np.inf)
 
@@ -427,9 +443,9 @@ def cell_bound_c1(problem: ContinuumProblem, lows: np.ndarray, highs: np.ndarray
     w[:, list(problem.w_vertex)] = vertex_values[:, nv:]
     at_centre = c1_parts(problem, list(centre.T), vertex_x, w)
     over_cell = c1_parts(problem, [Interval(lo, hi) for lo, hi in zip(lows.T, highs.T)], vertex_x, w)
-    C = _assemble_c1(at_centre.S, at_centre.Bw, mu)
-    dC = _assemble_c1(at_centre.dS, at_centre.dBw, None)
-    dC_cell = _assemble_c1(over_cell.dS, over_cell.dBw, None)
+    C = _at_points(_assemble_c1(at_centre.S, at_centre.Bw, mu))
+    dC = _at_points(_assemble_c1(_at_points(at_centre.dS), _at_points(at_centre.dBw), None))
+    dC_cell = _over_cells(_assemble_c1(_over_cells(over_cell.dS), _over_cells(over_cell.dBw), None))
     bound, affine, remainder = _mean_value_bound(C, dC, dC_cell, half, largest=True)
     centre_value = np.linalg.eigvalsh(0.5 * (C + np.swapaxes(C, -1, -2)))[..., -1]
     return CellBounds(bound, centre_value, affine, remainder)
@@ -452,9 +468,9 @@ def cell_bound_c2(problem: ContinuumProblem, lows: np.ndarray, highs: np.ndarray
     lows, highs, centre, half = _cell_arrays(problem, lows, highs)
     W_c, dW_c, Y_c, dY_c = _metric_parts(problem, list(centre.T))
     _, dW_i, _, dY_i = _metric_parts(problem, [Interval(lo, hi) for lo, hi in zip(lows.T, highs.T)])
-    C = c2_matrix_from_metric(W_c, Y_c, output, problem.lam, alpha)
-    dC = c2_matrix_from_metric(dW_c, dY_c, output, problem.lam, None)
-    dC_cell = c2_matrix_from_metric(dW_i, dY_i, output, problem.lam, None)
+    C = _at_points(c2_matrix_from_metric(W_c, Y_c, output, problem.lam, alpha))
+    dC = _at_points(c2_matrix_from_metric(dW_c, dY_c, output, problem.lam, None))
+    dC_cell = _over_cells(c2_matrix_from_metric(dW_i, dY_i, output, problem.lam, None))
     bound, affine, remainder = _mean_value_bound(C, dC, dC_cell, half, largest=False)
     return CellBounds(bound, np.linalg.eigvalsh(C)[..., 0], affine, remainder)
 
@@ -464,6 +480,7 @@ def cell_bound_w(problem: ContinuumProblem, lows: np.ndarray, highs: np.ndarray)
     lows, highs, centre, half = _cell_arrays(problem, lows, highs)
     W_c, dW_c, _, _ = _metric_parts(problem, list(centre.T))
     _, dW_i, _, _ = _metric_parts(problem, [Interval(lo, hi) for lo, hi in zip(lows.T, highs.T)])
+    W_c, dW_c, dW_i = _at_points(W_c), _at_points(dW_c), _over_cells(dW_i)
     bound, affine, remainder = _mean_value_bound(W_c, dW_c, dW_i, half, largest=False)
     return CellBounds(bound, np.linalg.eigvalsh(W_c)[..., 0], affine, remainder)
 
@@ -623,7 +640,9 @@ Evaluator = Callable[[np.ndarray, np.ndarray, np.ndarray], CellBounds]
 def partition_cells(problem: ContinuumProblem, cells: int | Sequence[int]) -> tuple[np.ndarray, np.ndarray]:
     """The uniform partition of the gridded box: ``cells`` per coordinate (or one count each)."""
     G = len(problem.grid)
-    counts = [int(cells)] * G if np.isscalar(cells) else [int(c) for c in cells]
+    # casts: numpy types np.isscalar as a TypeGuard (to numpy/complex/str scalars), which narrows
+    # neither branch to int or Sequence[int]
+    counts = [int(cast(int, cells))] * G if np.isscalar(cells) else [int(c) for c in cast(Sequence[int], cells)]
     if len(counts) != G or min(counts) < 1:
         raise ValueError(f"initial_cells: {G} positive counts expected, got {cells}")
     edges = [np.linspace(lo, hi, c + 1) for lo, hi, c in zip(problem.grid_low, problem.grid_high, counts)]
@@ -824,7 +843,9 @@ def certify_continuum(model: Any, outputs: list[str] | None = None, initial_cell
         tubes[name] = OutputTube(name, b, b_sampled, alpha, alpha * problem.sigma,
                                  report.certified and c1.certified and w_report.certified, report)
     certified = c1.certified and w_report.certified and all(t.report.certified for t in tubes.values())
-    settings = {"initial_cells": list(initial_cells) if not np.isscalar(initial_cells) else int(initial_cells),
+    # casts: np.isscalar's TypeGuard narrows neither branch (see partition_cells)
+    settings = {"initial_cells": list(cast(tuple, initial_cells)) if not np.isscalar(initial_cells)
+                else int(cast(int, initial_cells)),
                 "max_depth": max_depth, "sample_points": sample_points, "eps": list(eps),
                 "mu_given": mu, "mu_sampled_at": mu_where, "rounding_slack": ROUNDING_SLACK,
                 "max_evaluations": max_evaluations}

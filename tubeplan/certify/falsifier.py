@@ -271,7 +271,7 @@ def _output_quantity(model, samples: Samples, output_name: str) -> torch.Tensor:
     """b_i = lambda_max(Ccl W Ccl^T) / lambda without the dynamics (N,); differentiable."""
     system = model.system
     output = system.output(output_name)
-    gain = getattr(model, "gain", None)
+    gain = model.gain
     if gain is not None:
         K = gain(samples.x)
     else:
@@ -296,7 +296,7 @@ def evaluate_objective(model, samples: Samples, objective: str) -> tuple[torch.T
         value = torch.log(_output_quantity(model, samples, objective[2:]))
         return value, torch.full_like(value, float("nan"))
     terms = sample_terms(model.system, model.metric, model.controller, samples.x, samples.x_ref, samples.u_ref,
-                         samples.w, model.lam, gain=getattr(model, "gain", None))
+                         samples.w, model.lam, gain=model.gain)
     q_max = torch.linalg.eigvalsh(terms.Q)[..., -1]
     if objective == "q":
         return q_max, q_max
@@ -366,7 +366,7 @@ def _in_precision(model, dtype: torch.dtype):
     """A shallow copy of the model whose networks compute in ``dtype`` (the file's are float64)."""
     # An explicit gain (RCCM-P, polynomials) is cheap already and its basis mixes precisions
     # under jvp: it is searched in float64.
-    if dtype == torch.float64 or getattr(model, "gain", None) is not None:
+    if dtype == torch.float64 or model.gain is not None:
         return model
     search = copy.copy(model)
     search.metric = copy.deepcopy(model.metric).to(dtype)

@@ -133,9 +133,11 @@ class GeodesicController:
 
     def geodesic(self, x: np.ndarray, x_ref: np.ndarray, row: int = 0) -> tuple[np.ndarray, float]:
         """The NLP's solution for the geodesic from x_ref to x (coefficients, then v) and its energy."""
-        guess, multipliers = self._warm.get(row, (None, None))
-        if guess is None:
+        warm = self._warm.get(row)
+        if warm is None:
             guess, multipliers = self.straight_line(x_ref, x), np.zeros(len(self._lbg))
+        else:
+            guess, multipliers = warm
         solution = self._solver(x0=guess, lam_g0=multipliers, p=np.concatenate([x_ref, x]), lbg=self._lbg,
                                 ubg=self._ubg)
         self.stats.solves += 1

@@ -181,6 +181,8 @@ def _contains_periodic(lo: np.ndarray, hi: np.ndarray, phase: float) -> np.ndarr
 
 
 Number = Union[Interval, np.ndarray, float]
+Array = Interval | np.ndarray
+"""What the batched helpers below return: an Interval or a float array, never a bare float."""
 
 
 # ---- operations on Intervals or plain arrays alike ----------------------------------------------
@@ -196,19 +198,19 @@ def power(a: Number, exponent: int) -> Number:
     return a ** exponent if isinstance(a, Interval) else np.asarray(a, dtype=float) ** exponent
 
 
-def swap_last(a: Number) -> Number:
+def swap_last(a: Number) -> Array:
     """Matrix transpose of a batch (..., i, j) -> (..., j, i)."""
     return a.transpose() if isinstance(a, Interval) else np.swapaxes(a, -1, -2)
 
 
-def expand(a: Number, axis: int) -> Number:
+def expand(a: Number, axis: int) -> Array:
     """Insert a unit axis (np.expand_dims) in an Interval or an array."""
     if isinstance(a, Interval):
         return Interval(np.expand_dims(a.lo, axis), np.expand_dims(a.hi, axis))
     return np.expand_dims(np.asarray(a, dtype=float), axis)
 
 
-def einsum_const(subscripts: str, a: Number, constant: np.ndarray) -> Number:
+def einsum_const(subscripts: str, a: Number, constant: np.ndarray) -> Array:
     """``np.einsum(subscripts, a, constant)`` with a fixed real array: the exact enclosure of a
     linear map of an Interval is mid -> map(mid), rad -> |map|(rad)."""
     constant = np.asarray(constant, dtype=float)
@@ -218,7 +220,7 @@ def einsum_const(subscripts: str, a: Number, constant: np.ndarray) -> Number:
     return np.einsum(subscripts, np.asarray(a, dtype=float), constant)
 
 
-def stack(items: Sequence[Number], axis: int = 0) -> Number:
+def stack(items: Sequence[Number], axis: int = 0) -> Array:
     """Stack Intervals (any mixed with arrays become degenerate Intervals) or plain arrays."""
     if any(isinstance(item, Interval) for item in items):
         parts = [item if isinstance(item, Interval) else Interval(item) for item in items]
@@ -230,7 +232,7 @@ def stack(items: Sequence[Number], axis: int = 0) -> Number:
     return np.stack([np.broadcast_to(a, shape) for a in arrays], axis=axis)
 
 
-def zeros_like_number(a: Number, shape: tuple[int, ...]) -> Number:
+def zeros_like_number(a: Number, shape: tuple[int, ...]) -> Array:
     """Zeros of ``shape``, an Interval when ``a`` is one."""
     return Interval(np.zeros(shape)) if isinstance(a, Interval) else np.zeros(shape)
 

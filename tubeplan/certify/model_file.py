@@ -10,7 +10,8 @@ import hashlib
 import json
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from collections.abc import Callable
+from typing import Any, ClassVar, Protocol, runtime_checkable
 
 import numpy as np
 import torch
@@ -43,6 +44,31 @@ def tensors_digest(tensors: dict[str, torch.Tensor]) -> str:
     return digest.hexdigest()
 
 
+@runtime_checkable
+class Model(Protocol):
+    """What the verifier, the planner, the simulator and the attack read from a model, whichever
+    kind it is: the system (over its certified domain), the certified rate and disturbance bound,
+    the recorded tubes and record, the metric W(x), the batched torch controller, a fast numpy
+    controller for control loops, and ``gain``: the explicit differential gain K(x) of an
+    RCCM-P model, or None where the gain is the controller's Jacobian (learned models)."""
+
+    system: ControlAffineSystem
+    lam: float
+    sigma: float
+    record: dict[str, Any]
+    tensors_sha256: str | None
+    gain: Callable[[torch.Tensor], torch.Tensor] | None
+
+    @property
+    def tubes(self) -> dict[str, dict[str, Any]]: ...
+
+    def W(self, x: torch.Tensor) -> torch.Tensor: ...
+
+    def u(self, x: torch.Tensor, x_ref: torch.Tensor, u_ref: torch.Tensor) -> torch.Tensor: ...
+
+    def numpy_controller(self) -> Callable[[np.ndarray, np.ndarray, np.ndarray], np.ndarray]: ...
+
+
 @dataclass
 class LearnedModel:
     """A trained controller and dual metric with their certificate.
@@ -60,6 +86,8 @@ class LearnedModel:
     record: dict[str, Any] = field(default_factory=dict)
     tensors_sha256: str | None = None
     """The digest of the tensors as loaded (None for a model built in memory)."""
+    gain: ClassVar[None] = None
+    """No explicit differential gain: the certificate uses the controller's Jacobian."""
 
     @property
     def tubes(self) -> dict[str, dict[str, Any]]:
@@ -162,7 +190,7 @@ def save_model(path: str | Path, model: LearnedModel | RCCMModel) -> None:
     atomic_write_bytes(path, save_tensors(tensors, metadata={"tubeplan": json.dumps(record, allow_nan=True)}))
 
 
-def load_model(path: str | Path, trust_unverified: bool = False) -> LearnedModel:
+def load_model(path: str | Path, trust_unverified: bool = False) -> LearnedModel | RCCMModel:
     """Read a model file; a missing, truncated or foreign file raises :class:`ModelFileError`,
     and so do tensors that do not match the digest recorded when the file was verified
     (edited or corrupted weights) unless ``trust_unverified``."""

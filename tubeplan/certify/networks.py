@@ -55,6 +55,12 @@ class MetricStructure:
 class DualMetric(nn.Module):
     """W(x) = L L^T + w_lb I.  forward: (..., n) -> (..., n, n), symmetric, >= w_lb I."""
 
+    # buffers, registered in __init__
+    order: torch.Tensor
+    inverse_order: torch.Tensor
+    unactuated_index: torch.Tensor
+    full_index: torch.Tensor
+
     def __init__(self, system: ControlAffineSystem, w_lb: float = 0.1, hidden: tuple[int, ...] = (128, 128),
                  unactuated_only: bool = False) -> None:
         super().__init__()
@@ -94,6 +100,9 @@ class DualMetric(nn.Module):
 class TrackingController(nn.Module):
     """u = u* + phi2 tanh(phi1 (x - x*)); phi1: (c, n), phi2: (m, c), both networks of
     (dynamics states of x, x - x*).  forward: x, x_ref (..., n), u_ref (..., m) -> (..., m)."""
+
+    # buffer, registered in __init__
+    state_index: torch.Tensor
 
     def __init__(self, system: ControlAffineSystem, hidden: tuple[int, ...] = (128, 128), width: int | None = None) -> None:
         super().__init__()

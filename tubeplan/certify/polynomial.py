@@ -10,11 +10,14 @@ from __future__ import annotations
 
 import itertools
 from dataclasses import dataclass
+from typing import TypeVar
 
 import casadi as ca
 import numpy as np
 import torch
 from torch import nn
+
+_Symbolic = TypeVar("_Symbolic", ca.SX, ca.MX)
 
 
 @dataclass(frozen=True)
@@ -76,14 +79,16 @@ class PolynomialBasis:
                 powers.append(powers[-1] * s)
             stacked = torch.stack(powers, dim=-1)[..., torch.as_tensor(self.exponents[:, j])]
             out = stacked if out is None else out * stacked
+        if out is None:
+            raise ValueError("PolynomialBasis.torch_values: the basis has no metric states")
         return out
 
-    def casadi_values(self, x: ca.SX | ca.MX) -> list:
+    def casadi_values(self, x: _Symbolic) -> list:
         """CasADi column (n, 1) -> list of K scalar expressions."""
         s = [(x[i] - c) / h for i, c, h in zip(self.states, self.centre, self.half_width)]
         out = []
         for row in self.exponents:
-            term = 1
+            term: float | _Symbolic = 1
             for sj, k in zip(s, row):
                 for _ in range(int(k)):
                     term = term * sj
@@ -100,6 +105,10 @@ class PolynomialMetric(nn.Module):
 
     forward: (..., n) -> (..., n, n); gain: (..., n) -> (..., m, n).
     """
+
+    # buffers, registered in __init__
+    W_coefficients: torch.Tensor
+    Y_coefficients: torch.Tensor
 
     def __init__(self, basis: PolynomialBasis, W_coefficients: torch.Tensor, Y_coefficients: torch.Tensor) -> None:
         super().__init__()

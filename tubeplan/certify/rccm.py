@@ -163,6 +163,8 @@ def classify_coordinates(system: ControlAffineSystem, basis: PolynomialBasis, si
     """Grid the states where C1d is not affine (and those W depends on), take the vertices of the
     others it depends on, and the centre of those it does not."""
     defects = coordinate_defects(system, basis, sigma, lam)
+    w_vertex: list[int]
+    w_unused: list[int]
     grid, vertex, w_vertex, w_unused = [], [], [], []
     for (kind, index), (defect, change) in defects.items():
         if kind == "x":

@@ -23,7 +23,7 @@ import copy
 import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Literal
+from typing import TYPE_CHECKING, Literal
 
 import numpy as np
 import torch
@@ -43,6 +43,9 @@ from tubeplan.certify.networks import DualMetric, TrackingController
 from tubeplan.certify.tubes import Samples, draw_samples
 from tubeplan.systems import get_system
 from tubeplan.systems.base import ControlAffineSystem
+
+if TYPE_CHECKING:
+    from tubeplan.certify.model_file import RCCMModel
 
 
 class TrainConfig(BaseModel):
@@ -140,8 +143,8 @@ class TrainConfig(BaseModel):
     metric, so that Wdot does not involve the controller."""
     teacher: str | None = None
     """Distill objective: a model with an explicit differential gain (an RCCM-P model file) whose
-    metric W(x) (rescaled so that it clears w_lb) and gain K(x) = Y W^-1 the networks are fitted
-    to: a start at the SDP's frontier that the tail objective then refines under the learned
+    metric W(x) (rescaled so that it clears w_lb; the error is measured in the teacher's own metric,
+    ||W_t^-1/2 W W_t^-1/2 - I||) and gain K(x) = Y W^-1 the networks are fitted to: a start at the SDP's frontier that the tail objective then refines under the learned
     model's own conditions (the caller passes the loaded model to ``train``)."""
     init_from: str | None = None
     """A model file whose networks start the training (same sizes), e.g. an NN-CCM model: a
@@ -182,7 +185,7 @@ class TrainingState:
     """Violating samples added to the training set so far (kept in checkpoints)."""
     replay: Samples | None = None
     """The falsifier's counterexamples, the newest ``replay_size`` (kept in checkpoints)."""
-    teacher: tuple[object, float] | None = None
+    teacher: tuple[RCCMModel, float] | None = None
     """Distill objective: the teacher model and the scale of its metric (not checkpointed)."""
 
 
@@ -256,15 +259,22 @@ def batch_loss(config: TrainConfig, system: ControlAffineSystem, state: Training
                  "w_max": float(w_max.detach().max()),
                  "c3_viol": float((c3_max.detach() >= 0).float().mean()), "loss": float(loss.detach())}
         return loss, stats
+    mu: torch.Tensor | float  # a tensor when trained, else 1.0
     if config.objective == "distill":
         if state.teacher is None:
             raise ValueError("the distill objective needs a teacher model (config.teacher)")
         teacher, scale = state.teacher
         with torch.no_grad():
             x64 = batch.x.double()
-            W_target = (scale * teacher.W(x64)).to(terms.W.dtype)
+            W_target = scale * teacher.W(x64)
+            values, vectors = torch.linalg.eigh(W_target)
+            # W^-1/2 of the teacher: the metric's own geometry, where its small directions (which
+            # set M = W^-1, hence Q) count as much as the large ones
+            root_inverse = (vectors * values.rsqrt().unsqueeze(-2)) @ vectors.transpose(-1, -2)
+            root_inverse = root_inverse.to(terms.W.dtype)
             K_target = teacher.gain(x64).to(terms.K.dtype)
-        w_error = (terms.W - W_target).square().sum((-1, -2)) / W_target.square().sum((-1, -2))
+        eye = torch.eye(system.n, dtype=terms.W.dtype)
+        w_error = (root_inverse @ terms.W @ root_inverse - eye).square().sum((-1, -2)) / system.n
         k_error = (terms.K - K_target).square().sum((-1, -2)) / (1.0 + K_target.square().sum((-1, -2)))
         loss = w_error.mean() + k_error.mean() + c4_penalty
         c1_max = _largest_eigenvalues(terms.Q.detach())
@@ -375,6 +385,7 @@ class _NetworksUnderTraining:
     controller: TrackingController
     lam: float
     sigma: float
+    gain = None  # the certificate uses the controller's Jacobian, as for a learned model
 
 
 def _training_domain(config: TrainConfig, system: ControlAffineSystem):

@@ -229,7 +229,8 @@ def consistent_sigma(system: ControlAffineSystem, alphas: dict[str, float], erro
         return {system.state_names[i]: float(half[i] - float(alphas.get(system.state_names[i], np.inf)) * at)
                 for i in system.dynamics_states}
 
-    return {"sigma_c": sigma_c, "binding": binding if limits and limits[binding] < sigma else "the certified sigma",
+    return {"sigma_c": sigma_c,
+            "binding": binding if binding is not None and limits[binding] < sigma else "the certified sigma",
             "limits": {k: float(v) for k, v in limits.items()}, "envelope_at_sigma_c": envelope(sigma_c),
             "envelope_at_sigma": envelope(sigma), "keep": keep}
 

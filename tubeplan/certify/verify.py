@@ -45,7 +45,7 @@ def _terms_in_chunks(model, samples: Samples, lam: float, chunk: int = 4096):
         part = samples.subset(slice(start, start + chunk))
         with torch.enable_grad():
             terms = sample_terms(model.system, model.metric, model.controller, part.x, part.x_ref, part.u_ref,
-                                 part.w, lam, gain=getattr(model, "gain", None))
+                                 part.w, lam, gain=model.gain)
         parts.append(_detached(terms))
     return SampleTerms(*(torch.cat([getattr(p, name) for p in parts]) for name in
                          ("u", "K", "A", "B", "Bw", "W", "M", "Wdot", "Q")))
@@ -65,7 +65,7 @@ def requirements_in_chunks(model, samples: Samples, lams: tuple[float, ...], out
     system = model.system
     by_lam: dict[float, list[Requirements]] = {lam: [] for lam in lams}
     m_scale, c3_max, c4_max = [], [], []
-    gain = getattr(model, "gain", None)
+    gain = model.gain
     for start in range(0, len(samples), chunk):
         part = samples.subset(slice(start, start + chunk))
         with torch.enable_grad():
@@ -172,7 +172,7 @@ def verify(
     width = system.X.high - system.X.low
     # A gain that depends on x alone (RCCM-P) makes the conditions independent of x*: then
     # every pair is covered once x ranges over X, whatever the box of x - x*.
-    reference_free = getattr(model, "gain", None) is not None and clip
+    reference_free = model.gain is not None and clip
     covered = {s: bool(reference_free or r <= error[system.state_index(s)]
                        or (clip and error[system.state_index(s)] >= width[system.state_index(s)]))
                for s, r in state_radii.items()}
@@ -203,7 +203,7 @@ def verify(
         "points": len(certificate_req),
     }
     return {
-        "gain": "explicit" if getattr(model, "gain", None) is not None else "autograd",
+        "gain": "explicit" if model.gain is not None else "autograd",
         "ccm": report_ccm,
         "lipschitz_grid": lipschitz_report(model, samples=min(samples, 2000), seed=seed),
         "samples": samples,

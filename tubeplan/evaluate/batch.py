@@ -9,7 +9,9 @@ kind, difficulty (from generated scenarios), expect, seed_s, solve_s, check_s, p
 (stage timings in seconds), final_time, cost, min_clearance (nominal path to the true
 obstacles, m), position_tube, input_tube (radii used), max_position_deviation,
 max_input_deviation (closed loop, worst over all runs), tube_exits, collisions, domain_exits
-(counts of closed-loop runs), closed_loop_runs.
+(counts of closed-loop runs), closed_loop_runs, proof (what proves an ``infeasible`` row:
+empty, start, goal, separated, narrow or time), knots (of the solved or last route), solves (Ipopt
+solves over all routes and stages).
 """
 
 from __future__ import annotations
@@ -35,7 +37,7 @@ COLUMNS = [
     "scenario", "scenario_file", "model", "model_file", "status", "reason", "kind", "difficulty", "expect",
     "seed_s", "solve_s", "check_s", "planning_s", "final_time", "cost", "min_clearance", "position_tube",
     "input_tube", "max_position_deviation", "max_input_deviation", "tube_exits", "collisions", "domain_exits",
-    "closed_loop_runs",
+    "closed_loop_runs", "proof", "knots", "solves",
 ]
 
 
@@ -136,7 +138,8 @@ def run_pair(scenario_file: str, model_file: str, closed_loop_runs: int | None, 
         status=record["status"], reason=record["reason"], seed_s=timings.get("seed"), solve_s=timings.get("solve"),
         check_s=timings.get("check"), planning_s=timings.get("planning_total"),
         min_clearance=record["min_clearance"], position_tube=record["tubes"]["position"],
-        input_tube=record["tubes"]["input"],
+        input_tube=record["tubes"]["input"], proof=record.get("proof"),
+        knots=(record.get("horizon") or {}).get("knots"), solves=len(record["attempts"]),
     )
     if record["nominal"]:
         row.update(final_time=record["nominal"]["final_time"], cost=record["nominal"]["cost"])

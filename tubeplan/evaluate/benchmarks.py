@@ -44,7 +44,7 @@ def controller_cost(models: dict[str, Any], repeats: int = 2000, seed: int = 0, 
     laws = {name: model.numpy_controller() for name, model in models.items()}
     timings: dict[str, list[float]] = {name: [] for name in laws}
     torch_models = {name: m for name, m in models.items() if isinstance(getattr(m, "controller", None), torch.nn.Module)
-                    and not hasattr(m, "gain")}
+                    and m.gain is None}
     timings |= {f"{name} (torch)": [] for name in torch_models}
     sessions, unavailable = _onnx_sessions(torch_models)
     timings |= {f"{name} (onnx)": [] for name in sessions}
@@ -128,3 +128,154 @@ def planning_time(scenario_paths: list[Path], model, model_path: Path, repeats: 
                      "median_s": statistics.median(totals), "min_s": min(totals), "max_s": max(totals),
                      **{f"{k}_median_s": statistics.median(v) for k, v in stages.items()}})
     return rows
+
+
+PLAN_FAMILY_COLUMNS = [
+    "scenario", "difficulty", "connected", "proof", "status", "reason", "planning_s", "planning_cpu_s", "final_time",
+    "knots",
+    "solves", "iterations", "max_position_deviation", "position_tube", "max_input_deviation", "input_tube",
+    "tube_exits", "collisions", "domain_exits", "closed_loop_runs",
+]
+"""One row per generated scenario of ``tubeplan benchmark plan --family`` (see :func:`plan_family`)."""
+
+
+def _plan_family_row(data: dict[str, Any], model_file: str, closed_loop_runs: int, trust_unverified: bool
+                     ) -> dict[str, Any]:
+    """Plan one generated scenario (plain data) and summarise it as a row; never raises.
+
+    ``planning_s`` runs from the scenario data to the checked trajectory: validation, tubes, the
+    geometry check, OMPL, Ipopt and the dense check (no closed loop, no file I/O), in wall-clock
+    seconds; ``planning_cpu_s`` is the worker's CPU time over the same span (the planner's budget
+    is CPU time: on a machine shared with other jobs the wall clock runs faster than it).
+    ``connected`` is decided apart from the planner: start and goal fit their tubes and the free
+    space, inflated by the tube, the vehicle radius and the clearance margin, connects them."""
+    import torch
+
+    from tubeplan.evaluate.batch import _cached_model
+    from tubeplan.evaluate.plan_run import closed_loop_check, tubes_from_model
+    from tubeplan.planning.freespace import analyse_free_space
+    from tubeplan.planning.scenario import ScenarioError, check_geometry, parse_scenario
+    from tubeplan.planning.trajectory import plan_trajectory
+
+    torch.set_num_threads(1)
+    row: dict[str, Any] = {column: None for column in PLAN_FAMILY_COLUMNS}
+    row.update(scenario=data.get("name"), difficulty=(data.get("generator") or {}).get("difficulty"))
+    try:
+        model = _cached_model(model_file, trust_unverified)
+        started, started_cpu = time.perf_counter(), time.process_time()
+        scenario = parse_scenario(data, str(data.get("name")))
+        tubes = tubes_from_model(model, scenario.sigma, scenario.name)
+        inflation = tubes.position + scenario.vehicle_radius
+        try:
+            check_geometry(scenario, inflation, scenario.name)
+        except ScenarioError as error:  # an end's tube does not fit: not connected, an input error
+            row.update(connected=False, proof="end", status="invalid_input", reason=str(error),
+                       planning_s=time.perf_counter() - started, planning_cpu_s=time.process_time() - started_cpu)
+            return row
+        plan = plan_trajectory(model.system, scenario, tubes)
+        row["planning_s"] = time.perf_counter() - started
+        row["planning_cpu_s"] = time.process_time() - started_cpu
+        space = analyse_free_space(scenario, inflation, scenario.planner.clearance_margin)
+        row.update(connected=space.connected, proof=space.proof, status=plan.status, reason=plan.reason,
+                   final_time=plan.final_time, knots=plan.horizon.get("knots"), solves=len(plan.attempts),
+                   iterations=sum(a.get("iterations", 0) for a in plan.attempts),
+                   position_tube=tubes.position, input_tube=tubes.input)
+        if plan.solved and closed_loop_runs > 0:
+            flown = scenario.model_copy(update={"closed_loop": scenario.closed_loop.model_copy(
+                update={"runs": closed_loop_runs})})
+            loop = closed_loop_check(model, flown, plan, tubes, keep_runs=0)
+            if loop.get("diverged"):
+                row.update(status="closed_loop_diverged", reason=loop["reason"])
+                return row
+            kinds = loop["kinds"].values()
+            row.update(max_position_deviation=max(k["max_position_deviation"] for k in kinds),
+                       max_input_deviation=max(k["max_input_deviation"] for k in kinds),
+                       tube_exits=sum(max(k["position_tube_exits"], k["input_tube_exits"]) for k in kinds),
+                       collisions=loop["collisions"], domain_exits=loop["domain_exits"],
+                       closed_loop_runs=closed_loop_runs * len(loop["kinds"]))
+    except Exception as error:  # noqa: BLE001 - a crash in one scenario is a row, not the end of the run
+        row.update(status="crashed", reason=f"{type(error).__name__}: {error}")
+    return row
+
+
+def _quantile(values: list[float], q: float) -> float | None:
+    return float(np.quantile(values, q)) if values else None
+
+
+def summarise_plan_family(rows: list[dict[str, Any]]) -> dict[str, Any]:
+    """The benchmark's figures: the solved fraction among the connected scenarios, the planning
+    time median and p90 of the solved plans (wall clock and CPU) and of the failures, the failures
+    by status (with up to three reasons each), and the closed-loop checks of the solved plans."""
+    connected = [row for row in rows if row["connected"]]
+    solved = [row for row in connected if row["status"] == "solved"]
+    failed = [row for row in rows if row["status"] != "solved"]
+    times = [row["planning_s"] for row in solved if row["planning_s"] is not None]
+    cpu_times = [row["planning_cpu_s"] for row in solved if row.get("planning_cpu_s") is not None]
+    failure_times = [row["planning_s"] for row in failed if row["planning_s"] is not None]
+    failure_cpu = [row["planning_cpu_s"] for row in failed if row.get("planning_cpu_s") is not None]
+    by_status: dict[str, dict[str, Any]] = {}
+    for row in failed:
+        entry = by_status.setdefault(row["status"], {"count": 0, "connected": 0, "reasons": []})
+        entry["count"] += 1
+        entry["connected"] += int(bool(row["connected"]))
+        if len(entry["reasons"]) < 3:
+            entry["reasons"].append(f"{row['scenario']}: {row['reason']}")
+    flown = [row for row in solved if row["closed_loop_runs"]]
+    return {
+        "scenarios": len(rows), "connected": len(connected), "solved": len(solved),
+        "solved_fraction": len(solved) / len(connected) if connected else None,
+        "planning_median_s": statistics.median(times) if times else None,
+        "planning_p90_s": _quantile(times, 0.9),
+        "planning_cpu_median_s": statistics.median(cpu_times) if cpu_times else None,
+        "planning_cpu_p90_s": _quantile(cpu_times, 0.9),
+        "failures": len(failed),
+        "failure_median_s": statistics.median(failure_times) if failure_times else None,
+        "failure_max_s": max(failure_times) if failure_times else None,
+        "failure_cpu_max_s": max(failure_cpu) if failure_cpu else None,
+        "failures_by_status": by_status,
+        "closed_loop": {"plans": len(flown), "runs": sum(row["closed_loop_runs"] for row in flown),
+                        "tube_exits": sum(row["tube_exits"] or 0 for row in flown),
+                        "collisions": sum(row["collisions"] or 0 for row in flown),
+                        "domain_exits": sum(row["domain_exits"] or 0 for row in flown)},
+    }
+
+
+def plan_family(family: str, count: int, sigma: float, model_file: Path, jobs: int = 1, seed: int = 0,
+                closed_loop_runs: int = 1, trust_unverified: bool = False, low: float | None = None,
+                high: float | None = None, progress=None) -> dict[str, Any]:
+    """Generate ``count`` scenarios of ``family`` at ``sigma`` (``tubeplan.planning.generate``),
+    plan each with the model in ``jobs`` worker processes, fly each solved plan in closed loop
+    (``closed_loop_runs`` runs per disturbance kind; 0 skips it), and return the rows and their
+    summary (:func:`summarise_plan_family`).  ``progress(row)`` is called as rows arrive."""
+    from concurrent.futures import ProcessPoolExecutor
+    from multiprocessing import get_context
+
+    from tubeplan.evaluate.batch import _warm_claim_cache
+    from tubeplan.planning.generate import generate
+
+    scenarios = generate(family, count, seed, low, high, sigma=sigma)
+    model_file = str(Path(model_file).resolve())
+    if not trust_unverified:
+        _warm_claim_cache([model_file])  # once here, so the workers read the checked claim from the cache
+    arguments = (model_file, closed_loop_runs, trust_unverified)
+    rows: list[dict[str, Any]] = []
+    if jobs <= 1:
+        for data in scenarios:
+            rows.append(_plan_family_row(data, *arguments))
+            if progress:
+                progress(rows[-1])
+    else:
+        with ProcessPoolExecutor(max_workers=jobs, mp_context=get_context("spawn")) as pool:
+            futures = [pool.submit(_plan_family_row, data, *arguments) for data in scenarios]
+            for data, future in zip(scenarios, futures):
+                try:
+                    row = future.result()
+                except Exception as error:  # the worker process itself died
+                    row = {column: None for column in PLAN_FAMILY_COLUMNS}
+                    row.update(scenario=data["name"], status="crashed", reason=f"worker failed: {error}")
+                rows.append(row)
+                if progress:
+                    progress(row)
+    return {"family": family, "count": count, "sigma": sigma, "model": model_file, "jobs": jobs, "seed": seed,
+            "closed_loop_runs_per_kind": closed_loop_runs, "columns": PLAN_FAMILY_COLUMNS, "rows": rows,
+            "summary": summarise_plan_family(rows)}

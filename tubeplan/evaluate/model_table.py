@@ -214,7 +214,7 @@ def _recorded_cell(record: dict[str, Any]) -> str:
     tubes = record.get("tubes", {})
     values = [_number(tubes[o]["alpha"], keep_zeros=True) for o in ("position", "input") if o in tubes]
     budget = float(record.get("tube_budget", 0.01))
-    first = next(iter(tubes.values()), {})
+    first: dict[str, Any] = next(iter(tubes.values()), {})
     if budget == 0:
         kind = "0, continuum" if str(first.get("basis", "")).startswith("continuum") else "0"
     else:

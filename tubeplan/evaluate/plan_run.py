@@ -1,13 +1,19 @@
 """Scenario -> tubes -> plan -> closed-loop check -> plain-data plan record.
 
 The plan record (JSON) has: ``scenario`` (the validated scenario), ``model`` (path, method,
-tubes used), ``status``, ``reason``, ``timings`` (seed, solve, check, total planning, closed
-loop; seconds), ``nominal`` (t, x, u, final_time, cost, substeps), ``bounds`` (the tightened
-limits), ``domain_notes``, ``min_clearance``, ``attempts``, ``seed_path``, ``closed_loop``
-(per disturbance kind: runs, max position and input deviation against the tubes, tube exits,
-collisions with the true obstacles, domain exits (also per dynamics state), the largest
-deviation of each dynamics state, and the trajectories of a few runs) and
-``provenance``.
+tubes used), ``status``, ``reason``, ``proof`` (for ``infeasible``: ``empty``, ``start``,
+``goal``, ``separated`` or ``narrow``), ``timings`` (seed, solve, check, total planning, closed
+loop; seconds), ``horizon`` (estimated_duration, time_cap, knots, knots_chosen_by),
+``nominal`` (t, x, u, final_time, cost, substeps), ``smoothness`` (input_rate_rms,
+input_rate_max, attitude_reversals), ``bounds`` (the tightened limits), ``domain_notes``,
+``min_clearance``, ``attempts`` (one per Ipopt solve: route, stage, inflation, margin, Ipopt's
+status, iterations, seconds, the binding constraints of a failed one), ``seed_path``,
+``planning_adapter`` (which states are the position, attitude, body velocity and attitude
+rate), ``closed_loop`` (per disturbance kind: runs, max position and input deviation against
+the tubes, tube exits, collisions with the true obstacles, domain exits (also per dynamics
+state), the largest deviation of each dynamics state, and the trajectories of a few runs) and
+``provenance``.  A closed loop that diverges (a state not finite, or a thousand times beyond X or
+the workspace) gives the status ``closed_loop_diverged`` and no deviation figures.
 """
 
 from __future__ import annotations
@@ -20,6 +26,7 @@ import numpy as np
 import shapely
 
 from tubeplan.io import MODELS_DIR, PROJECT_ROOT
+from tubeplan.planning.adapter import PlanningAdapterError, planning_adapter
 from tubeplan.planning.scenario import Scenario, ScenarioError, check_geometry
 from tubeplan.planning.trajectory import PlanResult, PlanningTubes, dense_states, plan_trajectory
 from tubeplan.provenance import provenance
@@ -108,6 +115,27 @@ def plan_certification(model, sigma: float, domain_notes: list[str]) -> dict[str
     return out
 
 
+DIVERGENCE_FACTOR = 1e3
+"""A closed-loop run whose dynamics state leaves X, or whose position leaves the workspace, by more
+than this many times their size has diverged: its deviations are not figures, only a failure."""
+
+
+def _diverged_runs(system, scenario: Scenario, x: np.ndarray, position_rows: list[int]) -> np.ndarray:
+    """Indices of the runs (x: (runs, steps, n)) that stopped being finite or went absurdly far."""
+    flat = x.reshape(x.shape[0], -1, x.shape[-1])
+    bad = ~np.all(np.isfinite(flat), axis=(1, 2))
+    with np.errstate(invalid="ignore", over="ignore"):
+        dynamics = list(system.dynamics_states)
+        size = np.maximum(system.X.high[dynamics] - system.X.low[dynamics], 1e-9)
+        centre = 0.5 * (system.X.high[dynamics] + system.X.low[dynamics])
+        bad |= np.any(np.abs(flat[..., dynamics] - centre) > DIVERGENCE_FACTOR * size, axis=(1, 2))
+        ws = scenario.workspace
+        extent = np.array([ws.x[1] - ws.x[0], ws.z[1] - ws.z[0]])
+        middle = np.array([0.5 * (ws.x[0] + ws.x[1]), 0.5 * (ws.z[0] + ws.z[1])])
+        bad |= np.any(np.abs(flat[..., position_rows] - middle) > DIVERGENCE_FACTOR * extent, axis=(1, 2))
+    return np.flatnonzero(bad)
+
+
 def closed_loop_check(model, scenario: Scenario, plan: PlanResult, tubes: PlanningTubes, keep_runs: int = 3
                       ) -> dict[str, Any]:
     """Fly the plan with the model's controller under each disturbance kind."""
@@ -142,9 +170,19 @@ def closed_loop_check(model, scenario: Scenario, plan: PlanResult, tubes: Planni
         return np.concatenate([kinds[name](t, x[i * runs:(i + 1) * runs]) for i, name in enumerate(names)])
 
     everything = simulate(system, controller, nominal, stacked, plan.final_time, dt, runs=runs * len(names))
+    position_rows = list(planning_adapter(system).position)
+    diverged = _diverged_runs(system, scenario, everything.x, position_rows)
+    if len(diverged):
+        # a diverged run: no figure of the deviations means anything, so say it instead
+        bad = diverged
+        return {"runs_per_kind": runs, "dt": dt, "diverged": True, "kinds": {},
+                "reason": f"{len(bad)} of {runs * len(names)} closed-loop runs diverged (a state not finite, or "
+                          f"{DIVERGENCE_FACTOR:g} times beyond X or the workspace) "
+                          f"(first: {names[int(bad[0]) // max(runs, 1)]} run {int(bad[0]) % max(runs, 1)}) at "
+                          f"dt {dt:.3g} s", "all_inside_tubes": False, "collisions": 0, "domain_exits": 0}
     all_position = everything.max_deviation(system.output("position"))
     all_inputs = everything.max_deviation(system.output("input"))
-    points = shapely.points(everything.x[..., :2].reshape(-1, 2))
+    points = shapely.points(everything.x[..., position_rows].reshape(-1, 2))
     all_distance = (shapely.distance(obstacles, points).reshape(runs * len(names), -1).min(axis=1)
                     if not obstacles.is_empty else np.full(runs * len(names), np.inf))
     all_inside = everything.inside_box(system.X, system.dynamics_states)
@@ -172,9 +210,11 @@ def closed_loop_check(model, scenario: Scenario, plan: PlanResult, tubes: Planni
             "domain_exits_by_state": {name: int(np.sum(~inside[part])) for name, inside in state_inside.items()},
             "max_state_deviation": {name: float(d[part].max()) for name, d in state_deviation.items()},
             "input_limit_exits": int(np.sum(~all_inputs_inside[part])),
-            "trajectories": x_part[:keep_runs, np.unique(np.r_[0:steps:max(1, steps // 400), steps]), :2].tolist(),
+            "trajectories": x_part[:keep_runs, np.unique(np.r_[0:steps:max(1, steps // 400), steps])][
+                ..., position_rows].tolist(),
         }
     kinds_report = report["kinds"].values()
+    report["diverged"] = False
     report["all_inside_tubes"] = all(k["position_tube_exits"] == 0 and k["input_tube_exits"] == 0 for k in kinds_report)
     report["collisions"] = sum(k["collisions"] for k in kinds_report)
     report["domain_exits"] = sum(k["domain_exits"] for k in kinds_report)
@@ -182,7 +222,16 @@ def closed_loop_check(model, scenario: Scenario, plan: PlanResult, tubes: Planni
 
 
 def run_plan(scenario: Scenario, model, model_path: Path, source: str, closed_loop: bool = True) -> dict[str, Any]:
-    """Plan one scenario with one model and return the plan record (plain data)."""
+    """Plan one scenario with one model and return the plan record (plain data).  The model's
+    system must be one the planner can plan (a planning adapter): an input error otherwise."""
+    try:
+        adapter = planning_adapter(model.system)
+    except PlanningAdapterError as error:
+        raise ScenarioError(f"{source}: the model's system cannot be planned: {error}") from None
+    for field, endpoint in (("start", scenario.start), ("goal", scenario.goal)):
+        if endpoint.state is not None and len(endpoint.state) != model.system.n:
+            raise ScenarioError(f"{source}: field '{field}.state': {len(endpoint.state)} entries, but the model's "
+                                f"system {model.system.name} has {model.system.n} states")
     tubes = tubes_from_model(model, scenario.sigma, source)
     check_geometry(scenario, tubes.position + scenario.vehicle_radius, source)
     started = time.perf_counter()
@@ -197,7 +246,11 @@ def run_plan(scenario: Scenario, model, model_path: Path, source: str, closed_lo
         "certification": plan_certification(model, scenario.sigma, plan.domain_notes),
         "status": plan.status,
         "reason": plan.reason,
+        "proof": plan.proof,
         "timings": {**plan.timings, "planning_total": planning_time},
+        "horizon": plan.horizon,
+        "smoothness": plan.smoothness,
+        "planning_adapter": adapter.describe(),
         "attempts": plan.attempts,
         "bounds": plan.bounds,
         "domain_notes": plan.domain_notes,
@@ -213,5 +266,8 @@ def run_plan(scenario: Scenario, model, model_path: Path, source: str, closed_lo
             started = time.perf_counter()
             record["closed_loop"] = closed_loop_check(model, scenario, plan, tubes)
             record["timings"]["closed_loop"] = time.perf_counter() - started
+            if record["closed_loop"].get("diverged"):
+                record["status"] = "closed_loop_diverged"
+                record["reason"] = record["closed_loop"]["reason"]
     record["provenance"] = provenance({"scenario": source, "model": str(model_path)}, scenario.planner.seed)
     return record

@@ -15,8 +15,24 @@ import shapely
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 from shapely.geometry import Point, Polygon, box
 
+MAX_WORKSPACE_SIDE = 200.0
+"""Largest workspace side (m): OMPL checks the seed's motions every 0.05 m and the knot grid has at
+most MAX_KNOTS knots, so a larger field is neither explored nor resolved in bounded time."""
+MAX_COORDINATE = 1.0e4
+"""Largest |coordinate| of an obstacle (m): far beyond any workspace the planner accepts."""
+MAX_KNOTS = 400
+"""Most multiple-shooting intervals of one NLP (Ipopt's time per iteration grows with them)."""
+MIN_DT, MAX_DT = 1e-3, 0.05
+"""Closed-loop step bounds (s): above 0.05 s the RK4 closed loop of the vehicle and its
+controller is not integrated faithfully (the attitude loop's time constant is a few tenths of a
+second: at 0.1 s the paper-protocol deviation of a gap plan was 20% off its 0.01 s value, at 0.05 s
+within 1%) and a run may diverge; below 1 ms a long plan's runs take hours."""
+
 FiniteFloat = Annotated[float, Field(allow_inf_nan=False)]
 Point2 = tuple[FiniteFloat, FiniteFloat]
+Coordinate = Annotated[float, Field(allow_inf_nan=False, ge=-MAX_COORDINATE, le=MAX_COORDINATE)]
+"""An obstacle coordinate (m): within MAX_COORDINATE of the origin."""
+ObstaclePoint = tuple[Coordinate, Coordinate]
 
 
 class _Strict(BaseModel):
@@ -25,8 +41,8 @@ class _Strict(BaseModel):
 
 class Circle(_Strict):
     type: Literal["circle"] = "circle"
-    center: Point2
-    radius: FiniteFloat = Field(gt=0)
+    center: ObstaclePoint
+    radius: FiniteFloat = Field(gt=0, le=MAX_COORDINATE)
 
     def geometry(self) -> Polygon:
         return Point(self.center).buffer(self.radius, quad_segs=64)
@@ -36,8 +52,8 @@ class Box(_Strict):
     """Axis-aligned box."""
 
     type: Literal["box"] = "box"
-    min: Point2
-    max: Point2
+    min: ObstaclePoint
+    max: ObstaclePoint
 
     @model_validator(mode="after")
     def _ordered(self) -> Box:
@@ -51,7 +67,7 @@ class Box(_Strict):
 
 class ConvexPolygon(_Strict):
     type: Literal["polygon"] = "polygon"
-    vertices: list[Point2] = Field(min_length=3)
+    vertices: list[ObstaclePoint] = Field(min_length=3, max_length=1000)
 
     @model_validator(mode="after")
     def _convex(self) -> ConvexPolygon:
@@ -88,6 +104,9 @@ class Workspace(_Strict):
         for name, (low, high) in (("x", self.x), ("z", self.z)):
             if not low < high:
                 raise ValueError(f"workspace {name} bounds [{low}, {high}] are empty")
+            if high - low > MAX_WORKSPACE_SIDE:
+                raise ValueError(f"workspace {name} side {high - low:g} m exceeds the limit {MAX_WORKSPACE_SIDE:g} m: "
+                                 "the seed search and the knot grid cannot cover a larger field in bounded time")
         return self
 
     def geometry(self) -> Polygon:
@@ -117,38 +136,68 @@ class Goal(Endpoint):
     """Largest distance between the final nominal position and the goal position."""
 
 
+def _at_most(value: float, limit: float, unit: str, why: str) -> float:
+    if value > limit:
+        raise ValueError(f"{value:g}{unit} exceeds the limit {limit:g}{unit}: {why}")
+    return value
+
+
 class PlannerOptions(_Strict):
-    knots: int = Field(40, ge=4, le=2000)
-    """Multiple-shooting intervals of the trajectory optimisation."""
-    substeps: int = Field(2, ge=1, le=20)
-    """RK4 steps per interval."""
+    knots: int | None = Field(None, ge=4, le=MAX_KNOTS)
+    """Multiple-shooting intervals of the trajectory optimisation; default: chosen by the
+    estimated duration, a knot per ``knot_interval`` seconds (within 20..100)."""
+    knot_interval: FiniteFloat = Field(0.5, ge=0.05, le=10.0)
+    """Target seconds per interval when the knots are chosen by duration."""
+    substeps: int = Field(1, ge=1, le=20)
+    """RK4 steps per interval (the obstacles are also imposed at the inner ones); the planner adds
+    one where a knot lands more than 1 cm from the finely integrated flight."""
     time_weight: FiniteFloat = Field(10.0, ge=0)
     """Cost weight on the final time (the cost is the integral of ||u - u_hover||^2 plus this times T)."""
-    max_time: FiniteFloat = Field(60.0, gt=0)
-    """Upper bound on the final time in seconds."""
+    rate_weight: FiniteFloat = Field(1.0, ge=0)
+    """Cost weight on the integral of the squared input rate ||du/dt||^2 (smooth nominals)."""
+    attitude_rate_weight: FiniteFloat = Field(100.0, ge=0)
+    """Cost weight on the integral of the squared attitude rate (no rolling left and right to
+    climb on the body-frame x velocity where the vz tube leaves little climb rate)."""
+    max_time: FiniteFloat | None = Field(None, gt=0, le=3600.0)
+    """Upper bound (cap) on the final time in seconds; default: three times the duration
+    estimated from the seed path and the tightened speed bounds (at least 20 s more)."""
     ompl_planner: Literal["RRTConnect", "RRTstar", "PRM", "BITstar", "KPIECE1"] = "RRTConnect"
-    ompl_time: FiniteFloat = Field(0.5, gt=0)
-    """Time budget of the OMPL search in seconds."""
-    cruise_speed: FiniteFloat = Field(1.0, gt=0)
-    """Speed used to time-parameterise the seed path."""
-    clearance_margin: FiniteFloat = Field(0.05, ge=0)
+    ompl_time: FiniteFloat = Field(0.5, gt=0, le=60.0)
+    """Time budget of one OMPL search in seconds."""
+    cruise_speed: FiniteFloat = Field(1.0, gt=0, le=100.0)
+    """Largest speed assumed when timing the seed path (the tightened speed bounds cap it too)."""
+    clearance_margin: FiniteFloat = Field(0.05, ge=0, le=10.0)
     """Extra clearance (m) at the knots and substeps, for the corner cutting between them."""
     domain_fallback: FiniteFloat = Field(0.1, ge=0, lt=1)
     """For a state whose tube is too large to tighten X by, keep the nominal this fraction of
     X's half-width inside X instead (room for the controller; not a certificate)."""
-    ipopt_max_iter: int = Field(1000, ge=1)
-    ipopt_time: FiniteFloat = Field(5.0, gt=0)
-    """CPU-time limit of one Ipopt solve in seconds."""
+    ipopt_max_iter: int = Field(1000, ge=1, le=100_000)
+    ipopt_time: FiniteFloat = Field(5.0, gt=0, le=600.0)
+    """CPU-time limit of one Ipopt solve in seconds (the plan's ``time_limit`` also bounds it)."""
+    time_limit: FiniteFloat = Field(2.5, gt=0, le=600.0)
+    """CPU-time budget of the whole planning (OMPL, Ipopt, checks) in seconds: a plan that needs
+    longer fails with the reason and the constraints that bound its solve (a wall-clock backstop
+    of four times this ends a run that gets no processor)."""
     retries: int = Field(2, ge=0, le=10)
-    """Extra attempts (new seed, 1.5x knots) after a failed solve or a collision between knots."""
+    """Extra seed routes (OMPL paths of another homotopy, shortest first) after a failed one."""
     seed: int = 0
 
 
 class ClosedLoopOptions(_Strict):
-    runs: int = Field(10, ge=0, le=10_000)
+    runs: int = Field(10, ge=0, le=1000)
     """Runs per disturbance kind (paper protocol, constant push each way, sinusoidal wind)."""
     dt: FiniteFloat = Field(0.01, gt=0)
+    """Simulation step (s), at most 0.05 (it shrinks to fit a whole number of steps per knot interval)."""
     seed: int = 0
+
+    @field_validator("dt")
+    @classmethod
+    def _step(cls, value: float) -> float:
+        if value < MIN_DT:
+            raise ValueError(f"{value:g} s is below the limit {MIN_DT:g} s: a long plan's closed-loop runs would "
+                             "take hours")
+        return _at_most(value, MAX_DT, " s", "a larger step does not integrate the vehicle and its controller "
+                                            "faithfully (the closed loop may diverge)")
 
 
 class GeneratorInfo(_Strict):
@@ -156,7 +205,7 @@ class GeneratorInfo(_Strict):
 
     kind: str
     difficulty: FiniteFloat
-    """Gap or corridor width in m, or the number of trees."""
+    """Gap, corridor or window width or slalom opening in m, or the number of trees."""
     seed: int
 
 
@@ -165,8 +214,8 @@ class Scenario(_Strict):
     workspace: Workspace
     start: Endpoint
     goal: Goal
-    obstacles: list[Obstacle] = Field(default_factory=list)
-    vehicle_radius: FiniteFloat = Field(0.0, ge=0)
+    obstacles: list[Obstacle] = Field(default_factory=list, max_length=1000)
+    vehicle_radius: FiniteFloat = Field(0.0, ge=0, le=100.0)
     sigma: FiniteFloat = Field(1.0, ge=0)
     model: str | None = None
     """Model file (relative to the scenario file, then to the repository); default: the shipped

@@ -26,7 +26,7 @@ import math
 import time
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any, TypedDict
 
 import numpy as np
 import torch
@@ -42,6 +42,9 @@ from tubeplan.sim.closed_loop import (
 from tubeplan.sim.reference import sample_references
 from tubeplan.systems.base import ControlAffineSystem, OutputMap
 
+if TYPE_CHECKING:
+    from tubeplan.certify.networks import TrackingController
+
 TorchController = Callable[[torch.Tensor, torch.Tensor, torch.Tensor], torch.Tensor]
 """u(x (B, n), x_ref (B, n), u_ref (B, m)) -> (B, m), differentiable, float64."""
 
@@ -56,11 +59,13 @@ _SEGMENT_TOLERANCE = 1e-9  # a stage time this close (in segments) below a bound
 
 
 # ---- the model's parts ---------------------------------------------------------------------
-def fused_tracking_controller(module: torch.nn.Module) -> TorchController:
+def fused_tracking_controller(module: TrackingController) -> TorchController:
     """The TrackingController's law with phi1's and phi2's first layers fused into one product
     on [x, x - x*] (as NumpyController does), on detached weights: the same u to rounding, at
     about 3/4 of the module's cost per call, which dominates the ascent (4 calls per RK4 step)."""
     first1, first2 = module.phi1[0], module.phi2[0]
+    if not isinstance(first1, torch.nn.Linear) or not isinstance(first2, torch.nn.Linear):
+        raise TypeError("fused_tracking_controller: phi1 and phi2 must start with a Linear layer")
     n, m, width = module.n, module.m, module.width
     index = module.state_index
     weight = torch.cat([first1.weight, first2.weight]).detach()
@@ -70,9 +75,9 @@ def fused_tracking_controller(module: torch.nn.Module) -> TorchController:
     first_t, first_b = full.T.contiguous(), torch.cat([first1.bias, first2.bias]).detach()
     hidden = first1.weight.shape[0]
     rest1 = [(layer.weight.detach().T.contiguous(), layer.bias.detach())
-             for layer in module.phi1[1:] if isinstance(layer, torch.nn.Linear)]
+             for layer in list(module.phi1)[1:] if isinstance(layer, torch.nn.Linear)]
     rest2 = [(layer.weight.detach().T.contiguous(), layer.bias.detach())
-             for layer in module.phi2[1:] if isinstance(layer, torch.nn.Linear)]
+             for layer in list(module.phi2)[1:] if isinstance(layer, torch.nn.Linear)]
 
     def tail(h: torch.Tensor, layers: list[tuple[torch.Tensor, torch.Tensor]]) -> torch.Tensor:
         for weight_t, bias in layers[:-1]:
@@ -122,7 +127,7 @@ class AttackTarget:
         controller = model.controller
         torch_law = fused_tracking_controller(controller) if _is_tracking_controller(controller) else controller
         return cls(model.system, float(model.sigma), model.numpy_controller, torch_law,
-                   not hasattr(model, "gain"), alphas)
+                   model.gain is None, alphas)
 
 
 # ---- nominals on the simulation grid --------------------------------------------------------
@@ -183,17 +188,20 @@ def nominal_from_simulator(system: ControlAffineSystem, nominal: NominalInput | 
         x_ref = np.atleast_2d(np.asarray(nominal.x0, dtype=float))
         count = x_ref.shape[0]
 
+        signal = nominal.input_signal
+
         def inputs(t: float) -> np.ndarray:
-            return np.broadcast_to(np.asarray(nominal.input_signal(t), dtype=float), (count, m)).copy()
+            return np.broadcast_to(np.asarray(signal(t), dtype=float), (count, m)).copy()
 
         x_stage = np.empty((count, steps, 4, n))
         u_stage = np.empty((count, steps, 4, m))
         for k in range(steps):
             t = grid[k]
             held = inputs(t) if nominal.hold else None
-            stage_u = [held if nominal.hold else inputs(t + c * dt) for c in _STAGES]
+            stage_u = [held if held is not None else inputs(t + c * dt) for c in _STAGES]
             # the simulator's RK4 on x* alone (its rows of the stacked state do not see x)
-            slopes, stage_x = [], []
+            slopes: list[np.ndarray] = []
+            stage_x: list[np.ndarray] = []
             for c, u in zip((0.0, 0.5, 0.5, 1.0), stage_u):
                 y = x_ref if not slopes else x_ref + c * dt * slopes[-1]
                 stage_x.append(y)
@@ -328,6 +336,8 @@ class CandidateDisturbance:
     def __call__(self, t: float, x: np.ndarray) -> np.ndarray:
         w = self.values[:, int(segment_index(t, self.segment, self.values.shape[1]))]
         if self.sine_period is not None:
+            if self.sine_direction is None or self.sine_phase is None:
+                raise ValueError("CandidateDisturbance: sine_period needs sine_direction and sine_phase")
             sine = self.sine_period > 0
             wave = np.sin(2 * np.pi * t / np.where(sine, self.sine_period, 1.0) + self.sine_phase)
             w = np.where(sine[:, None], self.sigma * wave[:, None] * self.sine_direction, w)
@@ -583,6 +593,37 @@ class _Row:
     deviation: np.ndarray | None = None  # numpy deviation per output
     peak: np.ndarray | None = None  # time of the numpy peak per output
 
+    @property
+    def numpy_deviation(self) -> np.ndarray:
+        """``deviation``, which every simulated row has."""
+        if self.deviation is None:
+            raise ValueError(f"candidate {self.detail!r} has not been simulated")
+        return self.deviation
+
+    @property
+    def numpy_peak(self) -> np.ndarray:
+        """``peak``, which every simulated row has."""
+        if self.peak is None:
+            raise ValueError(f"candidate {self.detail!r} has not been simulated")
+        return self.peak
+
+    @property
+    def torch_deviation(self) -> np.ndarray:
+        """``torch``, which every row from an ascent has."""
+        if self.torch is None:
+            raise ValueError(f"candidate {self.detail!r} has no torch deviation")
+        return self.torch
+
+
+def _torch_deviation_of(output_index: int) -> Callable[[_Row], float]:
+    """Sort key: a row's torch deviation on one output."""
+    return lambda row: row.torch_deviation[output_index]
+
+
+class _FlipState(TypedDict):
+    row: _Row  # the best piecewise row of one output so far
+    tried: set[int]  # the segments flipped from it
+
 
 class _Ledger:
     """Every simulated candidate, the clocks and the counts."""
@@ -622,7 +663,7 @@ class _Ledger:
                     row.deviation = np.zeros(len(self.outputs))
                     row.peak = np.zeros(len(self.outputs))
                 row.deviation[output_index] = deviation[i].max()
-                row.peak[output_index] = result.t[int(np.argmax(deviation[i]))]
+                row.numpy_peak[output_index] = result.t[int(np.argmax(deviation[i]))]
         self.rows.extend(rows)
         self.simulations += 1
         self.numpy_seconds += time.perf_counter() - started
@@ -633,7 +674,7 @@ class _Ledger:
 
     def best(self, output_index: int, piecewise_only: bool = False) -> _Row:
         pool = [row for row in self.rows if not piecewise_only or row.values is not None]
-        return max(pool, key=lambda row: row.deviation[output_index])
+        return max(pool, key=lambda row: row.numpy_deviation[output_index])
 
 
 def _fixed_candidates(p: int, segments: int, sigma: float, nominals: int, periods: Sequence[float],
@@ -718,14 +759,17 @@ def _flip_search(ledger: _Ledger, budget: int, flips_per_round: int) -> None:
     (latest before the peak first, where the response is most sensitive), keep the best
     improvement of each round; stops at a local optimum or when ``budget`` runs are spent."""
     outputs = range(len(ledger.outputs))
-    state = {}
+    state: dict[int, _FlipState] = {}
     for o in outputs:
         best = ledger.best(o)
         if best.values is None and budget > 0:
             # a sinusoid leads: start from its sign-rounded segment version, sampled mid-segment
             mids = (np.arange(ledger.segments) + 0.5) * ledger.segment
-            s = best.sinusoid
-            wave = np.sin(2 * np.pi * mids / s["period"] + s["phase"])[:, None] * np.asarray(s["direction"])[None]
+            sine = best.sinusoid
+            if sine is None:
+                raise ValueError(f"candidate {best.detail!r} has neither segment values nor a sinusoid")
+            wave = (np.sin(2 * np.pi * mids / sine["period"] + sine["phase"])[:, None]
+                    * np.asarray(sine["direction"])[None])
             ledger.simulate([_Row("flip", f"segment rounding of {best.detail}", best.nominal,
                                   bang_bang(wave, ledger.sigma))])
             budget -= 1
@@ -735,12 +779,15 @@ def _flip_search(ledger: _Ledger, budget: int, flips_per_round: int) -> None:
         for o, s in list(state.items()):
             row = s["row"]
             # the segment that ends at (or contains) the peak, then earlier ones, then later ones
-            peak = min(max(math.ceil(row.peak[o] / ledger.segment - _SEGMENT_TOLERANCE) - 1, 0), ledger.segments - 1)
+            peak = min(max(math.ceil(row.numpy_peak[o] / ledger.segment - _SEGMENT_TOLERANCE) - 1, 0),
+                       ledger.segments - 1)
             order = list(range(peak, -1, -1)) + list(range(peak + 1, ledger.segments))
             fresh = [j for j in order if j not in s["tried"]][:flips_per_round]
             if not fresh:
                 del state[o]  # a local optimum under one-segment flips
                 continue
+            if row.values is None:
+                raise ValueError(f"the flip search needs a piecewise row, got {row.detail!r}")
             for j in fresh[: max(0, budget - len(proposals))]:
                 s["tried"].add(j)
                 values = row.values.copy()
@@ -752,8 +799,8 @@ def _flip_search(ledger: _Ledger, budget: int, flips_per_round: int) -> None:
         ledger.simulate([row for _, row in proposals])
         budget -= len(proposals)
         for o, s in state.items():
-            challenger = max((row for _, row in proposals), key=lambda row: row.deviation[o])
-            if challenger.deviation[o] > s["row"].deviation[o]:
+            challenger = max((row for _, row in proposals), key=lambda row: row.numpy_deviation[o])
+            if challenger.numpy_deviation[o] > s["row"].numpy_deviation[o]:
                 s["row"], s["tried"] = challenger, set()
 
 
@@ -862,6 +909,8 @@ def attack(
     fixed = _fixed_candidates(system.p, segments, sigma, nominal.count, periods, phases, random_directions,
                               random_sequences, rng)
     if method == "gradient":
+        if target.torch_controller is None:  # refused above; narrows the type
+            raise ValueError("the gradient attack needs the model's exact differentiable controller")
         clock = time.perf_counter()
         rows, torch_iterations, torch_rollouts = _gradient_rows(
             target, target.torch_controller, nominal, maps, names, sigma, segment, segments, restarts, iters, lr,
@@ -869,6 +918,8 @@ def attack(
         torch_seconds = time.perf_counter() - clock
         ledger.simulate(fixed + rows)
     else:
+        if budget is None:  # set above for the search; narrows the type
+            raise ValueError("the search needs a budget of simulated runs")
         ledger.simulate(fixed[:budget])
         spent = min(len(fixed), budget)
         if target.torch_controller is not None and budget - spent > 0:
@@ -879,7 +930,7 @@ def attack(
                 target, target.torch_controller, nominal, maps, names, sigma, segment, segments, restarts, iters,
                 lr, lr_final, optimizer, hold, rng, ("surrogate",))
             torch_seconds = time.perf_counter() - clock
-            chosen = [max((row for row in rows if row.source == o), key=lambda row, o=o: row.torch[o])
+            chosen = [max((row for row in rows if row.source == o), key=_torch_deviation_of(o))
                       for o in range(len(maps))]
             chosen = chosen[: budget - spent]
             ledger.simulate(chosen)
@@ -891,20 +942,20 @@ def attack(
         row = ledger.best(o)
         by_kind: dict[str, float] = {}
         for candidate in ledger.rows:
-            by_kind[candidate.kind] = max(by_kind.get(candidate.kind, -np.inf), float(candidate.deviation[o]))
+            by_kind[candidate.kind] = max(by_kind.get(candidate.kind, -np.inf), float(candidate.numpy_deviation[o]))
         alpha = target.alphas.get(name)
         radius = None if alpha is None else float(alpha) * sigma
-        deviation = float(row.deviation[o])
+        deviation = float(row.numpy_deviation[o])
         worst[name] = WorstCase(
-            output=name, deviation=deviation, time=float(row.peak[o]), kind=row.kind, detail=row.detail,
+            output=name, deviation=deviation, time=float(row.numpy_peak[o]), kind=row.kind, detail=row.detail,
             nominal_index=row.nominal,
-            torch_deviation=float(row.torch[o]) if row.kind in ("gradient", "bang-bang") else None,
+            torch_deviation=float(row.torch_deviation[o]) if row.kind in ("gradient", "bang-bang") else None,
             tube_radius=radius,
             tightness=None if radius is None or deviation == 0 else radius / deviation,
             exceeded=None if radius is None else bool(deviation > radius), by_kind=by_kind,
             values=None if row.values is None else np.array(row.values), sinusoid=row.sinusoid)
     checked = [row for row in ledger.rows if row.torch is not None and row.kind != "surrogate"]
-    gap = max((float(np.max(np.abs(row.torch - row.deviation))) for row in checked), default=None)
+    gap = max((float(np.max(np.abs(row.torch_deviation - row.numpy_deviation))) for row in checked), default=None)
     kind_counts: dict[str, int] = {}
     for row in ledger.rows:
         kind_counts[row.kind] = kind_counts.get(row.kind, 0) + 1

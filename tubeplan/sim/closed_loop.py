@@ -261,7 +261,7 @@ def simulate(
     state = np.stack([x_ref0, x_start])
     hold = isinstance(nominal, NominalInput) and nominal.hold
     for k, t in enumerate(t_grid):
-        if hold:
+        if hold and isinstance(nominal, NominalInput):  # hold implies a NominalInput; this narrows the type
             held_input[:] = [_as_batch(nominal.input_signal(t), runs, m, "nominal input")]
         held_control.clear()
         x_ref_t, u_ref_t, u, w = closed_loop(t, state[0], state[1])

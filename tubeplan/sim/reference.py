@@ -110,7 +110,11 @@ def sample_references(
             inputs[:, k] = u
             # Rejected runs restart from x0 so that nothing overflows while the batch goes on.
             x = np.where(valid[:, None], x, x0)
-            x = rk4_step(lambda s, y, u=u: system.xdot(y, u), t, x, dt)
+
+            def rhs(s: float, y: np.ndarray, u: np.ndarray = u) -> np.ndarray:
+                return system.xdot(y, u)
+
+            x = rk4_step(rhs, t, x, dt)
         found_x0.append(x0[valid])
         found_u.append(inputs[valid])
         if sum(len(a) for a in found_x0) >= runs:

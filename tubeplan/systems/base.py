@@ -14,13 +14,14 @@ from __future__ import annotations
 import copy
 import functools
 from abc import ABC, abstractmethod
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any, ClassVar
 
 import casadi as ca
 import numpy as np
 import torch
+from numpy.typing import ArrayLike
 
 from tubeplan.systems.backends import CASADI, NUMPY, TORCH, Backend
 
@@ -32,9 +33,10 @@ class Box:
     low: np.ndarray
     high: np.ndarray
 
-    def __post_init__(self) -> None:
-        low = np.asarray(self.low, dtype=float)
-        high = np.asarray(self.high, dtype=float)
+    # Written out (rather than generated) so that the bounds may be any array-like, e.g. lists.
+    def __init__(self, low: ArrayLike, high: ArrayLike) -> None:
+        low = np.asarray(low, dtype=float)
+        high = np.asarray(high, dtype=float)
         if low.shape != high.shape or low.ndim != 1:
             raise ValueError(f"box bounds must be vectors of one shape, got {low.shape} and {high.shape}")
         if np.any(low > high):
@@ -183,6 +185,7 @@ class ControlAffineSystem(ABC):
 
     def _evaluate(self, method: str, x, matrix: bool):
         backend: Backend
+        components: list[Any]
         if isinstance(x, (ca.SX, ca.MX, ca.DM)):
             self._check_casadi(x, self.n, "state")
             backend, components = CASADI, [x[i] for i in range(self.n)]
@@ -268,7 +271,7 @@ class ControlAffineSystem(ABC):
         f, B = self.f(x), self.B(x)
         u, *_ = np.linalg.lstsq(B, -f, rcond=None)
         residual = np.linalg.norm(f + B @ u)
-        if residual > tol * max(1.0, np.linalg.norm(f)):
+        if residual > tol * max(1.0, float(np.linalg.norm(f))):
             raise ValueError(f"{self.name}: no input holds the state {x.tolist()} (residual {residual:.3g})")
         return u
 
@@ -328,7 +331,7 @@ class ControlAffineSystem(ABC):
             raise ValueError(f"{self.name}: unknown state {name!r}; known: {', '.join(self.state_names)}") from None
 
     # ---- certified domain ---------------------------------------------------------------------
-    def with_domain(self, bounds: dict[str, Sequence[float]] | None) -> ControlAffineSystem:
+    def with_domain(self, bounds: Mapping[str, Sequence[float]] | None) -> ControlAffineSystem:
         """The same dynamics with X replaced on the named states by ``[low, high]`` (the certified
         domain X_cert: the set the certificate is claimed on, and the set the planner keeps the
         actual state in). ``None`` or an empty mapping returns the system itself."""

@@ -28,6 +28,15 @@ class PVTOL(ControlAffineSystem):
     X0 = Box([0.0, 0.0, -0.1, 0.5, 0.0, 0.0], [0.0, 0.0, 0.1, 1.0, 0.0, 0.0])
     Xe0 = Box([-0.5] * 6, [0.5] * 6)
     equilibrium_state = as_float_array([0.0] * 6)
+    planning = {
+        "position": ("px", "pz"),
+        "attitude": "phi",
+        "body_velocity": ("vx", "vz"),
+        "attitude_rate": "phidot",
+    }
+    """Planning adapter data (:mod:`tubeplan.planning.adapter`): the states the planar planner
+    reads as the position in the plane, the attitude, the velocity in the body frame (rotated by
+    the attitude into the plane's frame) and the attitude rate."""
 
     def _f(self, x, ops):
         _, _, phi, vx, vz, phidot = x

@@ -1,0 +1,77 @@
+"""A dynamically consistent initial guess: the seed path, timed, flown by an LQR tracker.
+
+Ipopt starts from knot states that follow from each other under the dynamics (zero
+multiple-shooting defects) and stay close to the seed path, instead of positions along the path
+with level attitude and hover thrust, whose defects it must first remove (and which put the
+vehicle at the speed bounds from the first iterate).  The tracker is a discrete LQR of the
+system linearised at hover, for the knot interval, with the inputs held over each interval and
+clipped to the tightened input bounds: the same sampled structure the transcription has.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import scipy.linalg
+
+from tubeplan.planning.adapter import PlanningAdapter
+from tubeplan.planning.transcription import rk4_step_function
+from tubeplan.systems.base import ControlAffineSystem
+
+
+def timed_reference(arc: np.ndarray, times: np.ndarray, points: np.ndarray, knot_times: np.ndarray
+                    ) -> tuple[np.ndarray, np.ndarray]:
+    """Positions (K, 2) and velocities (K, 2) along the polyline ``points`` at ``knot_times``,
+    with the arc length reached at each time given by (``times``, ``arc``)."""
+    lengths = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(points, axis=0), axis=1))])
+    scale = times[-1] / max(knot_times[-1], 1e-9)
+    where = np.interp(knot_times * scale, times, arc)
+    positions = np.stack([np.interp(where, lengths, points[:, i]) for i in range(2)], axis=1)
+    velocities = np.gradient(positions, knot_times, axis=0) if len(knot_times) > 1 else np.zeros_like(positions)
+    velocities[0] = velocities[-1] = 0.0
+    return positions, velocities
+
+
+def discrete_lqr(system: ControlAffineSystem, h: float) -> np.ndarray:
+    """Gain K (m, n) of the discrete LQR (Q = I, R = I) for the linearisation at hover, sampled
+    with a zero-order hold of ``h`` seconds."""
+    x_eq = system.equilibrium_state
+    u_eq = system.equilibrium_input()
+    A = np.asarray(system.casadi_functions["A"](x_eq, u_eq, np.zeros(system.p)))
+    B = np.asarray(system.B(x_eq))
+    n, m = system.n, system.m
+    block = np.zeros((n + m, n + m))
+    block[:n, :n], block[:n, n:] = A, B
+    exponential = scipy.linalg.expm(block * h)
+    Ad, Bd = exponential[:n, :n], exponential[:n, n:]
+    Q, R = np.eye(n), np.eye(m)
+    P = scipy.linalg.solve_discrete_are(Ad, Bd, Q, R)
+    return np.linalg.solve(R + Bd.T @ P @ Bd, Bd.T @ P @ Ad)
+
+
+def tracking_rollout(system: ControlAffineSystem, adapter: PlanningAdapter, start: np.ndarray,
+                     positions: np.ndarray, velocities: np.ndarray, h: float, substeps: int,
+                     u_low: np.ndarray, u_high: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Knot states (K, n) and held inputs (K - 1, m) of an LQR tracker flying the reference
+    (level attitude, the reference velocity in the body frame), integrated with the
+    transcription's own RK4 interval map."""
+    gain = discrete_lqr(system, h)
+    step = rk4_step_function(system, substeps, adapter.position)
+    u_hover = system.equilibrium_input()
+    count = len(positions)
+    reference = np.tile(system.equilibrium_state, (count, 1)).astype(float)
+    reference[:, list(adapter.position)] = positions
+    reference[:, list(adapter.body_velocity)] = adapter.body_from_inertial(velocities, 0.0)
+    X = np.zeros((count, system.n))
+    U = np.zeros((count - 1, system.m))
+    X[0] = start
+    for k in range(count - 1):
+        U[k] = np.clip(u_hover - gain @ (X[k] - reference[k]), u_low, u_high)
+        X[k + 1] = np.asarray(step(X[k], U[k], h)[0]).ravel()
+        if not np.all(np.isfinite(X[k + 1])):  # a guess only: fall back to the reference
+            X[k + 1:] = reference[k + 1:]
+            U[k:] = u_hover
+            break
+    return X, U
+
+
+__all__ = ["discrete_lqr", "timed_reference", "tracking_rollout"]
