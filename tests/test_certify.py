@@ -3,7 +3,6 @@ tubes (scale invariance, brute-force agreement), model files and their errors.""
 
 from __future__ import annotations
 
-
 import numpy as np
 import pytest
 import torch

@@ -29,8 +29,10 @@ def test_help_and_version_from_a_real_process():
 def test_systems_lists_every_system_with_dimensions_and_sets(capsys):
     assert main(["systems"]) == 0
     out = capsys.readouterr().out
+    lines = out.splitlines()
     for name, dims in [("pvtol", "n=6"), ("quadrotor", "n=10"), ("neural_lander", "n=6"), ("two_link_arm", "n=4")]:
-        assert f"{name}:" in out
+        header = next(i for i, line in enumerate(lines) if line.startswith(f"{name}:"))
+        assert lines[header + 1].strip().startswith(f"{dims} states")
     assert "n=6 states  px, pz, phi, vx, vz, phidot" in out
     assert "u = [2.3838, 2.3838]" in out  # PVTOL hover thrusts m g / 2
 

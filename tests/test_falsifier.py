@@ -16,7 +16,7 @@ from safetensors.torch import save as save_tensors
 
 from tubeplan.certify.falsifier import FalsifierSettings, SampleDomain, falsify
 from tubeplan.certify.model_file import ModelFileError, load_model, save_model, tensors_digest
-from tubeplan.certify.verify import requirements_in_chunks, draw_verification_samples, verify
+from tubeplan.certify.verify import draw_verification_samples, requirements_in_chunks, verify
 from tubeplan.cli import main
 from tubeplan.io import MODELS_DIR
 from tubeplan.systems.base import Box, ControlAffineSystem, as_float_array

@@ -88,7 +88,8 @@ def test_metadata_names_the_system_rate_sigma_and_tensor_digest(learned):
     finally:
         model.tensors_sha256 = loaded
     assert "tubeplan.tensors_sha256" not in props
-    assert props["tubeplan.tensors_sha256_recorded"] == loaded and props["tubeplan.tensors_sha256_as_loaded"] == "0" * 64
+    assert props["tubeplan.tensors_sha256_recorded"] == loaded
+    assert props["tubeplan.tensors_sha256_as_loaded"] == "0" * 64
 
 
 def test_rccm_model_is_refused_with_the_reason():

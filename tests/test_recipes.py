@@ -30,7 +30,8 @@ def test_stages_chain_through_the_previous_output():
     assert isinstance(first, TrainConfig) and first.init_from is None
     assert second.init_from == str(paths[0]) and second.objective == "tail"
     assert stage_verification(recipe, 0).samples == 20_000 and stage_verification(recipe, 0).falsifier_starts == 0
-    assert stage_verification(recipe, 1).samples == 1_000_000 and stage_verification(recipe, 1).falsifier_starts == 10_000
+    last = stage_verification(recipe, 1)
+    assert last.samples == 1_000_000 and last.falsifier_starts == 10_000
 
 
 def test_a_stage_may_name_its_own_start_and_an_rccm_stage_needs_none():

@@ -10,7 +10,7 @@ from pathlib import Path
 import pytest
 
 from tubeplan.cli import main
-from tubeplan.evaluate.model_table import load_records, load_recipes, models_readme, read_record
+from tubeplan.evaluate.model_table import load_recipes, load_records, models_readme, read_record
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -153,7 +153,8 @@ def test_pvtol_drift_by_hand():
     np.testing.assert_allclose(B[4], [1 / 0.486, 1 / 0.486], rtol=1e-14)
     np.testing.assert_allclose(B[5], [0.25 / 0.00383, -0.25 / 0.00383], rtol=1e-14)
     np.testing.assert_array_equal(B[:4], 0.0)
-    np.testing.assert_allclose(pvtol.Bw(np.array([0, 0, math.pi / 6, 0, 0, 0.0]))[:, 0], [0, 0, 0, c, -s, 0], atol=1e-15)
+    tilted = np.array([0, 0, math.pi / 6, 0, 0, 0.0])
+    np.testing.assert_allclose(pvtol.Bw(tilted)[:, 0], [0, 0, 0, c, -s, 0], atol=1e-15)
 
 
 # ---------------------------------------------------------------------------------------
@@ -297,7 +298,7 @@ def test_casadi_A_is_the_jacobian_of_xdot(system):
         A = np.array(system.casadi_functions["A"](xi, ui, wi))
         autograd = torch.func.jacrev(system.xdot, argnums=0)(to_torch(xi), to_torch(ui), to_torch(wi)).numpy()
         np.testing.assert_allclose(A, autograd, rtol=1e-12, atol=1e-12)
-        fd = central_difference(lambda X: system.xdot(X, ui, wi), xi)
+        fd = central_difference(lambda X, ui=ui, wi=wi: system.xdot(X, ui, wi), xi)
         np.testing.assert_allclose(fd, A, rtol=1e-6, atol=1e-6 * max(1.0, np.abs(A).max()))
 
 
@@ -346,7 +347,8 @@ def test_backends_agree(system):
     np.testing.assert_allclose(casadi_per_sample(system, "xdot", x, u, w)[..., 0], xdot_np, **tight)
 
     # xdot really is f + B u + Bw w
-    np.testing.assert_allclose(xdot_np, f_np + np.einsum("bij,bj->bi", B_np, u) + np.einsum("bij,bj->bi", Bw_np, w), **tight)
+    expected = f_np + np.einsum("bij,bj->bi", B_np, u) + np.einsum("bij,bj->bi", Bw_np, w)
+    np.testing.assert_allclose(xdot_np, expected, **tight)
 
 
 def test_numpy_batch_equals_stacked_single_calls(system):

@@ -318,7 +318,8 @@ def _falsifier_settings(args: argparse.Namespace):
         raise CommandError(f"--falsifier-iters must be >= 0, got {args.falsifier_iters}")
     if starts == 0:
         return None
-    return FalsifierSettings.scaled(starts or 10_000, iters=50 if args.falsifier_iters is None else args.falsifier_iters)
+    iters = 50 if args.falsifier_iters is None else args.falsifier_iters
+    return FalsifierSettings.scaled(starts or 10_000, iters=iters)
 
 
 def _add_falsifier_options(parser: argparse.ArgumentParser, default_starts: int | None = None) -> None:
@@ -454,7 +455,8 @@ def _print_continuum(continuum) -> None:
               f"{depth.get('evaluated', 0):,} (cell, vertex) bounds certified")
     for name, tube in continuum.tubes.items():
         state = "certified" if continuum.certified and tube.certified else "not certified"
-        print(f"    {name:<10} tube {tube.radius:.4g} ({state}; sampled b {tube.b_sampled:.4g}, certified b {tube.b:.4g})")
+        print(f"    {name:<10} tube {tube.radius:.4g} ({state}; sampled b {tube.b_sampled:.4g}, "
+              f"certified b {tube.b:.4g})")
 
 
 def _single_threaded_torch() -> None:
@@ -631,7 +633,8 @@ def cmd_benchmark(args: argparse.Namespace) -> int:
     paths = [Path(p) for p in args.scenarios] or sorted(Path("scenarios").glob("*.yaml"))
     rows = benchmarks.planning_time(paths, model, model_path, repeats=args.repeats)
     print(f"scenario file to solved trajectory, {args.repeats} runs each ({model_path}):")
-    print(f"  {'scenario':<20} {'status':<14} {'median':>8} {'min':>8} {'max':>8} {'OMPL':>8} {'Ipopt':>8} {'check':>8}")
+    print(f"  {'scenario':<20} {'status':<14} {'median':>8} {'min':>8} {'max':>8} {'OMPL':>8} {'Ipopt':>8} "
+          f"{'check':>8}")
     for row in rows:
         if "median_s" not in row:
             print(f"  {row['scenario']:<20} {row['status']:<14} {row['reason']}")
@@ -837,9 +840,8 @@ def _exits_by_state(data: dict) -> str:
 
 
 def cmd_render(args: argparse.Namespace) -> int:
-    from tubeplan.plots.plan_figures import save_plan_figures
-
     from tubeplan.io import read_data_file
+    from tubeplan.plots.plan_figures import save_plan_figures
 
     path = Path(args.plan)
     record = read_data_file(path, "plan", CommandError)
@@ -855,7 +857,7 @@ def cmd_models_readme(args: argparse.Namespace) -> int:
     and the recipes; --check: exit 1 when the file on disk differs from what would be written."""
     import difflib
 
-    from tubeplan.evaluate.model_table import TEMPLATE_NAME, load_records, load_recipes, models_readme
+    from tubeplan.evaluate.model_table import TEMPLATE_NAME, load_recipes, load_records, models_readme
     from tubeplan.io import PROJECT_ROOT, atomic_write_text
 
     models = Path(args.models) if args.models else MODELS_DIR

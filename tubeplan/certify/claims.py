@@ -108,7 +108,7 @@ def check_claims(model, outputs: list[str], samples: int = QUICK_SAMPLES,
                  falsifier: FalsifierSettings = QUICK_FALSIFIER, seed: int = 4099) -> ClaimReport:
     """Check the model's recorded tubes for ``outputs`` against its networks (see the module
     docstring).  Outputs without a recorded tube are not checked (the planner refuses them)."""
-    from tubeplan.certify.verify import requirements_in_chunks, draw_verification_samples
+    from tubeplan.certify.verify import draw_verification_samples, requirements_in_chunks
 
     began = time.perf_counter()
     budget = float(model.record.get("tube_budget", 0.0))

@@ -284,7 +284,8 @@ def _assemble_c1(S: Number, Bw: Number, mu: float | None) -> Number:
     lo_S, hi_S = bounds(S)
     lo_B, hi_B = bounds(Bw)
     p = lo_B.shape[-1]
-    corner = np.zeros((*lo_S.shape[:-2], p, p)) if mu is None else np.broadcast_to(-mu * np.eye(p), (*lo_S.shape[:-2], p, p))
+    corner_shape = (*lo_S.shape[:-2], p, p)
+    corner = np.zeros(corner_shape) if mu is None else np.broadcast_to(-mu * np.eye(p), corner_shape)
 
     def block(s, b, bt):
         return np.concatenate([np.concatenate([s, b], axis=-1), np.concatenate([bt, corner], axis=-1)], axis=-2)
@@ -538,7 +539,8 @@ class ConditionReport:
     lambda_max found; > 0 is a counterexample); -inf (C1) or inf when none is left."""
 
     def as_dict(self) -> dict[str, Any]:
-        return {"name": self.name, "worst_centre": self.worst_centre, "parameter": self.parameter, "certified": self.certified, "bound": self.bound,
+        return {"name": self.name, "worst_centre": self.worst_centre, "parameter": self.parameter,
+                "certified": self.certified, "bound": self.bound,
                 "by_depth": [dict(d) for d in self.by_depth], "evaluated": self.evaluated,
                 "uncertified": self.uncertified, "violated": self.violated,
                 "worst": [c.as_dict() for c in self.worst], "seconds": self.seconds, "truncated": self.truncated}

@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from typing import Any, Union
+from typing import Any
 
 import numpy as np
 
@@ -180,7 +180,7 @@ def _contains_periodic(lo: np.ndarray, hi: np.ndarray, phase: float) -> np.ndarr
     return phase + TWO_PI * k <= hi
 
 
-Number = Union[Interval, np.ndarray, float]
+Number = Interval | np.ndarray | float
 Array = Interval | np.ndarray
 """What the batched helpers below return: an Interval or a float array, never a bare float."""
 

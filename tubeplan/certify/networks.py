@@ -104,7 +104,8 @@ class TrackingController(nn.Module):
     # buffer, registered in __init__
     state_index: torch.Tensor
 
-    def __init__(self, system: ControlAffineSystem, hidden: tuple[int, ...] = (128, 128), width: int | None = None) -> None:
+    def __init__(self, system: ControlAffineSystem, hidden: tuple[int, ...] = (128, 128),
+                 width: int | None = None) -> None:
         super().__init__()
         self.n, self.m = system.n, system.m
         self.width = width or 3 * system.n
@@ -119,5 +120,5 @@ class TrackingController(nn.Module):
         batch = x.shape[:-1]
         phi1 = self.phi1(features).reshape(*batch, self.width, self.n)
         phi2 = self.phi2(features).reshape(*batch, self.m, self.width)
-        hidden = torch.tanh((phi1 @ error.unsqueeze(-1)))
+        hidden = torch.tanh(phi1 @ error.unsqueeze(-1))
         return u_ref + (phi2 @ hidden).squeeze(-1)

@@ -14,8 +14,9 @@ enforced on a grid over the states where C1d is not affine (PVTOL: phi and vx, w
 on; Quadrotor with a constant W: the attitude phi, theta) times the vertices of the box of the
 dynamics states and disturbances in which it is affine (PVTOL: vz, phidot, w): along each of
 those the vertices cover the box exactly.  Which is which is found numerically when the problem
-is built (:func:`classify_coordinates`); the result is checked off the grid by the verifier.  alpha is minimised by an SDP (cvxpy with Clarabel or SCS), for
-each lambda of a line search.  The tube of output z is alpha sigma.
+is built (:func:`classify_coordinates`); the result is checked off the grid by the verifier.
+alpha is minimised by an SDP (cvxpy with Clarabel or SCS), for each lambda of a line search.
+The tube of output z is alpha sigma.
 """
 
 from __future__ import annotations
@@ -312,7 +313,8 @@ def build_problem(system: ControlAffineSystem, config: RCCMConfig, lam: float) -
     _check_problem_size(system, basis, len(points.x), config)
     c1_linear, c1_constant, dim = _c1_data(system, basis, points, lam)
     output = system.output(config.outputs, config.output_weights)
-    c2_points = points.x_grid if config.c2_grid is None else grid_points(system, config.c2_grid, sigma, coordinates).x_grid
+    c2_points = (points.x_grid if config.c2_grid is None
+                 else grid_points(system, config.c2_grid, sigma, coordinates).x_grid)
     c2_linear, w_linear, k = _c2_data(system, basis, c2_points, output, lam, dim)
     return DualProblemData(basis, system.n, system.m, system.p, k, c1_linear, c1_constant, c2_linear, w_linear, dim)
 

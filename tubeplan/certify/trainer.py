@@ -144,8 +144,11 @@ class TrainConfig(BaseModel):
     teacher: str | None = None
     """Distill objective: a model with an explicit differential gain (an RCCM-P model file) whose
     metric W(x) (rescaled so that it clears w_lb; the error is measured in the teacher's own metric,
-    ||W_t^-1/2 W W_t^-1/2 - I||) and gain K(x) = Y W^-1 the networks are fitted to: a start at the SDP's frontier that the tail objective then refines under the learned
-    model's own conditions (the caller passes the loaded model to ``train``)."""
+    ||W_t^-1/2 W W_t^-1/2 - I||) and gain K(x) = Y W^-1 the networks are fitted to: a start at
+    the SDP's frontier that the tail objective then refines under the learned model's own
+    conditions (the caller passes the loaded model to ``train``). Measured on PVTOL, it does not
+    give one: the Jacobian of u* + phi2 tanh(phi1 (x - x*)) depends on x - x* and cannot equal
+    K(x) over the error box (docs/verification.md)."""
     init_from: str | None = None
     """A model file whose networks start the training (same sizes), e.g. an NN-CCM model: a
     metric that already contracts robustly, which the tube objective then shapes."""
@@ -294,7 +297,8 @@ def batch_loss(config: TrainConfig, system: ControlAffineSystem, state: Training
         usable = q_max.detach() < -config.margin
         mu_i = schur_mu(terms, usable)
         b = output_requirement(terms, output, lam_train)
-        tube = torch.sqrt(_upper_tail_mean(mu_i[usable], config.tail_fraction) * _upper_tail_mean(b, config.tail_fraction)) \
+        tube = torch.sqrt(_upper_tail_mean(mu_i[usable], config.tail_fraction)
+                          * _upper_tail_mean(b, config.tail_fraction)) \
             if usable.any() else torch.zeros(())
         loss = (config.q_weight * torch.relu(q_max + config.margin).mean()
                 + config.c3_weight * torch.relu(c3_max + config.margin).mean() + c4_penalty + tube_weight * tube)

@@ -35,7 +35,8 @@ def run_tracking_experiment(
     tube_radii: dict[str, float] = {}
     if model is not None:
         if sigma > model.sigma + 1e-12:
-            raise ValueError(f"sigma {sigma:g} exceeds the disturbance bound {model.sigma:g} the model was certified for")
+            raise ValueError(f"sigma {sigma:g} exceeds the disturbance bound {model.sigma:g} "
+                             "the model was certified for")
         law = model.numpy_controller()
         controller = "model"
         tube_radii = {name: float(model.tubes[name]["alpha"]) * sigma for name in ("position", "input")

@@ -479,9 +479,10 @@ class WorstCase:
     and detail: which candidate gave it; nominal_index: which nominal row; torch_deviation: the
     torch rollout's value for the same w (gradient and bang-bang candidates, else None);
     tube_radius: alpha * sigma (None without a tube); tightness: tube_radius / deviation (> 1:
-    slack, < 1: the tube is exceeded; None without a tube or at zero deviation); exceeded: deviation > tube_radius; by_kind: the worst
-    deviation per candidate kind; values (S, p): the segment values of w, or None for a
-    sinusoid, whose ``sinusoid`` holds direction, period and phase.
+    slack, < 1: the tube is exceeded; None without a tube or at zero deviation); exceeded:
+    deviation > tube_radius; by_kind: the worst deviation per candidate kind; values (S, p): the
+    segment values of w, or None for a sinusoid, whose ``sinusoid`` holds direction, period and
+    phase.
     """
 
     output: str
