@@ -88,7 +88,10 @@ def test_train_verify_and_resume_tiny(tmp_path, capsys):
     config.write_text("batch_size: 256\nmining_samples: 256\nhidden: [16, 16]\n")
     assert main(args + ["--config", str(config)]) == 0
     text = capsys.readouterr().out
-    assert "verification on 2,000 fresh samples" in text and "position" in text
+    assert "verification on 2,000 fresh samples" in text
+    # the tube table has a position row with its budget columns
+    position_row = next(line for line in text.splitlines() if line.strip().startswith("position "))
+    assert len(position_row.split()) >= 4
     assert out.exists() and out.with_suffix(".ckpt").exists()
     from tubeplan.certify.model_file import load_model
 
