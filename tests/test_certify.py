@@ -362,7 +362,7 @@ def test_cosine_schedule_runs_from_lr_to_lr_final():
 
 
 def test_power_mean_is_a_smooth_maximum_that_does_not_overflow():
-    from tubeplan.certify.trainer import power_mean
+    from tubeplan.certify.objectives import power_mean
 
     values = torch.tensor([1.0, 2.0, 4.0])
     assert float(power_mean(values, 8.0).detach()) == pytest.approx(float(values.pow(8).mean().pow(1 / 8)), rel=1e-6)
@@ -419,7 +419,7 @@ def test_state_anchored_samples_put_more_states_near_the_boundary_of_the_domain(
 
 
 def test_non_finite_condition_matrices_stop_training_with_a_clear_error():
-    from tubeplan.certify.trainer import _largest_eigenvalues
+    from tubeplan.certify.objectives import largest_eigenvalues as _largest_eigenvalues
 
     good = torch.diag(torch.tensor([1.0, -2.0])).expand(3, 2, 2).to(torch.float32)
     assert _largest_eigenvalues(good).dtype == torch.float32
@@ -431,7 +431,7 @@ def test_non_finite_condition_matrices_stop_training_with_a_clear_error():
 
 
 def test_upper_tail_mean_is_the_mean_of_the_largest_share():
-    from tubeplan.certify.trainer import _upper_tail_mean
+    from tubeplan.certify.objectives import upper_tail_mean as _upper_tail_mean
 
     values = torch.arange(1.0, 101.0)  # 1..100
     assert float(_upper_tail_mean(values, 0.02)) == pytest.approx(99.5)
@@ -516,3 +516,13 @@ def test_counterexample_guided_training_replays_bounded_falsifier_points(tmp_pat
     save_checkpoint(path, config, state)
     loaded = load_checkpoint(path, config)
     assert torch.equal(loaded.replay.x, state.replay.x)
+
+
+def test_objectives_are_chosen_by_name_from_the_config():
+    from tubeplan.certify.objectives import OBJECTIVES, CCMObjective, objective_for
+    from tubeplan.certify.trainer import TrainConfig
+
+    assert set(OBJECTIVES) == {"paper", "eigen", "tail", "distill"}
+    for name in OBJECTIVES:
+        assert objective_for(TrainConfig(objective=name)).name == name
+    assert isinstance(objective_for(TrainConfig(method="nnccm", objective="tail")), CCMObjective)

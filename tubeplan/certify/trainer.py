@@ -31,15 +31,12 @@ from pydantic import BaseModel, ConfigDict, Field, field_validator, model_valida
 
 from tubeplan.certify.conditions import (
     SampleTerms,
-    c1_matrix,
-    c2_matrix,
     ccm_matrices,
     mu_requirement,
-    output_requirement,
     sample_terms,
-    schur_mu,
 )
 from tubeplan.certify.networks import DualMetric, TrackingController
+from tubeplan.certify.objectives import BatchTerms, largest_eigenvalues, objective_for
 from tubeplan.certify.tubes import Samples, draw_samples
 from tubeplan.systems import get_system
 from tubeplan.systems.base import ControlAffineSystem
@@ -203,123 +200,30 @@ def build_state(config: TrainConfig, system: ControlAffineSystem) -> TrainingSta
     return TrainingState(metric, controller, log_alpha, log_mu, optimiser)
 
 
-def _largest_eigenvalues(matrix: torch.Tensor) -> torch.Tensor:
-    """lambda_max of symmetric (N, k, k) -> (N,), in float64: float32 eigh fails to converge on
-    the ill-conditioned matrices that large gains produce. Non-finite input is a clear error."""
-    if not torch.isfinite(matrix).all():
-        raise RuntimeError("training diverged: non-finite entries in the condition matrices")
-    return torch.linalg.eigvalsh(matrix.double())[..., -1].to(matrix.dtype)
-
-
-def power_mean(values: torch.Tensor, power: float) -> torch.Tensor:
-    """(mean values^p)^(1/p) of positive (N,) values, a smooth maximum; scaled by the (constant)
-    largest value so that values^p cannot overflow float32."""
-    scale = values.detach().max()
-    return scale * (values / scale).pow(power).mean().pow(1.0 / power)
-
-
 def training_rate(config: TrainConfig) -> float:
     """The contraction rate C1 and C3 are trained at: lam + lam_margin, except for the paper's
     objective, which trains at lam itself."""
     return config.lam + (config.lam_margin if config.objective != "paper" else 0.0)
 
 
-def _upper_tail_mean(values: torch.Tensor, fraction: float) -> torch.Tensor:
-    """Mean of the largest ceil(fraction N) of (N,) values (their conditional value at risk)."""
-    count = max(1, math.ceil(fraction * values.shape[0]))
-    return values.topk(min(count, values.shape[0])).values.mean()
-
-
-def _l_pd(matrix: torch.Tensor, generator: torch.Generator, count: int) -> torch.Tensor:
-    """The paper's L_PD: mean over random unit vectors of max(0, -eta^T X eta), per sample."""
-    eta = torch.randn(matrix.shape[0], count, matrix.shape[-1], generator=generator, dtype=matrix.dtype)
-    eta = eta / eta.norm(dim=-1, keepdim=True)
-    quad = torch.einsum("bki,bij,bkj->bk", eta, matrix, eta)
-    return torch.relu(-quad).mean(dim=-1)
-
-
 def batch_loss(config: TrainConfig, system: ControlAffineSystem, state: TrainingState, batch: Samples,
                generator: torch.Generator, tube_weight: float | None = None) -> tuple[torch.Tensor, dict[str, float]]:
-    """Loss of one batch and live statistics (violation fractions of this batch)."""
-    tube_weight = config.tube_weight if tube_weight is None else tube_weight
+    """Loss of one batch and live statistics (violation fractions of this batch), from the
+    objective the config names (tubeplan.certify.objectives)."""
     lam_train = training_rate(config)
     terms = sample_terms(system, state.metric, state.controller, batch.x, batch.x_ref, batch.u_ref, batch.w,
                          lam_train)
     c3, c4 = ccm_matrices(system, state.metric, batch.x, lam_train)
-    output = system.output(config.outputs, config.output_weights)
     c4_penalty = c4.flatten(-2).norm(dim=-1).sum(dim=-1).mean() if not state.metric.structure.c4_by_construction \
         else torch.zeros(())
-    if config.method == "nnccm":
-        # CCM: Acl^T M + M Acl + Mdot + 2 lambda M < 0 along the undisturbed closed loop.
-        ccm_terms = sample_terms(system, state.metric, state.controller, batch.x, batch.x_ref, batch.u_ref,
-                                 torch.zeros_like(batch.w), lam_train)
-        ccm_max = _largest_eigenvalues(ccm_terms.Q + lam_train * ccm_terms.M)
-        c3_max = _largest_eigenvalues(c3)
-        w_max = _largest_eigenvalues(ccm_terms.W)
-        loss = (torch.relu(ccm_max + config.margin).mean() + torch.relu(c3_max + config.margin).mean()
-                + c4_penalty + torch.relu(w_max - config.w_ub).mean())
-        stats = {"ccm_viol": float((ccm_max.detach() > 0).float().mean()),
-                 "w_max": float(w_max.detach().max()),
-                 "c3_viol": float((c3_max.detach() >= 0).float().mean()), "loss": float(loss.detach())}
+    parts = BatchTerms(config, system, state, batch, terms, c3, c4_penalty,
+                       system.output(config.outputs, config.output_weights), generator,
+                       config.tube_weight if tube_weight is None else tube_weight, lam_train)
+    loss, stats, c1_max = objective_for(config).loss(parts)
+    if c1_max is None:
         return loss, stats
-    mu: torch.Tensor | float  # a tensor when trained, else 1.0
-    if config.objective == "distill":
-        if state.teacher is None:
-            raise ValueError("the distill objective needs a teacher model (config.teacher)")
-        teacher, scale = state.teacher
-        with torch.no_grad():
-            x64 = batch.x.double()
-            W_target = scale * teacher.W(x64)
-            values, vectors = torch.linalg.eigh(W_target)
-            # W^-1/2 of the teacher: the metric's own geometry, where its small directions (which
-            # set M = W^-1, hence Q) count as much as the large ones
-            root_inverse = (vectors * values.rsqrt().unsqueeze(-2)) @ vectors.transpose(-1, -2)
-            root_inverse = root_inverse.to(terms.W.dtype)
-            K_target = teacher.gain(x64).to(terms.K.dtype)
-        eye = torch.eye(system.n, dtype=terms.W.dtype)
-        w_error = (root_inverse @ terms.W @ root_inverse - eye).square().sum((-1, -2)) / system.n
-        k_error = (terms.K - K_target).square().sum((-1, -2)) / (1.0 + K_target.square().sum((-1, -2)))
-        loss = w_error.mean() + k_error.mean() + c4_penalty
-        c1_max = _largest_eigenvalues(terms.Q.detach())
-        stats = {"w_fit": float(w_error.detach().mean()), "k_fit": float(k_error.detach().mean())}
-    elif config.objective == "paper":
-        alpha, mu = state.log_alpha.exp(), state.log_mu.exp()
-        c1 = c1_matrix(terms, mu)
-        c2 = c2_matrix(terms, output, config.lam, alpha, mu)
-        loss = (_l_pd(-c1, generator, config.projections) + _l_pd(c2, generator, config.projections)
-                + _l_pd(-c3, generator, config.projections)).mean() + c4_penalty + alpha
-        c1_max = _largest_eigenvalues(c1.detach())
-        b = output_requirement(terms, output, config.lam).detach()
-        stats = {"c2_viol": float(((b > alpha.detach()) | (alpha.detach() < mu.detach())).float().mean())}
-    elif config.objective == "tail":
-        q_max = _largest_eigenvalues(terms.Q)
-        c3_max = _largest_eigenvalues(c3)
-        usable = q_max.detach() < -config.margin
-        mu_i = schur_mu(terms, usable)
-        b = output_requirement(terms, output, lam_train)
-        tube = torch.sqrt(_upper_tail_mean(mu_i[usable], config.tail_fraction)
-                          * _upper_tail_mean(b, config.tail_fraction)) \
-            if usable.any() else torch.zeros(())
-        loss = (config.q_weight * torch.relu(q_max + config.margin).mean()
-                + config.c3_weight * torch.relu(c3_max + config.margin).mean() + c4_penalty + tube_weight * tube)
-        stats = {"tube": float(tube.detach())}
-        c1_max = q_max.detach()  # C1 fails for every mu where Q is not negative definite
-    else:
-        mu = state.log_mu.exp() if config.train_mu else 1.0
-        c1 = c1_matrix(terms, mu)
-        c1_max = _largest_eigenvalues(c1)
-        c3_max = _largest_eigenvalues(c3)
-        b = output_requirement(terms, output, config.lam)  # the tube is judged at lam itself
-        soft_max_b = power_mean(b, config.tube_power)
-        loss = (torch.relu(c1_max + config.margin).mean() + config.c3_weight * torch.relu(c3_max + config.margin).mean()
-                + c4_penalty + tube_weight * mu * soft_max_b)
-        mu_value = float(mu.detach()) if isinstance(mu, torch.Tensor) else mu
-        stats = {"tube": math.sqrt(mu_value * float(b.detach().max()))}
-        if config.train_mu:
-            stats["mu"] = mu_value
-        c1_max = c1_max.detach()
     stats["c1_viol"] = float((c1_max > 0).float().mean())
-    stats["c3_viol"] = float((_largest_eigenvalues(c3.detach()) >= 0).float().mean())
+    stats["c3_viol"] = float((largest_eigenvalues(c3.detach()) >= 0).float().mean())
     stats["loss"] = float(loss.detach())
     return loss, stats
 
@@ -337,7 +241,9 @@ def _starting_log_mu(config: TrainConfig, system: ControlAffineSystem, state: Tr
 
 
 def violating(config: TrainConfig, system: ControlAffineSystem, state: TrainingState, samples: Samples) -> torch.Tensor:
-    """Boolean mask of samples where C1 (mu = 1, with the margin) or C3 fails."""
+    """Boolean mask of samples where the objective's first condition (C1 with mu = 1, or its
+    stand-in) or C3 fails, with the margin."""
+    objective = objective_for(config)
     masks = []
     for start in range(0, len(samples), 4096):
         part = samples.subset(slice(start, start + 4096))
@@ -345,16 +251,8 @@ def violating(config: TrainConfig, system: ControlAffineSystem, state: TrainingS
         terms = sample_terms(system, state.metric, state.controller, part.x, part.x_ref, part.u_ref, part.w, lam)
         c3, _ = ccm_matrices(system, state.metric, part.x, lam)
         with torch.no_grad():
-            if config.method == "nnccm":
-                zero_w = sample_terms(system, state.metric, state.controller, part.x, part.x_ref, part.u_ref,
-                                      torch.zeros_like(part.w), lam)
-                first = _largest_eigenvalues(zero_w.Q + lam * zero_w.M)
-            elif config.objective in ("tail", "distill"):
-                first = _largest_eigenvalues(terms.Q)
-            else:
-                mu = state.log_mu.exp() if config.train_mu else 1.0
-                first = _largest_eigenvalues(c1_matrix(terms, mu))
-            bad = (first > -config.margin) | (_largest_eigenvalues(c3) > -config.margin)
+            first = objective.first_condition(config, system, state, part, terms, lam)
+            bad = (first > -config.margin) | (largest_eigenvalues(c3) > -config.margin)
         masks.append(bad)
     return torch.cat(masks)
 
