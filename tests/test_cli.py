@@ -192,7 +192,7 @@ def test_attack_command_reports_tightness_and_fails_loudly_above_the_tube(tmp_pa
     from safetensors.torch import load as load_tensors
     from safetensors.torch import save as save_tensors
 
-    from tubeplan.io import MODELS_DIR
+    from tubeplan.files import MODELS_DIR
 
     short = ["--restarts", "2", "--iters", "2", "--horizon", "1"]
     shipped = MODELS_DIR / "pvtol_nnrccm_p.safetensors"

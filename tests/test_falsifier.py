@@ -18,7 +18,7 @@ from tubeplan.certify.falsifier import FalsifierSettings, SampleDomain, falsify
 from tubeplan.certify.model_file import ModelFileError, load_model, save_model, tensors_digest
 from tubeplan.certify.verify import draw_verification_samples, requirements_in_chunks, verify
 from tubeplan.cli import main
-from tubeplan.io import MODELS_DIR
+from tubeplan.files import MODELS_DIR
 from tubeplan.systems.base import Box, ControlAffineSystem, as_float_array
 
 

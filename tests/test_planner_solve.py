@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 import tubeplan.planning.transcription as transcription
-from tubeplan.io import load_scenario
+from tubeplan.files import load_scenario
 from tubeplan.planning.scenario import parse_scenario
 from tubeplan.planning.trajectory import CONTINUATION, PlanningTubes, dense_states, plan_trajectory
 from tubeplan.systems import get_system

@@ -12,7 +12,7 @@ import shapely
 import yaml
 
 from tubeplan.cli import main
-from tubeplan.io import load_scenario
+from tubeplan.files import load_scenario
 from tubeplan.planning.scenario import ScenarioError, check_geometry, parse_scenario
 from tubeplan.planning.trajectory import PlanningTubes, dense_states, plan_trajectory
 from tubeplan.systems import get_system

@@ -266,7 +266,7 @@ def test_published_scenario_plans_with_the_shipped_rccm_model():
     from pathlib import Path
 
     from tubeplan.evaluate.plan_run import resolve_model_path, run_plan
-    from tubeplan.io import load_scenario
+    from tubeplan.files import load_scenario
 
     path = Path(__file__).resolve().parents[1] / "scenarios" / "zhao2022.yaml"
     scenario = load_scenario(path)

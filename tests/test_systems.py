@@ -20,7 +20,7 @@ import numpy as np
 import pytest
 import torch
 
-from tubeplan.io import PROJECT_ROOT
+from tubeplan.files import PROJECT_ROOT
 from tubeplan.systems import SYSTEM_NAMES, SystemInputError, UnknownSystemError, get_system
 from tubeplan.systems import ground_effect as ge
 

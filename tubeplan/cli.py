@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 
 import tubeplan
-from tubeplan.io import MODELS_DIR, atomic_write_json
+from tubeplan.files import MODELS_DIR, atomic_write_json
 
 
 class CommandError(Exception):
@@ -104,7 +104,7 @@ def _read_train_config(args: argparse.Namespace):
     from pydantic import ValidationError
 
     from tubeplan.certify.trainer import TrainConfig
-    from tubeplan.io import read_data_file
+    from tubeplan.files import read_data_file
 
     values: dict = {}
     if args.config:
@@ -134,7 +134,7 @@ def _read_train_config(args: argparse.Namespace):
         values["outputs"] = [part.strip() for part in args.output.split(",") if part.strip()]
     for key in ("init_from", "teacher"):  # model files a config names
         if values.get(key) and not Path(values[key]).is_absolute():
-            from tubeplan.io import PROJECT_ROOT
+            from tubeplan.files import PROJECT_ROOT
 
             # relative to the working folder, else to the config file, else to the repository
             bases = [Path.cwd()] + ([Path(args.config).parent] if args.config else []) + [PROJECT_ROOT]
@@ -232,7 +232,7 @@ def _run_recipe(args: argparse.Namespace) -> int:
     from tubeplan.certify.falsifier import FalsifierSettings
     from tubeplan.certify.model_file import ModelFileError, load_model
     from tubeplan.fitting import VerificationSettings
-    from tubeplan.io import PROJECT_ROOT, read_data_file
+    from tubeplan.files import PROJECT_ROOT, read_data_file
     from tubeplan.recipes import RecipeError, parse_recipe, stage_configs, stage_verification
 
     path = Path(args.recipe)
@@ -472,7 +472,7 @@ def _single_threaded_torch() -> None:
 
 def cmd_attack(args: argparse.Namespace) -> int:
     from tubeplan.certify.model_file import load_model
-    from tubeplan.io import read_data_file
+    from tubeplan.files import read_data_file
     from tubeplan.sim.attack import attack
 
     _single_threaded_torch()
@@ -554,7 +554,7 @@ def cmd_export(args: argparse.Namespace) -> int:
     """The learned controller as an ONNX graph, checked against the numpy controller before it is written."""
     from tubeplan.certify.model_file import load_model
     from tubeplan.certify.onnx_export import OPSET, controller_onnx, onnx_parity
-    from tubeplan.io import atomic_write_bytes
+    from tubeplan.files import atomic_write_bytes
 
     _single_threaded_torch()
     model = load_model(args.model, trust_unverified=args.trust_unverified)
@@ -764,7 +764,7 @@ def cmd_batch(args: argparse.Namespace) -> int:
 def cmd_generate(args: argparse.Namespace) -> int:
     import yaml
 
-    from tubeplan.io import atomic_write_text
+    from tubeplan.files import atomic_write_text
     from tubeplan.planning.generate import generate
 
     scenarios = generate(args.kind, args.count, args.seed, args.low, args.high, sigma=args.sigma)
@@ -778,7 +778,7 @@ def cmd_generate(args: argparse.Namespace) -> int:
 def cmd_plan(args: argparse.Namespace) -> int:
     from tubeplan.certify.model_file import load_model
     from tubeplan.evaluate.plan_run import resolve_model_path, run_plan
-    from tubeplan.io import load_scenario
+    from tubeplan.files import load_scenario
     from tubeplan.plots.plan_figures import save_plan_figures
 
     scenario_path = Path(args.scenario)
@@ -840,7 +840,7 @@ def _exits_by_state(data: dict) -> str:
 
 
 def cmd_render(args: argparse.Namespace) -> int:
-    from tubeplan.io import read_data_file
+    from tubeplan.files import read_data_file
     from tubeplan.plots.plan_figures import save_plan_figures
 
     path = Path(args.plan)
@@ -858,7 +858,7 @@ def cmd_models_readme(args: argparse.Namespace) -> int:
     import difflib
 
     from tubeplan.evaluate.model_table import TEMPLATE_NAME, load_recipes, load_records, models_readme
-    from tubeplan.io import PROJECT_ROOT, atomic_write_text
+    from tubeplan.files import PROJECT_ROOT, atomic_write_text
 
     models = Path(args.models) if args.models else MODELS_DIR
     recipes = Path(args.recipes) if args.recipes else PROJECT_ROOT / "recipes"

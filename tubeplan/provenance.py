@@ -9,7 +9,7 @@ import sys
 from importlib.metadata import PackageNotFoundError, version
 from typing import Any
 
-from tubeplan.io import PROJECT_ROOT
+from tubeplan.files import PROJECT_ROOT
 
 _PACKAGES = ("tubeplan", "torch", "numpy", "scipy", "casadi", "ompl", "shapely")
 

@@ -9,7 +9,7 @@ import torch
 
 from tubeplan.certify.trainer import TrainConfig, TrainingState, build_state
 from tubeplan.certify.tubes import Samples
-from tubeplan.io import atomic_write_bytes
+from tubeplan.files import atomic_write_bytes
 
 
 def save_checkpoint(path: str | Path, config: TrainConfig, state: TrainingState) -> None:

@@ -22,7 +22,7 @@ from safetensors.torch import save as save_tensors
 from tubeplan.certify.geodesic import GeodesicController
 from tubeplan.certify.networks import DualMetric, TrackingController
 from tubeplan.certify.polynomial import DifferentialGainController, PolynomialBasis, PolynomialMetric
-from tubeplan.io import atomic_write_bytes
+from tubeplan.files import atomic_write_bytes
 from tubeplan.systems import get_system
 from tubeplan.systems.base import ControlAffineSystem
 

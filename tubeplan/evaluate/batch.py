@@ -31,7 +31,7 @@ from typing import Any, Callable
 
 import numpy as np
 
-from tubeplan.io import atomic_write_json, atomic_write_text
+from tubeplan.files import atomic_write_json, atomic_write_text
 
 COLUMNS = [
     "scenario", "scenario_file", "model", "model_file", "status", "reason", "kind", "difficulty", "expect",
@@ -93,7 +93,7 @@ def run_pair(scenario_file: str, model_file: str, closed_loop_runs: int | None, 
     from tubeplan.certify.model_file import ModelFileError
     from tubeplan.evaluate.claims import ClaimNotBacked
     from tubeplan.evaluate.plan_run import run_plan
-    from tubeplan.io import load_scenario
+    from tubeplan.files import load_scenario
     from tubeplan.planning.scenario import ScenarioError
 
     torch.set_num_threads(1)

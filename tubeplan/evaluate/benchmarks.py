@@ -101,7 +101,7 @@ def planning_time(scenario_paths: list[Path], model, model_path: Path, repeats: 
     """Median and spread of scenario-file-to-solved-trajectory time (OMPL + Ipopt + dense check,
     no plotting, no closed loop) per scenario, with each stage's median."""
     from tubeplan.evaluate.plan_run import run_plan
-    from tubeplan.io import load_scenario
+    from tubeplan.files import load_scenario
     from tubeplan.planning.scenario import ScenarioError
 
     rows = []

@@ -12,7 +12,7 @@ from pathlib import Path
 
 import tubeplan
 from tubeplan.certify.claims import QUICK_FALSIFIER, QUICK_SAMPLES, ClaimReport, check_claims
-from tubeplan.io import atomic_write_json
+from tubeplan.files import atomic_write_json
 
 PLANNING_OUTPUTS = ("position", "input")
 

@@ -61,7 +61,7 @@ def load_records(models_dir: str | Path) -> dict[str, dict[str, Any]]:
 def load_recipes(recipes_dir: str | Path, root: str | Path | None = None) -> dict[str, Recipe]:
     """Every recipe in a folder, by its path relative to ``root`` (default: the folder's parent,
     so ``recipes/NAME.yaml``)."""
-    from tubeplan.io import read_data_file
+    from tubeplan.files import read_data_file
     from tubeplan.recipes import parse_recipe
 
     folder = Path(recipes_dir)
@@ -263,7 +263,7 @@ def models_readme(records: dict[str, dict[str, Any]], recipes: dict[str, Recipe]
     of its file) and ``recipes`` (recipe path -> Recipe). Raises ValueError for a marker naming
     a model without a record."""
     if template is None:
-        from tubeplan.io import PROJECT_ROOT
+        from tubeplan.files import PROJECT_ROOT
 
         template = (PROJECT_ROOT / "models" / TEMPLATE_NAME).read_text()
     lines = [line for line in template.splitlines() if not line.startswith("<!-- template:")]

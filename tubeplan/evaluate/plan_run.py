@@ -25,7 +25,7 @@ from typing import Any
 import numpy as np
 import shapely
 
-from tubeplan.io import MODELS_DIR, PROJECT_ROOT
+from tubeplan.files import MODELS_DIR, PROJECT_ROOT
 from tubeplan.planning.adapter import PlanningAdapterError, planning_adapter
 from tubeplan.planning.scenario import Scenario, ScenarioError, check_geometry
 from tubeplan.planning.trajectory import PlanResult, PlanningTubes, dense_states, plan_trajectory

@@ -1,6 +1,6 @@
 """Planning scenarios for PVTOL: a typed schema (pydantic) and the geometric checks on it.
 
-Files are read at the edge (:func:`tubeplan.io.load_scenario`) and turned into a
+Files are read at the edge (:func:`tubeplan.files.load_scenario`) and turned into a
 :class:`Scenario` here by :func:`parse_scenario`; every error names the file, the field and
 the reason.
 """

@@ -373,6 +373,9 @@ def _plan_route(context: _Context, route: SeedPath, number: int, attempts: list[
     arc, times = speed_profile(route.points, v_low, v_high, options.cruise_speed, acceleration)
     estimate = max(float(times[-1]), 0.5)
     knots = options.knots or choose_knots(estimate, options.knot_interval, *KNOTS_BY_DURATION)
+    substeps = _substeps_for_corners(scenario, context.inflation, options.clearance_margin, options.substeps,
+                                     float(np.median(np.diff(arc) / np.maximum(np.diff(times), 1e-9))),
+                                     estimate / knots)
     cap = time_cap(estimate, options.max_time)
     guess_time = min(estimate, 0.9 * cap)
     horizon = {"estimated_duration": estimate, "time_cap": cap, "knots": knots,
@@ -384,7 +387,7 @@ def _plan_route(context: _Context, route: SeedPath, number: int, attempts: list[
     weights = Weights(options.time_weight, options.rate_weight, options.attitude_rate_weight)
 
     def prepare(count: int, X: np.ndarray, U: np.ndarray, final_time: float,
-                extra: dict[int, np.ndarray] | None = None, substeps: int = options.substeps
+                extra: dict[int, np.ndarray] | None = None, substeps: int = substeps
                 ) -> tuple[PlanNLP, np.ndarray]:
         """The NLP on ``count`` knots with the obstacles near the guess (X, U) imposed (and
         ``extra`` pairs), and the guess packed with its dual multipliers."""
@@ -399,7 +402,7 @@ def _plan_route(context: _Context, route: SeedPath, number: int, attempts: list[
     def rollout(count: int) -> tuple[np.ndarray, np.ndarray]:
         positions, velocities = timed_reference(arc, times, route.points, np.linspace(0.0, guess_time, count + 1))
         return tracking_rollout(system, adapter, start, positions, velocities, guess_time / count,
-                                options.substeps, context.u_low, context.u_high)
+                                substeps, context.u_low, context.u_high)
 
     def record(outcome: SolveOutcome, stage: str, inflation: float, margin_used: float, nlp: PlanNLP) -> None:
         attempts.append({"route": number, "planner": route.planner, "seed": route.seed,
@@ -507,6 +510,24 @@ def _plan_route(context: _Context, route: SeedPath, number: int, attempts: list[
         if not outcome.success:
             return _failure(outcome, horizon)
     return PlanResult(check["status"], check["reason"], horizon=horizon)
+
+
+def _substeps_for_corners(scenario: Scenario, inflation: float, margin: float, least: int, speed: float,
+                          interval: float) -> int:
+    """RK4 substeps per interval (at least ``least``) so that the constrained points along a
+    route are close enough for the sharpest inflated corner: a chord of length d past a corner
+    of radius R cuts d^2 / (8 R) into it, which twice the clearance margin should cover (the
+    dense check adds a substep where a cut goes deeper).  d is the distance flown per substep at
+    the route's median speed; the sharpest corner is the inflation itself at a polygon's vertex,
+    else the smallest inflated circle.  At sigma = 0.2 (inflation 0.18 m) a knot every 0.5 s at
+    about 1 m/s needs two substeps; at sigma = 1 (0.7 m) one does."""
+    if not scenario.obstacles:
+        return least
+    radii = [inflation + o.radius for o in scenario.obstacles if isinstance(o, Circle)]
+    corner = inflation if len(radii) < len(scenario.obstacles) else min(radii)
+    chord = speed * interval
+    needed = int(np.ceil(chord / np.sqrt(8.0 * max(corner, 1e-3) * 2.0 * max(margin, 0.01))))
+    return int(min(max(least, needed), MAX_SUBSTEPS))
 
 
 def _failure(outcome: SolveOutcome, horizon: dict[str, Any], suffix: str = "") -> PlanResult:

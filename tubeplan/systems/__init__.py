@@ -20,7 +20,7 @@ class UnknownSystemError(KeyError):
 
 
 def _neural_lander() -> ControlAffineSystem:
-    from tubeplan.io import MODELS_DIR
+    from tubeplan.files import MODELS_DIR
     from tubeplan.systems.ground_effect import load_layers
     from tubeplan.systems.neural_lander import NeuralLander
 

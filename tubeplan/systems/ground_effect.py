@@ -174,7 +174,7 @@ def save_layers(path, layers: Layers, metadata: dict[str, str]) -> None:
     """Write the network as safetensors (no code on load), atomically."""
     from safetensors.numpy import save
 
-    from tubeplan.io import atomic_write_bytes
+    from tubeplan.files import atomic_write_bytes
 
     tensors = {}
     for index, (weight, bias) in enumerate(layers):
