@@ -55,7 +55,8 @@ def test_a_gap_narrower_than_vehicle_and_margin_is_proven_without_search():
 
 def test_separated_and_ends_that_do_not_fit():
     plan = plan_trajectory(PVTOL, gap(0.7), TUBES)
-    assert plan.status == "infeasible" and plan.proof == "separated" and "separate the start from the goal" in plan.reason
+    assert plan.status == "infeasible" and plan.proof == "separated"
+    assert "separate the start from the goal" in plan.reason
     scenario = parse_scenario({"name": "edge", "workspace": {"x": [-0.2, 10.0], "z": [-2.0, 2.0]},
                                "start": {"position": [0.0, 0.0]}, "goal": {"position": [9.0, 0.0]}}, "e.yaml")
     plan = plan_trajectory(PVTOL, scenario, TUBES)  # 0.2 m from the workspace edge, inflation 0.3

@@ -9,8 +9,14 @@ import math
 import numpy as np
 import pytest
 
-from tubeplan.planning.horizon import (SPEED_SAFETY, choose_knots, estimate_duration, segment_speeds, speed_profile,
-                                       time_cap)
+from tubeplan.planning.horizon import (
+    SPEED_SAFETY,
+    choose_knots,
+    estimate_duration,
+    segment_speeds,
+    speed_profile,
+    time_cap,
+)
 from tubeplan.planning.scenario import parse_scenario
 from tubeplan.planning.trajectory import KNOTS_BY_DURATION, PlanningTubes, plan_trajectory
 from tubeplan.systems import get_system

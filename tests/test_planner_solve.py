@@ -50,7 +50,8 @@ def test_continuation_grows_the_tube_back_to_the_certified_one(monkeypatch):
     stages = [a["stage"] for a in plan.attempts]
     assert stages == ["certified tube"] + [f"continuation {f:g} x tube" for f in CONTINUATION]
     inflation = TUBES.position + 0.05
-    np.testing.assert_allclose([a["inflation"] for a in plan.attempts], [inflation] + [f * inflation for f in CONTINUATION])
+    np.testing.assert_allclose([a["inflation"] for a in plan.attempts],
+                               [inflation] + [f * inflation for f in CONTINUATION])
     assert [warm for _, warm in seen] == [False, False, True, True]  # each step warm-started from the last
     assert plan.attempts[0]["binding"]  # the failed solve says what bound it
     assert plan.min_clearance >= inflation - 1e-4

@@ -24,10 +24,11 @@ import json
 import signal
 import statistics
 import threading
+from collections.abc import Callable
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from multiprocessing import get_context
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 import numpy as np
 
@@ -281,7 +282,8 @@ def _warm_claim_cache(model_files: list[str]) -> None:
 
 def _run_on_dask(todo, jobs: int, scheduler: str | None, arguments: tuple, record) -> None:
     try:
-        from dask.distributed import Client, LocalCluster, as_completed as dask_completed
+        from dask.distributed import Client, LocalCluster
+        from dask.distributed import as_completed as dask_completed
     except ImportError:
         raise ValueError("the dask engine needs dask[distributed]: pip install 'tubeplan[distributed]'") from None
     cluster = None if scheduler else LocalCluster(n_workers=max(1, jobs), threads_per_worker=1, processes=True,

@@ -105,8 +105,9 @@ class LocalNLP:
         return _Term(fun, indices, data, int(fun.size1_out(0)))
 
     def build(self) -> dict[str, ca.MX | ca.Function]:
-        """f, g (MX expressions over mapped local functions) and the functions Ipopt's interface takes: grad_f (x, p) -> (f,
-        grad), jac_g (x, p) -> (g, jac), hess_lag (x, p, lam_f, lam_g) -> triu(Hessian)."""
+        """f, g (MX expressions over mapped local functions) and the functions Ipopt's interface
+        takes: grad_f (x, p) -> (f, grad), jac_g (x, p) -> (g, jac), hess_lag (x, p, lam_f,
+        lam_g) -> triu(Hessian)."""
         w, n = self.w, self.size
         p = ca.MX.sym("p", 0)
         lam_f, lam_g = ca.MX.sym("lam_f"), ca.MX.sym("lam_g", self.rows)

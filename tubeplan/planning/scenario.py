@@ -269,7 +269,8 @@ def check_geometry(scenario: Scenario, inflation: float, source: str) -> None:
     for field, endpoint in (("start", scenario.start), ("goal", scenario.goal)):
         point = Point(endpoint.position)
         if not workspace.buffer(1e-9).contains(point):
-            raise ScenarioError(f"{source}: field '{field}.position': {list(endpoint.position)} lies outside the workspace")
+            raise ScenarioError(f"{source}: field '{field}.position': {list(endpoint.position)} lies outside the "
+                                "workspace")
         if not inflated.is_empty and inflated.contains(point):
             raise ScenarioError(
                 f"{source}: field '{field}.position': {list(endpoint.position)} lies inside an obstacle inflated by "

@@ -77,7 +77,8 @@ def _ompl_path(start, goal, region: Polygon, planner: str, time_limit: float, se
     setup.setPlanner(getattr(og, planner)(setup.getSpaceInformation()))
     solved = setup.solve(float(time_limit))
     if not solved or not setup.haveExactSolutionPath():
-        return None, f"OMPL {planner} found no path to the goal in {time_limit:g} s (the inflated obstacles may block it)"
+        return None, (f"OMPL {planner} found no path to the goal in {time_limit:g} s (the inflated obstacles may "
+                      "block it)")
 
     def points_of(path) -> np.ndarray:
         return np.array([[path.getState(i)[0], path.getState(i)[1]] for i in range(path.getStateCount())])

@@ -36,8 +36,15 @@ from tubeplan.planning.guess import timed_reference, tracking_rollout
 from tubeplan.planning.horizon import choose_knots, speed_profile, time_cap
 from tubeplan.planning.scenario import Circle, Scenario
 from tubeplan.planning.seed import SeedPath, seed_paths
-from tubeplan.planning.transcription import (PlanNLP, SolveOutcome, Weights, constrained_points, describe_binding,
-                                             endpoint_state, rk4_step_function)
+from tubeplan.planning.transcription import (
+    PlanNLP,
+    SolveOutcome,
+    Weights,
+    constrained_points,
+    describe_binding,
+    endpoint_state,
+    rk4_step_function,
+)
 from tubeplan.systems.base import ControlAffineSystem
 
 KNOTS_BY_DURATION = (20, 100)
@@ -380,7 +387,8 @@ def _plan_route(context: _Context, route: SeedPath, number: int, attempts: list[
     guess_time = min(estimate, 0.9 * cap)
     horizon = {"estimated_duration": estimate, "time_cap": cap, "knots": knots,
                "knots_chosen_by": "scenario" if options.knots else
-               f"duration: a knot per {options.knot_interval:g} s, within {KNOTS_BY_DURATION[0]}..{KNOTS_BY_DURATION[1]}"}
+               f"duration: a knot per {options.knot_interval:g} s, within "
+               f"{KNOTS_BY_DURATION[0]}..{KNOTS_BY_DURATION[1]}"}
     margin = options.clearance_margin
     start = endpoint_state(scenario.start, adapter, system)
     reach = context.inflation + margin + OBSTACLE_REACH

@@ -306,11 +306,11 @@ class PlanNLP:
             offset += faces * len(where_all)
             row_of = {int(j): r for r, j in enumerate(where_all)}
             group = label(_describe_obstacle(index, scenario.obstacles[index]))
-            l = ca.SX.sym("l", faces)
+            dual_lam = ca.SX.sym("l", faces)
             for variables, where, indices, chosen in point_terms(where_all):
-                fun = ca.Function("polygon", [ca.vertcat(variables, l), no_data],
-                                  [ca.vertcat(ca.dot(l, ca.mtimes(ca.DM(A), where) - ca.DM(b)),
-                                              ca.sumsqr(ca.mtimes(ca.DM(A.T), l)))])
+                fun = ca.Function("polygon", [ca.vertcat(variables, dual_lam), no_data],
+                                  [ca.vertcat(ca.dot(dual_lam, ca.mtimes(ca.DM(A), where) - ca.DM(b)),
+                                              ca.sumsqr(ca.mtimes(ca.DM(A.T), dual_lam)))])
                 lam_rows = lam_at[[row_of[int(j)] for j in chosen]]
                 nlp.constraint(fun, np.concatenate([indices, lam_rows], axis=1))
                 rows_meta(2 * len(chosen), np.tile(["polygon", "dual norm"], len(chosen)), group,
@@ -326,8 +326,8 @@ class PlanNLP:
                       np.concatenate([u_at, s_at[:, None]], axis=1))
         if weights.rate > 0:
             change = ca.SX.sym("change", 2 * m + 1)  # u_k-1, u_k and a time scale
-            nlp.objective(ca.Function("rate", [change, no_data],
-                                      [weights.rate * ca.sumsqr(change[m:2 * m] - change[:m]) / (scale * change[2 * m])]),
+            rate = weights.rate * ca.sumsqr(change[m:2 * m] - change[:m]) / (scale * change[2 * m])
+            nlp.objective(ca.Function("rate", [change, no_data], [rate]),
                           np.concatenate([u_at[:-1], u_at[1:], s_at[1:, None]], axis=1))
             hover = ca.SX.sym("hover", m)
             nlp.objective(ca.Function("rate_ends", [us, hover],
@@ -337,8 +337,8 @@ class PlanNLP:
         if adapter.attitude_rate is not None and weights.attitude_rate > 0:
             omega = ca.SX.sym("omega", 3)  # the rate at both knots and the time scale
             r = adapter.attitude_rate
-            nlp.objective(ca.Function("attitude_rate", [omega, no_data],
-                                      [weights.attitude_rate * 0.5 * (omega[0] ** 2 + omega[1] ** 2) * scale * omega[2]]),
+            attitude = weights.attitude_rate * 0.5 * (omega[0] ** 2 + omega[1] ** 2) * scale * omega[2]
+            nlp.objective(ca.Function("attitude_rate", [omega, no_data], [attitude]),
                           np.stack([x_at[:-1, r], x_at[1:, r], s_at], axis=1))
 
         built = nlp.build()
