@@ -231,8 +231,8 @@ def _run_recipe(args: argparse.Namespace) -> int:
 
     from tubeplan.certify.falsifier import FalsifierSettings
     from tubeplan.certify.model_file import ModelFileError, load_model
-    from tubeplan.fitting import VerificationSettings
     from tubeplan.files import PROJECT_ROOT, read_data_file
+    from tubeplan.fitting import VerificationSettings
     from tubeplan.recipes import RecipeError, parse_recipe, stage_configs, stage_verification
 
     path = Path(args.recipe)

@@ -79,7 +79,7 @@ def _cached_model(path: str, trust_unverified: bool = False):
 
 
 def _empty_row(scenario: Path, model: Path) -> dict[str, Any]:
-    row = {column: None for column in COLUMNS}
+    row: dict[str, Any] = {column: None for column in COLUMNS}
     row.update(scenario=scenario.stem, scenario_file=str(scenario), model=model.stem, model_file=str(model))
     return row
 

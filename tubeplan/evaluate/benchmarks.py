@@ -104,9 +104,11 @@ def planning_time(scenario_paths: list[Path], model, model_path: Path, repeats: 
     from tubeplan.files import load_scenario
     from tubeplan.planning.scenario import ScenarioError
 
-    rows = []
+    rows: list[dict[str, Any]] = []
     for path in scenario_paths:
-        totals, stages, statuses = [], {"seed": [], "solve": [], "check": []}, set()
+        totals: list[float] = []
+        stages: dict[str, list[float]] = {"seed": [], "solve": [], "check": []}
+        statuses: set[str] = set()
         reason = ""
         for _ in range(repeats):
             start = time.perf_counter()
@@ -254,10 +256,10 @@ def plan_family(family: str, count: int, sigma: float, model_file: Path, jobs: i
     from tubeplan.planning.generate import generate
 
     scenarios = generate(family, count, seed, low, high, sigma=sigma)
-    model_file = str(Path(model_file).resolve())
+    model_name = str(Path(model_file).resolve())
     if not trust_unverified:
-        _warm_claim_cache([model_file])  # once here, so the workers read the checked claim from the cache
-    arguments = (model_file, closed_loop_runs, trust_unverified)
+        _warm_claim_cache([model_name])  # once here, so the workers read the checked claim from the cache
+    arguments = (model_name, closed_loop_runs, trust_unverified)
     rows: list[dict[str, Any]] = []
     if jobs <= 1:
         for data in scenarios:
@@ -276,6 +278,6 @@ def plan_family(family: str, count: int, sigma: float, model_file: Path, jobs: i
                 rows.append(row)
                 if progress:
                     progress(row)
-    return {"family": family, "count": count, "sigma": sigma, "model": model_file, "jobs": jobs, "seed": seed,
+    return {"family": family, "count": count, "sigma": sigma, "model": model_name, "jobs": jobs, "seed": seed,
             "closed_loop_runs_per_kind": closed_loop_runs, "columns": PLAN_FAMILY_COLUMNS, "rows": rows,
             "summary": summarise_plan_family(rows)}

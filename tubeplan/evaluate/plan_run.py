@@ -19,6 +19,7 @@ the workspace) gives the status ``closed_loop_diverged`` and no deviation figure
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -100,7 +101,7 @@ def plan_certification(model, sigma: float, domain_notes: list[str]) -> dict[str
                            "binding": None if consistency is None else consistency.get("binding")}
     if not kind.startswith("budget 0"):
         out["reason"] = f"not certified: the tubes are not a budget-0 certificate ({kind})"
-    elif consistency is None or float(consistency.get("budget", -1)) != 0:
+    elif consistency is None or sigma_c is None or float(consistency.get("budget", -1)) != 0:
         out["reason"] = "not certified: the model's record has no consistent sigma of its budget-0 tubes " \
                         "(re-verify with `tubeplan verify MODEL --record`)"
     elif sigma > sigma_c + 1e-12:
@@ -139,6 +140,8 @@ def _diverged_runs(system, scenario: Scenario, x: np.ndarray, position_rows: lis
 def closed_loop_check(model, scenario: Scenario, plan: PlanResult, tubes: PlanningTubes, keep_runs: int = 3
                       ) -> dict[str, Any]:
     """Fly the plan with the model's controller under each disturbance kind."""
+    if plan.x is None or plan.u is None or plan.final_time is None:
+        raise ValueError("closed_loop_check needs a solved plan (its states, inputs and final time)")
     system = model.system
     options = scenario.closed_loop
     runs, sigma = options.runs, scenario.sigma
@@ -156,7 +159,7 @@ def closed_loop_check(model, scenario: Scenario, plan: PlanResult, tubes: Planni
                                hold_input=True)
     controller = model.numpy_controller()
     obstacles = scenario.obstacle_union()
-    kinds = {
+    kinds: dict[str, Callable[[float, np.ndarray], np.ndarray]] = {
         "paper": PaperProtocolDisturbance(runs, system.p, sigma, plan.final_time, seed=options.seed),
         "constant+x": ConstantDisturbance(runs, system.p, sigma, direction=np.ones(system.p)),
         "constant-x": ConstantDisturbance(runs, system.p, sigma, direction=-np.ones(system.p)),
@@ -260,6 +263,8 @@ def run_plan(scenario: Scenario, model, model_path: Path, source: str, closed_lo
         "closed_loop": None,
     }
     if plan.solved:
+        if plan.t is None or plan.x is None or plan.u is None:
+            raise ValueError("a solved plan must carry its times, states and inputs")
         record["nominal"] = {"t": plan.t.tolist(), "x": plan.x.tolist(), "u": plan.u.tolist(),
                              "final_time": plan.final_time, "cost": plan.cost, "substeps": plan.substeps}
         if closed_loop and scenario.closed_loop.runs > 0:

@@ -87,9 +87,9 @@ def planning_adapter(system: ControlAffineSystem) -> PlanningAdapter:
     attitude = data.get("attitude")
     rate = data.get("attitude_rate")
     return PlanningAdapter(
-        system_name=system.name, n=system.n, position=position,  # type: ignore[arg-type]
+        system_name=system.name, n=system.n, position=position,
         attitude=None if attitude is None else index("attitude", attitude),
-        body_velocity=velocity,  # type: ignore[arg-type]
+        body_velocity=velocity,
         attitude_rate=None if rate is None else index("attitude_rate", rate),
         state_names=tuple(system.state_names))
 

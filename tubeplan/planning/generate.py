@@ -14,6 +14,7 @@ The knot count is left to the planner (chosen by the estimated duration).
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -55,7 +56,7 @@ def gap_scenario(index: int, width: float, rng: np.random.Generator) -> dict[str
 def forest_scenario(index: int, trees: int, rng: np.random.Generator) -> dict[str, Any]:
     data = _common(f"forest_{index:04d}", "forest", trees, int(rng.integers(1 << 30)))
     goal = (12.0, float(rng.uniform(2.0, 6.0)))
-    obstacles = []
+    obstacles: list[dict[str, Any]] = []
     attempts = 0
     while len(obstacles) < trees and attempts < 100 * max(trees, 1):
         attempts += 1
@@ -144,12 +145,15 @@ def generate(kind: str, count: int, seed: int, low: float | None = None, high: f
         raise ValueError(f"difficulty range [{low}, {high}] is empty")
     rng = np.random.default_rng(seed)
     levels = np.linspace(low, high, count)
-    builder = {"gap": gap_scenario, "forest": forest_scenario, "corridor": corridor_scenario,
-               "slalom": slalom_scenario, "window": window_scenario}[kind]
+    # forest takes an integer tree count; the others a float width/opening
+    builders: dict[str, Callable[[int, float, np.random.Generator], dict[str, Any]]] = {
+        "gap": gap_scenario, "corridor": corridor_scenario, "slalom": slalom_scenario, "window": window_scenario}
     scenarios = []
     for index, level in enumerate(levels):
-        level = int(round(level)) if kind == "forest" else round(float(level), 4)
-        data = builder(index, level, rng)
+        if kind == "forest":
+            data = forest_scenario(index, int(round(level)), rng)
+        else:
+            data = builders[kind](index, round(float(level), 4), rng)
         data["sigma"] = float(sigma)
         parse_scenario(data, data["name"])  # every generated file is valid
         scenarios.append(data)

@@ -21,6 +21,7 @@ the sum of their outputs to the cost.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import cast
 
 import casadi as ca
 import numpy as np
@@ -35,6 +36,12 @@ class _Term:
     offset: int = 0  # first g row (constraint terms)
 
 
+def _sx_nonzeros(expr: ca.SX) -> list[ca.SX]:
+    """The nonzeros of ``expr``; casadi's stubs type them as SXElem, which its vertcat accepts at
+    runtime but whose overloads do not list, so this casts (the stubs are narrower than the API)."""
+    return cast(list[ca.SX], expr.nonzeros())
+
+
 def _local_derivatives(fun: ca.Function, nv: int, nd: int, rows: int, hessian: bool
                        ) -> tuple[ca.Function, np.ndarray, np.ndarray, ca.Function | None, np.ndarray, np.ndarray]:
     """The nonzeros of d fun / d v (with their (row, var) positions) and of the upper triangle of
@@ -43,13 +50,14 @@ def _local_derivatives(fun: ca.Function, nv: int, nd: int, rows: int, hessian: b
     out = fun(v, d)
     jac = ca.jacobian(out, v)
     jac_rows, jac_cols = jac.sparsity().get_triplet()
-    jac_fun = ca.Function("local_jac", [v, d], [ca.vertcat(*jac.nonzeros()) if jac.nnz() else ca.SX(0, 1)])
+    jac_fun = ca.Function("local_jac", [v, d], [ca.vertcat(*_sx_nonzeros(jac)) if jac.nnz() else ca.SX(0, 1)])
     if not hessian:
         return jac_fun, np.array(jac_rows, dtype=int), np.array(jac_cols, dtype=int), None, np.zeros(0, int), \
             np.zeros(0, int)
     hess = ca.triu(ca.hessian(ca.dot(sigma, out), v)[0])
     hess_rows, hess_cols = hess.sparsity().get_triplet()
-    hess_fun = ca.Function("local_hess", [v, d, sigma], [ca.vertcat(*hess.nonzeros()) if hess.nnz() else ca.SX(0, 1)])
+    hess_fun = ca.Function("local_hess", [v, d, sigma],
+                           [ca.vertcat(*_sx_nonzeros(hess)) if hess.nnz() else ca.SX(0, 1)])
     return jac_fun, np.array(jac_rows, dtype=int), np.array(jac_cols, dtype=int), hess_fun, \
         np.array(hess_rows, dtype=int), np.array(hess_cols, dtype=int)
 
@@ -124,6 +132,8 @@ class LocalNLP:
                 jac_rows.append((term.offset + instance * term.rows + jr[None, :]).ravel())
                 jac_cols.append(term.indices[:, jc].ravel())
             if len(hr):
+                # _local_derivatives returns a Hessian function whenever hessian=True (as above)
+                assert hfun is not None
                 sigma = ca.reshape(lam_g[term.offset:term.offset + K * term.rows], term.rows, K)
                 hess_values.append(ca.vec(hfun.map(K)(V, D, sigma)))
                 hess_rows.append(term.indices[:, hr].ravel())
@@ -141,6 +151,8 @@ class LocalNLP:
                 grad_values.append(ca.vec(jfun.map(K)(V, D)))
                 grad_cols.append(term.indices[:, jc].ravel())
             if len(hr):
+                # _local_derivatives returns a Hessian function whenever hessian=True (as above)
+                assert hfun is not None
                 hess_values.append(ca.vec(hfun.map(K)(V, D, ca.repmat(lam_f, 1, K))))
                 hess_rows.append(term.indices[:, hr].ravel())
                 hess_cols.append(term.indices[:, hc].ravel())

@@ -220,8 +220,10 @@ class Scenario(_Strict):
     model: str | None = None
     """Model file (relative to the scenario file, then to the repository); default: the shipped
     PVTOL NN-RCCM-P model."""
-    planner: PlannerOptions = Field(default_factory=PlannerOptions)
-    closed_loop: ClosedLoopOptions = Field(default_factory=ClosedLoopOptions)
+    # model_validate({}) is PlannerOptions(); without pydantic's mypy plugin mypy reads the
+    # positional Field defaults as required arguments of the constructor
+    planner: PlannerOptions = Field(default_factory=lambda: PlannerOptions.model_validate({}))
+    closed_loop: ClosedLoopOptions = Field(default_factory=lambda: ClosedLoopOptions.model_validate({}))
     expect: Literal["solvable", "infeasible", "unknown"] = "unknown"
     """What the scenario's author expects; benchmarks compare it with the outcome."""
     generator: GeneratorInfo | None = None

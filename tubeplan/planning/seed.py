@@ -204,7 +204,9 @@ def seed_paths(
         if tuple(points[-1]) != tuple(goal):
             points = np.concatenate([points, [goal]])
         path = SeedPath(points, planner=planner, seed=seed + run)
-        twin = next((i for i, other in enumerate(found) if same_homotopy(points, other.points, holes)), None)
+        # every path in ``found`` has points (failures go to ``failures``)
+        twin = next((i for i, other in enumerate(found)
+                     if other.points is not None and same_homotopy(points, other.points, holes)), None)
         if twin is None:
             found.append(path)
         elif path.length < found[twin].length:

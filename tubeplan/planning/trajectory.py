@@ -375,9 +375,12 @@ def _plan_route(context: _Context, route: SeedPath, number: int, attempts: list[
     """Solve along one seed route: horizon, guess, solve (with continuation), dense check."""
     system, adapter, scenario = context.system, context.adapter, context.scenario
     options = scenario.planner
+    route_points = route.points
+    if route_points is None:
+        raise ValueError(f"seed route {number} has no points ({route.reason or 'no reason given'})")
     v_low, v_high = _velocity_bounds(adapter, context.x_low, context.x_high)
     acceleration = _acceleration(system, adapter, context.u_high, context.x_high)
-    arc, times = speed_profile(route.points, v_low, v_high, options.cruise_speed, acceleration)
+    arc, times = speed_profile(route_points, v_low, v_high, options.cruise_speed, acceleration)
     estimate = max(float(times[-1]), 0.5)
     knots = options.knots or choose_knots(estimate, options.knot_interval, *KNOTS_BY_DURATION)
     substeps = _substeps_for_corners(scenario, context.inflation, options.clearance_margin, options.substeps,
@@ -408,7 +411,7 @@ def _plan_route(context: _Context, route: SeedPath, number: int, attempts: list[
         return nlp, nlp.pack(X, U, final_time, nlp.dual_guess(points))
 
     def rollout(count: int) -> tuple[np.ndarray, np.ndarray]:
-        positions, velocities = timed_reference(arc, times, route.points, np.linspace(0.0, guess_time, count + 1))
+        positions, velocities = timed_reference(arc, times, route_points, np.linspace(0.0, guess_time, count + 1))
         return tracking_rollout(system, adapter, start, positions, velocities, guess_time / count,
                                 substeps, context.u_low, context.u_high)
 

@@ -34,7 +34,7 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, cast
 
 import casadi as ca
 import numpy as np
@@ -286,6 +286,7 @@ class PlanNLP:
         centre = ca.SX.sym("c", 2)
         for index in circles:
             obstacle = scenario.obstacles[index]
+            assert isinstance(obstacle, Circle)  # ``circles`` holds only the Circle indices (above)
             group = label(_describe_obstacle(index, obstacle))
             for variables, where, indices, chosen in point_terms(self.obstacle_points[index]):
                 fun = ca.Function("circle", [variables, centre], [ca.sumsqr(where - centre)])
@@ -342,8 +343,16 @@ class PlanNLP:
                           np.stack([x_at[:-1, r], x_at[1:, r], s_at], axis=1))
 
         built = nlp.build()
-        self.w, self.f, self.g = nlp.w, built["f"], built["g"]
-        self._derivatives = {name: built[name] for name in ("grad_f", "jac_g", "hess_lag")}
+        f, g = built["f"], built["g"]
+        if not isinstance(f, ca.MX) or not isinstance(g, ca.MX):
+            raise TypeError("LocalNLP.build must return MX expressions for f and g")
+        self.w, self.f, self.g = nlp.w, f, g
+        self._derivatives: dict[str, ca.Function] = {}
+        for name in ("grad_f", "jac_g", "hess_lag"):
+            derivative = built[name]
+            if not isinstance(derivative, ca.Function):
+                raise TypeError(f"LocalNLP.build must return a casadi Function for {name!r}")
+            self._derivatives[name] = derivative
         self._g_kind = np.concatenate(kinds)
         self._g_labels = np.concatenate(groups).astype(int)
         self._g_point = np.concatenate(points_of_row).astype(int)
@@ -476,7 +485,9 @@ class PlanNLP:
                                          "max_wall_time": max(float(wall_time), 0.05), "max_iter": int(max_iter)}
         if warm:
             options |= WARM_OPTIONS
-        return ca.nlpsol("plan", "ipopt", {"x": self.w, "f": self.f, "g": self.g},
+        # casadi's stubs type nlpsol's problem as a dict of SX; its API takes MX expressions as well
+        problem = cast(dict[str, ca.SX], {"x": self.w, "f": self.f, "g": self.g})
+        return ca.nlpsol("plan", "ipopt", problem,
                          {"print_time": False, "error_on_fail": False, "ipopt": options, **self._derivatives})
 
     def solve(self, w0: np.ndarray, inflation: float, margin: float, cpu_time: float, max_iter: int = 1000,
@@ -490,7 +501,9 @@ class PlanNLP:
         started = time.perf_counter()
         solver = self._solver(warm, cpu_time, max_iter, 4.0 * cpu_time if wall_time is None else wall_time)
         arguments = {"x0": w0, "lbx": self.lbx, "ubx": self.ubx, "lbg": lbg, "ubg": ubg}
-        if warm:
+        if lam_g0 is not None:  # warm
+            if lam_x0 is None:
+                raise ValueError("a warm start needs both lam_g0 and lam_x0")
             arguments |= {"lam_g0": lam_g0, "lam_x0": lam_x0}
         result = solver(**arguments)
         stats = solver.stats()
