@@ -106,7 +106,7 @@ def plan_certification(model, sigma: float, domain_notes: list[str]) -> dict[str
                         "(re-verify with `tubeplan verify MODEL --record`)"
     elif sigma > sigma_c + 1e-12:
         out["reason"] = (f"not certified: sigma above the model's consistent sigma ({sigma:g} > sigma_c "
-                         f"{sigma_c:.3g}, bound by {out['binding']})")
+                         f"{sigma_c:.5g}, bound by {out['binding']})")
     elif domain_notes:
         out["reason"] = "not certified: a state's tube leaves the nominal no room inside X_cert (see the notes)"
     else:
