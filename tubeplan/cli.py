@@ -132,15 +132,7 @@ def _read_train_config(args: argparse.Namespace):
                 raise CommandError(f"--{key} applies to --method rccm only")
     if args.output:
         values["outputs"] = [part.strip() for part in args.output.split(",") if part.strip()]
-    for key in ("init_from", "teacher"):  # model files a config names
-        if values.get(key) and not Path(values[key]).is_absolute():
-            from tubeplan.files import PROJECT_ROOT
-
-            # relative to the working folder, else to the config file, else to the repository
-            bases = [Path.cwd()] + ([Path(args.config).parent] if args.config else []) + [PROJECT_ROOT]
-            found = next((base / values[key] for base in bases if (base / values[key]).exists()), None)
-            if found is not None:
-                values[key] = str(found)
+    _resolve_model_files(values, Path(args.config).parent if args.config else None)
     try:
         config = schema(**values)
     except ValidationError as error:
@@ -157,6 +149,22 @@ def _read_train_config(args: argparse.Namespace):
     except ValueError as error:
         raise CommandError(f"{args.config or 'arguments'}: {error}") from None
     return config
+
+
+def _resolve_model_files(values: dict, config_folder: Path | None) -> dict:
+    """The model files a config names (``init_from``, ``teacher``), made absolute where they exist
+    relative to the working folder, else to the config (or recipe) file, else to the repository;
+    ``values`` is updated in place and returned. ``previous`` (a recipe's stage chaining) stays."""
+    from tubeplan.files import PROJECT_ROOT
+
+    bases = [Path.cwd(), *([config_folder] if config_folder is not None else []), PROJECT_ROOT]
+    for key in ("init_from", "teacher"):
+        named = values.get(key)
+        if named and named != "previous" and not Path(named).is_absolute():
+            found = next((base / named for base in bases if (base / named).exists()), None)
+            if found is not None:
+                values[key] = str(found)
+    return values
 
 
 def cmd_train(args: argparse.Namespace) -> int:
@@ -246,14 +254,11 @@ def _run_recipe(args: argparse.Namespace) -> int:
                                              else PROJECT_ROOT / recipe.model)
     work = Path(args.stages_dir) if args.stages_dir else Path("runs") / "recipes" / path.stem
     stage_paths = [work / f"{k + 1}-{s.name}.safetensors" for k, s in enumerate(recipe.stages[:-1])] + [final]
-    for stage in recipe.stages:  # model files a stage names: relative to the recipe, then the repository
+    for stage in recipe.stages:
+        resolved = _resolve_model_files(stage.settings(), path.parent)
         for key in ("init_from", "teacher"):
-            named = stage.settings().get(key)
-            if named and named != "previous" and not Path(named).is_absolute():
-                found = next((base / named for base in (Path.cwd(), path.parent, PROJECT_ROOT)
-                              if (base / named).exists()), None)
-                if found is not None:
-                    setattr(stage, key, str(found))
+            if key in resolved:
+                setattr(stage, key, resolved[key])
     try:
         configs = stage_configs(recipe, str(path), stage_paths)
     except RecipeError as error:
