@@ -57,14 +57,8 @@ def envelope_row(name: str, model) -> EnvelopeRow:
         kind = "budget 0" if budget == 0 and certified else f"statistical {budget:.1%}"
         source = {k: v[str(budget)] for k, v in verification.get("tubes", {}).items() if str(budget) in v}
     gains = {k: float(v["alpha"]) for k, v in source.items() if k in names and math.isfinite(float(v["alpha"]))}
-    sigma_c = consistency.get("sigma_c") if kind != "none" and continuum is None else None
-    if continuum is not None and kind == "proven":
-        from tubeplan.certify.tubes import consistent_sigma
-
-        config = record.get("config", {})
-        consistency = consistent_sigma(model.system, gains, config.get("error_box", 1.0),
-                                       bool(config.get("clip_to_domain", True)), float(model.sigma))
-        sigma_c = consistency["sigma_c"]
+    # for a proven model the record's sigma_c is that of the continuum certificate's tubes
+    sigma_c = consistency.get("sigma_c") if kind != "none" else None
     return EnvelopeRow(
         model=name, method=str(record.get("config", {}).get("method", "?")), certificate=kind, gains=gains,
         sigma_c=None if sigma_c is None else float(sigma_c),

@@ -191,6 +191,8 @@ def render_tubes(name: str, record: dict[str, Any]) -> list[str]:
     if consistent:
         budget = consistent.get("budget")
         at = "" if budget is None else f" (from the {'budget-0' if budget == 0 else _budget(budget)} tubes)"
+        if consistent.get("basis"):  # e.g. the continuum certificate's tubes
+            at = f" (from {consistent['basis']})"
         lines += ["", *_wrap(f"sigma_c{at}: **{_number(consistent['sigma_c'])}**, bound by "
                              f"{consistent['binding']}.")]
     return lines
