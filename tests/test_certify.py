@@ -20,6 +20,7 @@ from tubeplan.certify.conditions import (
 from tubeplan.certify.model_file import LearnedModel, ModelFileError, load_model, save_model
 from tubeplan.certify.networks import DualMetric, TrackingController
 from tubeplan.certify.tubes import certified_tube, draw_samples, requirements
+from tubeplan.files import load_system
 from tubeplan.systems import get_system
 
 LAM = 0.5
@@ -27,7 +28,7 @@ LAM = 0.5
 
 @pytest.fixture(scope="module", params=["pvtol", "two_link_arm"])
 def setup(request):
-    system = get_system(request.param)
+    system = load_system(request.param)
     torch.manual_seed(0)
     metric = DualMetric(system, 0.1, (16, 16)).double()
     controller = TrackingController(system, (16, 16)).double()
@@ -337,7 +338,7 @@ def test_gradient_refinement_agrees_with_the_exact_tube(lam_c2, binding):
 def test_conditions_evaluate_in_float32_as_in_float64(name):
     """Training runs in float32: every system's terms must evaluate there (the arm's state-
     dependent B once tripped torch's dtype handling under vmap(jacfwd)) and agree with float64."""
-    system = get_system(name)
+    system = load_system(name)
     torch.manual_seed(0)
     metric, controller = DualMetric(system, 0.1, (16,)), TrackingController(system, (16,))
     s = draw_samples(system, 8, np.random.default_rng(2), dtype=torch.float32)

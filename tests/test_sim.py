@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 import torch
 
+from tubeplan.files import load_system
 from tubeplan.sim.closed_loop import (
     LinearFeedback,
     NominalInput,
@@ -94,7 +95,7 @@ def test_rk4_step_is_exact_for_cubic_in_time():
 
 @pytest.mark.parametrize("name", ["pvtol", "quadrotor", "neural_lander"])
 def test_feedback_controller_tracks_exactly_without_disturbance(name):
-    system = get_system(name)
+    system = load_system(name)
     rng = np.random.default_rng(3)
     gain = rng.standard_normal((system.m, system.n))  # any gain: u = u* at x = x*
     nominal = sample_references(system, 4, horizon=2.0, dt=0.02, seed=1)

@@ -20,8 +20,8 @@ import numpy as np
 import pytest
 import torch
 
-from tubeplan.files import PROJECT_ROOT
-from tubeplan.systems import SYSTEM_NAMES, SystemInputError, UnknownSystemError, get_system
+from tubeplan.files import PROJECT_ROOT, load_ground_effect, load_system, read_tensors, save_ground_effect
+from tubeplan.systems import SYSTEM_NAMES, MissingParametersError, SystemInputError, UnknownSystemError, get_system
 from tubeplan.systems import ground_effect as ge
 
 ALL_SYSTEMS = ("pvtol", "quadrotor", "neural_lander", "two_link_arm")
@@ -34,7 +34,7 @@ SEEDS = {name: 100 + index for index, name in enumerate(ALL_SYSTEMS)}
 @functools.cache
 def system_named(name: str):
     """One instance per name for the whole module (systems are stateless after init)."""
-    return get_system(name)
+    return load_system(name)
 
 
 @pytest.fixture(params=ALL_SYSTEMS)
@@ -96,7 +96,7 @@ def reference_quadrotor(x, u, w):
 
 def reference_neural_lander(x, u, w):
     mass, g = 1.47, 9.81
-    layers, _ = ge.load_layers(SHIPPED_NETWORK)
+    layers, _ = load_ground_effect(SHIPPED_NETWORK)
     force = ge.evaluate_layers(layers, np.array([x[2], x[3], x[4], x[5]]))
     return np.concatenate([x[3:6], force / mass - np.array([0.0, 0.0, g]) + u + w])
 
@@ -210,7 +210,7 @@ def test_two_link_arm_horizontal_needs_the_gravity_torques():
 
 def test_neural_lander_hover_input_cancels_gravity_and_ground_effect():
     lander = system_named("neural_lander")
-    layers, _ = ge.load_layers(SHIPPED_NETWORK)
+    layers, _ = load_ground_effect(SHIPPED_NETWORK)
     force = ge.evaluate_layers(layers, np.array([1.0, 0.0, 0.0, 0.0]))  # z = 1 m, at rest
     expected = np.array([0.0, 0.0, 9.81]) - force / 1.47
     np.testing.assert_allclose(lander.equilibrium_input(), expected, rtol=1e-12, atol=1e-14)
@@ -628,7 +628,7 @@ def test_ground_effect_decreases_with_height_and_horizontal_speed():
 
 
 def shipped_network_errors(count: int, seed: int) -> np.ndarray:
-    layers, _ = ge.load_layers(SHIPPED_NETWORK)
+    layers, _ = load_ground_effect(SHIPPED_NETWORK)
     rng = np.random.default_rng(seed)
     inputs = np.column_stack([rng.uniform(0.0, 2.0, count), rng.uniform(-1.0, 1.0, (count, 3))])
     return ge.evaluate_layers(layers, inputs) - ge.CheesemanBennett().force(inputs[:, 0], inputs[:, 1:])
@@ -638,7 +638,7 @@ def test_shipped_network_fits_the_analytic_model_in_rms():
     errors = shipped_network_errors(20_000, seed=2024)
     assert np.sqrt(np.mean(errors**2)) < 0.005
     # and it is not trivially small: the force it fits reaches 1.27 N at z = 0
-    layers, metadata = ge.load_layers(SHIPPED_NETWORK)
+    layers, metadata = load_ground_effect(SHIPPED_NETWORK)
     near_ground = ge.evaluate_layers(layers, np.array([0.0, 0.0, 0.0, 0.0]))[2]
     assert abs(near_ground - 1.27487) < 0.05
     assert metadata["inputs"] == "pz,vx,vy,vz" and metadata["seed"] == "0"
@@ -646,7 +646,7 @@ def test_shipped_network_fits_the_analytic_model_in_rms():
 
 def test_shipped_network_error_is_small_away_from_the_ground():
     errors = shipped_network_errors(100_000, seed=7)
-    layers, _ = ge.load_layers(SHIPPED_NETWORK)
+    layers, _ = load_ground_effect(SHIPPED_NETWORK)
     assert np.abs(errors).max() < 0.1
     rng = np.random.default_rng(8)
     inputs = np.column_stack([rng.uniform(0.02, 2.0, 100_000), rng.uniform(-1.0, 1.0, (100_000, 3))])
@@ -661,7 +661,7 @@ def test_shipped_network_max_error_below_5cN():
 
 def test_neural_lander_uses_the_shipped_network():
     lander = system_named("neural_lander")
-    layers, _ = ge.load_layers(SHIPPED_NETWORK)
+    layers, _ = load_ground_effect(SHIPPED_NETWORK)
     assert len(lander.ground_effect) == len(layers) == 4
     for (w_sys, b_sys), (w_file, b_file) in zip(lander.ground_effect, layers):
         np.testing.assert_array_equal(w_sys, w_file)
@@ -676,25 +676,25 @@ def test_load_layers_rejects_corrupt_file(tmp_path, corruption):
     path = tmp_path / f"{corruption}.safetensors"
     path.write_bytes(content[corruption])
     with pytest.raises(ValueError, match=re.escape(str(path))):
-        ge.load_layers(path)
+        load_ground_effect(path)
 
 
 def test_load_layers_rejects_wrong_network_shape_and_missing_file(tmp_path):
     rng = np.random.default_rng(0)
     wrong = [(rng.normal(size=(8, 5)), np.zeros(8)), (rng.normal(size=(3, 8)), np.zeros(3))]  # 5 inputs
     path = tmp_path / "wrong.safetensors"
-    ge.save_layers(path, wrong, {"note": "five inputs"})
+    save_ground_effect(path, wrong, {"note": "five inputs"})
     with pytest.raises(ValueError, match=re.escape(str(path)) + ".*4 inputs and 3 outputs"):
-        ge.load_layers(path)
+        load_ground_effect(path)
     with pytest.raises(FileNotFoundError):
-        ge.load_layers(tmp_path / "missing.safetensors")
+        load_ground_effect(tmp_path / "missing.safetensors")
 
 
 def test_save_and_load_layers_round_trip(tmp_path):
-    layers, metadata = ge.load_layers(SHIPPED_NETWORK)
+    layers, metadata = load_ground_effect(SHIPPED_NETWORK)
     path = tmp_path / "copy.safetensors"
-    ge.save_layers(path, layers, metadata)
-    again, metadata_again = ge.load_layers(path)
+    save_ground_effect(path, layers, metadata)
+    again, metadata_again = load_ground_effect(path)
     assert metadata_again == metadata
     for (w1, b1), (w2, b2) in zip(layers, again):
         np.testing.assert_array_equal(w1, w2)
@@ -730,3 +730,16 @@ def test_fit_ground_effect_depends_on_seed_and_learns(small_fit):
     target = ge.CheesemanBennett().force(inputs[:, 0], inputs[:, 1:])
     rmse = np.sqrt(np.mean((ge.evaluate_layers(small_fit.layers, inputs) - target) ** 2))
     assert rmse < 0.5 * np.sqrt(np.mean(target**2))
+
+
+def test_core_registry_never_reads_a_file_for_a_learned_system(tmp_path):
+    """get_system takes the lander's network as data; only tubeplan.files.load_system reads it."""
+    with pytest.raises(MissingParametersError, match="neural_lander.*load_system"):
+        get_system("neural_lander")
+    tensors, _ = read_tensors(SHIPPED_NETWORK, "network")
+    from_data = get_system("neural_lander", parameters=tensors)
+    from_file = load_system("neural_lander")
+    x = np.array([0.2, -0.1, 0.4, 0.3, -0.2, 0.1])
+    np.testing.assert_array_equal(from_data.f(x), from_file.f(x))
+    with pytest.raises(FileNotFoundError, match="learned parameters of neural_lander are missing"):
+        load_system("neural_lander", models_dir=tmp_path)

@@ -19,9 +19,11 @@ def fit(system: str, config=None, **options):
     """Train (or, for ``method: rccm``, search) a model of ``system``, choose its contraction
     rate, verify it and record its tubes: see :func:`tubeplan.fitting.fit` for ``options``.
     ``config`` is a TrainConfig, an RCCMConfig or a mapping of their fields (default: the
-    paper's NN-RCCM settings)."""
+    paper's NN-RCCM settings). The models the config names (``init_from``, ``teacher``) and a
+    system's learned parameters are read from disk here, unless ``options`` pass them."""
     from tubeplan.certify.rccm import RCCMConfig
     from tubeplan.certify.trainer import TrainConfig
+    from tubeplan.files import load_fit_inputs
     from tubeplan.fitting import fit as _fit
 
     if config is None or isinstance(config, dict):
@@ -29,4 +31,5 @@ def fit(system: str, config=None, **options):
         config = RCCMConfig(**values) if values.get("method") == "rccm" else TrainConfig(**values)
     elif config.system != system:
         raise ValueError(f"fit({system!r}, ...): the config is for {config.system!r}")
-    return _fit(config, **options)
+    inputs = load_fit_inputs(config, need_init=options.get("state") is None)
+    return _fit(config, **(inputs | options))

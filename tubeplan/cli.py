@@ -11,11 +11,9 @@ from pathlib import Path
 import numpy as np
 
 import tubeplan
+from tubeplan.commands import register_all
+from tubeplan.commands.base import CommandError
 from tubeplan.files import MODELS_DIR, atomic_write_json
-
-
-class CommandError(Exception):
-    """A user error: printed as one line, exit status 2."""
 
 
 def _format_box(box) -> str:
@@ -23,15 +21,16 @@ def _format_box(box) -> str:
 
 
 def cmd_systems(args: argparse.Namespace) -> int:
-    from tubeplan.systems import SYSTEM_NAMES, get_system
+    from tubeplan.files import load_system
+    from tubeplan.systems import SYSTEM_NAMES
 
     names = [args.name] if args.name else list(SYSTEM_NAMES)
-    summaries = [get_system(name).describe() for name in names]
+    summaries = [load_system(name).describe() for name in names]
     if args.json:
         print(json.dumps(summaries, indent=2))
         return 0
     for name, summary in zip(names, summaries):
-        system = get_system(name)
+        system = load_system(name)
         u_eq = summary["equilibrium_input"]
         print(f"{name}: {summary['description']}")
         print(f"  n={system.n} states  {', '.join(system.state_names)}")
@@ -48,12 +47,13 @@ def cmd_systems(args: argparse.Namespace) -> int:
 
 
 def cmd_fit_ground_effect(args: argparse.Namespace) -> int:
+    from tubeplan.files import save_ground_effect
     from tubeplan.systems import GROUND_EFFECT_FILE
-    from tubeplan.systems.ground_effect import fit_ground_effect, save_layers
+    from tubeplan.systems.ground_effect import fit_ground_effect
 
     out = Path(args.out) if args.out else MODELS_DIR / GROUND_EFFECT_FILE
     fit = fit_ground_effect(seed=args.seed, steps=args.steps, samples=args.samples)
-    save_layers(out, fit.layers, fit.metadata())
+    save_ground_effect(out, fit.layers, fit.metadata())
     print(f"wrote {out}: test RMSE {fit.test_rmse:.4g} N, max error {fit.test_max_error:.4g} N")
     return 0
 
@@ -139,13 +139,14 @@ def _read_train_config(args: argparse.Namespace):
         first = error.errors()[0]
         field = ".".join(str(p) for p in first["loc"])
         raise CommandError(f"{args.config or 'arguments'}: field {field!r}: {first['msg']}") from None
-    from tubeplan.systems import get_system
+    from tubeplan.files import load_system
 
     try:
+        system = load_system(config.system)
         if hasattr(config, "build_system"):
-            config.build_system()  # unknown outputs, stray weights and bad domains fail before training
+            config.build_system(system)  # unknown outputs, stray weights and bad domains fail before training
         else:
-            get_system(config.system).output(config.outputs)
+            system.output(config.outputs)
     except ValueError as error:
         raise CommandError(f"{args.config or 'arguments'}: {error}") from None
     return config
@@ -191,22 +192,23 @@ def _train_stage(config, settings, out: Path, checkpoint: Path, resume: bool):
 
     from tubeplan.certify.checkpoint import load_checkpoint, save_checkpoint
     from tubeplan.certify.model_file import save_model
+    from tubeplan.files import load_fit_inputs, load_system
     from tubeplan.fitting import fit
     from tubeplan.provenance import provenance
 
     record_provenance = provenance(config.model_dump(), config.seed)
     if config.method == "rccm":
         model = fit(config, verification=settings, log=lambda line: print(line, flush=True),
-                    provenance=record_provenance)
+                    provenance=record_provenance, system=load_system(config.system))
     else:
         state = None
         if resume and checkpoint.exists():
             try:
-                state = load_checkpoint(checkpoint, config)
+                state = load_checkpoint(checkpoint, config, load_system(config.system))
             except ValueError as error:
                 raise CommandError(str(error)) from None
             print(f"resuming from {checkpoint} at epoch {state.epoch}")
-        init = _load_init_model(config) if state is None else None
+        inputs = load_fit_inputs(config, need_init=state is None)
         torch.set_num_threads(max(1, torch.get_num_threads()))
         bar = tqdm(total=config.epochs, desc="epochs", unit="epoch", initial=state.epoch if state else 0)
 
@@ -218,8 +220,8 @@ def _train_stage(config, settings, out: Path, checkpoint: Path, resume: bool):
             if current.epoch == config.epochs:
                 bar.close()
 
-        model = fit(config, verification=settings, init=init, state=state, on_epoch=on_epoch, log=print,
-                    provenance=record_provenance)
+        model = fit(config, verification=settings, state=state, on_epoch=on_epoch, log=print,
+                    provenance=record_provenance, **inputs)
         bar.close()
     save_model(out, model)
     print(f"wrote {out}")
@@ -287,15 +289,6 @@ def _run_recipe(args: argparse.Namespace) -> int:
         _train_stage(config, settings, out, work / f"{index + 1}-{stage.name}.ckpt", args.resume)
         print(f"{label}: done at {time.perf_counter() - began:.0f} s", flush=True)
     return 0
-
-
-def _load_init_model(config):
-    """The starting networks a config names with init_from (the file read stays at the edge)."""
-    if not getattr(config, "init_from", None):
-        return None
-    from tubeplan.certify.model_file import load_model
-
-    return load_model(config.init_from)
 
 
 def _continuum_certificate(model, report: dict, args: argparse.Namespace):
@@ -1086,6 +1079,7 @@ def build_parser() -> argparse.ArgumentParser:
     readme.add_argument("--models", help="the models folder (default: the shipped models/)")
     readme.add_argument("--recipes", help="the recipes folder (default: the repository's recipes/)")
     readme.set_defaults(handler=cmd_models_readme)
+    register_all(commands)
     return parser
 
 

@@ -67,3 +67,72 @@ def load_scenario(path: str | os.PathLike):
     from tubeplan.planning.scenario import ScenarioError, parse_scenario
 
     return parse_scenario(read_data_file(path, "scenario", ScenarioError), str(path))
+
+
+def read_tensors(path: str | os.PathLike, what: str) -> tuple[dict[str, Any], dict[str, str]]:
+    """The named arrays and the metadata of a safetensors file (no code runs on load); a missing
+    or unreadable file raises ``FileNotFoundError`` / ``ValueError`` naming it and ``what`` it should be."""
+    from safetensors import safe_open
+
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"{path}: {what} file not found")
+    try:
+        with safe_open(str(path), framework="numpy") as handle:
+            return {key: handle.get_tensor(key) for key in handle.keys()}, dict(handle.metadata() or {})
+    except Exception as error:  # safetensors raises its own error types for corrupt headers
+        raise ValueError(f"{path}: not a readable {what} ({error})") from None
+
+
+def write_tensors(path: str | os.PathLike, tensors: dict[str, Any], metadata: dict[str, str]) -> None:
+    """Write named numpy arrays and string metadata as safetensors, atomically."""
+    import numpy as np
+    from safetensors.numpy import save
+
+    atomic_write_bytes(path, save({k: np.ascontiguousarray(v) for k, v in tensors.items()}, metadata=metadata))
+
+
+def load_ground_effect(path: str | os.PathLike):
+    """The Neural Lander's ground-effect network (layers, metadata) from its safetensors file."""
+    from tubeplan.systems.ground_effect import layers_from_tensors
+
+    tensors, metadata = read_tensors(path, "ground-effect network")
+    return layers_from_tensors(tensors, str(path)), metadata
+
+
+def save_ground_effect(path: str | os.PathLike, layers, metadata: dict[str, str]) -> None:
+    from tubeplan.systems.ground_effect import layers_to_tensors
+
+    write_tensors(path, layers_to_tensors(layers), metadata)
+
+
+def load_system(name: str, certified_domain: dict[str, list[float]] | None = None, models_dir: Path | None = None):
+    """``tubeplan.systems.get_system``, with the learned parameters of a system in
+    ``PARAMETER_FILES`` read from ``models_dir`` (default the shipped ``models/``)."""
+    from tubeplan.systems import PARAMETER_FILES, get_system
+
+    if name not in PARAMETER_FILES:
+        return get_system(name, certified_domain)
+    path = Path(models_dir or MODELS_DIR) / PARAMETER_FILES[name]
+    if not path.is_file():
+        raise FileNotFoundError(f"{path}: the learned parameters of {name} are missing; see `tubeplan systems`"
+                                " for the command that regenerates them")
+    tensors, _ = read_tensors(path, f"{name} parameter")
+    try:
+        return get_system(name, certified_domain, parameters=tensors)
+    except ValueError as error:
+        raise ValueError(f"{path}: {error}") from None
+
+
+def load_fit_inputs(config, need_init: bool = True) -> dict[str, Any]:
+    """What ``tubeplan.fitting.fit`` takes as values and a config names as files: ``system`` (with
+    its learned parameters), ``init`` (the ``init_from`` model, unless ``need_init`` is false: a
+    resumed training) and ``teacher``."""
+    from tubeplan.certify.model_file import load_model
+
+    inputs: dict[str, Any] = {"system": load_system(config.system)}
+    if need_init and getattr(config, "init_from", None):
+        inputs["init"] = load_model(config.init_from)
+    if getattr(config, "objective", None) == "distill" and getattr(config, "teacher", None):
+        inputs["teacher"] = load_model(config.teacher)
+    return inputs

@@ -8,8 +8,9 @@ selection set of its own, verifies (budget 0: fresh samples and the gradient fal
 records the tubes; for RCCM-P it runs the SDP line search, verifies and, where the structure
 allows it, proves the conditions over the continuum. Nothing is written to disk and nothing is
 printed: ``on_epoch`` and ``log`` are the caller's hooks (the CLI writes checkpoints and prints
-there). The one file fit reads is the starting model a config names with ``init_from`` when the
-caller did not pass it as ``init``.
+there). Nothing is read either: the models a config names (``init_from``, ``teacher``) and the
+learned parameters of a system come in as values (``tubeplan.files.load_fit_inputs`` reads them;
+``tubeplan.fit`` does that for you).
 """
 
 from __future__ import annotations
@@ -22,6 +23,7 @@ from tubeplan.certify.falsifier import FalsifierSettings
 from tubeplan.certify.model_file import LearnedModel, RCCMModel
 from tubeplan.certify.rccm import RCCMConfig
 from tubeplan.certify.trainer import TrainConfig, TrainingState, train, training_rate
+from tubeplan.systems import ControlAffineSystem
 
 Model = LearnedModel | RCCMModel
 """What fit returns and load_model reads (see tubeplan.certify.model_file)."""
@@ -86,7 +88,9 @@ def fit(
     config: TrainConfig | RCCMConfig,
     *,
     verification: VerificationSettings | None = None,
+    system: ControlAffineSystem | None = None,
     init: LearnedModel | None = None,
+    teacher: Model | None = None,
     state: TrainingState | None = None,
     on_epoch: Callable[[TrainingState], None] | None = None,
     log: Callable[[str], None] | None = None,
@@ -94,33 +98,33 @@ def fit(
 ) -> Model:
     """Train (or search) the model ``config`` describes, verify it and record its tubes.
 
-    ``init``: the starting networks (default: the file ``config.init_from`` names, if any);
-    ``state``: a training state to resume; ``on_epoch``: called after each epoch with the state;
+    ``system``: the system instance (required for one built from learned parameters; default
+    ``get_system(config.system)``); ``init``: the starting networks (the model ``config.init_from``
+    names; required when it names one and no ``state`` is given); ``teacher``: the model
+    ``config.teacher`` names (objective distill); ``state``: a training state to resume;
+    ``on_epoch``: called after each epoch with the state;
     ``log``: receives one-line progress messages; ``provenance``: stored in the record as is.
     """
     verification = verification or VerificationSettings()
     say = log or (lambda message: None)
     if isinstance(config, RCCMConfig):
-        return _fit_rccm(config, verification, say, provenance)
+        return _fit_rccm(config, verification, say, provenance, system)
     from tubeplan.certify.verify import select_lambda, verify
 
     if init is None and config.init_from and state is None:
-        from tubeplan.certify.model_file import load_model
-
-        loaded = load_model(config.init_from)
-        if not isinstance(loaded, LearnedModel):
-            raise ValueError(f"{config.init_from}: an RCCM-P model, whose networks cannot start a training")
-        init = loaded
-    teacher = None
-    if config.objective == "distill" and config.teacher:
-        from tubeplan.certify.model_file import load_model
-
-        teacher = load_model(config.teacher)
-    state = train(config, state, on_epoch=on_epoch, init=init, teacher=teacher)
+        raise ValueError(f"init_from names {config.init_from}: pass that model as init= "
+                         "(tubeplan.files.load_fit_inputs reads it)")
+    if init is not None and not isinstance(init, LearnedModel):
+        raise ValueError(f"{config.init_from or 'init'}: an RCCM-P model, whose networks cannot start a training")
+    if config.objective == "distill" and config.teacher and teacher is None:
+        raise ValueError(f"teacher names {config.teacher}: pass that model as teacher= "
+                         "(tubeplan.files.load_fit_inputs reads it)")
+    system = config.build_system(system)
+    state = train(config, state, on_epoch=on_epoch, init=init, teacher=teacher, system=system)
     record: dict[str, Any] = {"config": config.model_dump(), "history": state.history}
     if provenance is not None:
         record["provenance"] = provenance
-    model = LearnedModel(config.build_system(), state.metric.double(), state.controller.double(), config.lam,
+    model = LearnedModel(system, state.metric.double(), state.controller.double(), config.lam,
                          config.sigma, config.w_lb, record)
     if config.method == "nnrccm":
         selection_budget = STATISTICAL_BUDGET if verification.budget is None else verification.budget
@@ -135,7 +139,7 @@ def fit(
 
 
 def _fit_rccm(config: RCCMConfig, verification: VerificationSettings, say: Callable[[str], None],
-              provenance: dict[str, Any] | None) -> RCCMModel:
+              provenance: dict[str, Any] | None, system: ControlAffineSystem | None) -> RCCMModel:
     import torch
 
     from tubeplan.certify.continuum import certify_continuum
@@ -144,7 +148,7 @@ def _fit_rccm(config: RCCMConfig, verification: VerificationSettings, say: Calla
     from tubeplan.certify.verify import verify
     from tubeplan.systems import get_system
 
-    system = get_system(config.system)
+    system = get_system(config.system) if system is None else system
     sigma = system.sigma if config.sigma is None else config.sigma
     say(f"RCCM-P SDP: {system.name}, degree {config.degree} in "
         f"{', '.join(system.state_names[i] for i in metric_states(system))}, "
@@ -153,7 +157,7 @@ def _fit_rccm(config: RCCMConfig, verification: VerificationSettings, say: Calla
     def on_solve(result) -> None:
         say(f"  lambda {result.lam:g}: {result.status}, alpha on the grid {result.alpha:.4g} ({result.seconds:.1f} s)")
 
-    search = search_metric(config, on_solve=on_solve)
+    search = search_metric(config, on_solve=on_solve, system=system)
     say(f"  gridded: {', '.join(search.coordinates['grid']) or '-'}; vertices: "
         f"{', '.join(search.coordinates['vertex']) or '-'}")
     best = search.best

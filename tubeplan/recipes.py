@@ -31,6 +31,7 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_valida
 
 from tubeplan.certify.rccm import RCCMConfig
 from tubeplan.certify.trainer import TrainConfig
+from tubeplan.files import load_system
 
 PREVIOUS = "previous"
 
@@ -103,7 +104,7 @@ def stage_configs(recipe: Recipe, source: str, stage_paths: list[Path]) -> list[
         try:
             config = RCCMConfig(**values) if is_rccm else TrainConfig(**values)
             if isinstance(config, TrainConfig):
-                config.build_system()
+                config.build_system(load_system(config.system))
         except ValidationError as error:
             first = error.errors()[0]
             field = ".".join(str(p) for p in first["loc"])

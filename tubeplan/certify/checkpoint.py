@@ -31,14 +31,14 @@ def save_checkpoint(path: str | Path, config: TrainConfig, state: TrainingState)
     atomic_write_bytes(path, buffer.getvalue())
 
 
-def load_checkpoint(path: str | Path, config: TrainConfig) -> TrainingState:
+def load_checkpoint(path: str | Path, config: TrainConfig, system=None) -> TrainingState:
     try:
         payload = torch.load(path, weights_only=True)
     except Exception as error:  # torch raises several types for corrupt files
         raise ValueError(f"{path}: not a readable checkpoint ({error})") from None
     if payload["config"] != config.model_dump() | {"epochs": payload["config"]["epochs"]}:
         raise ValueError(f"{path}: checkpoint was written with another training config")
-    state = build_state(config, config.build_system())
+    state = build_state(config, config.build_system(system))
     state.metric.load_state_dict(payload["metric"])
     state.controller.load_state_dict(payload["controller"])
     with torch.no_grad():

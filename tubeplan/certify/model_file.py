@@ -23,7 +23,6 @@ from tubeplan.certify.geodesic import GeodesicController
 from tubeplan.certify.networks import DualMetric, TrackingController
 from tubeplan.certify.polynomial import DifferentialGainController, PolynomialBasis, PolynomialMetric
 from tubeplan.files import atomic_write_bytes
-from tubeplan.systems import get_system
 from tubeplan.systems.base import ControlAffineSystem
 
 FORMAT = "tubeplan-model/1"
@@ -215,7 +214,9 @@ def load_model(path: str | Path, trust_unverified: bool = False) -> LearnedModel
         raise ModelFileError(f"{path}: its tensors do not match the SHA-256 digest recorded when it was verified "
                              "(edited or corrupted weights); --trust-unverified loads it anyway")
     try:
-        system = get_system(record["system"], record.get("config", {}).get("certified_domain"))
+        from tubeplan.files import load_system
+
+        system = load_system(record["system"], record.get("config", {}).get("certified_domain"))
     except ValueError as error:
         raise ModelFileError(f"{path}: {error}") from None
     if record.get("config", {}).get("method") == "rccm":

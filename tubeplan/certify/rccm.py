@@ -383,9 +383,10 @@ class SearchResult:
     """Which states were gridded, which taken at their vertices (see :class:`Coordinates`)."""
 
 
-def search_metric(config: RCCMConfig, on_solve=None) -> SearchResult:
-    """Solve the SDP at every lambda of ``config.lambdas`` and keep the smallest alpha."""
-    system = get_system(config.system)
+def search_metric(config: RCCMConfig, on_solve=None, system: ControlAffineSystem | None = None) -> SearchResult:
+    """Solve the SDP at every lambda of ``config.lambdas`` and keep the smallest alpha
+    (``system``: the instance to use, default ``get_system(config.system)``)."""
+    system = get_system(config.system) if system is None else system
     check_structure(system)
     sigma = system.sigma if config.sigma is None else config.sigma
     coordinates = classify_coordinates(system, make_basis(system, config.degree), sigma, config.lambdas[0])

@@ -165,9 +165,15 @@ class TrainConfig(BaseModel):
             raise ValueError("error_box 'full' draws x anywhere in X_cert: it needs clip_to_domain true")
         return self
 
-    def build_system(self) -> ControlAffineSystem:
-        """The system over its certified domain X_cert; unknown names and bad intervals raise."""
-        system = get_system(self.system, {k: list(v) for k, v in (self.certified_domain or {}).items()})
+    def build_system(self, system: ControlAffineSystem | None = None) -> ControlAffineSystem:
+        """The system over its certified domain X_cert; unknown names, outputs and bad intervals raise.
+        ``system``: the instance to restrict (needed for a system built from learned parameters,
+        see ``tubeplan.files.load_system``); default ``get_system(self.system)``."""
+        if system is None:
+            system = get_system(self.system)
+        elif system.name != self.system:
+            raise ValueError(f"the config is for {self.system!r}, the system given is {system.name!r}")
+        system = system.with_domain({k: list(v) for k, v in (self.certified_domain or {}).items()})
         system.output(self.outputs, self.output_weights)  # unknown outputs and stray weights fail here
         return system
 
@@ -336,16 +342,17 @@ def train(
     progress: Callable[[dict[str, float]], None] | None = None,
     init=None,
     teacher=None,
+    system: ControlAffineSystem | None = None,
 ) -> TrainingState:
     """Train for ``config.epochs`` (continuing from ``state.epoch`` when resuming).
 
     ``init``: a model whose networks (same sizes) start a new training (the model that
     ``config.init_from`` names; the caller reads the file); ``teacher``: the model the distill
-    objective fits (``config.teacher``). ``on_epoch`` is called after each
+    objective fits (``config.teacher``); ``system``: see ``TrainConfig.build_system``. ``on_epoch`` is called after each
     epoch (the CLI writes a checkpoint there) and ``progress`` after each batch with the live
     statistics.  Deterministic for a seed.
     """
-    system = config.build_system()
+    system = config.build_system(system)
     if state is None:
         state = build_state(config, system)
         if init is not None:

@@ -7,11 +7,11 @@ from typing import Any
 
 import numpy as np
 
+from tubeplan.files import load_system
 from tubeplan.provenance import provenance
 from tubeplan.sim.closed_loop import LinearFeedback, feedforward_controller, simulate
 from tubeplan.sim.disturbances import make_disturbance
 from tubeplan.sim.reference import lqr_gain, sample_references
-from tubeplan.systems import get_system
 
 
 def run_tracking_experiment(
@@ -30,7 +30,7 @@ def run_tracking_experiment(
     controller is used and the runs are checked against its position and input tubes."""
     if runs < 1:
         raise ValueError(f"runs must be at least 1, got {runs}")
-    system = model.system if model is not None else get_system(system_name)
+    system = model.system if model is not None else load_system(system_name)
     nominal = sample_references(system, runs, horizon=horizon, dt=dt, seed=seed)
     tube_radii: dict[str, float] = {}
     if model is not None:

@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
+
+import numpy as np
 
 from tubeplan.systems.base import Box, ControlAffineSystem, OutputMap, SystemInputError
 from tubeplan.systems.pvtol import PVTOL
@@ -10,6 +12,9 @@ from tubeplan.systems.quadrotor import Quadrotor
 from tubeplan.systems.two_link_arm import TwoLinkArm
 
 GROUND_EFFECT_FILE = "neural_lander_ground_effect.safetensors"
+
+Parameters = Mapping[str, np.ndarray]
+"""Named arrays a system is built from (a learned network's weights), as read from a safetensors file."""
 
 
 class UnknownSystemError(KeyError):
@@ -19,42 +24,59 @@ class UnknownSystemError(KeyError):
         return str(self.args[0])
 
 
-def _neural_lander() -> ControlAffineSystem:
-    from tubeplan.files import MODELS_DIR
-    from tubeplan.systems.ground_effect import load_layers
+class MissingParametersError(ValueError):
+    """Raised by :func:`get_system` for a system built from learned parameters when none are given."""
+
+
+def _neural_lander(parameters: Parameters | None) -> ControlAffineSystem:
+    from tubeplan.systems.ground_effect import layers_from_tensors
     from tubeplan.systems.neural_lander import NeuralLander
 
-    path = MODELS_DIR / GROUND_EFFECT_FILE
-    if not path.exists():
-        raise FileNotFoundError(
-            f"{path}: the Neural Lander's ground-effect network is missing; "
-            "regenerate it with `tubeplan systems fit-ground-effect`"
-        )
-    layers, _ = load_layers(path)
-    return NeuralLander(layers)
+    assert parameters is not None
+    return NeuralLander(layers_from_tensors(dict(parameters)))
 
 
-_FACTORIES: dict[str, Callable[[], ControlAffineSystem]] = {
-    "pvtol": PVTOL,
-    "quadrotor": Quadrotor,
+_FACTORIES: dict[str, Callable[[Parameters | None], ControlAffineSystem]] = {
+    "pvtol": lambda parameters: PVTOL(),
+    "quadrotor": lambda parameters: Quadrotor(),
     "neural_lander": _neural_lander,
-    "two_link_arm": TwoLinkArm,
+    "two_link_arm": lambda parameters: TwoLinkArm(),
 }
 SYSTEM_NAMES = tuple(_FACTORIES)
 
+PARAMETER_FILES: dict[str, str] = {"neural_lander": GROUND_EFFECT_FILE}
+"""Systems built from learned parameters, and the file in ``models/`` that holds them.  The core
+never reads it: ``tubeplan.files.load_system`` does, and passes the arrays to :func:`get_system`."""
 
-def get_system(name: str, certified_domain: dict[str, list[float]] | None = None) -> ControlAffineSystem:
-    """A new instance of the named system; names: pvtol, quadrotor, neural_lander, two_link_arm.
-    ``certified_domain`` replaces X on the named states (see ``ControlAffineSystem.with_domain``)."""
+
+def get_system(
+    name: str,
+    certified_domain: dict[str, list[float]] | None = None,
+    *,
+    parameters: Parameters | None = None,
+) -> ControlAffineSystem:
+    """A new instance of the named system (see ``SYSTEM_NAMES``).
+
+    ``certified_domain`` replaces X on the named states (see ``ControlAffineSystem.with_domain``);
+    ``parameters``: the learned arrays of a system in ``PARAMETER_FILES`` (required there, ignored
+    elsewhere)."""
     try:
         factory = _FACTORIES[name]
     except (KeyError, TypeError):
         raise UnknownSystemError(f"unknown system {name!r}; known systems: {', '.join(SYSTEM_NAMES)}") from None
-    return factory().with_domain(certified_domain)
+    if name in PARAMETER_FILES and parameters is None:
+        raise MissingParametersError(
+            f"{name} is built from learned parameters ({PARAMETER_FILES[name]}); pass them as parameters=, "
+            "or use tubeplan.files.load_system, which reads the shipped file"
+        )
+    return factory(parameters).with_domain(certified_domain)
 
 
 __all__ = [
     "Box",
+    "MissingParametersError",
+    "PARAMETER_FILES",
+    "Parameters",
     "ControlAffineSystem",
     "OutputMap",
     "SYSTEM_NAMES",

@@ -170,36 +170,22 @@ def evaluate_layers(layers: Layers, inputs: np.ndarray) -> np.ndarray:
     return h
 
 
-def save_layers(path, layers: Layers, metadata: dict[str, str]) -> None:
-    """Write the network as safetensors (no code on load), atomically."""
-    from safetensors.numpy import save
-
-    from tubeplan.files import atomic_write_bytes
-
+def layers_to_tensors(layers: Layers) -> dict[str, np.ndarray]:
+    """The network as named arrays (``layer{i}.weight``, ``layer{i}.bias``), for safetensors."""
     tensors = {}
     for index, (weight, bias) in enumerate(layers):
         tensors[f"layer{index}.weight"] = np.ascontiguousarray(weight)
         tensors[f"layer{index}.bias"] = np.ascontiguousarray(bias)
-    atomic_write_bytes(path, save(tensors, metadata=metadata))
+    return tensors
 
 
-def load_layers(path) -> tuple[Layers, dict[str, str]]:
-    """Read a network written by :func:`save_layers`; a bad file raises ``ValueError``."""
-    from safetensors import safe_open
-
-    try:
-        with safe_open(str(path), framework="numpy") as handle:
-            metadata = handle.metadata() or {}
-            keys = set(handle.keys())
-            layers = []
-            index = 0
-            while f"layer{index}.weight" in keys:
-                layers.append((handle.get_tensor(f"layer{index}.weight"), handle.get_tensor(f"layer{index}.bias")))
-                index += 1
-    except FileNotFoundError:
-        raise
-    except Exception as error:  # safetensors raises its own error types for corrupt headers
-        raise ValueError(f"{path}: not a readable ground-effect network ({error})") from None
+def layers_from_tensors(tensors: dict[str, np.ndarray], source: str = "ground-effect network") -> Layers:
+    """The network that :func:`layers_to_tensors` wrote; a wrong shape raises ``ValueError`` naming ``source``."""
+    layers = []
+    index = 0
+    while f"layer{index}.weight" in tensors:
+        layers.append((np.asarray(tensors[f"layer{index}.weight"]), np.asarray(tensors[f"layer{index}.bias"])))
+        index += 1
     if not layers or layers[0][0].shape[1] != len(NETWORK_INPUTS) or layers[-1][0].shape[0] != 3:
-        raise ValueError(f"{path}: expected a network with {len(NETWORK_INPUTS)} inputs and 3 outputs")
-    return layers, metadata
+        raise ValueError(f"{source}: expected a network with {len(NETWORK_INPUTS)} inputs and 3 outputs")
+    return layers
