@@ -12,7 +12,14 @@ from __future__ import annotations
 import argparse
 import importlib
 
-COMMAND_MODULES: tuple[str, ...] = ()
+COMMAND_MODULES: tuple[str, ...] = (
+    "tubeplan.commands.systems",
+    "tubeplan.commands.train",
+    "tubeplan.commands.verify",
+    "tubeplan.commands.benchmark",
+    "tubeplan.commands.plan",
+    "tubeplan.commands.models",
+)
 """Modules (dotted names) whose ``register`` adds commands, in the order ``--help`` lists them."""
 
 

@@ -1,0 +1,184 @@
+"""The planning commands: ``plan``, ``render``, ``batch``, ``scenarios generate``."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from tubeplan.commands.base import (
+    CommandError,
+    single_threaded_torch,
+)
+from tubeplan.files import MODELS_DIR, atomic_write_json
+
+
+def cmd_plan(args: argparse.Namespace) -> int:
+    from tubeplan.certify.model_file import load_model
+    from tubeplan.evaluate.plan_run import resolve_model_path, run_plan
+    from tubeplan.files import load_scenario
+    from tubeplan.plots.plan_figures import save_plan_figures
+
+    scenario_path = Path(args.scenario)
+    scenario = load_scenario(scenario_path)
+    model_path = resolve_model_path(scenario, scenario_path, args.model)
+    model = load_model(model_path, trust_unverified=args.trust_unverified)
+    claim = None
+    if not args.trust_unverified:
+        from tubeplan.evaluate.claims import backed_claims
+
+        single_threaded_torch()
+        claim = backed_claims(model, str(model_path))
+    record = run_plan(scenario, model, model_path, str(scenario_path), closed_loop=not args.no_closed_loop)
+    record["model"]["claim_check"] = claim.as_dict() if claim else "skipped (--trust-unverified)"
+    out = Path(args.out) if args.out else Path("runs") / scenario.name
+    atomic_write_json(out / "plan.json", record)
+    figures = save_plan_figures(record, out)
+    timings = record["timings"]
+    certified = "certified" if record["certification"]["certified"] else "not certified"
+    print(f"{scenario.name}: {record['status']}, {certified}" + (f" ({record['reason']})" if record["reason"] else ""))
+    print(f"  tubes: position {record['tubes']['position']:.3g} m, input {record['tubes']['input']:.3g} N "
+          f"(model {model_path})")
+    print(f"  certificate: {record['model']['certificate']}"
+          + ("" if claim else " (claim not re-checked: --trust-unverified)"))
+    print(f"  {record['certification']['reason']}")
+    print(f"  planning {timings['planning_total']:.3f} s (OMPL {timings['seed']:.3f}, Ipopt {timings['solve']:.3f}, "
+          f"dense check {timings['check']:.3f}" + (f"; CPU {timings['cpu']:.3f} s" if "cpu" in timings else "") + ")")
+    horizon = record.get("horizon") or {}
+    if horizon:
+        print(f"  horizon: estimated {horizon['estimated_duration']:.1f} s from the seed path, final time capped at "
+              f"{horizon['time_cap']:.1f} s, {horizon['knots']} knots (chosen by {horizon['knots_chosen_by']})")
+    if record["nominal"]:
+        smooth = record.get("smoothness") or {}
+        print(f"  final time {record['nominal']['final_time']:.2f} s, cost {record['nominal']['cost']:.2f}, "
+              f"clearance {record['min_clearance']:.3f} m"
+              + (f", input rate rms {smooth['input_rate_rms']:.3g} N/s, attitude reversals "
+                 f"{smooth.get('attitude_reversals', '-')}" if smooth else ""))
+    for attempt in record["attempts"]:
+        if attempt.get("status") != "solved" and attempt.get("reason"):
+            print(f"  attempt (route {attempt.get('route', '-')}, {attempt.get('stage', '-')}): "
+                  f"{attempt.get('ipopt_status', attempt['status'])}; {attempt['reason']}")
+    loop = record.get("closed_loop")
+    if loop:
+        for kind, data in loop["kinds"].items():
+            print(f"  closed loop {kind:<11} max position deviation {data['max_position_deviation']:.3f} "
+                  f"(tube {data['position_tube']:.3f}), max input deviation {data['max_input_deviation']:.3f} "
+                  f"(tube {data['input_tube']:.3f}), exits {data['position_tube_exits'] + data['input_tube_exits']}, "
+                  f"collisions {data['collisions']}, domain exits {data['domain_exits']}"
+                  + _exits_by_state(data))
+    for note in record["domain_notes"]:
+        print(f"  note: {note}")
+    print(f"  wrote {out / 'plan.json'}, {', '.join(figures)}")
+    return 0 if record["status"] == "solved" else 1
+
+
+def _exits_by_state(data: dict) -> str:
+    by_state = {name: count for name, count in data.get("domain_exits_by_state", {}).items() if count}
+    return f" ({', '.join(f'{name} {count}' for name, count in by_state.items())})" if by_state else ""
+
+
+def cmd_render(args: argparse.Namespace) -> int:
+    from tubeplan.files import read_data_file
+    from tubeplan.plots.plan_figures import save_plan_figures
+
+    path = Path(args.plan)
+    record = read_data_file(path, "plan", CommandError)
+    if not isinstance(record, dict) or "scenario" not in record or "status" not in record:
+        raise CommandError(f"{path}: not a tubeplan plan file (no 'scenario' and 'status')")
+    figures = save_plan_figures(record, Path(args.out) if args.out else path.parent)
+    print(f"wrote {', '.join(figures)}")
+    return 0
+
+
+def cmd_batch(args: argparse.Namespace) -> int:
+    from tqdm import tqdm
+
+    from tubeplan.evaluate.batch import expand_scenarios, run_batch
+    from tubeplan.evaluate.plan_run import DEFAULT_MODEL
+    from tubeplan.plots.batch_figures import save_batch_figures
+
+    single_threaded_torch()  # the claim checks run here before the pairs are dispatched
+    scenarios = expand_scenarios(args.scenarios)
+    if not scenarios:
+        raise CommandError(f"no scenario files match {' '.join(args.scenarios)}")
+    models = [Path(m) for m in (args.model or [str(MODELS_DIR / DEFAULT_MODEL)])]
+    out = Path(args.out)
+    bar = tqdm(total=len(scenarios) * len(models), desc="pairs", unit="pair")
+
+    def progress(row, counts):
+        bar.set_postfix(solved=counts["solved"], failed=counts["failed"])
+        bar.update(1)
+
+    rows, summary = run_batch(scenarios, models, out, jobs=args.jobs, closed_loop_runs=args.closed_loop_runs,
+                              time_limit=args.time_limit, progress=progress, engine=args.engine,
+                              scheduler=args.scheduler, trust_unverified=args.trust_unverified)
+    bar.close()
+    figures = save_batch_figures(rows, out)
+    print(f"{len(rows)} pairs ({len(scenarios)} scenarios x {len(models)} models) in {out}")
+    print(f"  {'model':<28} {'solved':>8} {'rate':>6} {'median s':>9} {'p90 s':>7} {'tube exits':>10}")
+    for entry in summary:
+        median = "-" if entry["planning_median_s"] is None else f"{entry['planning_median_s']:.3f}"
+        p90 = "-" if entry["planning_p90_s"] is None else f"{entry['planning_p90_s']:.3f}"
+        print(f"  {entry['model']:<28} {entry['solved']:>4}/{entry['pairs']:<3} {entry['feasibility_rate']:>6.0%} "
+              f"{median:>9} {p90:>7} {entry['tube_exits']:>10}   {entry['statuses']}")
+    print(f"  wrote results.csv, results.json, summary.csv, summary.json, rows.jsonl, "
+          f"{', '.join(Path(f).name for f in figures)}")
+    return 0
+
+
+def cmd_generate(args: argparse.Namespace) -> int:
+    import yaml
+
+    from tubeplan.files import atomic_write_text
+    from tubeplan.planning.generate import generate
+
+    scenarios = generate(args.kind, args.count, args.seed, args.low, args.high, sigma=args.sigma)
+    out = Path(args.out)
+    for data in scenarios:
+        atomic_write_text(out / f"{data['name']}.yaml", yaml.safe_dump(data, sort_keys=False))
+    print(f"wrote {len(scenarios)} {args.kind} scenarios to {out}")
+    return 0
+
+
+
+def register(commands: argparse._SubParsersAction) -> None:
+    batch = commands.add_parser("batch", help="plan every scenario with every model (feasibility table)")
+    batch.add_argument("scenarios", nargs="+", help="scenario files, folders or globs")
+    batch.add_argument("--model", action="append", help="model file (repeat for several; default: the shipped one)")
+    batch.add_argument("--jobs", type=int, default=1, help="worker processes")
+    batch.add_argument("--out", required=True, help="output folder (a rerun skips the pairs already done)")
+    batch.add_argument("--closed-loop-runs", type=int, help="override the runs per disturbance kind")
+    batch.add_argument("--time-limit", type=float, default=120.0, help="seconds per pair before it times out")
+    batch.add_argument("--engine", choices=["local", "dask"], default="local",
+                       help="local process pool (default) or a Dask cluster")
+    batch.add_argument("--scheduler", help="address of a running Dask scheduler (default: a local cluster)")
+    batch.add_argument("--trust-unverified", action="store_true",
+                       help="use models whose tensors do not match their digest, without re-checking their claims")
+    batch.set_defaults(handler=cmd_batch)
+
+    scenarios_cmd = commands.add_parser("scenarios", help="scenario tools")
+    scenario_verbs = scenarios_cmd.add_subparsers(dest="verb", metavar="VERB", required=True)
+    generate = scenario_verbs.add_parser("generate", help="write generated scenarios of controlled difficulty")
+    generate.add_argument("--kind", required=True, choices=["gap", "forest", "corridor", "slalom", "window"])
+    generate.add_argument("--count", type=int, required=True)
+    generate.add_argument("--seed", type=int, default=0)
+    generate.add_argument("--low", type=float, help="lowest difficulty value: gap, corridor or window width or "
+                                                   "slalom opening (m; the narrowest), or the fewest trees")
+    generate.add_argument("--high", type=float)
+    generate.add_argument("--sigma", type=float, default=1.0, help="disturbance bound of the scenarios")
+    generate.add_argument("--out", required=True)
+    generate.set_defaults(handler=cmd_generate)
+
+    plan = commands.add_parser("plan", help="plan a PVTOL scenario with tube-tightened constraints and fly it")
+    plan.add_argument("scenario")
+    plan.add_argument("--model", help="model file (default: the scenario's, else the shipped NN-RCCM-P model)")
+    plan.add_argument("--out", help="output folder (default runs/<scenario name>)")
+    plan.add_argument("--no-closed-loop", action="store_true", help="skip the closed-loop check")
+    plan.add_argument("--trust-unverified", action="store_true",
+                      help="plan with a model whose tensors do not match its digest, without re-checking its "
+                           "tube claim against its networks")
+    plan.set_defaults(handler=cmd_plan)
+
+    render = commands.add_parser("render", help="redraw the figures of a plan file")
+    render.add_argument("plan")
+    render.add_argument("--out", help="output folder (default: next to the plan file)")
+    render.set_defaults(handler=cmd_render)
