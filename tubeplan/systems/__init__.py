@@ -9,6 +9,7 @@ import numpy as np
 from tubeplan.systems.base import Box, ControlAffineSystem, OutputMap, SystemInputError
 from tubeplan.systems.pvtol import PVTOL
 from tubeplan.systems.quadrotor import Quadrotor
+from tubeplan.systems.rope import Rope
 from tubeplan.systems.two_link_arm import TwoLinkArm
 
 GROUND_EFFECT_FILE = "neural_lander_ground_effect.safetensors"
@@ -41,6 +42,7 @@ _FACTORIES: dict[str, Callable[[Parameters | None], ControlAffineSystem]] = {
     "quadrotor": lambda parameters: Quadrotor(),
     "neural_lander": _neural_lander,
     "two_link_arm": lambda parameters: TwoLinkArm(),
+    "rope_true": lambda parameters: Rope(),
 }
 SYSTEM_NAMES = tuple(_FACTORIES)
 

@@ -36,6 +36,15 @@ class Backend(Protocol):
         """Evaluate a ReLU multilayer perceptron (no activation after the last layer)."""
         ...
 
+    def tanh_mlp(self, inputs: Sequence[Any], layers: Sequence[tuple[np.ndarray, np.ndarray]]) -> list[Any]:
+        """Evaluate a tanh multilayer perceptron (smooth; no activation after the last layer)."""
+        ...
+
+    def solve(self, rows: Sequence[Sequence[Any]], rhs: Sequence[Any], like: Any) -> list[Any]:
+        """The solution x of ``A x = b`` for a square matrix given as rows of components and a
+        right-hand side given as components; returns the components of x."""
+        ...
+
 
 class NumpyBackend:
     """Components are float64 arrays of a common batch shape (possibly ``()``)."""
@@ -57,6 +66,20 @@ class NumpyBackend:
             if index < len(layers) - 1:
                 h = np.maximum(h, 0.0)
         return [h[..., k] for k in range(h.shape[-1])]
+
+    def tanh_mlp(self, inputs, layers):
+        h = np.stack([np.asarray(c, dtype=float) for c in np.broadcast_arrays(*inputs)], axis=-1)
+        for index, (weight, bias) in enumerate(layers):
+            h = h @ weight.T + bias
+            if index < len(layers) - 1:
+                h = np.tanh(h)
+        return [h[..., k] for k in range(h.shape[-1])]
+
+    def solve(self, rows, rhs, like):
+        a = self.matrix(rows, like)
+        b = self.vector(rhs, like)
+        x = np.linalg.solve(a, b[..., None])[..., 0]
+        return [x[..., k] for k in range(x.shape[-1])]
 
 
 class TorchBackend:
@@ -88,6 +111,20 @@ class TorchBackend:
                 h = torch.relu(h)
         return [h[..., k] for k in range(h.shape[-1])]
 
+    def tanh_mlp(self, inputs, layers):
+        h = torch.stack(torch.broadcast_tensors(*inputs), dim=-1)
+        for index, (weight, bias) in enumerate(layers):
+            w = torch.as_tensor(weight, dtype=h.dtype, device=h.device)
+            b = torch.as_tensor(bias, dtype=h.dtype, device=h.device)
+            h = h @ w.T + b
+            if index < len(layers) - 1:
+                h = torch.tanh(h)
+        return [h[..., k] for k in range(h.shape[-1])]
+
+    def solve(self, rows, rhs, like):
+        x = torch.linalg.solve(self.matrix(rows, like), self.vector(rhs, like).unsqueeze(-1)).squeeze(-1)
+        return list(x.unbind(-1))
+
 
 class CasadiBackend:
     """Components are scalar CasADi expressions (SX or MX); vectors are columns."""
@@ -113,6 +150,18 @@ class CasadiBackend:
             if index < len(layers) - 1:
                 h = ca.fmax(h, 0)
         return [h[k] for k in range(h.shape[0])]
+
+    def tanh_mlp(self, inputs, layers):
+        h = ca.vertcat(*inputs)
+        for index, (weight, bias) in enumerate(layers):
+            h = ca.mtimes(ca.DM(weight), h) + ca.DM(bias)
+            if index < len(layers) - 1:
+                h = ca.tanh(h)
+        return [h[k] for k in range(h.shape[0])]
+
+    def solve(self, rows, rhs, like):
+        x = ca.solve(self.matrix(rows, like), self.vector(rhs, like))
+        return [x[k] for k in range(x.shape[0])]
 
 
 NUMPY = NumpyBackend()
