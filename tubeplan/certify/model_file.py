@@ -216,7 +216,8 @@ def load_model(path: str | Path, trust_unverified: bool = False) -> LearnedModel
     try:
         from tubeplan.files import load_system
 
-        system = load_system(record["system"], record.get("config", {}).get("certified_domain"))
+        config = record.get("config", {})
+        system = load_system(record["system"], config.get("certified_domain"), sets=config.get("sets"))
     except ValueError as error:
         raise ModelFileError(f"{path}: {error}") from None
     if record.get("config", {}).get("method") == "rccm":

@@ -40,6 +40,7 @@ from tubeplan.certify.objectives import BatchTerms, largest_eigenvalues, objecti
 from tubeplan.certify.tubes import Samples, draw_samples
 from tubeplan.systems import get_system
 from tubeplan.systems.base import ControlAffineSystem
+from tubeplan.systems.sets import set_names, with_sets
 
 if TYPE_CHECKING:
     from tubeplan.certify.model_file import RCCMModel
@@ -66,6 +67,10 @@ class TrainConfig(BaseModel):
     certified_domain: dict[str, tuple[float, float]] | None = None
     """X_cert: [low, high] replacing the paper's X on the named states. The certificate is claimed
     over X_cert, and the planner keeps the actual state in it (default: the paper's X)."""
+    sets: str = "paper"
+    """The system's sets (X, U, X0, Xe0): ``paper``, or a named variant where the paper's are
+    inconsistent (``corrected``; see ``tubeplan.systems.sets``). Recorded in the model file and
+    applied on load; ``certified_domain`` then narrows the variant's X."""
     objective: Literal["eigen", "paper", "tail", "distill"] = "eigen"
     """eigen: C1 hinged with mu = 1 and a smooth maximum of b_i; tail: the certified tube itself,
     sqrt(CVaR(mu_i) CVaR(b_i)) over the top ``tail_fraction`` of each batch, with Q hinged."""
@@ -160,6 +165,12 @@ class TrainConfig(BaseModel):
         return value
 
     @model_validator(mode="after")
+    def _known_sets(self) -> TrainConfig:
+        if self.sets not in set_names(self.system):
+            raise ValueError(f"{self.system}: unknown sets {self.sets!r}; known: {', '.join(set_names(self.system))}")
+        return self
+
+    @model_validator(mode="after")
     def _full_error_set_is_clipped(self) -> TrainConfig:
         if self.error_box == "full" and not self.clip_to_domain:
             raise ValueError("error_box 'full' draws x anywhere in X_cert: it needs clip_to_domain true")
@@ -173,7 +184,8 @@ class TrainConfig(BaseModel):
             system = get_system(self.system)
         elif system.name != self.system:
             raise ValueError(f"the config is for {self.system!r}, the system given is {system.name!r}")
-        system = system.with_domain({k: list(v) for k, v in (self.certified_domain or {}).items()})
+        domain = {k: list(v) for k, v in (self.certified_domain or {}).items()}
+        system = with_sets(system, self.sets).with_domain(domain)
         system.output(self.outputs, self.output_weights)  # unknown outputs and stray weights fail here
         return system
 

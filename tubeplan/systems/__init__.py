@@ -10,6 +10,7 @@ from tubeplan.systems.base import Box, ControlAffineSystem, OutputMap, SystemInp
 from tubeplan.systems.pvtol import PVTOL
 from tubeplan.systems.quadrotor import Quadrotor
 from tubeplan.systems.rope import Rope
+from tubeplan.systems.sets import with_sets
 from tubeplan.systems.two_link_arm import TwoLinkArm
 
 GROUND_EFFECT_FILE = "neural_lander_ground_effect.safetensors"
@@ -56,12 +57,14 @@ def get_system(
     certified_domain: dict[str, list[float]] | None = None,
     *,
     parameters: Parameters | None = None,
+    sets: str | None = None,
 ) -> ControlAffineSystem:
     """A new instance of the named system (see ``SYSTEM_NAMES``).
 
     ``certified_domain`` replaces X on the named states (see ``ControlAffineSystem.with_domain``);
     ``parameters``: the learned arrays of a system in ``PARAMETER_FILES`` (required there, ignored
-    elsewhere)."""
+    elsewhere); ``sets``: a named variant of the sets (``tubeplan.systems.sets``; default the
+    paper's), applied before the certified domain."""
     try:
         factory = _FACTORIES[name]
     except (KeyError, TypeError):
@@ -71,7 +74,7 @@ def get_system(
             f"{name} is built from learned parameters ({PARAMETER_FILES[name]}); pass them as parameters=, "
             "or use tubeplan.files.load_system, which reads the shipped file"
         )
-    return factory(parameters).with_domain(certified_domain)
+    return with_sets(factory(parameters), sets).with_domain(certified_domain)
 
 
 __all__ = [
