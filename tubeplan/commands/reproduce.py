@@ -1,0 +1,443 @@
+"""``tubeplan reproduce --out DIR [--quick] [--systems ...]``: the paper's evaluation regenerated
+from tubeplan (Table 2, the tracking-error curves, the tube-size and input-tube figures, the
+controller execution time, the violation fractions, the motion-planning figure, the claims not
+reproduced) with the paper's figures beside ours, into DIR with ``REPORT.md``.
+
+``--quick`` evaluates the model files in ``models/`` (discovered from each file's record);
+without it every recipe in ``recipes/`` is retrained into ``DIR/models`` first (subprocesses of
+``tubeplan train --recipe``, chained so that a recipe that starts from another's model starts
+from the retrained one) and those are evaluated.  The experiments are
+:mod:`tubeplan.evaluate.reproduce`; the figures :mod:`tubeplan.plots.reproduce_figures`; this
+module reads and writes the files and prints.  File schemas: ``docs/reproduce.md``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import io
+import subprocess
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+from tubeplan.commands.base import CommandError, single_threaded_torch
+
+SECTIONS = ("table2", "tubes", "timing", "violations", "planning")
+PLANNING_SCENARIO = "scenarios/zhao2022_nnrccm.yaml"
+"""The published PVTOL scenario (Zhao et al. 2022) at sigma = 1, naming the plannable NN-RCCM-P
+model (z = positions and inputs, the paper's planning design)."""
+
+QUICK: dict[str, int | None] = {"geodesic_runs": 5, "sweep_samples": 5000, "timing_calls": 600, "planning_runs": 2}
+FULL: dict[str, int | None] = {"geodesic_runs": 100, "sweep_samples": 100_000, "timing_calls": 2000,
+                               "planning_runs": None}
+
+
+def _write_csv(path: Path, header: tuple[str, ...] | list[str], rows: list[list[Any]]) -> None:
+    from tubeplan.files import atomic_write_text
+
+    buffer = io.StringIO()
+    writer = csv.writer(buffer, lineterminator="\n")
+    writer.writerow(header)
+    writer.writerows(["" if v is None else v for v in row] for row in rows)
+    atomic_write_text(path, buffer.getvalue())
+
+
+def _write_figure(path: Path, figure) -> None:
+    from tubeplan.files import atomic_write_bytes
+
+    buffer = io.BytesIO()
+    figure.savefig(buffer, format="png", dpi=110)
+    atomic_write_bytes(path, buffer.getvalue())
+
+
+def _say(message: str) -> None:
+    print(message, flush=True)
+
+
+def _discover(models_dir: Path, systems: list[str]):
+    """The model entries of ``models_dir`` (each file's record: system and method) and the records."""
+    from tubeplan.evaluate.model_table import read_record
+    from tubeplan.evaluate.reproduce import model_entry
+
+    entries, records = [], {}
+    for path in sorted(models_dir.glob("*.safetensors")):
+        try:
+            record = read_record(path)
+        except Exception as error:  # noqa: BLE001 - an unreadable file is skipped and reported
+            _say(f"  skipped {path}: {error}")
+            continue
+        if not record:
+            continue
+        entry = model_entry(path.stem, str(path), record)
+        if entry is None or entry.system not in systems:
+            continue
+        entries.append(entry)
+        records[path.stem] = record
+    return entries, records
+
+
+def _load(entry, cache: dict[str, Any]):
+    """The model of ``entry`` (loaded once), or the reason it cannot be."""
+    from tubeplan.certify.model_file import load_model
+
+    if entry.name not in cache:
+        try:
+            cache[entry.name] = load_model(entry.path)
+        except Exception as error:  # noqa: BLE001 - a row with its reason, not the end of the run
+            cache[entry.name] = f"cannot load {entry.path}: {error}"
+    return cache[entry.name]
+
+
+def _retrain(out: Path, systems: list[str], recipes: dict[str, Any], root: Path) -> dict[str, Any]:
+    """Every recipe of ``systems`` retrained into out/models (in dependency order), each a
+    ``tubeplan train --recipe`` subprocess logged to out/logs; returns per recipe its return
+    code, seconds and log."""
+    import yaml
+
+    from tubeplan.evaluate.reproduce import recipe_order
+    from tubeplan.files import atomic_write_text
+
+    models_dir, recipe_dir, logs = out / "models", out / "recipes", out / "logs"
+    for folder in (models_dir, recipe_dir, logs):
+        folder.mkdir(parents=True, exist_ok=True)
+    produced = {Path(r.model).name for r in recipes.values()}
+    results: dict[str, Any] = {}
+    for name in recipe_order(recipes):
+        recipe = recipes[name]
+        if recipe.system not in systems:
+            continue
+        data = yaml.safe_load((root / "recipes" / f"{name}.yaml").read_text())
+        target = models_dir / Path(recipe.model).name
+        data["model"] = str(target.resolve())
+        for stage in data.get("stages", []):
+            for key in ("init_from", "teacher"):
+                value = stage.get(key)
+                if value and value != "previous" and Path(str(value)).name in produced:
+                    stage[key] = str((models_dir / Path(str(value)).name).resolve())
+        path = recipe_dir / f"{name}.yaml"
+        atomic_write_text(path, yaml.safe_dump(data, sort_keys=False))
+        log = logs / f"train_{name}.log"
+        command = [sys.executable, "-m", "tubeplan", "train", "--recipe", str(path), "--out", str(target),
+                   "--stages-dir", str(out / "stages" / name), "--resume"]
+        _say(f"  training {name} ({len(recipe.stages)} stages): {' '.join(command[1:])} > {log}")
+        began = time.perf_counter()
+        with open(log, "w") as handle:
+            code = subprocess.run(command, stdout=handle, stderr=subprocess.STDOUT, cwd=root).returncode
+        results[name] = {"returncode": code, "seconds": time.perf_counter() - began, "log": str(log),
+                         "model": str(target)}
+        _say(f"    {'done' if code == 0 else f'FAILED (exit {code})'} in {results[name]['seconds']:.0f} s")
+    return results
+
+
+def cmd_reproduce(args: argparse.Namespace) -> int:
+    from tubeplan.evaluate import reproduce as rp
+    from tubeplan.evaluate.model_table import load_recipes
+    from tubeplan.files import PROJECT_ROOT, atomic_write_json, atomic_write_text, load_scenario
+    from tubeplan.plots import reproduce_figures as figures
+    from tubeplan.provenance import provenance
+    from tubeplan.systems import SYSTEM_NAMES
+
+    began = time.perf_counter()
+    seconds: dict[str, float] = {}
+    single_threaded_torch()
+    systems = list(args.systems or SYSTEM_NAMES)
+    unknown = [s for s in systems if s not in SYSTEM_NAMES]
+    if unknown:
+        raise CommandError(f"--systems: unknown system(s) {', '.join(unknown)}; known: {', '.join(SYSTEM_NAMES)}")
+    if args.runs < 1:
+        raise CommandError(f"--runs must be at least 1, got {args.runs}")
+    mode = "quick" if args.quick else "full"
+    defaults = QUICK if args.quick else FULL
+    geodesic_runs = args.geodesic_runs if args.geodesic_runs is not None else min(args.runs,
+                                                                                  defaults["geodesic_runs"])
+    sweep_samples = int(args.sweep_samples or defaults["sweep_samples"] or 0)
+    timing_calls = int(args.timing_calls or defaults["timing_calls"] or 0)
+    planning_runs = args.planning_runs if args.planning_runs is not None else defaults["planning_runs"]
+    skip = set(args.skip or ())
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    recipes = rp.recipes_by_name(load_recipes(PROJECT_ROOT / "recipes", PROJECT_ROOT))
+    notes: list[str] = []
+    training: dict[str, Any] = {}
+    if args.models_dir:
+        models_dir = Path(args.models_dir)
+    elif args.quick:
+        models_dir = PROJECT_ROOT / "models"
+    else:
+        models_dir = out / "models"
+    shipped_entries, shipped_records = _discover(PROJECT_ROOT / "models", systems)
+    if args.estimate or not args.quick:
+        estimate = rp.full_run_estimate({n: r for n, r in recipes.items() if r.system in systems}, shipped_records,
+                                        geodesic_rows=sum(1 for e in shipped_entries if e.method == "rccm"),
+                                        geodesic_seconds_per_run=args.geodesic_seconds_per_run)
+        _say(f"full run, an estimate: about {rp._minutes(estimate.total_s)} (training from documented or recorded "
+             f"times, verification from the recorded seconds; unknown for {', '.join(estimate.unknown) or 'none'})")
+        if args.estimate:
+            atomic_write_json(out / "full_run_estimate.json", estimate.to_json())
+            for r in estimate.recipes:
+                _say(f"  {r.recipe:<28} training {rp._minutes(r.training_s):>10}  verification "
+                     f"{rp._minutes(r.verification_s):>10}  ({r.basis})")
+            _say(f"wrote {out / 'full_run_estimate.json'}")
+            return 0
+    if not args.quick and not args.models_dir:
+        _say(f"retraining every recipe of {', '.join(systems)} into {models_dir} (the full run)")
+        training = _retrain(out, systems, recipes, PROJECT_ROOT)
+        atomic_write_json(out / "training.json", training)
+        failed = [n for n, t in training.items() if t["returncode"] != 0]
+        if failed:
+            notes.append(f"retraining failed for {', '.join(failed)} (logs in {out / 'logs'}); their rows say so")
+        seconds["training"] = time.perf_counter() - began
+    entries, records = _discover(models_dir, systems)
+    primary = rp.primary_models(entries)
+    cache: dict[str, Any] = {}
+    figure_files: list[rp.FigureFile] = []
+    invocation = f"tubeplan reproduce --out {out}{' --quick' if args.quick else ''}" + (
+        f" --systems {' '.join(args.systems)}" if args.systems else "")
+    _say(f"tubeplan reproduce ({mode}): {len(entries)} models of {', '.join(systems)} in {models_dir}")
+    for entry in entries:
+        _say(f"  {entry.name}: {entry.system} {entry.label} (z = {', '.join(entry.outputs)}; {entry.certificate})")
+
+    # Table 2 and the tracking-error curves
+    table = None
+    geodesic_per_run: list[float] = []
+    if "table2" not in skip:
+        started = time.perf_counter()
+        rows = []
+        references: dict[tuple, Any] = {}  # drawn once per system, domain, runs and seed
+        for system in systems:
+            for method in rp.METHODS:
+                entry = primary.get((system, method))
+                if entry is None:
+                    rows.append(rp.table2_row(system, method, reason=rp.missing_reason(system, method, str(models_dir)),
+                                              seed=args.seed))
+                    continue
+                others = [e for e in entries if e.system == system and e.method == method and e is not entry]
+                for candidate in [entry, *others]:
+                    model = _load(candidate, cache)
+                    is_primary = candidate is entry
+                    runs, note = args.runs, None
+                    if candidate.method == "rccm":
+                        runs = geodesic_runs
+                        if runs < args.runs:
+                            note = (f"{runs} runs, not {args.runs}: the geodesic controller solves an NLP at every "
+                                    f"step (--quick; the full run uses {args.runs})")
+                        if args.quick and not is_primary:
+                            rows.append(rp.table2_row(system, method, entry=candidate, primary=False, seed=args.seed,
+                                                      reason="not run in --quick (geodesic controller; the full run "
+                                                             "runs it)"))
+                            continue
+                    if isinstance(model, str):
+                        rows.append(rp.table2_row(system, method, entry=candidate, primary=is_primary, reason=model,
+                                                  seed=args.seed))
+                        continue
+                    key = rp.references_key(model.system, runs, args.seed)
+                    if key not in references:
+                        references[key] = rp.paper_references(model.system, runs, seed=args.seed)
+                    row = rp.table2_row(system, method, model, candidate, runs=runs, seed=args.seed,
+                                        primary=is_primary, note=note, references=references[key])
+                    rows.append(row)
+                    if candidate.method == "rccm" and row.seconds and row.runs:
+                        geodesic_per_run.append(row.seconds / row.runs)
+                    shown = "none (" + str(row.reason) + ")" if row.mean is None else \
+                        f"{row.mean:.4f} +- {row.std:.4f} ({row.runs} runs, {row.seconds:.0f} s)"
+                    _say(f"  table 2: {system} {row.label} {candidate.name}: {shown}")
+        table = rp.Table2(rows=rows, seed=args.seed, horizon=10.0, dt=0.01, sigma=1.0)
+        atomic_write_json(out / "table2.json", table.to_json())
+        _write_csv(out / "table2.csv", rp.Table2.CSV_COLUMNS, table.csv_rows())
+        _write_csv(out / "tracking_error.csv", ("system", "method", "model", "t", "mean", "std"),
+                   [[r.system, r.method, r.model, t, m, s] for r in rows if r.primary and r.curve
+                    for t, m, s in zip(r.curve.t, r.curve.mean, r.curve.std)])
+        _write_figure(out / "tracking_error.png", figures.tracking_error_figure(table))
+        figure_files += [
+            rp.FigureFile("Table 2: total position tracking error", ["table2.json", "table2.csv"],
+                          f"{invocation} (one cell: tubeplan simulate SYSTEM --model MODEL --runs {args.runs} "
+                          f"--seed {args.seed})", "Table 2 (all cells, beside ours)"),
+            rp.FigureFile("tracking-error curves (log scale, mean +- one std)", ["tracking_error.png",
+                                                                                  "tracking_error.csv", "table2.json"],
+                          invocation, "Fig. 2 (curves, no published numbers; Table 2 in the legend)")]
+        seconds["table2"] = time.perf_counter() - started
+        _say(rp.table2_text(table))
+
+    # Tube sizes over lambda
+    tubes = None
+    if "tubes" not in skip:
+        started = time.perf_counter()
+        sweeps, failures = [], []
+        for (system, method), entry in sorted(primary.items()):
+            model = _load(entry, cache)
+            if isinstance(model, str):
+                failures.append({"system": system, "method": method, "model": entry.name, "reason": model})
+                continue
+            try:
+                found = rp.tube_sweep(model, entry, samples=sweep_samples, seed=args.seed + 2024)
+            except Exception as error:  # noqa: BLE001 - a row with its reason
+                failures.append({"system": system, "method": method, "model": entry.name,
+                                 "reason": f"{type(error).__name__}: {error}"})
+                continue
+            sweeps += found
+            for s in found:
+                _say(f"  tubes: {entry.name} {s.quantity}: recorded {rp._fmt(s.recorded_radius)} ({s.recorded_basis}); "
+                     f"over lambda {rp._pm(s.mean, s.std)} at {len(s.available)} of {len(s.lambdas)} rates")
+        tubes = rp.TubeFigure(sweeps=sweeps, failures=failures)
+        atomic_write_json(out / "tubes.json", tubes.to_json())
+        _write_csv(out / "tubes.csv", rp.TubeFigure.CSV_COLUMNS, tubes.csv_rows())
+        _write_figure(out / "tube_position.png", figures.tube_figure(tubes, "position"))
+        _write_figure(out / "tube_input.png", figures.tube_figure(tubes, "input"))
+        refine = f"tubeplan refine MODEL --outputs position,input --lambdas {' '.join(map(str, rp.DEFAULT_LAMBDAS))}"
+        figure_files += [
+            rp.FigureFile("tube sizes over lambda in [0.5, 2.0] (position; NN-CCM: all states)",
+                          ["tube_position.png", "tubes.json", "tubes.csv"], f"{invocation} (per model, as: {refine})",
+                          "Fig. 3 (bars, no published numbers)"),
+            rp.FigureFile("input tubes over lambda in [0.5, 2.0]", ["tube_input.png", "tubes.json", "tubes.csv"],
+                          f"{invocation} (per model, as: {refine})", "Fig. 4 (bars, no published numbers)")]
+        seconds["tubes"] = time.perf_counter() - started
+
+    # Controller execution time
+    timings = []
+    if "timing" not in skip:
+        started = time.perf_counter()
+        for system in systems:
+            nn, geodesic = primary.get((system, "nnrccm")), primary.get((system, "rccm"))
+            if nn is None or geodesic is None:
+                continue
+            nn_model, rccm_model = _load(nn, cache), _load(geodesic, cache)
+            if isinstance(nn_model, str) or isinstance(rccm_model, str):
+                timings.append(rp.ControllerTiming(system=system, calls=0, rows=[], ratio_numpy=None, ratio_torch=None,
+                                                   reason=nn_model if isinstance(nn_model, str) else str(rccm_model)))
+                continue
+            timing = rp.controller_timing(nn_model, nn, rccm_model, geodesic, repeats=timing_calls)
+            timings.append(timing)
+            _say(f"  controller time, {system}: " + ", ".join(
+                f"{r.label} {1e3 * r.median_s:.3g} ms" for r in timing.rows if r.median_s is not None)
+                + f"; ratio {rp._fmt(timing.ratio_torch)}x (torch), {rp._fmt(timing.ratio_numpy)}x (numpy); paper 50x")
+        atomic_write_json(out / "controller_time.json", [t.to_json() for t in timings])
+        _write_csv(out / "controller_time.csv", rp.ControllerTiming.CSV_COLUMNS,
+                   [row for t in timings for row in t.csv_rows()])
+        _write_figure(out / "controller_time.png", figures.controller_time_figure(timings))
+        models = " ".join(f"--model {e.path}" for s in systems for e in (primary.get((s, "nnrccm")),
+                                                                       primary.get((s, "rccm"))) if e)
+        figure_files.append(rp.FigureFile("controller execution time (side by side, one run)",
+                                          ["controller_time.png", "controller_time.json", "controller_time.csv"],
+                                          f"{invocation} (as: tubeplan benchmark controller {models} --repeats "
+                                          f"{timing_calls})", "Fig. 5: about 50x"))
+        seconds["timing"] = time.perf_counter() - started
+
+    # Violations and the budget-0 status (recorded: no computing)
+    violations = [rp.violation_record(e, records[e.name]) for e in entries] if "violations" not in skip else []
+    if "violations" not in skip:
+        atomic_write_json(out / "violations.json", [v.to_json() for v in violations])
+        _write_csv(out / "violations.csv", rp.ViolationRecord.CSV_COLUMNS, [v.csv_row() for v in violations])
+        drawn = [v for v in violations if primary.get((v.system, v.method)) and
+                 primary[(v.system, v.method)].name == v.model]
+        _write_figure(out / "violations.png", figures.violation_figure(drawn))
+        figure_files.append(rp.FigureFile(
+            "violation fractions of C1..C4 (training history, test verification) and budget-0 status",
+            ["violations.png", "violations.json", "violations.csv"],
+            f"{invocation} (from each model's record, as: tubeplan verify MODEL --record)",
+            "Fig. 6 (bars, no published numbers)"))
+
+    # Motion planning
+    planning = None
+    if "planning" not in skip and "pvtol" in systems:
+        started = time.perf_counter()
+        scenario_path = PROJECT_ROOT / PLANNING_SCENARIO
+        scenario = load_scenario(scenario_path)
+        if planning_runs is not None:
+            scenario = scenario.model_copy(update={"closed_loop": scenario.closed_loop.model_copy(
+                update={"runs": planning_runs})})
+        rows_p = []
+        ccm = primary.get(("pvtol", "nnccm"))
+        if ccm is not None:
+            rows_p.append(rp.ccm_planning_row(scenario, PLANNING_SCENARIO, ccm, records[ccm.name]))
+            model = _load(ccm, cache)
+            if not isinstance(model, str):
+                ccm_row = rp.planning_row(scenario, PLANNING_SCENARIO, model, ccm)
+                ccm_row.label = "NN-CCM (tubeplan's RCCM verifier on its networks)"
+                rows_p.append(ccm_row)
+        planner_name = Path(scenario.model or "pvtol_nnrccm_p.safetensors").stem
+        nn = next((e for e in entries if e.name == planner_name), None) or primary.get(("pvtol", "nnrccm"))
+        if nn is not None:
+            model = _load(nn, cache)
+            if isinstance(model, str):
+                rows_p.append(rp.PlanningRow(label=nn.label, model=nn.name, tube_kind="-", position_tube=None,
+                                             status="failed", reason=model, certificate=nn.certificate))
+            else:
+                rows_p.append(rp.planning_row(scenario, PLANNING_SCENARIO, model, nn))
+        planning = rp.PlanningFigure(scenario_file=PLANNING_SCENARIO, scenario=scenario.model_dump(mode="json"),
+                                     sigma=float(scenario.sigma), rows=rows_p)
+        plan_files = []
+        for prow in rows_p:
+            if prow.plan is not None:
+                name = f"plan_{prow.model}.json"
+                atomic_write_json(out / name, prow.plan)
+                plan_files.append(name)
+            _say(f"  planning: {prow.label}: {prow.status}" + (f" ({prow.reason})" if prow.reason else ""))
+        data = planning.to_json()
+        for item in data["rows"]:
+            item["plan"] = f"plan_{item['model']}.json" if item["plan"] is not None else None
+        atomic_write_json(out / "motion_planning.json", data)
+        _write_figure(out / "motion_planning.png", figures.motion_planning_figure(planning))
+        figure_files.append(rp.FigureFile(
+            "motion planning: the published PVTOL scenario at sigma = 1", ["motion_planning.png",
+                                                                           "motion_planning.json", *plan_files],
+            f"{invocation} (as: tubeplan plan {PLANNING_SCENARIO} [--model models/pvtol_nnccm.safetensors])"
+            + (f"; {planning_runs} closed-loop runs per disturbance kind" if planning_runs is not None else ""),
+            "Fig. 7: NN-CCM's goal unsafe, NN-RCCM-P plans and flies"))
+        seconds["planning"] = time.perf_counter() - started
+
+    claims = rp.unreproduced_claims(table, tubes, timings, violations, entries)
+    atomic_write_json(out / "claims.json", [c.to_json() for c in claims])
+    estimate = rp.full_run_estimate({n: r for n, r in recipes.items() if r.system in systems}, shipped_records,
+                                    geodesic_rows=sum(1 for e in shipped_entries if e.method == "rccm"),
+                                    geodesic_seconds_per_run=(sum(geodesic_per_run) / len(geodesic_per_run)
+                                                              if geodesic_per_run else None))
+    atomic_write_json(out / "full_run_estimate.json", estimate.to_json())
+    figure_files += [rp.FigureFile("claims of the paper, measured", ["claims.json"], invocation,
+                                   "the paper's text and its public code"),
+                     rp.FigureFile("full-run time estimate", ["full_run_estimate.json"],
+                                   f"tubeplan reproduce --out {out} --estimate", "-")]
+    if training:
+        figure_files.append(rp.FigureFile("retraining (full run)", ["training.json", "logs/"], invocation, "-"))
+    if args.quick:
+        notes.append(f"--quick: the shipped model files of {models_dir} (every model each file's record names a "
+                     f"system and method for); RCCM-P rows with {geodesic_runs} runs")
+    seconds["total"] = time.perf_counter() - began
+    report = rp.ReproduceReport(
+        mode=mode, systems=systems, seed=args.seed, models_dir=str(models_dir), entries=entries, table2=table,
+        tubes=tubes, timing=timings, violations=violations, planning=planning, claims=claims, estimate=estimate,
+        figures=figure_files, seconds=seconds, notes=notes,
+        provenance=provenance({"mode": mode, "systems": systems, "runs": args.runs, "geodesic_runs": geodesic_runs,
+                               "sweep_samples": sweep_samples, "timing_calls": timing_calls,
+                               "planning_runs": planning_runs, "skip": sorted(skip)}, args.seed))
+    atomic_write_json(out / "report.json", report.to_json())
+    atomic_write_text(out / "REPORT.md", rp.render_report(report))
+    not_reproduced = [c for c in claims if c.verdict == "not reproduced"]
+    _say(f"claims not reproduced: {len(not_reproduced)} of {len(claims)} (REPORT.md lists each with its reason)")
+    _say(f"full run, an estimate: about {rp._minutes(estimate.total_s)}")
+    _say(f"wrote {out / 'REPORT.md'} and {len(figure_files)} tables and figures in {seconds['total']:.0f} s")
+    return 0
+
+
+def register(commands: argparse._SubParsersAction) -> None:
+    parser = commands.add_parser("reproduce", help="regenerate the paper's evaluation (Table 2, figures, REPORT.md)")
+    parser.add_argument("--out", required=True, help="folder to write REPORT.md, the figures, JSON and CSV into")
+    parser.add_argument("--quick", action="store_true",
+                        help="evaluate the shipped models in models/ (default: retrain every recipe into OUT/models)")
+    parser.add_argument("--systems", nargs="+", help="only these systems (default: all)")
+    parser.add_argument("--seed", type=int, default=0, help="seed of the tracking runs (the paper's protocol)")
+    parser.add_argument("--runs", type=int, default=100, help="tracking runs per model (default 100, the paper's)")
+    parser.add_argument("--geodesic-runs", type=int,
+                        help="runs for RCCM-P's geodesic controller (default 5 with --quick, else --runs)")
+    parser.add_argument("--sweep-samples", type=int, help="fresh samples per model for the lambda sweep "
+                                                          "(default 5,000 with --quick, else 100,000)")
+    parser.add_argument("--timing-calls", type=int, help="controller calls per controller (default 600 / 2000)")
+    parser.add_argument("--planning-runs", type=int,
+                        help="closed-loop runs per disturbance kind of the planning figure (default 2 with --quick, "
+                             "else the scenario's)")
+    parser.add_argument("--models-dir", help="evaluate the model files of this folder instead (no retraining)")
+    parser.add_argument("--skip", nargs="+", choices=SECTIONS, help="leave these parts out")
+    parser.add_argument("--estimate", action="store_true", help="print the full run's estimated time and exit")
+    parser.add_argument("--geodesic-seconds-per-run", type=float, default=18.0, help=argparse.SUPPRESS)
+    parser.set_defaults(handler=cmd_reproduce)

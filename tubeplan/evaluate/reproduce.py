@@ -1,0 +1,1273 @@
+"""The paper's evaluation (NN-RCCM, ICML 2024, section 5) regenerated from tubeplan, as typed records.
+
+Every experiment here is a function of already-loaded models, scenarios and records (no file is
+read or written, nothing is printed) and returns a dataclass of plain data with ``to_json`` /
+``from_json``; :mod:`tubeplan.plots.reproduce_figures` draws them and
+:mod:`tubeplan.commands.reproduce` reads the model files, writes the JSON, CSV, figures and
+``REPORT.md``.  The file schemas are documented in ``docs/reproduce.md``.
+
+- :func:`table2_row`: the paper's Table 2, total position tracking error over 100 runs of the
+  paper's protocol (the protocol of :func:`tubeplan.evaluate.tracking.run_tracking_experiment`,
+  with the mean +- one std error curve kept for the tracking-error figure);
+- :func:`tube_sweep`: tube radii over lambda in [0.5, 2.0] from the verifier's per-sample
+  requirements (Q is affine in lambda, as ``tubeplan refine --lambdas`` computes them) and, for
+  NN-CCM, its CCM tube for all states (:func:`tubeplan.certify.verify.ccm_report`);
+- :func:`controller_timing`: :func:`tubeplan.evaluate.benchmarks.controller_cost` of an NN model
+  and an RCCM-P geodesic model side by side;
+- :func:`violation_record`: C1..C4 violation fractions during training (the recorded history)
+  and at test (the recorded verification), with each model's budget-0 / falsifier status;
+- :func:`planning_row`: the published PVTOL scenario planned with a model's tube
+  (:func:`tubeplan.evaluate.plan_run.run_plan`);
+- :func:`unreproduced_claims`, :func:`full_run_estimate`, :func:`render_report`.
+
+Tube radii come only from what the verifier computes: the recorded tubes carry their budget
+(budget 0 = the certificate; a positive budget is a statistical statement about random samples,
+labelled so), and the lambda sweep is statistical (labelled with its budget and sample count).
+"""
+
+from __future__ import annotations
+
+import copy
+import dataclasses
+import math
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, TypeVar
+
+import numpy as np
+
+METHOD_LABELS: dict[str, str] = {"nnccm": "NN-CCM", "nnrccm": "NN-RCCM-P", "rccm": "RCCM-P"}
+"""The paper's column names, keyed by the ``method`` a model's recorded config carries."""
+
+METHODS: tuple[str, ...] = ("nnccm", "nnrccm", "rccm")
+
+PAPER_SYSTEMS: dict[str, str] = {"pvtol": "PVTOL", "quadrotor": "Quad.", "neural_lander": "NL",
+                                 "two_link_arm": "TLPRA"}
+"""tubeplan's system names and the paper's row labels (Table 2)."""
+
+PAPER_TABLE2: dict[str, dict[str, tuple[float, float] | None]] = {
+    "pvtol": {"nnccm": (0.074, 0.047), "nnrccm": (0.064, 0.042), "rccm": (0.10, 0.05)},
+    "quadrotor": {"nnccm": (0.051, 0.026), "nnrccm": (0.032, 0.015), "rccm": (0.16, 0.03)},
+    "neural_lander": {"nnccm": (0.008, 0.003), "nnrccm": (0.007, 0.002), "rccm": None},
+    "two_link_arm": {"nnccm": (0.034, 0.017), "nnrccm": (0.030, 0.013), "rccm": None},
+}
+"""The paper's Table 2: total position tracking error, mean and std over 100 runs; None = "NA"
+in the paper (RCCM-P is not applicable to NL and TLPRA)."""
+
+PAPER_CONTROLLER_RATIO = 50.0
+"""The paper's Fig. 5: NN-RCCM's controller about 50 times cheaper than RCCM-P's."""
+
+DEFAULT_LAMBDAS: tuple[float, ...] = (0.5, 0.75, 1.0, 1.25, 1.5, 1.75, 2.0)
+"""The paper's range for the tube-size figures (error bars over lambda in [0.5, 2.0])."""
+
+SWEEP_BUDGET = 0.01
+"""The lambda sweep's budget: a statistical tube (1% of the uniform samples may violate C1/C2)."""
+
+KNOWN_GAPS: dict[tuple[str, str], str] = {
+    ("quadrotor", "rccm"): "no RCCM-P model: the dense gridded SDP for the quadrotor needs about 4 TB "
+                           "(issue 14 item 3, in progress)",
+    ("neural_lander", "rccm"): "NA in the paper too: RCCM-P needs polynomial dynamics (the ground-effect "
+                               "network is not)",
+    ("two_link_arm", "rccm"): "NA in the paper too: RCCM-P needs polynomial dynamics",
+}
+"""Why a (system, method) cell has no model, where the project knows; else a generic reason."""
+
+DOCUMENTED_TRAINING_S: dict[str, tuple[float, str]] = {
+    "pvtol_nnccm": (600.0, "models/README.md: about 10 minutes"),
+    "pvtol_nnrccm_p": ((8.4 + 7.5 + 4.0 + 4.0 + 4.5) * 60, "models/README.md: 8.4, 7.5, 4.0, 4.0, 4.5 min"),
+    "pvtol_nnrccm_p_position": ((6.1 + 5.6 + 4.0 + 4.0) * 60, "models/README.md: 6.1, 5.6, 4.0, 4.0 min"),
+    "pvtol_nnrccm_p_budget0": (((8.4 + 7.5 + 4.0 + 4.0 + 4.5) + (5.7 + 10.1 + 10 + 11.5)) * 60,
+                               "README.md: the 5 pvtol_nnrccm_p stages, then 5.7, 10.1, 10, 11.5 min"),
+    "pvtol_nnrccm_p_quick": (600.0, "models/README.md: about 10 minutes on both cores"),
+    "neural_lander_nnccm": (180.0, "models/README.md: under 3 minutes"),
+    "neural_lander_nnrccm_p": (360.0, "models/README.md: under 3 minutes per stage, 2 stages"),
+    "quadrotor_nnccm": (300.0, "models/README.md: about 5 minutes"),
+    "quadrotor_nnrccm_p": (240.0, "models/README.md: about 4 minutes"),
+    "two_link_arm_nnccm": (360.0, "models/README.md: about 6 minutes"),
+    "two_link_arm_nnrccm_p": (120.0, "models/README.md: about 2 minutes"),
+}
+"""Documented training wall times (2-core machine) of the recipes whose model records do not carry
+one (the learned methods record epochs, not seconds).  Used for the full-run *estimate* only."""
+
+T = TypeVar("T")
+
+
+def _finite(value: Any) -> float | None:
+    """A float for JSON, or None for a missing, infinite or NaN value ("none")."""
+    if value is None:
+        return None
+    value = float(value)
+    return value if math.isfinite(value) else None
+
+
+def _from_json(cls: type[T], data: dict[str, Any]) -> T:
+    """A dataclass from ``to_json`` data (unknown keys ignored, so older files still load)."""
+    names = {f.name for f in dataclasses.fields(cls)}  # type: ignore[arg-type]
+    return cls(**{k: v for k, v in data.items() if k in names})
+
+
+class _Record:
+    """``to_json``: the dataclass as plain data (lists, dicts, floats, strings, None)."""
+
+    def to_json(self) -> dict[str, Any]:
+        return dataclasses.asdict(self)  # type: ignore[call-overload]
+
+
+# ----------------------------------------------------------------------------------------------
+# Models: what the model files record
+
+
+@dataclass
+class ModelEntry(_Record):
+    """One model file, from its record: ``method`` is the record's config method (nnccm, nnrccm,
+    rccm); ``certificate`` says in words what its recorded tubes rest on."""
+
+    name: str
+    path: str
+    system: str
+    method: str
+    outputs: list[str]
+    lam: float | None
+    tube_budget: float | None
+    certificate: str
+    position_tube: float | None
+    input_tube: float | None
+
+    @classmethod
+    def from_json(cls, data: dict[str, Any]) -> ModelEntry:
+        return _from_json(cls, data)
+
+    @property
+    def label(self) -> str:
+        return METHOD_LABELS.get(self.method, self.method)
+
+
+def budget_label(budget: float | None, record: dict[str, Any] | None = None) -> str:
+    """A tube's basis in words: budget 0 is the certificate (proven over the continuum where the
+    record's cell certificate says so), a positive budget is statistical."""
+    if budget is None:
+        return "unverified"
+    if float(budget) == 0:
+        continuum = ((record or {}).get("verification") or {}).get("continuum")
+        if continuum is not None and continuum.get("certified"):
+            return "budget 0, proven over the continuum"
+        return "budget 0 (every sample and falsifier point; no proof)"
+    return f"{100 * float(budget):g}% statistical"
+
+
+def certificate_of(record: dict[str, Any]) -> str:
+    """What a model record's tubes rest on, in words (the wording of
+    :func:`tubeplan.evaluate.plan_run.certificate_kind`, read from the plain record so that it
+    needs no loaded model): a budget-0 certificate, a proof, or a statistical tube."""
+    budget = record.get("tube_budget")
+    verification = record.get("verification") or {}
+    budget0 = verification.get("budget0")
+    if budget is None:
+        return "unverified: the record's tubes were never checked by the verifier"
+    if float(budget) == 0:
+        continuum = verification.get("continuum")
+        if continuum is not None:
+            if continuum.get("certified"):
+                return "budget 0, proven over the continuum by the cell certificate"
+            return "none: the cell certificate does not prove the conditions over the continuum"
+        if budget0 is not None and not budget0.get("certified", False):
+            return "none: the verifier found points where the conditions fail"
+        return "budget 0: the conditions hold at every verification sample and falsifier point (no proof)"
+    head = f"statistical: C1 and C2 may fail on {float(budget):.1%} of the domain's volume"
+    if budget0 is not None and not budget0.get("certified", False):
+        return head + "; the verifier finds no budget-0 tube for this model"
+    return head
+
+
+def model_entry(name: str, path: str, record: dict[str, Any]) -> ModelEntry | None:
+    """The entry of one model record, or None for a file that is not a certified model (the
+    Neural Lander's ground-effect network, a record without a method)."""
+    config = record.get("config") or {}
+    method = config.get("method")
+    if method not in METHOD_LABELS or not record.get("system"):
+        return None
+    tubes = record.get("tubes") or {}
+    sigma = float(record.get("sigma") or 1.0)
+
+    def radius(output: str) -> float | None:
+        row = tubes.get(output)
+        return None if row is None else _finite(float(row["alpha"]) * sigma)
+
+    return ModelEntry(name=name, path=path, system=str(record["system"]), method=str(method),
+                      outputs=list(config.get("outputs") or []), lam=_finite(record.get("lam")),
+                      tube_budget=_finite(record.get("tube_budget")),
+                      certificate=certificate_of(record), position_tube=radius("position"),
+                      input_tube=radius("input"))
+
+
+def _preference(entry: ModelEntry) -> tuple:
+    """Which model stands in a Table 2 cell: for NN-RCCM-P the paper's design (z = positions
+    alone) first; then the shortest file name (the base recipe, not a variant), then by name."""
+    paper_design = entry.outputs == ["position"] if entry.method == "nnrccm" else True
+    return (not paper_design, len(entry.name), entry.name)
+
+
+def primary_models(entries: list[ModelEntry]) -> dict[tuple[str, str], ModelEntry]:
+    """The model of each (system, method) cell of Table 2 (see :func:`_preference`)."""
+    chosen: dict[tuple[str, str], ModelEntry] = {}
+    for entry in sorted(entries, key=_preference):
+        chosen.setdefault((entry.system, entry.method), entry)
+    return chosen
+
+
+def missing_reason(system: str, method: str, models_dir: str) -> str:
+    return KNOWN_GAPS.get((system, method),
+                          f"no {METHOD_LABELS.get(method, method)} model of {system} in {models_dir}")
+
+
+# ----------------------------------------------------------------------------------------------
+# Table 2 and the tracking-error curves
+
+
+@dataclass
+class Curve(_Record):
+    """The position error ||p(t) - p*(t)|| over the runs: mean and one std at times ``t`` (s)."""
+
+    t: list[float]
+    mean: list[float]
+    std: list[float]
+
+    @classmethod
+    def from_json(cls, data: dict[str, Any]) -> Curve:
+        return _from_json(cls, data)
+
+
+@dataclass
+class TrackingRow(_Record):
+    """One cell of Table 2: ``mean`` / ``std`` of the total position tracking error over ``runs``
+    runs (None with a ``reason`` where tubeplan has no figure); the paper's figure beside it
+    (``paper_mean`` None: "NA" in the paper, or a system the paper does not have)."""
+
+    system: str
+    method: str
+    label: str
+    model: str | None
+    primary: bool
+    runs: int
+    mean: float | None
+    std: float | None
+    paper_mean: float | None
+    paper_std: float | None
+    paper_note: str | None = None
+    reason: str | None = None
+    note: str | None = None
+    certificate: str | None = None
+    outputs: list[str] = field(default_factory=list)
+    tube_radii: dict[str, float] = field(default_factory=dict)
+    tube_exits: dict[str, int] = field(default_factory=dict)
+    max_position_deviation: float | None = None
+    inside_domain_fraction: float | None = None
+    inputs_inside_fraction: float | None = None
+    curve: Curve | None = None
+    seconds: float | None = None
+
+    @classmethod
+    def from_json(cls, data: dict[str, Any]) -> TrackingRow:
+        row = _from_json(cls, data)
+        if isinstance(row.curve, dict):
+            row.curve = Curve.from_json(row.curve)
+        return row
+
+
+@dataclass
+class Table2(_Record):
+    """Table 2 (and the tracking-error figure): the rows and the protocol they were run with."""
+
+    rows: list[TrackingRow]
+    seed: int
+    horizon: float
+    dt: float
+    sigma: float
+    disturbance: str = "paper"
+
+    @classmethod
+    def from_json(cls, data: dict[str, Any]) -> Table2:
+        table = _from_json(cls, data)
+        table.rows = [TrackingRow.from_json(r) if isinstance(r, dict) else r for r in table.rows]
+        return table
+
+    CSV_COLUMNS = ("system", "method", "model", "primary", "runs", "mean", "std", "paper_mean", "paper_std",
+                   "paper_note", "certificate", "reason", "note")
+
+    def csv_rows(self) -> list[list[Any]]:
+        return [[getattr(r, c) for c in self.CSV_COLUMNS] for r in self.rows]
+
+    def cell(self, system: str, method: str) -> TrackingRow | None:
+        return next((r for r in self.rows if r.primary and r.system == system and r.method == method), None)
+
+
+def paper_figure(system: str, method: str) -> tuple[float | None, float | None, str | None]:
+    """The paper's Table 2 cell: (mean, std, note); note "NA" or "not in the paper"."""
+    if system not in PAPER_TABLE2:
+        return None, None, "not in the paper"
+    cell = PAPER_TABLE2[system].get(method)
+    return (None, None, "NA") if cell is None else (cell[0], cell[1], None)
+
+
+def paper_references(system, runs: int, horizon: float = 10.0, dt: float = 0.01, seed: int = 0) -> Any:
+    """The paper's reference trajectories for ``system`` (its generator, seed ``seed``), or the
+    exception drawing them raised (e.g. no reference of the arm stays inside the paper's X)."""
+    from tubeplan.sim.reference import sample_references
+
+    try:
+        return sample_references(system, runs, horizon=horizon, dt=dt, seed=seed)
+    except Exception as error:  # noqa: BLE001 - returned, so that each row can carry it
+        return error
+
+
+def references_key(system, runs: int, seed: int) -> tuple:
+    """What the references depend on: the system (over its certified domain), runs and seed."""
+    return (system.name, tuple(np.round(system.X.low, 12)), tuple(np.round(system.X.high, 12)), runs, seed)
+
+
+def table2_row(system: str, method: str, model=None, entry: ModelEntry | None = None, runs: int = 100,
+               seed: int = 0, horizon: float = 10.0, dt: float = 0.01, sigma: float = 1.0, primary: bool = True,
+               reason: str | None = None, note: str | None = None, curve_points: int = 101,
+               references: Any = None) -> TrackingRow:
+    """One Table 2 cell: the paper's protocol (:func:`tubeplan.evaluate.tracking.run_tracking_experiment`:
+    ``runs`` references from the paper's generator with x(0) = x*(0), the piecewise-constant
+    disturbance, sigma) with ``model``'s controller; without a model, or where the simulation
+    refuses or fails, a row with no figure and its ``reason``.  ``references``: the nominal
+    trajectories of :func:`~tubeplan.evaluate.reproduce.paper_references` for this system, runs,
+    horizon, dt and seed (or the exception drawing them raised), to share them between models."""
+    from tubeplan.sim.closed_loop import simulate
+    from tubeplan.sim.disturbances import make_disturbance
+
+    paper_mean, paper_std, paper_note = paper_figure(system, method)
+    base = TrackingRow(system=system, method=method, label=METHOD_LABELS.get(method, method),
+                       model=entry.name if entry else None, primary=primary, runs=runs if model is not None else 0,
+                       mean=None, std=None, paper_mean=paper_mean, paper_std=paper_std, paper_note=paper_note,
+                       reason=reason, note=note, certificate=entry.certificate if entry else None,
+                       outputs=list(entry.outputs) if entry else [])
+    if model is None:
+        if base.reason is None:
+            base.reason = "no model"
+        return base
+    began = time.perf_counter()
+    try:
+        if runs < 1:
+            raise ValueError(f"runs must be at least 1, got {runs}")
+        if sigma > model.sigma + 1e-12:
+            raise ValueError(f"sigma {sigma:g} exceeds the disturbance bound {model.sigma:g} the model was "
+                             "certified for")
+        system_model = model.system
+        if references is None:
+            references = paper_references(system_model, runs, horizon, dt, seed)
+        if isinstance(references, Exception):
+            raise references
+        nominal = references
+        law = model.numpy_controller()
+        tube_radii = {name: float(model.tubes[name]["alpha"]) * sigma for name in ("position", "input")
+                      if name in model.tubes}
+        plant_name = getattr(system_model, "plant_system", None)  # a learned model of a true system (the rope)
+        if plant_name:
+            from tubeplan.files import load_system
+
+            plant = load_system(plant_name)
+            noise = make_disturbance("paper", runs, plant.p, sigma, horizon, seed=seed + 1)
+            result = simulate(system_model, law, nominal, noise, horizon, dt, plant=plant)
+        else:
+            noise = make_disturbance("paper", runs, system_model.p, sigma, horizon, seed=seed + 1)
+            result = simulate(system_model, law, nominal, noise, horizon, dt)
+        position = system_model.output("position")
+        tracking = result.tracking_error(position)
+        deviation = result.deviation(position)
+        if not np.all(np.isfinite(tracking)):
+            raise ValueError("the closed loop diverged (a tracking error is not finite)")
+    except Exception as error:  # noqa: BLE001 - one failed row becomes a row with its reason
+        base.runs = 0
+        base.reason = f"{type(error).__name__}: {str(error).strip()}"
+        base.seconds = time.perf_counter() - began
+        return base
+    step = max(1, (len(result.t) - 1) // max(1, curve_points - 1))
+    base.mean = float(np.mean(tracking))
+    base.std = float(np.std(tracking))
+    base.tube_radii = tube_radii
+    base.tube_exits = {name: int(np.sum(~inside)) for name, inside in result.inside_tubes(system_model,
+                                                                                         tube_radii).items()}
+    base.max_position_deviation = float(np.max(result.max_deviation(position)))
+    base.inside_domain_fraction = float(np.mean(result.inside_box(system_model.X, system_model.dynamics_states)))
+    base.inputs_inside_fraction = float(np.mean(result.inputs_inside(system_model.U)))
+    base.curve = Curve(t=[float(v) for v in result.t[::step]], mean=[float(v) for v in deviation.mean(axis=0)[::step]],
+                       std=[float(v) for v in deviation.std(axis=0)[::step]])
+    base.seconds = time.perf_counter() - began
+    return base
+
+
+# ----------------------------------------------------------------------------------------------
+# Tube sizes over lambda
+
+
+@dataclass
+class TubeSweep(_Record):
+    """Tube radii (sigma = the model's) of one output of one model at each rate of ``lambdas``;
+    ``radii[i]`` None where no tube exists at that rate (C1/C2 fail at more than the budget).
+    ``quantity``: "position" or "input" (the RCCM verifier), or "all_states_ccm" (NN-CCM's
+    sqrt(w_bar / w_lb) eps / lambda).  Statistical at ``budget`` over ``samples`` fresh samples
+    (seed ``seed``); ``recorded_radius`` is the model file's own tube at its rate, with its basis."""
+
+    system: str
+    method: str
+    label: str
+    model: str
+    quantity: str
+    lambdas: list[float]
+    radii: list[float | None]
+    budget: float
+    samples: int
+    seed: int
+    recorded_lam: float | None
+    recorded_radius: float | None
+    recorded_basis: str
+    note: str | None = None
+
+    @classmethod
+    def from_json(cls, data: dict[str, Any]) -> TubeSweep:
+        return _from_json(cls, data)
+
+    @property
+    def available(self) -> list[float]:
+        return [r for r in self.radii if r is not None]
+
+    @property
+    def mean(self) -> float | None:
+        return float(np.mean(self.available)) if self.available else None
+
+    @property
+    def std(self) -> float | None:
+        return float(np.std(self.available)) if self.available else None
+
+
+@dataclass
+class TubeFigure(_Record):
+    """The tube-size and input-tube figures: every sweep, with the failures (model, reason)."""
+
+    sweeps: list[TubeSweep]
+    failures: list[dict[str, str]] = field(default_factory=list)
+
+    @classmethod
+    def from_json(cls, data: dict[str, Any]) -> TubeFigure:
+        figure = _from_json(cls, data)
+        figure.sweeps = [TubeSweep.from_json(s) if isinstance(s, dict) else s for s in figure.sweeps]
+        return figure
+
+    CSV_COLUMNS = ("system", "method", "model", "quantity", "lambda", "radius", "budget", "samples")
+
+    def csv_rows(self) -> list[list[Any]]:
+        return [[s.system, s.method, s.model, s.quantity, lam, r, s.budget, s.samples]
+                for s in self.sweeps for lam, r in zip(s.lambdas, s.radii)]
+
+
+def tube_sweep(model, entry: ModelEntry, lambdas: tuple[float, ...] = DEFAULT_LAMBDAS, samples: int = 20_000,
+               seed: int = 2024, budget: float = SWEEP_BUDGET) -> list[TubeSweep]:
+    """The tubes of ``model`` at each rate of ``lambdas`` from the verifier's functions: fresh
+    samples (:func:`~tubeplan.certify.verify.draw_verification_samples`), per-sample requirements
+    at each rate (:func:`~tubeplan.certify.verify.requirements_in_chunks`, Q being affine in
+    lambda, as ``tubeplan refine --lambdas``) and the smallest tube at ``budget`` of the uniform
+    ones (:func:`~tubeplan.certify.tubes.certified_tube`); for NN-CCM, its CCM tube for all states
+    (:func:`~tubeplan.certify.verify.ccm_report`, the CCM condition checked at each rate)."""
+    import torch
+
+    from tubeplan.certify.tubes import certified_tube
+    from tubeplan.certify.verify import ccm_report, draw_verification_samples, requirements_in_chunks
+
+    sigma = float(model.sigma)
+    lams = tuple(float(lam) for lam in lambdas)
+    record = model.record
+    basis = budget_label(entry.tube_budget, record)
+    common = dict(system=entry.system, method=entry.method, label=entry.label, model=entry.name,
+                  lambdas=list(lams), budget=budget, samples=samples, seed=seed, recorded_lam=entry.lam)
+    fresh, uniform = draw_verification_samples(model, samples, seed)
+    if entry.method == "nnccm":
+        index = torch.as_tensor(np.flatnonzero(uniform))
+        subset = fresh.subset(index)
+        radii: list[float | None] = []
+        for lam in lams:
+            at_rate = copy.copy(model)
+            at_rate.lam = lam
+            report = ccm_report(at_rate, subset, (budget,))
+            radii.append(_finite(report["tubes"][str(budget)]["tube_all_states"]))
+        ccm = (record.get("verification") or {}).get("ccm") or {}
+        recorded = ((ccm.get("tubes") or {}).get(str(float(entry.tube_budget or 0.01))) or {}).get("tube_all_states")
+        return [TubeSweep(quantity="all_states_ccm", radii=radii, recorded_radius=_finite(recorded),
+                          recorded_basis=f"CCM tube for all states, {basis}", **common)]  # type: ignore[arg-type]
+    by_lam, _, _, _ = requirements_in_chunks(model, fresh, lams, ["position", "input"])
+    sweeps = []
+    for output, recorded in (("position", entry.position_tube), ("input", entry.input_tube)):
+        radii = [_finite(certified_tube(by_lam[lam].subset(uniform), output, budget).alpha * sigma) for lam in lams]
+        sweeps.append(TubeSweep(quantity=output, radii=radii, recorded_radius=recorded, recorded_basis=basis,
+                                **common))  # type: ignore[arg-type]
+    return sweeps
+
+
+# ----------------------------------------------------------------------------------------------
+# Controller execution time
+
+
+@dataclass
+class TimingRow(_Record):
+    label: str
+    model: str
+    kind: str
+    median_s: float | None
+    p10_s: float | None
+    p90_s: float | None
+    note: str | None = None
+
+    @classmethod
+    def from_json(cls, data: dict[str, Any]) -> TimingRow:
+        return _from_json(cls, data)
+
+
+@dataclass
+class ControllerTiming(_Record):
+    """Seconds per controller call, measured side by side in one run
+    (:func:`tubeplan.evaluate.benchmarks.controller_cost`), and the geodesic controller's median
+    over each NN row's (``ratio_numpy``, ``ratio_torch``) against the paper's 50."""
+
+    system: str
+    calls: int
+    rows: list[TimingRow]
+    ratio_numpy: float | None
+    ratio_torch: float | None
+    paper_ratio: float = PAPER_CONTROLLER_RATIO
+    reason: str | None = None
+
+    @classmethod
+    def from_json(cls, data: dict[str, Any]) -> ControllerTiming:
+        timing = _from_json(cls, data)
+        timing.rows = [TimingRow.from_json(r) if isinstance(r, dict) else r for r in timing.rows]
+        return timing
+
+    CSV_COLUMNS = ("system", "label", "model", "kind", "median_s", "p10_s", "p90_s", "note")
+
+    def csv_rows(self) -> list[list[Any]]:
+        return [[self.system, r.label, r.model, r.kind, r.median_s, r.p10_s, r.p90_s, r.note] for r in self.rows]
+
+
+def controller_timing(nn_model, nn_entry: ModelEntry, rccm_model, rccm_entry: ModelEntry,
+                      repeats: int = 2000) -> ControllerTiming:
+    """NN numpy, NN torch (and ONNX where onnxruntime is installed) and the RCCM-P geodesic
+    controller on the same states, taking turns in blocks (one run: the same machine state)."""
+    from tubeplan.evaluate.benchmarks import controller_cost
+
+    result = controller_cost({nn_entry.name: nn_model, rccm_entry.name: rccm_model}, repeats=repeats)
+    rows = []
+    for key, kind, label, name in (
+            (nn_entry.name, "numpy", f"{nn_entry.label} (numpy)", nn_entry.name),
+            (f"{nn_entry.name} (torch)", "torch", f"{nn_entry.label} (torch)", nn_entry.name),
+            (f"{nn_entry.name} (onnx)", "onnx", f"{nn_entry.label} (ONNX)", nn_entry.name),
+            (rccm_entry.name, "geodesic", f"{rccm_entry.label} (geodesic NLP)", rccm_entry.name)):
+        row = result.get(key)
+        if row is None:
+            continue
+        if "unavailable" in row:
+            rows.append(TimingRow(label, name, kind, None, None, None, note=str(row["unavailable"])))
+            continue
+        rows.append(TimingRow(label, name, kind, float(row["median_s"]), float(row["p10_s"]), float(row["p90_s"])))
+    by_kind = {r.kind: r.median_s for r in rows}
+    geodesic = by_kind.get("geodesic")
+
+    def ratio(kind: str) -> float | None:
+        other = by_kind.get(kind)
+        return None if geodesic is None or not other else geodesic / other
+
+    return ControllerTiming(system=nn_entry.system, calls=int(result["calls"]), rows=rows,
+                            ratio_numpy=ratio("numpy"), ratio_torch=ratio("torch"))
+
+
+# ----------------------------------------------------------------------------------------------
+# Violation fractions (training and test) and budget-0 status
+
+
+@dataclass
+class ViolationRecord(_Record):
+    """One model's condition violations.  Training (the recorded history, per epoch): C1 (``c1``,
+    the share of training samples where Q is not negative definite at the training tube), C3,
+    and for NN-CCM the CCM condition; C2 and C4 are not recorded per epoch.  Test (the recorded
+    verification, fresh float64 samples): C1 and C2 at the recorded tube's budget, the share of
+    uniform samples where Q is not negative definite, C3's share and C4's largest |entry| (a
+    magnitude: C4 is an equality), and the budget-0 / falsifier status."""
+
+    system: str
+    method: str
+    label: str
+    model: str
+    epochs: list[int]
+    train_c1: list[float | None]
+    train_c3: list[float | None]
+    train_ccm: list[float | None]
+    test_c1: float | None
+    test_c2: float | None
+    test_q_indefinite: float | None
+    test_q_indefinite_boundary: float | None
+    test_c3: float | None
+    test_c4_max_abs: float | None
+    test_samples: int | None
+    tube_budget: float | None
+    budget0_certified: bool | None
+    q_failures_random: int | None
+    q_failures_falsifier: int | None
+    falsifier_points: int | None
+    continuum_certified: bool | None
+    certificate: str
+
+    @classmethod
+    def from_json(cls, data: dict[str, Any]) -> ViolationRecord:
+        return _from_json(cls, data)
+
+    CSV_COLUMNS = ("system", "method", "model", "train_c1_last", "train_c3_last", "train_ccm_last", "test_c1",
+                   "test_c2", "test_q_indefinite", "test_c3", "test_c4_max_abs", "budget0_certified",
+                   "q_failures_random", "q_failures_falsifier", "falsifier_points", "continuum_certified")
+
+    def csv_row(self) -> list[Any]:
+        def last(values: list[float | None]) -> float | None:
+            return values[-1] if values else None
+
+        return [self.system, self.method, self.model, last(self.train_c1), last(self.train_c3),
+                last(self.train_ccm), self.test_c1, self.test_c2, self.test_q_indefinite, self.test_c3,
+                self.test_c4_max_abs, self.budget0_certified, self.q_failures_random, self.q_failures_falsifier,
+                self.falsifier_points, self.continuum_certified]
+
+
+def violation_record(entry: ModelEntry, record: dict[str, Any]) -> ViolationRecord:
+    """The violation fractions a model file records (no computing: its history and verification)."""
+    history = record.get("history") or []
+    verification = record.get("verification") or {}
+    budget = entry.tube_budget
+    position = ((verification.get("tubes") or {}).get("position") or {})
+    at_budget = position.get(str(float(budget))) if budget is not None else None
+    budget0 = verification.get("budget0") or {}
+    continuum = verification.get("continuum")
+
+    def series(*keys: str) -> list[float | None]:
+        return [_finite(next((e[k] for k in keys if e.get(k) is not None), None)) for e in history]
+
+    falsifier = verification.get("falsifier") or {}
+    return ViolationRecord(
+        system=entry.system, method=entry.method, label=entry.label, model=entry.name,
+        epochs=[int(e.get("epoch", i + 1)) for i, e in enumerate(history)],
+        train_c1=series("c1_viol", "q_viol"), train_c3=series("c3_viol"), train_ccm=series("ccm_viol"),
+        test_c1=_finite((at_budget or {}).get("c1_violation")), test_c2=_finite((at_budget or {}).get("c2_violation")),
+        test_q_indefinite=_finite(verification.get("q_not_negative_fraction")),
+        test_q_indefinite_boundary=_finite(verification.get("q_not_negative_fraction_boundary")),
+        test_c3=_finite(verification.get("c3_violation_fraction")),
+        test_c4_max_abs=_finite(verification.get("c4_max_abs")),
+        test_samples=verification.get("samples"), tube_budget=budget,
+        budget0_certified=budget0.get("certified"), q_failures_random=budget0.get("q_failures_random"),
+        q_failures_falsifier=budget0.get("q_failures_falsifier"),
+        falsifier_points=falsifier.get("points"),
+        continuum_certified=None if continuum is None else bool(continuum.get("certified")),
+        certificate=entry.certificate)
+
+
+# ----------------------------------------------------------------------------------------------
+# Motion planning: the published PVTOL scenario at sigma = 1
+
+
+@dataclass
+class PlanningRow(_Record):
+    """The published scenario with one model's tube: ``status`` "solved" (then ``plan`` is the
+    plan record of :func:`tubeplan.evaluate.plan_run.run_plan`), "goal_unsafe" (the goal lies in
+    an obstacle inflated by the tube), or the planner's failure status, with its ``reason``."""
+
+    label: str
+    model: str
+    tube_kind: str
+    position_tube: float | None
+    status: str
+    reason: str | None
+    certificate: str
+    final_time: float | None = None
+    min_clearance: float | None = None
+    closed_loop_runs: int = 0
+    max_position_deviation: float | None = None
+    tube_exits: int | None = None
+    collisions: int | None = None
+    seconds: float | None = None
+    plan: dict[str, Any] | None = None
+
+    @classmethod
+    def from_json(cls, data: dict[str, Any]) -> PlanningRow:
+        return _from_json(cls, data)
+
+
+@dataclass
+class PlanningFigure(_Record):
+    scenario_file: str
+    scenario: dict[str, Any]
+    sigma: float
+    rows: list[PlanningRow]
+
+    @classmethod
+    def from_json(cls, data: dict[str, Any]) -> PlanningFigure:
+        figure = _from_json(cls, data)
+        figure.rows = [PlanningRow.from_json(r) if isinstance(r, dict) else r for r in figure.rows]
+        return figure
+
+
+def ccm_planning_row(scenario, source: str, entry: ModelEntry, record: dict[str, Any]) -> PlanningRow:
+    """NN-CCM with its own tube (the CCM tube for all states, the paper's NN-CCM tube): whether
+    the start and goal lie clear of the obstacles inflated by it (:func:`check_geometry`)."""
+    from tubeplan.planning.scenario import ScenarioError, check_geometry
+
+    ccm = (record.get("verification") or {}).get("ccm") or {}
+    key = str(float(entry.tube_budget if entry.tube_budget is not None else 0.01))
+    tube = _finite(((ccm.get("tubes") or {}).get(key) or {}).get("tube_all_states"))
+    row = PlanningRow(label=f"{entry.label} (CCM tube for all states)", model=entry.name,
+                      tube_kind=f"CCM tube sqrt(w_bar / w_lb) eps / lambda, {budget_label(entry.tube_budget)}",
+                      position_tube=None if tube is None else tube * float(scenario.sigma), status="solvable",
+                      reason=None, certificate=entry.certificate)
+    if tube is None:
+        row.status, row.reason = "no_tube", "the record has no CCM tube at its budget"
+        return row
+    inflation = tube * float(scenario.sigma) + scenario.vehicle_radius
+    problems = []
+    # the goal alone (as the start of a copy), then the scenario as given (start first)
+    for name, candidate in (("goal", scenario.model_copy(update={"start": scenario.goal})), ("start", scenario)):
+        try:
+            check_geometry(candidate, inflation, source)
+        except ScenarioError as error:
+            problems.append((name, str(error).replace("'start.position'", f"'{name}.position'")))
+    unsafe = list(dict.fromkeys(name for name, _ in problems))
+    if not problems:
+        row.reason = "start and goal clear of the inflated obstacles (not planned: NN-CCM gives no input tube)"
+    else:
+        row.status = "goal_unsafe" if "goal" in unsafe else "start_unsafe"
+        row.reason = "; ".join(dict.fromkeys(message for _, message in problems))
+    return row
+
+
+def planning_row(scenario, source: str, model, entry: ModelEntry, closed_loop: bool = True) -> PlanningRow:
+    """The scenario planned (and flown in closed loop) with ``model``'s recorded position and
+    input tubes (:func:`tubeplan.evaluate.plan_run.run_plan`); a rejected scenario or a failed
+    plan becomes a row with its reason."""
+    from tubeplan.evaluate.plan_run import run_plan
+    from tubeplan.planning.scenario import ScenarioError
+
+    began = time.perf_counter()
+    tube = None if entry.position_tube is None else entry.position_tube * float(scenario.sigma)
+    row = PlanningRow(label=f"{entry.label} (position tube, {budget_label(entry.tube_budget)})", model=entry.name,
+                      tube_kind=f"recorded position tube, {budget_label(entry.tube_budget, model.record)}",
+                      position_tube=tube,
+                      status="failed", reason=None, certificate=entry.certificate)
+    try:
+        result: Any = run_plan(scenario, model, Path(entry.path), source, closed_loop=closed_loop)
+    except ScenarioError as error:
+        row.status = "goal_unsafe" if "'goal" in str(error) else "rejected"
+        row.reason = str(error)
+        row.seconds = time.perf_counter() - began
+        return row
+    except Exception as error:  # noqa: BLE001 - a solver failure is a row, not the end of the run
+        row.reason = f"{type(error).__name__}: {error}"
+        row.seconds = time.perf_counter() - began
+        return row
+    plan: dict[str, Any] = result.to_data() if hasattr(result, "to_data") else dict(result)  # PlanRecord or data
+    row.status = str(plan["status"])
+    row.reason = plan.get("reason")
+    row.plan = plan
+    if plan.get("nominal"):
+        row.final_time = _finite(plan["nominal"]["final_time"])
+        row.min_clearance = _finite(plan.get("min_clearance"))
+    loop = plan.get("closed_loop") or {}
+    kinds = loop.get("kinds") or {}
+    if kinds:
+        row.closed_loop_runs = int(sum(int(k.get("runs", 0)) for k in kinds.values()))
+        row.max_position_deviation = _finite(max(k["max_position_deviation"] for k in kinds.values()))
+        row.tube_exits = int(sum(k["position_tube_exits"] + k["input_tube_exits"] for k in kinds.values()))
+        row.collisions = int(loop.get("collisions", 0))
+    row.seconds = time.perf_counter() - began
+    return row
+
+
+# ----------------------------------------------------------------------------------------------
+# Claims of the paper, measured
+
+
+@dataclass
+class Claim(_Record):
+    """A claim of the paper beside what tubeplan measures; ``verdict``: "reproduced",
+    "not reproduced" or "not measured"; ``reason`` says why where it is not reproduced."""
+
+    claim: str
+    paper: str
+    tubeplan: str
+    verdict: str
+    reason: str
+    source: str
+
+    @classmethod
+    def from_json(cls, data: dict[str, Any]) -> Claim:
+        return _from_json(cls, data)
+
+
+def _fmt(value: float | None, digits: int = 3) -> str:
+    if value is None:
+        return "none"
+    return f"{value:.{digits}g}"
+
+
+def unreproduced_claims(table: Table2 | None, tubes: TubeFigure | None, timing: list[ControllerTiming],
+                        violations: list[ViolationRecord], entries: list[ModelEntry],
+                        tolerance: float = 0.10) -> list[Claim]:
+    """The paper's claims beside tubeplan's measurements (from the records made in this run and
+    the model files' recorded verification); the ones tubeplan does not reproduce stay, as
+    measured, with the reason."""
+    claims: list[Claim] = []
+    primary = primary_models(entries)
+    pvtol_nn = primary.get(("pvtol", "nnrccm"))
+    if pvtol_nn is not None:
+        claims.append(Claim(
+            claim="PVTOL NN-RCCM-P position tube 0.788 (the paper's public code checkpoint)",
+            paper="0.788",
+            tubeplan=f"{_fmt(pvtol_nn.position_tube)} ({pvtol_nn.name}: {budget_label(pvtol_nn.tube_budget)}; "
+                     f"certificate: {pvtol_nn.certificate})",
+            verdict="not reproduced",
+            reason="the checkpoint's own conditions fail at about 96% of samples (measured by the project with "
+                   "an independent checker, docs/design.md section 9): 0.788 is not backed by the matrix "
+                   "inequalities it claims; tubeplan's figure is its verifier's, with its budget",
+            source="docs/design.md section 9; models/README.md"))
+    learned = [e for e in entries if e.method in ("nnccm", "nnrccm")]
+    budget0 = [e.name for e in learned if e.tube_budget == 0 and "none" not in e.certificate]
+    claims.append(Claim(
+        claim="learned tubes hold for all states (the paper's certificate from pointwise training)",
+        paper="a tube for every learned model",
+        tubeplan=f"{len(budget0)} of {len(learned)} learned models have a budget-0 tube "
+                 f"({', '.join(budget0) or 'none'}); the others are statistical (1%)",
+        verdict="not reproduced" if len(budget0) < len(learned) else "reproduced",
+        reason="the gradient falsifier finds points where Q is not negative definite (docs/design.md section "
+               "11); a budget-0 tube is the largest requirement over 10^6 samples and the falsifier's "
+               "points, not a proof over the continuum",
+        source="each model file's recorded verification (budget0, falsifier)"))
+    if table is not None:
+        for row in table.rows:
+            if not row.primary or row.paper_mean is None:
+                continue
+            paper = f"{row.paper_mean:g} +- {row.paper_std:g}"
+            if row.mean is None:
+                claims.append(Claim(
+                    claim=f"Table 2, {PAPER_SYSTEMS.get(row.system, row.system)} {row.label}", paper=paper,
+                    tubeplan="none", verdict="not reproduced", reason=row.reason or "no figure",
+                    source="table2.json"))
+            elif row.mean > row.paper_mean * (1 + tolerance):
+                claims.append(Claim(
+                    claim=f"Table 2, {PAPER_SYSTEMS.get(row.system, row.system)} {row.label}", paper=paper,
+                    tubeplan=f"{row.mean:.3g} +- {row.std:.2g} ({row.runs} runs, {row.model})",
+                    verdict="not reproduced",
+                    reason="tubeplan's model tracks worse than the paper's (more than 10% above it); closing it "
+                           "is issue 14 item 2" + (f"; {row.note}" if row.note else ""),
+                    source="table2.json"))
+        for system, method in (("neural_lander", "nnrccm"), ("neural_lander", "nnccm")):
+            cell = table.cell(system, method)
+            if cell is not None and cell.mean is not None and cell.inputs_inside_fraction is not None:
+                claims.append(Claim(
+                    claim=f"Neural Lander {METHOD_LABELS[method]} tracking inside the paper's sets",
+                    paper="X and U of the paper's appendix",
+                    tubeplan=f"inputs inside U in {cell.inputs_inside_fraction:.0%} of the runs",
+                    verdict="not reproduced" if cell.inputs_inside_fraction < 1 else "reproduced",
+                    reason="hovering needs a_z = 9.8 and the paper's U caps a_z at 9: the paper's sets are "
+                           "inconsistent (issue 14 item 2)",
+                    source="table2.json (inputs_inside_fraction)"))
+    if tubes is not None:
+        for sweep in tubes.sweeps:
+            if sweep.quantity != "position" or sweep.method != "nnrccm":
+                continue
+            missing = [lam for lam, r in zip(sweep.lambdas, sweep.radii) if r is None]
+            if missing:
+                claims.append(Claim(
+                    claim=f"{sweep.system} NN-RCCM-P position tubes over lambda in [0.5, 2.0]",
+                    paper="a tube at every lambda (error bars over the range)",
+                    tubeplan=f"{sweep.model}: a tube at {len(sweep.available)} of {len(sweep.lambdas)} rates "
+                             f"(none at {', '.join(f'{lam:g}' for lam in missing)}; {100 * sweep.budget:g}% "
+                             f"statistical, {sweep.samples} samples)",
+                    verdict="not reproduced",
+                    reason="the shipped model was trained at one rate; at the rates above it C1/C2 fail at more "
+                           "than the budget (the paper trains a model per rate; the full run does not either)",
+                    source="tubes.json"))
+    for t in timing:
+        if t.ratio_torch is None and t.ratio_numpy is None:
+            continue
+        within = t.ratio_torch is not None and 0.5 * t.paper_ratio <= t.ratio_torch <= 2 * t.paper_ratio
+        claims.append(Claim(
+            claim=f"{t.system}: NN-RCCM controller about 50 times cheaper than RCCM-P's geodesic controller",
+            paper="about 50x (i7-1065G7)",
+            tubeplan=f"{_fmt(t.ratio_torch)}x against the torch NN controller, {_fmt(t.ratio_numpy)}x against "
+                     f"numpy ({t.calls} calls)",
+            verdict="reproduced" if within else "not reproduced",
+            reason="measured on a shared 2-core machine (noisy); the numpy controller is tubeplan's fast path, "
+                   "the torch one is closest to the paper's implementation",
+            source="controller_time.json"))
+    rccm = primary.get(("pvtol", "rccm"))
+    if rccm is not None:
+        claims.append(Claim(
+            claim="PVTOL RCCM-P tubes (Zhao et al. 2022, SOS on polynomial-approximated dynamics)",
+            paper="0.571 / 0.569 (position / input)",
+            tubeplan=f"{_fmt(rccm.position_tube)} / {_fmt(rccm.input_tube)} ({rccm.name}: "
+                     f"{rccm.certificate})",
+            verdict="reproduced" if rccm.position_tube is not None and abs(rccm.position_tube - 0.571) < 0.03
+            else "not reproduced",
+            reason="tubeplan's gridded SDP with a cell certificate for the true sin and cos",
+            source="the model file's recorded verification"))
+    return claims
+
+
+# ----------------------------------------------------------------------------------------------
+# The full run: how long retraining every recipe takes
+
+
+@dataclass
+class RecipeEstimate(_Record):
+    recipe: str
+    model: str
+    stages: int
+    sample_epochs: int
+    training_s: float | None
+    verification_s: float | None
+    basis: str
+
+    @classmethod
+    def from_json(cls, data: dict[str, Any]) -> RecipeEstimate:
+        return _from_json(cls, data)
+
+
+@dataclass
+class FullRunEstimate(_Record):
+    """An *estimate* of the full run (retraining every recipe, then the evaluation): per recipe,
+    training seconds (recorded SDP solve seconds for RCCM-P; documented wall times for the
+    learned recipes, whose records carry epochs, not seconds) and the recorded seconds of the
+    final verification; plus the evaluation (100 runs of every geodesic row at the measured
+    seconds per run)."""
+
+    recipes: list[RecipeEstimate]
+    evaluation_s: float | None
+    total_s: float | None
+    unknown: list[str]
+
+    @classmethod
+    def from_json(cls, data: dict[str, Any]) -> FullRunEstimate:
+        estimate = _from_json(cls, data)
+        estimate.recipes = [RecipeEstimate.from_json(r) if isinstance(r, dict) else r for r in estimate.recipes]
+        return estimate
+
+
+def recipes_by_name(recipes: dict[str, Any]) -> dict[str, Any]:
+    """Recipes keyed by name (the file's stem), whether keyed by name or by path."""
+    return {Path(key).stem: recipe for key, recipe in recipes.items()}
+
+
+def recipe_order(recipes: dict[str, Any]) -> list[str]:
+    """Recipe names in an order where every recipe comes after the recipes whose models it starts
+    from (a stage's ``init_from`` or ``teacher`` naming another recipe's model)."""
+    recipes = recipes_by_name(recipes)
+    produced = {Path(r.model).name: name for name, r in recipes.items()}
+
+    def needs(name: str) -> set[str]:
+        found = set()
+        for stage in recipes[name].stages:
+            for key in ("init_from", "teacher"):
+                value = stage.settings().get(key)
+                if value and Path(str(value)).name in produced and produced[Path(str(value)).name] != name:
+                    found.add(produced[Path(str(value)).name])
+        return found
+
+    order: list[str] = []
+    visiting: set[str] = set()
+
+    def visit(name: str) -> None:
+        if name in order or name in visiting:
+            return
+        visiting.add(name)
+        for other in sorted(needs(name)):
+            visit(other)
+        visiting.discard(name)
+        order.append(name)
+
+    for name in sorted(recipes):
+        visit(name)
+    return order
+
+
+def full_run_estimate(recipes: dict[str, Any], records: dict[str, dict[str, Any]],
+                      geodesic_rows: int = 0, geodesic_seconds_per_run: float | None = None,
+                      runs: int = 100) -> FullRunEstimate:
+    """See :class:`FullRunEstimate`; ``records`` by model file stem, ``recipes`` by recipe name."""
+    recipes = recipes_by_name(recipes)
+    rows, unknown = [], []
+    total = 0.0
+    for name in recipe_order(recipes):
+        recipe = recipes[name]
+        model_name = Path(recipe.model).stem
+        record = records.get(model_name) or {}
+        sample_epochs = sum(int(s.settings().get("epochs", 0) or 0) * int(s.settings().get("samples", 130_000) or 0)
+                            for s in recipe.stages if s.settings().get("method") != "rccm")
+        training: float | None = None
+        basis = ""
+        sdp = record.get("sdp") or {}
+        if sdp.get("solves"):
+            training = float(sum(float(s.get("seconds", 0.0)) for s in sdp["solves"]))
+            basis = "recorded SDP solve seconds"
+        elif name in DOCUMENTED_TRAINING_S:
+            training, basis = DOCUMENTED_TRAINING_S[name]
+        verification = record.get("verification") or {}
+        verify_s = _finite((verification.get("seconds") or {}).get("total"))
+        continuum = verification.get("continuum") or {}
+        if continuum.get("seconds") is not None and verify_s is not None:
+            verify_s += float(continuum["seconds"])
+        if training is None:
+            unknown.append(name)
+            basis = "no recorded or documented training time"
+        else:
+            total += training
+        if verify_s is not None:
+            total += verify_s
+            basis += "; recorded verification seconds"
+        rows.append(RecipeEstimate(recipe=name, model=recipe.model, stages=len(recipe.stages),
+                                   sample_epochs=sample_epochs, training_s=training, verification_s=verify_s,
+                                   basis=basis.strip("; ")))
+    evaluation = None if geodesic_seconds_per_run is None else geodesic_rows * runs * geodesic_seconds_per_run
+    if evaluation is not None:
+        total += evaluation
+    return FullRunEstimate(recipes=rows, evaluation_s=evaluation, total_s=total, unknown=unknown)
+
+
+# ----------------------------------------------------------------------------------------------
+# The report
+
+
+@dataclass
+class FigureFile(_Record):
+    """A table or figure of the report: its files, the command that made it, the paper's figure."""
+
+    title: str
+    files: list[str]
+    command: str
+    paper: str
+
+    @classmethod
+    def from_json(cls, data: dict[str, Any]) -> FigureFile:
+        return _from_json(cls, data)
+
+
+def _pm(mean: float | None, std: float | None) -> str:
+    if mean is None:
+        return "none"
+    return f"{mean:.3g} +- {std:.2g}" if std is not None else f"{mean:.3g}"
+
+
+def table2_markdown(table: Table2) -> list[str]:
+    """Table 2 as the paper lays it out (primary rows), ours beside the paper's."""
+    systems = list(dict.fromkeys(r.system for r in table.rows))
+    lines = ["| system | " + " | ".join(f"{METHOD_LABELS[m]}: paper | {METHOD_LABELS[m]}: tubeplan" for m in METHODS)
+             + " |", "|---|" + "---:|---:|" * len(METHODS)]
+    notes = []
+    for system in systems:
+        cells = []
+        for method in METHODS:
+            row = table.cell(system, method)
+            if row is None:
+                cells += ["-", "-"]
+                continue
+            paper = row.paper_note if row.paper_mean is None else f"{row.paper_mean:g} +- {row.paper_std:g}"
+            if row.mean is None:
+                ours = "none"
+                notes.append(f"{PAPER_SYSTEMS.get(system, system)} {row.label}: none ({row.reason})")
+            else:
+                ours = f"{_pm(row.mean, row.std)} ({row.runs} runs)"
+                if row.note:
+                    notes.append(f"{PAPER_SYSTEMS.get(system, system)} {row.label}: {row.note}")
+            cells += [str(paper), ours]
+        lines.append(f"| {PAPER_SYSTEMS.get(system, system)} | " + " | ".join(cells) + " |")
+    lines.append("")
+    lines += [f"- {note}" for note in notes]
+    return lines
+
+
+def table2_text(table: Table2) -> str:
+    """Table 2 for a terminal (ours vs paper, one line per cell)."""
+    out = [f"Table 2: total position tracking error, mean +- std (paper's protocol, sigma {table.sigma:g}, "
+           f"seed {table.seed})", f"  {'system':<14} {'method':<10} {'paper':>16} {'tubeplan':>18}  model / reason"]
+    for row in table.rows:
+        if not row.primary:
+            continue
+        paper = row.paper_note if row.paper_mean is None else f"{row.paper_mean:g} +- {row.paper_std:g}"
+        ours = "none" if row.mean is None else f"{row.mean:.4f} +- {row.std:.4f}"
+        tail = (f"{row.model} ({row.runs} runs{'; ' + row.note if row.note else ''})" if row.mean is not None
+                else f"{row.reason}")
+        out.append(f"  {row.system:<14} {row.label:<10} {paper!s:>16} {ours:>18}  {tail}")
+    return "\n".join(out)
+
+
+@dataclass
+class ReproduceReport(_Record):
+    """Everything one ``tubeplan reproduce`` run made (report.json), for REPORT.md."""
+
+    mode: str
+    systems: list[str]
+    seed: int
+    models_dir: str
+    entries: list[ModelEntry]
+    table2: Table2 | None
+    tubes: TubeFigure | None
+    timing: list[ControllerTiming]
+    violations: list[ViolationRecord]
+    planning: PlanningFigure | None
+    claims: list[Claim]
+    estimate: FullRunEstimate | None
+    figures: list[FigureFile]
+    seconds: dict[str, float]
+    notes: list[str] = field(default_factory=list)
+    provenance: dict[str, Any] = field(default_factory=dict)
+
+    def to_json(self) -> dict[str, Any]:
+        data = dataclasses.asdict(self)
+        if self.planning is not None:  # the plan records live in their own files
+            for row in data["planning"]["rows"]:
+                row["plan"] = None
+        return data
+
+    @classmethod
+    def from_json(cls, data: dict[str, Any]) -> ReproduceReport:
+        report = _from_json(cls, data)
+        report.entries = [ModelEntry.from_json(e) for e in data.get("entries", [])]
+        report.table2 = Table2.from_json(data["table2"]) if data.get("table2") else None
+        report.tubes = TubeFigure.from_json(data["tubes"]) if data.get("tubes") else None
+        report.timing = [ControllerTiming.from_json(t) for t in data.get("timing", [])]
+        report.violations = [ViolationRecord.from_json(v) for v in data.get("violations", [])]
+        report.planning = PlanningFigure.from_json(data["planning"]) if data.get("planning") else None
+        report.claims = [Claim.from_json(c) for c in data.get("claims", [])]
+        report.estimate = FullRunEstimate.from_json(data["estimate"]) if data.get("estimate") else None
+        report.figures = [FigureFile.from_json(f) for f in data.get("figures", [])]
+        return report
+
+
+def _minutes(seconds: float | None) -> str:
+    return "unknown" if seconds is None else f"{seconds / 60:.1f} min"
+
+
+def render_report(report: ReproduceReport) -> str:
+    """REPORT.md: every table and figure with the command that made it and the paper's figure."""
+    lines = [f"# tubeplan reproduces NN-RCCM (ICML 2024): {report.mode} run", ""]
+    git = (report.provenance.get("git") or {})
+    lines += [f"Made by `{' '.join(report.provenance.get('command', ['tubeplan', 'reproduce']))}` "
+              f"(seed {report.seed}, models from `{report.models_dir}`, systems {', '.join(report.systems)}; "
+              f"commit {git.get('commit') or 'unknown'}{' with uncommitted changes' if git.get('dirty') else ''}) "
+              f"in {report.seconds.get('total', 0.0):.0f} s of wall time on this machine "
+              "(shared CPUs: timings are noisy). File schemas: `docs/reproduce.md`.", ""]
+    lines += [f"- {note}" for note in report.notes]
+    lines += ["", "## Tables and figures", "", "| table / figure | files | command | paper |", "|---|---|---|---|"]
+    for fig in report.figures:
+        lines.append(f"| {fig.title} | {', '.join(f'`{f}`' for f in fig.files)} | `{fig.command}` | {fig.paper} |")
+    if report.table2 is not None:
+        table = report.table2
+        lines += ["", "## Table 2: total position tracking error", "",
+                  f"Mean +- std over the runs of the paper's protocol (sigma {table.sigma:g}, {table.horizon:g} s "
+                  f"at dt {table.dt:g}, piecewise-constant disturbance, x(0) = x*(0), seed {table.seed}); one model "
+                  "per cell (for NN-RCCM-P the paper's design, z = positions, where tubeplan has one).", ""]
+        lines += table2_markdown(table)
+        others = [r for r in table.rows if not r.primary]
+        if others:
+            lines += ["", "Every other model tubeplan has (same protocol):", "",
+                      "| system | method | model | z | runs | tracking error | paper | tubes (exits) | certificate |",
+                      "|---|---|---|---|---:|---:|---:|---|---|"]
+            for r in others:
+                paper = r.paper_note if r.paper_mean is None else f"{r.paper_mean:g}"
+                tubes = ", ".join(f"{k} {v:.3g} ({r.tube_exits.get(k, 0)})" for k, v in r.tube_radii.items())
+                ours = _pm(r.mean, r.std) if r.mean is not None else f"none ({r.reason})"
+                if r.note:
+                    ours += f"; {r.note}"
+                lines.append(f"| {r.system} | {r.label} | {r.model} | {', '.join(r.outputs)} | {r.runs} | {ours} | "
+                             f"{paper} | {tubes} | {r.certificate} |")
+    if report.tubes is not None:
+        lines += ["", "## Tube sizes over lambda in [0.5, 2.0]", "",
+                  "The recorded tube is the model file's own, with its basis; the sweep is statistical (the "
+                  "budget's share of fresh uniform samples may violate C1/C2) and says at how many rates a tube "
+                  "exists at all. The paper's bars (its Figs. 3 and 4) have no published numbers.", "",
+                  "| system | method | model | quantity | recorded tube (basis, lambda) | sweep mean +- std | "
+                  "rates with a tube | sweep basis |", "|---|---|---|---|---|---:|---:|---|"]
+        for s in report.tubes.sweeps:
+            lines.append(f"| {s.system} | {s.label} | {s.model} | {s.quantity} | {_fmt(s.recorded_radius)} "
+                         f"({s.recorded_basis}, {_fmt(s.recorded_lam)}) | {_pm(s.mean, s.std)} | "
+                         f"{len(s.available)} of {len(s.lambdas)} | {100 * s.budget:g}% statistical, {s.samples} "
+                         "samples |")
+        for failure in report.tubes.failures:
+            lines.append(f"| {failure.get('system', '')} | {failure.get('method', '')} | {failure.get('model', '')} | "
+                         f"- | none ({failure.get('reason', '')}) | | | |")
+    if report.timing:
+        lines += ["", "## Controller execution time", ""]
+        for t in report.timing:
+            lines += [f"{t.system}, {t.calls} calls on the same states, side by side in one run (median, p10-p90); the "
+                      f"geodesic controller over the NN one: {_fmt(t.ratio_torch)}x (torch), {_fmt(t.ratio_numpy)}x "
+                      f"(numpy); paper: about {t.paper_ratio:g}x.", "",
+                      "| controller | model | median (ms) | p10 (ms) | p90 (ms) |", "|---|---|---:|---:|---:|"]
+            for tr in t.rows:
+                if tr.median_s is None:
+                    lines.append(f"| {tr.label} | {tr.model} | {tr.note or 'none'} | | |")
+                    continue
+                lines.append(f"| {tr.label} | {tr.model} | {1e3 * tr.median_s:.4g} | {1e3 * (tr.p10_s or 0):.4g} | "
+                             f"{1e3 * (tr.p90_s or 0):.4g} |")
+            lines.append("")
+    if report.violations:
+        lines += ["", "## Violations of C1..C4 and the budget-0 status", "",
+                  "Training: the last epoch of the recorded history (C1: share of training samples where Q is not "
+                  "negative definite; C2 and C4 are not recorded per epoch). Test: the recorded verification on "
+                  "fresh float64 samples (C1, C2 at the recorded tube's budget; C4 is an equality: its largest "
+                  "|entry|). Budget 0: Q negative definite at every fresh sample and every falsifier point.", "",
+                  "| system | method | model | train C1 | train C3 | test C1 | test C2 | Q indefinite (uniform / "
+                  "faces) | test C3 | test C4 max | budget 0 | falsifier points with Q indefinite | certificate |",
+                  "|---|---|---|---:|---:|---:|---:|---:|---:|---:|---|---:|---|"]
+
+        def pct(v: float | None) -> str:
+            return "-" if v is None else f"{100 * v:.3g}%"
+
+        for v in report.violations:
+            c1 = v.train_c1[-1] if v.train_c1 else (v.train_ccm[-1] if v.train_ccm else None)
+            budget0 = "-" if v.budget0_certified is None else ("**yes**" if v.budget0_certified else "no")
+            if v.continuum_certified:
+                budget0 += " (continuum proof)"
+            falsified = ("-" if v.q_failures_falsifier is None
+                         else f"{v.q_failures_falsifier:,} of {v.falsifier_points or 0:,}")
+            c3 = v.train_c3[-1] if v.train_c3 else None
+            lines.append(f"| {v.system} | {v.label} | {v.model} | {pct(c1)} | {pct(c3)} "
+                         f"| {pct(v.test_c1)} | {pct(v.test_c2)} | {pct(v.test_q_indefinite)} / "
+                         f"{pct(v.test_q_indefinite_boundary)} | {pct(v.test_c3)} | {_fmt(v.test_c4_max_abs)} | "
+                         f"{budget0} | {falsified} | {v.certificate} |")
+    if report.planning is not None:
+        p = report.planning
+        lines += ["", f"## Motion planning: the published PVTOL scenario at sigma = {p.sigma:g}", "",
+                  f"`{p.scenario_file}`. Paper (its Fig. 7): NN-CCM's tube makes the goal unsafe; NN-RCCM-P plans "
+                  "and flies.", "", "| tube | model | position tube | status | final time | clearance | closed-loop "
+                  "runs | max deviation | exits | collisions | reason |",
+                  "|---|---|---:|---|---:|---:|---:|---:|---:|---:|---|"]
+        for pr in p.rows:
+            exits = "-" if pr.tube_exits is None else pr.tube_exits
+            collisions = "-" if pr.collisions is None else pr.collisions
+            lines.append(f"| {pr.label} | {pr.model} | {_fmt(pr.position_tube)} | {pr.status} | "
+                         f"{_fmt(pr.final_time)} | {_fmt(pr.min_clearance)} | {pr.closed_loop_runs} | "
+                         f"{_fmt(pr.max_position_deviation)} | {exits} | {collisions} | {pr.reason or ''} |")
+    if report.claims:
+        lines += ["", "## Claims of the paper that tubeplan does not reproduce (and the ones it does)", "",
+                  "| claim | paper | tubeplan (measured) | verdict | reason | source |", "|---|---|---|---|---|---|"]
+        order = {"not reproduced": 0, "not measured": 1, "reproduced": 2}
+        for c in sorted(report.claims, key=lambda c: order.get(c.verdict, 3)):
+            lines.append(f"| {c.claim} | {c.paper} | {c.tubeplan} | **{c.verdict}** | {c.reason} | {c.source} |")
+    if report.estimate is not None:
+        e = report.estimate
+        lines += ["", "## The full run (retraining every recipe): an estimate", "",
+                  f"About **{_minutes(e.total_s)}** on this 2-core machine, an *estimate*: training from the recorded "
+                  "SDP solve seconds (RCCM-P) or the documented wall times (the learned recipes' records carry epochs, "
+                  "not seconds), the final verification from each model's recorded seconds"
+                  + (f", and {_minutes(e.evaluation_s)} for 100 runs of each geodesic-controller row" if e.evaluation_s
+                     else "") + "." + (f" No time known for: {', '.join(e.unknown)}." if e.unknown else ""), "",
+                  "| recipe | stages | training | final verification | basis |", "|---|---:|---:|---:|---|"]
+        for re_ in e.recipes:
+            lines.append(f"| {re_.recipe} | {re_.stages} | {_minutes(re_.training_s)} | "
+                         f"{_minutes(re_.verification_s)} | {re_.basis} |")
+    lines += ["", "## Wall time of this run", "", "| part | seconds |", "|---|---:|"]
+    lines += [f"| {k} | {v:.1f} |" for k, v in report.seconds.items()]
+    return "\n".join(lines) + "\n"
