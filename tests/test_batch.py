@@ -12,6 +12,7 @@ from tubeplan.cli import main
 from tubeplan.evaluate.batch import COLUMNS, expand_scenarios, run_batch
 from tubeplan.planning.generate import generate
 from tubeplan.planning.scenario import parse_scenario
+from tubeplan.records import BatchResult, RowStatus
 
 
 @pytest.mark.parametrize("kind", ["gap", "forest", "corridor"])
@@ -46,31 +47,32 @@ def test_batch_isolates_bad_pairs_resumes_and_is_deterministic(tmp_path, fixture
     scenarios = expand_scenarios([str(folder)])
     missing_model = tmp_path / "missing.safetensors"
     out = tmp_path / "out"
-    rows, summary = run_batch(scenarios, [fixture_model, missing_model], out, trust_unverified=True)
+    result = run_batch(scenarios, [fixture_model, missing_model], out, trust_unverified=True)
+    rows = result.rows
     assert len(rows) == 8
-    by_status = {}
-    for row in rows:
-        by_status.setdefault(row["status"], []).append(row)
-    broken = [r for r in rows if r["scenario"] == "broken"]
-    assert all(r["status"] == "invalid_input" and "not valid YAML" in r["reason"] for r in broken)
-    assert all(r["status"] == "invalid_input" and "model file not found" in r["reason"]
-               for r in rows if r["model"] == "missing" and r["scenario"] != "broken")
-    good = [r for r in rows if r["model"] == "fixture" and r["scenario"] != "broken"]
-    assert [r["status"] for r in good] == ["infeasible", "solved", "solved"]  # gap widths 0.6, 1.55, 2.5
+    broken = [r for r in rows if r.scenario == "broken"]
+    assert all(r.status == RowStatus.INVALID_INPUT and "not valid YAML" in r.reason for r in broken)
+    assert all(r.status == RowStatus.INVALID_INPUT and "model file not found" in r.reason
+               for r in rows if r.model == "missing" and r.scenario != "broken")
+    good = [r for r in rows if r.model == "fixture" and r.scenario != "broken"]
+    assert [r.status for r in good] == [RowStatus.INFEASIBLE, RowStatus.SOLVED, RowStatus.SOLVED]  # gaps 0.6, 1.55, 2.5
     with open(out / "results.csv") as stream:
         table = list(csv.DictReader(stream))
     assert list(table[0]) == COLUMNS and len(table) == 8
-    summary_by_model = {s["model"]: s for s in summary}
-    assert summary_by_model["fixture"]["solved"] == 2 and summary_by_model["missing"]["solved"] == 0
+    summary_by_model = {s.model: s for s in result.summary}
+    assert summary_by_model["fixture"].solved == 2 and summary_by_model["missing"].solved == 0
+    assert summary_by_model["fixture"].feasibility_rate == pytest.approx(2 / 4)
+    # results.json reads back as the same typed record
+    assert BatchResult.from_json((out / "results.json").read_text()) == result
     # a rerun skips every pair and gives the same table
     journal_lines = (out / "rows.jsonl").read_text().count("\n")
-    again, _ = run_batch(scenarios, [fixture_model, missing_model], out, trust_unverified=True)
+    again = run_batch(scenarios, [fixture_model, missing_model], out, trust_unverified=True)
     assert (out / "rows.jsonl").read_text().count("\n") == journal_lines
-    assert again == rows
+    assert again == result
     # a fresh run gives the same statuses, costs and final times
-    fresh, _ = run_batch(scenarios, [fixture_model, missing_model], tmp_path / "fresh", trust_unverified=True)
-    key = lambda r: (r["scenario"], r["model"], r["status"], r["cost"], r["final_time"])  # noqa: E731
-    assert [key(r) for r in fresh] == [key(r) for r in rows]
+    fresh = run_batch(scenarios, [fixture_model, missing_model], tmp_path / "fresh", trust_unverified=True)
+    key = lambda r: (r.scenario, r.model, r.status, r.cost, r.final_time)  # noqa: E731
+    assert [key(r) for r in fresh.rows] == [key(r) for r in rows]
 
 
 @pytest.mark.slow
@@ -96,11 +98,11 @@ def test_batch_on_a_local_dask_cluster_matches_the_local_pool(tmp_path, fixture_
         (folder / f"{data['name']}.yaml").write_text(yaml.safe_dump(data))
     (folder / "broken.yaml").write_text("workspace: 3\n")
     scenarios = expand_scenarios([str(folder)])
-    local, _ = run_batch(scenarios, [fixture_model], tmp_path / "local", jobs=1, trust_unverified=True)
-    dask_rows, _ = run_batch(scenarios, [fixture_model], tmp_path / "dask", jobs=2, engine="dask",
-                          trust_unverified=True)
-    key = lambda r: (r["scenario"], r["status"], r["cost"], r["final_time"])  # noqa: E731
+    local = run_batch(scenarios, [fixture_model], tmp_path / "local", jobs=1, trust_unverified=True).rows
+    dask_rows = run_batch(scenarios, [fixture_model], tmp_path / "dask", jobs=2, engine="dask",
+                          trust_unverified=True).rows
+    key = lambda r: (r.scenario, r.status, r.cost, r.final_time)  # noqa: E731
     assert [key(r) for r in dask_rows] == [key(r) for r in local]
-    assert any(r["status"] == "invalid_input" for r in dask_rows)
+    assert any(r.status == RowStatus.INVALID_INPUT for r in dask_rows)
     with pytest.raises(ValueError, match="unknown batch engine"):
         run_batch(scenarios, [fixture_model], tmp_path / "x", engine="spark")

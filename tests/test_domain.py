@@ -16,6 +16,7 @@ from tubeplan.certify.networks import DualMetric, TrackingController
 from tubeplan.certify.trainer import TrainConfig
 from tubeplan.certify.tubes import consistent_sigma, draw_samples, error_half_widths
 from tubeplan.evaluate.plan_run import plan_certification
+from tubeplan.records import ModelRecord
 from tubeplan.systems import get_system
 from tubeplan.systems.pvtol import PVTOL
 
@@ -130,26 +131,28 @@ def test_model_file_keeps_its_certified_domain(tmp_path):
 
 
 def _model_with(sigma_c: float | None, certified: bool = True, budget: float = 0.0):
-    verification = {"budget0": {"certified": certified}}
+    verification: dict = {"samples": 1000, "tubes": {}, "budget0": {"certified": certified}}
     if sigma_c is not None:
         verification["consistent_sigma"] = {"sigma_c": sigma_c, "binding": "phidot: nominal keeps 25% of X",
                                             "budget": budget}
-    return SimpleNamespace(record={"tube_budget": 0.0 if certified else 0.01, "verification": verification})
+    metadata = ModelRecord.from_data({"system": "pvtol", "tube_budget": 0.0 if certified else 0.01,
+                                      "verification": verification})
+    return SimpleNamespace(metadata=metadata, verification=metadata.verification)
 
 
 def test_plan_certification_rule():
     at = plan_certification(_model_with(0.5), 0.5, [])
-    assert at["certified"] and at["reason"].startswith("certified end to end")
+    assert at.certified and at.reason.startswith("certified end to end")
     above = plan_certification(_model_with(0.5), 1.0, [])
-    assert not above["certified"]
-    assert "not certified: sigma above the model's consistent sigma" in above["reason"]
-    assert "phidot" in above["reason"] and above["sigma_c"] == 0.5
+    assert not above.certified
+    assert "not certified: sigma above the model's consistent sigma" in above.reason
+    assert "phidot" in above.reason and above.sigma_c == 0.5
     fallback = plan_certification(_model_with(0.5), 0.2, ["vz: tube radius ..."])
-    assert not fallback["certified"] and "no room inside X_cert" in fallback["reason"]
+    assert not fallback.certified and "no room inside X_cert" in fallback.reason
     statistical = plan_certification(_model_with(0.5, certified=False), 0.2, [])
-    assert not statistical["certified"] and "not a budget-0 certificate" in statistical["reason"]
+    assert not statistical.certified and "not a budget-0 certificate" in statistical.reason
     unrecorded = plan_certification(_model_with(None), 0.2, [])
-    assert not unrecorded["certified"] and "no consistent sigma" in unrecorded["reason"]
+    assert not unrecorded.certified and "no consistent sigma" in unrecorded.reason
 
 
 def test_envelope_rows_read_the_recorded_certificate():

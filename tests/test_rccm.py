@@ -274,11 +274,12 @@ def test_published_scenario_plans_with_the_shipped_rccm_model():
     model = load_model(model_path)
     assert isinstance(model, RCCMModel)
     record = run_plan(scenario, model, model_path, str(path), closed_loop=False)
-    assert record["status"] == "solved", record["reason"]
-    u = np.array(record["nominal"]["u"])
-    bounds = record["bounds"]
+    assert record.solved, record.reason
+    assert record.nominal is not None
+    u = np.array(record.nominal.u)
+    bounds = record.bounds
     assert np.all(u >= np.array(bounds["u_low"]) - 1e-6) and np.all(u <= np.array(bounds["u_high"]) + 1e-6)
-    assert record["min_clearance"] >= record["tubes"]["position"]
+    assert record.min_clearance is not None and record.min_clearance >= record.tubes.position
 
 
 @pytest.mark.slow

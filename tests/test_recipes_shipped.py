@@ -74,7 +74,7 @@ def test_models_readme_is_generated_from_the_records():
 
 def test_models_readme_tables_come_from_the_record():
     records = load_records(ROOT / "models")
-    record = records["pvtol_nnrccm_p_budget0"]
+    record = records["pvtol_nnrccm_p_budget0"].to_data()
     tubes = record["verification"]["tubes"]
     edited = {**records, "pvtol_nnrccm_p_budget0": {**record, "verification": {
         **record["verification"], "tubes": {**tubes, "position": {**tubes["position"], "0.0": {

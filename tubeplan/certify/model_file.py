@@ -23,6 +23,7 @@ from tubeplan.certify.geodesic import GeodesicController
 from tubeplan.certify.networks import DualMetric, TrackingController
 from tubeplan.certify.polynomial import DifferentialGainController, PolynomialBasis, PolynomialMetric
 from tubeplan.files import atomic_write_bytes
+from tubeplan.records import ModelRecord, VerificationReport
 from tubeplan.systems.base import ControlAffineSystem
 
 FORMAT = "tubeplan-model/1"
@@ -61,6 +62,12 @@ class Model(Protocol):
     @property
     def tubes(self) -> dict[str, dict[str, Any]]: ...
 
+    @property
+    def metadata(self) -> ModelRecord: ...
+
+    @property
+    def verification(self) -> VerificationReport | None: ...
+
     def W(self, x: torch.Tensor) -> torch.Tensor: ...
 
     def u(self, x: torch.Tensor, x_ref: torch.Tensor, u_ref: torch.Tensor) -> torch.Tensor: ...
@@ -92,6 +99,16 @@ class LearnedModel:
     def tubes(self) -> dict[str, dict[str, Any]]:
         """Verified tubes per output name (alpha, radius = alpha sigma, violation fractions)."""
         return self.record.get("tubes", {})
+
+    @property
+    def metadata(self) -> ModelRecord:
+        """The record as a typed value (a parse of ``record``, which stays the stored form)."""
+        return ModelRecord.from_data({"system": self.system.name} | self.record)
+
+    @property
+    def verification(self) -> VerificationReport | None:
+        """The recorded verification, typed (None for a model never verified)."""
+        return self.metadata.verification
 
     def W(self, x: torch.Tensor) -> torch.Tensor:
         return self.metric(x)
@@ -277,6 +294,16 @@ class RCCMModel:
     @property
     def tubes(self) -> dict[str, dict[str, Any]]:
         return self.record.get("tubes", {})
+
+    @property
+    def metadata(self) -> ModelRecord:
+        """The record as a typed value (a parse of ``record``, which stays the stored form)."""
+        return ModelRecord.from_data({"system": self.system.name} | self.record)
+
+    @property
+    def verification(self) -> VerificationReport | None:
+        """The recorded verification, typed (None for a model never verified)."""
+        return self.metadata.verification
 
     def gain(self, x: torch.Tensor) -> torch.Tensor:
         """K(x) = Y(x) W(x)^-1, (..., n) -> (..., m, n)."""

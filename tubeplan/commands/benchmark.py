@@ -136,20 +136,20 @@ def _print_tube_table(models: dict) -> None:
     header = f"  {'model':<45} {'method':<7} {'lambda':>6} {'budget':>6}  {'Q not ND':>8}"
     print(header + "".join(f" {name:>9}" for name in names))
     for path, model in models.items():
-        config = model.record.get("config", {})
-        verification = model.record.get("verification", {})
-        row = (f"  {path:<45} {config.get('method', '?'):<7} {model.lam:>6.3g} "
-               f"{model.record.get('tube_budget', float('nan')):>6.3g}  "
-               f"{verification.get('q_not_negative_fraction', float('nan')):>8.2%}")
+        record = model.metadata
+        verification = record.verification
+        budget = float("nan") if record.tube_budget is None else record.tube_budget
+        q_share = float("nan") if verification is None or verification.q_not_negative_fraction is None \
+            else verification.q_not_negative_fraction
+        row = f"  {path:<45} {record.method:<7} {model.lam:>6.3g} {budget:>6.3g}  {q_share:>8.2%}"
         for name in names:
-            tube = model.tubes.get(name)
-            row += f" {tube['alpha'] * model.sigma:>9.4g}" if tube else f" {'-':>9}"
+            tube = record.tubes.get(name)
+            row += f" {tube.alpha * model.sigma:>9.4g}" if tube else f" {'-':>9}"
         print(row)
-        ccm = verification.get("ccm")
-        if ccm:
-            budget = str(model.record.get("tube_budget"))
-            tube = ccm["tubes"].get(budget) or next(iter(ccm["tubes"].values()))
-            print(f"  {'':<45} its own CCM tube for all states: {tube['tube_all_states']:.4g}")
+        ccm = None if verification is None else verification.ccm
+        if ccm is not None and ccm.tubes:
+            own = ccm.tubes.get(budget) or next(iter(ccm.tubes.values()))
+            print(f"  {'':<45} its own CCM tube for all states: {own.tube_all_states:.4g}")
 
 
 

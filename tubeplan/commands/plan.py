@@ -10,6 +10,7 @@ from tubeplan.commands.base import (
     single_threaded_torch,
 )
 from tubeplan.files import MODELS_DIR, atomic_write_json
+from tubeplan.records import ClosedLoopKind, PlanRecord
 
 
 def cmd_plan(args: argparse.Namespace) -> int:
@@ -29,61 +30,74 @@ def cmd_plan(args: argparse.Namespace) -> int:
         single_threaded_torch()
         claim = backed_claims(model, str(model_path))
     record = run_plan(scenario, model, model_path, str(scenario_path), closed_loop=not args.no_closed_loop)
-    record["model"]["claim_check"] = claim.as_dict() if claim else "skipped (--trust-unverified)"
+    record.model.claim_check = claim.as_dict() if claim else "skipped (--trust-unverified)"
     out = Path(args.out) if args.out else Path("runs") / scenario.name
-    atomic_write_json(out / "plan.json", record)
+    atomic_write_json(out / "plan.json", record.to_data())
     figures = save_plan_figures(record, out)
-    timings = record["timings"]
-    certified = "certified" if record["certification"]["certified"] else "not certified"
-    print(f"{scenario.name}: {record['status']}, {certified}" + (f" ({record['reason']})" if record["reason"] else ""))
-    print(f"  tubes: position {record['tubes']['position']:.3g} m, input {record['tubes']['input']:.3g} N "
-          f"(model {model_path})")
-    print(f"  certificate: {record['model']['certificate']}"
-          + ("" if claim else " (claim not re-checked: --trust-unverified)"))
-    print(f"  {record['certification']['reason']}")
+    print_plan(record, model_path, claim_checked=claim is not None)
+    print(f"  wrote {out / 'plan.json'}, {', '.join(figures)}")
+    return 0 if record.solved else 1
+
+
+def print_plan(record: PlanRecord, model_path: Path, claim_checked: bool = True) -> None:
+    """The status line and the figures of a plan, one fact per line."""
+    timings = record.timings
+    certification = record.certification
+    certified = "certified" if certification is not None and certification.certified else "not certified"
+    reason = f" ({record.reason})" if record.reason else ""
+    print(f"{record.scenario.name}: {record.status.value}, {certified}{reason}")
+    print(f"  tubes: position {record.tubes.position:.3g} m, input {record.tubes.input:.3g} N (model {model_path})")
+    print(f"  certificate: {record.model.certificate}"
+          + ("" if claim_checked else " (claim not re-checked: --trust-unverified)"))
+    if certification is not None:
+        print(f"  {certification.reason}")
     print(f"  planning {timings['planning_total']:.3f} s (OMPL {timings['seed']:.3f}, Ipopt {timings['solve']:.3f}, "
           f"dense check {timings['check']:.3f}" + (f"; CPU {timings['cpu']:.3f} s" if "cpu" in timings else "") + ")")
-    horizon = record.get("horizon") or {}
+    horizon = record.horizon
     if horizon:
         print(f"  horizon: estimated {horizon['estimated_duration']:.1f} s from the seed path, final time capped at "
               f"{horizon['time_cap']:.1f} s, {horizon['knots']} knots (chosen by {horizon['knots_chosen_by']})")
-    if record["nominal"]:
-        smooth = record.get("smoothness") or {}
-        print(f"  final time {record['nominal']['final_time']:.2f} s, cost {record['nominal']['cost']:.2f}, "
-              f"clearance {record['min_clearance']:.3f} m"
+    if record.nominal is not None:
+        smooth = record.smoothness
+        cost = "-" if record.nominal.cost is None else f"{record.nominal.cost:.2f}"
+        clearance = "-" if record.min_clearance is None else f"{record.min_clearance:.3f}"
+        print(f"  final time {record.nominal.final_time:.2f} s, cost {cost}, clearance {clearance} m"
               + (f", input rate rms {smooth['input_rate_rms']:.3g} N/s, attitude reversals "
                  f"{smooth.get('attitude_reversals', '-')}" if smooth else ""))
-    for attempt in record["attempts"]:
+    for attempt in record.attempts:
         if attempt.get("status") != "solved" and attempt.get("reason"):
             print(f"  attempt (route {attempt.get('route', '-')}, {attempt.get('stage', '-')}): "
                   f"{attempt.get('ipopt_status', attempt['status'])}; {attempt['reason']}")
-    loop = record.get("closed_loop")
-    if loop:
-        for kind, data in loop["kinds"].items():
-            print(f"  closed loop {kind:<11} max position deviation {data['max_position_deviation']:.3f} "
-                  f"(tube {data['position_tube']:.3f}), max input deviation {data['max_input_deviation']:.3f} "
-                  f"(tube {data['input_tube']:.3f}), exits {data['position_tube_exits'] + data['input_tube_exits']}, "
-                  f"collisions {data['collisions']}, domain exits {data['domain_exits']}"
-                  + _exits_by_state(data))
-    for note in record["domain_notes"]:
+    if record.closed_loop is not None:
+        for kind, data in record.closed_loop.kinds.items():
+            print(f"  closed loop {kind:<11} max position deviation {data.max_position_deviation:.3f} "
+                  f"(tube {data.position_tube:.3f}), max input deviation {data.max_input_deviation:.3f} "
+                  f"(tube {data.input_tube:.3f}), exits {data.tube_exits}, "
+                  f"collisions {data.collisions}, domain exits {data.domain_exits}" + _exits_by_state(data))
+    for note in record.domain_notes:
         print(f"  note: {note}")
-    print(f"  wrote {out / 'plan.json'}, {', '.join(figures)}")
-    return 0 if record["status"] == "solved" else 1
 
 
-def _exits_by_state(data: dict) -> str:
-    by_state = {name: count for name, count in data.get("domain_exits_by_state", {}).items() if count}
+def _exits_by_state(data: ClosedLoopKind) -> str:
+    by_state = {name: count for name, count in data.domain_exits_by_state.items() if count}
     return f" ({', '.join(f'{name} {count}' for name, count in by_state.items())})" if by_state else ""
 
 
 def cmd_render(args: argparse.Namespace) -> int:
+    from pydantic import ValidationError
+
     from tubeplan.files import read_data_file
     from tubeplan.plots.plan_figures import save_plan_figures
 
     path = Path(args.plan)
-    record = read_data_file(path, "plan", CommandError)
-    if not isinstance(record, dict) or "scenario" not in record or "status" not in record:
+    data = read_data_file(path, "plan", CommandError)
+    if not isinstance(data, dict) or "scenario" not in data or "status" not in data:
         raise CommandError(f"{path}: not a tubeplan plan file (no 'scenario' and 'status')")
+    try:
+        record = PlanRecord.from_data(data)
+    except ValidationError as error:
+        first = error.errors()[0]
+        raise CommandError(f"{path}: field {'.'.join(str(p) for p in first['loc'])!r}: {first['msg']}") from None
     figures = save_plan_figures(record, Path(args.out) if args.out else path.parent)
     print(f"wrote {', '.join(figures)}")
     return 0
@@ -94,7 +108,7 @@ def cmd_batch(args: argparse.Namespace) -> int:
 
     from tubeplan.evaluate.batch import expand_scenarios, run_batch
     from tubeplan.evaluate.plan_run import DEFAULT_MODEL
-    from tubeplan.plots.batch_figures import save_batch_figures
+    from tubeplan.plots.batch_figures import gallery_rows, save_batch_figures
 
     single_threaded_torch()  # the claim checks run here before the pairs are dispatched
     scenarios = expand_scenarios(args.scenarios)
@@ -108,18 +122,23 @@ def cmd_batch(args: argparse.Namespace) -> int:
         bar.set_postfix(solved=counts["solved"], failed=counts["failed"])
         bar.update(1)
 
-    rows, summary = run_batch(scenarios, models, out, jobs=args.jobs, closed_loop_runs=args.closed_loop_runs,
-                              time_limit=args.time_limit, progress=progress, engine=args.engine,
-                              scheduler=args.scheduler, trust_unverified=args.trust_unverified)
+    result = run_batch(scenarios, models, out, jobs=args.jobs, closed_loop_runs=args.closed_loop_runs,
+                       time_limit=args.time_limit, progress=progress, engine=args.engine,
+                       scheduler=args.scheduler, trust_unverified=args.trust_unverified)
     bar.close()
-    figures = save_batch_figures(rows, out)
-    print(f"{len(rows)} pairs ({len(scenarios)} scenarios x {len(models)} models) in {out}")
+    plans = []
+    for scenario_name, model_name in gallery_rows(result):
+        path = out / "plans" / f"{scenario_name}__{model_name}.json"
+        if path.exists():
+            plans.append(PlanRecord.from_json(path.read_text()))
+    figures = save_batch_figures(result, out, plans)
+    print(f"{len(result.rows)} pairs ({len(scenarios)} scenarios x {len(models)} models) in {out}")
     print(f"  {'model':<28} {'solved':>8} {'rate':>6} {'median s':>9} {'p90 s':>7} {'tube exits':>10}")
-    for entry in summary:
-        median = "-" if entry["planning_median_s"] is None else f"{entry['planning_median_s']:.3f}"
-        p90 = "-" if entry["planning_p90_s"] is None else f"{entry['planning_p90_s']:.3f}"
-        print(f"  {entry['model']:<28} {entry['solved']:>4}/{entry['pairs']:<3} {entry['feasibility_rate']:>6.0%} "
-              f"{median:>9} {p90:>7} {entry['tube_exits']:>10}   {entry['statuses']}")
+    for entry in result.summary:
+        median = "-" if entry.planning_median_s is None else f"{entry.planning_median_s:.3f}"
+        p90 = "-" if entry.planning_p90_s is None else f"{entry.planning_p90_s:.3f}"
+        print(f"  {entry.model:<28} {entry.solved:>4}/{entry.pairs:<3} {entry.feasibility_rate:>6.0%} "
+              f"{median:>9} {p90:>7} {entry.tube_exits:>10}   {entry.statuses}")
     print(f"  wrote results.csv, results.json, summary.csv, summary.json, rows.jsonl, "
           f"{', '.join(Path(f).name for f in figures)}")
     return 0

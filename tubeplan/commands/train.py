@@ -138,12 +138,13 @@ def _train_stage(config, settings, out: Path, checkpoint: Path, resume: bool):
         bar.close()
     save_model(out, model)
     print(f"wrote {out}")
-    report = model.record["verification"]
-    print_report(report, model.record["tube_budget"])
-    if "continuum" in report:
-        from tubeplan.certify.continuum import ContinuumCertificate
+    report = model.verification
+    if report is not None:
+        print_report(report, model.metadata.tube_budget or 0.0)
+        if report.continuum is not None:
+            from tubeplan.certify.continuum import ContinuumCertificate
 
-        print_continuum(ContinuumCertificate.from_dict(report["continuum"]))
+            print_continuum(ContinuumCertificate.from_dict(report.continuum))
     return model
 
 

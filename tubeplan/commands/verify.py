@@ -7,8 +7,6 @@ import json
 import sys
 from pathlib import Path
 
-import numpy as np
-
 from tubeplan.commands.base import (
     CommandError,
     add_falsifier_options,
@@ -16,78 +14,85 @@ from tubeplan.commands.base import (
     single_threaded_torch,
 )
 from tubeplan.files import atomic_write_json
+from tubeplan.records import VerificationReport
 
 
 def _vector(values) -> str:
     return "[" + ", ".join(f"{v:.3g}" for v in values) + "]"
 
 
-def print_report(report: dict, budget: float) -> None:
-    ccm = report.get("ccm")
-    if ccm:
-        tube = ccm["tubes"].get(str(budget)) or next(iter(ccm["tubes"].values()))
-        print(f"NN-CCM certificate: CCM condition violated at {ccm['ccm_violation_fraction']:.2%}; tube for all "
-              f"states sqrt(w_bar / w_lb) eps / lambda = {tube['tube_all_states']:.4g} (w_bar {tube['w_bar']:.4g}), "
-              f"with w_ub: {ccm['tube_with_w_ub']:.4g}")
-    falsifier = report.get("falsifier")
-    seconds = report.get("seconds", {})
-    print(f"verification on {report['samples']:,} fresh samples ({report.get('boundary_fraction', 0):.0%} of them on "
-          f"faces and corners of the domain; seed {report['seed']}, float64), lambda {report['lam']:g}, "
-          f"sigma {report['sigma']:g}: {seconds.get('sampling', float('nan')):.0f} s")
-    if falsifier:
-        settings = falsifier["settings"]
+def print_report(report: VerificationReport | dict, budget: float) -> None:
+    """The verification, one fact per line: samples and falsifier, budget 0, the tube table
+    (radius and C1 / C2 violation fractions at each budget), sigma_c and Proposition 1."""
+    if isinstance(report, dict):
+        report = VerificationReport.from_data(report)
+    sigma = report.sigma if report.sigma is not None else 1.0
+    ccm = report.ccm
+    if ccm is not None and ccm.tubes:
+        own = ccm.tubes.get(float(budget)) or next(iter(ccm.tubes.values()))
+        with_w_ub = "-" if ccm.tube_with_w_ub is None else f"{ccm.tube_with_w_ub:.4g}"
+        print(f"NN-CCM certificate: CCM condition violated at {ccm.ccm_violation_fraction:.2%}; tube for all "
+              f"states sqrt(w_bar / w_lb) eps / lambda = {own.tube_all_states:.4g} (w_bar {own.w_bar:.4g}), "
+              f"with w_ub: {with_w_ub}")
+    falsifier = report.falsifier
+    print(f"verification on {report.samples:,} fresh samples ({report.boundary_fraction:.0%} of them on "
+          f"faces and corners of the domain; seed {report.seed}, float64), lambda {report.lam:g}, "
+          f"sigma {sigma:g}: {report.seconds.get('sampling', float('nan')):.0f} s")
+    if falsifier is not None:
+        settings = falsifier.settings
         print(f"  falsifier: projected {settings['method']} ascent, {settings['iters']} steps, "
               f"{settings['starts']:,} starts on lambda_max(Q), {settings['mu_starts']:,} on mu, "
-              f"{settings['output_starts']:,} per output ({falsifier['points']:,} end points): "
-              f"{falsifier['seconds']:.0f} s")
+              f"{settings['output_starts']:,} per output ({falsifier.points:,} end points): "
+              f"{falsifier.seconds:.0f} s")
     else:
         print("  falsifier: not run (random samples only: a budget-0 row then is a sampling statement)")
-    budget0 = report.get("budget0")
-    if budget0 and not budget0["certified"]:
-        point = budget0["worst_q_point"]
-        print(f"  BUDGET 0: NO TUBE. Q is not negative definite at {budget0['q_failures_random']:,} random samples"
-              f" and {budget0['q_failures_falsifier']:,} falsifier points; worst lambda_max(Q) = "
-              f"{budget0['worst_q_eigenvalue']:+.4g} at x = {_vector(point['x'])}, x* = {_vector(point['x_ref'])}, "
-              f"u* = {_vector(point['u_ref'])}, w = {_vector(point['w'])}")
-    elif budget0:
-        print(f"  budget 0: C1 and C2 hold at every one of {budget0['points']:,} points (samples and falsifier "
-              f"end points); worst lambda_max(Q) {budget0['worst_q_eigenvalue']:+.4g}")
-    boundary = report.get("q_not_negative_fraction_boundary")
-    print(f"  Q not negative definite at {report['q_not_negative_fraction']:.3%} of the uniform samples"
+    budget0 = report.budget0
+    if budget0 is not None and not budget0.certified:
+        point = budget0.worst_q_point or {}
+        print(f"  BUDGET 0: NO TUBE. Q is not negative definite at {budget0.q_failures_random:,} random samples"
+              f" and {budget0.q_failures_falsifier:,} falsifier points; worst lambda_max(Q) = "
+              f"{budget0.worst_q_eigenvalue:+.4g} at x = {_vector(point.get('x', []))}, "
+              f"x* = {_vector(point.get('x_ref', []))}, u* = {_vector(point.get('u_ref', []))}, "
+              f"w = {_vector(point.get('w', []))}")
+    elif budget0 is not None:
+        print(f"  budget 0: C1 and C2 hold at every one of {budget0.points:,} points (samples and falsifier "
+              f"end points); worst lambda_max(Q) {budget0.worst_q_eigenvalue:+.4g}")
+    boundary = report.q_not_negative_fraction_boundary
+    checked = report.c3_c4_samples if report.c3_c4_samples is not None else report.samples
+    print(f"  Q not negative definite at {report.q_not_negative_fraction or 0.0:.3%} of the uniform samples"
           + (f" and {boundary:.3%} of those on faces and corners; " if boundary is not None else "; ")
-          + (f"C3 violated at {report['c3_violation_fraction']:.2%} and max |C4| {report['c4_max_abs']:.3g} "
-             f"(on {report.get('c3_c4_samples', report['samples']):,})" if report.get("c3_violation_fraction")
-             is not None else "C3 and C4 not checked"))
-    if report.get("gain") == "explicit":
+          + (f"C3 violated at {report.c3_violation_fraction:.2%} and max |C4| {report.c4_max_abs:.3g} "
+             f"(on {checked:,})" if report.c3_violation_fraction is not None else "C3 and C4 not checked"))
+    if report.gain == "explicit":
         print("  (explicit gain K = Y W^-1: the certificate is C1 and C2; C3 and C4, the conditions under which "
               "a learned controller can realise such a gain, are reported for comparison only)")
-    budgets = sorted({float(b) for by_budget in report["tubes"].values() for b in by_budget} | {budget})
+    budgets = sorted(set(report.budgets) | {float(budget)})
     header = "".join(f" {('budget 0' if b == 0 else f'{b:.1%} statistical'):>26}" for b in budgets)
     print(f"  {'output':<10}{header}")
     print(f"  {'':<10}" + "".join(f" {'radius (C1 / C2 viol.)':>26}" for _ in budgets))
-    for name, by_budget in report["tubes"].items():
+    for name in report.tubes:
         cells = []
         for b in budgets:
-            tube = by_budget.get(str(b))
+            tube = report.tube(name, b)
             if tube is None:
                 cells.append(f" {'-':>26}")
-            elif not np.isfinite(tube["alpha"]):
+            elif not tube.certified:
                 cells.append(f" {'none':>26}")
             else:
-                cells.append(f" {tube['alpha'] * report['sigma']:>9.4g} ({tube['c1_violation']:.2%} / "
-                             f"{tube['c2_violation']:.2%})".rjust(27))
+                cells.append(f" {tube.alpha * sigma:>9.4g} ({tube.c1_violation or 0.0:.2%} / "
+                             f"{tube.c2_violation or 0.0:.2%})".rjust(27))
         print(f"  {name:<10}" + "".join(cells))
-    consistency = report.get("consistent_sigma")
-    if consistency:
-        kind = "budget 0" if consistency["budget"] == 0 else f"the {consistency['budget']:.1%} statistical tubes"
-        envelope = ", ".join(f"{k} {v:.3g}" for k, v in consistency["envelope_at_sigma"].items())
-        print(f"  consistent sigma (with {kind}): sigma_c = {consistency['sigma_c']:.3g}, bound by "
-              f"{consistency['binding']}; the nominal's room inside X at sigma {report['sigma']:g}: {envelope} "
+    consistency = report.consistent_sigma
+    if consistency is not None:
+        kind = "budget 0" if consistency.budget == 0 else f"the {consistency.budget or 0.0:.1%} statistical tubes"
+        envelope = ", ".join(f"{k} {v:.3g}" for k, v in consistency.envelope_at_sigma.items())
+        print(f"  consistent sigma (with {kind}): sigma_c = {consistency.sigma_c:.3g}, bound by "
+              f"{consistency.binding}; the nominal's room inside X at sigma {sigma:g}: {envelope} "
               "(negative: none)")
-    grid = report.get("lipschitz_grid")
-    if grid:
-        print(f"  Proposition 1 (Lipschitz grid, constants estimated on {grid['samples']} samples): "
-              f"L_C1 ~ {grid['lipschitz_c1']:.3g}, worst margin {grid['worst_margin']:.3g}: {grid['verdict']}")
+    grid = report.lipschitz_grid
+    if grid is not None:
+        print(f"  Proposition 1 (Lipschitz grid, constants estimated on {grid.samples} samples): "
+              f"L_C1 ~ {grid.lipschitz_c1:.3g}, worst margin {grid.worst_margin:.3g}: {grid.verdict}")
 
 
 def print_continuum(continuum) -> None:

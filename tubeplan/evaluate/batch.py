@@ -33,6 +33,7 @@ from typing import Any
 import numpy as np
 
 from tubeplan.files import atomic_write_json, atomic_write_text
+from tubeplan.records import BatchResult
 
 COLUMNS = [
     "scenario", "scenario_file", "model", "model_file", "status", "reason", "kind", "difficulty", "expect",
@@ -133,26 +134,26 @@ def run_pair(scenario_file: str, model_file: str, closed_loop_runs: int | None, 
             signal.setitimer(signal.ITIMER_REAL, 0)
             signal.signal(signal.SIGALRM, previous)
     if plans_dir is not None:
-        atomic_write_json(Path(plans_dir) / f"{row['scenario']}__{row['model']}.json", record)
-    timings = record["timings"]
+        atomic_write_json(Path(plans_dir) / f"{row['scenario']}__{row['model']}.json", record.to_data())
+    timings = record.timings
     row.update(
-        status=record["status"], reason=record["reason"], seed_s=timings.get("seed"), solve_s=timings.get("solve"),
+        status=record.status.value, reason=record.reason, seed_s=timings.get("seed"), solve_s=timings.get("solve"),
         check_s=timings.get("check"), planning_s=timings.get("planning_total"),
-        min_clearance=record["min_clearance"], position_tube=record["tubes"]["position"],
-        input_tube=record["tubes"]["input"], proof=record.get("proof"),
-        knots=(record.get("horizon") or {}).get("knots"), solves=len(record["attempts"]),
+        min_clearance=record.min_clearance, position_tube=record.tubes.position,
+        input_tube=record.tubes.input, proof=record.proof,
+        knots=record.horizon.get("knots"), solves=len(record.attempts),
     )
-    if record["nominal"]:
-        row.update(final_time=record["nominal"]["final_time"], cost=record["nominal"]["cost"])
-    loop = record.get("closed_loop")
-    if loop:
-        kinds = loop["kinds"].values()
+    if record.nominal is not None:
+        row.update(final_time=record.nominal.final_time, cost=record.nominal.cost)
+    loop = record.closed_loop
+    if loop is not None and loop.kinds:
+        kinds = loop.kinds.values()
         row.update(
-            max_position_deviation=max(k["max_position_deviation"] for k in kinds),
-            max_input_deviation=max(k["max_input_deviation"] for k in kinds),
-            tube_exits=sum(max(k["position_tube_exits"], k["input_tube_exits"]) for k in kinds),
-            collisions=loop["collisions"], domain_exits=loop["domain_exits"],
-            closed_loop_runs=loop["runs_per_kind"] * len(loop["kinds"]),
+            max_position_deviation=max(k.max_position_deviation for k in kinds),
+            max_input_deviation=max(k.max_input_deviation for k in kinds),
+            tube_exits=sum(max(k.position_tube_exits, k.input_tube_exits) for k in kinds),
+            collisions=loop.collisions, domain_exits=loop.domain_exits,
+            closed_loop_runs=loop.runs_per_kind * len(loop.kinds),
         )
     return row
 
@@ -212,8 +213,9 @@ def run_batch(
     engine: str = "local",
     scheduler: str | None = None,
     trust_unverified: bool = False,
-) -> tuple[list[dict[str, Any]], list[dict[str, Any]]]:
-    """Run every pair not yet in ``out/rows.jsonl``; write results.csv/json and summary.csv/json.
+) -> BatchResult:
+    """Run every pair not yet in ``out/rows.jsonl``; write results.csv/json and summary.csv/json
+    and return them as one record.
 
     ``engine`` "local" uses a process pool of ``jobs`` workers; "dask" submits the pairs to a
     Dask cluster: the one at ``scheduler`` (an address such as tcp://host:8786, for several
@@ -261,13 +263,14 @@ def run_batch(
                 record(row)
     rows = sorted((done[pair] for pair in pairs), key=lambda r: (r["scenario_file"], r["model_file"]))
     summary = summarise(rows)
-    atomic_write_json(out / "results.json", {"columns": COLUMNS, "rows": rows})
+    result = BatchResult.from_data({"columns": COLUMNS, "rows": rows, "summary": summary})
+    atomic_write_json(out / "results.json", result.to_data())
     atomic_write_text(out / "results.csv", _csv(rows, COLUMNS))
     atomic_write_json(out / "summary.json", summary)
     summary_columns = ["model", "pairs", "solved", "feasibility_rate", "planning_median_s", "planning_p90_s",
                        "tube_exits", "collisions"]
     atomic_write_text(out / "summary.csv", _csv(summary, summary_columns))
-    return rows, summary
+    return result
 
 
 def _warm_claim_cache(model_files: list[str]) -> None:

@@ -120,9 +120,9 @@ def planning_time(scenario_paths: list[Path], model, model_path: Path, repeats: 
                 reason = str(error)
                 break
             totals.append(time.perf_counter() - start)
-            statuses.add(record["status"])
+            statuses.add(record.status.value)
             for key in stages:
-                stages[key].append(record["timings"][key])
+                stages[key].append(record.timings[key])
         if not totals:
             rows.append({"scenario": path.stem, "status": "/".join(sorted(statuses)), "reason": reason})
             continue

@@ -41,30 +41,30 @@ class EnvelopeRow:
 
 def envelope_row(name: str, model) -> EnvelopeRow:
     """The row of one loaded model (its record's verification and tubes)."""
-    record = model.record
-    verification = record.get("verification", {})
-    continuum = verification.get("continuum")
-    consistency = verification.get("consistent_sigma") or {}
+    record = model.metadata
+    verification = record.verification
     names = ("position", "input", *model.system.state_names)
-    if continuum is not None:
-        kind = "proven" if continuum.get("certified") else "none"
-        source = record.get("tubes", {})
-    elif not verification:
-        kind, source = "none", {}
+    consistency = None if verification is None else verification.consistent_sigma
+    source: dict[str, float] = {}
+    if verification is None:
+        kind = "none"
+    elif verification.continuum is not None:
+        kind = "proven" if verification.continuum.get("certified") else "none"
+        source = {k: row.alpha for k, row in record.tubes.items()}
     else:
-        budget = float(consistency.get("budget", record.get("tube_budget", 0.01)))
-        certified = verification.get("budget0", {}).get("certified", False)
-        kind = "budget 0" if budget == 0 and certified else f"statistical {budget:.1%}"
-        source = {k: v[str(budget)] for k, v in verification.get("tubes", {}).items() if str(budget) in v}
-    gains = {k: float(v["alpha"]) for k, v in source.items() if k in names and math.isfinite(float(v["alpha"]))}
+        budget = consistency.budget if consistency is not None and consistency.budget is not None else \
+            (0.01 if record.tube_budget is None else record.tube_budget)
+        kind = "budget 0" if budget == 0 and verification.certified else f"statistical {budget:.1%}"
+        source = {k: rows[budget].alpha for k, rows in verification.tubes.items() if budget in rows}
+    gains = {k: float(v) for k, v in source.items() if k in names and math.isfinite(float(v))}
     # for a proven model the record's sigma_c is that of the continuum certificate's tubes
-    sigma_c = consistency.get("sigma_c") if kind != "none" else None
+    kept = consistency if consistency is not None and kind != "none" else None
     return EnvelopeRow(
-        model=name, method=str(record.get("config", {}).get("method", "?")), certificate=kind, gains=gains,
-        sigma_c=None if sigma_c is None else float(sigma_c),
-        binding=consistency.get("binding") if sigma_c is not None else None,
-        envelope_at_sigma_c=dict(consistency.get("envelope_at_sigma_c", {})) if sigma_c is not None else {},
-        envelope_at_sigma=dict(consistency.get("envelope_at_sigma", {})) if sigma_c is not None else {},
+        model=name, method=record.method, certificate=kind, gains=gains,
+        sigma_c=None if kept is None else kept.sigma_c,
+        binding=None if kept is None else kept.binding,
+        envelope_at_sigma_c={} if kept is None else dict(kept.envelope_at_sigma_c),
+        envelope_at_sigma={} if kept is None else dict(kept.envelope_at_sigma),
         sigma=float(model.sigma), x_cert=model.system.domain_overrides)
 
 

@@ -23,10 +23,12 @@ import math
 import re
 import struct
 import textwrap
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
 from tubeplan.recipes import Recipe
+from tubeplan.records import ModelRecord, VerificationReport
 
 TEMPLATE_NAME = "README.template.md"
 MARKER = re.compile(r"^<!-- generated: (budget-0 table|recipe (\S+)|tubes (\S+)) -->$")
@@ -48,13 +50,13 @@ def read_record(path: str | Path) -> dict[str, Any] | None:
     return json.loads(metadata["tubeplan"]) if "tubeplan" in metadata else None
 
 
-def load_records(models_dir: str | Path) -> dict[str, dict[str, Any]]:
-    """Every model record in a folder, by model name (the file's stem), in name order."""
+def load_records(models_dir: str | Path) -> dict[str, ModelRecord]:
+    """Every model record in a folder, typed, by model name (the file's stem), in name order."""
     records = {}
     for path in sorted(Path(models_dir).glob("*.safetensors")):
         record = read_record(path)
         if record is not None:
-            records[path.stem] = record
+            records[path.stem] = ModelRecord.from_data(record)
     return records
 
 
@@ -75,7 +77,7 @@ def load_recipes(recipes_dir: str | Path, root: str | Path | None = None) -> dic
 
 # --- numbers ------------------------------------------------------------------------------------
 
-def _number(value: float, digits: int = 3, keep_zeros: bool = False) -> str:
+def _number(value: float | None, digits: int = 3, keep_zeros: bool = False) -> str:
     """Significant digits (``.3g``), 'none' for an unbounded tube, and 1e3 and above as ``3.8e3``."""
     if value is None or not math.isfinite(value):
         return "none"
@@ -89,8 +91,10 @@ def _number(value: float, digits: int = 3, keep_zeros: bool = False) -> str:
     return text
 
 
-def _share(fraction: float) -> str:
+def _share(fraction: float | None) -> str:
     """A share in percent: two significant digits, at most three decimals (0.061%, 7.8%, 23%)."""
+    if fraction is None:
+        return "-"
     percent = 100 * fraction
     if percent == 0:
         return "0%"
@@ -147,17 +151,27 @@ def _row(label: str, cells: list[str]) -> str:
     return "| " + " | ".join([label, *cells]) + " |"
 
 
-def render_tubes(name: str, record: dict[str, Any]) -> list[str]:
+def _verification(name: str, record: ModelRecord) -> VerificationReport:
+    if record.verification is None:
+        raise ValueError(f"{name}: the model file records no verification (run `tubeplan verify MODEL --record`)")
+    return record.verification
+
+
+def _alpha(verification: VerificationReport, output: str, budget: float) -> float | None:
+    row = verification.tube(output, budget)
+    return None if row is None else row.alpha
+
+
+def render_tubes(name: str, record: ModelRecord) -> list[str]:
     """The tube table of one model: the statistical rows (1%, 0.1%), the budget-0 row over the
     samples and the falsifier's points, and for RCCM-P the continuum certificate; then sigma_c
     where the record holds it."""
-    verification = record["verification"]
-    tubes = verification["tubes"]
-    outputs = list(tubes)
-    samples = _samples(int(verification["samples"]))
-    falsifier = verification.get("falsifier")
-    continuum = verification.get("continuum")
-    trained = set(record.get("config", {}).get("outputs", []))
+    verification = _verification(name, record)
+    outputs = list(verification.tubes)
+    samples = _samples(verification.samples)
+    falsifier = verification.falsifier
+    continuum = verification.continuum
+    trained = set(record.config.get("outputs", []))
     lines = []
     if continuum is not None:
         lines += [_row("output", outputs), "|---|" + "---:|" * len(outputs)]
@@ -174,83 +188,87 @@ def render_tubes(name: str, record: dict[str, Any]) -> list[str]:
             "continuum certificate (sigma = 1): not certified"
         lines.append(_row(label, [certified(output) for output in outputs]))
         where = f"budget 0 over {samples} samples" + (
-            f" and {falsifier['points']:,} falsifier points" if falsifier else "")
-        lines.append(_row(where, [_number(tubes[o].get("0.0", {}).get("alpha")) for o in outputs]))
+            f" and {falsifier.points:,} falsifier points" if falsifier else "")
+        lines.append(_row(where, [_number(_alpha(verification, o, 0.0)) for o in outputs]))
     else:
         lines += [_row("tube radius (sigma = 1)", outputs), "|---|" + "---:|" * len(outputs)]
-        budgets = sorted((key for key in tubes[outputs[0]] if float(key) > 0), key=float, reverse=True)
-        for key in budgets:
-            first = tubes[outputs[0]][key]
-            kind = ", statistical" if first.get("statistical", True) else ""
-            label = (f"budget {_budget(key)}{kind} (C1 / C2 violated at {first['c1_violation']:.2%} / "
-                     f"{first['c2_violation']:.2%} of the uniform samples)")
-            lines.append(_row(label, [_number(tubes[o][key]["alpha"]) for o in outputs]))
+        budgets = sorted((b for b in verification.tubes[outputs[0]] if b > 0), reverse=True)
+        for budget in budgets:
+            first = verification.tubes[outputs[0]][budget]
+            kind = ", statistical" if first.statistical in (None, True) else ""
+            label = (f"budget {_budget(budget)}{kind} (C1 / C2 violated at {first.c1_violation:.2%} / "
+                     f"{first.c2_violation:.2%} of the uniform samples)")
+            lines.append(_row(label, [_number(_alpha(verification, o, budget)) for o in outputs]))
         where = f"budget 0 ({samples} samples" + (" and the falsifier)" if falsifier else ")")
-        lines.append(_row(where, [_number(tubes[o].get("0.0", {}).get("alpha")) for o in outputs]))
-    consistent = verification.get("consistent_sigma")
-    if consistent:
-        budget = consistent.get("budget")
-        at = "" if budget is None else f" (from the {'budget-0' if budget == 0 else _budget(budget)} tubes)"
-        if consistent.get("basis"):  # e.g. the continuum certificate's tubes
-            at = f" (from {consistent['basis']})"
-        lines += ["", *_wrap(f"sigma_c{at}: **{_number(consistent['sigma_c'])}**, bound by "
-                             f"{consistent['binding']}.")]
+        lines.append(_row(where, [_number(_alpha(verification, o, 0.0)) for o in outputs]))
+    consistent = verification.consistent_sigma
+    if consistent is not None:
+        basis_budget = consistent.budget
+        at = "" if basis_budget is None else \
+            f" (from the {'budget-0' if basis_budget == 0 else _budget(basis_budget)} tubes)"
+        basis = (consistent.model_extra or {}).get("basis")
+        if basis:  # e.g. the continuum certificate's tubes
+            at = f" (from {basis})"
+        lines += ["", *_wrap(f"sigma_c{at}: **{_number(consistent.sigma_c)}**, bound by "
+                             f"{consistent.binding}.")]
     return lines
 
 
-def _budget0_cell(record: dict[str, Any]) -> str:
-    verification = record["verification"]
-    continuum = verification.get("continuum")
+def _budget0_cell(name: str, record: ModelRecord) -> str:
+    verification = _verification(name, record)
+    continuum = verification.continuum
     pair = ("position", "input")
     if continuum is not None and continuum.get("certified"):
         values = [continuum["tubes"].get(o, {}).get("alpha") for o in pair if o in continuum["tubes"]]
         return "**" + " / ".join(_number(v, keep_zeros=True) for v in values) + ", certified over the continuum**"
-    values = [verification["tubes"][o].get("0.0", {}).get("alpha") for o in pair if o in verification["tubes"]]
+    values = [_alpha(verification, o, 0.0) for o in pair if o in verification.tubes]
     if not values or not all(v is not None and math.isfinite(v) for v in values):
         return "none"
     return "**" + " / ".join(_number(v, keep_zeros=True) for v in values) + \
         "** (samples and falsifier points; no proof)"
 
 
-def _recorded_cell(record: dict[str, Any]) -> str:
-    tubes = record.get("tubes", {})
-    values = [_number(tubes[o]["alpha"], keep_zeros=True) for o in ("position", "input") if o in tubes]
-    budget = float(record.get("tube_budget", 0.01))
-    first: dict[str, Any] = next(iter(tubes.values()), {})
+def _recorded_cell(record: ModelRecord) -> str:
+    tubes = record.tubes
+    values = [_number(tubes[o].alpha, keep_zeros=True) for o in ("position", "input") if o in tubes]
+    budget = 0.01 if record.tube_budget is None else record.tube_budget
+    first = next(iter(tubes.values()), None)
     if budget == 0:
-        kind = "0, continuum" if str(first.get("basis", "")).startswith("continuum") else "0"
+        basis = "" if first is None else str((first.model_extra or {}).get("basis", ""))
+        kind = "0, continuum" if basis.startswith("continuum") else "0"
     else:
-        kind = _budget(budget) + (", statistical" if first.get("statistical", True) else "")
+        kind = _budget(budget) + (", statistical" if first is None or first.statistical in (None, True) else "")
     return f"{' / '.join(values)} ({kind})"
 
 
-def render_budget0_table(names: list[str], records: dict[str, dict[str, Any]]) -> list[str]:
+def render_budget0_table(names: list[str], records: dict[str, ModelRecord]) -> list[str]:
     """Every model's budget-0 status: what the random samples and the falsifier found."""
     lines = ["| model | budget 0 | Q indefinite: random samples (uniform / faces and corners) | falsifier end "
              "points with Q indefinite | worst lambda_max(Q) | recorded tube (budget): position / input |",
              "|---|---|---:|---:|---:|---|"]
     for name in names:
         record = records[name]
-        verification = record["verification"]
-        status = verification.get("budget0") or {}
-        falsifier = verification.get("falsifier")
-        random = status.get("q_failures_random")
+        verification = _verification(name, record)
+        status = verification.budget0
+        falsifier = verification.falsifier
+        random = None if status is None else status.q_failures_random
         if random is None:
             random_cell = "not recorded"
         elif random == 0:
             random_cell = "0"
         else:
-            random_cell = (f"{random:,} ({_share(verification['q_not_negative_fraction'])} / "
-                           f"{_share(verification['q_not_negative_fraction_boundary'])})")
-        falsifier_cell = (f"{status.get('q_failures_falsifier', 0):,} of {falsifier['points']:,}"
+            random_cell = (f"{random:,} ({_share(verification.q_not_negative_fraction)} / "
+                           f"{_share(verification.q_not_negative_fraction_boundary)})")
+        falsifier_cell = (f"{0 if status is None else status.q_failures_falsifier:,} of {falsifier.points:,}"
                           if falsifier else "not run")
-        worst = status.get("worst_q_eigenvalue", verification.get("worst_q_eigenvalue"))
-        lines.append(_row(name, [_budget0_cell(record), random_cell, falsifier_cell,
+        worst = verification.worst_q_eigenvalue if status is None or status.worst_q_eigenvalue is None \
+            else status.worst_q_eigenvalue
+        lines.append(_row(name, [_budget0_cell(name, record), random_cell, falsifier_cell,
                                  "" if worst is None else _eigenvalue(worst), _recorded_cell(record)]))
     return lines
 
 
-def _section(name: str, record: dict[str, Any], recipes: dict[str, Recipe]) -> list[str]:
+def _section(name: str, record: ModelRecord, recipes: dict[str, Recipe]) -> list[str]:
     """A section for a model the template does not describe."""
     return ["", f"## {name}.safetensors", "", *render_recipe(name, recipes), "",
             *render_tubes(name, record)]
@@ -258,12 +276,13 @@ def _section(name: str, record: dict[str, Any], recipes: dict[str, Recipe]) -> l
 
 # --- the README -----------------------------------------------------------------------------------
 
-def models_readme(records: dict[str, dict[str, Any]], recipes: dict[str, Recipe],
+def models_readme(records: Mapping[str, ModelRecord | dict[str, Any]], recipes: dict[str, Recipe],
                   template: str | None = None) -> str:
     """models/README.md: ``template`` (default: models/README.template.md of this repository)
     with every marker replaced by the tables rendered from ``records`` (model name -> the record
     of its file) and ``recipes`` (recipe path -> Recipe). Raises ValueError for a marker naming
     a model without a record."""
+    typed = {name: r if isinstance(r, ModelRecord) else ModelRecord.from_data(r) for name, r in records.items()}
     if template is None:
         from tubeplan.files import PROJECT_ROOT
 
@@ -275,10 +294,10 @@ def models_readme(records: dict[str, dict[str, Any]], recipes: dict[str, Recipe]
         if match and match.group(3):
             described.append(match.group(3))
     missing = sorted({name for line in lines if (m := MARKER.match(line.strip()))
-                      for name in [m.group(2) or m.group(3)] if name and name not in records})
+                      for name in [m.group(2) or m.group(3)] if name and name not in typed})
     if missing:
         raise ValueError(f"{TEMPLATE_NAME}: no model record for {', '.join(missing)}")
-    extra = [name for name in records if name not in described]
+    extra = [name for name in typed if name not in described]
     order = list(dict.fromkeys(described)) + extra
     out = [HEADER, ""]
     for line in lines:
@@ -286,13 +305,13 @@ def models_readme(records: dict[str, dict[str, Any]], recipes: dict[str, Recipe]
         if not match:
             out.append(line)
         elif match.group(1) == "budget-0 table":
-            out += render_budget0_table(order, records)
+            out += render_budget0_table(order, typed)
         elif match.group(2):
             out += render_recipe(match.group(2), recipes)
         else:
-            out += render_tubes(match.group(3), records[match.group(3)])
+            out += render_tubes(match.group(3), typed[match.group(3)])
     for name in extra:
-        out += _section(name, records[name], recipes)
+        out += _section(name, typed[name], recipes)
     while out and not out[-1].strip():
         out.pop()
     return "\n".join(out) + "\n"

@@ -31,6 +31,7 @@ from tubeplan.planning.adapter import PlanningAdapterError, planning_adapter
 from tubeplan.planning.scenario import Scenario, ScenarioError, check_geometry
 from tubeplan.planning.trajectory import PlanningTubes, PlanResult, dense_states, plan_trajectory
 from tubeplan.provenance import provenance
+from tubeplan.records import PlanCertification, PlanRecord
 from tubeplan.sim.closed_loop import TabulatedNominal, simulate
 from tubeplan.sim.disturbances import ConstantDisturbance, PaperProtocolDisturbance, SinusoidalWind
 
@@ -68,52 +69,54 @@ def tubes_from_model(model, sigma: float, source: str) -> PlanningTubes:
 def certificate_kind(model) -> str:
     """What the tubes the planner uses rest on, in words: a budget-0 certificate, or a
     statistical tube (a share of the domain's volume violates the conditions)."""
-    budget = model.record.get("tube_budget")
-    budget0 = model.record.get("verification", {}).get("budget0")
+    record = model.metadata
+    budget = record.tube_budget
+    verification = record.verification
+    budget0 = None if verification is None else verification.budget0
     if budget is None:
         return "unverified: the record's tubes were never checked by the verifier"
-    if float(budget) == 0:
-        continuum = model.record.get("verification", {}).get("continuum")
+    if budget == 0:
+        continuum = None if verification is None else verification.continuum
         if continuum is not None:
             if continuum.get("certified"):
                 return "budget 0, proven over the continuum by the cell certificate"
             return "none: the cell certificate does not prove the conditions over the continuum"
-        if budget0 is not None and not budget0.get("certified", False):
+        if budget0 is not None and not budget0.certified:
             return "none: the verifier found points where the conditions fail"
         return "budget 0: the conditions hold at every verification sample and falsifier point (no proof)"
-    head = f"statistical: C1 and C2 may fail on {float(budget):.1%} of the domain's volume"
-    if budget0 is not None and not budget0.get("certified", False):
+    head = f"statistical: C1 and C2 may fail on {budget:.1%} of the domain's volume"
+    if budget0 is not None and not budget0.certified:
         return head + "; the verifier finds no budget-0 tube for this model"
     return head
 
 
-def plan_certification(model, sigma: float, domain_notes: list[str]) -> dict[str, Any]:
+def plan_certification(model, sigma: float, domain_notes: list[str]) -> PlanCertification:
     """Whether a plan at disturbance bound ``sigma`` is certified end to end: the tubes are
     budget-0 tubes, ``sigma`` is at most the model's consistent sigma sigma_c (every state's tube
     inside the error set the conditions were checked on, the nominal left room inside X_cert and
     U), and no state bound fell back to a margin that is not a certificate. Returns
     ``certified``, ``sigma``, ``sigma_c``, ``binding`` and ``reason`` (a phrase for the status line)."""
-    verification = model.record.get("verification", {})
-    consistency = verification.get("consistent_sigma")
+    verification = model.verification
+    consistency = None if verification is None else verification.consistent_sigma
     kind = certificate_kind(model)
-    sigma_c = None if consistency is None else float(consistency["sigma_c"])
-    out: dict[str, Any] = {"certified": False, "sigma": float(sigma), "sigma_c": sigma_c,
-                           "binding": None if consistency is None else consistency.get("binding")}
+    sigma_c = None if consistency is None else consistency.sigma_c
+    binding = None if consistency is None else consistency.binding
+    certified = False
     if not kind.startswith("budget 0"):
-        out["reason"] = f"not certified: the tubes are not a budget-0 certificate ({kind})"
-    elif consistency is None or sigma_c is None or float(consistency.get("budget", -1)) != 0:
-        out["reason"] = "not certified: the model's record has no consistent sigma of its budget-0 tubes " \
-                        "(re-verify with `tubeplan verify MODEL --record`)"
+        reason = f"not certified: the tubes are not a budget-0 certificate ({kind})"
+    elif consistency is None or sigma_c is None or consistency.budget != 0:
+        reason = ("not certified: the model's record has no consistent sigma of its budget-0 tubes "
+                  "(re-verify with `tubeplan verify MODEL --record`)")
     elif sigma > sigma_c + 1e-12:
-        out["reason"] = (f"not certified: sigma above the model's consistent sigma ({sigma:g} > sigma_c "
-                         f"{sigma_c:.5g}, bound by {out['binding']})")
+        reason = (f"not certified: sigma above the model's consistent sigma ({sigma:g} > sigma_c "
+                  f"{sigma_c:.5g}, bound by {binding})")
     elif domain_notes:
-        out["reason"] = "not certified: a state's tube leaves the nominal no room inside X_cert (see the notes)"
+        reason = "not certified: a state's tube leaves the nominal no room inside X_cert (see the notes)"
     else:
-        out["certified"] = True
-        out["reason"] = (f"certified end to end: budget-0 tubes, sigma {sigma:g} <= sigma_c {sigma_c:.3g}, "
-                         "nominal inside the tightened X_cert")
-    return out
+        certified = True
+        reason = (f"certified end to end: budget-0 tubes, sigma {sigma:g} <= sigma_c {sigma_c:.3g}, "
+                  "nominal inside the tightened X_cert")
+    return PlanCertification(certified=certified, sigma=float(sigma), sigma_c=sigma_c, binding=binding, reason=reason)
 
 
 DIVERGENCE_FACTOR = 1e3
@@ -224,8 +227,8 @@ def closed_loop_check(model, scenario: Scenario, plan: PlanResult, tubes: Planni
     return report
 
 
-def run_plan(scenario: Scenario, model, model_path: Path, source: str, closed_loop: bool = True) -> dict[str, Any]:
-    """Plan one scenario with one model and return the plan record (plain data).  The model's
+def run_plan(scenario: Scenario, model, model_path: Path, source: str, closed_loop: bool = True) -> PlanRecord:
+    """Plan one scenario with one model and return the plan record.  The model's
     system must be one the planner can plan (a planning adapter): an input error otherwise."""
     try:
         adapter = planning_adapter(model.system)
@@ -243,10 +246,10 @@ def run_plan(scenario: Scenario, model, model_path: Path, source: str, closed_lo
     record: dict[str, Any] = {
         "scenario": scenario.model_dump(mode="json"),
         "scenario_file": source,
-        "model": {"path": str(model_path), "method": model.record.get("config", {}).get("method"),
-                  "tube_budget": model.record.get("tube_budget"), "certificate": certificate_kind(model)},
+        "model": {"path": str(model_path), "method": model.metadata.method,
+                  "tube_budget": model.metadata.tube_budget, "certificate": certificate_kind(model)},
         "tubes": {"position": tubes.position, "input": tubes.input, "states": tubes.states},
-        "certification": plan_certification(model, scenario.sigma, plan.domain_notes),
+        "certification": plan_certification(model, scenario.sigma, plan.domain_notes).to_data(),
         "status": plan.status,
         "reason": plan.reason,
         "proof": plan.proof,
@@ -275,4 +278,4 @@ def run_plan(scenario: Scenario, model, model_path: Path, source: str, closed_lo
                 record["status"] = "closed_loop_diverged"
                 record["reason"] = record["closed_loop"]["reason"]
     record["provenance"] = provenance({"scenario": source, "model": str(model_path)}, scenario.planner.seed)
-    return record
+    return PlanRecord.from_data(record)

@@ -45,6 +45,7 @@ from tubeplan.planning.transcription import (
     endpoint_state,
     rk4_step_function,
 )
+from tubeplan.records import PlanStatus
 from tubeplan.systems.base import ControlAffineSystem
 
 KNOTS_BY_DURATION = (20, 100)
@@ -102,7 +103,7 @@ class PlanningTubes:
 class PlanResult:
     """Outcome of planning: status ``solved`` or a failure status with a readable reason."""
 
-    status: str
+    status: PlanStatus
     reason: str
     t: np.ndarray | None = None  # (N+1,)
     x: np.ndarray | None = None  # (N+1, n)
@@ -128,7 +129,7 @@ class PlanResult:
 
     @property
     def solved(self) -> bool:
-        return self.status == "solved"
+        return self.status == PlanStatus.SOLVED
 
 
 def dense_states(system: ControlAffineSystem, x_knots: np.ndarray, u: np.ndarray, final_time: float,
@@ -315,21 +316,23 @@ def plan_trajectory(system: ControlAffineSystem, scenario: Scenario, tubes: Plan
         return result
 
     if np.any(u_low >= u_high):
-        return finish(PlanResult("tube_too_large", f"the input tube radius {tubes.input:.3g} leaves no room inside U "
+        return finish(PlanResult(PlanStatus.TUBE_TOO_LARGE,
+                                 f"the input tube radius {tubes.input:.3g} leaves no room inside U "
                                  f"(half-width {0.5 * float(np.min(system.U.high - system.U.low)):.3g})"), [])
     clock = time.perf_counter()
     space = analyse_free_space(scenario, inflation, margin)
     timings["seed"] += time.perf_counter() - clock
     bounds["free_area"] = float(space.free.area)
     if not space.connected:
-        return finish(PlanResult("infeasible", space.reason, proof=space.proof), [])
+        return finish(PlanResult(PlanStatus.INFEASIBLE, space.reason, proof=space.proof), [])
     fastest = _shortest_flight_time(scenario, adapter, x_low, x_high)
     if options.max_time is not None and fastest is not None and fastest > options.max_time:
         low, high = _velocity_bounds(adapter, x_low, x_high)
         speed = float(np.hypot(*np.maximum(np.abs(low), np.abs(high))))
-        return finish(PlanResult("infeasible", f"even straight to the goal at {speed:.3g} m/s, the largest speed the "
-                                 f"tightened body-velocity bounds allow, the flight takes {fastest:.3g} s: more than "
-                                 f"max_time {options.max_time:g} s", proof="time"), [])
+        return finish(PlanResult(PlanStatus.INFEASIBLE,
+                                 f"even straight to the goal at {speed:.3g} m/s, the largest speed the tightened "
+                                 f"body-velocity bounds allow, the flight takes {fastest:.3g} s: more than max_time "
+                                 f"{options.max_time:g} s", proof="time"), [])
 
     context = _Context(system, adapter, scenario, inflation, u_low, u_high, x_low, x_high,
                        started_cpu + options.time_limit, started + WALL_BACKSTOP * options.time_limit, timings)
@@ -349,7 +352,7 @@ def plan_trajectory(system: ControlAffineSystem, scenario: Scenario, tubes: Plan
     routes_found = [route for route in routes if route.points is not None]
     if not routes_found:
         reason = routes[0].reason if routes else "OMPL found no path"
-        return finish(PlanResult("no_seed_path", reason), [{"status": "no_seed_path", "reason": reason}])
+        return finish(PlanResult(PlanStatus.NO_SEED_PATH, reason), [{"status": "no_seed_path", "reason": reason}])
     last: PlanResult | None = None
     tried = 0
     for number, route in enumerate(routes_found):
@@ -362,7 +365,7 @@ def plan_trajectory(system: ControlAffineSystem, scenario: Scenario, tubes: Plan
             return finish(result, attempts)
         last = result
     if last is None:
-        last = PlanResult("solver_failed", "no time was left for the optimiser")
+        last = PlanResult(PlanStatus.SOLVER_FAILED, "no time was left for the optimiser")
         last.seed_points = routes_found[0].points
     suffix = f"after {tried} route{'s' if tried > 1 else ''}, {len(attempts)} solve{'s' if len(attempts) > 1 else ''}"
     if context.remaining() <= 0.05:
@@ -475,7 +478,7 @@ def _plan_route(context: _Context, route: SeedPath, number: int, attempts: list[
         horizon["knot_mismatch_m"] = check["mismatch"]
         if check["ok"]:
             X, U, final_time = nlp.unpack(outcome.w)
-            return PlanResult("solved", "", t=np.linspace(0.0, final_time, knots + 1), x=X, u=U,
+            return PlanResult(PlanStatus.SOLVED, "", t=np.linspace(0.0, final_time, knots + 1), x=X, u=U,
                               final_time=final_time, cost=outcome.objective, substeps=nlp.substeps,
                               min_clearance=check["clearance"], horizon=horizon,
                               smoothness=smoothness(adapter, X, U, final_time, system.equilibrium_input()))
@@ -488,7 +491,7 @@ def _plan_route(context: _Context, route: SeedPath, number: int, attempts: list[
             # the knots' RK4 lands too far from the fine flight: one more substep per interval,
             # from the solution (cold: the problem has new rows)
             if nlp.substeps >= MAX_SUBSTEPS:
-                return PlanResult("solver_failed", check["reason"], horizon=horizon)
+                return PlanResult(PlanStatus.SOLVER_FAILED, check["reason"], horizon=horizon)
             nlp, w = rebuild(*nlp.unpack(outcome.w), nlp.substeps + 1)
             stage = f"{nlp.substeps} substeps"
         elif check["missing"]:
@@ -544,7 +547,7 @@ def _substeps_for_corners(scenario: Scenario, inflation: float, margin: float, l
 def _failure(outcome: SolveOutcome, horizon: dict[str, Any], suffix: str = "") -> PlanResult:
     reason = f"Ipopt: {outcome.return_status} after {outcome.iterations} iterations"
     binding = describe_binding(outcome.binding)
-    return PlanResult("solver_failed", reason + (f"; {binding}" if binding else "") + suffix, horizon=horizon)
+    return PlanResult(PlanStatus.SOLVER_FAILED, reason + (f"; {binding}" if binding else "") + suffix, horizon=horizon)
 
 
 def point_times(knots: int, substeps: int) -> np.ndarray:

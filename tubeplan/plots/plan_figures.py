@@ -13,7 +13,7 @@ import numpy as np  # noqa: E402
 from matplotlib.patches import Polygon as PolygonPatch  # noqa: E402
 from shapely.geometry import LineString  # noqa: E402
 
-from tubeplan.planning.scenario import Scenario  # noqa: E402
+from tubeplan.records import PlanRecord  # noqa: E402
 
 
 def _fill(ax, geometry, **style):
@@ -27,9 +27,15 @@ def _fill(ax, geometry, **style):
     return handles
 
 
-def workspace_figure(record: dict[str, Any], ax=None):
-    """Obstacles, their inflation, the nominal path with its position tube, closed-loop runs."""
-    scenario = Scenario.model_validate(record["scenario"])
+def _as_record(record: PlanRecord | dict[str, Any]) -> PlanRecord:
+    return record if isinstance(record, PlanRecord) else PlanRecord.from_data(record)
+
+
+def workspace_figure(record: PlanRecord | dict[str, Any], ax=None):
+    """Obstacles, their inflation, the nominal path with its position tube, closed-loop runs;
+    returns the axes."""
+    record = _as_record(record)
+    scenario = record.scenario
     if ax is None:
         _, ax = plt.subplots(figsize=(6.5, 6.5))
     ws = scenario.workspace
@@ -37,25 +43,25 @@ def workspace_figure(record: dict[str, Any], ax=None):
     ax.set_ylim(*ws.z)
     ax.set_aspect("equal")
     obstacles = scenario.obstacle_union()
-    inflation = record["bounds"].get("inflation", 0.0) if record.get("bounds") else 0.0
+    inflation = float(record.bounds.get("inflation", 0.0))
     if not obstacles.is_empty:
         _fill(ax, obstacles.buffer(inflation), facecolor="#f4c7c3", edgecolor="#d9534f", lw=0.8, ls="--",
               label=f"inflated by {inflation:.2f} m")
         _fill(ax, obstacles, facecolor="#555555", edgecolor="black", lw=0.8, label="obstacles")
-    if record.get("seed_path"):
-        seed = np.asarray(record["seed_path"])
+    if record.seed_path:
+        seed = np.asarray(record.seed_path)
         ax.plot(seed[:, 0], seed[:, 1], color="#999999", lw=1, ls=":", label="OMPL seed")
-    nominal = record.get("nominal")
-    if nominal:
-        x = np.asarray(nominal["x"])
-        tube = record["tubes"]["position"]
+    nominal = record.nominal
+    if nominal is not None:
+        x = np.asarray(nominal.x)
+        tube = record.tubes.position
         band = LineString(x[:, :2]).buffer(tube)
         _fill(ax, band, facecolor="#9ecae1", edgecolor="none", alpha=0.6, label=f"position tube {tube:.2f} m")
         ax.plot(x[:, 0], x[:, 1], color="#08519c", lw=1.5, ls="--", label="nominal")
-    loop = record.get("closed_loop")
-    if loop:
-        for index, (kind, data) in enumerate(loop["kinds"].items()):
-            for run, trajectory in enumerate(data["trajectories"]):
+    loop = record.closed_loop
+    if loop is not None:
+        for index, (kind, data) in enumerate(loop.kinds.items()):
+            for run, trajectory in enumerate(data.trajectories):
                 path = np.asarray(trajectory)
                 ax.plot(path[:, 0], path[:, 1], lw=0.8, color=f"C{index + 1}", alpha=0.8,
                         label=f"closed loop ({kind})" if run == 0 else None)
@@ -63,23 +69,24 @@ def workspace_figure(record: dict[str, Any], ax=None):
     ax.plot(*scenario.goal.position, "*", color="gold", markersize=14, markeredgecolor="black", label="goal")
     ax.set_xlabel("px (m)")
     ax.set_ylabel("pz (m)")
-    ax.set_title(f"{scenario.name}: {record['status']}")
+    ax.set_title(f"{scenario.name}: {record.status.value}")
     ax.legend(loc="upper left", fontsize=7)
     return ax
 
 
-def input_figure(record: dict[str, Any], axes=None):
-    """Nominal inputs over time with the tightened bounds and the input tube."""
-    nominal = record.get("nominal")
+def input_figure(record: PlanRecord | dict[str, Any], axes=None):
+    """Nominal inputs over time with the tightened bounds and the input tube; returns the axes."""
+    record = _as_record(record)
+    nominal = record.nominal
     if axes is None:
         _, axes = plt.subplots(2, 1, figsize=(7, 4.5), sharex=True)
-    if not nominal:
-        axes[0].set_title(f"no trajectory ({record['status']})")
+    if nominal is None:
+        axes[0].set_title(f"no trajectory ({record.status.value})")
         return axes
-    t = np.asarray(nominal["t"])
-    u = np.asarray(nominal["u"])
-    tube = record["tubes"]["input"]
-    bounds = record["bounds"]
+    t = np.asarray(nominal.t)
+    u = np.asarray(nominal.u)
+    tube = record.tubes.input
+    bounds = record.bounds
     for j, ax in enumerate(axes):
         ax.stairs(u[:, j], t, color="#08519c", lw=1.5, label="nominal u*")
         ax.fill_between(t[:-1], u[:, j] - tube, u[:, j] + tube, step="post", color="#9ecae1", alpha=0.6,
@@ -94,7 +101,7 @@ def input_figure(record: dict[str, Any], axes=None):
     return axes
 
 
-def save_plan_figures(record: dict[str, Any], directory) -> list[str]:
+def save_plan_figures(record: PlanRecord | dict[str, Any], directory) -> list[str]:
     """Write workspace.png and inputs.png into ``directory``; returns the paths."""
     from pathlib import Path
 
