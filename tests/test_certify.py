@@ -489,7 +489,7 @@ def test_consistent_sigma_takes_the_tightest_of_domain_error_set_and_inputs():
 def test_counterexample_guided_training_replays_bounded_falsifier_points(tmp_path):
     import torch
 
-    from tubeplan.certify.checkpoint import load_checkpoint, save_checkpoint
+    from tubeplan.files import load_checkpoint, save_checkpoint
     from tubeplan.certify.trainer import TrainConfig, counterexamples, train
 
     config = TrainConfig(samples=512, batch_size=256, epochs=3, mining_samples=0, hidden=[16, 16],

@@ -138,3 +138,20 @@ def load_fit_inputs(config, need_init: bool = True) -> dict[str, Any]:
     if getattr(config, "objective", None) == "distill" and getattr(config, "teacher", None):
         inputs["teacher"] = load_model(config.teacher)
     return inputs
+
+
+def save_checkpoint(path: str | os.PathLike, config, state) -> None:
+    """Write a training checkpoint (``tubeplan.certify.checkpoint.checkpoint_bytes``) atomically."""
+    from tubeplan.certify.checkpoint import checkpoint_bytes
+
+    atomic_write_bytes(path, checkpoint_bytes(config, state))
+
+
+def load_checkpoint(path: str | os.PathLike, config, system=None):
+    """The training state in a checkpoint file; a missing, corrupt or foreign one raises ``ValueError``."""
+    from tubeplan.certify.checkpoint import state_from_checkpoint
+
+    path = Path(path)
+    if not path.is_file():
+        raise ValueError(f"{path}: checkpoint file not found")
+    return state_from_checkpoint(path.read_bytes(), config, system, source=str(path))

@@ -20,7 +20,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from tubeplan.certify.falsifier import FalsifierSettings
-from tubeplan.certify.model_file import LearnedModel, RCCMModel
+from tubeplan.certify.models import LearnedModel, RCCMModel
 from tubeplan.certify.rccm import RCCMConfig
 from tubeplan.certify.trainer import TrainConfig, TrainingState, train, training_rate
 from tubeplan.systems import ControlAffineSystem

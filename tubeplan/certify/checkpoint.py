@@ -1,18 +1,19 @@
-"""Training checkpoints: plain tensors and JSON-able values, loaded with weights_only=True."""
+"""Training checkpoints as bytes: plain tensors and JSON-able values, read with
+weights_only=True.  The files they go to are written and read by ``tubeplan.files``
+(``save_checkpoint`` / ``load_checkpoint``)."""
 
 from __future__ import annotations
 
 import io
-from pathlib import Path
 
 import torch
 
 from tubeplan.certify.trainer import TrainConfig, TrainingState, build_state
 from tubeplan.certify.tubes import Samples
-from tubeplan.files import atomic_write_bytes
 
 
-def save_checkpoint(path: str | Path, config: TrainConfig, state: TrainingState) -> None:
+def checkpoint_bytes(config: TrainConfig, state: TrainingState) -> bytes:
+    """The training state (networks, optimiser, multipliers, replay buffer, history) as bytes."""
     payload = {
         "config": config.model_dump(),
         "epoch": state.epoch,
@@ -28,16 +29,18 @@ def save_checkpoint(path: str | Path, config: TrainConfig, state: TrainingState)
     }
     buffer = io.BytesIO()
     torch.save(payload, buffer)
-    atomic_write_bytes(path, buffer.getvalue())
+    return buffer.getvalue()
 
 
-def load_checkpoint(path: str | Path, config: TrainConfig, system=None) -> TrainingState:
+def state_from_checkpoint(data: bytes, config: TrainConfig, system=None, source: str = "checkpoint") -> TrainingState:
+    """The training state of :func:`checkpoint_bytes`; bytes that are not a checkpoint, or one
+    written with another config (epochs aside), raise ``ValueError`` naming ``source``."""
     try:
-        payload = torch.load(path, weights_only=True)
+        payload = torch.load(io.BytesIO(data), weights_only=True)
     except Exception as error:  # torch raises several types for corrupt files
-        raise ValueError(f"{path}: not a readable checkpoint ({error})") from None
+        raise ValueError(f"{source}: not a readable checkpoint ({error})") from None
     if payload["config"] != config.model_dump() | {"epochs": payload["config"]["epochs"]}:
-        raise ValueError(f"{path}: checkpoint was written with another training config")
+        raise ValueError(f"{source}: checkpoint was written with another training config")
     state = build_state(config, config.build_system(system))
     state.metric.load_state_dict(payload["metric"])
     state.controller.load_state_dict(payload["controller"])

@@ -1,4 +1,6 @@
-"""Model files: safetensors (no code runs on load) with a JSON metadata record.
+"""Model files: safetensors (no code runs on load) with a JSON metadata record.  This module
+is the edge where models meet files; the models themselves are :mod:`tubeplan.certify.models`
+(re-exported here, so ``from tubeplan.certify.model_file import LearnedModel`` keeps working).
 
 The record ("tubeplan" key) holds: format, system, sets, lam, sigma, w_lb, network sizes, the
 tubes per output, the verification report, the training config, seed, history and provenance.
@@ -6,185 +8,27 @@ tubes per output, the verification report, the training config, seed, history an
 
 from __future__ import annotations
 
-import hashlib
 import json
-from collections.abc import Callable
-from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, ClassVar, Protocol, runtime_checkable
 
-import numpy as np
-import torch
 from safetensors import SafetensorError
 from safetensors.torch import load as load_tensors
 from safetensors.torch import save as save_tensors
 
-from tubeplan.certify.geodesic import GeodesicController
+from tubeplan.certify.models import LearnedModel, Model, NumpyController, RCCMModel, tensors_digest
 from tubeplan.certify.networks import DualMetric, TrackingController
-from tubeplan.certify.polynomial import DifferentialGainController, PolynomialBasis, PolynomialMetric
+from tubeplan.certify.polynomial import PolynomialBasis, PolynomialMetric
 from tubeplan.files import atomic_write_bytes
-from tubeplan.records import ModelRecord, VerificationReport
 from tubeplan.systems.base import ControlAffineSystem
 
 FORMAT = "tubeplan-model/1"
 
+__all__ = ["FORMAT", "LearnedModel", "Model", "ModelFileError", "NumpyController", "RCCMModel", "load_model",
+           "save_model", "tensors_digest"]
+
 
 class ModelFileError(ValueError):
     """A model file that is missing, truncated, foreign or inconsistent."""
-
-
-def tensors_digest(tensors: dict[str, torch.Tensor]) -> str:
-    """SHA-256 of the named tensors exactly as stored: names, dtypes, shapes and bytes, in name
-    order.  A tube is a property of exact weights; this is what a verification is bound to."""
-    digest = hashlib.sha256()
-    for name in sorted(tensors):
-        tensor = tensors[name].detach().contiguous().cpu()
-        digest.update(f"{name}|{tensor.dtype}|{tuple(tensor.shape)}|".encode())
-        digest.update(tensor.numpy().tobytes())
-    return digest.hexdigest()
-
-
-@runtime_checkable
-class Model(Protocol):
-    """What the verifier, the planner, the simulator and the attack read from a model, whichever
-    kind it is: the system (over its certified domain), the certified rate and disturbance bound,
-    the recorded tubes and record, the metric W(x), the batched torch controller, a fast numpy
-    controller for control loops, and ``gain``: the explicit differential gain K(x) of an
-    RCCM-P model, or None where the gain is the controller's Jacobian (learned models)."""
-
-    system: ControlAffineSystem
-    lam: float
-    sigma: float
-    record: dict[str, Any]
-    tensors_sha256: str | None
-    gain: Callable[[torch.Tensor], torch.Tensor] | None
-
-    @property
-    def tubes(self) -> dict[str, dict[str, Any]]: ...
-
-    @property
-    def metadata(self) -> ModelRecord: ...
-
-    @property
-    def verification(self) -> VerificationReport | None: ...
-
-    def W(self, x: torch.Tensor) -> torch.Tensor: ...
-
-    def u(self, x: torch.Tensor, x_ref: torch.Tensor, u_ref: torch.Tensor) -> torch.Tensor: ...
-
-    def numpy_controller(self) -> Callable[[np.ndarray, np.ndarray, np.ndarray], np.ndarray]: ...
-
-
-@dataclass
-class LearnedModel:
-    """A trained controller and dual metric with their certificate.
-
-    ``controller(x, x_ref, u_ref)`` and ``metric(x)`` are batched torch callables;
-    :meth:`numpy_controller` is the fast path for control loops.
-    """
-
-    system: ControlAffineSystem
-    metric: DualMetric
-    controller: TrackingController
-    lam: float
-    sigma: float
-    w_lb: float
-    record: dict[str, Any] = field(default_factory=dict)
-    tensors_sha256: str | None = None
-    """The digest of the tensors as loaded (None for a model built in memory)."""
-    gain: ClassVar[None] = None
-    """No explicit differential gain: the certificate uses the controller's Jacobian."""
-
-    @property
-    def tubes(self) -> dict[str, dict[str, Any]]:
-        """Verified tubes per output name (alpha, radius = alpha sigma, violation fractions)."""
-        return self.record.get("tubes", {})
-
-    @property
-    def metadata(self) -> ModelRecord:
-        """The record as a typed value (a parse of ``record``, which stays the stored form)."""
-        return ModelRecord.from_data({"system": self.system.name} | self.record)
-
-    @property
-    def verification(self) -> VerificationReport | None:
-        """The recorded verification, typed (None for a model never verified)."""
-        return self.metadata.verification
-
-    def W(self, x: torch.Tensor) -> torch.Tensor:
-        return self.metric(x)
-
-    def u(self, x: torch.Tensor, x_ref: torch.Tensor, u_ref: torch.Tensor) -> torch.Tensor:
-        return self.controller(x, x_ref, u_ref)
-
-    def numpy_controller(self) -> NumpyController:
-        return NumpyController.from_module(self.controller)
-
-
-def _mlp_layers(sequential: torch.nn.Sequential) -> list[tuple[np.ndarray, np.ndarray]]:
-    return [(m.weight.detach().double().numpy().copy(), m.bias.detach().double().numpy().copy())
-            for m in sequential if isinstance(m, torch.nn.Linear)]
-
-
-@dataclass
-class NumpyController:
-    """The tracking controller in numpy (float64, tanh MLPs): (batch, n) or (n,) arrays."""
-
-    state_index: np.ndarray
-    phi1: list[tuple[np.ndarray, np.ndarray]]
-    phi2: list[tuple[np.ndarray, np.ndarray]]
-    n: int
-    m: int
-    width: int
-
-    @classmethod
-    def from_module(cls, module: TrackingController) -> NumpyController:
-        return cls(module.state_index.numpy().copy(), _mlp_layers(module.phi1), _mlp_layers(module.phi2),
-                   module.n, module.m, module.width)
-
-    def __post_init__(self) -> None:
-        # phi1 and phi2 read the same features: their first layers are fused into one product;
-        # the later layers stay separate (a block-diagonal product costs more than two halves).
-        first = np.vstack([self.phi1[0][0], self.phi2[0][0]])  # (2H, k + n) on [x[state_index], e]
-        # Read [x, e] directly: zero rows for the states the networks ignore (no gather per call).
-        full = np.zeros((2 * self.n, first.shape[0]))
-        full[self.state_index] = first[:, : len(self.state_index)].T
-        full[self.n:] = first[:, len(self.state_index):].T
-        self._first_t = full
-        self._first_b = np.concatenate([self.phi1[0][1], self.phi2[0][1]])
-        self._hidden = self.phi1[0][0].shape[0]
-        self._rest1 = [(np.ascontiguousarray(w.T), b) for w, b in self.phi1[1:]]
-        self._rest2 = [(np.ascontiguousarray(w.T), b) for w, b in self.phi2[1:]]
-
-    @staticmethod
-    def _tail(h, layers):
-        for weight_t, bias in layers[:-1]:
-            h = np.tanh(h @ weight_t + bias)
-        weight_t, bias = layers[-1]
-        return h @ weight_t + bias
-
-    def _one_state(self, x: np.ndarray, x_ref: np.ndarray, u_ref: np.ndarray) -> np.ndarray:
-        # The per-call overhead of numpy dominates at this size: no ellipsis reshapes, no
-        # batch bookkeeping, just the matrix-vector products.
-        error = x - x_ref
-        h = np.tanh(np.concatenate((x, error)) @ self._first_t + self._first_b)
-        h1, h2 = h[: self._hidden], h[self._hidden:]
-        for weight_t, bias in self._rest1[:-1]:
-            h1 = np.tanh(h1 @ weight_t + bias)
-        for weight_t, bias in self._rest2[:-1]:
-            h2 = np.tanh(h2 @ weight_t + bias)
-        phi1 = (h1 @ self._rest1[-1][0] + self._rest1[-1][1]).reshape(self.width, self.n)
-        phi2 = (h2 @ self._rest2[-1][0] + self._rest2[-1][1]).reshape(self.m, self.width)
-        return u_ref + phi2 @ np.tanh(phi1 @ error)
-
-    def __call__(self, x: np.ndarray, x_ref: np.ndarray, u_ref: np.ndarray) -> np.ndarray:
-        if x.ndim == 1 and x_ref.ndim == 1:
-            return self._one_state(x, x_ref, u_ref)
-        error = x - x_ref
-        h = np.tanh(np.concatenate([x, error], axis=-1) @ self._first_t + self._first_b)
-        batch = x.shape[:-1]
-        phi1 = self._tail(h[..., : self._hidden], self._rest1).reshape(*batch, self.width, self.n)
-        phi2 = self._tail(h[..., self._hidden:], self._rest2).reshape(*batch, self.m, self.width)
-        return u_ref + (phi2 @ np.tanh(phi1 @ error[..., None]))[..., 0]
 
 
 def save_model(path: str | Path, model: LearnedModel | RCCMModel) -> None:
@@ -269,55 +113,3 @@ def _load_rccm(path: Path, system: ControlAffineSystem, tensors: dict, record: d
     return RCCMModel(system, PolynomialMetric(basis, W.double(), Y.double()), record["lam"], record["sigma"],
                      record["w_lb"], record)
 
-
-@dataclass
-class RCCMModel:
-    """An RCCM-P model: polynomial dual metric W(x) and gain K(x) = Y(x) W(x)^-1 found by the SDP
-    of :mod:`tubeplan.certify.rccm`, and the online geodesic controller.
-
-    ``u(x, x_ref, u_ref)`` and :meth:`numpy_controller` solve the geodesic problem (CasADi/Ipopt)
-    at every call; ``controller`` is the first-order form u* + K(x)(x - x*) that the verifier
-    uses only through its gain.
-    """
-
-    system: ControlAffineSystem
-    metric: PolynomialMetric
-    lam: float
-    sigma: float
-    w_lb: float
-    record: dict[str, Any] = field(default_factory=dict)
-    tensors_sha256: str | None = None
-
-    def __post_init__(self) -> None:
-        self.controller = DifferentialGainController(self.metric)
-
-    @property
-    def tubes(self) -> dict[str, dict[str, Any]]:
-        return self.record.get("tubes", {})
-
-    @property
-    def metadata(self) -> ModelRecord:
-        """The record as a typed value (a parse of ``record``, which stays the stored form)."""
-        return ModelRecord.from_data({"system": self.system.name} | self.record)
-
-    @property
-    def verification(self) -> VerificationReport | None:
-        """The recorded verification, typed (None for a model never verified)."""
-        return self.metadata.verification
-
-    def gain(self, x: torch.Tensor) -> torch.Tensor:
-        """K(x) = Y(x) W(x)^-1, (..., n) -> (..., m, n)."""
-        return self.metric.gain(x)
-
-    def W(self, x: torch.Tensor) -> torch.Tensor:
-        return self.metric(x)
-
-    def numpy_controller(self, **options) -> GeodesicController:
-        """A fresh geodesic controller (it keeps warm starts per batch row)."""
-        return GeodesicController(self.system, self.metric.basis, self.metric.W_coefficients.numpy(),
-                                  self.metric.Y_coefficients.numpy(), **options)
-
-    def u(self, x: torch.Tensor, x_ref: torch.Tensor, u_ref: torch.Tensor) -> torch.Tensor:
-        law = self.numpy_controller()
-        return torch.as_tensor(law(x.detach().double().numpy(), x_ref.detach().double().numpy(),
-                                   u_ref.detach().double().numpy()))

@@ -48,7 +48,7 @@ def _require(module: str):
 
 
 def _check_exportable(model) -> None:
-    from tubeplan.certify.model_file import RCCMModel
+    from tubeplan.certify.models import RCCMModel
     from tubeplan.certify.networks import TrackingController
 
     if not isinstance(model, RCCMModel) and not isinstance(getattr(model, "controller", None), TrackingController):

@@ -43,7 +43,7 @@ from tubeplan.systems.base import ControlAffineSystem
 from tubeplan.systems.sets import set_names, with_sets
 
 if TYPE_CHECKING:
-    from tubeplan.certify.model_file import RCCMModel
+    from tubeplan.certify.models import RCCMModel
 
 
 class TrainConfig(BaseModel):

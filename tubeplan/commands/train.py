@@ -103,7 +103,7 @@ def _train_stage(config, settings, out: Path, checkpoint: Path, resume: bool):
     import torch
     from tqdm import tqdm
 
-    from tubeplan.certify.checkpoint import load_checkpoint, save_checkpoint
+    from tubeplan.files import load_checkpoint, save_checkpoint
     from tubeplan.certify.model_file import save_model
     from tubeplan.files import load_fit_inputs, load_system
     from tubeplan.fitting import fit
