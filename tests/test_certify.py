@@ -489,8 +489,8 @@ def test_consistent_sigma_takes_the_tightest_of_domain_error_set_and_inputs():
 def test_counterexample_guided_training_replays_bounded_falsifier_points(tmp_path):
     import torch
 
-    from tubeplan.files import load_checkpoint, save_checkpoint
     from tubeplan.certify.trainer import TrainConfig, counterexamples, train
+    from tubeplan.files import load_checkpoint, save_checkpoint
 
     config = TrainConfig(samples=512, batch_size=256, epochs=3, mining_samples=0, hidden=[16, 16],
                          falsifier_starts=48, falsifier_iters=3, replay_size=100, boundary_fraction=0.3, seed=1)
