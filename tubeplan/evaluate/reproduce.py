@@ -778,7 +778,7 @@ def planning_row(scenario, source: str, model, entry: ModelEntry, closed_loop: b
     loop = plan.get("closed_loop") or {}
     kinds = loop.get("kinds") or {}
     if kinds:
-        row.closed_loop_runs = int(sum(int(k.get("runs", 0)) for k in kinds.values()))
+        row.closed_loop_runs = int(loop.get("runs_per_kind", 0)) * len(kinds)
         row.max_position_deviation = _finite(max(k["max_position_deviation"] for k in kinds.values()))
         row.tube_exits = int(sum(k["position_tube_exits"] + k["input_tube_exits"] for k in kinds.values()))
         row.collisions = int(loop.get("collisions", 0))
@@ -846,6 +846,12 @@ def unreproduced_claims(table: Table2 | None, tubes: TubeFigure | None, timing: 
                "points, not a proof over the continuum",
         source="each model file's recorded verification (budget0, falsifier)"))
     if table is not None:
+        anchor = table.cell("pvtol", "nnrccm")
+        protocol = ""
+        if anchor is not None and anchor.mean is not None and anchor.paper_mean is not None and \
+                abs(anchor.mean - anchor.paper_mean) <= tolerance * anchor.paper_mean:
+            protocol = (f"; the same protocol gives the paper's PVTOL NN-RCCM-P figure ({anchor.mean:.3g} against "
+                        f"{anchor.paper_mean:g}), so the gap is in the trained model, not the protocol")
         for row in table.rows:
             if not row.primary or row.paper_mean is None:
                 continue
@@ -860,8 +866,8 @@ def unreproduced_claims(table: Table2 | None, tubes: TubeFigure | None, timing: 
                     claim=f"Table 2, {PAPER_SYSTEMS.get(row.system, row.system)} {row.label}", paper=paper,
                     tubeplan=f"{row.mean:.3g} +- {row.std:.2g} ({row.runs} runs, {row.model})",
                     verdict="not reproduced",
-                    reason="tubeplan's model tracks worse than the paper's (more than 10% above it); closing it "
-                           "is issue 14 item 2" + (f"; {row.note}" if row.note else ""),
+                    reason="tubeplan's model tracks worse than the paper's (more than 10% above it)"
+                           + protocol + "; closing it is issue 14 item 2" + (f"; {row.note}" if row.note else ""),
                     source="table2.json"))
         for system, method in (("neural_lander", "nnrccm"), ("neural_lander", "nnccm")):
             cell = table.cell(system, method)
@@ -993,6 +999,22 @@ def recipe_order(recipes: dict[str, Any]) -> list[str]:
     return order
 
 
+def _sample_epochs(recipe: Any) -> int:
+    """Training samples times epochs over a recipe's learned stages (TrainConfig's defaults where a
+    stage names neither)."""
+    from tubeplan.certify.trainer import TrainConfig
+
+    fields = TrainConfig.model_fields
+    default_samples, default_epochs = int(fields["samples"].default), int(fields["epochs"].default)
+    total = 0
+    for stage in recipe.stages:
+        settings = stage.settings()
+        if settings.get("method") == "rccm":
+            continue
+        total += int(settings.get("epochs", default_epochs)) * int(settings.get("samples", default_samples))
+    return total
+
+
 def full_run_estimate(recipes: dict[str, Any], records: dict[str, dict[str, Any]],
                       geodesic_rows: int = 0, geodesic_seconds_per_run: float | None = None,
                       runs: int = 100) -> FullRunEstimate:
@@ -1000,12 +1022,18 @@ def full_run_estimate(recipes: dict[str, Any], records: dict[str, dict[str, Any]
     recipes = recipes_by_name(recipes)
     rows, unknown = [], []
     total = 0.0
+    # seconds per training sample-epoch of the documented learned recipes, per system and overall:
+    # the fallback for a recipe with no recorded or documented time (labelled so)
+    rates: dict[str, list[float]] = {}
+    for name, (seconds, _) in DOCUMENTED_TRAINING_S.items():
+        if name in recipes and _sample_epochs(recipes[name]) > 0:
+            rates.setdefault(recipes[name].system, []).append(seconds / _sample_epochs(recipes[name]))
+    every_rate = [r for values in rates.values() for r in values]
     for name in recipe_order(recipes):
         recipe = recipes[name]
         model_name = Path(recipe.model).stem
         record = records.get(model_name) or {}
-        sample_epochs = sum(int(s.settings().get("epochs", 0) or 0) * int(s.settings().get("samples", 130_000) or 0)
-                            for s in recipe.stages if s.settings().get("method") != "rccm")
+        sample_epochs = _sample_epochs(recipe)
         training: float | None = None
         basis = ""
         sdp = record.get("sdp") or {}
@@ -1019,7 +1047,13 @@ def full_run_estimate(recipes: dict[str, Any], records: dict[str, dict[str, Any]
         continuum = verification.get("continuum") or {}
         if continuum.get("seconds") is not None and verify_s is not None:
             verify_s += float(continuum["seconds"])
-        if training is None:
+        if training is None and sample_epochs > 0 and (rates.get(recipe.system) or every_rate):
+            rate = float(np.median(rates.get(recipe.system) or every_rate))
+            training = rate * sample_epochs
+            basis = (f"no recorded or documented time: {sample_epochs:,} sample-epochs at the median rate of the "
+                     f"documented {recipe.system if recipe.system in rates else 'learned'} recipes")
+            total += training
+        elif training is None:
             unknown.append(name)
             basis = "no recorded or documented training time"
         else:
