@@ -2,12 +2,23 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import pytest
 import torch
 
 from tubeplan.certify.model_file import LearnedModel, save_model
 from tubeplan.certify.networks import DualMetric, TrackingController
 from tubeplan.systems import get_system
+
+REPOSITORY = Path(__file__).resolve().parents[1]
+
+
+@pytest.fixture(autouse=True)
+def _run_from_the_repository_root(monkeypatch):
+    """Shipped files are named as users name them (models/..., scenarios/...), relative to the
+    repository: every test runs from its root, whatever folder pytest was started in."""
+    monkeypatch.chdir(REPOSITORY)
 
 
 @pytest.fixture(scope="session")

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -31,7 +32,7 @@ from tubeplan.certify.rccm import GridPoints, _c1_data, _symmetric_basis
 from tubeplan.systems import get_system
 
 PVTOL = get_system("pvtol")
-SHIPPED = "models/pvtol_rccm_p.safetensors"
+SHIPPED = str(Path(__file__).resolve().parents[1] / "models" / "pvtol_rccm_p.safetensors")
 
 
 @pytest.fixture(scope="module")
