@@ -131,6 +131,16 @@ def test_claims_keep_what_is_not_reproduced_with_the_reason():
     checkpoint = by_claim["PVTOL NN-RCCM-P position tube 0.788 (the paper's public code checkpoint)"]
     assert checkpoint.verdict == "not reproduced" and "96%" in checkpoint.reason
     assert checkpoint.tubeplan.startswith("0.5 (pvtol_nnrccm_p_position: 1% statistical")
+    above.tube_radii, above.tube_exits = {"position": 0.9}, {"position": 1}
+    planning = rp.PlanningFigure(scenario_file="s.yaml", scenario={}, sigma=1.0, rows=[
+        rp.PlanningRow(label="NN-CCM (CCM tube for all states)", model="c", tube_kind="-", position_tube=19.9,
+                       status="goal_unsafe", reason="goal inside", certificate="-"),
+        rp.PlanningRow(label="NN-RCCM-P (position tube)", model="n", tube_kind="-", position_tube=0.65,
+                       status="solved", reason=None, certificate="-", tube_exits=0, closed_loop_runs=8)])
+    by_claim = {c.claim: c for c in rp.unreproduced_claims(table, None, [], [], entries, planning=planning)}
+    assert by_claim["the tracking error stays inside the tubes"].verdict == "not reproduced"
+    assert by_claim["PVTOL planning: NN-CCM's tube makes the goal unsafe, NN-RCCM-P plans and flies"].verdict == \
+        "reproduced"
 
 
 def test_full_run_estimate_orders_recipes_and_uses_recorded_times():

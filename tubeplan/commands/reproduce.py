@@ -387,7 +387,7 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
             "Fig. 7: NN-CCM's goal unsafe, NN-RCCM-P plans and flies"))
         seconds["planning"] = time.perf_counter() - started
 
-    claims = rp.unreproduced_claims(table, tubes, timings, violations, entries)
+    claims = rp.unreproduced_claims(table, tubes, timings, violations, entries, planning=planning, records=records)
     atomic_write_json(out / "claims.json", [c.to_json() for c in claims])
     estimate = rp.full_run_estimate({n: r for n, r in recipes.items() if r.system in systems}, shipped_records,
                                     geodesic_rows=sum(1 for e in shipped_entries if e.method == "rccm"),

@@ -815,7 +815,8 @@ def _fmt(value: float | None, digits: int = 3) -> str:
 
 def unreproduced_claims(table: Table2 | None, tubes: TubeFigure | None, timing: list[ControllerTiming],
                         violations: list[ViolationRecord], entries: list[ModelEntry],
-                        tolerance: float = 0.10) -> list[Claim]:
+                        tolerance: float = 0.10, planning: PlanningFigure | None = None,
+                        records: dict[str, dict[str, Any]] | None = None) -> list[Claim]:
     """The paper's claims beside tubeplan's measurements (from the records made in this run and
     the model files' recorded verification); the ones tubeplan does not reproduce stay, as
     measured, with the reason."""
@@ -909,6 +910,71 @@ def unreproduced_claims(table: Table2 | None, tubes: TubeFigure | None, timing: 
             reason="measured on a shared 2-core machine (noisy); the numpy controller is tubeplan's fast path, "
                    "the torch one is closest to the paper's implementation",
             source="controller_time.json"))
+    records = records or {}
+    for system in sorted({e.system for e in entries}):
+        nn, ccm = primary.get((system, "nnrccm")), primary.get((system, "nnccm"))
+        if nn is None or ccm is None:
+            continue
+        ccm_tube = _finite(((((records.get(ccm.name) or {}).get("verification") or {}).get("ccm") or {})
+                            .get("tubes") or {}).get(str(float(ccm.tube_budget or 0.01)), {}).get("tube_all_states"))
+        if nn.position_tube is not None and ccm_tube is not None:
+            claims.append(Claim(
+                claim=f"{system}: NN-RCCM-P's position tube much smaller than NN-CCM's tube",
+                paper="much smaller (its Fig. 3)",
+                tubeplan=f"{_fmt(nn.position_tube)} ({nn.name}, {budget_label(nn.tube_budget)}) against NN-CCM's CCM "
+                         f"tube for all states {_fmt(ccm_tube)} ({ccm.name}, {budget_label(ccm.tube_budget)})",
+                verdict="reproduced" if nn.position_tube < ccm_tube else "not reproduced",
+                reason="both from the recorded verification; neither is a budget-0 certificate unless it says so",
+                source="the model files' recorded verification"))
+        if ccm.input_tube is not None:
+            claims.append(Claim(
+                claim=f"{system}: NN-CCM cannot provide control (input) tubes",
+                paper="no input tube for NN-CCM",
+                tubeplan=f"tubeplan's RCCM verifier on NN-CCM's networks: input tube {_fmt(ccm.input_tube)}, position "
+                         f"{_fmt(ccm.position_tube)} ({budget_label(ccm.tube_budget)})",
+                verdict="not reproduced",
+                reason="the verifier computes tubes for any metric and controller pair (the L-infinity gain of the "
+                       "closed loop), whichever method trained them; NN-CCM's are large, not absent",
+                source="the model file's recorded verification"))
+        by_model = {v.model: v for v in violations}
+        v_nn, v_ccm = by_model.get(nn.name), by_model.get(ccm.name)
+        if v_nn is not None and v_ccm is not None and v_nn.test_q_indefinite is not None and \
+                v_ccm.test_q_indefinite is not None:
+            low, high = sorted([v_nn.test_q_indefinite, v_ccm.test_q_indefinite])
+            same = high <= 3 * low or high < 1e-4
+            claims.append(Claim(
+                claim=f"{system}: NN-RCCM-P breaches its inequalities about as often as NN-CCM",
+                paper="almost the same frequency of certificate breaches (its Fig. 6)",
+                tubeplan=f"Q not negative definite at {100 * v_nn.test_q_indefinite:.3g}% ({nn.name}) and "
+                         f"{100 * v_ccm.test_q_indefinite:.3g}% ({ccm.name}) of the fresh uniform samples",
+                verdict="reproduced" if same else "not reproduced",
+                reason="the same verifier on both; 'about the same' read as within a factor 3, or both below 0.01%",
+                source="violations.json"))
+    if table is not None:
+        inside = [r for r in table.rows if r.mean is not None and r.tube_radii]
+        exits = sum(sum(r.tube_exits.values()) for r in inside)
+        if inside:
+            claims.append(Claim(
+                claim="the tracking error stays inside the tubes",
+                paper="within the pre-computed bounds",
+                tubeplan=f"{exits} tube exits over {sum(r.runs for r in inside)} runs of {len(inside)} models",
+                verdict="reproduced" if exits == 0 else "not reproduced",
+                reason="the recorded position and input tubes (with their budgets) against every run's largest "
+                       "deviation", source="table2.json (tube_exits)"))
+    if planning is not None:
+        ccm_rows = [r for r in planning.rows if r.label.startswith("NN-CCM (CCM tube")]
+        nn_rows = [r for r in planning.rows if r.label.startswith("NN-RCCM-P")]
+        if ccm_rows and nn_rows:
+            ok = ccm_rows[0].status == "goal_unsafe" and nn_rows[0].status == "solved" and not nn_rows[0].tube_exits
+            claims.append(Claim(
+                claim="PVTOL planning: NN-CCM's tube makes the goal unsafe, NN-RCCM-P plans and flies",
+                paper="its Fig. 7",
+                tubeplan=f"NN-CCM ({_fmt(ccm_rows[0].position_tube)}): {ccm_rows[0].status}; NN-RCCM-P "
+                         f"({_fmt(nn_rows[0].position_tube)}, {nn_rows[0].model}): {nn_rows[0].status}, "
+                         f"{nn_rows[0].closed_loop_runs} closed-loop runs, {nn_rows[0].tube_exits} tube exits",
+                verdict="reproduced" if ok else "not reproduced",
+                reason="NN-RCCM-P's tubes here are statistical (1%), not a budget-0 certificate; the plan says "
+                       "'not certified'", source="motion_planning.json"))
     rccm = primary.get(("pvtol", "rccm"))
     if rccm is not None:
         claims.append(Claim(
