@@ -222,3 +222,18 @@ def test_reproduce_command_writes_every_file_and_a_none_row_for_a_missing_model(
     assert "Table 2: total position tracking error" in printed
     sweeps = rp.TubeFigure.from_json(json.loads((out / "tubes.json").read_text())).sweeps
     assert [s.quantity for s in sweeps] == ["position", "input"] and sweeps[0].samples == 300
+
+
+def test_full_run_rewrites_recipes_to_start_from_the_retrained_models(tmp_path):
+    import yaml
+
+    from tubeplan.commands.reproduce import retrain_recipe
+
+    recipes = rp.recipes_by_name(load_recipes(PROJECT_ROOT / "recipes", PROJECT_ROOT))
+    produced = {recipe.model.split("/")[-1] for recipe in recipes.values()}
+    data = yaml.safe_load((PROJECT_ROOT / "recipes" / "pvtol_nnrccm_p.yaml").read_text())
+    rewritten = retrain_recipe(data, tmp_path, produced)
+    assert rewritten["model"] == str(tmp_path.resolve() / "pvtol_nnrccm_p.safetensors")
+    assert rewritten["stages"][0]["init_from"] == str(tmp_path.resolve() / "pvtol_nnccm.safetensors")
+    assert data["stages"][0]["init_from"] == "models/pvtol_nnccm.safetensors"  # the input is not changed
+    assert all(stage.get("init_from", "previous") == "previous" for stage in rewritten["stages"][1:])

@@ -90,10 +90,27 @@ def _load(entry, cache: dict[str, Any]):
     return cache[entry.name]
 
 
-def _retrain(out: Path, systems: list[str], recipes: dict[str, Any], root: Path) -> dict[str, Any]:
-    """Every recipe of ``systems`` retrained into out/models (in dependency order), each a
-    ``tubeplan train --recipe`` subprocess logged to out/logs; returns per recipe its return
-    code, seconds and log."""
+def retrain_recipe(data: dict[str, Any], models_dir: Path, produced: set[str]) -> dict[str, Any]:
+    """A recipe (parsed YAML) rewritten for the full run: its model written into ``models_dir``, and
+    every stage's ``init_from`` / ``teacher`` naming a model another recipe makes (a file name in
+    ``produced``) pointed at the retrained one in ``models_dir``.  Returns a new mapping."""
+    import copy
+
+    data = copy.deepcopy(data)
+    data["model"] = str((models_dir / Path(str(data["model"])).name).resolve())
+    for stage in data.get("stages", []):
+        for key in ("init_from", "teacher"):
+            value = stage.get(key)
+            if value and value != "previous" and Path(str(value)).name in produced:
+                stage[key] = str((models_dir / Path(str(value)).name).resolve())
+    return data
+
+
+def _retrain(out: Path, systems: list[str], recipes: dict[str, Any], root: Path,
+             only: list[str] | None = None) -> dict[str, Any]:
+    """Every recipe of ``systems`` (or the ones named in ``only``) retrained into out/models (in
+    dependency order), each a ``tubeplan train --recipe`` subprocess logged to out/logs; returns per
+    recipe its return code, seconds and log."""
     import yaml
 
     from tubeplan.evaluate.reproduce import recipe_order
@@ -106,16 +123,10 @@ def _retrain(out: Path, systems: list[str], recipes: dict[str, Any], root: Path)
     results: dict[str, Any] = {}
     for name in recipe_order(recipes):
         recipe = recipes[name]
-        if recipe.system not in systems:
+        if recipe.system not in systems or (only and name not in only):
             continue
-        data = yaml.safe_load((root / "recipes" / f"{name}.yaml").read_text())
-        target = models_dir / Path(recipe.model).name
-        data["model"] = str(target.resolve())
-        for stage in data.get("stages", []):
-            for key in ("init_from", "teacher"):
-                value = stage.get(key)
-                if value and value != "previous" and Path(str(value)).name in produced:
-                    stage[key] = str((models_dir / Path(str(value)).name).resolve())
+        data = retrain_recipe(yaml.safe_load((root / "recipes" / f"{name}.yaml").read_text()), models_dir, produced)
+        target = Path(data["model"])
         path = recipe_dir / f"{name}.yaml"
         atomic_write_text(path, yaml.safe_dump(data, sort_keys=False))
         log = logs / f"train_{name}.log"
@@ -183,7 +194,10 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
             return 0
     if not args.quick and not args.models_dir:
         _say(f"retraining every recipe of {', '.join(systems)} into {models_dir} (the full run)")
-        training = _retrain(out, systems, recipes, PROJECT_ROOT)
+        unknown_recipes = sorted(set(args.recipes or ()) - set(recipes))
+        if unknown_recipes:
+            raise CommandError(f"--recipes: no recipe named {', '.join(unknown_recipes)} in recipes/")
+        training = _retrain(out, systems, recipes, PROJECT_ROOT, args.recipes)
         atomic_write_json(out / "training.json", training)
         failed = [n for n, t in training.items() if t["returncode"] != 0]
         if failed:
@@ -436,6 +450,8 @@ def register(commands: argparse._SubParsersAction) -> None:
     parser.add_argument("--planning-runs", type=int,
                         help="closed-loop runs per disturbance kind of the planning figure (default 2 with --quick, "
                              "else the scenario's)")
+    parser.add_argument("--recipes", nargs="+", metavar="NAME",
+                        help="full run: retrain only these recipes (names in recipes/, e.g. pvtol_rccm_p)")
     parser.add_argument("--models-dir", help="evaluate the model files of this folder instead (no retraining)")
     parser.add_argument("--skip", nargs="+", choices=SECTIONS, help="leave these parts out")
     parser.add_argument("--estimate", action="store_true", help="print the full run's estimated time and exit")
