@@ -85,11 +85,11 @@ def test_matches_the_euler_lagrange_equations(rope):
     for _ in range(3):
         theta, rates, gripper_v = rng.uniform(-0.5, 0.5, 9), rng.uniform(-1, 1, 9), rng.uniform(-0.4, 0.4, 2)
         p, pdot = (np.array(value).ravel() for value in evaluate(theta, rates, gripper_v))
-        x = np.concatenate([[0.1, -0.2], gripper_v, theta, p / R.MOMENTUM_UNIT])
+        x = np.concatenate([[0.1, -0.2], gripper_v, theta, p / R.MOMENTUM_UNITS])
         xdot = rope.f(x)
         assert np.allclose(R.joint_rates(x), rates, atol=1e-10)
         assert np.allclose(xdot[4:13], rates, atol=1e-10)
-        assert np.allclose(xdot[13:] * R.MOMENTUM_UNIT, pdot, atol=1e-10)
+        assert np.allclose(xdot[13:] * R.MOMENTUM_UNITS, pdot, atol=1e-10)
 
 
 def _energy_along(rope, steps=400, dt=0.005):
@@ -111,13 +111,15 @@ def test_energy_decreases_without_input_when_damped(rope):
 
 def test_energy_is_conserved_without_damping(rope, monkeypatch):
     monkeypatch.setattr(R, "_D", 0.0)
-    energies = _energy_along(rope, steps=200, dt=0.002)
-    assert np.ptp(energies) < 1e-6 * max(1.0, abs(energies[0]))
+    energies = _energy_along(rope, steps=400, dt=0.001)
+    # RK4's drift only (it falls as dt^4: 2.4e-5 J at dt 0.002, 1.2e-6 J at 0.001), against the
+    # more than 1e-3 J the damped rope loses in the test above
+    assert np.ptp(energies) < 5e-6
 
 
 def test_free_end_force_enters_the_momenta(rope):
     Bw = rope.Bw(rope.equilibrium_state)
     assert np.allclose(Bw[:13], 0.0)
-    # hanging straight down, a horizontal force F gives every angle's momentum l F (per MOMENTUM_UNIT)
-    assert np.allclose(Bw[13:, 0], R.LENGTH * R.FORCE_BOUND / R.MOMENTUM_UNIT)
+    # hanging straight down, a horizontal force F gives every angle's momentum l F (per MOMENTUM_UNITS)
+    assert np.allclose(Bw[13:, 0], R.LENGTH * R.FORCE_BOUND / R.MOMENTUM_UNITS)
     assert np.allclose(Bw[13:, 1], 0.0)

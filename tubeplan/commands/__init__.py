@@ -20,6 +20,7 @@ COMMAND_MODULES: tuple[str, ...] = (
     "tubeplan.commands.plan",
     "tubeplan.commands.models",
     "tubeplan.commands.reproduce",
+    "tubeplan.commands.rope",
 )
 """Modules (dotted names) whose ``register`` adds commands, in the order ``--help`` lists them."""
 

@@ -24,13 +24,20 @@ def run_tracking_experiment(
     sigma: float = 1.0,
     seed: int = 0,
     model=None,
+    plant=None,
 ) -> dict[str, Any]:
     """Run the experiment and return a JSON-ready report (schema: ``config``, ``summary``,
     ``runs`` with one entry per run, ``provenance``).  With ``model`` (a learned model) its
-    controller is used and the runs are checked against its position and input tubes."""
+    controller is used and the runs are checked against its position and input tubes.
+
+    ``plant``: the system the runs fly on (the references are planned on the model's system);
+    default the system itself, or, for a learned model of a system (one with a ``plant_system``
+    name, such as the learned rope), that true system."""
     if runs < 1:
         raise ValueError(f"runs must be at least 1, got {runs}")
     system = model.system if model is not None else load_system(system_name)
+    if plant is None:
+        plant = load_system(system.plant_system) if getattr(system, "plant_system", None) else system
     nominal = sample_references(system, runs, horizon=horizon, dt=dt, seed=seed)
     tube_radii: dict[str, float] = {}
     if model is not None:
@@ -47,8 +54,8 @@ def run_tracking_experiment(
         law = feedforward_controller
     else:
         raise ValueError(f"unknown controller {controller!r}; known: lqr, open-loop")
-    noise = make_disturbance(disturbance, runs, system.p, sigma, horizon, seed=seed + 1)
-    result = simulate(system, law, nominal, noise, horizon, dt)
+    noise = make_disturbance(disturbance, runs, plant.p, sigma, horizon, seed=seed + 1)
+    result = simulate(system, law, nominal, noise, horizon, dt, plant=plant)
     position = system.output("position")
     tracking = result.tracking_error(position)
     max_position = result.max_deviation(position)
@@ -56,7 +63,7 @@ def run_tracking_experiment(
     inside_domain = result.inside_box(system.X, system.dynamics_states)
     inputs_inside = result.inputs_inside(system.U)
     inside_tubes = result.inside_tubes(system, tube_radii)
-    config = dict(system=system.name, controller=controller, runs=runs, horizon=horizon, dt=dt,
+    config = dict(system=system.name, plant=plant.name, controller=controller, runs=runs, horizon=horizon, dt=dt,
                   disturbance=disturbance, sigma=sigma, seed=seed)
     return {
         "config": config,

@@ -190,8 +190,13 @@ def simulate(
     x0: np.ndarray | None = None,
     runs: int | None = None,
     control_hold: bool | None = None,
+    plant: ControlAffineSystem | None = None,
 ) -> SimulationResult:
     """Simulate ``runs`` closed loops over [0, horizon] with RK4 steps of ``dt``.
+
+    ``plant``: the system the actual state flies on (default ``system``), with the same states and
+    inputs; the nominal is integrated on ``system`` and the disturbance has ``plant.p`` components
+    (a learned model's nominal, flown on the true system it was fitted to).
 
     x0 (n,) or (runs, n) is the actual initial state; it defaults to x*(0).  ``runs`` is
     taken from the batch of x0 or of the nominal when not given.  With ``control_hold`` the
@@ -209,7 +214,11 @@ def simulate(
         if isinstance(nominal, TabulatedNominal) and np.ndim(nominal.x) == 3:
             candidates.append(np.shape(nominal.x)[0])
         runs = next((c for c in candidates if c is not None), 1)
-    n, m, p = system.n, system.m, system.p
+    plant = system if plant is None else plant
+    if (plant.n, plant.m) != (system.n, system.m):
+        raise ValueError(f"plant {plant.name} has {plant.n} states and {plant.m} inputs, the nominal's system "
+                         f"{system.name} {system.n} and {system.m}")
+    n, m, p = system.n, system.m, plant.p
 
     held_input: list[np.ndarray] = []  # the sample of the current step when ``hold`` is set
     if isinstance(nominal, NominalInput):
@@ -250,7 +259,7 @@ def simulate(
         x_ref, x = stacked[0], stacked[1]
         x_ref_t, u_ref_t, u, w = closed_loop(t, x_ref, x)
         ref_rate = system.xdot(x_ref_t, u_ref_t) if integrate_reference else np.zeros_like(x_ref)
-        return np.stack([ref_rate, system.xdot(x, u, w)])
+        return np.stack([ref_rate, plant.xdot(x, u, w)])
 
     steps = t_grid.size
     xs = np.empty((runs, steps, n))

@@ -38,16 +38,27 @@ def _neural_lander(parameters: Parameters | None) -> ControlAffineSystem:
     return NeuralLander(layers_from_tensors(dict(parameters)))
 
 
+def _learned_rope(parameters: Parameters | None) -> ControlAffineSystem:
+    from tubeplan.systems.learned_dynamics import LearnedRope, layers_from_tensors
+
+    assert parameters is not None
+    layers, linear, scale = layers_from_tensors(dict(parameters))
+    return LearnedRope(layers, scale, linear)
+
+
 _FACTORIES: dict[str, Callable[[Parameters | None], ControlAffineSystem]] = {
     "pvtol": lambda parameters: PVTOL(),
     "quadrotor": lambda parameters: Quadrotor(),
     "neural_lander": _neural_lander,
     "two_link_arm": lambda parameters: TwoLinkArm(),
     "rope_true": lambda parameters: Rope(),
+    "rope": _learned_rope,
 }
 SYSTEM_NAMES = tuple(_FACTORIES)
 
-PARAMETER_FILES: dict[str, str] = {"neural_lander": GROUND_EFFECT_FILE}
+ROPE_DYNAMICS_FILE = "rope_dynamics.safetensors"
+
+PARAMETER_FILES: dict[str, str] = {"neural_lander": GROUND_EFFECT_FILE, "rope": ROPE_DYNAMICS_FILE}
 """Systems built from learned parameters, and the file in ``models/`` that holds them.  The core
 never reads it: ``tubeplan.files.load_system`` does, and passes the arrays to :func:`get_system`."""
 

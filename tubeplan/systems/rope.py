@@ -19,8 +19,8 @@ Model (docs/rope.md has the derivation):
 - Disturbance: a force ``F = FORCE_BOUND * w`` on the free end (node 10), ``||w|| <= 1``.
 - States (22): the gripper position ``px, py`` (m, y up) and velocity ``vx, vy`` (m/s), the nine
   free link angles ``th2..th10`` (rad), and their conjugate momenta, scaled:
-  ``L_k = p_k / MOMENTUM_UNIT`` with ``p_k = dLagrangian / d thdot_k`` and
-  ``MOMENTUM_UNIT = LINKS * MASS * LENGTH^2`` (so ``L_k`` is about a sum of link rates, rad/s).
+  ``L_k = p_k / MOMENTUM_UNITS[k]`` with ``p_k = dLagrangian / d thdot_k`` and
+  ``MOMENTUM_UNITS[k] = 5 MASS LENGTH^2 N(k)`` (so that ``L_k`` lies within about +-0.8 in the demonstrations).
 
 In these coordinates (the gripper's kinematics and Hamilton's equations for the angles) the input
 enters only the rows of ``vx, vy``: B is constant, as the certificate's structure wants, and the
@@ -40,23 +40,25 @@ FREE_LINKS = LINKS - 1
 LENGTH = 0.1  # m, each link
 MASS = 0.02  # kg, the point mass at the far end of each link
 GRAVITY = 9.81  # m/s^2
-STIFFNESS = 2e-3  # N m / rad, each joint's bending spring
-DAMPING = 4e-4  # N m s / rad, each joint's damper
+STIFFNESS = 5e-3  # N m / rad, each joint's bending spring
+DAMPING = 1e-3  # N m s / rad, each joint's damper
 FORCE_BOUND = 0.02  # N, the largest force on the free end (||w|| <= 1)
-MOMENTUM_UNIT = LINKS * MASS * LENGTH**2  # kg m^2 / s per unit of L_k
-
 ANGLES = tuple(f"th{k}" for k in range(2, LINKS + 1))
 MOMENTA = tuple(f"L{k}" for k in range(2, LINKS + 1))
 STATE_NAMES = ("px", "py", "vx", "vy", *ANGLES, *MOMENTA)
 NODES_BELOW = tuple(LINKS - k + 1 for k in range(2, LINKS + 1))
 """N(k) for the free links k = 2..10: masses from node k to the free end (9, 8, ..., 1)."""
+MOMENTUM_SCALE = 5.0
+MOMENTUM_UNITS = MOMENTUM_SCALE * MASS * LENGTH**2 * np.array(NODES_BELOW, dtype=float)
+"""kg m^2 / s per unit of L_k: 5 m l^2 N(k), five times the momentum of link k's masses turning at
+1 rad/s (the gripper's velocity dominates the momenta: at 0.5 m/s it alone gives L_k = 1)."""
 
 # Dimensionless coefficients of the scaled equations (all divided by m l^2).
 _G = GRAVITY / LENGTH
 _K = STIFFNESS / (MASS * LENGTH**2)
 _D = DAMPING / (MASS * LENGTH**2)
 _F = FORCE_BOUND / (MASS * LENGTH)
-_S = MOMENTUM_UNIT / (MASS * LENGTH**2)
+_S = tuple(MOMENTUM_SCALE * n for n in NODES_BELOW)  # MOMENTUM_UNITS / (m l^2)
 
 
 def _elastic(values, ops_zero):
@@ -77,7 +79,7 @@ def angle_rates(x, ops):
     """thdot (nine components) from the state: M^-1 (p - M_(theta, gripper) v)."""
     vx, vy = x[2], x[3]
     theta, momenta = x[4:4 + FREE_LINKS], x[4 + FREE_LINKS:]
-    rhs = [_S * momenta[i] - NODES_BELOW[i] * (ops.cos(theta[i]) * vx + ops.sin(theta[i]) * vy) / LENGTH
+    rhs = [_S[i] * momenta[i] - NODES_BELOW[i] * (ops.cos(theta[i]) * vx + ops.sin(theta[i]) * vy) / LENGTH
            for i in range(FREE_LINKS)]
     return ops.solve(mass_rows(theta, ops), rhs, x[0])
 
@@ -92,9 +94,9 @@ class Rope(ControlAffineSystem):
     input_names = ("ax", "ay")
     disturbance_dim = 2
     position_states = ("px", "py")
-    X = Box([-1.0, -1.0, -0.5, -0.5, *[-0.6] * FREE_LINKS, *[-2.0] * FREE_LINKS],
-            [1.0, 1.0, 0.5, 0.5, *[0.6] * FREE_LINKS, *[2.0] * FREE_LINKS])
-    U = Box([-1.5, -1.5], [1.5, 1.5])
+    X = Box([-1.0, -1.0, -0.25, -0.25, *[-0.3] * 7, -0.4, -0.55, *[-0.8] * 7, -1.0, -1.3],
+            [1.0, 1.0, 0.25, 0.25, *[0.3] * 7, 0.4, 0.55, *[0.8] * 7, 1.0, 1.3])
+    U = Box([-1.0, -1.0], [1.0, 1.0])
     X0 = Box([-0.2, -0.2, *[0.0] * 20], [0.2, 0.2, *[0.0] * 20])
     Xe0 = Box([-0.05, -0.05, *[0.0] * 20], [0.05, 0.05, *[0.0] * 20])
     equilibrium_state = as_float_array([0.0] * 22)  # hanging straight down, gripper at rest
@@ -113,7 +115,7 @@ class Rope(ControlAffineSystem):
             gripper = NODES_BELOW[i] * (ops.cos(theta[i]) * vy - ops.sin(theta[i]) * vx) / LENGTH
             rate = (rates[i] * (gripper - coriolis) - _G * NODES_BELOW[i] * ops.sin(theta[i])
                     - _K * spring[i] - _D * damper[i])
-            momentum_rates.append(rate / _S)
+            momentum_rates.append(rate / _S[i])
         return [vx, vy, 0.0, 0.0, *rates, *momentum_rates]
 
     def _B(self, x, ops):
@@ -122,7 +124,7 @@ class Rope(ControlAffineSystem):
     def _Bw(self, x, ops):
         theta = x[4:4 + FREE_LINKS]
         return ([[0.0, 0.0]] * (4 + FREE_LINKS)
-                + [[_F * ops.cos(th) / _S, _F * ops.sin(th) / _S] for th in theta])
+                + [[_F * ops.cos(th) / _S[i], _F * ops.sin(th) / _S[i]] for i, th in enumerate(theta)])
 
 
 # ---- geometry and energy (numpy), for plots, tests and the free end's tube ---------------------
