@@ -132,7 +132,8 @@ def _retrain(out: Path, systems: list[str], recipes: dict[str, Any], root: Path,
         log = logs / f"train_{name}.log"
         command = [sys.executable, "-m", "tubeplan", "train", "--recipe", str(path), "--out", str(target),
                    "--stages-dir", str(out / "stages" / name), "--resume"]
-        _say(f"  training {name} ({len(recipe.stages)} stages): {' '.join(command[1:])} > {log}")
+        stages = f"{len(recipe.stages)} stage{'s' if len(recipe.stages) != 1 else ''}"
+        _say(f"  training {name} ({stages}): {' '.join(command[1:])} > {log}")
         began = time.perf_counter()
         with open(log, "w") as handle:
             code = subprocess.run(command, stdout=handle, stderr=subprocess.STDOUT, cwd=root).returncode
@@ -193,7 +194,8 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
             _say(f"wrote {out / 'full_run_estimate.json'}")
             return 0
     if not args.quick and not args.models_dir:
-        _say(f"retraining every recipe of {', '.join(systems)} into {models_dir} (the full run)")
+        which = f"the recipes {', '.join(args.recipes)}" if args.recipes else f"every recipe of {', '.join(systems)}"
+        _say(f"retraining {which} into {models_dir} (the full run)")
         unknown_recipes = sorted(set(args.recipes or ()) - set(recipes))
         if unknown_recipes:
             raise CommandError(f"--recipes: no recipe named {', '.join(unknown_recipes)} in recipes/")

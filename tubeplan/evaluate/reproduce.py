@@ -73,6 +73,13 @@ KNOWN_GAPS: dict[tuple[str, str], str] = {
 }
 """Why a (system, method) cell has no model, where the project knows; else a generic reason."""
 
+KNOWN_REFUSALS: dict[str, str] = {
+    "two_link_arm": "the paper's X0 is a single state on the boundary of X and the equilibrium torque lies on "
+                    "U's boundary, so no reference of the paper's sets stays inside X and U (models/README.md; "
+                    "corrected sets: issue 14 item 2)",
+}
+"""What the project knows about a system whose paper protocol refuses (appended to the reason)."""
+
 DOCUMENTED_TRAINING_S: dict[str, tuple[float, str]] = {
     "pvtol_nnccm": (600.0, "models/README.md: about 10 minutes"),
     "pvtol_nnrccm_p": ((8.4 + 7.5 + 4.0 + 4.0 + 4.5) * 60, "models/README.md: 8.4, 7.5, 4.0, 4.0, 4.5 min"),
@@ -383,6 +390,8 @@ def table2_row(system: str, method: str, model=None, entry: ModelEntry | None = 
     except Exception as error:  # noqa: BLE001 - one failed row becomes a row with its reason
         base.runs = 0
         base.reason = f"{type(error).__name__}: {str(error).strip()}"
+        if system in KNOWN_REFUSALS and "reference" in str(error):
+            base.reason += f" ({KNOWN_REFUSALS[system]})"
         base.seconds = time.perf_counter() - began
         return base
     step = max(1, (len(result.t) - 1) // max(1, curve_points - 1))
