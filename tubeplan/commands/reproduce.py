@@ -281,7 +281,8 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
     if "tubes" not in skip:
         started = time.perf_counter()
         sweeps, failures = [], []
-        for (system, method), entry in sorted(primary.items()):
+        for (system, method), entry in sorted(primary.items(), key=lambda item: (systems.index(item[0][0]),
+                                                                                 rp.METHODS.index(item[0][1]))):
             model = _load(entry, cache)
             if isinstance(model, str):
                 failures.append({"system": system, "method": method, "model": entry.name, "reason": model})

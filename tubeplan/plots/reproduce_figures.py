@@ -104,8 +104,8 @@ def tube_figure(tubes: TubeFigure, quantity: str = "position") -> Figure:
                 labelled.add(label)
             if sweep.recorded_radius is not None:
                 ax.plot([x], [sweep.recorded_radius], marker="D", color="black", ms=4, ls="none")
-            ax.text(x, 0, f"{len(sweep.available)}/{len(sweep.lambdas)}", ha="center", va="bottom", fontsize=6,
-                    rotation=90)
+            ax.text(x, 0.01, f"{len(sweep.available)}/{len(sweep.lambdas)}", ha="center", va="bottom", fontsize=7,
+                    transform=ax.get_xaxis_transform(), color="white" if sweep.mean is not None else "black")
     ax.plot([], [], marker="D", color="black", ls="none", ms=4, label="recorded tube (its own budget)")
     ax.set_xticks(range(len(systems)))
     ax.set_xticklabels([_system_title(s) for s in systems], fontsize=8)
