@@ -95,3 +95,30 @@ def test_error_bound_covers_every_evaluation_point(rope, data, fitted):
     assert np.all(np.linalg.norm(w, axis=1) <= 1.0 + 1e-9)
     errors = prediction_errors(model, data, held, horizons=(0.2,))
     assert errors["held_out_points"] == len(points) and np.isfinite(errors["rate_rms"])
+
+
+def test_simulate_flies_the_plant_and_integrates_the_nominal_on_the_model(rope, fitted):
+    from tubeplan.sim.closed_loop import (
+        NominalInput,
+        feedforward_controller,
+        piecewise_constant_signal,
+        rk4_step,
+        simulate,
+        time_grid,
+    )
+    from tubeplan.sim.disturbances import ZeroDisturbance
+
+    layers, linear, _ = fitted
+    model = LearnedRope(layers, np.full(18, 0.5), linear)
+    grid = time_grid(0.05, 0.01)
+    inputs = np.full((2, grid.size, 2), 0.3)
+    x0 = np.zeros((2, 22))
+    x0[:, 4] = 0.1
+    nominal = NominalInput(x0=x0, input_signal=piecewise_constant_signal(grid, inputs), hold=True)
+    result = simulate(model, feedforward_controller, nominal, ZeroDisturbance(2, rope.p), 0.05, 0.01, plant=rope)
+    x_model, x_plant = x0.copy(), x0.copy()
+    for _ in range(grid.size - 1):
+        x_model = rk4_step(lambda t, y: model.xdot(y, inputs[:, 0]), 0.0, x_model, 0.01)
+        x_plant = rk4_step(lambda t, y: rope.xdot(y, inputs[:, 0], np.zeros((2, 2))), 0.0, x_plant, 0.01)
+    assert np.allclose(result.x_ref[:, -1], x_model) and np.allclose(result.x[:, -1], x_plant)
+    assert not np.allclose(x_model, x_plant)

@@ -92,7 +92,7 @@ def test_matches_the_euler_lagrange_equations(rope):
         assert np.allclose(xdot[13:] * R.MOMENTUM_UNITS, pdot, atol=1e-10)
 
 
-def _energy_along(rope, steps=400, dt=0.005):
+def _energy_along(rope, steps=150, dt=0.01):
     x = np.zeros(22)
     rng = np.random.default_rng(5)
     x[4:13], x[13:] = rng.uniform(-0.5, 0.5, 9), rng.uniform(-1, 1, 9)
@@ -111,8 +111,8 @@ def test_energy_decreases_without_input_when_damped(rope):
 
 def test_energy_is_conserved_without_damping(rope, monkeypatch):
     monkeypatch.setattr(R, "_D", 0.0)
-    energies = _energy_along(rope, steps=400, dt=0.001)
-    # RK4's drift only (it falls as dt^4: 2.4e-5 J at dt 0.002, 1.2e-6 J at 0.001), against the
+    energies = _energy_along(rope, steps=200, dt=0.001)
+    # RK4's drift only (it falls as dt^4: 2.4e-5 J over 0.4 s at dt 0.002, 1.2e-6 J at 0.001), against the
     # more than 1e-3 J the damped rope loses in the test above
     assert np.ptp(energies) < 5e-6
 

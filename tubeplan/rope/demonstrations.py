@@ -114,7 +114,10 @@ def generate_demonstrations(system: ControlAffineSystem, settings: Demonstration
             hold_input = u  # recorded inputs are held over each recording interval
             inputs.append(hold_input.copy())
             rates.append(system.xdot(x, hold_input))
-        x = rk4_step(lambda s, y, u=hold_input: system.xdot(y, u), t, x, settings.dt)
+        def rhs(s: float, y: np.ndarray, u: np.ndarray = hold_input) -> np.ndarray:
+            return system.xdot(y, u)
+
+        x = rk4_step(rhs, t, x, settings.dt)
         if (k + 1) % settings.record_every == 0:
             states.append(x.copy())
     return {

@@ -85,21 +85,21 @@ def fit_dynamics(system: ControlAffineSystem, data: dict[str, Any], train: np.nd
         loss.backward()
         optimiser.step()
         losses.append(loss.item())
-    linear = [module for module in net if isinstance(module, torch.nn.Linear)]
+    modules_fitted = [module for module in net if isinstance(module, torch.nn.Linear)]
     layers: Layers = []
-    for k, module in enumerate(linear):
+    for k, module in enumerate(modules_fitted):
         weight = module.weight.detach().numpy().copy()
         bias = module.bias.detach().numpy().copy()
         if k == 0:
             weight = weight / in_scale[None, :]
             bias = bias - weight @ in_mean
-        if k == len(linear) - 1:
+        if k == len(modules_fitted) - 1:
             weight, bias = weight * out_scale[:, None], bias * out_scale + out_mean
         layers.append((weight, bias))
     # The rope hanging at rest is an equilibrium (prior knowledge, exact for the true rope): shift
     # the linear part's bias so that f_hat is zero there, which also gives the model its
     # equilibrium input 0.
-    linear = (linear_weight, linear_bias)
+    linear: tuple[np.ndarray, np.ndarray] = (linear_weight, linear_bias)
     at_rest = LearnedRope(layers, np.ones(len(LEARNED_ROWS)), linear).f(system.equilibrium_state)[list(LEARNED_ROWS)]
     linear = (linear_weight, linear_bias - at_rest)
     with torch.no_grad():
@@ -117,8 +117,11 @@ def _rollout(system: ControlAffineSystem, x0: np.ndarray, inputs: np.ndarray, dt
     h = dt / substeps
     for k in range(inputs.shape[1]):
         u = inputs[:, k]
+        def rhs(t: float, y: np.ndarray, u: np.ndarray = u) -> np.ndarray:
+            return system.xdot(y, u)
+
         for _ in range(substeps):
-            x = rk4_step(lambda t, y, u=u: system.xdot(y, u), 0.0, x, h)
+            x = rk4_step(rhs, 0.0, x, h)
         states.append(x)
     return np.stack(states, axis=1)
 

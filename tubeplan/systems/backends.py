@@ -36,14 +36,11 @@ class Backend(Protocol):
         """Evaluate a ReLU multilayer perceptron (no activation after the last layer)."""
         ...
 
-    def tanh_mlp(self, inputs: Sequence[Any], layers: Sequence[tuple[np.ndarray, np.ndarray]]) -> list[Any]:
-        """Evaluate a tanh multilayer perceptron (smooth; no activation after the last layer)."""
-        ...
 
-    def solve(self, rows: Sequence[Sequence[Any]], rhs: Sequence[Any], like: Any) -> list[Any]:
-        """The solution x of ``A x = b`` for a square matrix given as rows of components and a
-        right-hand side given as components; returns the components of x."""
-        ...
+# The numpy, torch and CasADi backends also provide, outside the protocol (the interval backend of
+# tubeplan.certify.continuum does not, so a system using them has no continuum certificate):
+#   tanh_mlp(inputs, layers): a tanh multilayer perceptron (no activation after the last layer);
+#   solve(rows, rhs, like): the components of x with A x = b, A given as rows of components.
 
 
 class NumpyBackend:
