@@ -28,15 +28,22 @@ def test_lander_hover_input_lies_in_corrected_U_not_in_paper_U():
     np.testing.assert_array_equal(corrected.X.low, paper.X.low)  # only U changes
 
 
-def test_arm_corrected_sets_centre_the_upright_state():
+def test_arm_corrected_sets_centre_the_hanging_rest():
     paper = get_system("two_link_arm")
     corrected = get_system("two_link_arm", sets="corrected")
-    x0 = paper.X0.low
-    assert x0[0] == paper.X.high[0]  # the paper's X0 sits on the boundary of its X
-    np.testing.assert_allclose(corrected.X.center, paper.equilibrium_state)
+    assert paper.X0.low[0] == paper.X.high[0]  # the paper's X0 sits on the boundary of its X
+    rest = np.array([-np.pi / 2, 0.0, 0.0, 0.0])
+    np.testing.assert_allclose(corrected.equilibrium_state, rest)
+    np.testing.assert_allclose(corrected.X0.low, rest)
+    np.testing.assert_allclose(corrected.X.center, rest)
     np.testing.assert_allclose(corrected.X.half_width, paper.X.half_width)
-    assert corrected.U.contains(corrected.equilibrium_input())
+    np.testing.assert_allclose(corrected.equilibrium_input(), 0.0, atol=1e-12)  # gravity needs no torque
     np.testing.assert_allclose(corrected.U.center, 0.0)
+    # Hanging down is the stable rest (open loop), upright the unstable one.
+    for system, stable in ((corrected, True), (paper, False)):
+        A = np.array(system.casadi_functions["A"](system.equilibrium_state, np.zeros(2), np.zeros(2)))
+        assert bool(np.linalg.eigvals(A).real.max() < 1e-9) is stable
+    np.testing.assert_array_equal(paper.equilibrium_state, TwoLinkArm.equilibrium_state)  # class untouched
 
 
 def test_arm_references_stay_inside_corrected_X():
@@ -65,8 +72,8 @@ def test_with_sets_is_idempotent_and_the_certified_domain_narrows_the_variant():
         with_sets(corrected, "other")
     config = TrainConfig(system="two_link_arm", sets="corrected", certified_domain={"theta2": (-1.0, 1.0)})
     system = config.build_system()
-    np.testing.assert_allclose(system.X.low[:2], [0.0, -1.0])
-    np.testing.assert_allclose(system.X.high[:2], [np.pi, 1.0])
+    np.testing.assert_allclose(system.X.low[:2], [-np.pi, -1.0])
+    np.testing.assert_allclose(system.X.high[:2], [0.0, 1.0])
     np.testing.assert_allclose(system.U.low, [-1.0, -1.0])
     # A system handed in with the paper's sets (as tubeplan.files.load_system gives it) gets the variant.
     assert config.build_system(get_system("two_link_arm")).U.low[0] == -1.0
