@@ -244,6 +244,12 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
                                                       reason="not run in --quick (geodesic controller; the full run "
                                                              "runs it)"))
                             continue
+                    if args.quick and not is_primary and time.perf_counter() - began > args.extras_budget:
+                        rows.append(rp.table2_row(system, method, entry=candidate, primary=False, seed=args.seed,
+                                                  reason=f"not run in --quick: the {args.extras_budget:.0f} s it "
+                                                         "leaves for the models beyond Table 2 were spent (the full "
+                                                         "run runs it)"))
+                        continue
                     if isinstance(model, str):
                         rows.append(rp.table2_row(system, method, entry=candidate, primary=is_primary, reason=model,
                                                   seed=args.seed))
@@ -459,4 +465,7 @@ def register(commands: argparse._SubParsersAction) -> None:
     parser.add_argument("--skip", nargs="+", choices=SECTIONS, help="leave these parts out")
     parser.add_argument("--estimate", action="store_true", help="print the full run's estimated time and exit")
     parser.add_argument("--geodesic-seconds-per-run", type=float, default=18.0, help=argparse.SUPPRESS)
+    parser.add_argument("--extras-budget", type=float, default=300.0,
+                        help="--quick: seconds after which the models beyond Table 2's cells are not flown "
+                             "(default 300)")
     parser.set_defaults(handler=cmd_reproduce)
