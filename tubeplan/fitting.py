@@ -146,9 +146,8 @@ def _fit_rccm(config: RCCMConfig, verification: VerificationSettings, say: Calla
     from tubeplan.certify.polynomial import PolynomialMetric
     from tubeplan.certify.rccm import metric_states, search_metric
     from tubeplan.certify.verify import verify
-    from tubeplan.systems import get_system
 
-    system = get_system(config.system) if system is None else system
+    system = config.build_system(system)  # restricted to config.certified_domain
     sigma = system.sigma if config.sigma is None else config.sigma
     say(f"RCCM-P SDP: {system.name}, degree {config.degree} in "
         f"{', '.join(system.state_names[i] for i in metric_states(system))}, "
@@ -157,7 +156,13 @@ def _fit_rccm(config: RCCMConfig, verification: VerificationSettings, say: Calla
     def on_solve(result) -> None:
         say(f"  lambda {result.lam:g}: {result.status}, alpha on the grid {result.alpha:.4g} ({result.seconds:.1f} s)")
 
-    search = search_metric(config, on_solve=on_solve, system=system)
+    def on_round(entry) -> None:  # the cutting-plane scheme's rounds
+        say(f"    lambda {entry['lam']:g} round {entry['round']}: {entry['c1_points']:,} C1d points, "
+            f"{entry['status']}, alpha {entry.get('alpha', float('inf')):.4g}, worst lambda_max(C1d) off the "
+            f"points {entry.get('worst_c1', float('nan')):+.3g}, {entry.get('c1_added', 0)} added "
+            f"({entry['solve_seconds']:.1f} s solve)")
+
+    search = search_metric(config, on_solve=on_solve, system=system, on_round=on_round)
     say(f"  gridded: {', '.join(search.coordinates['grid']) or '-'}; vertices: "
         f"{', '.join(search.coordinates['vertex']) or '-'}")
     best = search.best
@@ -172,7 +177,7 @@ def _fit_rccm(config: RCCMConfig, verification: VerificationSettings, say: Calla
     model = RCCMModel(system, metric, best.lam, sigma, config.w_min, record)
     report = verify(model, samples=verification.samples, falsifier=verification.falsifier)
     continuum = None
-    if verification.continuum:
+    if verification.continuum and config.continuum:
         continuum = certify_continuum(model, outputs=list(report["tubes"]), max_depth=verification.max_depth)
         report["continuum"] = continuum.as_dict()
         continuum_consistency(model, report, continuum)

@@ -66,10 +66,12 @@ class GeodesicController:
     sample_and_hold = True
     """One geodesic per control period: the simulator holds u over each step (a digital
     controller at the simulation rate), as RCCM controllers run in practice."""
+    closed_form = False
+    _constant_gain: np.ndarray | None = None
 
     def __init__(self, system: ControlAffineSystem, basis: PolynomialBasis, W_coefficients: np.ndarray,
                  Y_coefficients: np.ndarray, degree: int = 4, nodes: int = 9, tol: float = 1e-8,
-                 max_iter: int = 100) -> None:
+                 max_iter: int = 100, solve_constant_metric: bool = False) -> None:
         self.system = system
         self.n, self.m = system.n, system.m
         self.degree = degree
@@ -118,6 +120,11 @@ class GeodesicController:
         self._ubg = np.concatenate([np.zeros(equalities), np.tile(high, nodes)])
         self._warm: dict[int, tuple[np.ndarray, np.ndarray]] = {}
         self.stats = GeodesicStatistics()
+        self.closed_form = basis.degree == 0 and not solve_constant_metric
+        """A constant metric (degree 0): its geodesic is the straight line, so u = u* + Y W^-1 (x - x*)
+        exactly, without the NLP (``solve_constant_metric=True`` solves it anyway, to time it)."""
+        self._constant_gain = (np.linalg.solve(self._W_coefficients[0], self._Y_coefficients[0].T).T
+                               if basis.degree == 0 else None)
 
     def straight_line(self, x_ref: np.ndarray, x: np.ndarray) -> np.ndarray:
         """The NLP's variables for x* + s (x - x*): Chebyshev coefficients and v_j = M dgamma_j."""
@@ -157,6 +164,9 @@ class GeodesicController:
         self.stats.calls += 1
         if np.allclose(x, x_ref, rtol=0.0, atol=1e-12):
             return np.array(u_ref, dtype=float)
+        if self.closed_form:
+            assert self._constant_gain is not None
+            return u_ref + self._constant_gain @ (x - x_ref)
         solution, _ = self.geodesic(x, x_ref, row)
         return u_ref + np.asarray(self._feedback(solution)[0]).ravel()
 

@@ -74,7 +74,9 @@ class PolynomialBasis:
         """(..., n) -> (..., K); differentiable (powers by repeated products, no pow at 0)."""
         out = None
         for j, s in enumerate(self._scaled(x)):
-            powers = [torch.ones_like(s)]
+            # 0 * s + 1 rather than ones_like(s): exactly 1, but on x's graph, so that a metric of
+            # degree 0 (W constant) still has a (zero) gradient for the falsifier's ascent
+            powers = [0 * s + 1]
             for _ in range(self.degree):
                 powers.append(powers[-1] * s)
             stacked = torch.stack(powers, dim=-1)[..., torch.as_tensor(self.exponents[:, j])]

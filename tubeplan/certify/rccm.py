@@ -66,7 +66,32 @@ class RCCMConfig(BaseModel):
     """C1d <= -margin I at the grid points."""
     solver: Literal["CLARABEL", "SCS"] = "CLARABEL"
     seed: int = 0
-    """Unused by the SDP (deterministic); recorded for the model file's provenance."""
+    """The dense scheme does not use it (deterministic); the cutting-plane scheme seeds its
+    check samples with it. Recorded for the model file's provenance."""
+    scheme: Literal["grid", "cutting_plane"] = "grid"
+    """``grid``: C1d on the full grid times every vertex, dense maps, cvxpy (the PVTOL models).
+    ``cutting_plane``: :mod:`tubeplan.certify.rccm_cutting` (metric states of a degree-1 basis at
+    their vertices, a coarse grid of ``grid`` points, then rounds that add the worst off-grid
+    violations found by dense sampling; sparse data, Clarabel directly; ``solver`` is ignored)."""
+    cut_rounds: int = Field(10, ge=0, le=200)
+    """cutting_plane: rounds of check-and-add after the first solve (the last one only checks)."""
+    cut_samples: int = Field(2000, ge=1)
+    """cutting_plane: random points of the gridded box per check, each at every vertex."""
+    cut_add: int = Field(200, ge=1)
+    """cutting_plane: at most this many of the worst violating points join the SDP per round."""
+    certified_domain: dict[str, tuple[float, float]] | None = None
+    """X replaced on the named states (the certified domain, as for the learned methods; the
+    model file records it and ``load_model`` restores it)."""
+    continuum: bool = True
+    """Run the cell certificate over the continuum after training (``tubeplan.fit``); off where its
+    dense grids of the gridded coordinates are out of reach (five gridded coordinates)."""
+
+    def build_system(self, system: ControlAffineSystem | None = None) -> ControlAffineSystem:
+        """The system over the certified domain (default ``get_system(self.system)``)."""
+        system = get_system(self.system) if system is None else system
+        if system.name != self.system:
+            raise ValueError(f"the config is for {self.system!r}, the system given is {system.name!r}")
+        return system.with_domain({k: list(v) for k, v in (self.certified_domain or {}).items()})
 
 
 def metric_states(system: ControlAffineSystem) -> tuple[int, ...]:
@@ -301,7 +326,8 @@ def _check_problem_size(system: ControlAffineSystem, basis: PolynomialBasis, poi
     if largest > MAX_PROBLEM_BYTES:
         raise ValueError(f"{system.name}: the gridded SDP would need about {largest / 2**30:.0f} GiB "
                          f"({points:,} inequality points of size {n + p}, {dim:,} unknowns); "
-                         f"lower --grid (now {config.grid}) or --degree (now {config.degree})")
+                         f"lower --grid (now {config.grid}) or --degree (now {config.degree}), "
+                         "or use scheme: cutting_plane")
 
 
 def build_problem(system: ControlAffineSystem, config: RCCMConfig, lam: float) -> DualProblemData:
@@ -330,9 +356,14 @@ class SDPResult:
     seconds: float
     W_coefficients: np.ndarray | None = None
     Y_coefficients: np.ndarray | None = None
+    rounds: list[dict] = field(default_factory=list)
+    """cutting_plane: one entry per round (points, alpha, worst violation found, points added)."""
 
     def summary(self) -> dict:
-        return {"lam": self.lam, "status": self.status, "alpha": self.alpha, "mu": self.mu, "seconds": self.seconds}
+        out = {"lam": self.lam, "status": self.status, "alpha": self.alpha, "mu": self.mu, "seconds": self.seconds}
+        if self.rounds:
+            out["rounds"] = self.rounds
+        return out
 
 
 def solve_sdp(system: ControlAffineSystem, config: RCCMConfig, lam: float) -> SDPResult:
@@ -383,12 +414,16 @@ class SearchResult:
     """Which states were gridded, which taken at their vertices (see :class:`Coordinates`)."""
 
 
-def search_metric(config: RCCMConfig, on_solve=None, system: ControlAffineSystem | None = None) -> SearchResult:
+def search_metric(config: RCCMConfig, on_solve=None, system: ControlAffineSystem | None = None,
+                  on_round=None) -> SearchResult:
     """Solve the SDP at every lambda of ``config.lambdas`` and keep the smallest alpha
-    (``system``: the instance to use, default ``get_system(config.system)``)."""
-    system = get_system(config.system) if system is None else system
+    (``system``: the instance to use, default ``get_system(config.system)``, restricted to
+    ``config.certified_domain``; ``on_round``: called with each cutting-plane round's entry)."""
+    system = config.build_system(system)
     check_structure(system)
     sigma = system.sigma if config.sigma is None else config.sigma
+    if config.scheme == "cutting_plane":
+        return _search_cutting_plane(system, config, sigma, on_solve, on_round)
     coordinates = classify_coordinates(system, make_basis(system, config.degree), sigma, config.lambdas[0])
     solves = []
     for lam in config.lambdas:
@@ -401,3 +436,24 @@ def search_metric(config: RCCMConfig, on_solve=None, system: ControlAffineSystem
         raise RuntimeError("no lambda gave a feasible SDP: " + "; ".join(f"{s.lam:g}: {s.status}" for s in solves))
     best = min(feasible, key=lambda s: s.alpha)
     return SearchResult(make_basis(system, config.degree), best, solves, coordinates.describe(system))
+
+
+def _search_cutting_plane(system: ControlAffineSystem, config: RCCMConfig, sigma: float, on_solve,
+                          on_round) -> SearchResult:
+    """The line search with the cutting-plane scheme: the cut set found at one lambda starts the next."""
+    from tubeplan.certify.rccm_cutting import cutting_coordinates, initial_cuts, solve_cutting_plane
+
+    basis = make_basis(system, config.degree)
+    coordinates = cutting_coordinates(system, basis, sigma, config.lambdas[0])
+    cuts = initial_cuts(system, config, basis, sigma, coordinates)
+    solves = []
+    for lam in config.lambdas:
+        result, cuts = solve_cutting_plane(system, config, lam, sigma, basis, coordinates, cuts, on_round)
+        solves.append(result)
+        if on_solve is not None:
+            on_solve(result)
+    feasible = [s for s in solves if s.W_coefficients is not None]
+    if not feasible:
+        raise RuntimeError("no lambda gave a feasible SDP: " + "; ".join(f"{s.lam:g}: {s.status}" for s in solves))
+    best = min(feasible, key=lambda s: s.alpha)
+    return SearchResult(basis, best, solves, coordinates.describe(system))
