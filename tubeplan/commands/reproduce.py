@@ -211,7 +211,8 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
     figure_files: list[rp.FigureFile] = []
     invocation = f"tubeplan reproduce --out {out}{' --quick' if args.quick else ''}" + (
         f" --systems {' '.join(args.systems)}" if args.systems else "")
-    _say(f"tubeplan reproduce ({mode}): {len(entries)} models of {', '.join(systems)} in {models_dir}")
+    files = f"{len(entries)} model file{'s' if len(entries) != 1 else ''}"
+    _say(f"tubeplan reproduce ({mode}): {files} of {', '.join(systems)} in {models_dir}")
     for entry in entries:
         _say(f"  {entry.name}: {entry.system} {entry.label} (z = {', '.join(entry.outputs)}; {entry.certificate})")
 
@@ -237,8 +238,9 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
                     if candidate.method == "rccm":
                         runs = geodesic_runs
                         if runs < args.runs:
+                            why = "--quick; the full run uses" if args.quick else "--geodesic-runs; the default is"
                             note = (f"{runs} runs, not {args.runs}: the geodesic controller solves an NLP at every "
-                                    f"step (--quick; the full run uses {args.runs})")
+                                    f"step ({why} {args.runs})")
                         if args.quick and not is_primary:
                             rows.append(rp.table2_row(system, method, entry=candidate, primary=False, seed=args.seed,
                                                       reason="not run in --quick (geodesic controller; the full run "
@@ -415,7 +417,8 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
     estimate = rp.full_run_estimate({n: r for n, r in recipes.items() if r.system in systems}, shipped_records,
                                     geodesic_rows=sum(1 for e in shipped_entries if e.method == "rccm"),
                                     geodesic_seconds_per_run=(sum(geodesic_per_run) / len(geodesic_per_run)
-                                                              if geodesic_per_run else None))
+                                                              if geodesic_per_run else None),
+                                    measured={name: float(t["seconds"]) for name, t in training.items()})
     atomic_write_json(out / "full_run_estimate.json", estimate.to_json())
     figure_files += [rp.FigureFile("claims of the paper, measured", ["claims.json"], invocation,
                                    "the paper's text and its public code"),

@@ -1011,6 +1011,8 @@ class RecipeEstimate(_Record):
     training_s: float | None
     verification_s: float | None
     basis: str
+    measured_s: float | None = None
+    """The wall time this run's retraining took (training and final verification), where it ran."""
 
     @classmethod
     def from_json(cls, data: dict[str, Any]) -> RecipeEstimate:
@@ -1092,7 +1094,7 @@ def _sample_epochs(recipe: Any) -> int:
 
 def full_run_estimate(recipes: dict[str, Any], records: dict[str, dict[str, Any]],
                       geodesic_rows: int = 0, geodesic_seconds_per_run: float | None = None,
-                      runs: int = 100) -> FullRunEstimate:
+                      runs: int = 100, measured: dict[str, float] | None = None) -> FullRunEstimate:
     """See :class:`FullRunEstimate`; ``records`` by model file stem, ``recipes`` by recipe name."""
     recipes = recipes_by_name(recipes)
     rows, unknown = [], []
@@ -1138,7 +1140,7 @@ def full_run_estimate(recipes: dict[str, Any], records: dict[str, dict[str, Any]
             basis += "; recorded verification seconds"
         rows.append(RecipeEstimate(recipe=name, model=recipe.model, stages=len(recipe.stages),
                                    sample_epochs=sample_epochs, training_s=training, verification_s=verify_s,
-                                   basis=basis.strip("; ")))
+                                   basis=basis.strip("; "), measured_s=(measured or {}).get(name)))
     evaluation = None if geodesic_seconds_per_run is None else geodesic_rows * runs * geodesic_seconds_per_run
     if evaluation is not None:
         total += evaluation
@@ -1373,10 +1375,12 @@ def render_report(report: ReproduceReport) -> str:
                   "not seconds), the final verification from each model's recorded seconds"
                   + (f", and {_minutes(e.evaluation_s)} for 100 runs of each geodesic-controller row" if e.evaluation_s
                      else "") + "." + (f" No time known for: {', '.join(e.unknown)}." if e.unknown else ""), "",
-                  "| recipe | stages | training | final verification | basis |", "|---|---:|---:|---:|---|"]
+                  "| recipe | stages | training | final verification | measured in this run | basis |",
+                  "|---|---:|---:|---:|---:|---|"]
         for re_ in e.recipes:
+            measured = "-" if re_.measured_s is None else _minutes(re_.measured_s)
             lines.append(f"| {re_.recipe} | {re_.stages} | {_minutes(re_.training_s)} | "
-                         f"{_minutes(re_.verification_s)} | {re_.basis} |")
+                         f"{_minutes(re_.verification_s)} | {measured} | {re_.basis} |")
     lines += ["", "## Wall time of this run", "", "| part | seconds |", "|---|---:|"]
     lines += [f"| {k} | {v:.1f} |" for k, v in report.seconds.items()]
     return "\n".join(lines) + "\n"
