@@ -312,7 +312,7 @@ class PlanRecord(Record):
     reason: str = ""
     proof: str | None = None
     timings: dict[str, float] = Field(default_factory=dict)
-    smoothness: dict[str, float] = Field(default_factory=dict)
+    smoothness: dict[str, int | float] = Field(default_factory=dict)
     bounds: dict[str, Any] = Field(default_factory=dict)
     horizon: dict[str, Any] = Field(default_factory=dict)
     attempts: list[dict[str, Any]] = Field(default_factory=list)
@@ -358,7 +358,7 @@ class BatchRow(Record):
     status: RowStatus
     reason: str = ""
     kind: str | None = None
-    difficulty: float | None = None
+    difficulty: int | float | None = None
     expect: str | None = None
     seed_s: float | None = None
     solve_s: float | None = None
