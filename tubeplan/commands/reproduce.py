@@ -354,8 +354,9 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
     if "violations" not in skip:
         atomic_write_json(out / "violations.json", [v.to_json() for v in violations])
         _write_csv(out / "violations.csv", rp.ViolationRecord.CSV_COLUMNS, [v.csv_row() for v in violations])
-        drawn = [v for v in violations if primary.get((v.system, v.method)) and
-                 primary[(v.system, v.method)].name == v.model]
+        drawn = sorted((v for v in violations if primary.get((v.system, v.method)) and
+                        primary[(v.system, v.method)].name == v.model),
+                       key=lambda v: (systems.index(v.system), rp.METHODS.index(v.method)))
         _write_figure(out / "violations.png", figures.violation_figure(drawn))
         figure_files.append(rp.FigureFile(
             "violation fractions of C1..C4 (training history, test verification) and budget-0 status",

@@ -157,12 +157,12 @@ def violation_figure(violations: list[ViolationRecord]) -> Figure:
             if values and any(x is not None for x in values):
                 y = np.array([np.nan if x is None else max(x, 1e-6) for x in values])
                 ax.plot(epochs, y, color=colour, label=name, lw=1)
-        for value, name, colour, marker in ((v.test_c1, "C1 (test)", "tab:blue", "o"),
-                                            (v.test_c2, "C2 (test)", "tab:purple", "s"),
-                                            (v.test_q_indefinite, "Q indefinite (test)", "tab:red", "x"),
-                                            (v.test_c3, "C3 (test)", "tab:green", "^")):
-            if value is not None:
-                ax.plot([end], [max(value, 1e-6)], marker=marker, color=colour, ls="none", label=name)
+        for k, (value, name, colour, marker) in enumerate(((v.test_c1, "C1 (test)", "tab:blue", "o"),
+                                                           (v.test_c2, "C2 (test)", "tab:purple", "s"),
+                                                           (v.test_q_indefinite, "Q indefinite (test)", "tab:red", "x"),
+                                                           (v.test_c3, "C3 (test)", "tab:green", "^"))):
+            if value is not None:  # side by side at the right of the training epochs
+                ax.plot([end + 0.4 * k], [max(value, 1e-6)], marker=marker, color=colour, ls="none", label=name)
         ax.set_yscale("log")
         ax.set_ylim(5e-7, 1.5)
         status = ("budget 0: yes" if v.budget0_certified else
