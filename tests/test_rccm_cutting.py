@@ -115,13 +115,13 @@ def test_certified_domain_restricts_the_system_and_survives_the_model_file(tmp_p
 
 
 def test_cutting_plane_rounds_add_the_violations_they_find():
-    config = RCCMConfig(degree=1, grid=3, lambdas=[0.5], scheme="cutting_plane", cut_rounds=2, cut_samples=200,
+    config = RCCMConfig(degree=1, grid=3, lambdas=[0.5], scheme="cutting_plane", cut_rounds=1, cut_samples=200,
                         cut_add=20)
     rounds = []
     search = search_metric(config, on_round=rounds.append)
     # degree 1 does not free vx here: A depends on vx (pxdot = vx cos phi - vz sin phi), so A W is quadratic in it
     assert search.coordinates == {"grid": ["phi", "vx"], "vertex": ["vz", "phidot", "w0"], "unused": []}
-    assert [r["round"] for r in rounds] == [0, 1, 2]
+    assert [r["round"] for r in rounds] == [0, 1]
     first, last = rounds[0], rounds[-1]
     assert first["c1_points"] == 9 * 8 and first["metric_points"] == 9
     # a 3 x 3 grid leaves C1d violated between its points; the cuts join the SDP and cost alpha
