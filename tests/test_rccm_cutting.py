@@ -137,15 +137,23 @@ def test_the_dense_scheme_records_no_rounds():
     assert "rounds" not in SDPResult(1.0, "optimal", 0.5, 0.5, 1.0).summary()
 
 
-@pytest.mark.slow
-def test_quadrotor_sdp_is_tractable_by_cutting_planes():
-    # the dense scheme refuses it (tests/test_rccm.py); this one solves it on 2 x 2 attitudes x 128 vertices
-    config = RCCMConfig(system="quadrotor", degree=1, grid=2, lambdas=[0.5], outputs=["position"],
-                        scheme="cutting_plane", cut_rounds=0, cut_samples=50)
+def test_the_quadrotor_recipes_sdp_gives_its_recorded_alpha():
+    # the dense scheme refuses the Quadrotor (tests/test_rccm.py); the recipe's cutting-plane SDP
+    # at its chosen rate solves in seconds and finds no off-grid violation to add
+    from pathlib import Path
+
+    from tubeplan.files import read_data_file
+    from tubeplan.recipes import parse_recipe
+
+    path = Path(__file__).resolve().parents[1] / "recipes" / "quadrotor_rccm_p.yaml"
+    recipe = parse_recipe(read_data_file(path, "recipe"), str(path))
+    config = RCCMConfig(**recipe.stages[0].settings(), system="quadrotor").model_copy(
+        update={"lambdas": [1.0], "cut_rounds": 1})
     rounds = []
     search = search_metric(config, on_round=rounds.append)
-    assert rounds[0]["c1_points"] == 4 * 128 and rounds[0]["status"].startswith("optimal")
-    assert 0 < search.best.alpha < 10
+    assert search.coordinates == {"grid": ["phi", "theta"], "vertex": ["f"], "unused": ["w0", "w1", "w2"]}
+    assert rounds[0]["c1_points"] == 3 * 3 * 2 and rounds[0]["converged"] and rounds[0]["c1_added"] == 0
+    assert search.best.alpha == pytest.approx(1.7323114787, rel=1e-4)  # the model file's record
 
 
 def test_a_constant_metric_controller_is_the_geodesic_in_closed_form():
