@@ -84,6 +84,7 @@ def test_table2_row_is_the_tracking_experiment_and_deterministic_for_a_seed():
     # a failing simulation is a row with its reason, not an exception
     failed = rp.table2_row("neural_lander", "nnrccm", model, entry, runs=3, sigma=5.0)
     assert failed.mean is None and "exceeds the disturbance bound" in failed.reason
+    assert 0 < rp.controller_seconds_per_call(model, calls=3) < 0.05  # a learned controller: microseconds
     refused = rp.table2_row("neural_lander", "nnrccm", model, entry, runs=3,
                             references=RuntimeError("no reference inside X"))
     assert refused.mean is None and refused.reason == "RuntimeError: no reference inside X"

@@ -219,6 +219,7 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
     # Table 2 and the tracking-error curves
     table = None
     geodesic_per_run: list[float] = []
+    slow_geodesic: list[str] = []  # RCCM-P models whose 100 runs do not fit --quick
     if "table2" not in skip:
         started = time.perf_counter()
         rows = []
@@ -235,17 +236,24 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
                     model = _load(candidate, cache)
                     is_primary = candidate is entry
                     runs, note = args.runs, None
-                    if candidate.method == "rccm":
-                        runs = geodesic_runs
-                        if runs < args.runs:
-                            why = "--quick; the full run uses" if args.quick else "--geodesic-runs; the default is"
-                            note = (f"{runs} runs, not {args.runs}: the geodesic controller solves an NLP at every "
-                                    f"step ({why} {args.runs})")
-                        if args.quick and not is_primary:
-                            rows.append(rp.table2_row(system, method, entry=candidate, primary=False, seed=args.seed,
-                                                      reason="not run in --quick (geodesic controller; the full run "
-                                                             "runs it)"))
-                            continue
+                    if candidate.method == "rccm" and not isinstance(model, str):
+                        # one controller call per run and step (1,000 steps of 10 s at dt 0.01): do all runs fit?
+                        per_call = rp.controller_seconds_per_call(model)
+                        projected = per_call * args.runs * 1000
+                        fits = args.quick and args.geodesic_runs is None and projected <= args.geodesic_budget
+                        if not fits:
+                            slow_geodesic.append(candidate.name)
+                            runs = geodesic_runs
+                            how = (f"its controller takes {1e3 * per_call:.3g} ms a call (a geodesic NLP at every "
+                                   f"step): about {projected / 60:.0f} min for {args.runs} runs")
+                            if args.quick and not is_primary:
+                                rows.append(rp.table2_row(system, method, entry=candidate, primary=False,
+                                                          seed=args.seed,
+                                                          reason=f"not run in --quick ({how}; the full run runs it)"))
+                                continue
+                            if runs < args.runs:
+                                why = "--quick; the full run uses" if args.quick else "--geodesic-runs; the default is"
+                                note = f"{runs} runs, not {args.runs}: {how} ({why} {args.runs})"
                     if args.quick and not is_primary and time.perf_counter() - began > args.extras_budget:
                         rows.append(rp.table2_row(system, method, entry=candidate, primary=False, seed=args.seed,
                                                   reason=f"not run in --quick: the {args.extras_budget:.0f} s it "
@@ -262,7 +270,7 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
                     row = rp.table2_row(system, method, model, candidate, runs=runs, seed=args.seed,
                                         primary=is_primary, note=note, references=references[key])
                     rows.append(row)
-                    if candidate.method == "rccm" and row.seconds and row.runs:
+                    if candidate.name in slow_geodesic and row.seconds and row.runs:
                         geodesic_per_run.append(row.seconds / row.runs)
                     shown = "none (" + str(row.reason) + ")" if row.mean is None else \
                         f"{row.mean:.4f} +- {row.std:.4f} ({row.runs} runs, {row.seconds:.0f} s)"
@@ -416,7 +424,8 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
     claims = rp.unreproduced_claims(table, tubes, timings, violations, entries, planning=planning, records=records)
     atomic_write_json(out / "claims.json", [c.to_json() for c in claims])
     estimate = rp.full_run_estimate({n: r for n, r in recipes.items() if r.system in systems}, shipped_records,
-                                    geodesic_rows=sum(1 for e in shipped_entries if e.method == "rccm"),
+                                    geodesic_rows=(len(slow_geodesic) if "table2" not in skip else
+                                                   sum(1 for e in shipped_entries if e.method == "rccm")),
                                     geodesic_seconds_per_run=(sum(geodesic_per_run) / len(geodesic_per_run)
                                                               if geodesic_per_run else None),
                                     measured={name: float(t["seconds"]) for name, t in training.items()})
@@ -469,6 +478,9 @@ def register(commands: argparse._SubParsersAction) -> None:
     parser.add_argument("--skip", nargs="+", choices=SECTIONS, help="leave these parts out")
     parser.add_argument("--estimate", action="store_true", help="print the full run's estimated time and exit")
     parser.add_argument("--geodesic-seconds-per-run", type=float, default=18.0, help=argparse.SUPPRESS)
+    parser.add_argument("--geodesic-budget", type=float, default=90.0,
+                        help="--quick: an RCCM-P Table 2 cell flies all --runs if its controller's measured cost "
+                             "projects to at most this many seconds, else --geodesic-runs (default 90)")
     parser.add_argument("--extras-budget", type=float, default=300.0,
                         help="--quick: seconds after which the models beyond Table 2's cells are not flown "
                              "(default 300)")

@@ -317,6 +317,24 @@ def paper_figure(system: str, method: str) -> tuple[float | None, float | None, 
     return (None, None, "NA") if cell is None else (cell[0], cell[1], None)
 
 
+def controller_seconds_per_call(model, calls: int = 20) -> float:
+    """Median seconds of one call of ``model``'s numpy controller on one state near the
+    equilibrium (after a warm-up call): what decides whether 100 runs of it fit in ``--quick``."""
+    system = model.system
+    x_ref = np.asarray(system.equilibrium_state, dtype=float)
+    u_eq = system.describe().get("equilibrium_input")
+    u_ref = np.zeros(system.m) if u_eq is None else np.asarray(u_eq, dtype=float)
+    x = x_ref + 0.01 * (system.X.high - system.X.low) / 2
+    law = model.numpy_controller()
+    law(x, x_ref, u_ref)
+    times = []
+    for _ in range(calls):
+        began = time.perf_counter()
+        law(x, x_ref, u_ref)
+        times.append(time.perf_counter() - began)
+    return float(np.median(times))
+
+
 def paper_references(system, runs: int, horizon: float = 10.0, dt: float = 0.01, seed: int = 0) -> Any:
     """The paper's reference trajectories for ``system`` (its generator, seed ``seed``), or the
     exception drawing them raised (e.g. no reference of the arm stays inside the paper's X)."""
@@ -572,7 +590,7 @@ def controller_timing(nn_model, nn_entry: ModelEntry, rccm_model, rccm_entry: Mo
             (nn_entry.name, "numpy", f"{nn_entry.label} (numpy)", nn_entry.name),
             (f"{nn_entry.name} (torch)", "torch", f"{nn_entry.label} (torch)", nn_entry.name),
             (f"{nn_entry.name} (onnx)", "onnx", f"{nn_entry.label} (ONNX)", nn_entry.name),
-            (rccm_entry.name, "geodesic", f"{rccm_entry.label} (geodesic NLP)", rccm_entry.name)):
+            (rccm_entry.name, "geodesic", f"{rccm_entry.label} (geodesic)", rccm_entry.name)):
         row = result.get(key)
         if row is None:
             continue
@@ -917,7 +935,9 @@ def unreproduced_claims(table: Table2 | None, tubes: TubeFigure | None, timing: 
                      f"numpy ({t.calls} calls)",
             verdict="reproduced" if within else "not reproduced",
             reason="measured on a shared 2-core machine (noisy); the numpy controller is tubeplan's fast path, "
-                   "the torch one is closest to the paper's implementation",
+                   "the torch one is closest to the paper's implementation"
+                   + ("; this RCCM-P model's geodesic needs no NLP (a constant metric: the straight line, in closed "
+                      "form), so it is as cheap as the network" if (t.ratio_numpy or 0) < 2 else ""),
             source="controller_time.json"))
     records = records or {}
     for system in sorted({e.system for e in entries}):
