@@ -65,8 +65,8 @@ SWEEP_BUDGET = 0.01
 """The lambda sweep's budget: a statistical tube (1% of the uniform samples may violate C1/C2)."""
 
 KNOWN_GAPS: dict[tuple[str, str], str] = {
-    ("quadrotor", "rccm"): "no RCCM-P model: the dense gridded SDP for the quadrotor needs about 4 TB "
-                           "(issue 14 item 3, in progress)",
+    ("quadrotor", "rccm"): "no RCCM-P model file: the dense gridded SDP for the quadrotor needs about 4 TB; "
+                           "recipes/quadrotor_rccm_p.yaml makes one by cutting planes (issue 14 item 3)",
     ("neural_lander", "rccm"): "NA in the paper too: RCCM-P needs polynomial dynamics (the ground-effect "
                                "network is not)",
     ("two_link_arm", "rccm"): "NA in the paper too: RCCM-P needs polynomial dynamics",
