@@ -122,3 +122,31 @@ def test_simulate_flies_the_plant_and_integrates_the_nominal_on_the_model(rope, 
         x_plant = rk4_step(lambda t, y: rope.xdot(y, inputs[:, 0], np.zeros((2, 2))), 0.0, x_plant, 0.01)
     assert np.allclose(result.x_ref[:, -1], x_model) and np.allclose(result.x[:, -1], x_plant)
     assert not np.allclose(x_model, x_plant)
+
+
+def test_rope_commands_write_the_dataset_and_the_model(tmp_path, capsys):
+    from tubeplan.cli import main
+    from tubeplan.commands.rope import read_demonstrations
+    from tubeplan.files import read_tensors
+
+    data = tmp_path / "demos.npz"
+    assert main(["rope", "demonstrations", "--trajectories", "5", "--horizon", "0.2", "--out", str(data)]) == 0
+    assert "5 demonstrations x 10 steps of 0.02 s = 50 (x, u, xdot) samples" in capsys.readouterr().out
+    loaded = read_demonstrations(data)
+    assert loaded["x"].shape == (5, 11, 22) and loaded["provenance"]["seed"] == 0
+    out = tmp_path / "dynamics.safetensors"
+    assert main(["rope", "fit", "--data", str(data), "--out", str(out), "--steps", "5", "--hidden", "4",
+                 "--uniform-points", "50"]) == 0
+    printed = capsys.readouterr().out
+    assert "rho = " in printed and "held_out points" in printed
+    tensors, metadata = read_tensors(out, "rope dynamics")
+    assert tensors["disturbance_scale"].shape == (18,) and "model_error_bound" in metadata["report"]
+    assert get_system("rope", parameters=tensors).p == 18
+
+
+def test_the_shipped_learned_rope_loads_and_stands_for_the_true_rope():
+    from tubeplan.files import load_system
+
+    system = load_system("rope")
+    assert system.plant_system == "rope_true" and system.n == 22 and system.p == 18
+    assert np.allclose(system.equilibrium_input(), 0.0)

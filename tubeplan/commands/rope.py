@@ -118,6 +118,9 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
           f"+- {summary['tracking_error_std']:.4f} m; free end: {summary['free_end_error_mean']:.4f} "
           f"+- {summary['free_end_error_std']:.4f} m")
     for name, entry in summary["tubes"].items():
+        if entry["radius"] is None:
+            print(f"  {name}: no verified tube (none at the model's budget); largest deviation {entry['largest']:.4g}")
+            continue
         print(f"  {name} tube {entry['radius']:.4g}: {entry['exits']} of {args.runs} runs left it; largest deviation "
               f"{entry['largest']:.4g} ({entry['largest'] / entry['radius']:.2f} of the radius)")
     print(f"  runs inside X: {summary['inside_domain_fraction']:.0%}, "

@@ -24,9 +24,10 @@ def free_end_tube(result, report: dict[str, Any], ax=None):
     for run in deviation:
         ax.plot(result.t, run, color="tab:blue", alpha=0.15, linewidth=0.8)
     radius = report["summary"]["tubes"]["free_end"]["radius"]
-    if np.isfinite(radius):
+    if radius is not None:
         ax.axhline(radius, color="tab:red", linewidth=1.5, label=f"free-end tube {radius:.3g} m")
-    ax.plot([], [], color="tab:blue", label=f"{deviation.shape[0]} runs on the true rope")
+    ax.plot([], [], color="tab:blue", label=f"{deviation.shape[0]} runs on the true rope"
+            + ("" if radius is not None else " (no verified tube)"))
     ax.set_xlabel("t (s)")
     ax.set_ylabel("free-end deviation (m)")
     ax.set_ylim(bottom=0)

@@ -63,8 +63,10 @@ def run_rope_experiment(model, runs: int = 100, horizon: float = 10.0, dt: float
     for name, radius in radii.items():
         inside = largest[name] <= radius
         exits = ~inside
-        tubes[name] = {"radius": radius, "exits": int(exits.sum()), "largest": float(largest[name].max()),
-                       "largest_excess": float(np.max(largest[name] - radius)) if exits.any() else 0.0}
+        finite = bool(np.isfinite(radius))
+        tubes[name] = {"radius": radius if finite else None, "exits": int(exits.sum()) if finite else None,
+                       "largest": float(largest[name].max()),
+                       "largest_excess": float(np.max(largest[name] - radius)) if finite and exits.any() else 0.0}
     inside_domain = result.inside_box(system.X, system.dynamics_states)
     lumped = lumped_disturbance(system, plant, result)
     config = dict(system=system.name, plant=plant.name, runs=runs, horizon=horizon, dt=dt, disturbance=disturbance,
