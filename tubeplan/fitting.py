@@ -20,12 +20,13 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from tubeplan.certify.falsifier import FalsifierSettings
-from tubeplan.certify.models import LearnedModel, RCCMModel
+from tubeplan.certify.gain_form import GainFormConfig
+from tubeplan.certify.models import GainFormModel, LearnedModel, RCCMModel
 from tubeplan.certify.rccm import RCCMConfig
 from tubeplan.certify.trainer import TrainConfig, TrainingState, train, training_rate
 from tubeplan.systems import ControlAffineSystem
 
-Model = LearnedModel | RCCMModel
+Model = LearnedModel | RCCMModel | GainFormModel
 """What fit returns and load_model reads (see tubeplan.certify.model_file)."""
 
 STATISTICAL_BUDGET = 0.01
@@ -85,11 +86,11 @@ def record_verification(model: Model, report: dict[str, Any], budget: float | No
 
 
 def fit(
-    config: TrainConfig | RCCMConfig,
+    config: TrainConfig | RCCMConfig | GainFormConfig,
     *,
     verification: VerificationSettings | None = None,
     system: ControlAffineSystem | None = None,
-    init: LearnedModel | None = None,
+    init: LearnedModel | GainFormModel | None = None,
     teacher: Model | None = None,
     state: TrainingState | None = None,
     on_epoch: Callable[[TrainingState], None] | None = None,
@@ -109,6 +110,8 @@ def fit(
     say = log or (lambda message: None)
     if isinstance(config, RCCMConfig):
         return _fit_rccm(config, verification, say, provenance, system)
+    if isinstance(config, GainFormConfig):
+        return _fit_gain_form(config, verification, say, provenance, system, teacher, init)
     from tubeplan.certify.verify import select_lambda, verify
 
     if init is None and config.init_from and state is None:
@@ -182,4 +185,43 @@ def _fit_rccm(config: RCCMConfig, verification: VerificationSettings, say: Calla
         report["continuum"] = continuum.as_dict()
         continuum_consistency(model, report, continuum)
     record_verification(model, report, 0.0 if verification.budget is None else verification.budget, continuum)
+    return model
+
+
+def _fit_gain_form(config: GainFormConfig, verification: VerificationSettings, say: Callable[[str], None],
+                   provenance: dict[str, Any] | None, system: ControlAffineSystem | None, teacher,
+                   init) -> GainFormModel:
+    """The gain form (tubeplan.certify.gain_form): distil from the RCCM-P teacher (or start from
+    ``init``), fine-tune, choose lambda among ``lam_candidates``, verify, record."""
+    import time
+
+    from tubeplan.certify.gain_form import train_gain_form
+    from tubeplan.certify.verify import select_lambda, verify
+
+    if config.init_from and init is None:
+        raise ValueError(f"init_from names {config.init_from}: pass that model as init=")
+    if not config.init_from and config.teacher and teacher is None:
+        raise ValueError(f"teacher names {config.teacher}: pass that model as teacher=")
+    system = config.build_system(system)
+    began = time.perf_counter()
+    state = train_gain_form(config, system, teacher=teacher, init=init, log=say)
+    seconds = time.perf_counter() - began
+    record: dict[str, Any] = {"config": config.model_dump(), "history": state.history,
+                              "distillation": state.distillation, "training_seconds": seconds,
+                              "initialisation": ("distilled from the RCCM-P (SDP) teacher "
+                                                 f"{config.teacher}" if not config.init_from
+                                                 else f"the networks of {config.init_from}")}
+    if provenance is not None:
+        record["provenance"] = provenance
+    model = GainFormModel(system, state.metric, state.gain, state.lam, config.sigma, config.w_lb, record)
+    if config.lam_candidates:
+        candidates = tuple(dict.fromkeys((state.lam, *config.lam_candidates)))
+        best, scores = select_lambda(model, candidates, config.outputs, budget=0.0,
+                                     samples=verification.lambda_selection_samples)
+        model.record["lambda_selection"] = {"trained_at": state.lam, "scores": scores, "chosen": best}
+        model.lam = best
+        say(f"contraction rate for the certificate: {best:g} (selection set)")
+    say(f"trained in {seconds:.0f} s; verifying on {verification.samples:,} samples")
+    report = verify(model, samples=verification.samples, falsifier=verification.falsifier)
+    record_verification(model, report, verification.budget)
     return model

@@ -29,6 +29,7 @@ from typing import Any
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
 
+from tubeplan.certify.gain_form import GainFormConfig
 from tubeplan.certify.rccm import RCCMConfig
 from tubeplan.certify.trainer import TrainConfig
 from tubeplan.files import load_system
@@ -86,24 +87,27 @@ class RecipeError(ValueError):
     """A recipe that cannot run: names the file, the stage and the field."""
 
 
-def stage_configs(recipe: Recipe, source: str, stage_paths: list[Path]) -> list[TrainConfig | RCCMConfig]:
+def stage_configs(recipe: Recipe, source: str,
+                  stage_paths: list[Path]) -> list[TrainConfig | RCCMConfig | GainFormConfig]:
     """Each stage's validated config, with ``init_from`` set to the previous stage's output
     (``stage_paths[k - 1]``) where the stage does not name one. Raises RecipeError naming the
     stage and field of the first problem."""
-    configs: list[TrainConfig | RCCMConfig] = []
+    configs: list[TrainConfig | RCCMConfig | GainFormConfig] = []
     for index, stage in enumerate(recipe.stages):
         values = stage.settings() | {"system": recipe.system}
         where = f"{source}: stage {index + 1} ({stage.name!r})"
         if "system" in stage.settings() and stage.settings()["system"] != recipe.system:
             raise RecipeError(f"{where}: field 'system': the recipe is for {recipe.system!r}")
         is_rccm = values.get("method") == "rccm"
+        is_gain = values.get("method") == "nnrccm_gain"  # the gain form (tubeplan.certify.gain_form)
         if not is_rccm and values.get("init_from", PREVIOUS if index else None) == PREVIOUS:
             if index == 0:
                 raise RecipeError(f"{where}: field 'init_from': the first stage has no previous stage")
             values["init_from"] = str(stage_paths[index - 1])
         try:
-            config = RCCMConfig(**values) if is_rccm else TrainConfig(**values)
-            if isinstance(config, TrainConfig):
+            config: TrainConfig | RCCMConfig | GainFormConfig = (
+                RCCMConfig(**values) if is_rccm else GainFormConfig(**values) if is_gain else TrainConfig(**values))
+            if isinstance(config, TrainConfig | GainFormConfig):
                 config.build_system(load_system(config.system))
         except ValidationError as error:
             first = error.errors()[0]

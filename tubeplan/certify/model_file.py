@@ -15,7 +15,14 @@ from safetensors import SafetensorError
 from safetensors.torch import load as load_tensors
 from safetensors.torch import save as save_tensors
 
-from tubeplan.certify.models import LearnedModel, Model, NumpyController, RCCMModel, tensors_digest
+from tubeplan.certify.models import (
+    GainFormModel,
+    LearnedModel,
+    Model,
+    NumpyController,
+    RCCMModel,
+    tensors_digest,
+)
 from tubeplan.certify.networks import DualMetric, TrackingController
 from tubeplan.certify.polynomial import PolynomialBasis, PolynomialMetric
 from tubeplan.files import atomic_write_bytes
@@ -23,21 +30,24 @@ from tubeplan.systems.base import ControlAffineSystem
 
 FORMAT = "tubeplan-model/1"
 
-__all__ = ["FORMAT", "LearnedModel", "Model", "ModelFileError", "NumpyController", "RCCMModel", "load_model",
-           "save_model", "tensors_digest"]
+__all__ = ["FORMAT", "GainFormModel", "LearnedModel", "Model", "ModelFileError", "NumpyController", "RCCMModel",
+           "load_model", "save_model", "tensors_digest"]
 
 
 class ModelFileError(ValueError):
     """A model file that is missing, truncated, foreign or inconsistent."""
 
 
-def save_model(path: str | Path, model: LearnedModel | RCCMModel) -> None:
+def save_model(path: str | Path, model: LearnedModel | RCCMModel | GainFormModel) -> None:
     """Write the model atomically."""
     record = dict(model.record)
     if isinstance(model, RCCMModel):
         tensors = {"metric.W_coefficients": model.metric.W_coefficients.contiguous(),
                    "metric.Y_coefficients": model.metric.Y_coefficients.contiguous()}
         record["basis"] = model.metric.basis.as_dict()
+    elif isinstance(model, GainFormModel):
+        tensors = {f"metric.{k}": v.detach().contiguous() for k, v in model.metric.state_dict().items()}
+        tensors.update({f"gain.{k}": v.detach().contiguous() for k, v in model.gain_network.state_dict().items()})
     else:
         tensors = {f"metric.{k}": v.detach().contiguous() for k, v in model.metric.state_dict().items()}
         tensors.update({f"controller.{k}": v.detach().contiguous() for k, v in model.controller.state_dict().items()})
@@ -50,7 +60,7 @@ def save_model(path: str | Path, model: LearnedModel | RCCMModel) -> None:
     atomic_write_bytes(path, save_tensors(tensors, metadata={"tubeplan": json.dumps(record, allow_nan=True)}))
 
 
-def load_model(path: str | Path, trust_unverified: bool = False) -> LearnedModel | RCCMModel:
+def load_model(path: str | Path, trust_unverified: bool = False) -> LearnedModel | RCCMModel | GainFormModel:
     """Read a model file; a missing, truncated or foreign file raises :class:`ModelFileError`,
     and so do tensors that do not match the digest recorded when the file was verified
     (edited or corrupted weights) unless ``trust_unverified``."""
@@ -85,6 +95,8 @@ def load_model(path: str | Path, trust_unverified: bool = False) -> LearnedModel
         model = _load_rccm(path, system, tensors, record)
         model.tensors_sha256 = digest
         return model
+    if record.get("config", {}).get("method") == "nnrccm_gain":
+        return _load_gain_form(path, system, tensors, record, digest)
     hidden = tuple(record["config"]["hidden"])
     metric = DualMetric(system, record["w_lb"], hidden,
                         bool(record["config"].get("metric_unactuated_only", False))).double()
@@ -113,3 +125,18 @@ def _load_rccm(path: Path, system: ControlAffineSystem, tensors: dict, record: d
     return RCCMModel(system, PolynomialMetric(basis, W.double(), Y.double()), record["lam"], record["sigma"],
                      record["w_lb"], record)
 
+
+def _load_gain_form(path: Path, system: ControlAffineSystem, tensors: dict, record: dict, digest: str) -> GainFormModel:
+    from tubeplan.certify.gain_form import GainNetwork
+
+    config = record["config"]
+    metric = DualMetric(system, record["w_lb"], tuple(config["hidden"]), unactuated_only=True).double()
+    gain = GainNetwork(system, tuple(config["gain_hidden"]), config.get("gain_parametrisation", "K"), metric).double()
+    try:
+        metric.load_state_dict({k[7:]: v.double() for k, v in tensors.items() if k.startswith("metric.")})
+        gain.load_state_dict({k[5:]: v.double() for k, v in tensors.items() if k.startswith("gain.")})
+    except RuntimeError as error:
+        raise ModelFileError(f"{path}: weights do not match the recorded networks ({error})") from None
+    metric.eval()
+    gain.eval()
+    return GainFormModel(system, metric, gain, record["lam"], record["sigma"], record["w_lb"], record, digest)

@@ -4,6 +4,7 @@ model files is :mod:`tubeplan.certify.model_file`'s job (the edge); nothing here
 
 from __future__ import annotations
 
+import copy
 import hashlib
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -12,6 +13,13 @@ from typing import Any, ClassVar, Protocol, runtime_checkable
 import numpy as np
 import torch
 
+from tubeplan.certify.gain_form import (
+    GainFeedback,
+    GainNetwork,
+    NetworkGeodesicController,
+    StraightLineController,
+    TorchGeodesicController,
+)
 from tubeplan.certify.geodesic import GeodesicController
 from tubeplan.certify.networks import DualMetric, TrackingController
 from tubeplan.certify.polynomial import DifferentialGainController, PolynomialMetric
@@ -225,3 +233,68 @@ class RCCMModel:
         return torch.as_tensor(law(x.detach().double().numpy(), x_ref.detach().double().numpy(),
                                    u_ref.detach().double().numpy()))
 
+@dataclass
+class GainFormModel:
+    """A learned model with an explicit differential gain (NN-RCCM-P, gain form): a dual metric
+    network W(x) and a gain network K(x), certified by C1/C2 with A + B K(x) (as RCCM-P), and the
+    online geodesic controller u = u* + integral K(gamma) dgamma (:mod:`tubeplan.certify.gain_form`).
+    ``controller`` is the first-order form u* + K(x)(x - x*) that the verifier uses only through
+    ``gain``."""
+
+    system: ControlAffineSystem
+    metric: DualMetric
+    gain_network: GainNetwork
+    lam: float
+    sigma: float
+    w_lb: float
+    record: dict[str, Any] = field(default_factory=dict)
+    tensors_sha256: str | None = None
+
+    def __post_init__(self) -> None:
+        self.controller = GainFeedback(self.gain_network)
+
+    @property
+    def tubes(self) -> dict[str, dict[str, Any]]:
+        return self.record.get("tubes", {})
+
+    @property
+    def metadata(self) -> ModelRecord:
+        return ModelRecord.from_data({"system": self.system.name} | self.record)
+
+    @property
+    def verification(self) -> VerificationReport | None:
+        return self.metadata.verification
+
+    def gain(self, x: torch.Tensor) -> torch.Tensor:
+        """K(x), (..., n) -> (..., m, n): the gain network's output."""
+        return self.gain_network(x)
+
+    def W(self, x: torch.Tensor) -> torch.Tensor:
+        return self.metric(x)
+
+    def in_precision(self, dtype: torch.dtype) -> GainFormModel:
+        """A shallow copy whose networks compute in ``dtype`` (the falsifier's search)."""
+        search = copy.copy(self)
+        search.metric = copy.deepcopy(self.metric).to(dtype)
+        search.gain_network = copy.deepcopy(self.gain_network).to(dtype).bind(search.metric)
+        search.controller = GainFeedback(search.gain_network)
+        return search
+
+    def numpy_controller(self, path: str = "geodesic", **options):
+        """``geodesic`` (default; what the certificate covers): a fresh geodesic controller solved
+        in torch (batched Newton-type steps, warm starts per batch row); ``geodesic-ipopt``: the
+        same NLP in CasADi/Ipopt with the curve constrained to X_cert (exact, about ten times
+        slower); ``line``: K integrated along the straight line from x* to x (numpy, fast, NOT
+        covered by the certificate)."""
+        if path == "line":
+            return StraightLineController(self.gain_network, **options)
+        if path == "geodesic-ipopt":
+            return NetworkGeodesicController(self.system, self.metric, self.gain_network, **options)
+        if path != "geodesic":
+            raise ValueError(f"unknown controller path {path!r}: use geodesic, geodesic-ipopt or line")
+        return TorchGeodesicController(self.system, self.metric, self.gain_network, **options)
+
+    def u(self, x: torch.Tensor, x_ref: torch.Tensor, u_ref: torch.Tensor) -> torch.Tensor:
+        law = self.numpy_controller()
+        return torch.as_tensor(law(x.detach().double().numpy(), x_ref.detach().double().numpy(),
+                                   u_ref.detach().double().numpy()))

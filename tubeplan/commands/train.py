@@ -112,6 +112,15 @@ def _train_stage(config, settings, out: Path, checkpoint: Path, resume: bool):
     if config.method == "rccm":
         model = fit(config, verification=settings, log=lambda line: print(line, flush=True),
                     provenance=record_provenance, system=load_system(config.system))
+    elif config.method == "nnrccm_gain":  # the gain form: its teacher or its starting model, no checkpoints
+        from tubeplan.certify.model_file import GainFormModel, load_model
+
+        init = load_model(config.init_from) if config.init_from else None
+        teacher = load_model(config.teacher) if config.teacher and not config.init_from else None
+        if init is not None and not isinstance(init, GainFormModel):
+            raise CommandError(f"{config.init_from}: not a gain-form model (method nnrccm_gain)")
+        model = fit(config, verification=settings, log=lambda line: print(line, flush=True),
+                    provenance=record_provenance, system=load_system(config.system), init=init, teacher=teacher)
     else:
         state = None
         if resume and checkpoint.exists():
