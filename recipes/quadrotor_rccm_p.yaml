@@ -7,9 +7,11 @@
 #   vertices); the disturbance does not enter it. A degree-1 W(v), Y(v) (velocities at their
 #   vertices: 2 x 2 attitudes x 128 vertices) is feasible on the paper's X at the grid corners but
 #   took 1 to 6 minutes per Clarabel solve on this shared machine, with off-grid violations left
-#   after two rounds; not shipped.
+#   after two rounds. On the certified domain below it converges in two rounds (alpha 1.582 on the
+#   cut set against 1.732 here) but its geodesic needs the NLP at every step and its five gridded
+#   coordinates put the cell certificate out of reach; not shipped.
 # - Certified domain: the paper's X (phi, theta in +-pi/3, f in [0.5 g, 2 g]) admits no constant
-#   metric at any lambda tried (0.02 .. 2: infeasible already on a 7 x 7 grid), so the certificate
+#   metric at any lambda tried (0.02, 0.1, 0.3, 0.5, 1, 2: infeasible already on a 7 x 7 grid), so the certificate
 #   is claimed on phi, theta in +-pi/6 and f in [0.75 g, 1.25 g] (the tracking protocol's
 #   references stay within +-0.11 rad and f in [9.55, 10.1]); the system's own X is unchanged.
 # - Output z = [positions; 0.1 inputs]: positions alone buy a 0.02 tube with gains of 8e5 that the
