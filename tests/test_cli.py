@@ -49,7 +49,8 @@ def test_unknown_system_is_one_line_and_exit_2():
     result = run_cli("systems", "helicopter")
     assert result.returncode == 2
     assert result.stderr.strip().splitlines() == [
-        "tubeplan: error: unknown system 'helicopter'; known systems: pvtol, quadrotor, neural_lander, two_link_arm"
+        "tubeplan: error: unknown system 'helicopter'; known systems: pvtol, quadrotor, neural_lander, two_link_arm, "
+        "rope_true, rope"
     ]
     assert "Traceback" not in result.stderr
 

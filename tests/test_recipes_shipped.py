@@ -40,7 +40,8 @@ def test_every_shipped_model_has_a_recipe_except_the_ground_effect_network():
     made = {Path(recipe.model).name for recipe in RECIPES.values()}
     shipped = {path.name for path in (ROOT / "models").glob("*.safetensors")}
     components = {name for name in shipped if read_record(ROOT / "models" / name) is None}
-    assert components == {"neural_lander_ground_effect.safetensors"}
+    # system components: the lander's ground-effect network and the learned rope's dynamics
+    assert components == {"neural_lander_ground_effect.safetensors", "rope_dynamics.safetensors"}
     assert shipped - components - made == set()
     assert made <= shipped
     comparisons, orphans = CHECKER.check(ROOT)
