@@ -238,6 +238,8 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
                     runs, note = args.runs, None
                     if candidate.method == "rccm" and not isinstance(model, str):
                         # one controller call per run and step (1,000 steps of 10 s at dt 0.01): do all runs fit?
+                        # seconds a call on a tracking run's states, one call per run and step (an upper
+                        # bound where the controller is batched over the runs)
                         per_call = rp.controller_seconds_per_call(model)
                         projected = per_call * args.runs * 1000
                         fits = args.quick and args.geodesic_runs is None and projected <= args.geodesic_budget

@@ -317,22 +317,14 @@ def paper_figure(system: str, method: str) -> tuple[float | None, float | None, 
     return (None, None, "NA") if cell is None else (cell[0], cell[1], None)
 
 
-def controller_seconds_per_call(model, calls: int = 20) -> float:
-    """Median seconds of one call of ``model``'s numpy controller on one state near the
-    equilibrium (after a warm-up call): what decides whether 100 runs of it fit in ``--quick``."""
-    system = model.system
-    x_ref = np.asarray(system.equilibrium_state, dtype=float)
-    u_eq = system.describe().get("equilibrium_input")
-    u_ref = np.zeros(system.m) if u_eq is None else np.asarray(u_eq, dtype=float)
-    x = x_ref + 0.01 * (system.X.high - system.X.low) / 2
-    law = model.numpy_controller()
-    law(x, x_ref, u_ref)
-    times = []
-    for _ in range(calls):
-        began = time.perf_counter()
-        law(x, x_ref, u_ref)
-        times.append(time.perf_counter() - began)
-    return float(np.median(times))
+def controller_seconds_per_call(model, calls: int = 30) -> float:
+    """Median seconds of one call of ``model``'s numpy controller, one state per call, on the states
+    of a tracking run (:func:`tubeplan.evaluate.benchmarks.controller_cost`, as ``tubeplan benchmark
+    controller``): what decides whether 100 runs of it fit in ``--quick``."""
+    from tubeplan.evaluate.benchmarks import controller_cost
+
+    result = controller_cost({"model": model}, repeats=calls, blocks=1)
+    return float(result["model"]["median_s"])
 
 
 def paper_references(system, runs: int, horizon: float = 10.0, dt: float = 0.01, seed: int = 0) -> Any:
