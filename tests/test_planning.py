@@ -210,12 +210,12 @@ def test_shipped_model_plans_the_light_wind_scenario_and_stays_in_its_tubes(tmp_
     scenario = load_scenario(ROOT / "scenarios" / "zhao2022_light_wind.yaml")
     scenario = scenario.model_copy(update={"closed_loop": scenario.closed_loop.model_copy(update={"runs": 3})})
     record = run_plan(scenario, model, model_path, "zhao2022_light_wind.yaml")
-    assert record["status"] == "solved", record["reason"]
-    loop = record["closed_loop"]
-    assert loop["all_inside_tubes"] and loop["collisions"] == 0
-    for kind in loop["kinds"].values():
-        assert kind["max_position_deviation"] <= record["tubes"]["position"]
-        assert kind["max_input_deviation"] <= record["tubes"]["input"]
+    assert record.solved, record.reason
+    loop = record.closed_loop
+    assert loop is not None and loop.all_inside_tubes and loop.collisions == 0
+    for kind in loop.kinds.values():
+        assert kind.max_position_deviation <= record.tubes.position
+        assert kind.max_input_deviation <= record.tubes.input
     # at the paper's sigma = 1 the verified input tube fits inside U: the tightened input bounds
     # keep room for the nominal (the position tube is what the obstacles then decide on)
     from tubeplan.evaluate.plan_run import tubes_from_model
@@ -239,10 +239,10 @@ def test_published_scenario_at_sigma_one_plans_and_flies_with_the_learned_model(
     model = load_model(model_path)
     assert scenario.sigma == 1.0 and model.record["config"]["objective"] == "tail"
     record = run_plan(scenario, model, model_path, str(path))
-    assert record["status"] == "solved", record["reason"]
-    u = np.array(record["nominal"]["u"])
-    assert np.all(u >= np.array(record["bounds"]["u_low"]) - 1e-6)
-    assert np.all(u <= np.array(record["bounds"]["u_high"]) + 1e-6)
-    assert record["min_clearance"] >= record["tubes"]["position"]
-    loop = record["closed_loop"]
-    assert loop["all_inside_tubes"] and loop["collisions"] == 0
+    assert record.solved and record.nominal is not None, record.reason
+    u = np.array(record.nominal.u)
+    assert np.all(u >= np.array(record.bounds["u_low"]) - 1e-6)
+    assert np.all(u <= np.array(record.bounds["u_high"]) + 1e-6)
+    assert record.min_clearance is not None and record.min_clearance >= record.tubes.position
+    loop = record.closed_loop
+    assert loop is not None and loop.all_inside_tubes and loop.collisions == 0
