@@ -310,7 +310,7 @@ class TorchGeodesicController:
     sample_and_hold = True
 
     def __init__(self, system: ControlAffineSystem, metric: DualMetric, gain: GainNetwork, degree: int = 4,
-                 nodes: int = 9, tol: float = 1e-12, max_iter: int = 50) -> None:
+                 nodes: int = 9, tol: float = 1e-9, max_iter: int = 50) -> None:
         self.system = system
         self.n, self.m = system.n, system.m
         self.metric, self.gain = metric, gain

@@ -114,8 +114,9 @@ def print_continuum(continuum) -> None:
 
 
 def _continuum_certificate(model, report: dict, args: argparse.Namespace):
-    """RCCM-P: the cell certificate over the continuum (None for learned models or --no-continuum)."""
-    if model.gain is None or getattr(args, "no_continuum", False):
+    """RCCM-P: the cell certificate over the continuum (None for learned models, the gain form's
+    networks, or --no-continuum)."""
+    if model.gain is None or getattr(model.metric, "basis", None) is None or getattr(args, "no_continuum", False):
         return None
     from tubeplan.certify.continuum import certify_continuum
 
