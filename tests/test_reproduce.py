@@ -104,6 +104,10 @@ def test_records_round_trip_through_json():
     tubes = rp.TubeFigure(sweeps=[sweep])
     assert rp.TubeFigure.from_json(json.loads(json.dumps(tubes.to_json()))) == tubes
     assert sweep.mean == 0.4 and sweep.std == 0.0 and sweep.available == [0.4]
+    # no tube (an infinite radius) or a diverged run is null in the files, which stay strict JSON
+    diverged = rp.TrackingRow(system="rope", method="nnccm", label="NN-CCM", model="r", primary=True, runs=1,
+                              mean=float("inf"), std=float("nan"), paper_mean=None, paper_std=None)
+    assert json.loads(json.dumps(diverged.to_json(), allow_nan=False))["mean"] is None
     timing = rp.ControllerTiming(system="pvtol", calls=5, rows=[rp.TimingRow("a", "m", "numpy", 1e-5, 1e-5, 2e-5)],
                                  ratio_numpy=200.0, ratio_torch=None)
     assert rp.ControllerTiming.from_json(json.loads(json.dumps(timing.to_json()))) == timing

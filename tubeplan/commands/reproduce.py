@@ -44,11 +44,21 @@ def _write_csv(path: Path, header: tuple[str, ...] | list[str], rows: list[list[
     atomic_write_text(path, buffer.getvalue())
 
 
-def _write_figure(path: Path, figure) -> None:
+def _write_figure(path: Path, draw, *records, notes: list[str] | None = None) -> None:
+    """``draw(*records)`` saved as a PNG; a figure that fails to draw is a note, not the end of the run
+    (its JSON and CSV are written already)."""
     from tubeplan.files import atomic_write_bytes
 
-    buffer = io.BytesIO()
-    figure.savefig(buffer, format="png", dpi=110)
+    try:
+        figure = draw(*records)
+        buffer = io.BytesIO()
+        figure.savefig(buffer, format="png", dpi=110)
+    except Exception as error:  # noqa: BLE001 - the data files stand without the picture
+        message = f"{path.name} not drawn: {type(error).__name__}: {error}"
+        _say(f"  {message}")
+        if notes is not None:
+            notes.append(message)
+        return
     atomic_write_bytes(path, buffer.getvalue())
 
 
@@ -283,7 +293,7 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
         _write_csv(out / "tracking_error.csv", ("system", "method", "model", "t", "mean", "std"),
                    [[r.system, r.method, r.model, t, m, s] for r in rows if r.primary and r.curve
                     for t, m, s in zip(r.curve.t, r.curve.mean, r.curve.std)])
-        _write_figure(out / "tracking_error.png", figures.tracking_error_figure(table))
+        _write_figure(out / "tracking_error.png", figures.tracking_error_figure, table, notes=notes)
         figure_files += [
             rp.FigureFile("Table 2: total position tracking error", ["table2.json", "table2.csv"],
                           f"{invocation} (one cell: tubeplan simulate SYSTEM --model MODEL --runs {args.runs} "
@@ -318,8 +328,8 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
         tubes = rp.TubeFigure(sweeps=sweeps, failures=failures)
         atomic_write_json(out / "tubes.json", tubes.to_json())
         _write_csv(out / "tubes.csv", rp.TubeFigure.CSV_COLUMNS, tubes.csv_rows())
-        _write_figure(out / "tube_position.png", figures.tube_figure(tubes, "position"))
-        _write_figure(out / "tube_input.png", figures.tube_figure(tubes, "input"))
+        _write_figure(out / "tube_position.png", figures.tube_figure, tubes, "position", notes=notes)
+        _write_figure(out / "tube_input.png", figures.tube_figure, tubes, "input", notes=notes)
         refine = f"tubeplan refine MODEL --outputs position,input --lambdas {' '.join(map(str, rp.DEFAULT_LAMBDAS))}"
         figure_files += [
             rp.FigureFile("tube sizes over lambda in [0.5, 2.0] (position; NN-CCM: all states)",
@@ -350,7 +360,7 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
         atomic_write_json(out / "controller_time.json", [t.to_json() for t in timings])
         _write_csv(out / "controller_time.csv", rp.ControllerTiming.CSV_COLUMNS,
                    [row for t in timings for row in t.csv_rows()])
-        _write_figure(out / "controller_time.png", figures.controller_time_figure(timings))
+        _write_figure(out / "controller_time.png", figures.controller_time_figure, timings, notes=notes)
         models = " ".join(f"--model {e.path}" for s in systems for e in (primary.get((s, "nnrccm")),
                                                                        primary.get((s, "rccm"))) if e)
         figure_files.append(rp.FigureFile("controller execution time (side by side, one run)",
@@ -367,7 +377,7 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
         drawn = sorted((v for v in violations if primary.get((v.system, v.method)) and
                         primary[(v.system, v.method)].name == v.model),
                        key=lambda v: (systems.index(v.system), rp.METHODS.index(v.method)))
-        _write_figure(out / "violations.png", figures.violation_figure(drawn))
+        _write_figure(out / "violations.png", figures.violation_figure, drawn, notes=notes)
         figure_files.append(rp.FigureFile(
             "violation fractions of C1..C4 (training history, test verification) and budget-0 status",
             ["violations.png", "violations.json", "violations.csv"],
@@ -407,14 +417,14 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
         for prow in rows_p:
             if prow.plan is not None:
                 name = f"plan_{prow.model}.json"
-                atomic_write_json(out / name, prow.plan)
+                atomic_write_json(out / name, rp._json_safe(prow.plan))
                 plan_files.append(name)
             _say(f"  planning: {prow.label}: {prow.status}" + (f" ({prow.reason})" if prow.reason else ""))
         data = planning.to_json()
         for item in data["rows"]:
             item["plan"] = f"plan_{item['model']}.json" if item["plan"] is not None else None
         atomic_write_json(out / "motion_planning.json", data)
-        _write_figure(out / "motion_planning.png", figures.motion_planning_figure(planning))
+        _write_figure(out / "motion_planning.png", figures.motion_planning_figure, planning, notes=notes)
         figure_files.append(rp.FigureFile(
             "motion planning: the published PVTOL scenario at sigma = 1", ["motion_planning.png",
                                                                            "motion_planning.json", *plan_files],

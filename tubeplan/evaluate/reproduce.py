@@ -114,11 +114,25 @@ def _from_json(cls: type[T], data: dict[str, Any]) -> T:
     return cls(**{k: v for k, v in data.items() if k in names})
 
 
+def _json_safe(value: Any) -> Any:
+    """``value`` with every infinite or NaN float replaced by None ("none"): the files are strict JSON."""
+    if isinstance(value, float):
+        return value if math.isfinite(value) else None
+    if isinstance(value, dict):
+        return {k: _json_safe(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_json_safe(v) for v in value]
+    if isinstance(value, np.generic):
+        return _json_safe(value.item())
+    return value
+
+
 class _Record:
-    """``to_json``: the dataclass as plain data (lists, dicts, floats, strings, None)."""
+    """``to_json``: the dataclass as plain data (lists, dicts, floats, strings, None; an infinite
+    or NaN figure is None)."""
 
     def to_json(self) -> dict[str, Any]:
-        return dataclasses.asdict(self)  # type: ignore[call-overload]
+        return _json_safe(dataclasses.asdict(self))  # type: ignore[call-overload]
 
 
 # ----------------------------------------------------------------------------------------------
@@ -407,6 +421,7 @@ def table2_row(system: str, method: str, model=None, entry: ModelEntry | None = 
     step = max(1, (len(result.t) - 1) // max(1, curve_points - 1))
     base.mean = float(np.mean(tracking))
     base.std = float(np.std(tracking))
+    tube_radii = {name: radius for name, radius in tube_radii.items() if math.isfinite(radius)}  # no tube: none
     base.tube_radii = tube_radii
     base.tube_exits = {name: int(np.sum(~inside)) for name, inside in result.inside_tubes(system_model,
                                                                                          tube_radii).items()}
@@ -1248,7 +1263,7 @@ class ReproduceReport(_Record):
     provenance: dict[str, Any] = field(default_factory=dict)
 
     def to_json(self) -> dict[str, Any]:
-        data = dataclasses.asdict(self)
+        data = _json_safe(dataclasses.asdict(self))
         if self.planning is not None:  # the plan records live in their own files
             for row in data["planning"]["rows"]:
                 row["plan"] = None

@@ -109,7 +109,10 @@ def tube_figure(tubes: TubeFigure, quantity: str = "position") -> Figure:
     ax.plot([], [], marker="D", color="black", ls="none", ms=4, label="recorded tube (its own budget)")
     ax.set_xticks(range(len(systems)))
     ax.set_xticklabels([_system_title(s) for s in systems], fontsize=8)
-    ax.set_yscale("log")
+    if any(s.mean is not None or s.recorded_radius is not None for s in sweeps):
+        ax.set_yscale("log")
+    else:
+        ax.text(0.5, 0.5, "no tube at any rate", transform=ax.transAxes, ha="center")
     ax.set_ylabel(f"{'position' if quantity == 'position' else 'input'} tube radius (sigma = 1)")
     budget = sweeps[0].budget if sweeps else 0.01
     samples = sweeps[0].samples if sweeps else 0
@@ -132,7 +135,8 @@ def controller_time_figure(timings: list[ControllerTiming]) -> Figure:
         ax.bar(range(len(rows)), medians, yerr=[low, high], color=colours, capsize=3)
         ax.set_xticks(range(len(rows)))
         ax.set_xticklabels([r.label for r in rows], rotation=20, ha="right", fontsize=7)
-        ax.set_yscale("log")
+        if rows:
+            ax.set_yscale("log")
         ax.set_ylabel("ms per call (median, p10-p90)")
         ratio = " / ".join(f"{v:.0f}x {k}" for k, v in (("torch", timing.ratio_torch), ("numpy", timing.ratio_numpy))
                            if v is not None)
@@ -163,7 +167,7 @@ def violation_figure(violations: list[ViolationRecord]) -> Figure:
                                                            (v.test_c3, "C3 (test)", "tab:green", "^"))):
             if value is not None:  # side by side at the right of the training epochs
                 ax.plot([end + 0.4 * k], [max(value, 1e-6)], marker=marker, color=colour, ls="none", label=name)
-        ax.set_yscale("log")
+        ax.set_yscale("log")  # every value is clipped to 1e-6 and above
         ax.set_ylim(5e-7, 1.5)
         status = ("budget 0: yes" if v.budget0_certified else
                   f"budget 0: no ({v.q_failures_falsifier or 0:,} falsifier pts)" if v.budget0_certified is not None
