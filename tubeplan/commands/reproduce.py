@@ -352,7 +352,13 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
                 timings.append(rp.ControllerTiming(system=system, calls=0, rows=[], ratio_numpy=None, ratio_torch=None,
                                                    reason=nn_model if isinstance(nn_model, str) else str(rccm_model)))
                 continue
-            timing = rp.controller_timing(nn_model, nn, rccm_model, geodesic, repeats=timing_calls)
+            try:
+                timing = rp.controller_timing(nn_model, nn, rccm_model, geodesic, repeats=timing_calls)
+            except Exception as error:  # noqa: BLE001 - a row with its reason
+                timings.append(rp.ControllerTiming(system=system, calls=0, rows=[], ratio_numpy=None,
+                                                   ratio_torch=None, reason=f"{type(error).__name__}: {error}"))
+                _say(f"  controller time, {system}: failed ({type(error).__name__}: {error})")
+                continue
             timings.append(timing)
             _say(f"  controller time, {system}: " + ", ".join(
                 f"{r.label} {1e3 * r.median_s:.3g} ms" for r in timing.rows if r.median_s is not None)
