@@ -90,3 +90,14 @@ def test_shipped_paper_set_models_load_on_the_paper_sets(name):
     paper = load_system(model.system.name)
     np.testing.assert_array_equal(model.system.U.low, paper.U.low)
     np.testing.assert_array_equal(model.system.X0.low, paper.X0.low)
+
+
+def test_a_corrected_set_model_file_loads_on_its_recorded_sets():
+    path = MODELS_DIR / "neural_lander_nnrccm_p_corrected.safetensors"
+    if not path.is_file():
+        pytest.skip(f"{path} not shipped")
+    model = load_model(path)
+    assert model.record["config"]["sets"] == "corrected"
+    assert model.system.sets == "corrected"
+    np.testing.assert_array_equal(model.system.U.low, load_system("neural_lander", sets="corrected").U.low)
+    assert model.system.U.contains(model.system.equilibrium_input())
