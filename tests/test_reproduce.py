@@ -42,7 +42,7 @@ def test_model_entries_from_records_and_the_paper_design_stands_in_table2():
     position = rp.model_entry("pvtol_nnrccm_p_position", "b", _record("nnrccm", ["position"]))
     position_b0 = rp.model_entry("pvtol_nnrccm_p_position_b0", "c", _record("nnrccm", ["position"], budget=0.0))
     rccm = rp.model_entry("pvtol_rccm_p", "d", _record("rccm", ["position", "input"], budget=0.0,
-                                                       verification={"continuum": {"certified": True}}))
+                                                       verification={"samples": 10, "tubes": {}, "continuum": {"certified": True}}))
     assert rp.model_entry("ground_effect", "e", {"system": "neural_lander", "config": {}}) is None
     primary = rp.primary_models([both, position_b0, position, rccm])
     assert primary[("pvtol", "nnrccm")].name == "pvtol_nnrccm_p_position"  # z = positions, the base recipe

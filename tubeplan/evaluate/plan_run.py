@@ -31,7 +31,7 @@ from tubeplan.planning.adapter import PlanningAdapterError, planning_adapter
 from tubeplan.planning.scenario import Scenario, ScenarioError, check_geometry
 from tubeplan.planning.trajectory import PlanningTubes, PlanResult, dense_states, plan_trajectory
 from tubeplan.provenance import provenance
-from tubeplan.records import PlanCertification, PlanRecord
+from tubeplan.records import ModelRecord, PlanCertification, PlanRecord
 from tubeplan.sim.closed_loop import TabulatedNominal, simulate
 from tubeplan.sim.disturbances import ConstantDisturbance, PaperProtocolDisturbance, SinusoidalWind
 
@@ -66,10 +66,11 @@ def tubes_from_model(model, sigma: float, source: str) -> PlanningTubes:
     return PlanningTubes(float(tubes["position"]["alpha"]) * sigma, float(tubes["input"]["alpha"]) * sigma, states)
 
 
-def certificate_kind(model) -> str:
-    """What the tubes the planner uses rest on, in words: a budget-0 certificate, or a
-    statistical tube (a share of the domain's volume violates the conditions)."""
-    record = model.metadata
+def certificate_kind(model_or_record: Any) -> str:
+    """What a model's tubes rest on, in words: a budget-0 certificate, a proof over the
+    continuum, or a statistical tube (a share of the domain's volume violates the conditions).
+    Takes a loaded model or its :class:`ModelRecord`."""
+    record = model_or_record if isinstance(model_or_record, ModelRecord) else model_or_record.metadata
     budget = record.tube_budget
     verification = record.verification
     budget0 = None if verification is None else verification.budget0

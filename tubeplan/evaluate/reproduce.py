@@ -37,6 +37,8 @@ from typing import Any, TypeVar
 
 import numpy as np
 
+from tubeplan.records import ModelRecord
+
 METHOD_LABELS: dict[str, str] = {"nnccm": "NN-CCM", "nnrccm": "NN-RCCM-P", "rccm": "RCCM-P"}
 """The paper's column names, keyed by the ``method`` a model's recorded config carries."""
 
@@ -178,27 +180,11 @@ def budget_label(budget: float | None, record: dict[str, Any] | None = None) -> 
 
 
 def certificate_of(record: dict[str, Any]) -> str:
-    """What a model record's tubes rest on, in words (the wording of
-    :func:`tubeplan.evaluate.plan_run.certificate_kind`, read from the plain record so that it
-    needs no loaded model): a budget-0 certificate, a proof, or a statistical tube."""
-    budget = record.get("tube_budget")
-    verification = record.get("verification") or {}
-    budget0 = verification.get("budget0")
-    if budget is None:
-        return "unverified: the record's tubes were never checked by the verifier"
-    if float(budget) == 0:
-        continuum = verification.get("continuum")
-        if continuum is not None:
-            if continuum.get("certified"):
-                return "budget 0, proven over the continuum by the cell certificate"
-            return "none: the cell certificate does not prove the conditions over the continuum"
-        if budget0 is not None and not budget0.get("certified", False):
-            return "none: the verifier found points where the conditions fail"
-        return "budget 0: the conditions hold at every verification sample and falsifier point (no proof)"
-    head = f"statistical: C1 and C2 may fail on {float(budget):.1%} of the domain's volume"
-    if budget0 is not None and not budget0.get("certified", False):
-        return head + "; the verifier finds no budget-0 tube for this model"
-    return head
+    """What a model record's tubes rest on, in words (:func:`tubeplan.evaluate.plan_run.certificate_kind`
+    of the record, so it needs no loaded model)."""
+    from tubeplan.evaluate.plan_run import certificate_kind
+
+    return certificate_kind(ModelRecord.from_data(record))
 
 
 def model_entry(name: str, path: str, record: dict[str, Any]) -> ModelEntry | None:
@@ -792,7 +778,7 @@ def planning_row(scenario, source: str, model, entry: ModelEntry, closed_loop: b
                       position_tube=tube,
                       status="failed", reason=None, certificate=entry.certificate)
     try:
-        result: Any = run_plan(scenario, model, Path(entry.path), source, closed_loop=closed_loop)
+        result = run_plan(scenario, model, Path(entry.path), source, closed_loop=closed_loop)
     except ScenarioError as error:
         row.status = "goal_unsafe" if "'goal" in str(error) else "rejected"
         row.reason = str(error)
@@ -802,7 +788,7 @@ def planning_row(scenario, source: str, model, entry: ModelEntry, closed_loop: b
         row.reason = f"{type(error).__name__}: {error}"
         row.seconds = time.perf_counter() - began
         return row
-    plan: dict[str, Any] = result.to_data() if hasattr(result, "to_data") else dict(result)  # PlanRecord or data
+    plan: dict[str, Any] = result.to_data()
     row.status = str(plan["status"])
     row.reason = plan.get("reason")
     row.plan = plan
