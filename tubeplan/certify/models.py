@@ -69,8 +69,31 @@ class Model(Protocol):
     def numpy_controller(self) -> Callable[[np.ndarray, np.ndarray, np.ndarray], np.ndarray]: ...
 
 
+class RecordViews:
+    """What every kind of model derives from its ``record`` (the stored form): the tubes, and the
+    record and its verification as typed values."""
+
+    system: ControlAffineSystem
+    record: dict[str, Any]
+
+    @property
+    def tubes(self) -> dict[str, dict[str, Any]]:
+        """Verified tubes per output name (alpha, radius = alpha sigma, violation fractions)."""
+        return self.record.get("tubes", {})
+
+    @property
+    def metadata(self) -> ModelRecord:
+        """The record as a typed value (a parse of ``record``, which stays the stored form)."""
+        return ModelRecord.from_data({"system": self.system.name} | self.record)
+
+    @property
+    def verification(self) -> VerificationReport | None:
+        """The recorded verification, typed (None for a model never verified)."""
+        return self.metadata.verification
+
+
 @dataclass
-class LearnedModel:
+class LearnedModel(RecordViews):
     """A trained controller and dual metric with their certificate.
 
     ``controller(x, x_ref, u_ref)`` and ``metric(x)`` are batched torch callables;
@@ -88,21 +111,6 @@ class LearnedModel:
     """The digest of the tensors as loaded (None for a model built in memory)."""
     gain: ClassVar[None] = None
     """No explicit differential gain: the certificate uses the controller's Jacobian."""
-
-    @property
-    def tubes(self) -> dict[str, dict[str, Any]]:
-        """Verified tubes per output name (alpha, radius = alpha sigma, violation fractions)."""
-        return self.record.get("tubes", {})
-
-    @property
-    def metadata(self) -> ModelRecord:
-        """The record as a typed value (a parse of ``record``, which stays the stored form)."""
-        return ModelRecord.from_data({"system": self.system.name} | self.record)
-
-    @property
-    def verification(self) -> VerificationReport | None:
-        """The recorded verification, typed (None for a model never verified)."""
-        return self.metadata.verification
 
     def W(self, x: torch.Tensor) -> torch.Tensor:
         return self.metric(x)
@@ -182,7 +190,7 @@ class NumpyController:
 
 
 @dataclass
-class RCCMModel:
+class RCCMModel(RecordViews):
     """An RCCM-P model: polynomial dual metric W(x) and gain K(x) = Y(x) W(x)^-1 found by the SDP
     of :mod:`tubeplan.certify.rccm`, and the online geodesic controller.
 
@@ -202,20 +210,6 @@ class RCCMModel:
     def __post_init__(self) -> None:
         self.controller = DifferentialGainController(self.metric)
 
-    @property
-    def tubes(self) -> dict[str, dict[str, Any]]:
-        return self.record.get("tubes", {})
-
-    @property
-    def metadata(self) -> ModelRecord:
-        """The record as a typed value (a parse of ``record``, which stays the stored form)."""
-        return ModelRecord.from_data({"system": self.system.name} | self.record)
-
-    @property
-    def verification(self) -> VerificationReport | None:
-        """The recorded verification, typed (None for a model never verified)."""
-        return self.metadata.verification
-
     def gain(self, x: torch.Tensor) -> torch.Tensor:
         """K(x) = Y(x) W(x)^-1, (..., n) -> (..., m, n)."""
         return self.metric.gain(x)
@@ -234,7 +228,7 @@ class RCCMModel:
                                    u_ref.detach().double().numpy()))
 
 @dataclass
-class GainFormModel:
+class GainFormModel(RecordViews):
     """A learned model with an explicit differential gain (NN-RCCM-P, gain form): a dual metric
     network W(x) and a gain network K(x), certified by C1/C2 with A + B K(x) (as RCCM-P), and the
     online geodesic controller u = u* + integral K(gamma) dgamma (:mod:`tubeplan.certify.gain_form`).
@@ -252,18 +246,6 @@ class GainFormModel:
 
     def __post_init__(self) -> None:
         self.controller = GainFeedback(self.gain_network)
-
-    @property
-    def tubes(self) -> dict[str, dict[str, Any]]:
-        return self.record.get("tubes", {})
-
-    @property
-    def metadata(self) -> ModelRecord:
-        return ModelRecord.from_data({"system": self.system.name} | self.record)
-
-    @property
-    def verification(self) -> VerificationReport | None:
-        return self.metadata.verification
 
     def gain(self, x: torch.Tensor) -> torch.Tensor:
         """K(x), (..., n) -> (..., m, n): the gain network's output."""
