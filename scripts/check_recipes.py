@@ -65,8 +65,9 @@ class Comparison:
         tail = f" ({'; '.join(notes)})" if notes else ""
         if self.ok:
             return f"{head}: match{tail}"
-        differing = "; ".join(f"{name}: recipe {mine!r}, recorded {theirs!r}"
-                              for name, (mine, theirs) in self.mismatches.items())
+        differing = "; ".join(
+            f"{name}: recipe {mine!r}, recorded {theirs!r}" for name, (mine, theirs) in self.mismatches.items()
+        )
         return f"{head}: MISMATCH {differing}{tail}"
 
 
@@ -140,15 +141,19 @@ def check(root: Path = ROOT) -> tuple[list[Comparison], list[str]]:
             continue
         record = read_record(model)
         if record is None:
-            comparisons.append(Comparison(source, recipe.model, len(recipe.stages),
-                                          problem="the model file has no tubeplan record"))
+            comparisons.append(
+                Comparison(source, recipe.model, len(recipe.stages), problem="the model file has no tubeplan record")
+            )
             continue
         try:
             comparisons.append(compare(recipe, record, source))
         except ValueError as error:
             comparisons.append(Comparison(source, recipe.model, len(recipe.stages), problem=str(error)))
-    orphans = [path.relative_to(root).as_posix() for path in sorted((root / "models").glob("*.safetensors"))
-               if path.resolve() not in made and read_record(path) is not None]
+    orphans = [
+        path.relative_to(root).as_posix()
+        for path in sorted((root / "models").glob("*.safetensors"))
+        if path.resolve() not in made and read_record(path) is not None
+    ]
     return comparisons, orphans
 
 
@@ -162,8 +167,10 @@ def main(argv: list[str] | None = None) -> int:
     if components:
         print(f"system components, no recipe (no tubeplan record): {', '.join(components)}")
     failed = [c for c in comparisons if not c.ok]
-    print(f"{len(comparisons) - len(failed)} of {len(comparisons)} recipes match their model's record"
-          + (f"; {len(orphans)} model(s) without a recipe" if orphans else ""))
+    print(
+        f"{len(comparisons) - len(failed)} of {len(comparisons)} recipes match their model's record"
+        + (f"; {len(orphans)} model(s) without a recipe" if orphans else "")
+    )
     return 1 if failed or orphans else 0
 
 

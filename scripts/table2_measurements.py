@@ -71,11 +71,15 @@ def ground_effect(models: list[str]) -> None:
         columns.append((lander.f(x + step) - lander.f(x - step))[:, 3:] / 2e-5)
     norms = np.linalg.norm(np.stack(columns, -1), ord=2, axis=(1, 2))
     low = x[:, 2] < 0.3
-    print(f"||d(Fa/m)/d(pz, v)||_2 over X: median {np.median(norms):.2f}, 99th percentile "
-          f"{np.percentile(norms, 99):.2f}, max {norms.max():.2f}; below pz 0.3: median {np.median(norms[low]):.2f}")
+    print(
+        f"||d(Fa/m)/d(pz, v)||_2 over X: median {np.median(norms):.2f}, 99th percentile "
+        f"{np.percentile(norms, 99):.2f}, max {norms.max():.2f}; below pz 0.3: median {np.median(norms[low]):.2f}"
+    )
     laws = [(path, load_model(path).numpy_controller()) for path in models]
-    laws += [(f"LQR, position weight {q:g}, R {r:g} I", LinearFeedback(full_state_lqr(lander, q, r)))
-             for q, r in ((100, 1.0), (100, 0.1), (1000, 0.1), (1000, 0.01))]
+    laws += [
+        (f"LQR, position weight {q:g}, R {r:g} I", LinearFeedback(full_state_lqr(lander, q, r)))
+        for q, r in ((100, 1.0), (100, 0.1), (1000, 0.1), (1000, 0.01))
+    ]
     for name, law in laws:
         print(f"{name}: with the ground-effect network {tracking(lander, law)}; Fa = 0 {tracking(without, law)}")
 
@@ -86,22 +90,28 @@ def arm(models: list[str]) -> None:
         result = fly(system, load_model(path).numpy_controller())
         error = result.tracking_error(system.output("position"))
         inside = result.inside_box(system.X, system.dynamics_states).mean()
-        print(f"{path} on the corrected sets: {error.mean():.4f} +- {error.std():.4f} "
-              f"({inside:.0%} of the runs inside the corrected X)")
+        print(
+            f"{path} on the corrected sets: {error.mean():.4f} +- {error.std():.4f} "
+            f"({inside:.0%} of the runs inside the corrected X)"
+        )
     for q, r in ((1, 1.0), (100, 0.1), (100, 0.01), (1000, 0.01)):
         gain = full_state_lqr(system, q, r)
-        print(f"LQR, position weight {q:g}, R {r:g} I (|K| {np.abs(gain).max():.0f}): "
-              f"{tracking(system, LinearFeedback(gain))}")
+        print(
+            f"LQR, position weight {q:g}, R {r:g} I (|K| {np.abs(gain).max():.0f}): "
+            f"{tracking(system, LinearFeedback(gain))}"
+        )
 
 
 def quadrotor_inputs(path: str) -> None:
     model = load_model(path)
     result = fly(model.system, model.numpy_controller())
     size = np.abs(result.u)
-    print(f"{path}: |u| max {size.max(axis=(0, 1)).round(2)}, 99th percentile "
-          f"{np.percentile(size, 99, axis=(0, 1)).round(2)}; share of steps with |u_j| > 1 "
-          f"{(size > 1).mean(axis=(0, 1)).round(3)}; reference inputs within "
-          f"[{result.u_ref.min():.2f}, {result.u_ref.max():.2f}]")
+    print(
+        f"{path}: |u| max {size.max(axis=(0, 1)).round(2)}, 99th percentile "
+        f"{np.percentile(size, 99, axis=(0, 1)).round(2)}; share of steps with |u_j| > 1 "
+        f"{(size > 1).mean(axis=(0, 1)).round(3)}; reference inputs within "
+        f"[{result.u_ref.min():.2f}, {result.u_ref.max():.2f}]"
+    )
 
 
 def main(argv: list[str]) -> int:

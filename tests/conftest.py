@@ -27,11 +27,25 @@ def fixture_model(tmp_path_factory):
     planner's and the batch's mechanics; it is not a certified model."""
     pvtol = get_system("pvtol")
     torch.manual_seed(0)
-    model = LearnedModel(pvtol, DualMetric(pvtol, 0.1, (8,)).double(), TrackingController(pvtol, (8,)).double(),
-                         0.5, 1.0, 0.1, {"config": {"hidden": [8], "method": "nnrccm"},
-                                         "tubes": {"position": {"alpha": 0.3}, "input": {"alpha": 0.3},
-                                                   "phi": {"alpha": 0.2}, "vx": {"alpha": 0.5},
-                                                   "vz": {"alpha": 0.4}, "phidot": {"alpha": 2.0}}})
+    model = LearnedModel(
+        pvtol,
+        DualMetric(pvtol, 0.1, (8,)).double(),
+        TrackingController(pvtol, (8,)).double(),
+        0.5,
+        1.0,
+        0.1,
+        {
+            "config": {"hidden": [8], "method": "nnrccm"},
+            "tubes": {
+                "position": {"alpha": 0.3},
+                "input": {"alpha": 0.3},
+                "phi": {"alpha": 0.2},
+                "vx": {"alpha": 0.5},
+                "vz": {"alpha": 0.4},
+                "phidot": {"alpha": 2.0},
+            },
+        },
+    )
     path = tmp_path_factory.mktemp("model") / "fixture.safetensors"
     save_model(path, model)
     return path

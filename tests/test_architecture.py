@@ -16,8 +16,15 @@ CORE = sorted(
     + [PACKAGE / "fitting.py"]
 )
 EDGE_FILES = {PACKAGE / "certify" / "model_file.py"}
-EDGE_MODULES = ("tubeplan.files", "tubeplan.provenance", "tubeplan.cli", "tubeplan.commands", "tubeplan.evaluate",
-                "tubeplan.plots", "tubeplan.certify.model_file")
+EDGE_MODULES = (
+    "tubeplan.files",
+    "tubeplan.provenance",
+    "tubeplan.cli",
+    "tubeplan.commands",
+    "tubeplan.evaluate",
+    "tubeplan.plots",
+    "tubeplan.certify.model_file",
+)
 FOREIGN_IO = ("yaml", "matplotlib", "subprocess", "shutil", "tempfile")
 FILE_METHODS = {"read_text", "write_text", "read_bytes", "write_bytes", "mkdir", "unlink", "rename", "touch"}
 
@@ -47,7 +54,12 @@ def test_the_math_core_touches_no_file_and_prints_nothing(path):
 
 def test_the_checker_finds_what_it_looks_for(tmp_path):
     sample = tmp_path / "sample.py"
-    sample.write_text("import yaml\nfrom tubeplan.files import load_system\n\ndef f(p):\n    print(p)\n"
-                      "    return p.read_text()\n")
-    assert _violations(sample) == ["line 1: imports yaml", "line 2: imports tubeplan.files", "line 5: calls print()",
-                                   "line 6: calls .read_text()"]
+    sample.write_text(
+        "import yaml\nfrom tubeplan.files import load_system\n\ndef f(p):\n    print(p)\n    return p.read_text()\n"
+    )
+    assert _violations(sample) == [
+        "line 1: imports yaml",
+        "line 2: imports tubeplan.files",
+        "line 5: calls print()",
+        "line 6: calls .read_text()",
+    ]

@@ -90,13 +90,15 @@ class _Oscillator(ControlAffineSystem):
     _Bw = _B
 
 
-def _linear_target(system: ControlAffineSystem, gain: np.ndarray, sigma: float, alphas=None,
-                   differentiable: bool = True) -> AttackTarget:
+def _linear_target(
+    system: ControlAffineSystem, gain: np.ndarray, sigma: float, alphas=None, differentiable: bool = True
+) -> AttackTarget:
     """u = u* - K (x - x*) in numpy and torch."""
     K = np.asarray(gain, dtype=float)
     K_t = torch.as_tensor(K.T)
-    return AttackTarget(system, sigma, lambda: LinearFeedback(-K), lambda x, xr, ur: ur - (x - xr) @ K_t,
-                        differentiable, alphas or {})
+    return AttackTarget(
+        system, sigma, lambda: LinearFeedback(-K), lambda x, xr, ur: ur - (x - xr) @ K_t, differentiable, alphas or {}
+    )
 
 
 def _without_seconds(result: AttackResult) -> dict:
@@ -136,8 +138,17 @@ def test_gradient_ascent_finds_the_bang_bang_worst_case_of_an_oscillator():
     one_second = math.pi * (1 + math.exp(-zeta)) / (zeta**2 + math.pi**2)
     exact = sigma / math.pi * one_second * sum(math.exp(-zeta * j) for j in range(int(T)))
     gain = [[math.pi**2 + zeta**2, 2 * zeta]]
-    result = attack(_linear_target(_Oscillator(), gain, sigma), "hover", outputs=["position"], horizon=T,
-                    dt=0.05, segment=0.1, restarts=4, iters=40, seed=0)
+    result = attack(
+        _linear_target(_Oscillator(), gain, sigma),
+        "hover",
+        outputs=["position"],
+        horizon=T,
+        dt=0.05,
+        segment=0.1,
+        restarts=4,
+        iters=40,
+        seed=0,
+    )
     worst = result.worst["position"]
     assert worst.kind in ("gradient", "bang-bang")
     assert worst.deviation == pytest.approx(exact, rel=2e-3)
@@ -160,8 +171,14 @@ def test_projection_keeps_disturbances_in_the_ball():
     assert torch.all(project_to_ball(torch.zeros(2, 3, dtype=torch.float64)) == 0)
     rounded = bang_bang(v.numpy(), 0.4)
     np.testing.assert_allclose(np.linalg.norm(rounded, axis=-1), 0.4, rtol=1e-14)
-    signal = CandidateDisturbance(rounded[:, :, :2] * 2, 0.1, 0.4, np.tile([0.6, 0.8], (200, 1)),
-                                  np.where(np.arange(200) % 2 == 0, 0.7, 0.0), np.zeros(200))
+    signal = CandidateDisturbance(
+        rounded[:, :, :2] * 2,
+        0.1,
+        0.4,
+        np.tile([0.6, 0.8], (200, 1)),
+        np.where(np.arange(200) % 2 == 0, 0.7, 0.0),
+        np.zeros(200),
+    )
     for t in np.linspace(0, 1, 23):
         assert np.all(np.linalg.norm(signal(t, None), axis=-1) <= 0.4)
 
@@ -169,8 +186,17 @@ def test_projection_keeps_disturbances_in_the_ball():
 def test_planar_attack_stays_in_the_ball_and_finds_the_constant_push():
     system, k, sigma, T = _Planar(), 1.0, 0.5, 1.5
     c = system.a + k
-    result = attack(_linear_target(system, k * np.eye(2), sigma), "hover", outputs=["position"], horizon=T,
-                    dt=0.05, segment=0.25, restarts=2, iters=8, seed=3)
+    result = attack(
+        _linear_target(system, k * np.eye(2), sigma),
+        "hover",
+        outputs=["position"],
+        horizon=T,
+        dt=0.05,
+        segment=0.25,
+        restarts=2,
+        iters=8,
+        seed=3,
+    )
     worst = result.worst["position"]
     assert worst.deviation == pytest.approx(sigma * (1 - math.exp(-c * T)) / c, rel=1e-7)
     assert np.all(np.linalg.norm(worst.values, axis=-1) <= sigma * (1 + 1e-12))
@@ -192,8 +218,9 @@ def test_search_respects_its_budget_and_finds_the_constant_push():
     system, k, sigma, T = _Scalar(), 1.5, 1.0, 2.0
     c = system.a + k
     target = _linear_target(system, [[k]], sigma, differentiable=False)
-    result = attack(target, "hover", outputs=["position"], horizon=T, dt=0.05, segment=0.25, budget=12,
-                    restarts=2, iters=5, seed=0)
+    result = attack(
+        target, "hover", outputs=["position"], horizon=T, dt=0.05, segment=0.25, budget=12, restarts=2, iters=5, seed=0
+    )
     assert result.settings.method == "search"
     assert result.counts["simulated_runs"] <= 12
     # RK4 at c dt = 0.1: 7e-8 below the exact value
@@ -212,8 +239,9 @@ def pvtol_target():
 def test_torch_rollout_matches_the_numpy_simulator(pvtol_target, kind):
     system = pvtol_target.system
     horizon, dt, segment = 1.0, 0.02, 0.1
-    nominal = (hover_nominal(system, horizon, dt) if kind == "hover"
-               else sines_nominal(system, horizon, dt, count=2, seed=4))
+    nominal = (
+        hover_nominal(system, horizon, dt) if kind == "hover" else sines_nominal(system, horizon, dt, count=2, seed=4)
+    )
     rows = np.arange(nominal.count).repeat(2)
     rng = np.random.default_rng(0)
     values = np.clip(rng.standard_normal((rows.size, 10, 1)), -1, 1)
@@ -225,9 +253,16 @@ def test_torch_rollout_matches_the_numpy_simulator(pvtol_target, kind):
     w_stage = np.stack([np.stack([disturbance(t, None) for t in step], axis=1) for step in stage_times], axis=1)
     as_tensor = lambda a: torch.as_tensor(np.ascontiguousarray(a))  # noqa: E731
     with torch.no_grad():
-        x, u = torch_rollout(system, pvtol_target.torch_controller, as_tensor(nominal.x_stage[rows]),
-                             as_tensor(nominal.u_stage[rows]), as_tensor(nominal.x_grid[rows, -1]),
-                             as_tensor(nominal.u_grid[rows, -1]), as_tensor(w_stage), dt)
+        x, u = torch_rollout(
+            system,
+            pvtol_target.torch_controller,
+            as_tensor(nominal.x_stage[rows]),
+            as_tensor(nominal.u_stage[rows]),
+            as_tensor(nominal.x_grid[rows, -1]),
+            as_tensor(nominal.u_grid[rows, -1]),
+            as_tensor(w_stage),
+            dt,
+        )
     np.testing.assert_allclose(x.numpy(), reference.x, atol=1e-11, rtol=0)
     np.testing.assert_allclose(u.numpy(), reference.u, atol=1e-11, rtol=0)
     assert np.max(np.abs(reference.x - reference.x_ref)) > 1e-2  # the disturbance did push
@@ -240,8 +275,14 @@ def test_tabulated_nominal_reference_matches_the_simulator():
     u = -np.sin(t)[:, None]
     table = TabulatedNominal(t=t, x=x, u=u, hold_input=True)
     nominal = nominal_from_simulator(system, table, 1.0, 0.05, "tabulated")
-    result = simulate(system, LinearFeedback(-np.array([[4.0, 1.0]])), nominal.rows(np.zeros(3, int)),
-                      CandidateDisturbance(np.full((3, 1, 1), 0.3), 1.0, 1.0), 1.0, 0.05)
+    result = simulate(
+        system,
+        LinearFeedback(-np.array([[4.0, 1.0]])),
+        nominal.rows(np.zeros(3, int)),
+        CandidateDisturbance(np.full((3, 1, 1), 0.3), 1.0, 1.0),
+        1.0,
+        0.05,
+    )
     np.testing.assert_array_equal(result.x_ref, nominal.x_grid[[0, 0, 0]])
     np.testing.assert_array_equal(result.u_ref, nominal.u_grid[[0, 0, 0]])
 

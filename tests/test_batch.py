@@ -52,8 +52,11 @@ def test_batch_isolates_bad_pairs_resumes_and_is_deterministic(tmp_path, fixture
     assert len(rows) == 8
     broken = [r for r in rows if r.scenario == "broken"]
     assert all(r.status == RowStatus.INVALID_INPUT and "not valid YAML" in r.reason for r in broken)
-    assert all(r.status == RowStatus.INVALID_INPUT and "model file not found" in r.reason
-               for r in rows if r.model == "missing" and r.scenario != "broken")
+    assert all(
+        r.status == RowStatus.INVALID_INPUT and "model file not found" in r.reason
+        for r in rows
+        if r.model == "missing" and r.scenario != "broken"
+    )
     good = [r for r in rows if r.model == "fixture" and r.scenario != "broken"]
     assert [r.status for r in good] == [RowStatus.INFEASIBLE, RowStatus.SOLVED, RowStatus.SOLVED]  # gaps 0.6, 1.55, 2.5
     with open(out / "results.csv") as stream:
@@ -80,8 +83,24 @@ def test_batch_command_with_two_workers(tmp_path, fixture_model, capsys):
     folder = tmp_path / "s"
     assert main(["scenarios", "generate", "--kind", "gap", "--count", "2", "--seed", "2", "--out", str(folder)]) == 0
     out = tmp_path / "out"
-    assert main(["batch", str(folder), "--model", str(fixture_model), "--jobs", "2", "--closed-loop-runs", "0",
-                 "--out", str(out), "--trust-unverified"]) == 0
+    assert (
+        main(
+            [
+                "batch",
+                str(folder),
+                "--model",
+                str(fixture_model),
+                "--jobs",
+                "2",
+                "--closed-loop-runs",
+                "0",
+                "--out",
+                str(out),
+                "--trust-unverified",
+            ]
+        )
+        == 0
+    )
     printed = capsys.readouterr().out
     assert "2 pairs (2 scenarios x 1 models)" in printed
     assert json.loads((out / "summary.json").read_text())[0]["pairs"] == 2
@@ -99,8 +118,9 @@ def test_batch_on_a_local_dask_cluster_matches_the_local_pool(tmp_path, fixture_
     (folder / "broken.yaml").write_text("workspace: 3\n")
     scenarios = expand_scenarios([str(folder)])
     local = run_batch(scenarios, [fixture_model], tmp_path / "local", jobs=1, trust_unverified=True).rows
-    dask_rows = run_batch(scenarios, [fixture_model], tmp_path / "dask", jobs=2, engine="dask",
-                          trust_unverified=True).rows
+    dask_rows = run_batch(
+        scenarios, [fixture_model], tmp_path / "dask", jobs=2, engine="dask", trust_unverified=True
+    ).rows
     key = lambda r: (r.scenario, r.status, r.cost, r.final_time)  # noqa: E731
     assert [key(r) for r in dask_rows] == [key(r) for r in local]
     assert any(r.status == RowStatus.INVALID_INPUT for r in dask_rows)

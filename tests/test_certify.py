@@ -50,9 +50,9 @@ def reference_terms(system, metric, controller, x, x_ref, u_ref, w, lam):
     Q = Acl.T @ M + M @ Acl - M @ Wdot @ M + lam * M
     C1 = torch.zeros(system.n + system.p, system.n + system.p, dtype=x.dtype)
     C1[: system.n, : system.n] = Q
-    C1[: system.n, system.n:] = M @ system.Bw(x)
-    C1[system.n:, : system.n] = (M @ system.Bw(x)).T
-    C1[system.n:, system.n:] = -1.0 * torch.eye(system.p)
+    C1[: system.n, system.n :] = M @ system.Bw(x)
+    C1[system.n :, : system.n] = (M @ system.Bw(x)).T
+    C1[system.n :, system.n :] = -1.0 * torch.eye(system.p)
     return dict(K=K, A=A, W=W, M=M, Wdot=Wdot, Q=Q, C1=C1)
 
 
@@ -132,8 +132,15 @@ def test_metric_of_the_unactuated_states_only_ignores_vz_and_phidot(tmp_path):
     torch.testing.assert_close(metric(moved), metric(samples.x))
     _, c4 = ccm_matrices(system, metric, samples.x, LAM)
     assert torch.count_nonzero(c4) == 0
-    model = LearnedModel(system, metric, TrackingController(system, (16,)).double(), 0.5, 1.0, 0.1,
-                         {"config": {"hidden": [16], "metric_unactuated_only": True}})
+    model = LearnedModel(
+        system,
+        metric,
+        TrackingController(system, (16,)).double(),
+        0.5,
+        1.0,
+        0.1,
+        {"config": {"hidden": [16], "metric_unactuated_only": True}},
+    )
     save_model(tmp_path / "m.safetensors", model)
     torch.testing.assert_close(load_model(tmp_path / "m.safetensors").W(samples.x), metric(samples.x))
 
@@ -213,8 +220,15 @@ def _tiny_model():
     torch.manual_seed(0)
     metric = DualMetric(system, 0.1, (8,)).double()
     controller = TrackingController(system, (8,)).double()
-    return LearnedModel(system, metric, controller, 0.5, 1.0, 0.1,
-                        {"config": {"hidden": [8], "error_box": 1.0}, "tubes": {"position": {"alpha": 1.0}}})
+    return LearnedModel(
+        system,
+        metric,
+        controller,
+        0.5,
+        1.0,
+        0.1,
+        {"config": {"hidden": [8], "error_box": 1.0}, "tubes": {"position": {"alpha": 1.0}}},
+    )
 
 
 def test_model_round_trip_and_numpy_controller(tmp_path):
@@ -225,12 +239,15 @@ def test_model_round_trip_and_numpy_controller(tmp_path):
     assert loaded.system.name == "pvtol" and loaded.lam == 0.5 and loaded.tubes["position"]["alpha"] == 1.0
     samples = draw_samples(model.system, 20, np.random.default_rng(0))
     torch.testing.assert_close(loaded.W(samples.x), model.W(samples.x))
-    torch.testing.assert_close(loaded.u(samples.x, samples.x_ref, samples.u_ref),
-                               model.u(samples.x, samples.x_ref, samples.u_ref))
+    torch.testing.assert_close(
+        loaded.u(samples.x, samples.x_ref, samples.u_ref), model.u(samples.x, samples.x_ref, samples.u_ref)
+    )
     fast = loaded.numpy_controller()
     np.testing.assert_allclose(
         fast(samples.x.numpy(), samples.x_ref.numpy(), samples.u_ref.numpy()),
-        model.u(samples.x, samples.x_ref, samples.u_ref).detach().numpy(), atol=1e-12)
+        model.u(samples.x, samples.x_ref, samples.u_ref).detach().numpy(),
+        atol=1e-12,
+    )
     single = fast(samples.x[0].numpy(), samples.x_ref[0].numpy(), samples.u_ref[0].numpy())
     assert single.shape == (2,)
 
@@ -260,8 +277,16 @@ def test_bad_model_files_are_clear_errors(tmp_path):
 def test_training_reduces_the_loss_and_is_deterministic(objective):
     from tubeplan.certify.trainer import TrainConfig, train
 
-    config = TrainConfig(objective=objective, samples=512, batch_size=128, epochs=4, mining_samples=128,
-                         hidden=[16, 16], tube_warmup_epochs=0, seed=5)
+    config = TrainConfig(
+        objective=objective,
+        samples=512,
+        batch_size=128,
+        epochs=4,
+        mining_samples=128,
+        hidden=[16, 16],
+        tube_warmup_epochs=0,
+        seed=5,
+    )
     first = train(config)
     losses = [entry["loss"] for entry in first.history]
     assert losses[-1] < losses[0]
@@ -276,13 +301,21 @@ def test_nnccm_baseline_trains_and_reports_the_ccm_tube():
     from tubeplan.certify.trainer import TrainConfig, train
     from tubeplan.certify.verify import verify
 
-    config = TrainConfig(method="nnccm", samples=512, batch_size=128, epochs=3, mining_samples=0,
-                         hidden=[16, 16], seed=1)
+    config = TrainConfig(
+        method="nnccm", samples=512, batch_size=128, epochs=3, mining_samples=0, hidden=[16, 16], seed=1
+    )
     state = train(config)
     losses = [entry["loss"] for entry in state.history]
     assert losses[-1] < losses[0]
-    model = LearnedModel(get_system("pvtol"), state.metric.double(), state.controller.double(), config.lam,
-                         config.sigma, config.w_lb, {"config": config.model_dump()})
+    model = LearnedModel(
+        get_system("pvtol"),
+        state.metric.double(),
+        state.controller.double(),
+        config.lam,
+        config.sigma,
+        config.w_lb,
+        {"config": config.model_dump()},
+    )
     report = verify(model, samples=500, outputs=["position"], falsifier=None)
     ccm = report["ccm"]
     assert ccm["eps"] == pytest.approx(1.0)  # PVTOL's Bw has unit norm: eps = sigma
@@ -299,8 +332,15 @@ def test_lipschitz_grid_report_follows_proposition_one():
     model = _tiny_model()
     report = lipschitz_report(model, samples=200)
     S, L, lam, mu = report["sup_norms"], report["lipschitz"], model.lam, report["mu"]
-    expected = L["Mdot"] + 2 * (S["M"] * L["A"] + S["A"] * L["M"] + S["M"] * S["B"] * L["K"] + S["B"] * S["K"] * L["M"]
-                                + S["M"] * S["K"] * L["B"] + lam / 2 * L["M"] + S["M"] * L["M"] * S["Bw"] ** 2 / mu)
+    expected = L["Mdot"] + 2 * (
+        S["M"] * L["A"]
+        + S["A"] * L["M"]
+        + S["M"] * S["B"] * L["K"]
+        + S["B"] * S["K"] * L["M"]
+        + S["M"] * S["K"] * L["B"]
+        + lam / 2 * L["M"]
+        + S["M"] * L["M"] * S["Bw"] ** 2 / mu
+    )
     assert report["lipschitz_c1"] == pytest.approx(expected)
     assert L["B"] == 0.0  # PVTOL's B is constant
     assert S["Bw"] == pytest.approx(1.0)
@@ -344,8 +384,9 @@ def test_conditions_evaluate_in_float32_as_in_float64(name):
     s = draw_samples(system, 8, np.random.default_rng(2), dtype=torch.float32)
     single = sample_terms(system, metric, controller, s.x, s.x_ref, s.u_ref, s.w, LAM)
     metric64, controller64 = metric.double(), controller.double()
-    double = sample_terms(system, metric64, controller64, s.x.double(), s.x_ref.double(), s.u_ref.double(),
-                          s.w.double(), LAM)
+    double = sample_terms(
+        system, metric64, controller64, s.x.double(), s.x_ref.double(), s.u_ref.double(), s.w.double(), LAM
+    )
     assert single.Q.dtype == torch.float32 and single.A.dtype == torch.float32
     torch.testing.assert_close(single.A.double(), double.A, rtol=1e-4, atol=1e-4)
     torch.testing.assert_close(single.Q.double(), double.Q, rtol=2e-3, atol=2e-3)
@@ -380,15 +421,32 @@ def test_trained_mu_starts_at_the_starting_networks_requirement():
     from tubeplan.certify.trainer import TrainConfig, train
 
     start = Path(__file__).resolve().parents[1] / "models" / "pvtol_nnrccm_p.safetensors"
-    config = TrainConfig(samples=256, batch_size=128, epochs=0, mining_samples=0, train_mu=True, init_from=str(start),
-                         outputs=["position", "input"], seed=3)
+    config = TrainConfig(
+        samples=256,
+        batch_size=128,
+        epochs=0,
+        mining_samples=0,
+        train_mu=True,
+        init_from=str(start),
+        outputs=["position", "input"],
+        seed=3,
+    )
     start_model = load_model(start)
     fresh = train(config, init=start_model)  # zero epochs: only the initialisation
     system = get_system("pvtol")
-    probe = draw_samples(system, 4096, np.random.default_rng([3, 104729]), 1.0, 1.0, dtype=torch.float32,
-                         clip_to_domain=True)
-    terms = sample_terms(system, fresh.metric, fresh.controller, probe.x, probe.x_ref, probe.u_ref, probe.w,
-                         config.lam + config.lam_margin)
+    probe = draw_samples(
+        system, 4096, np.random.default_rng([3, 104729]), 1.0, 1.0, dtype=torch.float32, clip_to_domain=True
+    )
+    terms = sample_terms(
+        system,
+        fresh.metric,
+        fresh.controller,
+        probe.x,
+        probe.x_ref,
+        probe.u_ref,
+        probe.w,
+        config.lam + config.lam_margin,
+    )
     _, mu = mu_requirement(terms)
     mu = mu.detach()
     expected = torch.quantile(mu[torch.isfinite(mu)], 0.99)
@@ -492,8 +550,18 @@ def test_counterexample_guided_training_replays_bounded_falsifier_points(tmp_pat
     from tubeplan.certify.trainer import TrainConfig, counterexamples, train
     from tubeplan.files import load_checkpoint, save_checkpoint
 
-    config = TrainConfig(samples=512, batch_size=256, epochs=3, mining_samples=0, hidden=[16, 16],
-                         falsifier_starts=48, falsifier_iters=3, replay_size=100, boundary_fraction=0.3, seed=1)
+    config = TrainConfig(
+        samples=512,
+        batch_size=256,
+        epochs=3,
+        mining_samples=0,
+        hidden=[16, 16],
+        falsifier_starts=48,
+        falsifier_iters=3,
+        replay_size=100,
+        boundary_fraction=0.3,
+        seed=1,
+    )
     state = train(config)
     assert len(state.replay) == 100  # 3 x 48 counterexamples, the newest 100 kept
     assert [h["samples"] for h in state.history] == [512 + 48, 512 + 96, 512 + 100]
@@ -508,8 +576,16 @@ def test_counterexample_guided_training_replays_bounded_falsifier_points(tmp_pat
     random = draw_samples(system, 48, np.random.default_rng(5), 1.0, 1.0, dtype=torch.float32, clip_to_domain=True)
 
     def q_max(samples):
-        terms = sample_terms(system, state.metric, state.controller, samples.x, samples.x_ref, samples.u_ref,
-                             samples.w, config.lam + config.lam_margin)
+        terms = sample_terms(
+            system,
+            state.metric,
+            state.controller,
+            samples.x,
+            samples.x_ref,
+            samples.u_ref,
+            samples.w,
+            config.lam + config.lam_margin,
+        )
         return torch.linalg.eigvalsh(terms.Q.detach())[..., -1]
 
     assert float(torch.median(q_max(found))) > float(torch.median(q_max(random)))

@@ -57,8 +57,9 @@ def test_unknown_system_is_one_line_and_exit_2():
 
 def test_simulate_reports_and_writes_json(tmp_path, capsys):
     out = tmp_path / "report.json"
-    code = main(["simulate", "pvtol", "--runs", "3", "--horizon", "2", "--dt", "0.02", "--seed", "4",
-                 "--out", str(out)])
+    code = main(
+        ["simulate", "pvtol", "--runs", "3", "--horizon", "2", "--dt", "0.02", "--seed", "4", "--out", str(out)]
+    )
     assert code == 0
     text = capsys.readouterr().out
     assert "total position tracking error" in text
@@ -82,9 +83,26 @@ def test_simulate_bad_arguments_are_clear_errors(capsys):
 @pytest.mark.slow
 def test_train_verify_and_resume_tiny(tmp_path, capsys):
     out = tmp_path / "model.safetensors"
-    args = ["train", "pvtol", "--output", "position,input", "--samples", "512", "--epochs", "2",
-            "--verify-samples", "2000", "--falsifier-starts", "32", "--falsifier-iters", "5", "--seed", "3",
-            "--out", str(out)]
+    args = [
+        "train",
+        "pvtol",
+        "--output",
+        "position,input",
+        "--samples",
+        "512",
+        "--epochs",
+        "2",
+        "--verify-samples",
+        "2000",
+        "--falsifier-starts",
+        "32",
+        "--falsifier-iters",
+        "5",
+        "--seed",
+        "3",
+        "--out",
+        str(out),
+    ]
     config = tmp_path / "train.yaml"
     config.write_text("batch_size: 256\nmining_samples: 256\nhidden: [16, 16]\n")
     assert main(args + ["--config", str(config)]) == 0
@@ -140,11 +158,49 @@ def test_refine_updates_tubes_at_another_rate(tmp_path, capsys):
     out = tmp_path / "model.safetensors"
     config = tmp_path / "train.yaml"
     config.write_text("batch_size: 256\nmining_samples: 0\nhidden: [16, 16]\n")
-    assert main(["train", "pvtol", "--samples", "512", "--epochs", "1", "--verify-samples", "1000",
-                 "--falsifier-starts", "0", "--config", str(config), "--out", str(out)]) == 0
+    assert (
+        main(
+            [
+                "train",
+                "pvtol",
+                "--samples",
+                "512",
+                "--epochs",
+                "1",
+                "--verify-samples",
+                "1000",
+                "--falsifier-starts",
+                "0",
+                "--config",
+                str(config),
+                "--out",
+                str(out),
+            ]
+        )
+        == 0
+    )
     refined = tmp_path / "refined.safetensors"
-    assert main(["refine", str(out), "--outputs", "position,phi", "--samples", "1000", "--lam", "0.2",
-                 "--lambdas", "0.1", "--falsifier-starts", "0", "--out", str(refined)]) == 0
+    assert (
+        main(
+            [
+                "refine",
+                str(out),
+                "--outputs",
+                "position,phi",
+                "--samples",
+                "1000",
+                "--lam",
+                "0.2",
+                "--lambdas",
+                "0.1",
+                "--falsifier-starts",
+                "0",
+                "--out",
+                str(refined),
+            ]
+        )
+        == 0
+    )
     printed = capsys.readouterr().out
     assert "lambda sweep" in printed and "lambda 0.1:" in printed
     model = load_model(refined)
@@ -206,7 +262,7 @@ def test_attack_command_reports_tightness_and_fails_loudly_above_the_tube(tmp_pa
     edited = tmp_path / "edited.safetensors"
     shutil.copy(shipped, edited)
     data = edited.read_bytes()
-    header = json.loads(data[8:8 + int.from_bytes(data[:8], "little")])
+    header = json.loads(data[8 : 8 + int.from_bytes(data[:8], "little")])
     record = json.loads(header["__metadata__"]["tubeplan"])
     record["tubes"]["position"]["alpha"] = 0.01
     edited.write_bytes(save_tensors(load_tensors(data), metadata={"tubeplan": json.dumps(record)}))

@@ -56,9 +56,21 @@ def test_interval_arithmetic_encloses_point_values():
     a, b = random_interval(rng, (50,)), random_interval(rng, (50,))
     c = rng.normal(size=50)
     xa, xb = sample_in(rng, a, 200), sample_in(rng, b, 200)
-    cases = [(a + b, xa + xb), (a - b, xa - xb), (-a, -xa), (a * b, xa * xb), (a * c, xa * c), (c * a, c * xa),
-             (2.0 - a, 2.0 - xa), (c + a, c + xa), (a.sin(), np.sin(xa)), (a.cos(), np.cos(xa)),
-             (a ** 2, xa ** 2), (a ** 3, xa ** 3), (a ** 0, xa ** 0)]
+    cases = [
+        (a + b, xa + xb),
+        (a - b, xa - xb),
+        (-a, -xa),
+        (a * b, xa * xb),
+        (a * c, xa * c),
+        (c * a, c * xa),
+        (2.0 - a, 2.0 - xa),
+        (c + a, c + xa),
+        (a.sin(), np.sin(xa)),
+        (a.cos(), np.cos(xa)),
+        (a**2, xa**2),
+        (a**3, xa**3),
+        (a**0, xa**0),
+    ]
     for enclosure, values in cases:
         assert np.all(enclosure.contains(values, 1e-12)), enclosure
 
@@ -79,8 +91,10 @@ def test_interval_matmul_and_transpose():
 
 def test_sin_cos_extrema():
     pi = math.pi
-    s = Interval([0.0, pi / 2 - 0.1, -pi / 2 - 0.1, 0.1, 2 * pi + pi / 2 - 0.01, -3 * pi / 2 - 0.1, 0.0],
-                 [pi, pi / 2 + 0.1, -pi / 2 + 0.1, 0.2, 2 * pi + pi / 2 + 0.01, -3 * pi / 2 + 0.1, 2 * pi]).sin()
+    s = Interval(
+        [0.0, pi / 2 - 0.1, -pi / 2 - 0.1, 0.1, 2 * pi + pi / 2 - 0.01, -3 * pi / 2 - 0.1, 0.0],
+        [pi, pi / 2 + 0.1, -pi / 2 + 0.1, 0.2, 2 * pi + pi / 2 + 0.01, -3 * pi / 2 + 0.1, 2 * pi],
+    ).sin()
     assert s.hi[0] == 1.0 and s.lo[0] == pytest.approx(0.0, abs=1e-15)
     assert s.hi[1] == 1.0 and s.lo[1] == pytest.approx(math.sin(pi / 2 - 0.1))
     assert s.lo[2] == -1.0 and s.hi[2] == pytest.approx(math.sin(-pi / 2 + 0.1))
@@ -112,6 +126,7 @@ def _pvtol_jets(values):
 
 def _torch_derivatives(point):
     """Value, gradient and Hessian of f_i + 0.7 Bw_i (PVTOL) in (phi, vx, vz, phidot), torch autograd."""
+
     def rate(z):
         x = torch.cat([torch.zeros(2, dtype=z.dtype), z])
         return PVTOL.f(x) + 0.7 * PVTOL.Bw(x)[:, 0]
@@ -147,12 +162,14 @@ def test_point_jets_match_autograd_and_products():
         np.testing.assert_allclose(jet.hess[0], hess[i], atol=1e-12)
     # powers and products of interval jets against finite differences of a polynomial
     a, b = Jet2.variables([Interval([0.3]), Interval([-0.4])])
-    p = (a ** 3) * b - 2.0 * a * (b ** 2) + 1.5
+    p = (a**3) * b - 2.0 * a * (b**2) + 1.5
+
     def poly(u, v):
-        return u ** 3 * v - 2 * u * v ** 2 + 1.5
+        return u**3 * v - 2 * u * v**2 + 1.5
+
     u, v, h = 0.3, -0.4, 1e-4
     np.testing.assert_allclose(p.value.lo, poly(u, v))
-    np.testing.assert_allclose(p.grad.lo[0], [3 * u ** 2 * v - 2 * v ** 2, u ** 3 - 4 * u * v])
+    np.testing.assert_allclose(p.grad.lo[0], [3 * u**2 * v - 2 * v**2, u**3 - 4 * u * v])
     fd = (poly(u + h, v + h) - poly(u + h, v - h) - poly(u - h, v + h) + poly(u - h, v - h)) / (4 * h * h)
     np.testing.assert_allclose(p.hess.lo[0, 0, 1], fd, rtol=1e-6)
 
@@ -172,7 +189,7 @@ def _points_in_cell(problem, low, high, vertex, count, seed=0):
     x[:, list(problem.grid)] = g
     x[:, list(problem.vertex)] = vertex[: len(problem.vertex)]
     w = np.zeros((len(g), problem.system.p))
-    w[:, list(problem.w_vertex)] = vertex[len(problem.vertex):]
+    w[:, list(problem.w_vertex)] = vertex[len(problem.vertex) :]
     return x, w
 
 
@@ -189,12 +206,22 @@ def test_c1_points_match_sdp_data_and_verifier(shipped):
     linear, constant, _ = _c1_data(PVTOL, problem.basis, GridPoints(x, w, x), problem.lam)
     upper = [(k, i, j) for k in range(problem.basis.size) for i in range(6) for j in range(i, 6)]
     assert len(upper) == problem.basis.size * len(_symmetric_basis(6))
-    theta = np.concatenate([[problem.W_coefficients[k, i, j] for k, i, j in upper],
-                            problem.Y_coefficients.ravel(), [0.5, 0.0]])
+    theta = np.concatenate(
+        [[problem.W_coefficients[k, i, j] for k, i, j in upper], problem.Y_coefficients.ravel(), [0.5, 0.0]]
+    )
     np.testing.assert_allclose(C, (linear @ theta + constant).reshape(6, 7, 7), atol=1e-9)
     xt = torch.as_tensor(x)
-    terms = sample_terms(PVTOL, model.metric, model.controller, xt, xt, torch.zeros(6, 2), torch.as_tensor(w),
-                         problem.lam, gain=model.gain)
+    terms = sample_terms(
+        PVTOL,
+        model.metric,
+        model.controller,
+        xt,
+        xt,
+        torch.zeros(6, 2),
+        torch.as_tensor(w),
+        problem.lam,
+        gain=model.gain,
+    )
     np.testing.assert_allclose(C[:, :6, :6], (terms.W @ terms.Q @ terms.W).numpy(), atol=1e-8)
     W, _ = metric_points(problem, x)
     np.testing.assert_allclose(W, terms.W.numpy(), atol=1e-12)
@@ -205,8 +232,14 @@ def test_cell_bound_rejects_a_violating_cell(shipped):
     contracts the open-loop-unstable PVTOL in part of X; the bound of a small cell around the worst
     point of a coarse search is positive and encloses every value sampled in the cell."""
     model, _ = shipped
-    problem = build_continuum_problem(PVTOL, model.metric.basis, model.metric.W_coefficients.numpy(),
-                                      0.1 * model.metric.Y_coefficients.numpy(), model.lam, model.sigma)
+    problem = build_continuum_problem(
+        PVTOL,
+        model.metric.basis,
+        model.metric.W_coefficients.numpy(),
+        0.1 * model.metric.Y_coefficients.numpy(),
+        model.lam,
+        model.sigma,
+    )
     mu = model.record["sdp"]["grid_mu"]
     vertex = np.array([1.0, math.pi / 3, -1.0])  # vz, phidot, w
     phi, vx = np.meshgrid(np.linspace(-0.9, 0.9, 13), np.linspace(-1.8, 1.8, 13), indexing="ij")
@@ -280,8 +313,7 @@ def test_overestimate_shrinks_quadratically(shipped):
 
 def test_certificate_round_trip_and_report(shipped):
     model, problem = shipped
-    cert = certify_continuum(model, outputs=["position"], initial_cells=4, max_depth=1, sample_points=9,
-                             eps=(0.05,))
+    cert = certify_continuum(model, outputs=["position"], initial_cells=4, max_depth=1, sample_points=9, eps=(0.05,))
     assert not cert.certified  # a depth-1 refinement of 4 x 4 cells is far too coarse to prove it
     assert cert.c1.uncertified > 0 and cert.c1.worst and cert.c1.bound > 0
     data = json.loads(json.dumps(cert.as_dict()))
@@ -305,5 +337,6 @@ def test_refuses_models_it_cannot_handle(shipped, fixture_model):
         build_continuum_problem(PVTOL, actuated, np.zeros((2, 6, 6)), np.zeros((2, 2, 6)), 1.0, 1.0)
     arm = get_system("two_link_arm")
     with pytest.raises(ContinuumError, match="constant input matrix"):
-        build_continuum_problem(arm, PolynomialBasis((0,), (0.0,), (1.0,), 1), np.zeros((2, 4, 4)),
-                                np.zeros((2, 2, 4)), 1.0, 1.0)
+        build_continuum_problem(
+            arm, PolynomialBasis((0,), (0.0,), (1.0,), 1), np.zeros((2, 4, 4)), np.zeros((2, 2, 4)), 1.0, 1.0
+        )

@@ -41,11 +41,14 @@ def test_with_domain_replaces_only_the_named_states():
     np.testing.assert_array_equal(system.f(x), paper.f(x))
 
 
-@pytest.mark.parametrize("bounds, message", [
-    ({"phidot": [1.0, -1.0]}, "low < high"),
-    ({"phidot": [0.0]}, "low < high"),
-    ({"omega": [0.0, 1.0]}, "unknown state 'omega'"),
-])
+@pytest.mark.parametrize(
+    "bounds, message",
+    [
+        ({"phidot": [1.0, -1.0]}, "low < high"),
+        ({"phidot": [0.0]}, "low < high"),
+        ({"omega": [0.0, 1.0]}, "unknown state 'omega'"),
+    ],
+)
 def test_with_domain_rejects_bad_intervals(bounds, message):
     with pytest.raises(ValueError, match=message):
         get_system("pvtol", bounds)
@@ -69,8 +72,7 @@ def test_weighted_output_scales_each_block():
 def test_error_half_widths():
     system = get_system("pvtol", X_CERT)
     np.testing.assert_array_equal(error_half_widths(system, 0.5), np.full(6, 0.5))
-    np.testing.assert_array_equal(error_half_widths(system, {"phidot": 2.0, "vz": 1.5}),
-                                  [1.0, 1.0, 1.0, 1.0, 1.5, 2.0])
+    np.testing.assert_array_equal(error_half_widths(system, {"phidot": 2.0, "vz": 1.5}), [1.0, 1.0, 1.0, 1.0, 1.5, 2.0])
     np.testing.assert_allclose(error_half_widths(system, "full"), system.X.high - system.X.low)
     with pytest.raises(ValueError, match="positive"):
         error_half_widths(system, {"vz": -1.0})
@@ -120,8 +122,15 @@ def test_model_file_keeps_its_certified_domain(tmp_path):
     config = TrainConfig(certified_domain={k: tuple(v) for k, v in X_CERT.items()}, hidden=[8], error_box="full")
     system = config.build_system()
     torch.manual_seed(0)
-    model = LearnedModel(system, DualMetric(system, 0.1, (8,)).double(), TrackingController(system, (8,)).double(),
-                         0.5, 1.0, 0.1, {"config": config.model_dump()})
+    model = LearnedModel(
+        system,
+        DualMetric(system, 0.1, (8,)).double(),
+        TrackingController(system, (8,)).double(),
+        0.5,
+        1.0,
+        0.1,
+        {"config": config.model_dump()},
+    )
     path = tmp_path / "m.safetensors"
     save_model(path, model)
     loaded = load_model(path)
@@ -133,10 +142,14 @@ def test_model_file_keeps_its_certified_domain(tmp_path):
 def _model_with(sigma_c: float | None, certified: bool = True, budget: float = 0.0):
     verification: dict = {"samples": 1000, "tubes": {}, "budget0": {"certified": certified}}
     if sigma_c is not None:
-        verification["consistent_sigma"] = {"sigma_c": sigma_c, "binding": "phidot: nominal keeps 25% of X",
-                                            "budget": budget}
-    metadata = ModelRecord.from_data({"system": "pvtol", "tube_budget": 0.0 if certified else 0.01,
-                                      "verification": verification})
+        verification["consistent_sigma"] = {
+            "sigma_c": sigma_c,
+            "binding": "phidot: nominal keeps 25% of X",
+            "budget": budget,
+        }
+    metadata = ModelRecord.from_data(
+        {"system": "pvtol", "tube_budget": 0.0 if certified else 0.01, "verification": verification}
+    )
     return SimpleNamespace(metadata=metadata, verification=metadata.verification)
 
 

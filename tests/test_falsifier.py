@@ -131,9 +131,16 @@ def test_boundary_samples_sit_on_faces():
     assert np.allclose(samples.w.numpy()[~uniform] ** 2, 1.0)
 
 
-SCENARIO = {"name": "s", "workspace": {"x": [-1.0, 9.0], "z": [-3.0, 3.0]}, "start": {"position": [0.0, 0.0]},
-            "goal": {"position": [8.0, 0.0], "tolerance": 0.1}, "obstacles": [], "sigma": 0.2,
-            "planner": {"knots": 20, "seed": 0}, "closed_loop": {"runs": 0}}
+SCENARIO = {
+    "name": "s",
+    "workspace": {"x": [-1.0, 9.0], "z": [-3.0, 3.0]},
+    "start": {"position": [0.0, 0.0]},
+    "goal": {"position": [8.0, 0.0], "tolerance": 0.1},
+    "obstacles": [],
+    "sigma": 0.2,
+    "planner": {"knots": 20, "seed": 0},
+    "closed_loop": {"runs": 0},
+}
 
 
 def _verified_copy(path):
@@ -144,7 +151,7 @@ def _verified_copy(path):
 def _rewrite(path, tensors=None, edit=None):
     data = path.read_bytes()
     stored = load_tensors(data)
-    header = json.loads(data[8:8 + int.from_bytes(data[:8], "little")])
+    header = json.loads(data[8 : 8 + int.from_bytes(data[:8], "little")])
     record = json.loads(header["__metadata__"]["tubeplan"])
     if edit:
         edit(record)

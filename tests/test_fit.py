@@ -27,8 +27,12 @@ QUICK = VerificationSettings(samples=2000, falsifier=None, lambda_selection_samp
 def test_fit_returns_a_verified_recorded_model(tmp_path):
     messages: list[str] = []
     epochs: list[int] = []
-    model = fit(TrainConfig(**TINY, seed=5), verification=QUICK, log=messages.append,
-                on_epoch=lambda state: epochs.append(state.epoch))
+    model = fit(
+        TrainConfig(**TINY, seed=5),
+        verification=QUICK,
+        log=messages.append,
+        on_epoch=lambda state: epochs.append(state.epoch),
+    )
     assert isinstance(model, LearnedModel)
     assert epochs == [1]
     assert any("contraction rate" in m for m in messages)
@@ -71,8 +75,18 @@ def test_distill_objective_fits_the_teacher_metric_and_gain():
     from tubeplan.certify.trainer import train
 
     teacher = load_model(Path(__file__).resolve().parents[1] / "models" / "pvtol_rccm_p.safetensors")
-    config = TrainConfig(objective="distill", teacher="models/pvtol_rccm_p.safetensors", metric_unactuated_only=True,
-                         samples=2048, batch_size=128, epochs=6, mining_samples=0, lr=3e-3, hidden=[32, 32], seed=1)
+    config = TrainConfig(
+        objective="distill",
+        teacher="models/pvtol_rccm_p.safetensors",
+        metric_unactuated_only=True,
+        samples=2048,
+        batch_size=128,
+        epochs=6,
+        mining_samples=0,
+        lr=3e-3,
+        hidden=[32, 32],
+        seed=1,
+    )
     state = train(config, teacher=teacher)
     first, last = state.history[0], state.history[-1]
     assert last["w_fit"] < 0.7 * first["w_fit"] and last["k_fit"] < 0.3 * first["k_fit"]

@@ -40,8 +40,9 @@ def _networks(seed: int = 0, parametrisation: str = "Y") -> tuple[DualMetric, Ga
 
 def _model(seed: int = 0, parametrisation: str = "Y") -> GainFormModel:
     metric, gain = _networks(seed, parametrisation)
-    config = GainFormConfig(hidden=[16, 16], gain_hidden=[16, 16], teacher="t.safetensors",
-                            gain_parametrisation=parametrisation)  # type: ignore[arg-type]
+    config = GainFormConfig(
+        hidden=[16, 16], gain_hidden=[16, 16], teacher="t.safetensors", gain_parametrisation=parametrisation
+    )  # type: ignore[arg-type]
     return GainFormModel(PVTOL, metric, gain, 1.0, 1.0, 0.01, {"config": config.model_dump()})
 
 
@@ -157,22 +158,48 @@ def test_verifier_conditions_equal_an_rccm_p_model_with_the_same_w_and_k():
     samples = draw_samples(PVTOL, 64, np.random.default_rng(0), 1.0, 1.0, clip_to_domain=True)
     fixed = _Fixed(model.metric, model.gain_network)
     reference = DifferentialGainController(fixed)  # type: ignore[arg-type]
-    ours = sample_terms(PVTOL, model.metric, model.controller, samples.x, samples.x_ref, samples.u_ref, samples.w,
-                        model.lam, gain=model.gain)
-    theirs = sample_terms(PVTOL, fixed, reference, samples.x, samples.x_ref, samples.u_ref, samples.w, model.lam,
-                          gain=fixed.gain)
+    ours = sample_terms(
+        PVTOL,
+        model.metric,
+        model.controller,
+        samples.x,
+        samples.x_ref,
+        samples.u_ref,
+        samples.w,
+        model.lam,
+        gain=model.gain,
+    )
+    theirs = sample_terms(
+        PVTOL, fixed, reference, samples.x, samples.x_ref, samples.u_ref, samples.w, model.lam, gain=fixed.gain
+    )
     assert torch.allclose(ours.Q, theirs.Q) and torch.allclose(ours.K, theirs.K)
     # independent of x*: the metric reads only (phi, vx) and K reads only x
-    moved = sample_terms(PVTOL, model.metric, model.controller, samples.x, samples.x, samples.u_ref, samples.w,
-                         model.lam, gain=model.gain)
+    moved = sample_terms(
+        PVTOL,
+        model.metric,
+        model.controller,
+        samples.x,
+        samples.x,
+        samples.u_ref,
+        samples.w,
+        model.lam,
+        gain=model.gain,
+    )
     assert torch.allclose(ours.Q, moved.Q, atol=1e-10)
 
 
 def test_distillation_fits_a_teacher():
     """A short distillation from a gain-form 'teacher' lowers the held-out errors."""
     teacher = _model(7)
-    config = GainFormConfig(hidden=[16, 16], gain_hidden=[16, 16], distill_samples=2000, distill_steps=100,
-                            distill_batch=256, distill_lr=1e-2, teacher="t")
+    config = GainFormConfig(
+        hidden=[16, 16],
+        gain_hidden=[16, 16],
+        distill_samples=2000,
+        distill_steps=100,
+        distill_batch=256,
+        distill_lr=1e-2,
+        teacher="t",
+    )
     state = distill(config, PVTOL, teacher)
     history = state.distillation["history"]
     assert history[-1]["k_fit"] < history[0]["k_fit"] and history[-1]["w_fit"] < 0.5

@@ -64,13 +64,15 @@ def test_graph_names_dynamic_batch_opset_and_float32(learned):
         x_ref = model.system.X.sample(rng, batch)
         x = x_ref + rng.uniform(-0.5, 0.5, x_ref.shape)
         u_ref = model.system.U.sample(rng, batch)
-        (u,) = session.run(["u"], {"x": x.astype(np.float32), "x_ref": x_ref.astype(np.float32),
-                                   "u_ref": u_ref.astype(np.float32)})
+        (u,) = session.run(
+            ["u"], {"x": x.astype(np.float32), "x_ref": x_ref.astype(np.float32), "u_ref": u_ref.astype(np.float32)}
+        )
         assert u.shape == (batch, 2) and u.dtype == np.float32
         np.testing.assert_allclose(u, law(x, x_ref, u_ref), atol=TOLERANCE_N, rtol=0)
     # on the reference itself the feedback is phi2 tanh(0) = 0: u = u* exactly
-    (u,) = session.run(["u"], {"x": x.astype(np.float32), "x_ref": x.astype(np.float32),
-                               "u_ref": u_ref.astype(np.float32)})
+    (u,) = session.run(
+        ["u"], {"x": x.astype(np.float32), "x_ref": x.astype(np.float32), "u_ref": u_ref.astype(np.float32)}
+    )
     np.testing.assert_array_equal(u, u_ref.astype(np.float32))
 
 
@@ -122,8 +124,12 @@ def test_cli_export_end_to_end(tmp_path, capsys):
 
 def test_cli_missing_model_is_one_line_without_traceback(tmp_path):
     missing = tmp_path / "no_such_model.safetensors"
-    run = subprocess.run([sys.executable, "-m", "tubeplan", "export", str(missing), "--onnx", str(tmp_path / "o.onnx")],
-                         capture_output=True, text=True, timeout=120)
+    run = subprocess.run(
+        [sys.executable, "-m", "tubeplan", "export", str(missing), "--onnx", str(tmp_path / "o.onnx")],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert run.returncode == 2
     assert run.stderr.strip() == f"tubeplan: error: {missing}: model file not found"
     assert "Traceback" not in run.stderr and not (tmp_path / "o.onnx").exists()

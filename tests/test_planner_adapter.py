@@ -21,18 +21,31 @@ def test_pvtol_adapter_indices_come_from_its_definition():
     adapter = planning_adapter(get_system("pvtol"))
     assert adapter.position == (0, 1) and adapter.attitude == 2 and adapter.body_velocity == (3, 4)
     assert adapter.attitude_rate == 5
-    assert adapter.describe() == {"system": "pvtol", "position": ["px", "pz"], "attitude": "phi",
-                                  "body_velocity": ["vx", "vz"], "attitude_rate": "phidot"}
+    assert adapter.describe() == {
+        "system": "pvtol",
+        "position": ["px", "pz"],
+        "attitude": "phi",
+        "body_velocity": ["vx", "vz"],
+        "attitude_rate": "phidot",
+    }
     # p' = R(phi) v_body: a body velocity along x at phi = 0.3 moves the vehicle up and right
-    np.testing.assert_allclose(adapter.body_from_inertial(np.array([np.cos(0.3), np.sin(0.3)]), 0.3), [1.0, 0.0],
-                               atol=1e-12)
+    np.testing.assert_allclose(
+        adapter.body_from_inertial(np.array([np.cos(0.3), np.sin(0.3)]), 0.3), [1.0, 0.0], atol=1e-12
+    )
 
 
 def test_a_system_without_an_adapter_is_refused_with_its_name():
     with pytest.raises(PlanningAdapterError, match="system 'quadrotor' has no planning adapter"):
         planning_adapter(get_system("quadrotor"))
-    scenario = parse_scenario({"name": "q", "workspace": {"x": [-1, 9], "z": [-3, 3]}, "start": {"position": [0, 0]},
-                               "goal": {"position": [8, 0]}}, "q.yaml")
+    scenario = parse_scenario(
+        {
+            "name": "q",
+            "workspace": {"x": [-1, 9], "z": [-3, 3]},
+            "start": {"position": [0, 0]},
+            "goal": {"position": [8, 0]},
+        },
+        "q.yaml",
+    )
     model = SimpleNamespace(system=get_system("quadrotor"))
     with pytest.raises(ScenarioError, match="q.yaml: the model's system cannot be planned: system 'quadrotor'"):
         run_plan(scenario, model, None, "q.yaml")
@@ -66,11 +79,17 @@ class PointMass(ControlAffineSystem):
 
 def test_another_planar_system_plans_through_its_adapter():
     system = PointMass()
-    scenario = parse_scenario({
-        "name": "point", "workspace": {"x": [-1.0, 9.0], "z": [-3.0, 3.0]},
-        "start": {"position": [0.0, 0.0]}, "goal": {"position": [8.0, 0.0], "tolerance": 0.1},
-        "obstacles": [{"type": "circle", "center": [4.0, 0.2], "radius": 0.8}],
-        "planner": {"seed": 0}}, "p.yaml")
+    scenario = parse_scenario(
+        {
+            "name": "point",
+            "workspace": {"x": [-1.0, 9.0], "z": [-3.0, 3.0]},
+            "start": {"position": [0.0, 0.0]},
+            "goal": {"position": [8.0, 0.0], "tolerance": 0.1},
+            "obstacles": [{"type": "circle", "center": [4.0, 0.2], "radius": 0.8}],
+            "planner": {"seed": 0},
+        },
+        "p.yaml",
+    )
     tubes = PlanningTubes(position=0.2, input=0.1, states={"vx": 0.2, "vz": 0.2})
     plan = plan_trajectory(system, scenario, tubes)
     assert plan.solved, plan.reason

@@ -38,11 +38,21 @@ def test_slalom_opening_and_window_width_are_the_difficulty():
 def test_summary_counts_connected_solved_and_failures_by_status():
     def row(name, connected, status, seconds, reason=""):
         return {column: None for column in PLAN_FAMILY_COLUMNS} | {
-            "scenario": name, "connected": connected, "status": status, "planning_s": seconds, "reason": reason}
+            "scenario": name,
+            "connected": connected,
+            "status": status,
+            "planning_s": seconds,
+            "reason": reason,
+        }
 
-    summary = summarise_plan_family([row("a", True, "solved", 0.2), row("b", True, "solved", 0.4),
-                                     row("c", True, "solver_failed", 2.0, "Ipopt: x"),
-                                     row("d", False, "infeasible", 0.01, "separated")])
+    summary = summarise_plan_family(
+        [
+            row("a", True, "solved", 0.2),
+            row("b", True, "solved", 0.4),
+            row("c", True, "solver_failed", 2.0, "Ipopt: x"),
+            row("d", False, "infeasible", 0.01, "separated"),
+        ]
+    )
     assert summary["connected"] == 3 and summary["solved"] == 2
     assert summary["solved_fraction"] == pytest.approx(2 / 3)
     assert summary["planning_median_s"] == pytest.approx(0.3)
@@ -53,9 +63,32 @@ def test_summary_counts_connected_solved_and_failures_by_status():
 
 def test_benchmark_plan_family_command(tmp_path, fixture_model, capsys):
     out = tmp_path / "gap.json"
-    assert main(["benchmark", "plan", "--family", "gap", "--count", "2", "--sigma", "1", "--low", "0.5",
-                 "--high", "2.5", "--model", str(fixture_model), "--trust-unverified", "--closed-loop-runs", "0",
-                 "--out", str(out)]) == 0
+    assert (
+        main(
+            [
+                "benchmark",
+                "plan",
+                "--family",
+                "gap",
+                "--count",
+                "2",
+                "--sigma",
+                "1",
+                "--low",
+                "0.5",
+                "--high",
+                "2.5",
+                "--model",
+                str(fixture_model),
+                "--trust-unverified",
+                "--closed-loop-runs",
+                "0",
+                "--out",
+                str(out),
+            ]
+        )
+        == 0
+    )
     printed = capsys.readouterr().out
     assert "gap x 2 at sigma 1" in printed and "connected" in printed and "not flown" in printed
     result = json.loads(out.read_text())

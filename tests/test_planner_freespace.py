@@ -19,16 +19,21 @@ TUBES = PlanningTubes(position=0.3, input=0.3, states={"phi": 0.2, "vx": 0.5, "v
 
 def gap(width: float, margin: float = 0.05, vehicle_radius: float = 0.1):
     """A wall at x = 5 with one opening of ``width`` centred at z = 0."""
-    return parse_scenario({
-        "name": "gap",
-        "workspace": {"x": [-1.0, 11.0], "z": [-4.0, 4.0]},
-        "start": {"position": [0.0, 0.0]},
-        "goal": {"position": [10.0, 0.0], "tolerance": 0.1},
-        "obstacles": [{"type": "box", "min": [4.6, -4.0], "max": [5.4, -width / 2]},
-                      {"type": "box", "min": [4.6, width / 2], "max": [5.4, 4.0]}],
-        "vehicle_radius": vehicle_radius,
-        "planner": {"seed": 0, "clearance_margin": margin},
-    }, "gap.yaml")
+    return parse_scenario(
+        {
+            "name": "gap",
+            "workspace": {"x": [-1.0, 11.0], "z": [-4.0, 4.0]},
+            "start": {"position": [0.0, 0.0]},
+            "goal": {"position": [10.0, 0.0], "tolerance": 0.1},
+            "obstacles": [
+                {"type": "box", "min": [4.6, -4.0], "max": [5.4, -width / 2]},
+                {"type": "box", "min": [4.6, width / 2], "max": [5.4, 4.0]},
+            ],
+            "vehicle_radius": vehicle_radius,
+            "planner": {"seed": 0, "clearance_margin": margin},
+        },
+        "gap.yaml",
+    )
 
 
 INFLATION = TUBES.position + 0.1  # 0.4 m: the gap must be wider than 0.8 m, and 0.9 m with the margin
@@ -57,8 +62,15 @@ def test_separated_and_ends_that_do_not_fit():
     plan = plan_trajectory(PVTOL, gap(0.7), TUBES)
     assert plan.status == "infeasible" and plan.proof == "separated"
     assert "separate the start from the goal" in plan.reason
-    scenario = parse_scenario({"name": "edge", "workspace": {"x": [-0.2, 10.0], "z": [-2.0, 2.0]},
-                               "start": {"position": [0.0, 0.0]}, "goal": {"position": [9.0, 0.0]}}, "e.yaml")
+    scenario = parse_scenario(
+        {
+            "name": "edge",
+            "workspace": {"x": [-0.2, 10.0], "z": [-2.0, 2.0]},
+            "start": {"position": [0.0, 0.0]},
+            "goal": {"position": [9.0, 0.0]},
+        },
+        "e.yaml",
+    )
     plan = plan_trajectory(PVTOL, scenario, TUBES)  # 0.2 m from the workspace edge, inflation 0.3
     assert plan.status == "infeasible" and plan.proof == "start" and "start's tube does not fit" in plan.reason
 
@@ -77,10 +89,16 @@ def test_winding_numbers_and_homotopy():
 
 def test_seed_routes_are_distinct_homotopies_shortest_first():
     # one disc on the straight line, nearer to the top edge: going below is shorter
-    scenario = parse_scenario({
-        "name": "disc", "workspace": {"x": [-1.0, 11.0], "z": [-4.0, 3.0]},
-        "start": {"position": [0.0, 0.0]}, "goal": {"position": [10.0, 0.0]},
-        "obstacles": [{"type": "circle", "center": [5.0, 0.3], "radius": 1.0}]}, "d.yaml")
+    scenario = parse_scenario(
+        {
+            "name": "disc",
+            "workspace": {"x": [-1.0, 11.0], "z": [-4.0, 3.0]},
+            "start": {"position": [0.0, 0.0]},
+            "goal": {"position": [10.0, 0.0]},
+            "obstacles": [{"type": "circle", "center": [5.0, 0.3], "radius": 1.0}],
+        },
+        "d.yaml",
+    )
     space = analyse_free_space(scenario, 0.3, 0.05)
     routes = seed_paths((0.0, 0.0), (10.0, 0.0), space.free_margin, ("RRTConnect",), 0.5, seed=0, count=8)
     assert len(routes) == 2

@@ -35,8 +35,9 @@ def test_level_flight_is_capped_by_vx_and_a_climb_by_vz():
     assert climb[0] == pytest.approx(SPEED_SAFETY * 0.6)
     assert diagonal[0] == pytest.approx(SPEED_SAFETY * min(1.5 / 0.6, 0.6 / 0.8))  # vz binds: 0.75 m/s
     # the cruise speed caps it too
-    assert segment_speeds(np.array([[0.0, 0.0], [10.0, 0.0]]), V_LOW, V_HIGH, cruise=1.0)[0] == \
-        pytest.approx(SPEED_SAFETY * 1.0)
+    assert segment_speeds(np.array([[0.0, 0.0], [10.0, 0.0]]), V_LOW, V_HIGH, cruise=1.0)[0] == pytest.approx(
+        SPEED_SAFETY * 1.0
+    )
 
 
 def test_duration_of_a_straight_leg_is_its_cruise_time_plus_the_ramps():
@@ -50,8 +51,9 @@ def test_duration_of_a_straight_leg_is_its_cruise_time_plus_the_ramps():
 
 def test_a_corner_costs_time():
     straight = estimate_duration(np.array([[0.0, 0.0], [10.0, 0.0]]), V_LOW, V_HIGH, 1.0, 1.0)
-    bent = estimate_duration(np.array([[0.0, 0.0], [5.0, 0.0], [5.0 + 5.0 * np.cos(1.5), 5.0 * np.sin(1.5)]]),
-                             V_LOW, V_HIGH, 1.0, 1.0)
+    bent = estimate_duration(
+        np.array([[0.0, 0.0], [5.0, 0.0], [5.0 + 5.0 * np.cos(1.5), 5.0 * np.sin(1.5)]]), V_LOW, V_HIGH, 1.0, 1.0
+    )
     assert bent > straight
 
 
@@ -65,13 +67,16 @@ def test_knots_follow_the_duration_within_limits():
 
 
 def scenario(**planner):
-    return parse_scenario({
-        "name": "horizon",
-        "workspace": {"x": [-1.0, 11.0], "z": [-2.0, 2.0]},
-        "start": {"position": [0.0, 0.0]},
-        "goal": {"position": [10.0, 0.0], "tolerance": 0.1},
-        "planner": {"seed": 0, **planner},
-    }, "s.yaml")
+    return parse_scenario(
+        {
+            "name": "horizon",
+            "workspace": {"x": [-1.0, 11.0], "z": [-2.0, 2.0]},
+            "start": {"position": [0.0, 0.0]},
+            "goal": {"position": [10.0, 0.0], "tolerance": 0.1},
+            "planner": {"seed": 0, **planner},
+        },
+        "s.yaml",
+    )
 
 
 def test_plan_chooses_its_knots_by_the_estimated_duration():

@@ -21,11 +21,18 @@ TUBES = PlanningTubes(position=0.3, input=0.3, states={"phi": 0.2, "vx": 0.5, "v
 
 
 def disc(**planner):
-    return parse_scenario({
-        "name": "disc", "workspace": {"x": [-1.0, 11.0], "z": [-4.0, 3.0]},
-        "start": {"position": [0.0, 0.0]}, "goal": {"position": [10.0, 0.0], "tolerance": 0.1},
-        "obstacles": [{"type": "circle", "center": [5.0, 0.3], "radius": 1.0}],
-        "vehicle_radius": 0.05, "planner": {"seed": 0, **planner}}, "disc.yaml")
+    return parse_scenario(
+        {
+            "name": "disc",
+            "workspace": {"x": [-1.0, 11.0], "z": [-4.0, 3.0]},
+            "start": {"position": [0.0, 0.0]},
+            "goal": {"position": [10.0, 0.0], "tolerance": 0.1},
+            "obstacles": [{"type": "circle", "center": [5.0, 0.3], "radius": 1.0}],
+            "vehicle_radius": 0.05,
+            "planner": {"seed": 0, **planner},
+        },
+        "disc.yaml",
+    )
 
 
 def failing_first(monkeypatch, calls: int) -> list:
@@ -50,8 +57,9 @@ def test_continuation_grows_the_tube_back_to_the_certified_one(monkeypatch):
     stages = [a["stage"] for a in plan.attempts]
     assert stages == ["certified tube"] + [f"continuation {f:g} x tube" for f in CONTINUATION]
     inflation = TUBES.position + 0.05
-    np.testing.assert_allclose([a["inflation"] for a in plan.attempts],
-                               [inflation] + [f * inflation for f in CONTINUATION])
+    np.testing.assert_allclose(
+        [a["inflation"] for a in plan.attempts], [inflation] + [f * inflation for f in CONTINUATION]
+    )
     assert [warm for _, warm in seen] == [False, False, True, True]  # each step warm-started from the last
     assert plan.attempts[0]["binding"]  # the failed solve says what bound it
     assert plan.min_clearance >= inflation - 1e-4
@@ -97,8 +105,13 @@ def test_published_scenario_climbs_without_rolling_left_and_right(published):
     assert smooth.smoothness["attitude_reversals"] <= 2
     assert smooth.final_time < 90.0  # the 40-knot zig-zag took 96 s
     # the nominal of before: no rate terms, 40 knots (3 s intervals)
-    rough = scenario.model_copy(update={"planner": scenario.planner.model_copy(
-        update={"rate_weight": 0.0, "attitude_rate_weight": 0.0, "knots": 40, "substeps": 2, "time_limit": 20.0})})
+    rough = scenario.model_copy(
+        update={
+            "planner": scenario.planner.model_copy(
+                update={"rate_weight": 0.0, "attitude_rate_weight": 0.0, "knots": 40, "substeps": 2, "time_limit": 20.0}
+            )
+        }
+    )
     zigzag = plan_trajectory(model.system, rough, tubes)
     assert zigzag.solved, zigzag.reason
     assert zigzag.smoothness["attitude_reversals"] >= 10 * max(smooth.smoothness["attitude_reversals"], 1)

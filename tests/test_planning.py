@@ -28,8 +28,10 @@ def base_scenario(**changes):
         "workspace": {"x": [-1.0, 9.0], "z": [-3.0, 3.0]},
         "start": {"position": [0.0, 0.0]},
         "goal": {"position": [8.0, 0.0], "tolerance": 0.1},
-        "obstacles": [{"type": "circle", "center": [4.0, 0.2], "radius": 0.8},
-                      {"type": "polygon", "vertices": [[6.0, -3.0], [7.0, -3.0], [7.0, -1.0]]}],
+        "obstacles": [
+            {"type": "circle", "center": [4.0, 0.2], "radius": 0.8},
+            {"type": "polygon", "vertices": [[6.0, -3.0], [7.0, -3.0], [7.0, -1.0]]},
+        ],
         "vehicle_radius": 0.05,
         "planner": {"knots": 30, "seed": 0},
     }
@@ -38,19 +40,26 @@ def base_scenario(**changes):
 
 
 # ---- validation ----------------------------------------------------------------------------
-@pytest.mark.parametrize("change, field, reason", [
-    ({"colour": "red"}, "colour", "unknown key"),
-    ({"vehicle_radius": "wide"}, "vehicle_radius", "valid number"),
-    ({"sigma": float("nan")}, "sigma", "finite"),
-    ({"obstacles": [{"type": "circle", "center": [1, 1], "radius": -1}]}, "obstacles[0].radius", "greater than 0"),
-    ({"obstacles": [{"type": "polygon", "vertices": [[0, 0], [1, 1], [2, 2]]}]}, "obstacles[0]", "degenerate"),
-    ({"obstacles": [{"type": "polygon", "vertices": [[0, 0], [4, 0], [1, 1], [0, 4]]}]}, "obstacles[0]", "not convex"),
-    ({"obstacles": [{"type": "box", "min": [2, 2], "max": [1, 3]}]}, "obstacles[0]", "below max"),
-    ({"obstacles": [{"type": "hexagon"}]}, "obstacles[0]", "tag"),
-    ({"workspace": {"x": [1, 0], "z": [0, 1]}}, "workspace", "empty"),
-    ({"start": {"position": [0, 0], "state": [0, 0, 0]}}, "start.state", "6 entries"),
-    ({"planner": {"knots": 2}}, "planner.knots", "greater than or equal to 4"),
-])
+@pytest.mark.parametrize(
+    "change, field, reason",
+    [
+        ({"colour": "red"}, "colour", "unknown key"),
+        ({"vehicle_radius": "wide"}, "vehicle_radius", "valid number"),
+        ({"sigma": float("nan")}, "sigma", "finite"),
+        ({"obstacles": [{"type": "circle", "center": [1, 1], "radius": -1}]}, "obstacles[0].radius", "greater than 0"),
+        ({"obstacles": [{"type": "polygon", "vertices": [[0, 0], [1, 1], [2, 2]]}]}, "obstacles[0]", "degenerate"),
+        (
+            {"obstacles": [{"type": "polygon", "vertices": [[0, 0], [4, 0], [1, 1], [0, 4]]}]},
+            "obstacles[0]",
+            "not convex",
+        ),
+        ({"obstacles": [{"type": "box", "min": [2, 2], "max": [1, 3]}]}, "obstacles[0]", "below max"),
+        ({"obstacles": [{"type": "hexagon"}]}, "obstacles[0]", "tag"),
+        ({"workspace": {"x": [1, 0], "z": [0, 1]}}, "workspace", "empty"),
+        ({"start": {"position": [0, 0], "state": [0, 0, 0]}}, "start.state", "6 entries"),
+        ({"planner": {"knots": 2}}, "planner.knots", "greater than or equal to 4"),
+    ],
+)
 def test_bad_fields_name_the_source_field_and_reason(change, field, reason):
     with pytest.raises(ScenarioError) as error:
         parse_scenario(base_scenario(**change), "s.yaml")
@@ -164,8 +173,21 @@ def test_plan_and_render_commands(tmp_path, fixture_model, capsys):
     scenario = tmp_path / "s.yaml"
     scenario.write_text(yaml.safe_dump(base_scenario()))
     out = tmp_path / "out"
-    assert main(["plan", str(scenario), "--model", str(fixture_model), "--out", str(out), "--no-closed-loop",
-                 "--trust-unverified"]) == 0  # the fixture's tubes are set by hand
+    assert (
+        main(
+            [
+                "plan",
+                str(scenario),
+                "--model",
+                str(fixture_model),
+                "--out",
+                str(out),
+                "--no-closed-loop",
+                "--trust-unverified",
+            ]
+        )
+        == 0
+    )  # the fixture's tubes are set by hand
     record = json.loads((out / "plan.json").read_text())
     assert record["status"] == "solved" and record["tubes"]["position"] == pytest.approx(0.3)
     assert set(record["timings"]) >= {"seed", "solve", "check", "planning_total"}

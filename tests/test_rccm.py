@@ -34,8 +34,9 @@ SMALL = RCCMConfig(degree=2, grid=4, lambdas=[1.2])
 @pytest.fixture(scope="module")
 def small_model():
     search = search_metric(SMALL)
-    metric = PolynomialMetric(search.basis, torch.as_tensor(search.best.W_coefficients),
-                              torch.as_tensor(search.best.Y_coefficients))
+    metric = PolynomialMetric(
+        search.basis, torch.as_tensor(search.best.W_coefficients), torch.as_tensor(search.best.Y_coefficients)
+    )
     record = {"config": SMALL.model_dump() | {"error_box": 1.0, "clip_to_domain": True}}
     return search, RCCMModel(PVTOL, metric, search.best.lam, 1.0, SMALL.w_min, record)
 
@@ -96,8 +97,7 @@ def test_coordinates_are_gridded_where_the_dual_inequality_is_not_affine():
     constant = classify_coordinates(quadrotor, make_basis(quadrotor, 0), 1.0, 1.0)
     # the attitude enters through sin and cos, f linearly; with a constant W and a constant Bw
     # neither v nor w enters C1d at all
-    assert constant.describe(quadrotor) == {"grid": ["phi", "theta"], "vertex": ["f"],
-                                            "unused": ["w0", "w1", "w2"]}
+    assert constant.describe(quadrotor) == {"grid": ["phi", "theta"], "vertex": ["f"], "unused": ["w0", "w1", "w2"]}
 
 
 def test_solved_sdp_holds_on_its_grid_and_is_verified_off_it(small_model):
@@ -105,9 +105,13 @@ def test_solved_sdp_holds_on_its_grid_and_is_verified_off_it(small_model):
     best = search.best
     assert best.status in ("optimal", "optimal_inaccurate") and 0 < best.alpha < 1.0
     data = build_problem(PVTOL, SMALL, best.lam)
-    theta = np.concatenate([
-        np.stack([W[np.triu_indices(6)] for W in best.W_coefficients]).ravel(),
-        best.Y_coefficients.ravel(), [best.mu, best.alpha]])
+    theta = np.concatenate(
+        [
+            np.stack([W[np.triu_indices(6)] for W in best.W_coefficients]).ravel(),
+            best.Y_coefficients.ravel(),
+            [best.mu, best.alpha],
+        ]
+    )
     # the symmetric packing of unpack(): upper triangle row by row
     W_back, _, _, _ = data.unpack(theta)
     assert np.allclose(W_back, best.W_coefficients)
@@ -127,7 +131,7 @@ def test_clenshaw_curtis_integrates_polynomials_exactly():
     s, weights = clenshaw_curtis(9)
     assert s[0] == pytest.approx(0.0) and s[-1] == pytest.approx(1.0)
     for k in range(9):
-        assert weights @ s ** k == pytest.approx(1.0 / (k + 1), abs=1e-12)
+        assert weights @ s**k == pytest.approx(1.0 / (k + 1), abs=1e-12)
     T, dT = chebyshev_matrices(4, s)
     h = 1e-6
     Tp, _ = chebyshev_matrices(4, s + h)
@@ -206,8 +210,29 @@ def test_rccm_model_round_trip_and_clear_errors(small_model, tmp_path):
 @pytest.mark.slow
 def test_cli_train_rccm_writes_a_verified_model(tmp_path, capsys):
     out = tmp_path / "rccm.safetensors"
-    code = main(["train", "pvtol", "--method", "rccm", "--degree", "2", "--grid", "4", "--lambdas", "1.0", "1.2",
-                 "--verify-samples", "2000", "--falsifier-starts", "32", "--falsifier-iters", "5", "--out", str(out)])
+    code = main(
+        [
+            "train",
+            "pvtol",
+            "--method",
+            "rccm",
+            "--degree",
+            "2",
+            "--grid",
+            "4",
+            "--lambdas",
+            "1.0",
+            "1.2",
+            "--verify-samples",
+            "2000",
+            "--falsifier-starts",
+            "32",
+            "--falsifier-iters",
+            "5",
+            "--out",
+            str(out),
+        ]
+    )
     assert code == 0
     text = capsys.readouterr().out
     assert "lambda 1: " in text and "lambda 1.2: " in text and "explicit gain" in text
@@ -229,7 +254,7 @@ def test_c2_grid_imposes_c2_and_w_on_its_own_grid():
     config = SMALL.model_copy(update={"c2_grid": 7})
     data = build_problem(PVTOL, config, 1.0)
     coarse = build_problem(PVTOL, SMALL, 1.0)
-    assert data.c2_linear.shape[0] == data.w_linear.shape[0] == 7 ** 2
+    assert data.c2_linear.shape[0] == data.w_linear.shape[0] == 7**2
     assert data.c1_linear.shape == coarse.c1_linear.shape  # C1d stays on the grid times the vertices
 
 
@@ -244,8 +269,21 @@ def test_controller_benchmark_compares_rccm_and_learned_side_by_side(small_model
     _, model = small_model
     path = tmp_path / "rccm.safetensors"
     save_model(path, model)
-    assert main(["benchmark", "controller", "--model", "models/pvtol_nnrccm_p.safetensors", "--model", str(path),
-                 "--repeats", "40"]) == 0
+    assert (
+        main(
+            [
+                "benchmark",
+                "controller",
+                "--model",
+                "models/pvtol_nnrccm_p.safetensors",
+                "--model",
+                str(path),
+                "--repeats",
+                "40",
+            ]
+        )
+        == 0
+    )
     lines = [line for line in capsys.readouterr().out.splitlines() if "median" in line]
     # no torch or onnx row for the geodesic one
     assert len(lines) == 4 and str(path) in lines[1] and "(torch)" in lines[2] and "(onnx)" in lines[3]

@@ -50,8 +50,9 @@ def test_with_the_dense_schemes_points_both_schemes_give_the_same_alpha():
     config = RCCMConfig(degree=2, grid=3, lambdas=[1.2])
     dense = search_metric(config)
     cut = search_metric(config.model_copy(update={"scheme": "cutting_plane", "cut_rounds": 0, "cut_samples": 10}))
-    assert dense.coordinates == cut.coordinates == {"grid": ["phi", "vx"], "vertex": ["vz", "phidot", "w0"],
-                                                    "unused": []}
+    assert (
+        dense.coordinates == cut.coordinates == {"grid": ["phi", "vx"], "vertex": ["vz", "phidot", "w0"], "unused": []}
+    )
     assert cut.best.alpha == pytest.approx(dense.best.alpha, rel=1e-6)
     assert cut.best.rounds[0]["c1_points"] == 9 * 8 and cut.best.rounds[0]["metric_points"] == 9
 
@@ -75,8 +76,11 @@ def test_direct_evaluation_equals_the_sdp_maps():
 def test_a_degree_one_quadrotor_metric_takes_the_velocities_at_their_vertices():
     basis = make_basis(QUADROTOR, 1)
     coordinates = cutting_coordinates(QUADROTOR, basis, 1.0, 1.0)
-    assert coordinates.describe(QUADROTOR) == {"grid": ["phi", "theta"],
-                                               "vertex": ["vx", "vy", "vz", "f", "w0", "w1", "w2"], "unused": []}
+    assert coordinates.describe(QUADROTOR) == {
+        "grid": ["phi", "theta"],
+        "vertex": ["vx", "vy", "vz", "f", "w0", "w1", "w2"],
+        "unused": [],
+    }
     vertices = vertex_table(QUADROTOR, coordinates, 1.0)
     assert vertices.shape == (128, 7)
     assert len(metric_points(QUADROTOR, basis, coordinates, 9)) == 8  # W and C2d: the corners of v
@@ -115,8 +119,9 @@ def test_certified_domain_restricts_the_system_and_survives_the_model_file(tmp_p
 
 
 def test_cutting_plane_rounds_add_the_violations_they_find():
-    config = RCCMConfig(degree=1, grid=3, lambdas=[0.5], scheme="cutting_plane", cut_rounds=1, cut_samples=200,
-                        cut_add=20)
+    config = RCCMConfig(
+        degree=1, grid=3, lambdas=[0.5], scheme="cutting_plane", cut_rounds=1, cut_samples=200, cut_add=20
+    )
     rounds = []
     search = search_metric(config, on_round=rounds.append)
     # degree 1 does not free vx here: A depends on vx (pxdot = vx cos phi - vz sin phi), so A W is quadratic in it
@@ -148,7 +153,8 @@ def test_the_quadrotor_recipes_sdp_gives_its_recorded_alpha():
     path = Path(__file__).resolve().parents[1] / "recipes" / "quadrotor_rccm_p.yaml"
     recipe = parse_recipe(read_data_file(path, "recipe"), str(path))
     config = RCCMConfig(**recipe.stages[0].settings(), system="quadrotor").model_copy(
-        update={"lambdas": [1.0], "cut_rounds": 1})
+        update={"lambdas": [1.0], "cut_rounds": 1}
+    )
     rounds = []
     search = search_metric(config, on_round=rounds.append)
     assert search.coordinates == {"grid": ["phi", "theta"], "vertex": ["f"], "unused": ["w0", "w1", "w2"]}

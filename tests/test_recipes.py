@@ -12,13 +12,22 @@ from tubeplan.certify.trainer import TrainConfig
 from tubeplan.cli import main
 from tubeplan.recipes import RecipeError, parse_recipe, stage_configs, stage_verification
 
-TINY = {"samples": 256, "batch_size": 128, "epochs": 1, "hidden": [16], "mining_samples": 0,
-        "outputs": ["position", "input"]}
+TINY = {
+    "samples": 256,
+    "batch_size": 128,
+    "epochs": 1,
+    "hidden": [16],
+    "mining_samples": 0,
+    "outputs": ["position", "input"],
+}
 
 
 def recipe_data(**changes):
-    data = {"system": "pvtol", "model": "models/x.safetensors",
-            "stages": [{"name": "start", **TINY}, {"name": "tail", **TINY, "objective": "tail"}]}
+    data = {
+        "system": "pvtol",
+        "model": "models/x.safetensors",
+        "stages": [{"name": "start", **TINY}, {"name": "tail", **TINY, "objective": "tail"}],
+    }
     data.update(changes)
     return data
 
@@ -35,33 +44,43 @@ def test_stages_chain_through_the_previous_output():
 
 
 def test_a_stage_may_name_its_own_start_and_an_rccm_stage_needs_none():
-    data = recipe_data(stages=[{"name": "sdp", "method": "rccm", "degree": 2, "grid": 3},
-                               {"name": "from-shipped", **TINY, "init_from": "models/pvtol_nnrccm_p.safetensors"}])
+    data = recipe_data(
+        stages=[
+            {"name": "sdp", "method": "rccm", "degree": 2, "grid": 3},
+            {"name": "from-shipped", **TINY, "init_from": "models/pvtol_nnrccm_p.safetensors"},
+        ]
+    )
     recipe = parse_recipe(data, "r.yaml")
     sdp, learned = stage_configs(recipe, "r.yaml", [Path("a"), Path("b")])
     assert isinstance(sdp, RCCMConfig)
     assert learned.init_from == "models/pvtol_nnrccm_p.safetensors"
 
 
-@pytest.mark.parametrize("data, message", [
-    ([1, 2], "expected a mapping"),
-    (recipe_data(stages=[]), "field 'stages'"),
-    (recipe_data(stages=[{"name": "a", **TINY}, {"name": "a", **TINY}]), "repeated: a"),
-    (recipe_data(stages=[{"name": "bad name!", **TINY}]), "field 'stages.0.name'"),
-    (recipe_data(extra=1), "field 'extra'"),
-])
+@pytest.mark.parametrize(
+    "data, message",
+    [
+        ([1, 2], "expected a mapping"),
+        (recipe_data(stages=[]), "field 'stages'"),
+        (recipe_data(stages=[{"name": "a", **TINY}, {"name": "a", **TINY}]), "repeated: a"),
+        (recipe_data(stages=[{"name": "bad name!", **TINY}]), "field 'stages.0.name'"),
+        (recipe_data(extra=1), "field 'extra'"),
+    ],
+)
 def test_recipe_errors_name_the_field(data, message):
     with pytest.raises(RecipeError, match=message) as caught:
         parse_recipe(data, "r.yaml")
     assert str(caught.value).startswith("r.yaml: ")
 
 
-@pytest.mark.parametrize("stages, message", [
-    ([{"name": "a", **TINY, "epochs": -1}], r"stage 1 \('a'\): field 'epochs'"),
-    ([{"name": "a", **TINY, "init_from": "previous"}], "the first stage has no previous stage"),
-    ([{"name": "a", **TINY}, {"name": "b", **TINY, "output_weights": {"vz": 2.0}}], r"stage 2 \('b'\).*vz"),
-    ([{"name": "a", **TINY, "system": "quadrotor"}], "the recipe is for 'pvtol'"),
-])
+@pytest.mark.parametrize(
+    "stages, message",
+    [
+        ([{"name": "a", **TINY, "epochs": -1}], r"stage 1 \('a'\): field 'epochs'"),
+        ([{"name": "a", **TINY, "init_from": "previous"}], "the first stage has no previous stage"),
+        ([{"name": "a", **TINY}, {"name": "b", **TINY, "output_weights": {"vz": 2.0}}], r"stage 2 \('b'\).*vz"),
+        ([{"name": "a", **TINY, "system": "quadrotor"}], "the recipe is for 'pvtol'"),
+    ],
+)
 def test_stage_errors_name_the_stage_and_field(stages, message):
     recipe = parse_recipe(recipe_data(stages=stages), "r.yaml")
     with pytest.raises(RecipeError, match=message):

@@ -68,8 +68,9 @@ def test_models_readme_is_generated_from_the_records():
     records = load_records(ROOT / "models")
     template = (ROOT / "models" / "README.template.md").read_text()
     generated = models_readme(records, RECIPES, template)
-    assert (ROOT / "models" / "README.md").read_text() == generated, \
+    assert (ROOT / "models" / "README.md").read_text() == generated, (
         "models/README.md is stale: run `tubeplan models-readme`"
+    )
     assert main(["models-readme", "--check"]) == 0
 
 
@@ -77,9 +78,19 @@ def test_models_readme_tables_come_from_the_record():
     records = load_records(ROOT / "models")
     record = records["pvtol_nnrccm_p_budget0"].to_data()
     tubes = record["verification"]["tubes"]
-    edited = {**records, "pvtol_nnrccm_p_budget0": {**record, "verification": {
-        **record["verification"], "tubes": {**tubes, "position": {**tubes["position"], "0.0": {
-            **tubes["position"]["0.0"], "alpha": 9.87}}}}}}
+    edited = {
+        **records,
+        "pvtol_nnrccm_p_budget0": {
+            **record,
+            "verification": {
+                **record["verification"],
+                "tubes": {
+                    **tubes,
+                    "position": {**tubes["position"], "0.0": {**tubes["position"]["0.0"], "alpha": 9.87}},
+                },
+            },
+        },
+    }
     template = "<!-- generated: budget-0 table -->\n\n<!-- generated: tubes pvtol_nnrccm_p_budget0 -->\n"
     text = models_readme({"pvtol_nnrccm_p_budget0": edited["pvtol_nnrccm_p_budget0"]}, RECIPES, template)
     assert "| budget 0 (10^6 samples and the falsifier) | 9.87 | 1.19 |" in text

@@ -64,12 +64,14 @@ def test_a_model_record_from_the_first_release_loads_and_round_trips():
 
 
 def test_budgets_are_floats_and_uncertified_tubes_say_so():
-    report = VerificationReport.from_data({
-        "samples": 10,
-        "sigma": 1.0,
-        "tubes": {"position": {"0.0": {"alpha": float("inf")}, "0.01": {"alpha": 0.5, "c1_violation": 0.01}}},
-        "budget0": {"certified": False, "q_failures_random": 3},
-    })
+    report = VerificationReport.from_data(
+        {
+            "samples": 10,
+            "sigma": 1.0,
+            "tubes": {"position": {"0.0": {"alpha": float("inf")}, "0.01": {"alpha": 0.5, "c1_violation": 0.01}}},
+            "budget0": {"certified": False, "q_failures_random": 3},
+        }
+    )
     assert report.budgets == [0.0, 0.01]
     assert report.tube("position", 0) is not None and not report.tube("position", 0).certified
     assert report.tube("position", 0.01).certified and not report.certified
@@ -96,12 +98,31 @@ def test_plan_model_and_batch_records_plot():
     assert isinstance(figure, Figure) and "solved" in figure.axes[0].get_title()
     model = ModelRecord.from_data(json.loads(OLD_MODEL_RECORD.read_text()))
     assert isinstance(model.plot(), Figure)
-    batch = BatchResult.from_data({"rows": [
-        {"scenario": "a", "scenario_file": "a.yaml", "model": "m", "model_file": "m.st", "status": "solved",
-         "difficulty": 1.0, "kind": "gap", "planning_s": 0.2},
-        {"scenario": "b", "scenario_file": "b.yaml", "model": "m", "model_file": "m.st", "status": "timeout",
-         "difficulty": 2.0, "kind": "gap"},
-    ]})
+    batch = BatchResult.from_data(
+        {
+            "rows": [
+                {
+                    "scenario": "a",
+                    "scenario_file": "a.yaml",
+                    "model": "m",
+                    "model_file": "m.st",
+                    "status": "solved",
+                    "difficulty": 1.0,
+                    "kind": "gap",
+                    "planning_s": 0.2,
+                },
+                {
+                    "scenario": "b",
+                    "scenario_file": "b.yaml",
+                    "model": "m",
+                    "model_file": "m.st",
+                    "status": "timeout",
+                    "difficulty": 2.0,
+                    "kind": "gap",
+                },
+            ]
+        }
+    )
     axes = batch.plot().axes[0]
     solved_fraction = axes.get_lines()[0].get_ydata()
     assert list(solved_fraction) == [1.0, 0.0]

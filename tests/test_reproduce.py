@@ -17,9 +17,15 @@ LANDER = MODELS_DIR / "neural_lander_nnrccm_p.safetensors"
 
 
 def _record(method: str, outputs: list[str], budget: float | None = 0.01, **extra) -> dict:
-    return {"system": "pvtol", "lam": 0.5, "sigma": 1.0, "tube_budget": budget,
-            "config": {"method": method, "outputs": outputs},
-            "tubes": {"position": {"alpha": 0.5}, "input": {"alpha": 0.6}}, **extra}
+    return {
+        "system": "pvtol",
+        "lam": 0.5,
+        "sigma": 1.0,
+        "tube_budget": budget,
+        "config": {"method": method, "outputs": outputs},
+        "tubes": {"position": {"alpha": 0.5}, "input": {"alpha": 0.6}},
+        **extra,
+    }
 
 
 def test_table2_paper_column_and_missing_models_give_none_rows_with_reasons():
@@ -41,8 +47,16 @@ def test_model_entries_from_records_and_the_paper_design_stands_in_table2():
     both = rp.model_entry("pvtol_nnrccm_p", "a", _record("nnrccm", ["position", "input"]))
     position = rp.model_entry("pvtol_nnrccm_p_position", "b", _record("nnrccm", ["position"]))
     position_b0 = rp.model_entry("pvtol_nnrccm_p_position_b0", "c", _record("nnrccm", ["position"], budget=0.0))
-    rccm = rp.model_entry("pvtol_rccm_p", "d", _record("rccm", ["position", "input"], budget=0.0,
-                                                       verification={"samples": 10, "tubes": {}, "continuum": {"certified": True}}))
+    rccm = rp.model_entry(
+        "pvtol_rccm_p",
+        "d",
+        _record(
+            "rccm",
+            ["position", "input"],
+            budget=0.0,
+            verification={"samples": 10, "tubes": {}, "continuum": {"certified": True}},
+        ),
+    )
     assert rp.model_entry("ground_effect", "e", {"system": "neural_lander", "config": {}}) is None
     primary = rp.primary_models([both, position_b0, position, rccm])
     assert primary[("pvtol", "nnrccm")].name == "pvtol_nnrccm_p_position"  # z = positions, the base recipe
@@ -50,8 +64,10 @@ def test_model_entries_from_records_and_the_paper_design_stands_in_table2():
     assert rccm.certificate.startswith("budget 0, proven over the continuum")
     assert both.certificate.startswith("statistical") and both.position_tube == 0.5 and both.input_tube == 0.6
     assert rp.budget_label(0.01) == "1% statistical"
-    assert rp.budget_label(0.0, {"verification": {"continuum": {"certified": True}}}) == \
-        "budget 0, proven over the continuum"
+    assert (
+        rp.budget_label(0.0, {"verification": {"continuum": {"certified": True}}})
+        == "budget 0, proven over the continuum"
+    )
 
 
 def test_shipped_records_are_discovered_with_system_and_method():
@@ -85,36 +101,88 @@ def test_table2_row_is_the_tracking_experiment_and_deterministic_for_a_seed():
     failed = rp.table2_row("neural_lander", "nnrccm", model, entry, runs=3, sigma=5.0)
     assert failed.mean is None and "exceeds the disturbance bound" in failed.reason
     assert 0 < rp.controller_seconds_per_call(model, calls=3) < 0.05  # a learned controller: microseconds
-    refused = rp.table2_row("neural_lander", "nnrccm", model, entry, runs=3,
-                            references=RuntimeError("no reference inside X"))
+    refused = rp.table2_row(
+        "neural_lander", "nnrccm", model, entry, runs=3, references=RuntimeError("no reference inside X")
+    )
     assert refused.mean is None and refused.reason == "RuntimeError: no reference inside X"
 
 
 def test_records_round_trip_through_json():
-    row = rp.TrackingRow(system="pvtol", method="nnrccm", label="NN-RCCM-P", model="m", primary=True, runs=2,
-                         mean=0.1, std=0.01, paper_mean=0.064, paper_std=0.042,
-                         curve=rp.Curve(t=[0.0, 1.0], mean=[0.0, 0.1], std=[0.0, 0.02]), tube_radii={"position": 0.5})
-    table = rp.Table2(rows=[row, rp.table2_row("pvtol", "rccm", reason="none here")], seed=3, horizon=10, dt=0.01,
-                      sigma=1.0)
+    row = rp.TrackingRow(
+        system="pvtol",
+        method="nnrccm",
+        label="NN-RCCM-P",
+        model="m",
+        primary=True,
+        runs=2,
+        mean=0.1,
+        std=0.01,
+        paper_mean=0.064,
+        paper_std=0.042,
+        curve=rp.Curve(t=[0.0, 1.0], mean=[0.0, 0.1], std=[0.0, 0.02]),
+        tube_radii={"position": 0.5},
+    )
+    table = rp.Table2(
+        rows=[row, rp.table2_row("pvtol", "rccm", reason="none here")], seed=3, horizon=10, dt=0.01, sigma=1.0
+    )
     data = json.loads(json.dumps(table.to_json(), allow_nan=False))
     assert rp.Table2.from_json(data) == table
-    sweep = rp.TubeSweep(system="pvtol", method="nnrccm", label="NN-RCCM-P", model="m", quantity="position",
-                         lambdas=[0.5, 1.0], radii=[0.4, None], budget=0.01, samples=10, seed=1, recorded_lam=0.5,
-                         recorded_radius=0.45, recorded_basis="1% statistical")
+    sweep = rp.TubeSweep(
+        system="pvtol",
+        method="nnrccm",
+        label="NN-RCCM-P",
+        model="m",
+        quantity="position",
+        lambdas=[0.5, 1.0],
+        radii=[0.4, None],
+        budget=0.01,
+        samples=10,
+        seed=1,
+        recorded_lam=0.5,
+        recorded_radius=0.45,
+        recorded_basis="1% statistical",
+    )
     tubes = rp.TubeFigure(sweeps=[sweep])
     assert rp.TubeFigure.from_json(json.loads(json.dumps(tubes.to_json()))) == tubes
     assert sweep.mean == 0.4 and sweep.std == 0.0 and sweep.available == [0.4]
     # no tube (an infinite radius) or a diverged run is null in the files, which stay strict JSON
-    diverged = rp.TrackingRow(system="rope", method="nnccm", label="NN-CCM", model="r", primary=True, runs=1,
-                              mean=float("inf"), std=float("nan"), paper_mean=None, paper_std=None)
+    diverged = rp.TrackingRow(
+        system="rope",
+        method="nnccm",
+        label="NN-CCM",
+        model="r",
+        primary=True,
+        runs=1,
+        mean=float("inf"),
+        std=float("nan"),
+        paper_mean=None,
+        paper_std=None,
+    )
     assert json.loads(json.dumps(diverged.to_json(), allow_nan=False))["mean"] is None
-    timing = rp.ControllerTiming(system="pvtol", calls=5, rows=[rp.TimingRow("a", "m", "numpy", 1e-5, 1e-5, 2e-5)],
-                                 ratio_numpy=200.0, ratio_torch=None)
+    timing = rp.ControllerTiming(
+        system="pvtol",
+        calls=5,
+        rows=[rp.TimingRow("a", "m", "numpy", 1e-5, 1e-5, 2e-5)],
+        ratio_numpy=200.0,
+        ratio_torch=None,
+    )
     assert rp.ControllerTiming.from_json(json.loads(json.dumps(timing.to_json()))) == timing
-    report = rp.ReproduceReport(mode="quick", systems=["pvtol"], seed=0, models_dir="models", entries=[],
-                                table2=table, tubes=tubes, timing=[timing], violations=[], planning=None, claims=[],
-                                estimate=None, figures=[rp.FigureFile("t", ["a.png"], "cmd", "Fig. 1")],
-                                seconds={"total": 1.0})
+    report = rp.ReproduceReport(
+        mode="quick",
+        systems=["pvtol"],
+        seed=0,
+        models_dir="models",
+        entries=[],
+        table2=table,
+        tubes=tubes,
+        timing=[timing],
+        violations=[],
+        planning=None,
+        claims=[],
+        estimate=None,
+        figures=[rp.FigureFile("t", ["a.png"], "cmd", "Fig. 1")],
+        seconds={"total": 1.0},
+    )
     loaded = rp.ReproduceReport.from_json(json.loads(json.dumps(report.to_json(), allow_nan=False)))
     assert loaded == report
     text = rp.render_report(report)
@@ -123,10 +191,30 @@ def test_records_round_trip_through_json():
 
 
 def test_claims_keep_what_is_not_reproduced_with_the_reason():
-    above = rp.TrackingRow(system="quadrotor", method="nnrccm", label="NN-RCCM-P", model="q", primary=True, runs=100,
-                           mean=0.073, std=0.012, paper_mean=0.032, paper_std=0.015)
-    close = rp.TrackingRow(system="pvtol", method="nnrccm", label="NN-RCCM-P", model="p", primary=True, runs=100,
-                           mean=0.0635, std=0.04, paper_mean=0.064, paper_std=0.042)
+    above = rp.TrackingRow(
+        system="quadrotor",
+        method="nnrccm",
+        label="NN-RCCM-P",
+        model="q",
+        primary=True,
+        runs=100,
+        mean=0.073,
+        std=0.012,
+        paper_mean=0.032,
+        paper_std=0.015,
+    )
+    close = rp.TrackingRow(
+        system="pvtol",
+        method="nnrccm",
+        label="NN-RCCM-P",
+        model="p",
+        primary=True,
+        runs=100,
+        mean=0.0635,
+        std=0.04,
+        paper_mean=0.064,
+        paper_std=0.042,
+    )
     table = rp.Table2(rows=[above, close], seed=0, horizon=10, dt=0.01, sigma=1)
     entries = [rp.model_entry("pvtol_nnrccm_p_position", "p", _record("nnrccm", ["position"]))]
     claims = rp.unreproduced_claims(table, None, [], [], entries)
@@ -137,15 +225,39 @@ def test_claims_keep_what_is_not_reproduced_with_the_reason():
     assert checkpoint.verdict == "not reproduced" and "96%" in checkpoint.reason
     assert checkpoint.tubeplan.startswith("0.5 (pvtol_nnrccm_p_position: 1% statistical")
     above.tube_radii, above.tube_exits = {"position": 0.9}, {"position": 1}
-    planning = rp.PlanningFigure(scenario_file="s.yaml", scenario={}, sigma=1.0, rows=[
-        rp.PlanningRow(label="NN-CCM (CCM tube for all states)", model="c", tube_kind="-", position_tube=19.9,
-                       status="goal_unsafe", reason="goal inside", certificate="-"),
-        rp.PlanningRow(label="NN-RCCM-P (position tube)", model="n", tube_kind="-", position_tube=0.65,
-                       status="solved", reason=None, certificate="-", tube_exits=0, closed_loop_runs=8)])
+    planning = rp.PlanningFigure(
+        scenario_file="s.yaml",
+        scenario={},
+        sigma=1.0,
+        rows=[
+            rp.PlanningRow(
+                label="NN-CCM (CCM tube for all states)",
+                model="c",
+                tube_kind="-",
+                position_tube=19.9,
+                status="goal_unsafe",
+                reason="goal inside",
+                certificate="-",
+            ),
+            rp.PlanningRow(
+                label="NN-RCCM-P (position tube)",
+                model="n",
+                tube_kind="-",
+                position_tube=0.65,
+                status="solved",
+                reason=None,
+                certificate="-",
+                tube_exits=0,
+                closed_loop_runs=8,
+            ),
+        ],
+    )
     by_claim = {c.claim: c for c in rp.unreproduced_claims(table, None, [], [], entries, planning=planning)}
     assert by_claim["the tracking error stays inside the tubes"].verdict == "not reproduced"
-    assert by_claim["PVTOL planning: NN-CCM's tube makes the goal unsafe, NN-RCCM-P plans and flies"].verdict == \
-        "reproduced"
+    assert (
+        by_claim["PVTOL planning: NN-CCM's tube makes the goal unsafe, NN-RCCM-P plans and flies"].verdict
+        == "reproduced"
+    )
 
 
 def test_full_run_estimate_orders_recipes_and_uses_recorded_times():
@@ -179,20 +291,52 @@ def test_figures_draw_records_without_pyplot_state():
     from tubeplan.plots import reproduce_figures as figures
 
     before = plt.get_fignums()
-    row = rp.TrackingRow(system="pvtol", method="nnrccm", label="NN-RCCM-P", model="m", primary=True, runs=2,
-                         mean=0.1, std=0.01, paper_mean=0.064, paper_std=0.042,
-                         curve=rp.Curve(t=[0.0, 1.0, 2.0], mean=[0.0, 0.1, 0.2], std=[0.0, 0.02, 0.03]))
-    table = rp.Table2(rows=[row, rp.table2_row("pvtol", "rccm", reason="none")], seed=0, horizon=2, dt=0.01,
-                      sigma=1.0)
-    sweep = rp.TubeSweep(system="pvtol", method="nnrccm", label="NN-RCCM-P", model="m", quantity="position",
-                         lambdas=[0.5, 1.0], radii=[0.4, None], budget=0.01, samples=10, seed=1, recorded_lam=0.5,
-                         recorded_radius=0.45, recorded_basis="1% statistical")
-    timing = rp.ControllerTiming(system="pvtol", calls=5, rows=[rp.TimingRow("nn", "m", "numpy", 1e-5, 9e-6, 2e-5),
-                                                                rp.TimingRow("geo", "r", "geodesic", 4e-3, 3e-3, 5e-3)],
-                                 ratio_numpy=400.0, ratio_torch=None)
-    made = [figures.tracking_error_figure(table), figures.tube_figure(rp.TubeFigure([sweep]), "position"),
-            figures.tube_figure(rp.TubeFigure([sweep]), "input"), figures.controller_time_figure([timing]),
-            figures.controller_time_figure([])]
+    row = rp.TrackingRow(
+        system="pvtol",
+        method="nnrccm",
+        label="NN-RCCM-P",
+        model="m",
+        primary=True,
+        runs=2,
+        mean=0.1,
+        std=0.01,
+        paper_mean=0.064,
+        paper_std=0.042,
+        curve=rp.Curve(t=[0.0, 1.0, 2.0], mean=[0.0, 0.1, 0.2], std=[0.0, 0.02, 0.03]),
+    )
+    table = rp.Table2(rows=[row, rp.table2_row("pvtol", "rccm", reason="none")], seed=0, horizon=2, dt=0.01, sigma=1.0)
+    sweep = rp.TubeSweep(
+        system="pvtol",
+        method="nnrccm",
+        label="NN-RCCM-P",
+        model="m",
+        quantity="position",
+        lambdas=[0.5, 1.0],
+        radii=[0.4, None],
+        budget=0.01,
+        samples=10,
+        seed=1,
+        recorded_lam=0.5,
+        recorded_radius=0.45,
+        recorded_basis="1% statistical",
+    )
+    timing = rp.ControllerTiming(
+        system="pvtol",
+        calls=5,
+        rows=[
+            rp.TimingRow("nn", "m", "numpy", 1e-5, 9e-6, 2e-5),
+            rp.TimingRow("geo", "r", "geodesic", 4e-3, 3e-3, 5e-3),
+        ],
+        ratio_numpy=400.0,
+        ratio_torch=None,
+    )
+    made = [
+        figures.tracking_error_figure(table),
+        figures.tube_figure(rp.TubeFigure([sweep]), "position"),
+        figures.tube_figure(rp.TubeFigure([sweep]), "input"),
+        figures.controller_time_figure([timing]),
+        figures.controller_time_figure([]),
+    ]
     assert all(len(f.axes) >= 1 for f in made)
     assert plt.get_fignums() == before
     ax = made[0].axes[0]
@@ -207,12 +351,43 @@ def test_reproduce_command_writes_every_file_and_a_none_row_for_a_missing_model(
     models.mkdir()
     shutil.copy(LANDER, models / LANDER.name)
     out = tmp_path / "repro"
-    code = main(["reproduce", "--quick", "--out", str(out), "--systems", "neural_lander", "--runs", "2",
-                 "--sweep-samples", "300", "--models-dir", str(models), "--skip", "planning"])
+    code = main(
+        [
+            "reproduce",
+            "--quick",
+            "--out",
+            str(out),
+            "--systems",
+            "neural_lander",
+            "--runs",
+            "2",
+            "--sweep-samples",
+            "300",
+            "--models-dir",
+            str(models),
+            "--skip",
+            "planning",
+        ]
+    )
     assert code == 0
-    for name in ("REPORT.md", "report.json", "table2.json", "table2.csv", "tracking_error.png", "tracking_error.csv",
-                 "tube_position.png", "tube_input.png", "tubes.json", "tubes.csv", "controller_time.png",
-                 "violations.png", "violations.json", "violations.csv", "claims.json", "full_run_estimate.json"):
+    for name in (
+        "REPORT.md",
+        "report.json",
+        "table2.json",
+        "table2.csv",
+        "tracking_error.png",
+        "tracking_error.csv",
+        "tube_position.png",
+        "tube_input.png",
+        "tubes.json",
+        "tubes.csv",
+        "controller_time.png",
+        "violations.png",
+        "violations.json",
+        "violations.csv",
+        "claims.json",
+        "full_run_estimate.json",
+    ):
         assert (out / name).is_file(), name
     table = rp.Table2.from_json(json.loads((out / "table2.json").read_text()))
     nnccm = table.cell("neural_lander", "nnccm")

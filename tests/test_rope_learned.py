@@ -135,8 +135,25 @@ def test_rope_commands_write_the_dataset_and_the_model(tmp_path, capsys):
     loaded = read_demonstrations(data)
     assert loaded["x"].shape == (5, 11, 22) and loaded["provenance"]["seed"] == 0
     out = tmp_path / "dynamics.safetensors"
-    assert main(["rope", "fit", "--data", str(data), "--out", str(out), "--steps", "5", "--hidden", "4",
-                 "--uniform-points", "50"]) == 0
+    assert (
+        main(
+            [
+                "rope",
+                "fit",
+                "--data",
+                str(data),
+                "--out",
+                str(out),
+                "--steps",
+                "5",
+                "--hidden",
+                "4",
+                "--uniform-points",
+                "50",
+            ]
+        )
+        == 0
+    )
     printed = capsys.readouterr().out
     assert "rho = " in printed and "held_out points" in printed
     tensors, metadata = read_tensors(out, "rope dynamics")

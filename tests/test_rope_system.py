@@ -52,11 +52,11 @@ def test_jacobian_against_finite_differences(rope):
     x, u, w = _states(rope, 1, seed=3)[0], rope.U.sample(rng, 1)[0], rng.standard_normal(2)
     A = np.array(rope.casadi_functions["A"](x, u, w))
     step = 1e-6
-    fd = np.stack([(rope.xdot(x + step * e, u, w) - rope.xdot(x - step * e, u, w)) / (2 * step)
-                   for e in np.eye(22)], axis=1)
+    fd = np.stack(
+        [(rope.xdot(x + step * e, u, w) - rope.xdot(x - step * e, u, w)) / (2 * step) for e in np.eye(22)], axis=1
+    )
     assert np.allclose(A, fd, atol=1e-5 * max(1.0, np.abs(A).max()))
-    jac = torch.autograd.functional.jacobian(lambda y: rope.xdot(y, torch.tensor(u), torch.tensor(w)),
-                                             torch.tensor(x))
+    jac = torch.autograd.functional.jacobian(lambda y: rope.xdot(y, torch.tensor(u), torch.tensor(w)), torch.tensor(x))
     assert np.allclose(jac.numpy(), A, atol=1e-8)
 
 

@@ -80,8 +80,14 @@ class _LinearSystem(ControlAffineSystem):
 def test_rk4_reproduces_linear_exact_solution():
     system = _LinearSystem()
     x0 = np.array([1.0, -0.5, 2.0])
-    result = simulate(system, feedforward_controller, NominalInput(x0, lambda t: np.zeros(1)),
-                      ZeroDisturbance(1, 1), horizon=2.0, dt=0.01)
+    result = simulate(
+        system,
+        feedforward_controller,
+        NominalInput(x0, lambda t: np.zeros(1)),
+        ZeroDisturbance(1, 1),
+        horizon=2.0,
+        dt=0.01,
+    )
     for k in (50, 100, 200):
         exact = torch.linalg.matrix_exp(torch.tensor(system.A * result.t[k])).numpy() @ x0
         np.testing.assert_allclose(result.x[0, k], exact, atol=1e-9)
@@ -107,8 +113,14 @@ def test_feedback_controller_tracks_exactly_without_disturbance(name):
 
 def test_tabulated_nominal_is_interpolated_through_knots():
     t_knots = np.linspace(0, 1, 11)
-    ref = simulate(PVTOL, feedforward_controller, NominalInput(np.array([0, 0, 0.05, 0.6, 0.1, 0.0]), _smooth_input),
-                   ZeroDisturbance(1, 1), 1.0, 0.1)
+    ref = simulate(
+        PVTOL,
+        feedforward_controller,
+        NominalInput(np.array([0, 0, 0.05, 0.6, 0.1, 0.0]), _smooth_input),
+        ZeroDisturbance(1, 1),
+        1.0,
+        0.1,
+    )
     table = TabulatedNominal(t=t_knots, x=ref.x[0], u=ref.u[0])
     result = simulate(PVTOL, LinearFeedback(-lqr_gain(PVTOL)), table, ZeroDisturbance(1, 1), 1.0, 0.1)
     np.testing.assert_allclose(result.x_ref[0], ref.x[0], atol=1e-12)
@@ -200,7 +212,9 @@ def test_tracking_error_and_tube_checks_on_a_known_offset():
     np.testing.assert_allclose(result.tracking_error(position), [0.5], atol=1e-12)
     np.testing.assert_allclose(result.max_deviation(position), [0.5], atol=1e-12)
     assert result.inside_tubes(PVTOL, {"position": 0.51, "input": 0.0}) == {
-        "position": np.array([True]), "input": np.array([True])}
+        "position": np.array([True]),
+        "input": np.array([True]),
+    }
     assert not result.inside_tubes(PVTOL, {"position": 0.49})["position"][0]
     assert result.inside_box(PVTOL.X, PVTOL.dynamics_states)[0]
     assert not result.inside_box(PVTOL.X)[0]  # px = 0.3 lies outside px <= 0

@@ -58,8 +58,8 @@ def to_torch(a: np.ndarray) -> torch.Tensor:
 
 def test_system_names_are_the_four_of_the_paper():
     # the paper's four first; then the rope of tests/test_rope_system.py (true and learned)
-    assert tuple(SYSTEM_NAMES)[:len(ALL_SYSTEMS)] == ALL_SYSTEMS
-    assert set(SYSTEM_NAMES[len(ALL_SYSTEMS):]) <= {"rope", "rope_true"}
+    assert tuple(SYSTEM_NAMES)[: len(ALL_SYSTEMS)] == ALL_SYSTEMS
+    assert set(SYSTEM_NAMES[len(ALL_SYSTEMS) :]) <= {"rope", "rope_true"}
     for name in ALL_SYSTEMS:
         assert system_named(name).name == name
 

@@ -106,8 +106,12 @@ def save_ground_effect(path: str | os.PathLike, layers, metadata: dict[str, str]
     write_tensors(path, layers_to_tensors(layers), metadata)
 
 
-def load_system(name: str, certified_domain: dict[str, list[float]] | None = None, models_dir: Path | None = None,
-                sets: str | None = None):
+def load_system(
+    name: str,
+    certified_domain: dict[str, list[float]] | None = None,
+    models_dir: Path | None = None,
+    sets: str | None = None,
+):
     """``tubeplan.systems.get_system``, with the learned parameters of a system in
     ``PARAMETER_FILES`` read from ``models_dir`` (default the shipped ``models/``); ``sets``: a
     named variant of the sets (``tubeplan.systems.sets``; default the paper's)."""
@@ -117,8 +121,10 @@ def load_system(name: str, certified_domain: dict[str, list[float]] | None = Non
         return get_system(name, certified_domain, sets=sets)
     path = Path(models_dir or MODELS_DIR) / PARAMETER_FILES[name]
     if not path.is_file():
-        raise FileNotFoundError(f"{path}: the learned parameters of {name} are missing; see `tubeplan systems`"
-                                " for the command that regenerates them")
+        raise FileNotFoundError(
+            f"{path}: the learned parameters of {name} are missing; see `tubeplan systems`"
+            " for the command that regenerates them"
+        )
     tensors, _ = read_tensors(path, f"{name} parameter")
     try:
         return get_system(name, certified_domain, parameters=tensors, sets=sets)

@@ -52,8 +52,12 @@ def lambda_candidates(config: TrainConfig) -> tuple[float, ...]:
     """Rates the certificate may be evaluated at: fractions of the trained lam, up to the rate C1
     was trained at (the training rate includes the margin)."""
     top = training_rate(config)
-    return tuple(sorted({round(config.lam * f, 6) for f in (0.2, 0.4, 0.6, 0.8, 1.0)}
-                        | {round(0.5 * (config.lam + top), 6), round(top, 6)}))
+    return tuple(
+        sorted(
+            {round(config.lam * f, 6) for f in (0.2, 0.4, 0.6, 0.8, 1.0)}
+            | {round(0.5 * (config.lam + top), 6), round(top, 6)}
+        )
+    )
 
 
 def continuum_consistency(model: Model, report: dict[str, Any], continuum) -> None:
@@ -64,8 +68,9 @@ def continuum_consistency(model: Model, report: dict[str, Any], continuum) -> No
     from tubeplan.certify.tubes import consistent_sigma
 
     alphas = {name: tube["alpha"] for name, tube in continuum.claimed_tubes().items()}
-    report["consistent_sigma"] = consistent_sigma(model.system, alphas, report["error_box"],
-                                                  bool(report["clip_to_domain"]), float(model.sigma))
+    report["consistent_sigma"] = consistent_sigma(
+        model.system, alphas, report["error_box"], bool(report["clip_to_domain"]), float(model.sigma)
+    )
     report["consistent_sigma"].update(budget=0.0, basis="the continuum certificate's tubes")
 
 
@@ -115,24 +120,32 @@ def fit(
     from tubeplan.certify.verify import select_lambda, verify
 
     if init is None and config.init_from and state is None:
-        raise ValueError(f"init_from names {config.init_from}: pass that model as init= "
-                         "(tubeplan.files.load_fit_inputs reads it)")
+        raise ValueError(
+            f"init_from names {config.init_from}: pass that model as init= (tubeplan.files.load_fit_inputs reads it)"
+        )
     if init is not None and not isinstance(init, LearnedModel):
         raise ValueError(f"{config.init_from or 'init'}: an RCCM-P model, whose networks cannot start a training")
     if config.objective == "distill" and config.teacher and teacher is None:
-        raise ValueError(f"teacher names {config.teacher}: pass that model as teacher= "
-                         "(tubeplan.files.load_fit_inputs reads it)")
+        raise ValueError(
+            f"teacher names {config.teacher}: pass that model as teacher= (tubeplan.files.load_fit_inputs reads it)"
+        )
     system = config.build_system(system)
     state = train(config, state, on_epoch=on_epoch, init=init, teacher=teacher, system=system)
     record: dict[str, Any] = {"config": config.model_dump(), "history": state.history}
     if provenance is not None:
         record["provenance"] = provenance
-    model = LearnedModel(system, state.metric.double(), state.controller.double(), config.lam,
-                         config.sigma, config.w_lb, record)
+    model = LearnedModel(
+        system, state.metric.double(), state.controller.double(), config.lam, config.sigma, config.w_lb, record
+    )
     if config.method == "nnrccm":
         selection_budget = STATISTICAL_BUDGET if verification.budget is None else verification.budget
-        best, scores = select_lambda(model, lambda_candidates(config), config.outputs, budget=selection_budget,
-                                     samples=verification.lambda_selection_samples)
+        best, scores = select_lambda(
+            model,
+            lambda_candidates(config),
+            config.outputs,
+            budget=selection_budget,
+            samples=verification.lambda_selection_samples,
+        )
         model.record["lambda_selection"] = {"trained_at": config.lam, "scores": scores, "chosen": best}
         model.lam = best
         say(f"contraction rate for the certificate: {best:g} (selection set; trained at {config.lam:g})")
@@ -141,8 +154,13 @@ def fit(
     return model
 
 
-def _fit_rccm(config: RCCMConfig, verification: VerificationSettings, say: Callable[[str], None],
-              provenance: dict[str, Any] | None, system: ControlAffineSystem | None) -> RCCMModel:
+def _fit_rccm(
+    config: RCCMConfig,
+    verification: VerificationSettings,
+    say: Callable[[str], None],
+    provenance: dict[str, Any] | None,
+    system: ControlAffineSystem | None,
+) -> RCCMModel:
     import torch
 
     from tubeplan.certify.continuum import certify_continuum
@@ -152,28 +170,39 @@ def _fit_rccm(config: RCCMConfig, verification: VerificationSettings, say: Calla
 
     system = config.build_system(system)  # restricted to config.certified_domain
     sigma = system.sigma if config.sigma is None else config.sigma
-    say(f"RCCM-P SDP: {system.name}, degree {config.degree} in "
+    say(
+        f"RCCM-P SDP: {system.name}, degree {config.degree} in "
         f"{', '.join(system.state_names[i] for i in metric_states(system))}, "
-        f"grid {config.grid} per state, output {'+'.join(config.outputs)}, sigma {sigma:g}")
+        f"grid {config.grid} per state, output {'+'.join(config.outputs)}, sigma {sigma:g}"
+    )
 
     def on_solve(result) -> None:
         say(f"  lambda {result.lam:g}: {result.status}, alpha on the grid {result.alpha:.4g} ({result.seconds:.1f} s)")
 
     def on_round(entry) -> None:  # the cutting-plane scheme's rounds
-        say(f"    lambda {entry['lam']:g} round {entry['round']}: {entry['c1_points']:,} C1d points, "
+        say(
+            f"    lambda {entry['lam']:g} round {entry['round']}: {entry['c1_points']:,} C1d points, "
             f"{entry['status']}, alpha {entry.get('alpha', float('inf')):.4g}, worst lambda_max(C1d) off the "
             f"points {entry.get('worst_c1', float('nan')):+.3g}, {entry.get('c1_added', 0)} added "
-            f"({entry['solve_seconds']:.1f} s solve)")
+            f"({entry['solve_seconds']:.1f} s solve)"
+        )
 
     search = search_metric(config, on_solve=on_solve, system=system, on_round=on_round)
-    say(f"  gridded: {', '.join(search.coordinates['grid']) or '-'}; vertices: "
-        f"{', '.join(search.coordinates['vertex']) or '-'}")
+    say(
+        f"  gridded: {', '.join(search.coordinates['grid']) or '-'}; vertices: "
+        f"{', '.join(search.coordinates['vertex']) or '-'}"
+    )
     best = search.best
     metric = PolynomialMetric(search.basis, torch.as_tensor(best.W_coefficients), torch.as_tensor(best.Y_coefficients))
     record: dict[str, Any] = {
         "config": config.model_dump() | {"error_box": 1.0, "clip_to_domain": True},
-        "sdp": {"solves": [s.summary() for s in search.solves], "chosen_lam": best.lam,
-                "coordinates": search.coordinates, "grid_alpha": best.alpha, "grid_mu": best.mu},
+        "sdp": {
+            "solves": [s.summary() for s in search.solves],
+            "chosen_lam": best.lam,
+            "coordinates": search.coordinates,
+            "grid_alpha": best.alpha,
+            "grid_mu": best.mu,
+        },
     }
     if provenance is not None:
         record["provenance"] = provenance
@@ -188,9 +217,15 @@ def _fit_rccm(config: RCCMConfig, verification: VerificationSettings, say: Calla
     return model
 
 
-def _fit_gain_form(config: GainFormConfig, verification: VerificationSettings, say: Callable[[str], None],
-                   provenance: dict[str, Any] | None, system: ControlAffineSystem | None, teacher,
-                   init) -> GainFormModel:
+def _fit_gain_form(
+    config: GainFormConfig,
+    verification: VerificationSettings,
+    say: Callable[[str], None],
+    provenance: dict[str, Any] | None,
+    system: ControlAffineSystem | None,
+    teacher,
+    init,
+) -> GainFormModel:
     """The gain form (tubeplan.certify.gain_form): distil from the RCCM-P teacher (or start from
     ``init``), fine-tune, choose lambda among ``lam_candidates``, verify, record."""
     import time
@@ -206,18 +241,25 @@ def _fit_gain_form(config: GainFormConfig, verification: VerificationSettings, s
     began = time.perf_counter()
     state = train_gain_form(config, system, teacher=teacher, init=init, log=say)
     seconds = time.perf_counter() - began
-    record: dict[str, Any] = {"config": config.model_dump(), "history": state.history,
-                              "distillation": state.distillation, "training_seconds": seconds,
-                              "initialisation": ("distilled from the RCCM-P (SDP) teacher "
-                                                 f"{config.teacher}" if not config.init_from
-                                                 else f"the networks of {config.init_from}")}
+    record: dict[str, Any] = {
+        "config": config.model_dump(),
+        "history": state.history,
+        "distillation": state.distillation,
+        "training_seconds": seconds,
+        "initialisation": (
+            f"distilled from the RCCM-P (SDP) teacher {config.teacher}"
+            if not config.init_from
+            else f"the networks of {config.init_from}"
+        ),
+    }
     if provenance is not None:
         record["provenance"] = provenance
     model = GainFormModel(system, state.metric, state.gain, state.lam, config.sigma, config.w_lb, record)
     if config.lam_candidates:
         candidates = tuple(dict.fromkeys((state.lam, *config.lam_candidates)))
-        best, scores = select_lambda(model, candidates, config.outputs, budget=0.0,
-                                     samples=verification.lambda_selection_samples)
+        best, scores = select_lambda(
+            model, candidates, config.outputs, budget=0.0, samples=verification.lambda_selection_samples
+        )
         model.record["lambda_selection"] = {"trained_at": state.lam, "scores": scores, "chosen": best}
         model.lam = best
         say(f"contraction rate for the certificate: {best:g} (selection set)")

@@ -87,8 +87,9 @@ class RecipeError(ValueError):
     """A recipe that cannot run: names the file, the stage and the field."""
 
 
-def stage_configs(recipe: Recipe, source: str,
-                  stage_paths: list[Path]) -> list[TrainConfig | RCCMConfig | GainFormConfig]:
+def stage_configs(
+    recipe: Recipe, source: str, stage_paths: list[Path]
+) -> list[TrainConfig | RCCMConfig | GainFormConfig]:
     """Each stage's validated config, with ``init_from`` set to the previous stage's output
     (``stage_paths[k - 1]``) where the stage does not name one. Raises RecipeError naming the
     stage and field of the first problem."""
@@ -106,7 +107,8 @@ def stage_configs(recipe: Recipe, source: str,
             values["init_from"] = str(stage_paths[index - 1])
         try:
             config: TrainConfig | RCCMConfig | GainFormConfig = (
-                RCCMConfig(**values) if is_rccm else GainFormConfig(**values) if is_gain else TrainConfig(**values))
+                RCCMConfig(**values) if is_rccm else GainFormConfig(**values) if is_gain else TrainConfig(**values)
+            )
             if isinstance(config, TrainConfig | GainFormConfig):
                 config.build_system(load_system(config.system))
         except ValidationError as error:

@@ -24,8 +24,9 @@ def checkpoint_bytes(config: TrainConfig, state: TrainingState) -> bytes:
         "log_mu": state.log_mu.detach(),
         "optimiser": state.optimiser.state_dict(),
         "mined": None if state.mined is None else [state.mined.x, state.mined.x_ref, state.mined.u_ref, state.mined.w],
-        "replay": None if state.replay is None else [state.replay.x, state.replay.x_ref, state.replay.u_ref,
-                                                     state.replay.w],
+        "replay": None
+        if state.replay is None
+        else [state.replay.x, state.replay.x_ref, state.replay.u_ref, state.replay.w],
     }
     buffer = io.BytesIO()
     torch.save(payload, buffer)

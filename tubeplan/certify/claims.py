@@ -50,9 +50,11 @@ class ClaimCheck:
     def describe(self, sigma: float) -> str:
         """One line: the claim, what the check finds, and what the networks support."""
         kind = "budget 0" if self.budget == 0 else f"budget {self.budget:g} (statistical)"
-        return (f"{self.output} tube {self.claimed_alpha * sigma:.4g} at {kind}: C1 fails at "
-                f"{self.c1_violation:.2%} and C2 at {self.c2_violation:.2%} of the check's points "
-                f"(allowed {self.allowed:.2%}); the networks back {self.backed_alpha * sigma:.4g}")
+        return (
+            f"{self.output} tube {self.claimed_alpha * sigma:.4g} at {kind}: C1 fails at "
+            f"{self.c1_violation:.2%} and C2 at {self.c2_violation:.2%} of the check's points "
+            f"(allowed {self.allowed:.2%}); the networks back {self.backed_alpha * sigma:.4g}"
+        )
 
 
 @dataclass(frozen=True)
@@ -83,8 +85,14 @@ class ClaimReport:
     def from_dict(cls, data: dict[str, Any]) -> ClaimReport:
         fields = {k for k in ClaimCheck.__dataclass_fields__}
         checks = tuple(ClaimCheck(**{k: v for k, v in c.items() if k in fields}) for c in data["checks"])
-        return cls(data["tensors_sha256"], int(data["samples"]), int(data["falsifier_points"]),
-                   int(data["falsifier_q_failures"]), checks, float(data["seconds"]))
+        return cls(
+            data["tensors_sha256"],
+            int(data["samples"]),
+            int(data["falsifier_points"]),
+            int(data["falsifier_q_failures"]),
+            checks,
+            float(data["seconds"]),
+        )
 
 
 def allowed_fraction(budget: float, samples: int) -> float:
@@ -104,8 +112,13 @@ def _violations(req: Requirements, output: str, alpha: float, scale: float) -> t
     return float(np.mean(c1)), float(np.mean(c2))
 
 
-def check_claims(model, outputs: list[str], samples: int = QUICK_SAMPLES,
-                 falsifier: FalsifierSettings = QUICK_FALSIFIER, seed: int = 4099) -> ClaimReport:
+def check_claims(
+    model,
+    outputs: list[str],
+    samples: int = QUICK_SAMPLES,
+    falsifier: FalsifierSettings = QUICK_FALSIFIER,
+    seed: int = 4099,
+) -> ClaimReport:
     """Check the model's recorded tubes for ``outputs`` against its networks (see the module
     docstring).  Outputs without a recorded tube are not checked (the planner refuses them)."""
     from tubeplan.certify.verify import draw_verification_samples, requirements_in_chunks
@@ -132,5 +145,6 @@ def check_claims(model, outputs: list[str], samples: int = QUICK_SAMPLES,
             scale = backed.scale if np.isfinite(backed.scale) else 1.0
         c1, c2 = _violations(judged, name, alpha, float(scale))
         checks.append(ClaimCheck(name, alpha, budget, c1, c2, allowed_fraction(budget, len(judged)), backed.alpha))
-    return ClaimReport(model.tensors_sha256, samples, len(found.points()), found.q_failures, tuple(checks),
-                       time.perf_counter() - began)
+    return ClaimReport(
+        model.tensors_sha256, samples, len(found.points()), found.q_failures, tuple(checks), time.perf_counter() - began
+    )

@@ -70,6 +70,7 @@ def sample_terms(system, metric, controller, x, x_ref, u_ref, w, lam: float, gai
 
     def per_sample(xi, xri, uri, wi):
         if gain is None:
+
             def control(z):
                 u = controller(z, xri, uri)
                 return u, u

@@ -103,13 +103,21 @@ class ContinuumProblem:
 
     def describe(self) -> dict[str, list[str]]:
         names = self.system.state_names
-        return {"grid": [names[i] for i in self.grid], "vertex": [names[i] for i in self.vertex]
-                + [f"w{j}" for j in self.w_vertex]}
+        return {
+            "grid": [names[i] for i in self.grid],
+            "vertex": [names[i] for i in self.vertex] + [f"w{j}" for j in self.w_vertex],
+        }
 
 
-def build_continuum_problem(system: ControlAffineSystem, basis: PolynomialBasis, W_coefficients: np.ndarray,
-                            Y_coefficients: np.ndarray, lam: float, sigma: float,
-                            w_min: float = 0.0) -> ContinuumProblem:
+def build_continuum_problem(
+    system: ControlAffineSystem,
+    basis: PolynomialBasis,
+    W_coefficients: np.ndarray,
+    Y_coefficients: np.ndarray,
+    lam: float,
+    sigma: float,
+    w_min: float = 0.0,
+) -> ContinuumProblem:
     """Check the structure (constant B, metric states unactuated) and classify the coordinates."""
     if not system.input_matrix_is_constant:
         raise ContinuumError(f"{system.name}: the continuum certificate needs a constant input matrix B")
@@ -121,30 +129,56 @@ def build_continuum_problem(system: ControlAffineSystem, basis: PolynomialBasis,
     Y_coefficients = np.asarray(Y_coefficients, dtype=float)
     n, m = system.n, system.m
     if W_coefficients.shape != (basis.size, n, n) or Y_coefficients.shape != (basis.size, m, n):
-        raise ContinuumError(f"{system.name}: coefficient shapes {W_coefficients.shape}, {Y_coefficients.shape} "
-                             f"do not match a basis of {basis.size} monomials")
+        raise ContinuumError(
+            f"{system.name}: coefficient shapes {W_coefficients.shape}, {Y_coefficients.shape} "
+            f"do not match a basis of {basis.size} monomials"
+        )
     coordinates = classify_coordinates(system, basis, sigma, lam)
     B = np.asarray(system.B(system.X.center), dtype=float)
     jet_states = tuple(sorted(set(system.dynamics_states) | set(basis.states)))
-    return ContinuumProblem(system, basis, W_coefficients, Y_coefficients, float(lam), float(sigma), float(w_min),
-                            B, coordinates.grid, coordinates.vertex, coordinates.w_vertex, jet_states)
+    return ContinuumProblem(
+        system,
+        basis,
+        W_coefficients,
+        Y_coefficients,
+        float(lam),
+        float(sigma),
+        float(w_min),
+        B,
+        coordinates.grid,
+        coordinates.vertex,
+        coordinates.w_vertex,
+        jet_states,
+    )
 
 
 def continuum_problem(model: Any) -> ContinuumProblem:
     """The problem of an RCCM-P model (:class:`tubeplan.certify.model_file.RCCMModel`)."""
     metric = getattr(model, "metric", None)
     basis = getattr(metric, "basis", None)
-    if (metric is None or not isinstance(basis, PolynomialBasis)
-            or model.record.get("config", {}).get("method", "rccm") != "rccm"):
-        raise ContinuumError("the continuum certificate applies to RCCM-P models (polynomial W and Y); "
-                             f"got {type(model).__name__}")
-    return build_continuum_problem(model.system, basis, metric.W_coefficients.numpy(), metric.Y_coefficients.numpy(),
-                                   model.lam, model.sigma, model.w_lb)
+    if (
+        metric is None
+        or not isinstance(basis, PolynomialBasis)
+        or model.record.get("config", {}).get("method", "rccm") != "rccm"
+    ):
+        raise ContinuumError(
+            f"the continuum certificate applies to RCCM-P models (polynomial W and Y); got {type(model).__name__}"
+        )
+    return build_continuum_problem(
+        model.system,
+        basis,
+        metric.W_coefficients.numpy(),
+        metric.Y_coefficients.numpy(),
+        model.lam,
+        model.sigma,
+        model.w_lb,
+    )
 
 
 # ---- evaluation of the inequalities' data (points: float arrays; cells: Intervals) ----------------
-def _state_jets(problem: ContinuumProblem, grid_values: Sequence[Number], vertex_x: np.ndarray,
-                interval: bool) -> tuple[list[Any], int]:
+def _state_jets(
+    problem: ContinuumProblem, grid_values: Sequence[Number], vertex_x: np.ndarray, interval: bool
+) -> tuple[list[Any], int]:
     """Components for the system's one definition: jets in the jet states (grid values, vertex
     values or the centre of X), plain centre values elsewhere; the batch size N."""
     system = problem.system
@@ -186,9 +220,11 @@ def _metric_jets(problem: ContinuumProblem, components: list[Any]) -> tuple[Jet2
     m = stack_jets(monomials, axis=-1)  # value (N, K), grad (N, K, d), hess (N, K, d, d)
 
     def combine(coefficients: np.ndarray) -> Jet2:
-        return Jet2(einsum_const("nk,kij->nij", m.value, coefficients),
-                    einsum_const("nka,kij->nija", m.grad, coefficients),
-                    einsum_const("nkab,kij->nijab", m.hess, coefficients))
+        return Jet2(
+            einsum_const("nk,kij->nij", m.value, coefficients),
+            einsum_const("nka,kij->nija", m.grad, coefficients),
+            einsum_const("nkab,kij->nijab", m.hess, coefficients),
+        )
 
     return combine(problem.W_coefficients), combine(problem.Y_coefficients)
 
@@ -212,8 +248,13 @@ def _embed_columns(problem: ContinuumProblem) -> np.ndarray:
     return E
 
 
-def c1_parts(problem: ContinuumProblem, grid_values: Sequence[Number], vertex_x: np.ndarray, w: np.ndarray,
-             derivatives: bool = True) -> C1Parts:
+def c1_parts(
+    problem: ContinuumProblem,
+    grid_values: Sequence[Number],
+    vertex_x: np.ndarray,
+    w: np.ndarray,
+    derivatives: bool = True,
+) -> C1Parts:
     """The blocks of C1d: grid_values one (N,) array or Interval per grid coordinate, vertex_x
     (N, len(vertex)), w (N, p) (exact)."""
     system = problem.system
@@ -251,8 +292,9 @@ def c1_parts(problem: ContinuumProblem, grid_values: Sequence[Number], vertex_x:
     A_jet_rows = einsum_const("nij,ai->naj", A, E)  # (N, d, n): d xdot_a / dx
     dxdot_jets = _pick(A_jet_rows, list(problem.grid), axis=-1, move_to=1)  # (N, G, d)
     dT = dA @ expand(W.value, 1) + expand(A, 1) @ dW + einsum_const("nkij,ai->nkaj", dY, problem.B)
-    dWdot = ((d2W * expand(expand(expand(xdot_jets, 1), 2), 2)).sum(axis=-1)
-             + (expand(W.grad, 1) * expand(expand(dxdot_jets, 2), 2)).sum(axis=-1))
+    dWdot = (d2W * expand(expand(expand(xdot_jets, 1), 2), 2)).sum(axis=-1) + (
+        expand(W.grad, 1) * expand(expand(dxdot_jets, 2), 2)
+    ).sum(axis=-1)
     dS = dT + swap_last(dT) - dWdot + dW * problem.lam
     dBw = _pick(Bw_jet.grad, g, axis=-1, move_to=1)
     return C1Parts(S, Bw_jet.value, dS, dBw)
@@ -299,8 +341,9 @@ def _assemble_c1(S: Number, Bw: Number, mu: float | None) -> Number:
 def c1_matrix_points(problem: ContinuumProblem, x: np.ndarray, w: np.ndarray, mu: float) -> np.ndarray:
     """C1d at points: x (N, n), w (N, p) -> (N, n + p, n + p)."""
     x = np.asarray(x, dtype=float)
-    parts = c1_parts(problem, [x[:, i] for i in problem.grid], x[:, list(problem.vertex)], np.asarray(w, float),
-                     derivatives=False)
+    parts = c1_parts(
+        problem, [x[:, i] for i in problem.grid], x[:, list(problem.vertex)], np.asarray(w, float), derivatives=False
+    )
     return _at_points(_assemble_c1(parts.S, parts.Bw, mu))
 
 
@@ -323,8 +366,9 @@ def c2_matrix_from_metric(W: Number, Y: Number, output: OutputMap, lam: float, a
     corner = np.zeros((*batch, k, k)) if alpha is None else np.broadcast_to(alpha * np.eye(k), (*batch, k, k))
 
     def block(w, g):
-        return np.concatenate([np.concatenate([w, np.swapaxes(g, -1, -2)], axis=-1),
-                               np.concatenate([g, corner], axis=-1)], axis=-2)
+        return np.concatenate(
+            [np.concatenate([w, np.swapaxes(g, -1, -2)], axis=-1), np.concatenate([g, corner], axis=-1)], axis=-2
+        )
 
     lo = block(lo_W, lo_G)
     if isinstance(G, Interval) or isinstance(W, Interval):
@@ -344,8 +388,9 @@ def mu_requirement_points(problem: ContinuumProblem, x: np.ndarray, w: np.ndarra
     """mu(x, w) = lambda_max(Bw^T (-S)^-1 Bw) where S < 0 (the dual form of the primal mu_i),
     inf elsewhere; (N, n), (N, p) -> (N,)."""
     x = np.asarray(x, dtype=float)
-    parts = c1_parts(problem, [x[:, i] for i in problem.grid], x[:, list(problem.vertex)], np.asarray(w, float),
-                     derivatives=False)
+    parts = c1_parts(
+        problem, [x[:, i] for i in problem.grid], x[:, list(problem.vertex)], np.asarray(w, float), derivatives=False
+    )
     S_x, Bw = _at_points(parts.S), _at_points(parts.Bw)
     S = 0.5 * (S_x + np.swapaxes(S_x, -1, -2))
     negative = np.linalg.eigvalsh(S)[..., -1] < 0
@@ -360,8 +405,9 @@ def _corner_signs(G: int) -> np.ndarray:
     return np.array(list(itertools.product((-1.0, 1.0), repeat=G))).reshape(-1, G)
 
 
-def _mean_value_bound(centre: np.ndarray, derivative: np.ndarray, enclosure: Interval, half: np.ndarray,
-                      largest: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def _mean_value_bound(
+    centre: np.ndarray, derivative: np.ndarray, enclosure: Interval, half: np.ndarray, largest: bool
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Upper bound of lambda_max (largest) or lower bound of lambda_min over cells.
 
     centre (N, s, s): the matrix at the cell centre; derivative (N, G, s, s) there; enclosure:
@@ -380,9 +426,13 @@ def _mean_value_bound(centre: np.ndarray, derivative: np.ndarray, enclosure: Int
     magnitude = np.maximum(np.abs(values), 1e-12 * np.abs(values).max(axis=-1, keepdims=True) + 1e-300)
     T = vectors / np.sqrt(magnitude)[:, None, :]
     T_abs = np.abs(T)
-    scaled, _, _ = _corner_bound(np.einsum("nai,nab,nbj->nij", T, centre, T),
-                                 np.einsum("nai,nkab,nbj->nkij", T, derivative, T),
-                                 np.einsum("nai,nab,nbj->nij", T_abs, E, T_abs), half, largest)
+    scaled, _, _ = _corner_bound(
+        np.einsum("nai,nab,nbj->nij", T, centre, T),
+        np.einsum("nai,nkab,nbj->nkij", T, derivative, T),
+        np.einsum("nai,nab,nbj->nij", T_abs, E, T_abs),
+        half,
+        largest,
+    )
     # Back to C: T^T C T <= beta I gives C <= beta (T T^T)^-1, with ||T||^2 = 1 / min|lambda| and
     # ||T^-1||^2 = max|lambda|; likewise from below.
     small, large = magnitude.min(axis=-1), magnitude.max(axis=-1)
@@ -393,8 +443,9 @@ def _mean_value_bound(centre: np.ndarray, derivative: np.ndarray, enclosure: Int
     return np.maximum(plain, converted), affine, remainder
 
 
-def _corner_bound(centre: np.ndarray, derivative: np.ndarray, E: np.ndarray, half: np.ndarray,
-                  largest: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def _corner_bound(
+    centre: np.ndarray, derivative: np.ndarray, E: np.ndarray, half: np.ndarray, largest: bool
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The extreme eigenvalue of the affine part over the corners, moved by ||E||_2 and the
     rounding slack; (N,) each: bound, affine part, ||E||_2."""
     remainder = np.linalg.norm(E, ord=2, axis=(-2, -1))
@@ -402,8 +453,7 @@ def _corner_bound(centre: np.ndarray, derivative: np.ndarray, E: np.ndarray, hal
     corners = centre[:, None] + np.einsum("ck,nk,nkij->ncij", signs, half, derivative)
     corners = 0.5 * (corners + np.swapaxes(corners, -1, -2))
     eigenvalues = np.linalg.eigvalsh(corners)
-    scale = (np.abs(centre).max(axis=(-2, -1)) + np.einsum("nk,nkij->n", half, np.abs(derivative))
-             + remainder + 1e-300)
+    scale = np.abs(centre).max(axis=(-2, -1)) + np.einsum("nk,nkij->n", half, np.abs(derivative)) + remainder + 1e-300
     slack = ROUNDING_SLACK * scale
     if largest:
         affine = eigenvalues[..., -1].max(axis=1)
@@ -432,8 +482,9 @@ def _cell_arrays(problem: ContinuumProblem, lows, highs) -> tuple[np.ndarray, np
     return lows, highs, 0.5 * (lows + highs), 0.5 * (highs - lows)
 
 
-def cell_bound_c1(problem: ContinuumProblem, lows: np.ndarray, highs: np.ndarray, vertex_values: np.ndarray,
-                  mu: float) -> CellBounds:
+def cell_bound_c1(
+    problem: ContinuumProblem, lows: np.ndarray, highs: np.ndarray, vertex_values: np.ndarray, mu: float
+) -> CellBounds:
     """Upper bound of lambda_max(C1d) over each cell: lows, highs (N, G) in the grid states'
     units, vertex_values (N, len(vertex) + len(w_vertex)) (a row of ``problem.vertices``)."""
     lows, highs, centre, half = _cell_arrays(problem, lows, highs)
@@ -463,8 +514,9 @@ def _metric_parts(problem: ContinuumProblem, grid_values: Sequence[Number]) -> t
     return W.value, _pick(W.grad, g, axis=-1, move_to=1), Y.value, _pick(Y.grad, g, axis=-1, move_to=1)
 
 
-def cell_bound_c2(problem: ContinuumProblem, lows: np.ndarray, highs: np.ndarray, output: OutputMap,
-                  alpha: float) -> CellBounds:
+def cell_bound_c2(
+    problem: ContinuumProblem, lows: np.ndarray, highs: np.ndarray, output: OutputMap, alpha: float
+) -> CellBounds:
     """Lower bound of lambda_min(C2d(alpha)) over each cell (N, G)."""
     lows, highs, centre, half = _cell_arrays(problem, lows, highs)
     W_c, dW_c, Y_c, dY_c = _metric_parts(problem, list(centre.T))
@@ -502,13 +554,27 @@ class CellRecord:
     violated: bool
 
     def as_dict(self) -> dict[str, Any]:
-        return {"low": list(self.low), "high": list(self.high), "vertex": list(self.vertex), "bound": self.bound,
-                "centre_value": self.centre_value, "depth": self.depth, "violated": self.violated}
+        return {
+            "low": list(self.low),
+            "high": list(self.high),
+            "vertex": list(self.vertex),
+            "bound": self.bound,
+            "centre_value": self.centre_value,
+            "depth": self.depth,
+            "violated": self.violated,
+        }
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> CellRecord:
-        return cls(list(data["low"]), list(data["high"]), list(data["vertex"]), float(data["bound"]),
-                   float(data["centre_value"]), int(data["depth"]), bool(data["violated"]))
+        return cls(
+            list(data["low"]),
+            list(data["high"]),
+            list(data["vertex"]),
+            float(data["bound"]),
+            float(data["centre_value"]),
+            int(data["depth"]),
+            bool(data["violated"]),
+        )
 
 
 @dataclass(frozen=True)
@@ -539,18 +605,37 @@ class ConditionReport:
     lambda_max found; > 0 is a counterexample); -inf (C1) or inf when none is left."""
 
     def as_dict(self) -> dict[str, Any]:
-        return {"name": self.name, "worst_centre": self.worst_centre, "parameter": self.parameter,
-                "certified": self.certified, "bound": self.bound,
-                "by_depth": [dict(d) for d in self.by_depth], "evaluated": self.evaluated,
-                "uncertified": self.uncertified, "violated": self.violated,
-                "worst": [c.as_dict() for c in self.worst], "seconds": self.seconds, "truncated": self.truncated}
+        return {
+            "name": self.name,
+            "worst_centre": self.worst_centre,
+            "parameter": self.parameter,
+            "certified": self.certified,
+            "bound": self.bound,
+            "by_depth": [dict(d) for d in self.by_depth],
+            "evaluated": self.evaluated,
+            "uncertified": self.uncertified,
+            "violated": self.violated,
+            "worst": [c.as_dict() for c in self.worst],
+            "seconds": self.seconds,
+            "truncated": self.truncated,
+        }
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> ConditionReport:
-        return cls(data["name"], float(data["parameter"]), bool(data["certified"]), float(data["bound"]),
-                   [dict(d) for d in data["by_depth"]], int(data["evaluated"]), int(data["uncertified"]),
-                   int(data["violated"]), [CellRecord.from_dict(c) for c in data["worst"]], float(data["seconds"]),
-                   bool(data.get("truncated", False)), float(data.get("worst_centre", float("nan"))))
+        return cls(
+            data["name"],
+            float(data["parameter"]),
+            bool(data["certified"]),
+            float(data["bound"]),
+            [dict(d) for d in data["by_depth"]],
+            int(data["evaluated"]),
+            int(data["uncertified"]),
+            int(data["violated"]),
+            [CellRecord.from_dict(c) for c in data["worst"]],
+            float(data["seconds"]),
+            bool(data.get("truncated", False)),
+            float(data.get("worst_centre", float("nan"))),
+        )
 
 
 @dataclass(frozen=True)
@@ -568,13 +653,27 @@ class OutputTube:
     report: ConditionReport
 
     def as_dict(self) -> dict[str, Any]:
-        return {"output": self.output, "b": self.b, "b_sampled": self.b_sampled, "alpha": self.alpha,
-                "radius": self.radius, "certified": self.certified, "report": self.report.as_dict()}
+        return {
+            "output": self.output,
+            "b": self.b,
+            "b_sampled": self.b_sampled,
+            "alpha": self.alpha,
+            "radius": self.radius,
+            "certified": self.certified,
+            "report": self.report.as_dict(),
+        }
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> OutputTube:
-        return cls(data["output"], float(data["b"]), float(data["b_sampled"]), float(data["alpha"]),
-                   float(data["radius"]), bool(data["certified"]), ConditionReport.from_dict(data["report"]))
+        return cls(
+            data["output"],
+            float(data["b"]),
+            float(data["b_sampled"]),
+            float(data["alpha"]),
+            float(data["radius"]),
+            bool(data["certified"]),
+            ConditionReport.from_dict(data["report"]),
+        )
 
 
 @dataclass(frozen=True)
@@ -611,27 +710,56 @@ class ContinuumCertificate:
         for name, tube in self.tubes.items():
             proven = self.certified and tube.certified
             alpha = float(tube.alpha) if proven else float("inf")
-            tubes[name] = {"output": name, "lam": self.lam, "alpha": alpha, "mu": alpha,
-                           "scale": float(np.sqrt(tube.b / self.mu)) if proven else float("nan"),
-                           "c1_violation": 0.0, "c2_violation": 0.0, "q_not_negative": q_not_negative,
-                           "statistical": False, "basis": "continuum: cell bounds over the whole domain"}
+            tubes[name] = {
+                "output": name,
+                "lam": self.lam,
+                "alpha": alpha,
+                "mu": alpha,
+                "scale": float(np.sqrt(tube.b / self.mu)) if proven else float("nan"),
+                "c1_violation": 0.0,
+                "c2_violation": 0.0,
+                "q_not_negative": q_not_negative,
+                "statistical": False,
+                "basis": "continuum: cell bounds over the whole domain",
+            }
         return tubes
 
     def as_dict(self) -> dict[str, Any]:
-        return {"certified": self.certified, "mu": self.mu, "mu_sampled": self.mu_sampled, "lam": self.lam,
-                "sigma": self.sigma, "c1": self.c1.as_dict(), "w": self.w.as_dict(),
-                "tubes": {k: v.as_dict() for k, v in self.tubes.items()}, "c1_bound": self.c1_bound,
-                "w_bound": self.w_bound, "coordinates": {k: list(v) for k, v in self.coordinates.items()},
-                "seconds": self.seconds, "settings": dict(self.settings),
-                "mu_tried": [dict(t) for t in self.mu_tried]}
+        return {
+            "certified": self.certified,
+            "mu": self.mu,
+            "mu_sampled": self.mu_sampled,
+            "lam": self.lam,
+            "sigma": self.sigma,
+            "c1": self.c1.as_dict(),
+            "w": self.w.as_dict(),
+            "tubes": {k: v.as_dict() for k, v in self.tubes.items()},
+            "c1_bound": self.c1_bound,
+            "w_bound": self.w_bound,
+            "coordinates": {k: list(v) for k, v in self.coordinates.items()},
+            "seconds": self.seconds,
+            "settings": dict(self.settings),
+            "mu_tried": [dict(t) for t in self.mu_tried],
+        }
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> ContinuumCertificate:
-        return cls(bool(data["certified"]), float(data["mu"]), float(data["mu_sampled"]), float(data["lam"]),
-                   float(data["sigma"]), ConditionReport.from_dict(data["c1"]), ConditionReport.from_dict(data["w"]),
-                   {k: OutputTube.from_dict(v) for k, v in data["tubes"].items()}, float(data["c1_bound"]),
-                   float(data["w_bound"]), {k: list(v) for k, v in data["coordinates"].items()},
-                   float(data["seconds"]), dict(data.get("settings", {})), [dict(t) for t in data.get("mu_tried", [])])
+        return cls(
+            bool(data["certified"]),
+            float(data["mu"]),
+            float(data["mu_sampled"]),
+            float(data["lam"]),
+            float(data["sigma"]),
+            ConditionReport.from_dict(data["c1"]),
+            ConditionReport.from_dict(data["w"]),
+            {k: OutputTube.from_dict(v) for k, v in data["tubes"].items()},
+            float(data["c1_bound"]),
+            float(data["w_bound"]),
+            {k: list(v) for k, v in data["coordinates"].items()},
+            float(data["seconds"]),
+            dict(data.get("settings", {})),
+            [dict(t) for t in data.get("mu_tried", [])],
+        )
 
 
 # ---- refinement ----------------------------------------------------------------------------------
@@ -663,10 +791,22 @@ def _split(lows: np.ndarray, highs: np.ndarray) -> tuple[np.ndarray, np.ndarray]
     return new_lows, new_highs
 
 
-def refine(evaluate: Evaluator, lows: np.ndarray, highs: np.ndarray, vertex_ids: np.ndarray, *, largest: bool,
-           max_depth: int, name: str, parameter: float, vertex_table: np.ndarray | None = None,
-           stop_at_violation: bool = False, max_evaluations: int = 2_000_000, keep: int = 50,
-           chunk: int = 2048) -> ConditionReport:
+def refine(
+    evaluate: Evaluator,
+    lows: np.ndarray,
+    highs: np.ndarray,
+    vertex_ids: np.ndarray,
+    *,
+    largest: bool,
+    max_depth: int,
+    name: str,
+    parameter: float,
+    vertex_table: np.ndarray | None = None,
+    stop_at_violation: bool = False,
+    max_evaluations: int = 2_000_000,
+    keep: int = 50,
+    chunk: int = 2048,
+) -> ConditionReport:
     """Bound every (cell, vertex) item; split those not certified (bound >= 0 for ``largest``,
     <= 0 otherwise) into 2^G, up to ``max_depth``; items whose centre violates are not split."""
     start = time.perf_counter()
@@ -685,15 +825,21 @@ def refine(evaluate: Evaluator, lows: np.ndarray, highs: np.ndarray, vertex_ids:
         bound = np.empty(len(lows))
         centre = np.empty(len(lows))
         for s in range(0, len(lows), chunk):
-            part = evaluate(lows[s:s + chunk], highs[s:s + chunk], vertex_ids[s:s + chunk])
-            bound[s:s + chunk] = sign * part.bound
-            centre[s:s + chunk] = sign * part.centre_value
+            part = evaluate(lows[s : s + chunk], highs[s : s + chunk], vertex_ids[s : s + chunk])
+            bound[s : s + chunk] = sign * part.bound
+            centre[s : s + chunk] = sign * part.centre_value
         evaluated += len(lows)
         good = bound < 0
         if np.any(good):
             worst_bound = max(worst_bound, float(bound[good].max()))
-        by_depth.append({"depth": depth, "evaluated": int(len(lows)), "certified": int(good.sum()),
-                         "half_width": (0.5 * (highs[0] - lows[0])).tolist()})
+        by_depth.append(
+            {
+                "depth": depth,
+                "evaluated": int(len(lows)),
+                "certified": int(good.sum()),
+                "half_width": (0.5 * (highs[0] - lows[0])).tolist(),
+            }
+        )
         violated = (~good) & (centre >= 0)
         if np.any(violated) or depth == max_depth:
             stay = violated if depth < max_depth else ~good
@@ -718,14 +864,35 @@ def refine(evaluate: Evaluator, lows: np.ndarray, highs: np.ndarray, vertex_ids:
             records.append((float(l_b[i]), l_lo[i], l_hi[i], int(l_v[i]), float(l_c[i]), l_d))
     # Counterexamples first (largest true violation at the centre), then the loosest bounds.
     records.sort(key=lambda r: (-(r[4] >= 0), -r[4] if r[4] >= 0 else -r[0]))
-    worst = [CellRecord(lo.tolist(), hi.tolist(), [] if vertex_table is None else vertex_table[v].tolist(),
-                        sign * b, sign * c, d, c >= 0) for b, lo, hi, v, c, d in records[:keep]]
+    worst = [
+        CellRecord(
+            lo.tolist(),
+            hi.tolist(),
+            [] if vertex_table is None else vertex_table[v].tolist(),
+            sign * b,
+            sign * c,
+            d,
+            c >= 0,
+        )
+        for b, lo, hi, v, c, d in records[:keep]
+    ]
     certified = counts[0] == 0 and not truncated
     worst_centre = max((r[4] for r in records), default=-np.inf)
     overall = worst_bound if certified else max(worst_bound, max((r[0] for r in records), default=np.inf))
-    return ConditionReport(name, float(parameter), bool(certified), float(sign * overall), by_depth, int(evaluated),
-                           int(counts[0]), int(counts[1]), worst, time.perf_counter() - start, truncated,
-                           float(sign * worst_centre))
+    return ConditionReport(
+        name,
+        float(parameter),
+        bool(certified),
+        float(sign * overall),
+        by_depth,
+        int(evaluated),
+        int(counts[0]),
+        int(counts[1]),
+        worst,
+        time.perf_counter() - start,
+        truncated,
+        float(sign * worst_centre),
+    )
 
 
 # ---- the certificate -----------------------------------------------------------------------------
@@ -751,15 +918,21 @@ def sampled_mu(problem: ContinuumProblem, points: int, chunk: int = 8192) -> tup
         w = np.zeros((len(x), problem.system.p))
         w[:, list(problem.w_vertex)] = vertex[nv:]
         for s in range(0, len(x), chunk):
-            mu = mu_requirement_points(problem, x[s:s + chunk], w[s:s + chunk])
+            mu = mu_requirement_points(problem, x[s : s + chunk], w[s : s + chunk])
             i = int(np.argmax(mu))
             if mu[i] > best:
                 best, where = float(mu[i]), x[s + i, list(problem.grid)].tolist() + vertex.tolist()
     return best, where
 
 
-def certify_c1(problem: ContinuumProblem, mu: float, cells: int | Sequence[int] = 16, max_depth: int = 6,
-               stop_at_violation: bool = False, max_evaluations: int = 2_000_000) -> ConditionReport:
+def certify_c1(
+    problem: ContinuumProblem,
+    mu: float,
+    cells: int | Sequence[int] = 16,
+    max_depth: int = 6,
+    stop_at_violation: bool = False,
+    max_evaluations: int = 2_000_000,
+) -> ConditionReport:
     """C1d(mu) <= 0 over every cell times every vertex."""
     lows, highs = partition_cells(problem, cells)
     table = problem.vertices
@@ -767,30 +940,64 @@ def certify_c1(problem: ContinuumProblem, mu: float, cells: int | Sequence[int] 
     lows, highs = np.repeat(lows, V, axis=0), np.repeat(highs, V, axis=0)
     ids = np.tile(np.arange(V), len(lows) // V)
     evaluate = lambda lo, hi, v: cell_bound_c1(problem, lo, hi, table[v], mu)  # noqa: E731
-    return refine(evaluate, lows, highs, ids, largest=True, max_depth=max_depth, name="C1", parameter=mu,
-                  vertex_table=table, stop_at_violation=stop_at_violation, max_evaluations=max_evaluations)
+    return refine(
+        evaluate,
+        lows,
+        highs,
+        ids,
+        largest=True,
+        max_depth=max_depth,
+        name="C1",
+        parameter=mu,
+        vertex_table=table,
+        stop_at_violation=stop_at_violation,
+        max_evaluations=max_evaluations,
+    )
 
 
-def certify_c2(problem: ContinuumProblem, output: OutputMap, alpha: float, cells: int | Sequence[int] = 16,
-               max_depth: int = 6, stop_at_violation: bool = False) -> ConditionReport:
+def certify_c2(
+    problem: ContinuumProblem,
+    output: OutputMap,
+    alpha: float,
+    cells: int | Sequence[int] = 16,
+    max_depth: int = 6,
+    stop_at_violation: bool = False,
+) -> ConditionReport:
     """C2d(alpha) >= 0 over every cell."""
     lows, highs = partition_cells(problem, cells)
     evaluate = lambda lo, hi, v: cell_bound_c2(problem, lo, hi, output, alpha)  # noqa: E731
-    return refine(evaluate, lows, highs, np.zeros(len(lows), int), largest=False, max_depth=max_depth,
-                  name=f"C2:{output.name}", parameter=alpha, stop_at_violation=stop_at_violation)
+    return refine(
+        evaluate,
+        lows,
+        highs,
+        np.zeros(len(lows), int),
+        largest=False,
+        max_depth=max_depth,
+        name=f"C2:{output.name}",
+        parameter=alpha,
+        stop_at_violation=stop_at_violation,
+    )
 
 
 def certify_w(problem: ContinuumProblem, cells: int | Sequence[int] = 16, max_depth: int = 6) -> ConditionReport:
     """W > 0 over every cell."""
     lows, highs = partition_cells(problem, cells)
     evaluate = lambda lo, hi, v: cell_bound_w(problem, lo, hi)  # noqa: E731
-    return refine(evaluate, lows, highs, np.zeros(len(lows), int), largest=False, max_depth=max_depth, name="W",
-                  parameter=0.0)
+    return refine(
+        evaluate, lows, highs, np.zeros(len(lows), int), largest=False, max_depth=max_depth, name="W", parameter=0.0
+    )
 
 
-def certify_continuum(model: Any, outputs: list[str] | None = None, initial_cells: int | tuple = 16,
-                      max_depth: int = 6, mu: float | None = None, sample_points: int = 121,
-                      eps: Sequence[float] = DEFAULT_EPS, max_evaluations: int = 500_000) -> ContinuumCertificate:
+def certify_continuum(
+    model: Any,
+    outputs: list[str] | None = None,
+    initial_cells: int | tuple = 16,
+    max_depth: int = 6,
+    mu: float | None = None,
+    sample_points: int = 121,
+    eps: Sequence[float] = DEFAULT_EPS,
+    max_evaluations: int = 500_000,
+) -> ContinuumCertificate:
     """Certify an RCCM-P model over the continuum and the tubes it backs there.
 
     mu: the C1d multiplier to certify; by default (1 + eps) times the largest requirement on a
@@ -819,10 +1026,18 @@ def certify_continuum(model: Any, outputs: list[str] | None = None, initial_cell
     refuted = mu is None and not np.isfinite(mu_sampled)
     for index, candidate in enumerate(candidates):
         last = index == len(candidates) - 1
-        c1 = certify_c1(problem, candidate, cells, max_depth, stop_at_violation=refuted or not last,
-                        max_evaluations=max_evaluations)
-        tried.append({"mu": candidate, "certified": c1.certified, "bound": c1.bound, "evaluated": c1.evaluated,
-                      "seconds": c1.seconds})
+        c1 = certify_c1(
+            problem, candidate, cells, max_depth, stop_at_violation=refuted or not last, max_evaluations=max_evaluations
+        )
+        tried.append(
+            {
+                "mu": candidate,
+                "certified": c1.certified,
+                "bound": c1.bound,
+                "evaluated": c1.evaluated,
+                "seconds": c1.seconds,
+            }
+        )
         if c1.certified:
             break
     assert c1 is not None
@@ -835,22 +1050,50 @@ def certify_continuum(model: Any, outputs: list[str] | None = None, initial_cell
         b_sampled = float(output_requirement_points(problem, base, output).max())
         report = None
         for index, e in enumerate(eps):
-            report = certify_c2(problem, output, b_sampled * (1.0 + e), cells, max_depth,
-                                stop_at_violation=index < len(eps) - 1)
+            report = certify_c2(
+                problem, output, b_sampled * (1.0 + e), cells, max_depth, stop_at_violation=index < len(eps) - 1
+            )
             if report.certified:
                 break
         assert report is not None
         b = report.parameter
         alpha = float(np.sqrt(mu_c * b))
-        tubes[name] = OutputTube(name, b, b_sampled, alpha, alpha * problem.sigma,
-                                 report.certified and c1.certified and w_report.certified, report)
+        tubes[name] = OutputTube(
+            name,
+            b,
+            b_sampled,
+            alpha,
+            alpha * problem.sigma,
+            report.certified and c1.certified and w_report.certified,
+            report,
+        )
     certified = c1.certified and w_report.certified and all(t.report.certified for t in tubes.values())
     # casts: np.isscalar's TypeGuard narrows neither branch (see partition_cells)
-    settings = {"initial_cells": list(cast(tuple, initial_cells)) if not np.isscalar(initial_cells)
-                else int(cast(int, initial_cells)),
-                "max_depth": max_depth, "sample_points": sample_points, "eps": list(eps),
-                "mu_given": mu, "mu_sampled_at": mu_where, "rounding_slack": ROUNDING_SLACK,
-                "max_evaluations": max_evaluations}
-    return ContinuumCertificate(bool(certified), float(mu_c), float(mu_sampled), problem.lam, problem.sigma, c1,
-                                w_report, tubes, float(c1.bound), float(w_report.bound), problem.describe(),
-                                time.perf_counter() - start, settings, tried)
+    settings = {
+        "initial_cells": list(cast(tuple, initial_cells))
+        if not np.isscalar(initial_cells)
+        else int(cast(int, initial_cells)),
+        "max_depth": max_depth,
+        "sample_points": sample_points,
+        "eps": list(eps),
+        "mu_given": mu,
+        "mu_sampled_at": mu_where,
+        "rounding_slack": ROUNDING_SLACK,
+        "max_evaluations": max_evaluations,
+    }
+    return ContinuumCertificate(
+        bool(certified),
+        float(mu_c),
+        float(mu_sampled),
+        problem.lam,
+        problem.sigma,
+        c1,
+        w_report,
+        tubes,
+        float(c1.bound),
+        float(w_report.bound),
+        problem.describe(),
+        time.perf_counter() - start,
+        settings,
+        tried,
+    )

@@ -47,22 +47,31 @@ class SampleDomain:
     sigma: float
 
     @classmethod
-    def of_box(cls, system: ControlAffineSystem, error_box: ErrorSet, clip_to_domain: bool,
-               sigma: float) -> SampleDomain:
+    def of_box(
+        cls, system: ControlAffineSystem, error_box: ErrorSet, clip_to_domain: bool, sigma: float
+    ) -> SampleDomain:
         """The system's X (the certified domain), U, the error set ``error_box`` (a half-width in
         every state, per-state half-widths or ``"full"``; x also inside X on the dynamics states
         when ``clip_to_domain``) and the ball of ``sigma``."""
         error = error_half_widths(system, error_box)
         clipped = tuple(system.dynamics_states) if clip_to_domain else ()
-        return cls(system.X.low.copy(), system.X.high.copy(), error, clipped, system.U.low.copy(),
-                   system.U.high.copy(), float(sigma))
+        return cls(
+            system.X.low.copy(),
+            system.X.high.copy(),
+            error,
+            clipped,
+            system.U.low.copy(),
+            system.U.high.copy(),
+            float(sigma),
+        )
 
     @classmethod
     def of_model(cls, model) -> SampleDomain:
         """The domain a model was trained and verified on (its config's error box and clipping)."""
         config = model.record.get("config", {})
-        return cls.of_box(model.system, config.get("error_box", 1.0), bool(config.get("clip_to_domain", False)),
-                          model.sigma)
+        return cls.of_box(
+            model.system, config.get("error_box", 1.0), bool(config.get("clip_to_domain", False)), model.sigma
+        )
 
     def x_bounds(self, x_ref: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """Per sample the interval x may take around x_ref (N, n) -> (N, n), (N, n)."""
@@ -90,8 +99,12 @@ class SampleDomain:
         """The extent of each coordinate, used to scale the steps: (1, n), (1, n), (1, m), (1, p)."""
         x_width = np.minimum(2 * self.error, self.x_high - self.x_low)
         as_row = lambda a: torch.as_tensor(np.asarray(a, dtype=float)[None], dtype=dtype)  # noqa: E731
-        return Samples(as_row(x_width), as_row(self.x_high - self.x_low), as_row(self.u_high - self.u_low),
-                       as_row([2 * self.sigma]))
+        return Samples(
+            as_row(x_width),
+            as_row(self.x_high - self.x_low),
+            as_row(self.u_high - self.u_low),
+            as_row([2 * self.sigma]),
+        )
 
     @staticmethod
     def split(count: int, boundary_fraction: float = 0.25, corner_fraction: float = 0.05) -> tuple[int, int, int]:
@@ -100,9 +113,16 @@ class SampleDomain:
         faces = min(count - corners, int(round(boundary_fraction * count)))
         return count - faces - corners, faces, corners
 
-    def sample(self, system: ControlAffineSystem, count: int, rng: np.random.Generator,
-               boundary_fraction: float = 0.25, corner_fraction: float = 0.05,
-               face_probability: float = 0.5, dtype: torch.dtype = torch.float64) -> Samples:
+    def sample(
+        self,
+        system: ControlAffineSystem,
+        count: int,
+        rng: np.random.Generator,
+        boundary_fraction: float = 0.25,
+        corner_fraction: float = 0.05,
+        face_probability: float = 0.5,
+        dtype: torch.dtype = torch.float64,
+    ) -> Samples:
         """``count`` samples: uniform ones (the paper's draw, as :func:`draw_samples`), and a
         ``boundary_fraction`` share with each coordinate of x (within its interval around x*),
         x* and u* moved onto a face with probability ``face_probability`` and w on the sphere
@@ -110,8 +130,7 @@ class SampleDomain:
         with every such coordinate on a face, in that order (see :meth:`split`).
         Uniform sampling puts almost no mass on those faces, where the failures live."""
         uniform, faces, corners = self.split(count, boundary_fraction, corner_fraction)
-        base = draw_samples(system, count, rng, self.error, self.sigma, dtype=dtype,
-                            clip_to_domain=bool(self.clipped))
+        base = draw_samples(system, count, rng, self.error, self.sigma, dtype=dtype, clip_to_domain=bool(self.clipped))
         if faces + corners == 0:
             return base
         special = base.subset(slice(uniform, count))
@@ -131,8 +150,12 @@ class SampleDomain:
         x = onto_faces(x, low, high)
         w = special.w.numpy()
         w = self.sigma * w / np.maximum(np.linalg.norm(w, axis=1, keepdims=True), 1e-300)
-        special = Samples(torch.as_tensor(x, dtype=dtype), x_ref_t, torch.as_tensor(u_ref, dtype=dtype),
-                          torch.as_tensor(w, dtype=dtype))
+        special = Samples(
+            torch.as_tensor(x, dtype=dtype),
+            x_ref_t,
+            torch.as_tensor(u_ref, dtype=dtype),
+            torch.as_tensor(w, dtype=dtype),
+        )
         return base.subset(slice(0, uniform)).cat(special)
 
 
@@ -181,8 +204,9 @@ class FalsifierSettings:
     @classmethod
     def scaled(cls, starts: int, iters: int = 50, seed: int = 0) -> FalsifierSettings:
         """``starts`` on lambda_max(Q), a quarter of them on mu and a tenth on each output."""
-        return cls(starts=starts, mu_starts=max(1, starts // 4), output_starts=max(1, starts // 10), iters=iters,
-                   seed=seed)
+        return cls(
+            starts=starts, mu_starts=max(1, starts // 4), output_starts=max(1, starts // 10), iters=iters, seed=seed
+        )
 
     def as_dict(self) -> dict[str, Any]:
         return asdict(self)
@@ -194,10 +218,12 @@ class FalsifierSettings:
 
 def _point(samples: Samples, index: int, system: ControlAffineSystem) -> dict[str, Any]:
     """One sample as named plain data."""
-    return {"x": dict(zip(system.state_names, samples.x[index].tolist())),
-            "x_ref": dict(zip(system.state_names, samples.x_ref[index].tolist())),
-            "u_ref": dict(zip(system.input_names, samples.u_ref[index].tolist())),
-            "w": samples.w[index].tolist()}
+    return {
+        "x": dict(zip(system.state_names, samples.x[index].tolist())),
+        "x_ref": dict(zip(system.state_names, samples.x_ref[index].tolist())),
+        "u_ref": dict(zip(system.input_names, samples.u_ref[index].tolist())),
+        "w": samples.w[index].tolist(),
+    }
 
 
 @dataclass(frozen=True)
@@ -222,10 +248,15 @@ class ObjectiveSearch:
 
     def summary(self, system: ControlAffineSystem) -> dict[str, Any]:
         i = self.worst_index
-        return {"objective": self.objective, "starts": int(len(self.values)),
-                "worst_value": float(self.values[i]), "median_start_value": float(np.median(self.start_values)),
-                "median_end_value": float(np.median(self.values)), "q_failures": self.q_failures,
-                "worst_point": _point(self.points, i, system)}
+        return {
+            "objective": self.objective,
+            "starts": int(len(self.values)),
+            "worst_value": float(self.values[i]),
+            "median_start_value": float(np.median(self.start_values)),
+            "median_end_value": float(np.median(self.values)),
+            "q_failures": self.q_failures,
+            "worst_point": _point(self.points, i, system),
+        }
 
 
 @dataclass(frozen=True)
@@ -261,10 +292,15 @@ class FalsifierResult:
 
     def as_dict(self) -> dict[str, Any]:
         value, point = self.worst_q
-        return {"settings": self.settings.as_dict(), "seconds": self.seconds,
-                "points": int(sum(len(s.values) for s in self.searches.values())),
-                "q_failures": self.q_failures, "worst_q_eigenvalue": value, "worst_q_point": point,
-                "objectives": {name: s.summary(self.system) for name, s in self.searches.items()}}
+        return {
+            "settings": self.settings.as_dict(),
+            "seconds": self.seconds,
+            "points": int(sum(len(s.values) for s in self.searches.values())),
+            "q_failures": self.q_failures,
+            "worst_q_eigenvalue": value,
+            "worst_q_point": point,
+            "objectives": {name: s.summary(self.system) for name, s in self.searches.items()},
+        }
 
 
 def _output_quantity(model, samples: Samples, output_name: str) -> torch.Tensor:
@@ -275,6 +311,7 @@ def _output_quantity(model, samples: Samples, output_name: str) -> torch.Tensor:
     if gain is not None:
         K = gain(samples.x)
     else:
+
         def control(z, xr, ur):
             return model.controller(z, xr, ur)
 
@@ -295,8 +332,17 @@ def evaluate_objective(model, samples: Samples, objective: str) -> tuple[torch.T
     if objective.startswith("b:"):
         value = torch.log(_output_quantity(model, samples, objective[2:]))
         return value, torch.full_like(value, float("nan"))
-    terms = sample_terms(model.system, model.metric, model.controller, samples.x, samples.x_ref, samples.u_ref,
-                         samples.w, model.lam, gain=model.gain)
+    terms = sample_terms(
+        model.system,
+        model.metric,
+        model.controller,
+        samples.x,
+        samples.x_ref,
+        samples.u_ref,
+        samples.w,
+        model.lam,
+        gain=model.gain,
+    )
     q_max = torch.linalg.eigvalsh(terms.Q)[..., -1]
     if objective == "q":
         return q_max, q_max
@@ -308,8 +354,9 @@ def evaluate_objective(model, samples: Samples, objective: str) -> tuple[torch.T
     raise ValueError(f"unknown falsifier objective {objective!r}: use q, mu or b:<output>")
 
 
-def _ascend(model, domain: SampleDomain, start: Samples, objective: str, settings: FalsifierSettings
-            ) -> tuple[Samples, np.ndarray]:
+def _ascend(
+    model, domain: SampleDomain, start: Samples, objective: str, settings: FalsifierSettings
+) -> tuple[Samples, np.ndarray]:
     """Projected ascent from a chunk of starts: the best point of each start (in the search
     precision) and the objective at the starts."""
     widths = domain.widths(start.x.dtype)
@@ -335,8 +382,12 @@ def _ascend(model, domain: SampleDomain, start: Samples, objective: str, setting
         else:
             better = values > best_values
             best_values = torch.where(better, values, best_values)
-            best = Samples(*(torch.where(better[:, None], new.detach(), old)
-                             for new, old in zip(leaves, (best.x, best.x_ref, best.u_ref, best.w))))
+            best = Samples(
+                *(
+                    torch.where(better[:, None], new.detach(), old)
+                    for new, old in zip(leaves, (best.x, best.x_ref, best.u_ref, best.w))
+                )
+            )
         if it == settings.iters:
             break
         fraction = it / max(settings.iters - 1, 1)

@@ -144,8 +144,13 @@ class GainNetwork(nn.Module):
 
     state_index: torch.Tensor
 
-    def __init__(self, system: ControlAffineSystem, hidden: tuple[int, ...] = (64, 64),
-                 parametrisation: Literal["K", "Y"] = "Y", metric: DualMetric | None = None) -> None:
+    def __init__(
+        self,
+        system: ControlAffineSystem,
+        hidden: tuple[int, ...] = (64, 64),
+        parametrisation: Literal["K", "Y"] = "Y",
+        metric: DualMetric | None = None,
+    ) -> None:
         super().__init__()
         self.n, self.m = system.n, system.m
         self.parametrisation = parametrisation
@@ -191,8 +196,11 @@ class GainFeedback(nn.Module):
 
 
 def _layers(sequential: nn.Sequential) -> list[tuple[np.ndarray, np.ndarray]]:
-    return [(m.weight.detach().double().numpy().copy(), m.bias.detach().double().numpy().copy())
-            for m in sequential if isinstance(m, nn.Linear)]
+    return [
+        (m.weight.detach().double().numpy().copy(), m.bias.detach().double().numpy().copy())
+        for m in sequential
+        if isinstance(m, nn.Linear)
+    ]
 
 
 def _casadi_tanh_mlp(inputs, layers: list[tuple[np.ndarray, np.ndarray]]):
@@ -217,8 +225,7 @@ def casadi_metric(metric: DualMetric, x):
     rows = ca.horzcat(top, ca.SX.zeros(nu, n - nu)) if n > nu else top
     if metric.bottom_net is not None:
         full = [int(i) for i in metric.full_index]
-        bottom = _row_major(_casadi_tanh_mlp(ca.vertcat(*[x[i] for i in full]), _layers(metric.bottom_net)),
-                            n - nu, n)
+        bottom = _row_major(_casadi_tanh_mlp(ca.vertcat(*[x[i] for i in full]), _layers(metric.bottom_net)), n - nu, n)
         rows = ca.vertcat(rows, bottom)
     inverse = [int(i) for i in metric.inverse_order]
     factor = rows[inverse, :]
@@ -238,8 +245,17 @@ class NetworkGeodesicController(GeodesicController):
     curve's dynamics states are kept inside X_cert, where W and K are certified. Ipopt failures
     fall back to the straight line (counted in ``stats.failures``)."""
 
-    def __init__(self, system: ControlAffineSystem, metric: DualMetric, gain: GainNetwork, degree: int = 4,
-                 nodes: int = 9, tol: float = 1e-8, max_iter: int = 100, hessian: str = "exact") -> None:
+    def __init__(
+        self,
+        system: ControlAffineSystem,
+        metric: DualMetric,
+        gain: GainNetwork,
+        degree: int = 4,
+        nodes: int = 9,
+        tol: float = 1e-8,
+        max_iter: int = 100,
+        hessian: str = "exact",
+    ) -> None:
         self.system = system
         self.n, self.m = system.n, system.m
         self.degree = degree
@@ -266,17 +282,33 @@ class NetworkGeodesicController(GeodesicController):
             inside.append(ca.vertcat(*[gamma[i] for i in states]))
             energy += weights[j] * ca.dot(tangent, v[:, j])
             # K dgamma, or Y W^-1 dgamma = Y v for a Y-parametrised gain
-            feedback += weights[j] * (ca.mtimes(self._K_function(gamma), v[:, j]) if gain.parametrisation == "Y"
-                                      else ca.mtimes(self._K_function(gamma), tangent))
-        boundary = ca.vertcat(ca.mtimes(coefficients, ca.DM(T[0])) - endpoints[:n],
-                              ca.mtimes(coefficients, ca.DM(T[-1])) - endpoints[n:])
+            feedback += weights[j] * (
+                ca.mtimes(self._K_function(gamma), v[:, j])
+                if gain.parametrisation == "Y"
+                else ca.mtimes(self._K_function(gamma), tangent)
+            )
+        boundary = ca.vertcat(
+            ca.mtimes(coefficients, ca.DM(T[0])) - endpoints[:n], ca.mtimes(coefficients, ca.DM(T[-1])) - endpoints[n:]
+        )
         flat = ca.vertcat(ca.vec(coefficients), ca.vec(v))
-        self._solver = ca.nlpsol("geodesic_nn", "ipopt", {
-            "x": flat, "p": endpoints, "f": energy, "g": ca.vertcat(boundary, *residuals, *inside)}, {
-            "ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes", "ipopt.tol": tol,
-            "ipopt.max_iter": max_iter, "ipopt.warm_start_init_point": "yes", "ipopt.mu_init": 1e-4,
-            "ipopt.warm_start_bound_push": 1e-9, "ipopt.warm_start_slack_bound_push": 1e-9,
-            "ipopt.warm_start_mult_bound_push": 1e-9, "ipopt.hessian_approximation": hessian})
+        self._solver = ca.nlpsol(
+            "geodesic_nn",
+            "ipopt",
+            {"x": flat, "p": endpoints, "f": energy, "g": ca.vertcat(boundary, *residuals, *inside)},
+            {
+                "ipopt.print_level": 0,
+                "print_time": False,
+                "ipopt.sb": "yes",
+                "ipopt.tol": tol,
+                "ipopt.max_iter": max_iter,
+                "ipopt.warm_start_init_point": "yes",
+                "ipopt.mu_init": 1e-4,
+                "ipopt.warm_start_bound_push": 1e-9,
+                "ipopt.warm_start_slack_bound_push": 1e-9,
+                "ipopt.warm_start_mult_bound_push": 1e-9,
+                "ipopt.hessian_approximation": hessian,
+            },
+        )
         self._feedback = ca.Function("feedback", [flat], [feedback, energy])
         equalities = 2 * n + n * nodes
         self._lbg = np.concatenate([np.zeros(equalities), np.tile(system.X.low[states], nodes)])
@@ -309,8 +341,16 @@ class TorchGeodesicController:
 
     sample_and_hold = True
 
-    def __init__(self, system: ControlAffineSystem, metric: DualMetric, gain: GainNetwork, degree: int = 4,
-                 nodes: int = 9, tol: float = 1e-9, max_iter: int = 50) -> None:
+    def __init__(
+        self,
+        system: ControlAffineSystem,
+        metric: DualMetric,
+        gain: GainNetwork,
+        degree: int = 4,
+        nodes: int = 9,
+        tol: float = 1e-9,
+        max_iter: int = 50,
+    ) -> None:
         self.system = system
         self.n, self.m = system.n, system.m
         self.metric, self.gain = metric, gain
@@ -359,8 +399,7 @@ class TorchGeodesicController:
                 energy, M = self._energy(leaf, x_ref, x)
                 (g,) = torch.autograd.grad(energy.sum(), leaf)
             energy, M = energy.detach(), M.detach()
-            H = 2 * torch.einsum("j,bjil,jk,jq->biklq", self._weights, M, a, a).reshape(len(x), self._free,
-                                                                                            self._free)
+            H = 2 * torch.einsum("j,bjil,jk,jq->biklq", self._weights, M, a, a).reshape(len(x), self._free, self._free)
             step = -torch.linalg.solve(H, g.unsqueeze(-1)).squeeze(-1)
             decrement = -(g * step).sum(-1)
             converged = converged | (decrement <= self.tol * (energy.abs() + 1e-300))
@@ -485,8 +524,9 @@ class _View:
         return _View(self.system, metric, GainFeedback(gain), self.lam, self.sigma, self.record)
 
 
-def distillation_states(system: ControlAffineSystem, count: int, rng: np.random.Generator,
-                        boundary_fraction: float) -> torch.Tensor:
+def distillation_states(
+    system: ControlAffineSystem, count: int, rng: np.random.Generator, boundary_fraction: float
+) -> torch.Tensor:
     """States of X_cert (count, n): uniform, with a share having one dynamics state on a face."""
     x = system.X.sample(rng, count)
     faces = int(round(boundary_fraction * count))
@@ -522,8 +562,9 @@ def _metric_derivatives(metric, x: torch.Tensor, states: list[int], scales: list
     return torch.stack(out)
 
 
-def _fit_errors(metric, gain, x, root_inverse, K_target, W_target, dW_target=None, states=(), scales=()
-                ) -> tuple[torch.Tensor, torch.Tensor]:
+def _fit_errors(
+    metric, gain, x, root_inverse, K_target, W_target, dW_target=None, states=(), scales=()
+) -> tuple[torch.Tensor, torch.Tensor]:
     """Per-sample errors of W (and dW/dx) as ||R (W - W_t) R||_F^2 / n, and of K (or Y), where R is
     the teacher's W_t^-1/2 (its own geometry) or a constant (absolute errors, the dual scale)."""
     w_error = (root_inverse @ (metric(x) - W_target) @ root_inverse).square().sum((-1, -2)) / x.shape[-1]
@@ -543,8 +584,9 @@ def _cosine(lr: float, final: float, step: int, steps: int) -> float:
     return final + 0.5 * (lr - final) * (1 + math.cos(math.pi * step / max(steps - 1, 1)))
 
 
-def distill(config: GainFormConfig, system: ControlAffineSystem, teacher,
-            log: Callable[[str], None] | None = None) -> GainFormState:
+def distill(
+    config: GainFormConfig, system: ControlAffineSystem, teacher, log: Callable[[str], None] | None = None
+) -> GainFormState:
     """Fit fresh networks (float64) to the teacher's metric and gain on states of X_cert."""
     say = log or (lambda message: None)
     began = time.perf_counter()
@@ -582,8 +624,17 @@ def distill(config: GainFormConfig, system: ControlAffineSystem, teacher,
         for group in optimiser.param_groups:
             group["lr"] = _cosine(config.distill_lr, config.distill_lr_final, step, config.distill_steps)
         index = torch.randint(0, len(x), (config.distill_batch,), generator=generator)
-        w_error, k_error = _fit_errors(metric, gain, x[index], root_inverse[index], K_target[index], W_target[index],
-                                       None if dW_target is None else dW_target[:, index], states, scales)
+        w_error, k_error = _fit_errors(
+            metric,
+            gain,
+            x[index],
+            root_inverse[index],
+            K_target[index],
+            W_target[index],
+            None if dW_target is None else dW_target[:, index],
+            states,
+            scales,
+        )
         loss = w_error.mean() + k_error.mean()
         optimiser.zero_grad()
         loss.backward()
@@ -593,27 +644,43 @@ def distill(config: GainFormConfig, system: ControlAffineSystem, teacher,
                 hw, hk = _fit_errors(metric.double(), gain.double(), held, held_root, held_K, held_W)
             metric.float()
             gain.float()
-            history.append({"step": step + 1, "w_fit": float(hw.mean()), "k_fit": float(hk.mean()),
-                            "w_fit_max": float(hw.max()), "k_fit_max": float(hk.max())})
-            say(f"  distill step {step + 1}: held-out W error {float(hw.mean()):.2e} (max {float(hw.max()):.2e}), "
-                f"K error {float(hk.mean()):.2e} (max {float(hk.max()):.2e})")
+            history.append(
+                {
+                    "step": step + 1,
+                    "w_fit": float(hw.mean()),
+                    "k_fit": float(hk.mean()),
+                    "w_fit_max": float(hw.max()),
+                    "k_fit_max": float(hk.max()),
+                }
+            )
+            say(
+                f"  distill step {step + 1}: held-out W error {float(hw.mean()):.2e} (max {float(hw.max()):.2e}), "
+                f"K error {float(hk.mean()):.2e} (max {float(hk.max()):.2e})"
+            )
     metric.double()
     gain.double()
     lam = config.lam if config.lam is not None else float(teacher.lam)
     state = GainFormState(metric, gain, lam)
-    state.distillation = {"teacher_lam": float(teacher.lam), "teacher_metric_scale": scale,
-                          "samples": config.distill_samples, "steps": config.distill_steps,
-                          "seconds": time.perf_counter() - began, "held_out": history[-1] if history else {},
-                          "history": history}
+    state.distillation = {
+        "teacher_lam": float(teacher.lam),
+        "teacher_metric_scale": scale,
+        "samples": config.distill_samples,
+        "steps": config.distill_steps,
+        "seconds": time.perf_counter() - began,
+        "held_out": history[-1] if history else {},
+        "history": history,
+    }
     return state
 
 
-def _tail_loss(config: GainFormConfig, system: ControlAffineSystem, state: GainFormState, batch: Samples,
-               output) -> tuple[torch.Tensor, dict[str, float]]:
+def _tail_loss(
+    config: GainFormConfig, system: ControlAffineSystem, state: GainFormState, batch: Samples, output
+) -> tuple[torch.Tensor, dict[str, float]]:
     lam_train = state.lam + config.lam_margin
     controller = GainFeedback(state.gain)
-    terms = sample_terms(system, state.metric, controller, batch.x, batch.x_ref, batch.u_ref, batch.w, lam_train,
-                         gain=state.gain)
+    terms = sample_terms(
+        system, state.metric, controller, batch.x, batch.x_ref, batch.u_ref, batch.w, lam_train, gain=state.gain
+    )
     q_max = largest_eigenvalues(terms.Q)
     # The hinge in the dual coordinates: W Q W = A W + W A^T + B Y + Y^T B^T - Wdot + lambda W has
     # the sign pattern of Q (a congruence), is affine in W, Y and Wdot, and is scaled like W
@@ -625,15 +692,24 @@ def _tail_loss(config: GainFormConfig, system: ControlAffineSystem, state: GainF
     usable = relative.detach() < -config.margin
     mu_i = schur_mu(terms, usable)
     requirement = output_requirement(terms, output, state.lam)
-    tube = torch.sqrt(upper_tail_mean(mu_i[usable], config.tail_fraction)
-                      * upper_tail_mean(requirement, config.tail_fraction)) if usable.any() else torch.zeros(())
+    tube = (
+        torch.sqrt(
+            upper_tail_mean(mu_i[usable], config.tail_fraction) * upper_tail_mean(requirement, config.tail_fraction)
+        )
+        if usable.any()
+        else torch.zeros(())
+    )
     loss = config.q_weight * torch.relu(relative + config.margin).mean() + config.tube_weight * tube
-    return loss, {"tube": float(tube.detach()), "q_viol": float((q_max.detach() >= 0).double().mean()),
-                  "q_hinge": float((~usable).double().mean())}
+    return loss, {
+        "tube": float(tube.detach()),
+        "q_viol": float((q_max.detach() >= 0).double().mean()),
+        "q_hinge": float((~usable).double().mean()),
+    }
 
 
-def fine_tune(config: GainFormConfig, system: ControlAffineSystem, state: GainFormState,
-              log: Callable[[str], None] | None = None) -> GainFormState:
+def fine_tune(
+    config: GainFormConfig, system: ControlAffineSystem, state: GainFormState, log: Callable[[str], None] | None = None
+) -> GainFormState:
     """The tail objective with the explicit gain, Q hinged relative to M, counterexample-guided
     when ``falsifier_starts`` > 0; float64 throughout (the networks are small)."""
     from tubeplan.certify.falsifier import FalsifierSettings, SampleDomain, falsify
@@ -643,11 +719,13 @@ def fine_tune(config: GainFormConfig, system: ControlAffineSystem, state: GainFo
         return state
     output = system.output(config.outputs, config.output_weights)
     rng = np.random.default_rng([config.seed, 9001])
-    base = draw_samples(system, config.samples, rng, config.error_box, config.sigma, dtype=torch.float64,
-                        clip_to_domain=True)
+    base = draw_samples(
+        system, config.samples, rng, config.error_box, config.sigma, dtype=torch.float64, clip_to_domain=True
+    )
     domain = SampleDomain.of_box(system, config.error_box, True, config.sigma)
-    faces = domain.sample(system, config.samples // 2, rng, boundary_fraction=0.95, corner_fraction=0.05,
-                          dtype=torch.float64)
+    faces = domain.sample(
+        system, config.samples // 2, rng, boundary_fraction=0.95, corner_fraction=0.05, dtype=torch.float64
+    )
     base = base.cat(faces)
     anchor = None
     if config.anchor_weight > 0:
@@ -659,12 +737,23 @@ def fine_tune(config: GainFormConfig, system: ControlAffineSystem, state: GainFo
     for epoch in range(config.epochs):
         began = time.perf_counter()
         if config.falsifier_starts or config.falsifier_tail_starts:
-            view = _View(system, state.metric, GainFeedback(state.gain), state.lam + config.lam_margin,
-                         config.sigma, {"config": {"error_box": config.error_box, "clip_to_domain": True}})
+            view = _View(
+                system,
+                state.metric,
+                GainFeedback(state.gain),
+                state.lam + config.lam_margin,
+                config.sigma,
+                {"config": {"error_box": config.error_box, "clip_to_domain": True}},
+            )
             tail = config.falsifier_tail_starts
-            settings = FalsifierSettings(starts=config.falsifier_starts, mu_starts=tail, output_starts=tail,
-                                         iters=config.falsifier_iters, worst_share=0.0,
-                                         seed=config.seed * 1000 + epoch)
+            settings = FalsifierSettings(
+                starts=config.falsifier_starts,
+                mu_starts=tail,
+                output_starts=tail,
+                iters=config.falsifier_iters,
+                worst_share=0.0,
+                seed=config.seed * 1000 + epoch,
+            )
             objectives = ["q"] + (["mu", *(f"b:{name}" for name in config.outputs)] if tail else [])
             found = falsify(view, objectives, settings, domain=domain).points()
             found = Samples(*(t.detach() for t in (found.x, found.x_ref, found.u_ref, found.w)))
@@ -678,7 +767,7 @@ def fine_tune(config: GainFormConfig, system: ControlAffineSystem, state: GainFo
         totals: dict[str, float] = {}
         batches = 0
         for start in range(0, len(data), config.batch_size):
-            batch = data.subset(order[start:start + config.batch_size])
+            batch = data.subset(order[start : start + config.batch_size])
             loss, stats = _tail_loss(config, system, state, batch, output)
             if anchor is not None:
                 with torch.no_grad():
@@ -694,29 +783,45 @@ def fine_tune(config: GainFormConfig, system: ControlAffineSystem, state: GainFo
             batches += 1
             for key, value in stats.items():
                 totals[key] = totals.get(key, 0.0) + value
-        row = {"epoch": epoch + 1, "samples": len(data), "seconds": time.perf_counter() - began,
-               **{k: v / max(batches, 1) for k, v in totals.items()}}
+        row = {
+            "epoch": epoch + 1,
+            "samples": len(data),
+            "seconds": time.perf_counter() - began,
+            **{k: v / max(batches, 1) for k, v in totals.items()},
+        }
         state.history.append(row)
-        say(f"  fine-tune epoch {epoch + 1}/{config.epochs}: tube {row.get('tube', float('nan')):.4g}, "
-            f"Q hinge share {row.get('q_hinge', float('nan')):.3g}, {row['seconds']:.0f} s")
+        say(
+            f"  fine-tune epoch {epoch + 1}/{config.epochs}: tube {row.get('tube', float('nan')):.4g}, "
+            f"Q hinge share {row.get('q_hinge', float('nan')):.3g}, {row['seconds']:.0f} s"
+        )
     return state
 
 
-def train_gain_form(config: GainFormConfig, system: ControlAffineSystem, teacher=None, init=None,
-                    log: Callable[[str], None] | None = None) -> GainFormState:
+def train_gain_form(
+    config: GainFormConfig,
+    system: ControlAffineSystem,
+    teacher=None,
+    init=None,
+    log: Callable[[str], None] | None = None,
+) -> GainFormState:
     """Distil from ``teacher`` (or start from ``init``, a gain-form model), then fine-tune."""
     if init is not None:
         if getattr(init, "gain_network", None) is None:
             raise ValueError(f"{config.init_from or 'init'}: not a gain-form model")
         metric = copy.deepcopy(init.metric).double()
-        state = GainFormState(metric, copy.deepcopy(init.gain_network).double().bind(metric),
-                              config.lam if config.lam is not None else float(init.lam))
+        state = GainFormState(
+            metric,
+            copy.deepcopy(init.gain_network).double().bind(metric),
+            config.lam if config.lam is not None else float(init.lam),
+        )
         state.distillation = dict(init.record.get("distillation", {}))
         state.history = list(init.record.get("history", []))
     else:
         if teacher is None or getattr(teacher, "gain", None) is None:
-            raise ValueError("the gain form starts from a teacher with an explicit gain (an RCCM-P model file, "
-                             "config.teacher) or from a gain-form model (init_from)")
+            raise ValueError(
+                "the gain form starts from a teacher with an explicit gain (an RCCM-P model file, "
+                "config.teacher) or from a gain-form model (init_from)"
+            )
         if teacher.system.name != system.name:
             raise ValueError(f"{config.teacher}: a model of {teacher.system.name}, not {system.name}")
         state = distill(config, system, teacher, log)

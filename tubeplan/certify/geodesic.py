@@ -69,9 +69,18 @@ class GeodesicController:
     closed_form = False
     _constant_gain: np.ndarray | None = None
 
-    def __init__(self, system: ControlAffineSystem, basis: PolynomialBasis, W_coefficients: np.ndarray,
-                 Y_coefficients: np.ndarray, degree: int = 4, nodes: int = 9, tol: float = 1e-8,
-                 max_iter: int = 100, solve_constant_metric: bool = False) -> None:
+    def __init__(
+        self,
+        system: ControlAffineSystem,
+        basis: PolynomialBasis,
+        W_coefficients: np.ndarray,
+        Y_coefficients: np.ndarray,
+        degree: int = 4,
+        nodes: int = 9,
+        tol: float = 1e-8,
+        max_iter: int = 100,
+        solve_constant_metric: bool = False,
+    ) -> None:
         self.system = system
         self.n, self.m = system.n, system.m
         self.degree = degree
@@ -105,12 +114,23 @@ class GeodesicController:
         T0, T1 = ca.DM(T[0]), ca.DM(T[-1])
         boundary = ca.vertcat(ca.mtimes(coefficients, T0) - endpoints[:n], ca.mtimes(coefficients, T1) - endpoints[n:])
         flat = ca.vertcat(ca.vec(coefficients), ca.vec(v))
-        self._solver = ca.nlpsol("geodesic", "ipopt", {
-            "x": flat, "p": endpoints, "f": energy, "g": ca.vertcat(boundary, *residuals, *inside)}, {
-            "ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes", "ipopt.tol": tol,
-            "ipopt.max_iter": max_iter, "ipopt.warm_start_init_point": "yes", "ipopt.mu_init": 1e-4,
-            "ipopt.warm_start_bound_push": 1e-9, "ipopt.warm_start_slack_bound_push": 1e-9,
-            "ipopt.warm_start_mult_bound_push": 1e-9})
+        self._solver = ca.nlpsol(
+            "geodesic",
+            "ipopt",
+            {"x": flat, "p": endpoints, "f": energy, "g": ca.vertcat(boundary, *residuals, *inside)},
+            {
+                "ipopt.print_level": 0,
+                "print_time": False,
+                "ipopt.sb": "yes",
+                "ipopt.tol": tol,
+                "ipopt.max_iter": max_iter,
+                "ipopt.warm_start_init_point": "yes",
+                "ipopt.mu_init": 1e-4,
+                "ipopt.warm_start_bound_push": 1e-9,
+                "ipopt.warm_start_slack_bound_push": 1e-9,
+                "ipopt.warm_start_mult_bound_push": 1e-9,
+            },
+        )
         self._feedback = ca.Function("feedback", [flat], [feedback, energy])
         # Equalities, then the metric states of the curve kept inside X (where W is certified).
         equalities = 2 * n + n * nodes
@@ -123,8 +143,9 @@ class GeodesicController:
         self.closed_form = basis.degree == 0 and not solve_constant_metric
         """A constant metric (degree 0): its geodesic is the straight line, so u = u* + Y W^-1 (x - x*)
         exactly, without the NLP (``solve_constant_metric=True`` solves it anyway, to time it)."""
-        self._constant_gain = (np.linalg.solve(self._W_coefficients[0], self._Y_coefficients[0].T).T
-                               if basis.degree == 0 else None)
+        self._constant_gain = (
+            np.linalg.solve(self._W_coefficients[0], self._Y_coefficients[0].T).T if basis.degree == 0 else None
+        )
 
     def straight_line(self, x_ref: np.ndarray, x: np.ndarray) -> np.ndarray:
         """The NLP's variables for x* + s (x - x*): Chebyshev coefficients and v_j = M dgamma_j."""
@@ -145,8 +166,9 @@ class GeodesicController:
             guess, multipliers = self.straight_line(x_ref, x), np.zeros(len(self._lbg))
         else:
             guess, multipliers = warm
-        solution = self._solver(x0=guess, lam_g0=multipliers, p=np.concatenate([x_ref, x]), lbg=self._lbg,
-                                ubg=self._ubg)
+        solution = self._solver(
+            x0=guess, lam_g0=multipliers, p=np.concatenate([x_ref, x]), lbg=self._lbg, ubg=self._ubg
+        )
         self.stats.solves += 1
         info = self._solver.stats()
         self.stats.iterations.append(int(info.get("iter_count", -1)))

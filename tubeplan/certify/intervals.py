@@ -135,7 +135,7 @@ class Interval:
             raise ValueError("only integer powers >= 0 are supported")
         if exponent == 0:
             return Interval(np.ones_like(self.lo))
-        a, b = self.lo ** exponent, self.hi ** exponent
+        a, b = self.lo**exponent, self.hi**exponent
         if exponent % 2 == 1:
             return Interval(a, b)
         straddles = (self.lo < 0) & (self.hi > 0)
@@ -195,7 +195,7 @@ def cos(a: Number) -> Number:
 
 
 def power(a: Number, exponent: int) -> Number:
-    return a ** exponent if isinstance(a, Interval) else np.asarray(a, dtype=float) ** exponent
+    return a**exponent if isinstance(a, Interval) else np.asarray(a, dtype=float) ** exponent
 
 
 def swap_last(a: Number) -> Array:
@@ -215,8 +215,9 @@ def einsum_const(subscripts: str, a: Number, constant: np.ndarray) -> Array:
     linear map of an Interval is mid -> map(mid), rad -> |map|(rad)."""
     constant = np.asarray(constant, dtype=float)
     if isinstance(a, Interval):
-        return Interval.from_mid_rad(np.einsum(subscripts, a.mid, constant),
-                                     np.einsum(subscripts, a.rad, np.abs(constant)))
+        return Interval.from_mid_rad(
+            np.einsum(subscripts, a.mid, constant), np.einsum(subscripts, a.rad, np.abs(constant))
+        )
     return np.einsum(subscripts, np.asarray(a, dtype=float), constant)
 
 
@@ -225,8 +226,10 @@ def stack(items: Sequence[Number], axis: int = 0) -> Array:
     if any(isinstance(item, Interval) for item in items):
         parts = [item if isinstance(item, Interval) else Interval(item) for item in items]
         shape = np.broadcast_shapes(*(p.shape for p in parts))
-        return Interval(np.stack([np.broadcast_to(p.lo, shape) for p in parts], axis=axis),
-                        np.stack([np.broadcast_to(p.hi, shape) for p in parts], axis=axis))
+        return Interval(
+            np.stack([np.broadcast_to(p.lo, shape) for p in parts], axis=axis),
+            np.stack([np.broadcast_to(p.hi, shape) for p in parts], axis=axis),
+        )
     arrays = [np.asarray(item, dtype=float) for item in items]
     shape = np.broadcast_shapes(*(a.shape for a in arrays))
     return np.stack([np.broadcast_to(a, shape) for a in arrays], axis=axis)
@@ -279,8 +282,7 @@ class Jet2:
             grad = np.zeros((*shape, d))
             grad[..., j] = 1.0
             interval = isinstance(value, Interval)
-            jets.append(cls(value, Interval(grad) if interval else grad,
-                            zeros_like_number(value, (*shape, d, d))))
+            jets.append(cls(value, Interval(grad) if interval else grad, zeros_like_number(value, (*shape, d, d))))
         return jets
 
     @classmethod
@@ -311,8 +313,12 @@ class Jet2:
             u, v = self, other
             value = u.value * v.value
             grad = u.grad * expand(v.value, -1) + expand(u.value, -1) * v.grad
-            hess = (u.hess * expand(expand(v.value, -1), -1) + _outer(u.grad, v.grad) + _outer(v.grad, u.grad)
-                    + expand(expand(u.value, -1), -1) * v.hess)
+            hess = (
+                u.hess * expand(expand(v.value, -1), -1)
+                + _outer(u.grad, v.grad)
+                + _outer(v.grad, u.grad)
+                + expand(expand(u.value, -1), -1) * v.hess
+            )
             return Jet2(value, grad, hess)
         if isinstance(other, Interval):
             return self * Jet2.constant(other, self.d)
@@ -344,13 +350,19 @@ class Jet2:
 
     def sin(self) -> Jet2:
         s, c = sin(self.value), cos(self.value)
-        return Jet2(s, expand(c, -1) * self.grad,
-                    expand(expand(c, -1), -1) * self.hess - expand(expand(s, -1), -1) * _outer(self.grad, self.grad))
+        return Jet2(
+            s,
+            expand(c, -1) * self.grad,
+            expand(expand(c, -1), -1) * self.hess - expand(expand(s, -1), -1) * _outer(self.grad, self.grad),
+        )
 
     def cos(self) -> Jet2:
         s, c = sin(self.value), cos(self.value)
-        return Jet2(c, -(expand(s, -1) * self.grad),
-                    -(expand(expand(s, -1), -1) * self.hess) - expand(expand(c, -1), -1) * _outer(self.grad, self.grad))
+        return Jet2(
+            c,
+            -(expand(s, -1) * self.grad),
+            -(expand(expand(s, -1), -1) * self.hess) - expand(expand(c, -1), -1) * _outer(self.grad, self.grad),
+        )
 
 
 class JetOps:
@@ -372,8 +384,10 @@ class JetOps:
         return [list(row) for row in rows]
 
     def relu_mlp(self, inputs, layers):
-        raise NotImplementedError("relu_mlp: a ReLU network has no second derivative; the jet enclosure "
-                                  "needs smooth dynamics (sin, cos and polynomials)")
+        raise NotImplementedError(
+            "relu_mlp: a ReLU network has no second derivative; the jet enclosure "
+            "needs smooth dynamics (sin, cos and polynomials)"
+        )
 
 
 JET_OPS = JetOps()
@@ -391,5 +405,8 @@ def stack_jets(entries: Sequence[Jet2], axis: int = -1) -> Jet2:
     """Stack jets of one batch shape along a new batch axis (counted in the value's axes)."""
     ndim = np.ndim(bounds(entries[0].value)[0])
     axis = axis % (ndim + 1)
-    return Jet2(stack([e.value for e in entries], axis), stack([e.grad for e in entries], axis),
-                stack([e.hess for e in entries], axis))
+    return Jet2(
+        stack([e.value for e in entries], axis),
+        stack([e.grad for e in entries], axis),
+        stack([e.hess for e in entries], axis),
+    )

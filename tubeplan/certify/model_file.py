@@ -30,8 +30,18 @@ from tubeplan.systems.base import ControlAffineSystem
 
 FORMAT = "tubeplan-model/1"
 
-__all__ = ["FORMAT", "GainFormModel", "LearnedModel", "Model", "ModelFileError", "NumpyController", "RCCMModel",
-           "load_model", "save_model", "tensors_digest"]
+__all__ = [
+    "FORMAT",
+    "GainFormModel",
+    "LearnedModel",
+    "Model",
+    "ModelFileError",
+    "NumpyController",
+    "RCCMModel",
+    "load_model",
+    "save_model",
+    "tensors_digest",
+]
 
 
 class ModelFileError(ValueError):
@@ -42,8 +52,10 @@ def save_model(path: str | Path, model: LearnedModel | RCCMModel | GainFormModel
     """Write the model atomically."""
     record = dict(model.record)
     if isinstance(model, RCCMModel):
-        tensors = {"metric.W_coefficients": model.metric.W_coefficients.contiguous(),
-                   "metric.Y_coefficients": model.metric.Y_coefficients.contiguous()}
+        tensors = {
+            "metric.W_coefficients": model.metric.W_coefficients.contiguous(),
+            "metric.Y_coefficients": model.metric.Y_coefficients.contiguous(),
+        }
         record["basis"] = model.metric.basis.as_dict()
     elif isinstance(model, GainFormModel):
         tensors = {f"metric.{k}": v.detach().contiguous() for k, v in model.metric.state_dict().items()}
@@ -51,8 +63,14 @@ def save_model(path: str | Path, model: LearnedModel | RCCMModel | GainFormModel
     else:
         tensors = {f"metric.{k}": v.detach().contiguous() for k, v in model.metric.state_dict().items()}
         tensors.update({f"controller.{k}": v.detach().contiguous() for k, v in model.controller.state_dict().items()})
-    record.update(format=FORMAT, system=model.system.name, lam=model.lam, sigma=model.sigma, w_lb=model.w_lb,
-                  system_description=model.system.describe())
+    record.update(
+        format=FORMAT,
+        system=model.system.name,
+        lam=model.lam,
+        sigma=model.sigma,
+        w_lb=model.w_lb,
+        system_description=model.system.describe(),
+    )
     if "verification" in record:  # the weights this record's verification was computed with
         record["integrity"] = {"algorithm": "sha256", "tensors_sha256": tensors_digest(tensors)}
     else:
@@ -71,7 +89,7 @@ def load_model(path: str | Path, trust_unverified: bool = False) -> LearnedModel
     try:
         tensors = load_tensors(data)
         header_length = int.from_bytes(data[:8], "little")
-        metadata = json.loads(data[8:8 + header_length]).get("__metadata__", {})
+        metadata = json.loads(data[8 : 8 + header_length]).get("__metadata__", {})
     except (SafetensorError, ValueError, UnicodeDecodeError) as error:
         raise ModelFileError(f"{path}: not a readable model file ({error})") from None
     if "tubeplan" not in metadata:
@@ -82,8 +100,10 @@ def load_model(path: str | Path, trust_unverified: bool = False) -> LearnedModel
     digest = tensors_digest(tensors)
     recorded = record.get("integrity", {}).get("tensors_sha256")
     if recorded is not None and recorded != digest and not trust_unverified:
-        raise ModelFileError(f"{path}: its tensors do not match the SHA-256 digest recorded when it was verified "
-                             "(edited or corrupted weights); --trust-unverified loads it anyway")
+        raise ModelFileError(
+            f"{path}: its tensors do not match the SHA-256 digest recorded when it was verified "
+            "(edited or corrupted weights); --trust-unverified loads it anyway"
+        )
     try:
         from tubeplan.files import load_system
 
@@ -98,8 +118,9 @@ def load_model(path: str | Path, trust_unverified: bool = False) -> LearnedModel
     if record.get("config", {}).get("method") == "nnrccm_gain":
         return _load_gain_form(path, system, tensors, record, digest)
     hidden = tuple(record["config"]["hidden"])
-    metric = DualMetric(system, record["w_lb"], hidden,
-                        bool(record["config"].get("metric_unactuated_only", False))).double()
+    metric = DualMetric(
+        system, record["w_lb"], hidden, bool(record["config"].get("metric_unactuated_only", False))
+    ).double()
     controller = TrackingController(system, hidden).double()
     try:
         metric.load_state_dict({k[7:]: v.double() for k, v in tensors.items() if k.startswith("metric.")})
@@ -120,10 +141,13 @@ def _load_rccm(path: Path, system: ControlAffineSystem, tensors: dict, record: d
         raise ModelFileError(f"{path}: RCCM model without {error.args[0]!r}") from None
     n, m = system.n, system.m
     if W.shape != (basis.size, n, n) or Y.shape != (basis.size, m, n):
-        raise ModelFileError(f"{path}: coefficient shapes {tuple(W.shape)}, {tuple(Y.shape)} do not match a degree "
-                             f"{basis.degree} basis for {system.name}")
-    return RCCMModel(system, PolynomialMetric(basis, W.double(), Y.double()), record["lam"], record["sigma"],
-                     record["w_lb"], record)
+        raise ModelFileError(
+            f"{path}: coefficient shapes {tuple(W.shape)}, {tuple(Y.shape)} do not match a degree "
+            f"{basis.degree} basis for {system.name}"
+        )
+    return RCCMModel(
+        system, PolynomialMetric(basis, W.double(), Y.double()), record["lam"], record["sigma"], record["w_lb"], record
+    )
 
 
 def _load_gain_form(path: Path, system: ControlAffineSystem, tensors: dict, record: dict, digest: str) -> GainFormModel:

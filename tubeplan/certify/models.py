@@ -123,8 +123,11 @@ class LearnedModel(RecordViews):
 
 
 def _mlp_layers(sequential: torch.nn.Sequential) -> list[tuple[np.ndarray, np.ndarray]]:
-    return [(m.weight.detach().double().numpy().copy(), m.bias.detach().double().numpy().copy())
-            for m in sequential if isinstance(m, torch.nn.Linear)]
+    return [
+        (m.weight.detach().double().numpy().copy(), m.bias.detach().double().numpy().copy())
+        for m in sequential
+        if isinstance(m, torch.nn.Linear)
+    ]
 
 
 @dataclass
@@ -140,8 +143,14 @@ class NumpyController:
 
     @classmethod
     def from_module(cls, module: TrackingController) -> NumpyController:
-        return cls(module.state_index.numpy().copy(), _mlp_layers(module.phi1), _mlp_layers(module.phi2),
-                   module.n, module.m, module.width)
+        return cls(
+            module.state_index.numpy().copy(),
+            _mlp_layers(module.phi1),
+            _mlp_layers(module.phi2),
+            module.n,
+            module.m,
+            module.width,
+        )
 
     def __post_init__(self) -> None:
         # phi1 and phi2 read the same features: their first layers are fused into one product;
@@ -150,7 +159,7 @@ class NumpyController:
         # Read [x, e] directly: zero rows for the states the networks ignore (no gather per call).
         full = np.zeros((2 * self.n, first.shape[0]))
         full[self.state_index] = first[:, : len(self.state_index)].T
-        full[self.n:] = first[:, len(self.state_index):].T
+        full[self.n :] = first[:, len(self.state_index) :].T
         self._first_t = full
         self._first_b = np.concatenate([self.phi1[0][1], self.phi2[0][1]])
         self._hidden = self.phi1[0][0].shape[0]
@@ -169,7 +178,7 @@ class NumpyController:
         # batch bookkeeping, just the matrix-vector products.
         error = x - x_ref
         h = np.tanh(np.concatenate((x, error)) @ self._first_t + self._first_b)
-        h1, h2 = h[: self._hidden], h[self._hidden:]
+        h1, h2 = h[: self._hidden], h[self._hidden :]
         for weight_t, bias in self._rest1[:-1]:
             h1 = np.tanh(h1 @ weight_t + bias)
         for weight_t, bias in self._rest2[:-1]:
@@ -185,7 +194,7 @@ class NumpyController:
         h = np.tanh(np.concatenate([x, error], axis=-1) @ self._first_t + self._first_b)
         batch = x.shape[:-1]
         phi1 = self._tail(h[..., : self._hidden], self._rest1).reshape(*batch, self.width, self.n)
-        phi2 = self._tail(h[..., self._hidden:], self._rest2).reshape(*batch, self.m, self.width)
+        phi2 = self._tail(h[..., self._hidden :], self._rest2).reshape(*batch, self.m, self.width)
         return u_ref + (phi2 @ np.tanh(phi1 @ error[..., None]))[..., 0]
 
 
@@ -219,13 +228,20 @@ class RCCMModel(RecordViews):
 
     def numpy_controller(self, **options) -> GeodesicController:
         """A fresh geodesic controller (it keeps warm starts per batch row)."""
-        return GeodesicController(self.system, self.metric.basis, self.metric.W_coefficients.numpy(),
-                                  self.metric.Y_coefficients.numpy(), **options)
+        return GeodesicController(
+            self.system,
+            self.metric.basis,
+            self.metric.W_coefficients.numpy(),
+            self.metric.Y_coefficients.numpy(),
+            **options,
+        )
 
     def u(self, x: torch.Tensor, x_ref: torch.Tensor, u_ref: torch.Tensor) -> torch.Tensor:
         law = self.numpy_controller()
-        return torch.as_tensor(law(x.detach().double().numpy(), x_ref.detach().double().numpy(),
-                                   u_ref.detach().double().numpy()))
+        return torch.as_tensor(
+            law(x.detach().double().numpy(), x_ref.detach().double().numpy(), u_ref.detach().double().numpy())
+        )
+
 
 @dataclass
 class GainFormModel(RecordViews):
@@ -278,5 +294,6 @@ class GainFormModel(RecordViews):
 
     def u(self, x: torch.Tensor, x_ref: torch.Tensor, u_ref: torch.Tensor) -> torch.Tensor:
         law = self.numpy_controller()
-        return torch.as_tensor(law(x.detach().double().numpy(), x_ref.detach().double().numpy(),
-                                   u_ref.detach().double().numpy()))
+        return torch.as_tensor(
+            law(x.detach().double().numpy(), x_ref.detach().double().numpy(), u_ref.detach().double().numpy())
+        )

@@ -61,8 +61,13 @@ class DualMetric(nn.Module):
     unactuated_index: torch.Tensor
     full_index: torch.Tensor
 
-    def __init__(self, system: ControlAffineSystem, w_lb: float = 0.1, hidden: tuple[int, ...] = (128, 128),
-                 unactuated_only: bool = False) -> None:
+    def __init__(
+        self,
+        system: ControlAffineSystem,
+        w_lb: float = 0.1,
+        hidden: tuple[int, ...] = (128, 128),
+        unactuated_only: bool = False,
+    ) -> None:
         super().__init__()
         self.n = system.n
         self.w_lb = float(w_lb)
@@ -104,8 +109,9 @@ class TrackingController(nn.Module):
     # buffer, registered in __init__
     state_index: torch.Tensor
 
-    def __init__(self, system: ControlAffineSystem, hidden: tuple[int, ...] = (128, 128),
-                 width: int | None = None) -> None:
+    def __init__(
+        self, system: ControlAffineSystem, hidden: tuple[int, ...] = (128, 128), width: int | None = None
+    ) -> None:
         super().__init__()
         self.n, self.m = system.n, system.m
         self.width = width or 3 * system.n

@@ -56,8 +56,15 @@ class Objective(Protocol):
         last is None when the statistics are already complete (no C1 violation to report)."""
         ...
 
-    def first_condition(self, config: TrainConfig, system: ControlAffineSystem, state: TrainingState,
-                        part: Samples, terms: SampleTerms, lam: float) -> torch.Tensor:
+    def first_condition(
+        self,
+        config: TrainConfig,
+        system: ControlAffineSystem,
+        state: TrainingState,
+        part: Samples,
+        terms: SampleTerms,
+        lam: float,
+    ) -> torch.Tensor:
         """(N,) the largest eigenvalue of the first condition (C1 or its stand-in) on ``part``."""
         ...
 
@@ -104,21 +111,37 @@ class CCMObjective:
 
     def loss(self, b: BatchTerms) -> tuple[torch.Tensor, dict[str, float], torch.Tensor | None]:
         config, state, batch = b.config, b.state, b.batch
-        ccm_terms = sample_terms(b.system, state.metric, state.controller, batch.x, batch.x_ref, batch.u_ref,
-                                 torch.zeros_like(batch.w), b.lam_train)
+        ccm_terms = sample_terms(
+            b.system,
+            state.metric,
+            state.controller,
+            batch.x,
+            batch.x_ref,
+            batch.u_ref,
+            torch.zeros_like(batch.w),
+            b.lam_train,
+        )
         ccm_max = largest_eigenvalues(ccm_terms.Q + b.lam_train * ccm_terms.M)
         c3_max = largest_eigenvalues(b.c3)
         w_max = largest_eigenvalues(ccm_terms.W)
-        loss = (torch.relu(ccm_max + config.margin).mean() + torch.relu(c3_max + config.margin).mean()
-                + b.c4_penalty + torch.relu(w_max - config.w_ub).mean())
-        stats = {"ccm_viol": float((ccm_max.detach() > 0).float().mean()),
-                 "w_max": float(w_max.detach().max()),
-                 "c3_viol": float((c3_max.detach() >= 0).float().mean()), "loss": float(loss.detach())}
+        loss = (
+            torch.relu(ccm_max + config.margin).mean()
+            + torch.relu(c3_max + config.margin).mean()
+            + b.c4_penalty
+            + torch.relu(w_max - config.w_ub).mean()
+        )
+        stats = {
+            "ccm_viol": float((ccm_max.detach() > 0).float().mean()),
+            "w_max": float(w_max.detach().max()),
+            "c3_viol": float((c3_max.detach() >= 0).float().mean()),
+            "loss": float(loss.detach()),
+        }
         return loss, stats, None
 
     def first_condition(self, config, system, state, part, terms, lam) -> torch.Tensor:
-        zero_w = sample_terms(system, state.metric, state.controller, part.x, part.x_ref, part.u_ref,
-                              torch.zeros_like(part.w), lam)
+        zero_w = sample_terms(
+            system, state.metric, state.controller, part.x, part.x_ref, part.u_ref, torch.zeros_like(part.w), lam
+        )
         return largest_eigenvalues(zero_w.Q + lam * zero_w.M)
 
 
@@ -132,8 +155,15 @@ class PaperObjective:
         alpha, mu = state.log_alpha.exp(), state.log_mu.exp()
         c1 = c1_matrix(terms, mu)
         c2 = c2_matrix(terms, b.output, config.lam, alpha, mu)
-        loss = (l_pd(-c1, b.generator, config.projections) + l_pd(c2, b.generator, config.projections)
-                + l_pd(-b.c3, b.generator, config.projections)).mean() + b.c4_penalty + alpha
+        loss = (
+            (
+                l_pd(-c1, b.generator, config.projections)
+                + l_pd(c2, b.generator, config.projections)
+                + l_pd(-b.c3, b.generator, config.projections)
+            ).mean()
+            + b.c4_penalty
+            + alpha
+        )
         c1_max = largest_eigenvalues(c1.detach())
         requirement = output_requirement(terms, b.output, config.lam).detach()
         stats = {"c2_viol": float(((requirement > alpha.detach()) | (alpha.detach() < mu.detach())).float().mean())}
@@ -156,8 +186,12 @@ class EigenObjective:
         c3_max = largest_eigenvalues(b.c3)
         requirement = output_requirement(terms, b.output, config.lam)  # the tube is judged at lam itself
         soft_max_b = power_mean(requirement, config.tube_power)
-        loss = (torch.relu(c1_max + config.margin).mean() + config.c3_weight * torch.relu(c3_max + config.margin).mean()
-                + b.c4_penalty + b.tube_weight * mu * soft_max_b)
+        loss = (
+            torch.relu(c1_max + config.margin).mean()
+            + config.c3_weight * torch.relu(c3_max + config.margin).mean()
+            + b.c4_penalty
+            + b.tube_weight * mu * soft_max_b
+        )
         mu_value = float(mu.detach()) if isinstance(mu, torch.Tensor) else mu
         stats = {"tube": math.sqrt(mu_value * float(requirement.detach().max()))}
         if config.train_mu:
@@ -181,11 +215,19 @@ class TailObjective:
         usable = q_max.detach() < -config.margin
         mu_i = schur_mu(terms, usable)
         requirement = output_requirement(terms, b.output, b.lam_train)
-        tube = torch.sqrt(upper_tail_mean(mu_i[usable], config.tail_fraction)
-                          * upper_tail_mean(requirement, config.tail_fraction)) \
-            if usable.any() else torch.zeros(())
-        loss = (config.q_weight * torch.relu(q_max + config.margin).mean()
-                + config.c3_weight * torch.relu(c3_max + config.margin).mean() + b.c4_penalty + b.tube_weight * tube)
+        tube = (
+            torch.sqrt(
+                upper_tail_mean(mu_i[usable], config.tail_fraction) * upper_tail_mean(requirement, config.tail_fraction)
+            )
+            if usable.any()
+            else torch.zeros(())
+        )
+        loss = (
+            config.q_weight * torch.relu(q_max + config.margin).mean()
+            + config.c3_weight * torch.relu(c3_max + config.margin).mean()
+            + b.c4_penalty
+            + b.tube_weight * tube
+        )
         return loss, {"tube": float(tube.detach())}, q_max.detach()  # C1 fails for every mu where Q is not ND
 
     def first_condition(self, config, system, state, part, terms, lam) -> torch.Tensor:
@@ -222,8 +264,9 @@ class DistillObjective:
         return largest_eigenvalues(terms.Q)
 
 
-OBJECTIVES: dict[str, Objective] = {o.name: o for o in (PaperObjective(), EigenObjective(), TailObjective(),
-                                                         DistillObjective())}
+OBJECTIVES: dict[str, Objective] = {
+    o.name: o for o in (PaperObjective(), EigenObjective(), TailObjective(), DistillObjective())
+}
 
 
 def objective_for(config: TrainConfig) -> Objective:

@@ -52,18 +52,26 @@ def _check_exportable(model) -> None:
     from tubeplan.certify.networks import TrackingController
 
     if not isinstance(model, RCCMModel) and not isinstance(getattr(model, "controller", None), TrackingController):
-        raise ValueError(f"only learned (network) controllers can be exported to ONNX, and this model's controller "
-                         f"is a {type(getattr(model, 'controller', None)).__name__}, not a TrackingController")
+        raise ValueError(
+            f"only learned (network) controllers can be exported to ONNX, and this model's controller "
+            f"is a {type(getattr(model, 'controller', None)).__name__}, not a TrackingController"
+        )
     if isinstance(model, RCCMModel):
-        raise ValueError("an RCCM-P model (polynomial SDP metric): only learned (network) controllers can be "
-                         "exported to ONNX; its geodesic controller solves an optimisation problem (CasADi/Ipopt) "
-                         "at every call, which is not a fixed graph")
+        raise ValueError(
+            "an RCCM-P model (polynomial SDP metric): only learned (network) controllers can be "
+            "exported to ONNX; its geodesic controller solves an optimisation problem (CasADi/Ipopt) "
+            "at every call, which is not a fixed graph"
+        )
 
 
 def _metadata(model) -> dict[str, str]:
     record = model.record
-    props = {"tubeplan.system": model.system.name, "tubeplan.lam": repr(float(model.lam)),
-             "tubeplan.sigma": repr(float(model.sigma)), "tubeplan.dtype": "float32"}
+    props = {
+        "tubeplan.system": model.system.name,
+        "tubeplan.lam": repr(float(model.lam)),
+        "tubeplan.sigma": repr(float(model.sigma)),
+        "tubeplan.dtype": "float32",
+    }
     method = record.get("config", {}).get("method")
     if method:
         props["tubeplan.method"] = str(method)
@@ -122,10 +130,16 @@ def controller_onnx(model) -> bytes:
     selected = node("Gather", ["x", index], "dynamics_states", axis=1)
     features = node("Concat", [selected, error], "features", axis=1)
     # a 0 in a Reshape shape copies that dimension of the input: the batch stays dynamic (N = 0 too)
-    phi1 = node("Reshape", [mlp("phi1", module.phi1, features),
-                            constant("phi1_shape", np.array([0, width, n], dtype=np.int64))], "phi1")
-    phi2 = node("Reshape", [mlp("phi2", module.phi2, features),
-                            constant("phi2_shape", np.array([0, m, width], dtype=np.int64))], "phi2")
+    phi1 = node(
+        "Reshape",
+        [mlp("phi1", module.phi1, features), constant("phi1_shape", np.array([0, width, n], dtype=np.int64))],
+        "phi1",
+    )
+    phi2 = node(
+        "Reshape",
+        [mlp("phi2", module.phi2, features), constant("phi2_shape", np.array([0, m, width], dtype=np.int64))],
+        "phi2",
+    )
     column = node("Unsqueeze", [error, constant("last_axis", np.array([2], dtype=np.int64))], "error_column")
     hidden = node("Tanh", [node("MatMul", [phi1, column], "phi1_error")], "hidden")
     feedback = node("Squeeze", [node("MatMul", [phi2, hidden], "phi2_hidden"), "last_axis"], "feedback")
@@ -133,19 +147,26 @@ def controller_onnx(model) -> bytes:
 
     batch = "N"
     graph = helper.make_graph(
-        nodes, "tubeplan_tracking_controller",
-        [helper.make_tensor_value_info("x", TensorProto.FLOAT, [batch, n]),
-         helper.make_tensor_value_info("x_ref", TensorProto.FLOAT, [batch, n]),
-         helper.make_tensor_value_info("u_ref", TensorProto.FLOAT, [batch, m])],
+        nodes,
+        "tubeplan_tracking_controller",
+        [
+            helper.make_tensor_value_info("x", TensorProto.FLOAT, [batch, n]),
+            helper.make_tensor_value_info("x_ref", TensorProto.FLOAT, [batch, n]),
+            helper.make_tensor_value_info("u_ref", TensorProto.FLOAT, [batch, m]),
+        ],
         [helper.make_tensor_value_info(OUTPUT, TensorProto.FLOAT, [batch, m])],
         initializer=initializers,
         doc_string=f"{model.system.name} tracking controller u = u_ref + phi2 tanh(phi1 (x - x_ref)), "
-                   f"phi1 ({width}, {n}) and phi2 ({m}, {width}) networks of (x[{list(module.state_index.tolist())}], "
-                   f"x - x_ref); float32; states in the order {', '.join(model.system.state_names)}; inputs in the "
-                   f"order {', '.join(model.system.input_names)}",
+        f"phi1 ({width}, {n}) and phi2 ({m}, {width}) networks of (x[{list(module.state_index.tolist())}], "
+        f"x - x_ref); float32; states in the order {', '.join(model.system.state_names)}; inputs in the "
+        f"order {', '.join(model.system.input_names)}",
     )
-    onnx_model = helper.make_model(graph, opset_imports=[helper.make_opsetid("", OPSET)],
-                                   producer_name="tubeplan", producer_version=tubeplan.__version__)
+    onnx_model = helper.make_model(
+        graph,
+        opset_imports=[helper.make_opsetid("", OPSET)],
+        producer_name="tubeplan",
+        producer_version=tubeplan.__version__,
+    )
     onnx_model.ir_version = IR_VERSION
     helper.set_model_props(onnx_model, _metadata(model))
     onnx.checker.check_model(onnx_model, full_check=True)
@@ -173,13 +194,24 @@ def onnx_parity(model, onnx_bytes: bytes, count: int = 10_000, seed: int = 0) ->
     if count < 1:
         raise ValueError(f"parity needs at least one state, got count {count}")
     config = model.record.get("config", {})
-    samples = draw_samples(model.system, count, np.random.default_rng(seed), config.get("error_box", 1.0),
-                           model.sigma, clip_to_domain=bool(config.get("clip_to_domain", False)))
+    samples = draw_samples(
+        model.system,
+        count,
+        np.random.default_rng(seed),
+        config.get("error_box", 1.0),
+        model.sigma,
+        clip_to_domain=bool(config.get("clip_to_domain", False)),
+    )
     x, x_ref, u_ref = (s.numpy() for s in (samples.x, samples.x_ref, samples.u_ref))
     expected = model.numpy_controller()(x, x_ref, u_ref)
     session = inference_session(onnx_bytes)
-    (actual,) = session.run([OUTPUT], {"x": x.astype(np.float32), "x_ref": x_ref.astype(np.float32),
-                                       "u_ref": u_ref.astype(np.float32)})
+    (actual,) = session.run(
+        [OUTPUT], {"x": x.astype(np.float32), "x_ref": x_ref.astype(np.float32), "u_ref": u_ref.astype(np.float32)}
+    )
     difference = np.abs(actual.astype(np.float64) - expected)
-    return {"max_abs_difference": float(difference.max()), "max_abs_u": float(np.abs(expected).max()),
-            "count": int(count), "seed": int(seed)}
+    return {
+        "max_abs_difference": float(difference.max()),
+        "max_abs_u": float(np.abs(expected).max()),
+        "count": int(count),
+        "seed": int(seed),
+    }

@@ -36,8 +36,12 @@ class PolynomialBasis:
     @property
     def exponents(self) -> np.ndarray:
         d = len(self.states)
-        rows = [e for total in range(self.degree + 1) for e in itertools.product(range(total + 1), repeat=d)
-                if sum(e) == total]
+        rows = [
+            e
+            for total in range(self.degree + 1)
+            for e in itertools.product(range(total + 1), repeat=d)
+            if sum(e) == total
+        ]
         return np.array(rows, dtype=int).reshape(-1, d)
 
     @property
@@ -50,14 +54,14 @@ class PolynomialBasis:
     def values(self, x: np.ndarray) -> np.ndarray:
         """(..., n) -> (..., K)."""
         s = self._scaled(np.asarray(x, dtype=float))
-        powers = [np.stack([si ** k for k in range(self.degree + 1)], axis=-1) for si in s]
+        powers = [np.stack([si**k for k in range(self.degree + 1)], axis=-1) for si in s]
         return np.prod([powers[j][..., self.exponents[:, j]] for j in range(len(s))], axis=0)
 
     def gradient(self, x: np.ndarray) -> np.ndarray:
         """d m_k / d x_{states[j]}: (..., n) -> (..., K, d)."""
         s = self._scaled(np.asarray(x, dtype=float))
         e = self.exponents
-        powers = [np.stack([si ** k for k in range(self.degree + 1)], axis=-1) for si in s]
+        powers = [np.stack([si**k for k in range(self.degree + 1)], axis=-1) for si in s]
         columns = []
         for j in range(len(s)):
             factors = []
@@ -98,8 +102,12 @@ class PolynomialBasis:
         return out
 
     def as_dict(self) -> dict:
-        return {"states": list(self.states), "centre": list(self.centre), "half_width": list(self.half_width),
-                "degree": self.degree}
+        return {
+            "states": list(self.states),
+            "centre": list(self.centre),
+            "half_width": list(self.half_width),
+            "degree": self.degree,
+        }
 
 
 class PolynomialMetric(nn.Module):

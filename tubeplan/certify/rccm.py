@@ -111,8 +111,12 @@ def check_structure(system: ControlAffineSystem) -> None:
 
 def make_basis(system: ControlAffineSystem, degree: int) -> PolynomialBasis:
     states = metric_states(system)
-    return PolynomialBasis(states, tuple(float(system.X.center[i]) for i in states),
-                           tuple(float(system.X.half_width[i]) for i in states), degree)
+    return PolynomialBasis(
+        states,
+        tuple(float(system.X.center[i]) for i in states),
+        tuple(float(system.X.half_width[i]) for i in states),
+        degree,
+    )
 
 
 def _symmetric_basis(n: int) -> np.ndarray:
@@ -150,12 +154,16 @@ class Coordinates:
 
     def describe(self, system: ControlAffineSystem) -> dict[str, list[str]]:
         names = system.state_names
-        return {"grid": [names[i] for i in self.grid], "vertex": [names[i] for i in self.vertex]
-                + [f"w{j}" for j in self.w_vertex], "unused": [f"w{j}" for j in self.w_unused]}
+        return {
+            "grid": [names[i] for i in self.grid],
+            "vertex": [names[i] for i in self.vertex] + [f"w{j}" for j in self.w_vertex],
+            "unused": [f"w{j}" for j in self.w_unused],
+        }
 
 
-def coordinate_defects(system: ControlAffineSystem, basis: PolynomialBasis, sigma: float, lam: float,
-                       trials: int = 8, seed: int = 0) -> dict[tuple[str, int], tuple[float, float]]:
+def coordinate_defects(
+    system: ControlAffineSystem, basis: PolynomialBasis, sigma: float, lam: float, trials: int = 8, seed: int = 0
+) -> dict[tuple[str, int], tuple[float, float]]:
     """Per coordinate ("x", i) of the dynamics states and ("w", j) of the disturbance: the largest
     relative deviation of C1d's data from affinity along it (~1e-15 when affine) and its largest
     relative change (0 when C1d does not depend on it), at random points."""
@@ -184,8 +192,9 @@ def coordinate_defects(system: ControlAffineSystem, basis: PolynomialBasis, sigm
     return result
 
 
-def classify_coordinates(system: ControlAffineSystem, basis: PolynomialBasis, sigma: float, lam: float,
-                         tol: float = 1e-9) -> Coordinates:
+def classify_coordinates(
+    system: ControlAffineSystem, basis: PolynomialBasis, sigma: float, lam: float, tol: float = 1e-9
+) -> Coordinates:
     """Grid the states where C1d is not affine (and those W depends on), take the vertices of the
     others it depends on, and the centre of those it does not."""
     defects = coordinate_defects(system, basis, sigma, lam)
@@ -214,14 +223,17 @@ def grid_points(system: ControlAffineSystem, grid: int, sigma: float, coordinate
     for column, values in zip(gridded, (a.ravel() for a in np.meshgrid(*axes, indexing="ij"))):
         base[:, column] = values
     vertex = list(coordinates.vertex)
-    corners = list(itertools.product(*([system.X.low[i], system.X.high[i]] for i in vertex),
-                                     *([-sigma, sigma] for _ in coordinates.w_vertex)))
+    corners = list(
+        itertools.product(
+            *([system.X.low[i], system.X.high[i]] for i in vertex), *([-sigma, sigma] for _ in coordinates.w_vertex)
+        )
+    )
     xs, ws = [], []
     for corner in corners:
         x = base.copy()
         x[:, vertex] = corner[: len(vertex)]
         w = np.zeros((len(base), system.p))
-        w[:, list(coordinates.w_vertex)] = corner[len(vertex):]
+        w[:, list(coordinates.w_vertex)] = corner[len(vertex) :]
         xs.append(x)
         ws.append(w)
     return GridPoints(np.concatenate(xs), np.concatenate(ws), base)
@@ -249,7 +261,7 @@ class DualProblemData:
         sym = _symmetric_basis(n)
         nw = K * len(sym)
         W = np.einsum("ks,sij->kij", theta[:nw].reshape(K, len(sym)), sym)
-        Y = theta[nw:nw + K * m * n].reshape(K, m, n)
+        Y = theta[nw : nw + K * m * n].reshape(K, m, n)
         return W, Y, float(theta[-2]), float(theta[-1])
 
 
@@ -277,7 +289,7 @@ def _c1_data(system, basis, points: GridPoints, lam: float):
     size = n + p
     linear = np.zeros((P, size, size, dim))
     linear[:, :n, :n, : K * len(sym)] = w_part.reshape(P, K * len(sym), n, n).transpose(0, 2, 3, 1)
-    linear[:, :n, :n, K * len(sym): K * len(sym) + K * ny] = y_part.reshape(P, K * ny, n, n).transpose(0, 2, 3, 1)
+    linear[:, :n, :n, K * len(sym) : K * len(sym) + K * ny] = y_part.reshape(P, K * ny, n, n).transpose(0, 2, 3, 1)
     linear[:, n:, n:, -2] = -np.eye(p)
     constant = np.zeros((P, size, size))
     constant[:, :n, n:] = Bw
@@ -306,8 +318,8 @@ def _c2_data(system, basis, x_grid, output, lam, dim):
     unit_y = np.eye(ny).reshape(ny, m, n)
     dy = mvals[:, :, None, None, None] * np.einsum("ij,sjk->sik", output.D, unit_y)[None, None]  # (G, K, ny, k, n)
     lower_y = dy.reshape(G, K * ny, k, n).transpose(0, 2, 3, 1)
-    linear[:, n:, :n, nw:nw + K * ny] = lower_y
-    linear[:, :n, n:, nw:nw + K * ny] = lower_y.transpose(0, 2, 1, 3)
+    linear[:, n:, :n, nw : nw + K * ny] = lower_y
+    linear[:, :n, n:, nw : nw + K * ny] = lower_y.transpose(0, 2, 1, 3)
     linear[:, n:, n:, -1] = np.eye(k)
     w_linear = np.zeros((G, n, n, dim))
     w_linear[..., :nw] = (mvals[:, :, None, None, None] * sym[None, None]).reshape(G, nw, n, n).transpose(0, 2, 3, 1)
@@ -324,10 +336,12 @@ def _check_problem_size(system: ControlAffineSystem, basis: PolynomialBasis, poi
     dim = basis.size * (symmetric + m * n) + 2
     largest = max(points * (n + p) ** 2 * dim, points * symmetric * n * n) * 8
     if largest > MAX_PROBLEM_BYTES:
-        raise ValueError(f"{system.name}: the gridded SDP would need about {largest / 2**30:.0f} GiB "
-                         f"({points:,} inequality points of size {n + p}, {dim:,} unknowns); "
-                         f"lower --grid (now {config.grid}) or --degree (now {config.degree}), "
-                         "or use scheme: cutting_plane")
+        raise ValueError(
+            f"{system.name}: the gridded SDP would need about {largest / 2**30:.0f} GiB "
+            f"({points:,} inequality points of size {n + p}, {dim:,} unknowns); "
+            f"lower --grid (now {config.grid}) or --degree (now {config.degree}), "
+            "or use scheme: cutting_plane"
+        )
 
 
 def build_problem(system: ControlAffineSystem, config: RCCMConfig, lam: float) -> DualProblemData:
@@ -339,8 +353,9 @@ def build_problem(system: ControlAffineSystem, config: RCCMConfig, lam: float) -
     _check_problem_size(system, basis, len(points.x), config)
     c1_linear, c1_constant, dim = _c1_data(system, basis, points, lam)
     output = system.output(config.outputs, config.output_weights)
-    c2_points = (points.x_grid if config.c2_grid is None
-                 else grid_points(system, config.c2_grid, sigma, coordinates).x_grid)
+    c2_points = (
+        points.x_grid if config.c2_grid is None else grid_points(system, config.c2_grid, sigma, coordinates).x_grid
+    )
     c2_linear, w_linear, k = _c2_data(system, basis, c2_points, output, lam, dim)
     return DualProblemData(basis, system.n, system.m, system.p, k, c1_linear, c1_constant, c2_linear, w_linear, dim)
 
@@ -414,8 +429,9 @@ class SearchResult:
     """Which states were gridded, which taken at their vertices (see :class:`Coordinates`)."""
 
 
-def search_metric(config: RCCMConfig, on_solve=None, system: ControlAffineSystem | None = None,
-                  on_round=None) -> SearchResult:
+def search_metric(
+    config: RCCMConfig, on_solve=None, system: ControlAffineSystem | None = None, on_round=None
+) -> SearchResult:
     """Solve the SDP at every lambda of ``config.lambdas`` and keep the smallest alpha
     (``system``: the instance to use, default ``get_system(config.system)``, restricted to
     ``config.certified_domain``; ``on_round``: called with each cutting-plane round's entry)."""
@@ -438,8 +454,9 @@ def search_metric(config: RCCMConfig, on_solve=None, system: ControlAffineSystem
     return SearchResult(make_basis(system, config.degree), best, solves, coordinates.describe(system))
 
 
-def _search_cutting_plane(system: ControlAffineSystem, config: RCCMConfig, sigma: float, on_solve,
-                          on_round) -> SearchResult:
+def _search_cutting_plane(
+    system: ControlAffineSystem, config: RCCMConfig, sigma: float, on_solve, on_round
+) -> SearchResult:
     """The line search with the cutting-plane scheme: the cut set found at one lambda starts the next."""
     from tubeplan.certify.rccm_cutting import cutting_coordinates, initial_cuts, solve_cutting_plane
 

@@ -51,8 +51,9 @@ SQRT2 = float(np.sqrt(2.0))
 
 
 # ---- which coordinates are gridded ----------------------------------------------------------------
-def cutting_coordinates(system: ControlAffineSystem, basis: PolynomialBasis, sigma: float, lam: float,
-                        tol: float = 1e-9) -> Coordinates:
+def cutting_coordinates(
+    system: ControlAffineSystem, basis: PolynomialBasis, sigma: float, lam: float, tol: float = 1e-9
+) -> Coordinates:
     """As :func:`~tubeplan.certify.rccm.classify_coordinates`, except that with a basis of degree
     <= 1 a metric state along which C1d is affine is a vertex coordinate (W and C2d are affine in
     it as well), not a gridded one."""
@@ -79,13 +80,20 @@ def metric_states_are_vertices(basis: PolynomialBasis, coordinates: Coordinates)
 
 def vertex_table(system: ControlAffineSystem, coordinates: Coordinates, sigma: float) -> np.ndarray:
     """(V, len(vertex) + len(w_vertex)): every corner of the vertex states' box and of the disturbance box."""
-    return np.array(list(itertools.product(*([system.X.low[i], system.X.high[i]] for i in coordinates.vertex),
-                                           *([-sigma, sigma] for _ in coordinates.w_vertex))),
-                    dtype=float).reshape(-1, len(coordinates.vertex) + len(coordinates.w_vertex))
+    return np.array(
+        list(
+            itertools.product(
+                *([system.X.low[i], system.X.high[i]] for i in coordinates.vertex),
+                *([-sigma, sigma] for _ in coordinates.w_vertex),
+            )
+        ),
+        dtype=float,
+    ).reshape(-1, len(coordinates.vertex) + len(coordinates.w_vertex))
 
 
-def expand_vertices(system: ControlAffineSystem, coordinates: Coordinates, base: np.ndarray,
-                    vertices: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def expand_vertices(
+    system: ControlAffineSystem, coordinates: Coordinates, base: np.ndarray, vertices: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
     """Every base state (B, n) at every vertex (V, .): x (B V, n) and w (B V, p), base-major."""
     nv = len(coordinates.vertex)
     x = np.repeat(base, len(vertices), axis=0)
@@ -96,8 +104,9 @@ def expand_vertices(system: ControlAffineSystem, coordinates: Coordinates, base:
     return x, w
 
 
-def metric_points(system: ControlAffineSystem, basis: PolynomialBasis, coordinates: Coordinates,
-                  points: int) -> np.ndarray:
+def metric_points(
+    system: ControlAffineSystem, basis: PolynomialBasis, coordinates: Coordinates, points: int
+) -> np.ndarray:
     """Where W >= w_min I and C2d are imposed (they depend on the metric states only): the
     vertices of the metric states' box when they are vertex coordinates (exact), else a grid of
     ``points`` per metric state; the other states at the centre of X."""
@@ -121,8 +130,16 @@ def _jacobians(system: ControlAffineSystem, x: np.ndarray, w: np.ndarray) -> np.
     return flat.reshape(n, P, n).transpose(1, 0, 2)
 
 
-def c1_matrices(system: ControlAffineSystem, basis: PolynomialBasis, W_coefficients: np.ndarray,
-                Y_coefficients: np.ndarray, mu: float, lam: float, x: np.ndarray, w: np.ndarray) -> np.ndarray:
+def c1_matrices(
+    system: ControlAffineSystem,
+    basis: PolynomialBasis,
+    W_coefficients: np.ndarray,
+    Y_coefficients: np.ndarray,
+    mu: float,
+    lam: float,
+    x: np.ndarray,
+    w: np.ndarray,
+) -> np.ndarray:
     """C1d(x, w) = [[A W + B Y + (A W + B Y)^T - Wdot + lambda W, Bw], [Bw^T, -mu I]] at points,
     evaluated from the coefficients (not through the SDP's affine maps): (P, n + p, n + p)."""
     n, p = system.n, system.p
@@ -145,19 +162,27 @@ def c1_matrices(system: ControlAffineSystem, basis: PolynomialBasis, W_coefficie
     return out
 
 
-def c1_largest_eigenvalues(system, basis, W_coefficients, Y_coefficients, mu, lam, x, w,
-                           chunk: int = 16384) -> np.ndarray:
+def c1_largest_eigenvalues(
+    system, basis, W_coefficients, Y_coefficients, mu, lam, x, w, chunk: int = 16384
+) -> np.ndarray:
     """lambda_max(C1d) at points (P,), in chunks."""
     out = []
     for s in range(0, len(x), chunk):
-        C = c1_matrices(system, basis, W_coefficients, Y_coefficients, mu, lam, x[s:s + chunk], w[s:s + chunk])
+        C = c1_matrices(system, basis, W_coefficients, Y_coefficients, mu, lam, x[s : s + chunk], w[s : s + chunk])
         out.append(np.linalg.eigvalsh(C)[..., -1])
     return np.concatenate(out) if out else np.zeros(0)
 
 
-def metric_smallest_eigenvalues(basis: PolynomialBasis, W_coefficients: np.ndarray, Y_coefficients: np.ndarray,
-                                C: np.ndarray, D: np.ndarray, lam: float, alpha: float,
-                                x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def metric_smallest_eigenvalues(
+    basis: PolynomialBasis,
+    W_coefficients: np.ndarray,
+    Y_coefficients: np.ndarray,
+    C: np.ndarray,
+    D: np.ndarray,
+    lam: float,
+    alpha: float,
+    x: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray]:
     """lambda_min(W) and lambda_min(C2d) at points x (P, n), C2d = [[lambda W, G^T], [G, alpha I]], G = C W + D Y."""
     values = basis.values(x)
     W = np.einsum("pk,kij->pij", values, W_coefficients)
@@ -214,23 +239,25 @@ class ConicBlocks:
         self.sizes.extend([size] * count)
 
 
-def c1_blocks(system, basis, x: np.ndarray, w: np.ndarray, lam: float, margin: float, into: ConicBlocks,
-              chunk: int = 64) -> None:
+def c1_blocks(
+    system, basis, x: np.ndarray, w: np.ndarray, lam: float, margin: float, into: ConicBlocks, chunk: int = 64
+) -> None:
     """C1d + margin I <= 0 at the points: A = tri(L), b = -tri(c) - margin tri(I)."""
     from tubeplan.certify.rccm import GridPoints, _c1_data
 
     size = system.n + system.p
     eye = triangle_vector(np.eye(size).reshape(1, -1), size)
     for s in range(0, len(x), chunk):
-        part = GridPoints(x[s:s + chunk], w[s:s + chunk], x[s:s + chunk])
+        part = GridPoints(x[s : s + chunk], w[s : s + chunk], x[s : s + chunk])
         linear, constant, _ = _c1_data(system, basis, part, lam)
         count = len(part.x)
         b = -triangle_vector(constant, size) - margin * np.tile(eye, count)
         into.add(triangle_rows(linear, size), b, size, count)
 
 
-def metric_blocks(system, basis, output, x: np.ndarray, lam: float, dim: int, w_min: float, into: ConicBlocks,
-                  chunk: int = 256) -> None:
+def metric_blocks(
+    system, basis, output, x: np.ndarray, lam: float, dim: int, w_min: float, into: ConicBlocks, chunk: int = 256
+) -> None:
     """C2d >= 0 and W >= w_min I at the points: A = -tri(L), b = 0 and -w_min tri(I)."""
     from tubeplan.certify.rccm import _c2_data
 
@@ -238,7 +265,7 @@ def metric_blocks(system, basis, output, x: np.ndarray, lam: float, dim: int, w_
     k = output.C.shape[0]
     eye = triangle_vector(np.eye(n).reshape(1, -1), n)
     for s in range(0, len(x), chunk):
-        part = x[s:s + chunk]
+        part = x[s : s + chunk]
         c2_linear, w_linear, _ = _c2_data(system, basis, part, output, lam, dim)
         count = len(part)
         into.add(-triangle_rows(c2_linear, n + k), np.zeros(count * (n + k) * (n + k + 1) // 2), n + k, count)
@@ -282,8 +309,9 @@ class CutSet:
     x_metric: np.ndarray
 
 
-def initial_cuts(system: ControlAffineSystem, config: RCCMConfig, basis: PolynomialBasis, sigma: float,
-                 coordinates: Coordinates) -> CutSet:
+def initial_cuts(
+    system: ControlAffineSystem, config: RCCMConfig, basis: PolynomialBasis, sigma: float, coordinates: Coordinates
+) -> CutSet:
     from tubeplan.certify.rccm import grid_points
 
     points = grid_points(system, config.grid, sigma, coordinates)
@@ -291,8 +319,9 @@ def initial_cuts(system: ControlAffineSystem, config: RCCMConfig, basis: Polynom
     return CutSet(points.x, points.w, metric)
 
 
-def _draw_gridded(system: ControlAffineSystem, states: list[int], count: int, rng: np.random.Generator,
-                  face_share: float = 0.25) -> np.ndarray:
+def _draw_gridded(
+    system: ControlAffineSystem, states: list[int], count: int, rng: np.random.Generator, face_share: float = 0.25
+) -> np.ndarray:
     """``count`` states uniform in X on ``states`` (others at the centre), each coordinate on one
     of its two faces with probability ``face_share``."""
     x = np.tile(system.X.center, (count, 1))
@@ -312,9 +341,16 @@ def _worst(values: np.ndarray, threshold: float, limit: int) -> np.ndarray:
     return over[np.argsort(-values[over])][:limit]
 
 
-def solve_cutting_plane(system: ControlAffineSystem, config: RCCMConfig, lam: float, sigma: float,
-                        basis: PolynomialBasis, coordinates: Coordinates, cuts: CutSet,
-                        on_round: Callable[[dict[str, Any]], None] | None = None) -> tuple[SDPResult, CutSet]:
+def solve_cutting_plane(
+    system: ControlAffineSystem,
+    config: RCCMConfig,
+    lam: float,
+    sigma: float,
+    basis: PolynomialBasis,
+    coordinates: Coordinates,
+    cuts: CutSet,
+    on_round: Callable[[dict[str, Any]], None] | None = None,
+) -> tuple[SDPResult, CutSet]:
     """Rounds of solve, check and add at one lambda, from ``cuts``; returns the last solve (with
     its rounds in ``SDPResult.rounds``) and the grown cut set."""
     from tubeplan.certify.rccm import SDPResult, _symmetric_basis
@@ -334,9 +370,14 @@ def solve_cutting_plane(system: ControlAffineSystem, config: RCCMConfig, lam: fl
     result = SDPResult(lam, "not solved", float("inf"), float("inf"), 0.0)
     for index in range(config.cut_rounds + 1):
         status, theta, seconds = solve_blocks(blocks, dim)
-        entry: dict[str, Any] = {"lam": lam, "round": index, "c1_points": int(len(cuts.x)),
-                                 "metric_points": int(len(cuts.x_metric)), "status": status,
-                                 "solve_seconds": seconds}
+        entry: dict[str, Any] = {
+            "lam": lam,
+            "round": index,
+            "c1_points": int(len(cuts.x)),
+            "metric_points": int(len(cuts.x_metric)),
+            "status": status,
+            "solve_seconds": seconds,
+        }
         if theta is None:
             rounds.append(entry)
             if on_round is not None:
@@ -353,8 +394,14 @@ def solve_cutting_plane(system: ControlAffineSystem, config: RCCMConfig, lam: fl
         x, w = expand_vertices(system, coordinates, base, vertices)
         top = c1_largest_eigenvalues(system, basis, W, Y, mu, lam, x, w)
         chosen = _worst(top, threshold, config.cut_add)
-        entry.update(alpha=alpha, mu=mu, checked=int(len(x)), worst_c1=float(top.max()),
-                     c1_violations=int(np.sum(top > threshold)), c1_added=int(len(chosen)))
+        entry.update(
+            alpha=alpha,
+            mu=mu,
+            checked=int(len(x)),
+            worst_c1=float(top.max()),
+            c1_violations=int(np.sum(top > threshold)),
+            c1_added=int(len(chosen)),
+        )
         new_metric = np.zeros((0, n))
         if check_metric:
             metric_base = _draw_gridded(system, list(basis.states), config.cut_samples, rng)

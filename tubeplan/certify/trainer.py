@@ -224,19 +224,37 @@ def training_rate(config: TrainConfig) -> float:
     return config.lam + (config.lam_margin if config.objective != "paper" else 0.0)
 
 
-def batch_loss(config: TrainConfig, system: ControlAffineSystem, state: TrainingState, batch: Samples,
-               generator: torch.Generator, tube_weight: float | None = None) -> tuple[torch.Tensor, dict[str, float]]:
+def batch_loss(
+    config: TrainConfig,
+    system: ControlAffineSystem,
+    state: TrainingState,
+    batch: Samples,
+    generator: torch.Generator,
+    tube_weight: float | None = None,
+) -> tuple[torch.Tensor, dict[str, float]]:
     """Loss of one batch and live statistics (violation fractions of this batch), from the
     objective the config names (tubeplan.certify.objectives)."""
     lam_train = training_rate(config)
-    terms = sample_terms(system, state.metric, state.controller, batch.x, batch.x_ref, batch.u_ref, batch.w,
-                         lam_train)
+    terms = sample_terms(system, state.metric, state.controller, batch.x, batch.x_ref, batch.u_ref, batch.w, lam_train)
     c3, c4 = ccm_matrices(system, state.metric, batch.x, lam_train)
-    c4_penalty = c4.flatten(-2).norm(dim=-1).sum(dim=-1).mean() if not state.metric.structure.c4_by_construction \
+    c4_penalty = (
+        c4.flatten(-2).norm(dim=-1).sum(dim=-1).mean()
+        if not state.metric.structure.c4_by_construction
         else torch.zeros(())
-    parts = BatchTerms(config, system, state, batch, terms, c3, c4_penalty,
-                       system.output(config.outputs, config.output_weights), generator,
-                       config.tube_weight if tube_weight is None else tube_weight, lam_train)
+    )
+    parts = BatchTerms(
+        config,
+        system,
+        state,
+        batch,
+        terms,
+        c3,
+        c4_penalty,
+        system.output(config.outputs, config.output_weights),
+        generator,
+        config.tube_weight if tube_weight is None else tube_weight,
+        lam_train,
+    )
     loss, stats, c1_max = objective_for(config).loss(parts)
     if c1_max is None:
         return loss, stats
@@ -248,12 +266,30 @@ def batch_loss(config: TrainConfig, system: ControlAffineSystem, state: Training
 
 def _starting_log_mu(config: TrainConfig, system: ControlAffineSystem, state: TrainingState) -> torch.Tensor:
     """log of the 99th percentile of the finite mu_i of the starting networks on a draw of their own."""
-    probe = draw_samples(system, 4096, np.random.default_rng([config.seed, 104729]), config.error_box, config.sigma,
-                         dtype=torch.float32, clip_to_domain=config.clip_to_domain)
-    terms = sample_terms(system, state.metric, state.controller, probe.x, probe.x_ref, probe.u_ref, probe.w,
-                         config.lam + config.lam_margin)
-    _, mu = mu_requirement(SampleTerms(*(t.detach() for t in (terms.u, terms.K, terms.A, terms.B, terms.Bw,
-                                                               terms.W, terms.M, terms.Wdot, terms.Q))))
+    probe = draw_samples(
+        system,
+        4096,
+        np.random.default_rng([config.seed, 104729]),
+        config.error_box,
+        config.sigma,
+        dtype=torch.float32,
+        clip_to_domain=config.clip_to_domain,
+    )
+    terms = sample_terms(
+        system,
+        state.metric,
+        state.controller,
+        probe.x,
+        probe.x_ref,
+        probe.u_ref,
+        probe.w,
+        config.lam + config.lam_margin,
+    )
+    _, mu = mu_requirement(
+        SampleTerms(
+            *(t.detach() for t in (terms.u, terms.K, terms.A, terms.B, terms.Bw, terms.W, terms.M, terms.Wdot, terms.Q))
+        )
+    )
     finite = mu[torch.isfinite(mu)]
     return torch.log(torch.quantile(finite, 0.99)) if finite.numel() else torch.tensor(0.0)
 
@@ -279,8 +315,9 @@ def _teacher_with_scale(config: TrainConfig, system: ControlAffineSystem, teache
     """The teacher and the factor c that lifts its metric to lambda_min(c W) >= 2 w_lb on the
     training states (the tube is invariant under W -> c W; the network's W is >= w_lb I)."""
     if teacher is None or getattr(teacher, "gain", None) is None:
-        raise ValueError(f"the distill objective needs a teacher with an explicit gain (an RCCM-P model), "
-                         f"got {config.teacher!r}")
+        raise ValueError(
+            f"the distill objective needs a teacher with an explicit gain (an RCCM-P model), got {config.teacher!r}"
+        )
     if teacher.system.name != system.name:
         raise ValueError(f"{config.teacher}: a model of {teacher.system.name}, not {system.name}")
     with torch.no_grad():
@@ -319,11 +356,22 @@ def counterexamples(config: TrainConfig, system: ControlAffineSystem, state: Tra
     from tubeplan.certify.falsifier import FalsifierSettings, falsify
 
     # The falsifier searches in float32 and reports in float64: it gets float64 copies.
-    view = _NetworksUnderTraining(system, copy.deepcopy(state.metric).double(),
-                                  copy.deepcopy(state.controller).double(), training_rate(config), config.sigma)
+    view = _NetworksUnderTraining(
+        system,
+        copy.deepcopy(state.metric).double(),
+        copy.deepcopy(state.controller).double(),
+        training_rate(config),
+        config.sigma,
+    )
     tail = config.falsifier_tail_starts
-    settings = FalsifierSettings(starts=config.falsifier_starts, mu_starts=tail, output_starts=tail,
-                                 iters=config.falsifier_iters, worst_share=0.0, seed=seed)
+    settings = FalsifierSettings(
+        starts=config.falsifier_starts,
+        mu_starts=tail,
+        output_starts=tail,
+        iters=config.falsifier_iters,
+        worst_share=0.0,
+        seed=seed,
+    )
     objectives = ["q"] + (["mu", *(f"b:{name}" for name in config.outputs)] if tail else [])
     points = falsify(view, objectives, settings, domain=_training_domain(config, system)).points()
     return Samples(*(t.detach().float() for t in (points.x, points.x_ref, points.u_ref, points.w)))
@@ -334,16 +382,25 @@ def draw_training_samples(config: TrainConfig, system: ControlAffineSystem, rng:
     and the face-heavy share."""
     faces = int(round(config.boundary_fraction * config.samples))
     anchored = int(round(config.state_anchored_fraction * (config.samples - faces)))
-    base = draw_samples(system, config.samples - faces - anchored, rng, config.error_box, config.sigma,
-                        dtype=torch.float32, clip_to_domain=config.clip_to_domain)
+    base = draw_samples(
+        system,
+        config.samples - faces - anchored,
+        rng,
+        config.error_box,
+        config.sigma,
+        dtype=torch.float32,
+        clip_to_domain=config.clip_to_domain,
+    )
     if faces:
-        drawn = _training_domain(config, system).sample(system, faces, rng, boundary_fraction=0.95,
-                                                        corner_fraction=0.05, dtype=torch.float32)
+        drawn = _training_domain(config, system).sample(
+            system, faces, rng, boundary_fraction=0.95, corner_fraction=0.05, dtype=torch.float32
+        )
         base = base.cat(drawn)
     if not anchored:
         return base
-    swapped = draw_samples(system, anchored, rng, config.error_box, config.sigma, dtype=torch.float32,
-                           clip_to_domain=config.clip_to_domain)
+    swapped = draw_samples(
+        system, anchored, rng, config.error_box, config.sigma, dtype=torch.float32, clip_to_domain=config.clip_to_domain
+    )
     return base.cat(Samples(swapped.x_ref, swapped.x, swapped.u_ref, swapped.w))
 
 
@@ -384,8 +441,15 @@ def train(
         # Each epoch's randomness derives from (seed, epoch), so a resumed run repeats it exactly.
         epoch_rng = np.random.default_rng([config.seed, epoch])
         if config.mining_samples and epoch > 0:
-            fresh = draw_samples(system, config.mining_samples, epoch_rng, config.error_box, config.sigma,
-                                 dtype=torch.float32, clip_to_domain=config.clip_to_domain)
+            fresh = draw_samples(
+                system,
+                config.mining_samples,
+                epoch_rng,
+                config.error_box,
+                config.sigma,
+                dtype=torch.float32,
+                clip_to_domain=config.clip_to_domain,
+            )
             bad = fresh.subset(violating(config, system, state, fresh))
             state.mined = bad if state.mined is None else state.mined.cat(bad)
         if config.falsifier_starts or config.falsifier_tail_starts:
@@ -403,7 +467,7 @@ def train(
         totals: dict[str, float] = {}
         batches = 0
         for start in range(0, len(data), config.batch_size):
-            batch = data.subset(order[start:start + config.batch_size])
+            batch = data.subset(order[start : start + config.batch_size])
             warm = config.tube_warmup_epochs
             ramp = 1.0 if warm <= 0 else min(1.0, (epoch + start / len(data)) / warm)
             loss, stats = batch_loss(config, system, state, batch, generator, config.tube_weight * ramp)
@@ -416,8 +480,9 @@ def train(
             if progress:
                 progress(stats)
         state.epoch = epoch + 1
-        state.history.append({"epoch": epoch + 1, "samples": len(data),
-                              **{k: v / max(batches, 1) for k, v in totals.items()}})
+        state.history.append(
+            {"epoch": epoch + 1, "samples": len(data), **{k: v / max(batches, 1) for k, v in totals.items()}}
+        )
         if on_epoch:
             on_epoch(state)
     return state

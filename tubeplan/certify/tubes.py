@@ -33,8 +33,12 @@ class Samples:
         return Samples(self.x[index], self.x_ref[index], self.u_ref[index], self.w[index])
 
     def cat(self, other: Samples) -> Samples:
-        return Samples(*(torch.cat([a, b]) for a, b in zip(
-            (self.x, self.x_ref, self.u_ref, self.w), (other.x, other.x_ref, other.u_ref, other.w))))
+        return Samples(
+            *(
+                torch.cat([a, b])
+                for a, b in zip((self.x, self.x_ref, self.u_ref, self.w), (other.x, other.x_ref, other.u_ref, other.w))
+            )
+        )
 
 
 ErrorSet = float | dict[str, float] | str
@@ -113,16 +117,25 @@ class Requirements:
 
     def subset(self, index: np.ndarray) -> Requirements:
         """The requirements of a subset of the samples (a boolean mask or indices)."""
-        return Requirements(self.lam, self.q_negative[index], self.mu[index],
-                            {name: b[index] for name, b in self.b.items()}, self.q_max[index])
+        return Requirements(
+            self.lam,
+            self.q_negative[index],
+            self.mu[index],
+            {name: b[index] for name, b in self.b.items()},
+            self.q_max[index],
+        )
 
     @classmethod
     def concatenate(cls, parts: list[Requirements]) -> Requirements:
         """The requirements of several sample sets at one lambda, in order."""
         first = parts[0]
-        return cls(first.lam, np.concatenate([p.q_negative for p in parts]), np.concatenate([p.mu for p in parts]),
-                   {name: np.concatenate([p.b[name] for p in parts]) for name in first.b},
-                   np.concatenate([p.q_max for p in parts]))
+        return cls(
+            first.lam,
+            np.concatenate([p.q_negative for p in parts]),
+            np.concatenate([p.mu for p in parts]),
+            {name: np.concatenate([p.b[name] for p in parts]) for name in first.b},
+            np.concatenate([p.q_max for p in parts]),
+        )
 
 
 def requirements(system: ControlAffineSystem, terms: SampleTerms, outputs: list[str], lam: float) -> Requirements:
@@ -186,9 +199,15 @@ def certified_tube(req: Requirements, output: str, budget: float = 0.0) -> Tube:
     )
 
 
-def consistent_sigma(system: ControlAffineSystem, alphas: dict[str, float], error_box: ErrorSet | np.ndarray,
-                     clipped: bool, sigma: float, keep: float = 0.25,
-                     error_states: tuple[int, ...] | None = None) -> dict[str, object]:
+def consistent_sigma(
+    system: ControlAffineSystem,
+    alphas: dict[str, float],
+    error_box: ErrorSet | np.ndarray,
+    clipped: bool,
+    sigma: float,
+    keep: float = 0.25,
+    error_states: tuple[int, ...] | None = None,
+) -> dict[str, object]:
     """sigma_c: the largest disturbance bound (at most the certified ``sigma``) at which the
     certificate is self-consistent for tube gains ``alphas`` (radius = alpha sigma):
 
@@ -226,13 +245,19 @@ def consistent_sigma(system: ControlAffineSystem, alphas: dict[str, float], erro
     sigma_c = float(min([sigma, *limits.values()]))
 
     def envelope(at: float) -> dict[str, float]:
-        return {system.state_names[i]: float(half[i] - float(alphas.get(system.state_names[i], np.inf)) * at)
-                for i in system.dynamics_states}
+        return {
+            system.state_names[i]: float(half[i] - float(alphas.get(system.state_names[i], np.inf)) * at)
+            for i in system.dynamics_states
+        }
 
-    return {"sigma_c": sigma_c,
-            "binding": binding if binding is not None and limits[binding] < sigma else "the certified sigma",
-            "limits": {k: float(v) for k, v in limits.items()}, "envelope_at_sigma_c": envelope(sigma_c),
-            "envelope_at_sigma": envelope(sigma), "keep": keep}
+    return {
+        "sigma_c": sigma_c,
+        "binding": binding if binding is not None and limits[binding] < sigma else "the certified sigma",
+        "limits": {k: float(v) for k, v in limits.items()},
+        "envelope_at_sigma_c": envelope(sigma_c),
+        "envelope_at_sigma": envelope(sigma),
+        "keep": keep,
+    }
 
 
 def exact_tube_fixed_metric(req: Requirements, output: str) -> float:
@@ -241,8 +266,16 @@ def exact_tube_fixed_metric(req: Requirements, output: str) -> float:
     return float(max(np.max(req.mu), np.max(req.b[output])))
 
 
-def gradient_refinement(terms: SampleTerms, output, lam: float, steps: int = 3000, lr: float = 0.02,
-                        weight: float = 100.0, projections: int = 32, seed: int = 0) -> dict[str, float]:
+def gradient_refinement(
+    terms: SampleTerms,
+    output,
+    lam: float,
+    steps: int = 3000,
+    lr: float = 0.02,
+    weight: float = 100.0,
+    projections: int = 32,
+    seed: int = 0,
+) -> dict[str, float]:
     """The paper's refinement: with the networks fixed, minimise alpha + weight * (L_PD(-C1) +
     L_PD(C2)) over positive alpha and mu by Adam (random-projection penalties as in eq. 16,
     plus the exact eigenvalue hinges so that the optimum is the feasible one).  Returns the
@@ -254,18 +287,22 @@ def gradient_refinement(terms: SampleTerms, output, lam: float, steps: int = 300
     log_mu = torch.nn.Parameter(torch.tensor(0.0, dtype=terms.M.dtype))
     optimiser = torch.optim.Adam([log_alpha, log_mu], lr=lr)
     schedule = torch.optim.lr_scheduler.CosineAnnealingLR(optimiser, steps)
-    fixed = SampleTerms(*(t.detach() for t in (terms.u, terms.K, terms.A, terms.B, terms.Bw, terms.W, terms.M,
-                                                terms.Wdot, terms.Q)))
+    fixed = SampleTerms(
+        *(t.detach() for t in (terms.u, terms.K, terms.A, terms.B, terms.Bw, terms.W, terms.M, terms.Wdot, terms.Q))
+    )
     for _ in range(steps):
         alpha, mu = log_alpha.exp(), log_mu.exp()
         c1 = c1_matrix(fixed, mu)
         c2 = c2_matrix(fixed, output, lam, alpha, mu)
         eta = torch.randn(c1.shape[0], projections, c1.shape[-1], generator=generator, dtype=c1.dtype)
         eta = eta / eta.norm(dim=-1, keepdim=True)
-        l_pd = (torch.relu(torch.einsum("bki,bij,bkj->bk", eta, c1, eta)).mean()
-                + torch.relu(-torch.einsum("bki,bij,bkj->bk", eta, c2, eta)).mean())
-        hinge = (torch.relu(torch.linalg.eigvalsh(c1)[..., -1]).max()
-                 + torch.relu(-torch.linalg.eigvalsh(c2)[..., 0]).max())
+        l_pd = (
+            torch.relu(torch.einsum("bki,bij,bkj->bk", eta, c1, eta)).mean()
+            + torch.relu(-torch.einsum("bki,bij,bkj->bk", eta, c2, eta)).mean()
+        )
+        hinge = (
+            torch.relu(torch.linalg.eigvalsh(c1)[..., -1]).max() + torch.relu(-torch.linalg.eigvalsh(c2)[..., 0]).max()
+        )
         loss = alpha + weight * (l_pd + hinge)
         optimiser.zero_grad()
         loss.backward()

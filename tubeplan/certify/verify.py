@@ -44,11 +44,21 @@ def _terms_in_chunks(model, samples: Samples, lam: float, chunk: int = 4096):
     for start in range(0, len(samples), chunk):
         part = samples.subset(slice(start, start + chunk))
         with torch.enable_grad():
-            terms = sample_terms(model.system, model.metric, model.controller, part.x, part.x_ref, part.u_ref,
-                                 part.w, lam, gain=model.gain)
+            terms = sample_terms(
+                model.system,
+                model.metric,
+                model.controller,
+                part.x,
+                part.x_ref,
+                part.u_ref,
+                part.w,
+                lam,
+                gain=model.gain,
+            )
         parts.append(_detached(terms))
-    return SampleTerms(*(torch.cat([getattr(p, name) for p in parts]) for name in
-                         ("u", "K", "A", "B", "Bw", "W", "M", "Wdot", "Q")))
+    return SampleTerms(
+        *(torch.cat([getattr(p, name) for p in parts]) for name in ("u", "K", "A", "B", "Bw", "W", "M", "Wdot", "Q"))
+    )
 
 
 DEFAULT_SAMPLES = 1_000_000
@@ -56,9 +66,9 @@ CCM_CHECK_SAMPLES = 100_000
 """C3 and C4 are not part of the tube argument (reported for comparison): judged on this many."""
 
 
-def requirements_in_chunks(model, samples: Samples, lams: tuple[float, ...], outputs: list[str],
-                            chunk: int = 4096, ccm_samples: int = 0
-                            ) -> tuple[dict[float, Requirements], np.ndarray, np.ndarray, np.ndarray]:
+def requirements_in_chunks(
+    model, samples: Samples, lams: tuple[float, ...], outputs: list[str], chunk: int = 4096, ccm_samples: int = 0
+) -> tuple[dict[float, Requirements], np.ndarray, np.ndarray, np.ndarray]:
     """Per-sample requirements at each rate of ``lams`` (Q is affine in lambda), the largest
     eigenvalue of M (N,), and C3's largest eigenvalue and |C4|'s largest entry on the first
     ``ccm_samples`` samples; only per-sample scalars are kept, so 10^6 samples fit in memory."""
@@ -69,8 +79,9 @@ def requirements_in_chunks(model, samples: Samples, lams: tuple[float, ...], out
     for start in range(0, len(samples), chunk):
         part = samples.subset(slice(start, start + chunk))
         with torch.enable_grad():
-            terms = sample_terms(system, model.metric, model.controller, part.x, part.x_ref, part.u_ref, part.w,
-                                 model.lam, gain=gain)
+            terms = sample_terms(
+                system, model.metric, model.controller, part.x, part.x_ref, part.u_ref, part.w, model.lam, gain=gain
+            )
         terms = _detached(terms)
         for lam in lams:
             by_lam[lam].append(requirements(system, at_lambda(terms, model.lam, lam), outputs, lam))
@@ -88,17 +99,23 @@ def requirements_in_chunks(model, samples: Samples, lams: tuple[float, ...], out
                 c4_max.append(c4.detach().abs().flatten(1).max(dim=1).values.numpy())
     joined = {lam: Requirements.concatenate(parts) for lam, parts in by_lam.items()}
     empty = np.zeros(0)
-    return (joined, np.concatenate(m_scale), np.concatenate(c3_max) if c3_max else empty,
-            np.concatenate(c4_max) if c4_max else empty)
+    return (
+        joined,
+        np.concatenate(m_scale),
+        np.concatenate(c3_max) if c3_max else empty,
+        np.concatenate(c4_max) if c4_max else empty,
+    )
 
 
 def _detached(terms: SampleTerms) -> SampleTerms:
-    return SampleTerms(*(t.detach() for t in (terms.u, terms.K, terms.A, terms.B, terms.Bw, terms.W, terms.M,
-                                               terms.Wdot, terms.Q)))
+    return SampleTerms(
+        *(t.detach() for t in (terms.u, terms.K, terms.A, terms.B, terms.Bw, terms.W, terms.M, terms.Wdot, terms.Q))
+    )
 
 
-def draw_verification_samples(model, count: int, seed: int, boundary_fraction: float = 0.25,
-                              chunk: int = 65536) -> tuple[Samples, np.ndarray]:
+def draw_verification_samples(
+    model, count: int, seed: int, boundary_fraction: float = 0.25, chunk: int = 65536
+) -> tuple[Samples, np.ndarray]:
     """``count`` fresh float64 samples of the model's domain (never the training stream) and a
     mask (count,) of the uniform ones: a ``boundary_fraction`` share sits on faces and corners
     (see SampleDomain.sample).  The uniform ones measure violation fractions (a budget is a
@@ -139,8 +156,9 @@ def verify(
     began = time.perf_counter()
     fresh, uniform = draw_verification_samples(model, samples, seed, boundary_fraction)
     lams = tuple(dict.fromkeys((model.lam, *lambdas)))
-    by_lam, m_scale, c3_max, c4_max = requirements_in_chunks(model, fresh, lams, outputs,
-                                                              ccm_samples=min(samples, CCM_CHECK_SAMPLES))
+    by_lam, m_scale, c3_max, c4_max = requirements_in_chunks(
+        model, fresh, lams, outputs, ccm_samples=min(samples, CCM_CHECK_SAMPLES)
+    )
     req = by_lam[model.lam]
     measure = req.subset(uniform)  # the statistical rows: shares of the uniform measure
     sampling_seconds = time.perf_counter() - began
@@ -164,8 +182,9 @@ def verify(
             tubes[name][str(b)] = row
     sweep = {}
     for lam in lambdas:
-        sweep[str(lam)] = {name: certified_tube(by_lam[lam].subset(uniform), name, budgets[-1]).alpha
-                           for name in outputs}
+        sweep[str(lam)] = {
+            name: certified_tube(by_lam[lam].subset(uniform), name, budgets[-1]).alpha for name in outputs
+        }
     state_radii = {s: tubes[s][str(budgets[-1])]["alpha"] * model.sigma for s in system.state_names if s in tubes}
     # The sampled pairs cover a state's tube when the box is at least the tube radius, or (with
     # samples drawn inside X) when the box spans that state's whole range in X.
@@ -173,14 +192,26 @@ def verify(
     # A gain that depends on x alone (RCCM-P) makes the conditions independent of x*: then
     # every pair is covered once x ranges over X, whatever the box of x - x*.
     reference_free = model.gain is not None and clip
-    covered = {s: bool(reference_free or r <= error[system.state_index(s)]
-                       or (clip and error[system.state_index(s)] >= width[system.state_index(s)]))
-               for s, r in state_radii.items()}
+    covered = {
+        s: bool(
+            reference_free
+            or r <= error[system.state_index(s)]
+            or (clip and error[system.state_index(s)] >= width[system.state_index(s)])
+        )
+        for s, r in state_radii.items()
+    }
     # Which tubes are the model's: the budget-0 ones where they exist, else the statistical row.
-    claim_budget = 0.0 if all(np.isfinite(tubes[n]["0.0"]["alpha"]) for n in tubes if "0.0" in tubes[n]) \
-        else budgets[-1]
-    consistency = consistent_sigma(system, {n: tubes[n][str(claim_budget)]["alpha"] for n in tubes}, error, clip,
-                                   model.sigma, error_states=None if reference_free else tuple(range(system.n)))
+    claim_budget = (
+        0.0 if all(np.isfinite(tubes[n]["0.0"]["alpha"]) for n in tubes if "0.0" in tubes[n]) else budgets[-1]
+    )
+    consistency = consistent_sigma(
+        system,
+        {n: tubes[n][str(claim_budget)]["alpha"] for n in tubes},
+        error,
+        clip,
+        model.sigma,
+        error_states=None if reference_free else tuple(range(system.n)),
+    )
     consistency["budget"] = claim_budget
     report_ccm = None
     if config.get("method") == "nnccm":
@@ -196,10 +227,12 @@ def verify(
         "q_failures_random": q_failed_random,
         "q_failures_falsifier": q_failed_points,
         "worst_q_eigenvalue": float(certificate_req.q_max[worst]),
-        "worst_q_point": {"x": worst_point_samples.x[worst_index].tolist(),
-                          "x_ref": worst_point_samples.x_ref[worst_index].tolist(),
-                          "u_ref": worst_point_samples.u_ref[worst_index].tolist(),
-                          "w": worst_point_samples.w[worst_index].tolist()},
+        "worst_q_point": {
+            "x": worst_point_samples.x[worst_index].tolist(),
+            "x_ref": worst_point_samples.x_ref[worst_index].tolist(),
+            "u_ref": worst_point_samples.u_ref[worst_index].tolist(),
+            "w": worst_point_samples.w[worst_index].tolist(),
+        },
         "points": len(certificate_req),
     }
     return {
@@ -227,9 +260,11 @@ def verify(
         "tubes": tubes,
         "budget0": budget0,
         "falsifier": falsifier_report,
-        "seconds": {"sampling": sampling_seconds,
-                    "falsifier": falsifier_report["seconds"] if falsifier_report else 0.0,
-                    "total": time.perf_counter() - began},
+        "seconds": {
+            "sampling": sampling_seconds,
+            "falsifier": falsifier_report["seconds"] if falsifier_report else 0.0,
+            "total": time.perf_counter() - began,
+        },
         "lambda_sweep": sweep,
         "error_box_covers_state_tubes": covered,
         "consistent_sigma": consistency,
@@ -250,8 +285,15 @@ def select_lambda(
     system = model.system
     config = model.record.get("config", {})
     rng = np.random.default_rng([seed, 104729])
-    selection = draw_samples(system, samples, rng, config.get("error_box", 1.0), model.sigma,
-                             dtype=torch.float64, clip_to_domain=bool(config.get("clip_to_domain", False)))
+    selection = draw_samples(
+        system,
+        samples,
+        rng,
+        config.get("error_box", 1.0),
+        model.sigma,
+        dtype=torch.float64,
+        clip_to_domain=bool(config.get("clip_to_domain", False)),
+    )
     by_lam, _, _, _ = requirements_in_chunks(model, selection, tuple(candidates), outputs)
     scores = {lam: max(certified_tube(by_lam[lam], name, budget).alpha for name in outputs) for lam in candidates}
     best = min(scores, key=lambda lam: scores[lam])
@@ -287,8 +329,9 @@ def ccm_report(model, samples: Samples, budgets: tuple[float, ...]) -> dict[str,
     }
 
 
-def lipschitz_report(model, samples: int = 2000, seed: int = 31, step: float = 1e-4,
-                     budget_mu: float | None = None) -> dict[str, Any]:
+def lipschitz_report(
+    model, samples: int = 2000, seed: int = 31, step: float = 1e-4, budget_mu: float | None = None
+) -> dict[str, Any]:
     """The grid argument of the paper's Proposition 1, with its constants estimated on samples.
 
     Sup norms S and Lipschitz constants L of M, Mdot, A, B, Bw and K are estimated as the
@@ -302,14 +345,25 @@ def lipschitz_report(model, samples: int = 2000, seed: int = 31, step: float = 1
     system = model.system
     config = model.record.get("config", {})
     rng = np.random.default_rng([seed, 15485863])
-    base = draw_samples(system, samples, rng, config.get("error_box", 1.0), model.sigma,
-                        dtype=torch.float64, clip_to_domain=bool(config.get("clip_to_domain", False)))
+    base = draw_samples(
+        system,
+        samples,
+        rng,
+        config.get("error_box", 1.0),
+        model.sigma,
+        dtype=torch.float64,
+        clip_to_domain=bool(config.get("clip_to_domain", False)),
+    )
     dims = 2 * system.n + system.m + system.p
     direction = torch.as_tensor(rng.standard_normal((samples, dims)))
     direction = direction / direction.norm(dim=1, keepdim=True)
     n, m = system.n, system.m
-    moved = Samples(base.x + step * direction[:, :n], base.x_ref + step * direction[:, n:2 * n],
-                    base.u_ref + step * direction[:, 2 * n:2 * n + m], base.w + step * direction[:, 2 * n + m:])
+    moved = Samples(
+        base.x + step * direction[:, :n],
+        base.x_ref + step * direction[:, n : 2 * n],
+        base.u_ref + step * direction[:, 2 * n : 2 * n + m],
+        base.w + step * direction[:, 2 * n + m :],
+    )
     with torch.enable_grad():
         t0 = _terms_in_chunks(model, base, model.lam)
         t1 = _terms_in_chunks(model, moved, model.lam)
@@ -323,13 +377,26 @@ def lipschitz_report(model, samples: int = 2000, seed: int = 31, step: float = 1
         return float((torch.linalg.matrix_norm(b - a, ord=2) / step).max())
 
     S = {"M": sup(t0.M), "A": sup(t0.A), "B": sup(t0.B), "Bw": sup(t0.Bw), "K": sup(t0.K)}
-    L = {"M": lip(t0.M, t1.M), "Mdot": lip(Mdot0, Mdot1), "A": lip(t0.A, t1.A), "B": lip(t0.B, t1.B),
-         "Bw": lip(t0.Bw, t1.Bw), "K": lip(t0.K, t1.K)}
+    L = {
+        "M": lip(t0.M, t1.M),
+        "Mdot": lip(Mdot0, Mdot1),
+        "A": lip(t0.A, t1.A),
+        "B": lip(t0.B, t1.B),
+        "Bw": lip(t0.Bw, t1.Bw),
+        "K": lip(t0.K, t1.K),
+    }
     negative, mu_i = mu_requirement(t0)
     finite = mu_i[negative]
     mu = float(budget_mu) if budget_mu is not None else (float(finite.max()) if len(finite) else float("inf"))
-    L_c1 = L["Mdot"] + 2 * (S["M"] * L["A"] + S["A"] * L["M"] + S["M"] * S["B"] * L["K"] + S["B"] * S["K"] * L["M"]
-                            + S["M"] * S["K"] * L["B"] + model.lam / 2 * L["M"] + S["M"] * L["M"] * S["Bw"] ** 2 / mu)
+    L_c1 = L["Mdot"] + 2 * (
+        S["M"] * L["A"]
+        + S["A"] * L["M"]
+        + S["M"] * S["B"] * L["K"]
+        + S["B"] * S["K"] * L["M"]
+        + S["M"] * S["K"] * L["B"]
+        + model.lam / 2 * L["M"]
+        + S["M"] * L["M"] * S["Bw"] ** 2 / mu
+    )
     from tubeplan.certify.conditions import c1_matrix
 
     if np.isfinite(mu):
@@ -340,18 +407,34 @@ def lipschitz_report(model, samples: int = 2000, seed: int = 31, step: float = 1
         margin = float("-inf")
     # the box the grid has to cover: dynamics states of x, the error box, U and W
     states = list(system.dynamics_states)
-    widths = np.concatenate([(system.X.high - system.X.low)[states],
-                             2 * error_half_widths(system, config.get("error_box", 1.0)),
-                             system.U.high - system.U.low, np.full(system.p, 2 * model.sigma)])
+    widths = np.concatenate(
+        [
+            (system.X.high - system.X.low)[states],
+            2 * error_half_widths(system, config.get("error_box", 1.0)),
+            system.U.high - system.U.low,
+            np.full(system.p, 2 * model.sigma),
+        ]
+    )
     if margin > 0 and np.isfinite(L_c1) and L_c1 > 0:
         tau = margin / L_c1
         log10_points = float(np.sum(np.log10(np.maximum(widths / tau, 1.0))))
-        verdict = (f"a grid of spacing {tau:.3g} (about 10^{log10_points:.0f} points) would certify C1 on the box, "
-                   "with these optimistic constants")
+        verdict = (
+            f"a grid of spacing {tau:.3g} (about 10^{log10_points:.0f} points) would certify C1 on the box, "
+            "with these optimistic constants"
+        )
     else:
         tau, log10_points = None, None
         verdict = "C1 fails or has no margin at sampled points, so the grid argument certifies nothing"
-    return {"samples": samples, "sup_norms": S, "lipschitz": L, "mu": mu, "lipschitz_c1": L_c1,
-            "worst_margin": margin, "grid_spacing": tau, "log10_grid_points": log10_points,
-            "grid_dimensions": int(widths.size), "verdict": verdict,
-            "note": "constants estimated on samples (lower bounds of the true ones): the grid is optimistic"}
+    return {
+        "samples": samples,
+        "sup_norms": S,
+        "lipschitz": L,
+        "mu": mu,
+        "lipschitz_c1": L_c1,
+        "worst_margin": margin,
+        "grid_spacing": tau,
+        "log10_grid_points": log10_points,
+        "grid_dimensions": int(widths.size),
+        "verdict": verdict,
+        "note": "constants estimated on samples (lower bounds of the true ones): the grid is optimistic",
+    }

@@ -21,9 +21,13 @@ def single_threaded_torch() -> None:
 
 
 def add_falsifier_options(parser: argparse.ArgumentParser, default_starts: int | None = None) -> None:
-    parser.add_argument("--falsifier-starts", type=int, default=default_starts,
-                        help="starts of the gradient falsifier on lambda_max(Q) (a quarter as many on mu, a "
-                             "tenth on each output; default 10,000; 0 turns it off)")
+    parser.add_argument(
+        "--falsifier-starts",
+        type=int,
+        default=default_starts,
+        help="starts of the gradient falsifier on lambda_max(Q) (a quarter as many on mu, a "
+        "tenth on each output; default 10,000; 0 turns it off)",
+    )
     parser.add_argument("--falsifier-iters", type=int, help="ascent steps per start (default 50)")
 
 
@@ -43,4 +47,3 @@ def falsifier_settings(args: argparse.Namespace):
         return None
     iters = 50 if args.falsifier_iters is None else args.falsifier_iters
     return FalsifierSettings.scaled(starts or 10_000, iters=iters)
-

@@ -25,8 +25,10 @@ def cmd_benchmark(args: argparse.Namespace) -> int:
     if args.what == "controller":
         repeats = args.repeats if args.repeats is not None else 2000
         result = benchmarks.controller_cost(models, repeats=repeats)
-        print(f"controller cost per call, one state per call along a tracking run, {result['calls']} calls, "
-              "the controllers taking turns in blocks:")
+        print(
+            f"controller cost per call, one state per call along a tracking run, {result['calls']} calls, "
+            "the controllers taking turns in blocks:"
+        )
         names = [k for k in result if k != "calls"]
         base = result[names[0]]["median_s"]
         for name in names:
@@ -34,9 +36,11 @@ def cmd_benchmark(args: argparse.Namespace) -> int:
             if "unavailable" in r:  # e.g. the onnx row without onnxruntime
                 print(f"  {name:<45} {r['unavailable']}")
                 continue
-            print(f"  {name:<45} median {r['median_s'] * 1e6:10.1f} us   p10 {r['p10_s'] * 1e6:10.1f}   "
-                  f"p90 {r['p90_s'] * 1e6:10.1f}   x{r['median_s'] / base:.1f} of the first"
-                  + (f", x{r['numpy_ratio']:.2f} of its numpy" if "numpy_ratio" in r else ""))
+            print(
+                f"  {name:<45} median {r['median_s'] * 1e6:10.1f} us   p10 {r['p10_s'] * 1e6:10.1f}   "
+                f"p90 {r['p90_s'] * 1e6:10.1f}   x{r['median_s'] / base:.1f} of the first"
+                + (f", x{r['numpy_ratio']:.2f} of its numpy" if "numpy_ratio" in r else "")
+            )
         return 0
     if args.what == "tubes":
         _print_tube_table(models)
@@ -50,8 +54,10 @@ def cmd_benchmark(args: argparse.Namespace) -> int:
         if args.json:
             print(json.dumps([row.to_json() for row in envelope_rows], indent=2))
         else:
-            print("tube gains per unit sigma (budget 0 where certified), consistent sigma and the nominal's "
-                  "envelope inside X_cert (from each model's recorded verification):")
+            print(
+                "tube gains per unit sigma (budget 0 where certified), consistent sigma and the nominal's "
+                "envelope inside X_cert (from each model's recorded verification):"
+            )
             print(envelope_table(envelope_rows, states))
         return 0
     model_path = model_paths[0]
@@ -60,15 +66,18 @@ def cmd_benchmark(args: argparse.Namespace) -> int:
     paths = [Path(p) for p in args.scenarios] or sorted(Path("scenarios").glob("*.yaml"))
     rows = benchmarks.planning_time(paths, model, model_path, repeats=args.repeats)
     print(f"scenario file to solved trajectory, {args.repeats} runs each ({model_path}):")
-    print(f"  {'scenario':<20} {'status':<14} {'median':>8} {'min':>8} {'max':>8} {'OMPL':>8} {'Ipopt':>8} "
-          f"{'check':>8}")
+    print(
+        f"  {'scenario':<20} {'status':<14} {'median':>8} {'min':>8} {'max':>8} {'OMPL':>8} {'Ipopt':>8} {'check':>8}"
+    )
     for row in rows:
         if "median_s" not in row:
             print(f"  {row['scenario']:<20} {row['status']:<14} {row['reason']}")
             continue
-        print(f"  {row['scenario']:<20} {row['status']:<14} {row['median_s']:8.3f} {row['min_s']:8.3f} "
-              f"{row['max_s']:8.3f} {row['seed_median_s']:8.3f} {row['solve_median_s']:8.3f} "
-              f"{row['check_median_s']:8.3f}")
+        print(
+            f"  {row['scenario']:<20} {row['status']:<14} {row['median_s']:8.3f} {row['min_s']:8.3f} "
+            f"{row['max_s']:8.3f} {row['seed_median_s']:8.3f} {row['solve_median_s']:8.3f} "
+            f"{row['check_median_s']:8.3f}"
+        )
     return 0
 
 
@@ -91,9 +100,18 @@ def _benchmark_plan_family(args: argparse.Namespace, model_paths: list[Path]) ->
     for model_path in model_paths:
         if not model_path.exists():
             raise CommandError(f"{model_path}: model file not found")
-        result = plan_family(args.family, args.count, args.sigma, model_path, jobs=args.jobs, seed=args.seed,
-                             closed_loop_runs=args.closed_loop_runs, trust_unverified=args.trust_unverified,
-                             low=args.low, high=args.high)
+        result = plan_family(
+            args.family,
+            args.count,
+            args.sigma,
+            model_path,
+            jobs=args.jobs,
+            seed=args.seed,
+            closed_loop_runs=args.closed_loop_runs,
+            trust_unverified=args.trust_unverified,
+            low=args.low,
+            high=args.high,
+        )
         results.append(result)
         summary = result["summary"]
 
@@ -101,24 +119,35 @@ def _benchmark_plan_family(args: argparse.Namespace, model_paths: list[Path]) ->
             return "-" if value is None else f"{value:.3f}"
 
         fraction = "-" if summary["solved_fraction"] is None else f"{summary['solved_fraction']:.0%}"
-        print(f"{args.family} x {args.count} at sigma {args.sigma:g}, {model_path} (--jobs {args.jobs}"
-              + (", claim not re-checked: --trust-unverified" if args.trust_unverified else "") + "):")
-        print(f"  connected (inflated free space joins start and goal with room for the tube): "
-              f"{summary['connected']}/{summary['scenarios']}; solved {summary['solved']}/{summary['connected']} "
-              f"({fraction})")
-        print(f"  planning (scenario to checked trajectory, solved): median {seconds(summary['planning_median_s'])} s, "
-              f"p90 {seconds(summary['planning_p90_s'])} s (CPU: median {seconds(summary['planning_cpu_median_s'])} s, "
-              f"p90 {seconds(summary['planning_cpu_p90_s'])} s)")
-        print(f"  failures: {summary['failures']}, median {seconds(summary['failure_median_s'])} s, max "
-              f"{seconds(summary['failure_max_s'])} s (CPU max {seconds(summary['failure_cpu_max_s'])} s)")
+        print(
+            f"{args.family} x {args.count} at sigma {args.sigma:g}, {model_path} (--jobs {args.jobs}"
+            + (", claim not re-checked: --trust-unverified" if args.trust_unverified else "")
+            + "):"
+        )
+        print(
+            f"  connected (inflated free space joins start and goal with room for the tube): "
+            f"{summary['connected']}/{summary['scenarios']}; solved {summary['solved']}/{summary['connected']} "
+            f"({fraction})"
+        )
+        print(
+            f"  planning (scenario to checked trajectory, solved): median {seconds(summary['planning_median_s'])} s, "
+            f"p90 {seconds(summary['planning_p90_s'])} s (CPU: median {seconds(summary['planning_cpu_median_s'])} s, "
+            f"p90 {seconds(summary['planning_cpu_p90_s'])} s)"
+        )
+        print(
+            f"  failures: {summary['failures']}, median {seconds(summary['failure_median_s'])} s, max "
+            f"{seconds(summary['failure_max_s'])} s (CPU max {seconds(summary['failure_cpu_max_s'])} s)"
+        )
         for status, entry in sorted(summary["failures_by_status"].items()):
             print(f"  {status}: {entry['count']} ({entry['connected']} connected)")
             for reason in entry["reasons"]:
                 print(f"    {reason}")
         loop = summary["closed_loop"]
         if loop["plans"]:
-            print(f"  closed loop: {loop['plans']} solved plans, {loop['runs']} runs: tube exits {loop['tube_exits']}, "
-                  f"collisions {loop['collisions']}, domain exits {loop['domain_exits']}")
+            print(
+                f"  closed loop: {loop['plans']} solved plans, {loop['runs']} runs: tube exits {loop['tube_exits']}, "
+                f"collisions {loop['collisions']}, domain exits {loop['domain_exits']}"
+            )
         else:
             print("  closed loop: not flown (--closed-loop-runs 0)")
     if args.out:
@@ -139,8 +168,11 @@ def _print_tube_table(models: dict) -> None:
         record = model.metadata
         verification = record.verification
         budget = float("nan") if record.tube_budget is None else record.tube_budget
-        q_share = float("nan") if verification is None or verification.q_not_negative_fraction is None \
+        q_share = (
+            float("nan")
+            if verification is None or verification.q_not_negative_fraction is None
             else verification.q_not_negative_fraction
+        )
         row = f"  {path:<45} {record.method:<7} {model.lam:>6.3g} {budget:>6.3g}  {q_share:>8.2%}"
         for name in names:
             tube = record.tubes.get(name)
@@ -152,29 +184,42 @@ def _print_tube_table(models: dict) -> None:
             print(f"  {'':<45} its own CCM tube for all states: {own.tube_all_states:.4g}")
 
 
-
 def register(commands: argparse._SubParsersAction) -> None:
     bench = commands.add_parser("benchmark", help="print measured speed figures (medians)")
-    bench.add_argument("what", choices=["controller", "plan", "tubes", "envelope"],
-                       help="envelope: tube gains, consistent sigma and the nominal's room inside X_cert")
+    bench.add_argument(
+        "what",
+        choices=["controller", "plan", "tubes", "envelope"],
+        help="envelope: tube gains, consistent sigma and the nominal's room inside X_cert",
+    )
     bench.add_argument("scenarios", nargs="*", help="scenario files for `plan` (default: scenarios/*.yaml)")
-    bench.add_argument("--model", action="append",
-                       help="model file (repeat to compare controllers side by side; default: the shipped "
-                            "NN-RCCM-P model)")
-    bench.add_argument("--repeats", type=int, help="calls (controller, default 2000) or runs per scenario "
-                                                    "(plan, default 5)")
+    bench.add_argument(
+        "--model",
+        action="append",
+        help="model file (repeat to compare controllers side by side; default: the shipped NN-RCCM-P model)",
+    )
+    bench.add_argument(
+        "--repeats", type=int, help="calls (controller, default 2000) or runs per scenario (plan, default 5)"
+    )
     bench.add_argument("--json", action="store_true", help="envelope: print the rows as JSON")
-    bench.add_argument("--family", choices=["forest", "gap", "corridor", "slalom", "window"],
-                       help="plan: generated scenarios of this family instead of files (see --count, --sigma)")
+    bench.add_argument(
+        "--family",
+        choices=["forest", "gap", "corridor", "slalom", "window"],
+        help="plan: generated scenarios of this family instead of files (see --count, --sigma)",
+    )
     bench.add_argument("--count", type=int, help="plan --family: number of scenarios")
     bench.add_argument("--sigma", type=float, default=1.0, help="plan --family: disturbance bound (default 1)")
     bench.add_argument("--seed", type=int, default=0, help="plan --family: generator seed (default 0)")
     bench.add_argument("--low", type=float, help="plan --family: lowest difficulty (as `scenarios generate`)")
     bench.add_argument("--high", type=float, help="plan --family: highest difficulty")
     bench.add_argument("--jobs", type=int, default=1, help="plan --family: worker processes (default 1)")
-    bench.add_argument("--closed-loop-runs", type=int, default=1,
-                       help="plan --family: closed-loop runs per disturbance kind of each solved plan (0 skips)")
+    bench.add_argument(
+        "--closed-loop-runs",
+        type=int,
+        default=1,
+        help="plan --family: closed-loop runs per disturbance kind of each solved plan (0 skips)",
+    )
     bench.add_argument("--out", help="plan --family: write the rows and the summary here (JSON)")
-    bench.add_argument("--trust-unverified", action="store_true",
-                       help="plan --family: skip the re-check of the model's tube claim")
+    bench.add_argument(
+        "--trust-unverified", action="store_true", help="plan --family: skip the re-check of the model's tube claim"
+    )
     bench.set_defaults(handler=cmd_benchmark)

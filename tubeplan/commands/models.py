@@ -31,8 +31,11 @@ def cmd_models_readme(args: argparse.Namespace) -> int:
         if current == text:
             print(f"{readme}: up to date")
             return 0
-        changed = sum(1 for line in difflib.unified_diff(current.splitlines(), text.splitlines(), lineterm="", n=0)
-                      if line[:1] in "+-" and line[:3] not in ("+++", "---"))
+        changed = sum(
+            1
+            for line in difflib.unified_diff(current.splitlines(), text.splitlines(), lineterm="", n=0)
+            if line[:1] in "+-" and line[:3] not in ("+++", "---")
+        )
         print(f"{readme}: differs from the generated file ({changed} lines); run `tubeplan models-readme`")
         return 1
     atomic_write_text(readme, text)
@@ -40,10 +43,11 @@ def cmd_models_readme(args: argparse.Namespace) -> int:
     return 0
 
 
-
 def register(commands: argparse._SubParsersAction) -> None:
-    readme = commands.add_parser("models-readme", help="write models/README.md: its template with the tube "
-                                                       "tables from every model file's record and the recipes")
+    readme = commands.add_parser(
+        "models-readme",
+        help="write models/README.md: its template with the tube tables from every model file's record and the recipes",
+    )
     readme.add_argument("--check", action="store_true", help="write nothing; exit 1 if models/README.md is stale")
     readme.add_argument("--models", help="the models folder (default: the shipped models/)")
     readme.add_argument("--recipes", help="the recipes folder (default: the repository's recipes/)")

@@ -47,33 +47,49 @@ def print_plan(record: PlanRecord, model_path: Path, claim_checked: bool = True)
     reason = f" ({record.reason})" if record.reason else ""
     print(f"{record.scenario.name}: {record.status.value}, {certified}{reason}")
     print(f"  tubes: position {record.tubes.position:.3g} m, input {record.tubes.input:.3g} N (model {model_path})")
-    print(f"  certificate: {record.model.certificate}"
-          + ("" if claim_checked else " (claim not re-checked: --trust-unverified)"))
+    print(
+        f"  certificate: {record.model.certificate}"
+        + ("" if claim_checked else " (claim not re-checked: --trust-unverified)")
+    )
     if certification is not None:
         print(f"  {certification.reason}")
-    print(f"  planning {timings['planning_total']:.3f} s (OMPL {timings['seed']:.3f}, Ipopt {timings['solve']:.3f}, "
-          f"dense check {timings['check']:.3f}" + (f"; CPU {timings['cpu']:.3f} s" if "cpu" in timings else "") + ")")
+    print(
+        f"  planning {timings['planning_total']:.3f} s (OMPL {timings['seed']:.3f}, Ipopt {timings['solve']:.3f}, "
+        f"dense check {timings['check']:.3f}" + (f"; CPU {timings['cpu']:.3f} s" if "cpu" in timings else "") + ")"
+    )
     horizon = record.horizon
     if horizon:
-        print(f"  horizon: estimated {horizon['estimated_duration']:.1f} s from the seed path, final time capped at "
-              f"{horizon['time_cap']:.1f} s, {horizon['knots']} knots (chosen by {horizon['knots_chosen_by']})")
+        print(
+            f"  horizon: estimated {horizon['estimated_duration']:.1f} s from the seed path, final time capped at "
+            f"{horizon['time_cap']:.1f} s, {horizon['knots']} knots (chosen by {horizon['knots_chosen_by']})"
+        )
     if record.nominal is not None:
         smooth = record.smoothness
         cost = "-" if record.nominal.cost is None else f"{record.nominal.cost:.2f}"
         clearance = "-" if record.min_clearance is None else f"{record.min_clearance:.3f}"
-        print(f"  final time {record.nominal.final_time:.2f} s, cost {cost}, clearance {clearance} m"
-              + (f", input rate rms {smooth['input_rate_rms']:.3g} N/s, attitude reversals "
-                 f"{smooth.get('attitude_reversals', '-')}" if smooth else ""))
+        print(
+            f"  final time {record.nominal.final_time:.2f} s, cost {cost}, clearance {clearance} m"
+            + (
+                f", input rate rms {smooth['input_rate_rms']:.3g} N/s, attitude reversals "
+                f"{smooth.get('attitude_reversals', '-')}"
+                if smooth
+                else ""
+            )
+        )
     for attempt in record.attempts:
         if attempt.get("status") != "solved" and attempt.get("reason"):
-            print(f"  attempt (route {attempt.get('route', '-')}, {attempt.get('stage', '-')}): "
-                  f"{attempt.get('ipopt_status', attempt['status'])}; {attempt['reason']}")
+            print(
+                f"  attempt (route {attempt.get('route', '-')}, {attempt.get('stage', '-')}): "
+                f"{attempt.get('ipopt_status', attempt['status'])}; {attempt['reason']}"
+            )
     if record.closed_loop is not None:
         for kind, data in record.closed_loop.kinds.items():
-            print(f"  closed loop {kind:<11} max position deviation {data.max_position_deviation:.3f} "
-                  f"(tube {data.position_tube:.3f}), max input deviation {data.max_input_deviation:.3f} "
-                  f"(tube {data.input_tube:.3f}), exits {data.tube_exits}, "
-                  f"collisions {data.collisions}, domain exits {data.domain_exits}" + _exits_by_state(data))
+            print(
+                f"  closed loop {kind:<11} max position deviation {data.max_position_deviation:.3f} "
+                f"(tube {data.position_tube:.3f}), max input deviation {data.max_input_deviation:.3f} "
+                f"(tube {data.input_tube:.3f}), exits {data.tube_exits}, "
+                f"collisions {data.collisions}, domain exits {data.domain_exits}" + _exits_by_state(data)
+            )
     for note in record.domain_notes:
         print(f"  note: {note}")
 
@@ -122,9 +138,18 @@ def cmd_batch(args: argparse.Namespace) -> int:
         bar.set_postfix(solved=counts["solved"], failed=counts["failed"])
         bar.update(1)
 
-    result = run_batch(scenarios, models, out, jobs=args.jobs, closed_loop_runs=args.closed_loop_runs,
-                       time_limit=args.time_limit, progress=progress, engine=args.engine,
-                       scheduler=args.scheduler, trust_unverified=args.trust_unverified)
+    result = run_batch(
+        scenarios,
+        models,
+        out,
+        jobs=args.jobs,
+        closed_loop_runs=args.closed_loop_runs,
+        time_limit=args.time_limit,
+        progress=progress,
+        engine=args.engine,
+        scheduler=args.scheduler,
+        trust_unverified=args.trust_unverified,
+    )
     bar.close()
     plans = []
     for scenario_name, model_name in gallery_rows(result):
@@ -137,10 +162,14 @@ def cmd_batch(args: argparse.Namespace) -> int:
     for entry in result.summary:
         median = "-" if entry.planning_median_s is None else f"{entry.planning_median_s:.3f}"
         p90 = "-" if entry.planning_p90_s is None else f"{entry.planning_p90_s:.3f}"
-        print(f"  {entry.model:<28} {entry.solved:>4}/{entry.pairs:<3} {entry.feasibility_rate:>6.0%} "
-              f"{median:>9} {p90:>7} {entry.tube_exits:>10}   {entry.statuses}")
-    print(f"  wrote results.csv, results.json, summary.csv, summary.json, rows.jsonl, "
-          f"{', '.join(Path(f).name for f in figures)}")
+        print(
+            f"  {entry.model:<28} {entry.solved:>4}/{entry.pairs:<3} {entry.feasibility_rate:>6.0%} "
+            f"{median:>9} {p90:>7} {entry.tube_exits:>10}   {entry.statuses}"
+        )
+    print(
+        f"  wrote results.csv, results.json, summary.csv, summary.json, rows.jsonl, "
+        f"{', '.join(Path(f).name for f in figures)}"
+    )
     return 0
 
 
@@ -158,7 +187,6 @@ def cmd_generate(args: argparse.Namespace) -> int:
     return 0
 
 
-
 def register(commands: argparse._SubParsersAction) -> None:
     batch = commands.add_parser("batch", help="plan every scenario with every model (feasibility table)")
     batch.add_argument("scenarios", nargs="+", help="scenario files, folders or globs")
@@ -167,11 +195,15 @@ def register(commands: argparse._SubParsersAction) -> None:
     batch.add_argument("--out", required=True, help="output folder (a rerun skips the pairs already done)")
     batch.add_argument("--closed-loop-runs", type=int, help="override the runs per disturbance kind")
     batch.add_argument("--time-limit", type=float, default=120.0, help="seconds per pair before it times out")
-    batch.add_argument("--engine", choices=["local", "dask"], default="local",
-                       help="local process pool (default) or a Dask cluster")
+    batch.add_argument(
+        "--engine", choices=["local", "dask"], default="local", help="local process pool (default) or a Dask cluster"
+    )
     batch.add_argument("--scheduler", help="address of a running Dask scheduler (default: a local cluster)")
-    batch.add_argument("--trust-unverified", action="store_true",
-                       help="use models whose tensors do not match their digest, without re-checking their claims")
+    batch.add_argument(
+        "--trust-unverified",
+        action="store_true",
+        help="use models whose tensors do not match their digest, without re-checking their claims",
+    )
     batch.set_defaults(handler=cmd_batch)
 
     scenarios_cmd = commands.add_parser("scenarios", help="scenario tools")
@@ -180,8 +212,12 @@ def register(commands: argparse._SubParsersAction) -> None:
     generate.add_argument("--kind", required=True, choices=["gap", "forest", "corridor", "slalom", "window"])
     generate.add_argument("--count", type=int, required=True)
     generate.add_argument("--seed", type=int, default=0)
-    generate.add_argument("--low", type=float, help="lowest difficulty value: gap, corridor or window width or "
-                                                   "slalom opening (m; the narrowest), or the fewest trees")
+    generate.add_argument(
+        "--low",
+        type=float,
+        help="lowest difficulty value: gap, corridor or window width or "
+        "slalom opening (m; the narrowest), or the fewest trees",
+    )
     generate.add_argument("--high", type=float)
     generate.add_argument("--sigma", type=float, default=1.0, help="disturbance bound of the scenarios")
     generate.add_argument("--out", required=True)
@@ -192,9 +228,12 @@ def register(commands: argparse._SubParsersAction) -> None:
     plan.add_argument("--model", help="model file (default: the scenario's, else the shipped NN-RCCM-P model)")
     plan.add_argument("--out", help="output folder (default runs/<scenario name>)")
     plan.add_argument("--no-closed-loop", action="store_true", help="skip the closed-loop check")
-    plan.add_argument("--trust-unverified", action="store_true",
-                      help="plan with a model whose tensors do not match its digest, without re-checking its "
-                           "tube claim against its networks")
+    plan.add_argument(
+        "--trust-unverified",
+        action="store_true",
+        help="plan with a model whose tensors do not match its digest, without re-checking its "
+        "tube claim against its networks",
+    )
     plan.set_defaults(handler=cmd_plan)
 
     render = commands.add_parser("render", help="redraw the figures of a plan file")

@@ -30,8 +30,12 @@ PLANNING_SCENARIO = "scenarios/zhao2022_nnrccm.yaml"
 model (z = positions and inputs, the paper's planning design)."""
 
 QUICK: dict[str, int | None] = {"geodesic_runs": 5, "sweep_samples": 5000, "timing_calls": 600, "planning_runs": 2}
-FULL: dict[str, int | None] = {"geodesic_runs": 100, "sweep_samples": 100_000, "timing_calls": 2000,
-                               "planning_runs": None}
+FULL: dict[str, int | None] = {
+    "geodesic_runs": 100,
+    "sweep_samples": 100_000,
+    "timing_calls": 2000,
+    "planning_runs": None,
+}
 
 
 def _write_csv(path: Path, header: tuple[str, ...] | list[str], rows: list[list[Any]]) -> None:
@@ -116,8 +120,9 @@ def retrain_recipe(data: dict[str, Any], models_dir: Path, produced: set[str]) -
     return data
 
 
-def _retrain(out: Path, systems: list[str], recipes: dict[str, Any], root: Path,
-             only: list[str] | None = None) -> dict[str, Any]:
+def _retrain(
+    out: Path, systems: list[str], recipes: dict[str, Any], root: Path, only: list[str] | None = None
+) -> dict[str, Any]:
     """Every recipe of ``systems`` (or the ones named in ``only``) retrained into out/models (in
     dependency order), each a ``tubeplan train --recipe`` subprocess logged to out/logs; returns per
     recipe its return code, seconds and log."""
@@ -140,15 +145,30 @@ def _retrain(out: Path, systems: list[str], recipes: dict[str, Any], root: Path,
         path = recipe_dir / f"{name}.yaml"
         atomic_write_text(path, yaml.safe_dump(data, sort_keys=False))
         log = logs / f"train_{name}.log"
-        command = [sys.executable, "-m", "tubeplan", "train", "--recipe", str(path), "--out", str(target),
-                   "--stages-dir", str(out / "stages" / name), "--resume"]
+        command = [
+            sys.executable,
+            "-m",
+            "tubeplan",
+            "train",
+            "--recipe",
+            str(path),
+            "--out",
+            str(target),
+            "--stages-dir",
+            str(out / "stages" / name),
+            "--resume",
+        ]
         stages = f"{len(recipe.stages)} stage{'s' if len(recipe.stages) != 1 else ''}"
         _say(f"  training {name} ({stages}): {' '.join(command[1:])} > {log}")
         began = time.perf_counter()
         with open(log, "w") as handle:
             code = subprocess.run(command, stdout=handle, stderr=subprocess.STDOUT, cwd=root).returncode
-        results[name] = {"returncode": code, "seconds": time.perf_counter() - began, "log": str(log),
-                         "model": str(target)}
+        results[name] = {
+            "returncode": code,
+            "seconds": time.perf_counter() - began,
+            "log": str(log),
+            "model": str(target),
+        }
         _say(f"    {'done' if code == 0 else f'FAILED (exit {code})'} in {results[name]['seconds']:.0f} s")
     return results
 
@@ -172,8 +192,7 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
         raise CommandError(f"--runs must be at least 1, got {args.runs}")
     mode = "quick" if args.quick else "full"
     defaults = QUICK if args.quick else FULL
-    geodesic_runs = args.geodesic_runs if args.geodesic_runs is not None else min(args.runs,
-                                                                                  defaults["geodesic_runs"])
+    geodesic_runs = args.geodesic_runs if args.geodesic_runs is not None else min(args.runs, defaults["geodesic_runs"])
     sweep_samples = int(args.sweep_samples or defaults["sweep_samples"] or 0)
     timing_calls = int(args.timing_calls or defaults["timing_calls"] or 0)
     planning_runs = args.planning_runs if args.planning_runs is not None else defaults["planning_runs"]
@@ -191,16 +210,23 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
         models_dir = out / "models"
     shipped_entries, shipped_records = _discover(PROJECT_ROOT / "models", systems)
     if args.estimate or not args.quick:
-        estimate = rp.full_run_estimate({n: r for n, r in recipes.items() if r.system in systems}, shipped_records,
-                                        geodesic_rows=sum(1 for e in shipped_entries if e.method == "rccm"),
-                                        geodesic_seconds_per_run=args.geodesic_seconds_per_run)
-        _say(f"full run, an estimate: about {rp._minutes(estimate.total_s)} (training from documented or recorded "
-             f"times, verification from the recorded seconds; unknown for {', '.join(estimate.unknown) or 'none'})")
+        estimate = rp.full_run_estimate(
+            {n: r for n, r in recipes.items() if r.system in systems},
+            shipped_records,
+            geodesic_rows=sum(1 for e in shipped_entries if e.method == "rccm"),
+            geodesic_seconds_per_run=args.geodesic_seconds_per_run,
+        )
+        _say(
+            f"full run, an estimate: about {rp._minutes(estimate.total_s)} (training from documented or recorded "
+            f"times, verification from the recorded seconds; unknown for {', '.join(estimate.unknown) or 'none'})"
+        )
         if args.estimate:
             atomic_write_json(out / "full_run_estimate.json", estimate.to_json())
             for r in estimate.recipes:
-                _say(f"  {r.recipe:<28} training {rp._minutes(r.training_s):>10}  verification "
-                     f"{rp._minutes(r.verification_s):>10}  ({r.basis})")
+                _say(
+                    f"  {r.recipe:<28} training {rp._minutes(r.training_s):>10}  verification "
+                    f"{rp._minutes(r.verification_s):>10}  ({r.basis})"
+                )
             _say(f"wrote {out / 'full_run_estimate.json'}")
             return 0
     if not args.quick and not args.models_dir:
@@ -220,7 +246,8 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
     cache: dict[str, Any] = {}
     figure_files: list[rp.FigureFile] = []
     invocation = f"tubeplan reproduce --out {out}{' --quick' if args.quick else ''}" + (
-        f" --systems {' '.join(args.systems)}" if args.systems else "")
+        f" --systems {' '.join(args.systems)}" if args.systems else ""
+    )
     files = f"{len(entries)} model file{'s' if len(entries) != 1 else ''}"
     _say(f"tubeplan reproduce ({mode}): {files} of {', '.join(systems)} in {models_dir}")
     for entry in entries:
@@ -238,8 +265,11 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
             for method in rp.METHODS:
                 entry = primary.get((system, method))
                 if entry is None:
-                    rows.append(rp.table2_row(system, method, reason=rp.missing_reason(system, method, str(models_dir)),
-                                              seed=args.seed))
+                    rows.append(
+                        rp.table2_row(
+                            system, method, reason=rp.missing_reason(system, method, str(models_dir)), seed=args.seed
+                        )
+                    )
                     continue
                 others = [e for e in entries if e.system == system and e.method == method and e is not entry]
                 for candidate in [entry, *others]:
@@ -256,51 +286,98 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
                         if not fits:
                             slow_geodesic.append(candidate.name)
                             runs = geodesic_runs
-                            how = (f"its controller takes {1e3 * per_call:.3g} ms a call (a geodesic NLP at every "
-                                   f"step): about {projected / 60:.0f} min for {args.runs} runs")
+                            how = (
+                                f"its controller takes {1e3 * per_call:.3g} ms a call (a geodesic NLP at every "
+                                f"step): about {projected / 60:.0f} min for {args.runs} runs"
+                            )
                             if args.quick and not is_primary:
-                                rows.append(rp.table2_row(system, method, entry=candidate, primary=False,
-                                                          seed=args.seed,
-                                                          reason=f"not run in --quick ({how}; the full run runs it)"))
+                                rows.append(
+                                    rp.table2_row(
+                                        system,
+                                        method,
+                                        entry=candidate,
+                                        primary=False,
+                                        seed=args.seed,
+                                        reason=f"not run in --quick ({how}; the full run runs it)",
+                                    )
+                                )
                                 continue
                             if runs < args.runs:
                                 why = "--quick; the full run uses" if args.quick else "--geodesic-runs; the default is"
                                 note = f"{runs} runs, not {args.runs}: {how} ({why} {args.runs})"
                     if args.quick and not is_primary and time.perf_counter() - began > args.extras_budget:
-                        rows.append(rp.table2_row(system, method, entry=candidate, primary=False, seed=args.seed,
-                                                  reason=f"not run in --quick: the {args.extras_budget:.0f} s it "
-                                                         "leaves for the models beyond Table 2 were spent (the full "
-                                                         "run runs it)"))
+                        rows.append(
+                            rp.table2_row(
+                                system,
+                                method,
+                                entry=candidate,
+                                primary=False,
+                                seed=args.seed,
+                                reason=f"not run in --quick: the {args.extras_budget:.0f} s it "
+                                "leaves for the models beyond Table 2 were spent (the full "
+                                "run runs it)",
+                            )
+                        )
                         continue
                     if isinstance(model, str):
-                        rows.append(rp.table2_row(system, method, entry=candidate, primary=is_primary, reason=model,
-                                                  seed=args.seed))
+                        rows.append(
+                            rp.table2_row(
+                                system, method, entry=candidate, primary=is_primary, reason=model, seed=args.seed
+                            )
+                        )
                         continue
                     key = rp.references_key(model.system, runs, args.seed)
                     if key not in references:
                         references[key] = rp.paper_references(model.system, runs, seed=args.seed)
-                    row = rp.table2_row(system, method, model, candidate, runs=runs, seed=args.seed,
-                                        primary=is_primary, note=note, references=references[key])
+                    row = rp.table2_row(
+                        system,
+                        method,
+                        model,
+                        candidate,
+                        runs=runs,
+                        seed=args.seed,
+                        primary=is_primary,
+                        note=note,
+                        references=references[key],
+                    )
                     rows.append(row)
                     if candidate.name in slow_geodesic and row.seconds and row.runs:
                         geodesic_per_run.append(row.seconds / row.runs)
-                    shown = "none (" + str(row.reason) + ")" if row.mean is None else \
-                        f"{row.mean:.4f} +- {row.std:.4f} ({row.runs} runs, {row.seconds:.0f} s)"
+                    shown = (
+                        "none (" + str(row.reason) + ")"
+                        if row.mean is None
+                        else f"{row.mean:.4f} +- {row.std:.4f} ({row.runs} runs, {row.seconds:.0f} s)"
+                    )
                     _say(f"  table 2: {system} {row.label} {candidate.name}: {shown}")
         table = rp.Table2(rows=rows, seed=args.seed, horizon=10.0, dt=0.01, sigma=1.0)
         atomic_write_json(out / "table2.json", table.to_json())
         _write_csv(out / "table2.csv", rp.Table2.CSV_COLUMNS, table.csv_rows())
-        _write_csv(out / "tracking_error.csv", ("system", "method", "model", "t", "mean", "std"),
-                   [[r.system, r.method, r.model, t, m, s] for r in rows if r.primary and r.curve
-                    for t, m, s in zip(r.curve.t, r.curve.mean, r.curve.std)])
+        _write_csv(
+            out / "tracking_error.csv",
+            ("system", "method", "model", "t", "mean", "std"),
+            [
+                [r.system, r.method, r.model, t, m, s]
+                for r in rows
+                if r.primary and r.curve
+                for t, m, s in zip(r.curve.t, r.curve.mean, r.curve.std)
+            ],
+        )
         _write_figure(out / "tracking_error.png", figures.tracking_error_figure, table, notes=notes)
         figure_files += [
-            rp.FigureFile("Table 2: total position tracking error", ["table2.json", "table2.csv"],
-                          f"{invocation} (one cell: tubeplan simulate SYSTEM --model MODEL --runs {args.runs} "
-                          f"--seed {args.seed})", "Table 2 (all cells, beside ours)"),
-            rp.FigureFile("tracking-error curves (log scale, mean +- one std)", ["tracking_error.png",
-                                                                                  "tracking_error.csv", "table2.json"],
-                          invocation, "Fig. 2 (curves, no published numbers; Table 2 in the legend)")]
+            rp.FigureFile(
+                "Table 2: total position tracking error",
+                ["table2.json", "table2.csv"],
+                f"{invocation} (one cell: tubeplan simulate SYSTEM --model MODEL --runs {args.runs} "
+                f"--seed {args.seed})",
+                "Table 2 (all cells, beside ours)",
+            ),
+            rp.FigureFile(
+                "tracking-error curves (log scale, mean +- one std)",
+                ["tracking_error.png", "tracking_error.csv", "table2.json"],
+                invocation,
+                "Fig. 2 (curves, no published numbers; Table 2 in the legend)",
+            ),
+        ]
         seconds["table2"] = time.perf_counter() - started
         _say(rp.table2_text(table))
 
@@ -309,8 +386,9 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
     if "tubes" not in skip:
         started = time.perf_counter()
         sweeps, failures = [], []
-        for (system, method), entry in sorted(primary.items(), key=lambda item: (systems.index(item[0][0]),
-                                                                                 rp.METHODS.index(item[0][1]))):
+        for (system, method), entry in sorted(
+            primary.items(), key=lambda item: (systems.index(item[0][0]), rp.METHODS.index(item[0][1]))
+        ):
             model = _load(entry, cache)
             if isinstance(model, str):
                 failures.append({"system": system, "method": method, "model": entry.name, "reason": model})
@@ -318,13 +396,21 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
             try:
                 found = rp.tube_sweep(model, entry, samples=sweep_samples, seed=args.seed + 2024)
             except Exception as error:  # noqa: BLE001 - a row with its reason
-                failures.append({"system": system, "method": method, "model": entry.name,
-                                 "reason": f"{type(error).__name__}: {error}"})
+                failures.append(
+                    {
+                        "system": system,
+                        "method": method,
+                        "model": entry.name,
+                        "reason": f"{type(error).__name__}: {error}",
+                    }
+                )
                 continue
             sweeps += found
             for s in found:
-                _say(f"  tubes: {entry.name} {s.quantity}: recorded {rp._fmt(s.recorded_radius)} ({s.recorded_basis}); "
-                     f"over lambda {rp._pm(s.mean, s.std)} at {len(s.available)} of {len(s.lambdas)} rates")
+                _say(
+                    f"  tubes: {entry.name} {s.quantity}: recorded {rp._fmt(s.recorded_radius)} ({s.recorded_basis}); "
+                    f"over lambda {rp._pm(s.mean, s.std)} at {len(s.available)} of {len(s.lambdas)} rates"
+                )
         tubes = rp.TubeFigure(sweeps=sweeps, failures=failures)
         atomic_write_json(out / "tubes.json", tubes.to_json())
         _write_csv(out / "tubes.csv", rp.TubeFigure.CSV_COLUMNS, tubes.csv_rows())
@@ -332,11 +418,19 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
         _write_figure(out / "tube_input.png", figures.tube_figure, tubes, "input", notes=notes)
         refine = f"tubeplan refine MODEL --outputs position,input --lambdas {' '.join(map(str, rp.DEFAULT_LAMBDAS))}"
         figure_files += [
-            rp.FigureFile("tube sizes over lambda in [0.5, 2.0] (position; NN-CCM: all states)",
-                          ["tube_position.png", "tubes.json", "tubes.csv"], f"{invocation} (per model, as: {refine})",
-                          "Fig. 3 (bars, no published numbers)"),
-            rp.FigureFile("input tubes over lambda in [0.5, 2.0]", ["tube_input.png", "tubes.json", "tubes.csv"],
-                          f"{invocation} (per model, as: {refine})", "Fig. 4 (bars, no published numbers)")]
+            rp.FigureFile(
+                "tube sizes over lambda in [0.5, 2.0] (position; NN-CCM: all states)",
+                ["tube_position.png", "tubes.json", "tubes.csv"],
+                f"{invocation} (per model, as: {refine})",
+                "Fig. 3 (bars, no published numbers)",
+            ),
+            rp.FigureFile(
+                "input tubes over lambda in [0.5, 2.0]",
+                ["tube_input.png", "tubes.json", "tubes.csv"],
+                f"{invocation} (per model, as: {refine})",
+                "Fig. 4 (bars, no published numbers)",
+            ),
+        ]
         seconds["tubes"] = time.perf_counter() - started
 
     # Controller execution time
@@ -349,30 +443,54 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
                 continue
             nn_model, rccm_model = _load(nn, cache), _load(geodesic, cache)
             if isinstance(nn_model, str) or isinstance(rccm_model, str):
-                timings.append(rp.ControllerTiming(system=system, calls=0, rows=[], ratio_numpy=None, ratio_torch=None,
-                                                   reason=nn_model if isinstance(nn_model, str) else str(rccm_model)))
+                timings.append(
+                    rp.ControllerTiming(
+                        system=system,
+                        calls=0,
+                        rows=[],
+                        ratio_numpy=None,
+                        ratio_torch=None,
+                        reason=nn_model if isinstance(nn_model, str) else str(rccm_model),
+                    )
+                )
                 continue
             try:
                 timing = rp.controller_timing(nn_model, nn, rccm_model, geodesic, repeats=timing_calls)
             except Exception as error:  # noqa: BLE001 - a row with its reason
-                timings.append(rp.ControllerTiming(system=system, calls=0, rows=[], ratio_numpy=None,
-                                                   ratio_torch=None, reason=f"{type(error).__name__}: {error}"))
+                timings.append(
+                    rp.ControllerTiming(
+                        system=system,
+                        calls=0,
+                        rows=[],
+                        ratio_numpy=None,
+                        ratio_torch=None,
+                        reason=f"{type(error).__name__}: {error}",
+                    )
+                )
                 _say(f"  controller time, {system}: failed ({type(error).__name__}: {error})")
                 continue
             timings.append(timing)
-            _say(f"  controller time, {system}: " + ", ".join(
-                f"{r.label} {1e3 * r.median_s:.3g} ms" for r in timing.rows if r.median_s is not None)
-                + f"; ratio {rp._fmt(timing.ratio_torch)}x (torch), {rp._fmt(timing.ratio_numpy)}x (numpy); paper 50x")
+            _say(
+                f"  controller time, {system}: "
+                + ", ".join(f"{r.label} {1e3 * r.median_s:.3g} ms" for r in timing.rows if r.median_s is not None)
+                + f"; ratio {rp._fmt(timing.ratio_torch)}x (torch), {rp._fmt(timing.ratio_numpy)}x (numpy); paper 50x"
+            )
         atomic_write_json(out / "controller_time.json", [t.to_json() for t in timings])
-        _write_csv(out / "controller_time.csv", rp.ControllerTiming.CSV_COLUMNS,
-                   [row for t in timings for row in t.csv_rows()])
+        _write_csv(
+            out / "controller_time.csv", rp.ControllerTiming.CSV_COLUMNS, [row for t in timings for row in t.csv_rows()]
+        )
         _write_figure(out / "controller_time.png", figures.controller_time_figure, timings, notes=notes)
-        models = " ".join(f"--model {e.path}" for s in systems for e in (primary.get((s, "nnrccm")),
-                                                                       primary.get((s, "rccm"))) if e)
-        figure_files.append(rp.FigureFile("controller execution time (side by side, one run)",
-                                          ["controller_time.png", "controller_time.json", "controller_time.csv"],
-                                          f"{invocation} (as: tubeplan benchmark controller {models} --repeats "
-                                          f"{timing_calls})", "Fig. 5: about 50x"))
+        models = " ".join(
+            f"--model {e.path}" for s in systems for e in (primary.get((s, "nnrccm")), primary.get((s, "rccm"))) if e
+        )
+        figure_files.append(
+            rp.FigureFile(
+                "controller execution time (side by side, one run)",
+                ["controller_time.png", "controller_time.json", "controller_time.csv"],
+                f"{invocation} (as: tubeplan benchmark controller {models} --repeats {timing_calls})",
+                "Fig. 5: about 50x",
+            )
+        )
         seconds["timing"] = time.perf_counter() - started
 
     # Violations and the budget-0 status (recorded: no computing)
@@ -380,15 +498,23 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
     if "violations" not in skip:
         atomic_write_json(out / "violations.json", [v.to_json() for v in violations])
         _write_csv(out / "violations.csv", rp.ViolationRecord.CSV_COLUMNS, [v.csv_row() for v in violations])
-        drawn = sorted((v for v in violations if primary.get((v.system, v.method)) and
-                        primary[(v.system, v.method)].name == v.model),
-                       key=lambda v: (systems.index(v.system), rp.METHODS.index(v.method)))
+        drawn = sorted(
+            (
+                v
+                for v in violations
+                if primary.get((v.system, v.method)) and primary[(v.system, v.method)].name == v.model
+            ),
+            key=lambda v: (systems.index(v.system), rp.METHODS.index(v.method)),
+        )
         _write_figure(out / "violations.png", figures.violation_figure, drawn, notes=notes)
-        figure_files.append(rp.FigureFile(
-            "violation fractions of C1..C4 (training history, test verification) and budget-0 status",
-            ["violations.png", "violations.json", "violations.csv"],
-            f"{invocation} (from each model's record, as: tubeplan verify MODEL --record)",
-            "Fig. 6 (bars, no published numbers)"))
+        figure_files.append(
+            rp.FigureFile(
+                "violation fractions of C1..C4 (training history, test verification) and budget-0 status",
+                ["violations.png", "violations.json", "violations.csv"],
+                f"{invocation} (from each model's record, as: tubeplan verify MODEL --record)",
+                "Fig. 6 (bars, no published numbers)",
+            )
+        )
 
     # Motion planning
     planning = None
@@ -397,8 +523,9 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
         scenario_path = PROJECT_ROOT / PLANNING_SCENARIO
         scenario = load_scenario(scenario_path)
         if planning_runs is not None:
-            scenario = scenario.model_copy(update={"closed_loop": scenario.closed_loop.model_copy(
-                update={"runs": planning_runs})})
+            scenario = scenario.model_copy(
+                update={"closed_loop": scenario.closed_loop.model_copy(update={"runs": planning_runs})}
+            )
         rows_p = []
         ccm = primary.get(("pvtol", "nnccm"))
         if ccm is not None:
@@ -413,12 +540,25 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
         if nn is not None:
             model = _load(nn, cache)
             if isinstance(model, str):
-                rows_p.append(rp.PlanningRow(label=nn.label, model=nn.name, tube_kind="-", position_tube=None,
-                                             status="failed", reason=model, certificate=nn.certificate))
+                rows_p.append(
+                    rp.PlanningRow(
+                        label=nn.label,
+                        model=nn.name,
+                        tube_kind="-",
+                        position_tube=None,
+                        status="failed",
+                        reason=model,
+                        certificate=nn.certificate,
+                    )
+                )
             else:
                 rows_p.append(rp.planning_row(scenario, PLANNING_SCENARIO, model, nn))
-        planning = rp.PlanningFigure(scenario_file=PLANNING_SCENARIO, scenario=scenario.model_dump(mode="json"),
-                                     sigma=float(scenario.sigma), rows=rows_p)
+        planning = rp.PlanningFigure(
+            scenario_file=PLANNING_SCENARIO,
+            scenario=scenario.model_dump(mode="json"),
+            sigma=float(scenario.sigma),
+            rows=rows_p,
+        )
         plan_files = []
         for prow in rows_p:
             if prow.plan is not None:
@@ -431,40 +571,75 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
             item["plan"] = f"plan_{item['model']}.json" if item["plan"] is not None else None
         atomic_write_json(out / "motion_planning.json", data)
         _write_figure(out / "motion_planning.png", figures.motion_planning_figure, planning, notes=notes)
-        figure_files.append(rp.FigureFile(
-            "motion planning: the published PVTOL scenario at sigma = 1", ["motion_planning.png",
-                                                                           "motion_planning.json", *plan_files],
-            f"{invocation} (as: tubeplan plan {PLANNING_SCENARIO} [--model models/pvtol_nnccm.safetensors])"
-            + (f"; {planning_runs} closed-loop runs per disturbance kind" if planning_runs is not None else ""),
-            "Fig. 7: NN-CCM's goal unsafe, NN-RCCM-P plans and flies"))
+        figure_files.append(
+            rp.FigureFile(
+                "motion planning: the published PVTOL scenario at sigma = 1",
+                ["motion_planning.png", "motion_planning.json", *plan_files],
+                f"{invocation} (as: tubeplan plan {PLANNING_SCENARIO} [--model models/pvtol_nnccm.safetensors])"
+                + (f"; {planning_runs} closed-loop runs per disturbance kind" if planning_runs is not None else ""),
+                "Fig. 7: NN-CCM's goal unsafe, NN-RCCM-P plans and flies",
+            )
+        )
         seconds["planning"] = time.perf_counter() - started
 
     claims = rp.unreproduced_claims(table, tubes, timings, violations, entries, planning=planning, records=records)
     atomic_write_json(out / "claims.json", [c.to_json() for c in claims])
-    estimate = rp.full_run_estimate({n: r for n, r in recipes.items() if r.system in systems}, shipped_records,
-                                    geodesic_rows=(len(slow_geodesic) if "table2" not in skip else
-                                                   sum(1 for e in shipped_entries if e.method == "rccm")),
-                                    geodesic_seconds_per_run=(sum(geodesic_per_run) / len(geodesic_per_run)
-                                                              if geodesic_per_run else None),
-                                    measured={name: float(t["seconds"]) for name, t in training.items()})
+    estimate = rp.full_run_estimate(
+        {n: r for n, r in recipes.items() if r.system in systems},
+        shipped_records,
+        geodesic_rows=(
+            len(slow_geodesic) if "table2" not in skip else sum(1 for e in shipped_entries if e.method == "rccm")
+        ),
+        geodesic_seconds_per_run=(sum(geodesic_per_run) / len(geodesic_per_run) if geodesic_per_run else None),
+        measured={name: float(t["seconds"]) for name, t in training.items()},
+    )
     atomic_write_json(out / "full_run_estimate.json", estimate.to_json())
-    figure_files += [rp.FigureFile("claims of the paper, measured", ["claims.json"], invocation,
-                                   "the paper's text and its public code"),
-                     rp.FigureFile("full-run time estimate", ["full_run_estimate.json"],
-                                   f"tubeplan reproduce --out {out} --estimate", "-")]
+    figure_files += [
+        rp.FigureFile(
+            "claims of the paper, measured", ["claims.json"], invocation, "the paper's text and its public code"
+        ),
+        rp.FigureFile(
+            "full-run time estimate", ["full_run_estimate.json"], f"tubeplan reproduce --out {out} --estimate", "-"
+        ),
+    ]
     if training:
         figure_files.append(rp.FigureFile("retraining (full run)", ["training.json", "logs/"], invocation, "-"))
     if args.quick:
-        notes.append(f"--quick: the shipped model files of {models_dir} (every model each file's record names a "
-                     f"system and method for); RCCM-P rows with {geodesic_runs} runs")
+        notes.append(
+            f"--quick: the shipped model files of {models_dir} (every model each file's record names a "
+            f"system and method for); RCCM-P rows with {geodesic_runs} runs"
+        )
     seconds["total"] = time.perf_counter() - began
     report = rp.ReproduceReport(
-        mode=mode, systems=systems, seed=args.seed, models_dir=str(models_dir), entries=entries, table2=table,
-        tubes=tubes, timing=timings, violations=violations, planning=planning, claims=claims, estimate=estimate,
-        figures=figure_files, seconds=seconds, notes=notes,
-        provenance=provenance({"mode": mode, "systems": systems, "runs": args.runs, "geodesic_runs": geodesic_runs,
-                               "sweep_samples": sweep_samples, "timing_calls": timing_calls,
-                               "planning_runs": planning_runs, "skip": sorted(skip)}, args.seed))
+        mode=mode,
+        systems=systems,
+        seed=args.seed,
+        models_dir=str(models_dir),
+        entries=entries,
+        table2=table,
+        tubes=tubes,
+        timing=timings,
+        violations=violations,
+        planning=planning,
+        claims=claims,
+        estimate=estimate,
+        figures=figure_files,
+        seconds=seconds,
+        notes=notes,
+        provenance=provenance(
+            {
+                "mode": mode,
+                "systems": systems,
+                "runs": args.runs,
+                "geodesic_runs": geodesic_runs,
+                "sweep_samples": sweep_samples,
+                "timing_calls": timing_calls,
+                "planning_runs": planning_runs,
+                "skip": sorted(skip),
+            },
+            args.seed,
+        ),
+    )
     atomic_write_json(out / "report.json", report.to_json())
     atomic_write_text(out / "REPORT.md", rp.render_report(report))
     not_reproduced = [c for c in claims if c.verdict == "not reproduced"]
@@ -477,29 +652,50 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
 def register(commands: argparse._SubParsersAction) -> None:
     parser = commands.add_parser("reproduce", help="regenerate the paper's evaluation (Table 2, figures, REPORT.md)")
     parser.add_argument("--out", required=True, help="folder to write REPORT.md, the figures, JSON and CSV into")
-    parser.add_argument("--quick", action="store_true",
-                        help="evaluate the shipped models in models/ (default: retrain every recipe into OUT/models)")
+    parser.add_argument(
+        "--quick",
+        action="store_true",
+        help="evaluate the shipped models in models/ (default: retrain every recipe into OUT/models)",
+    )
     parser.add_argument("--systems", nargs="+", help="only these systems (default: all)")
     parser.add_argument("--seed", type=int, default=0, help="seed of the tracking runs (the paper's protocol)")
     parser.add_argument("--runs", type=int, default=100, help="tracking runs per model (default 100, the paper's)")
-    parser.add_argument("--geodesic-runs", type=int,
-                        help="runs for RCCM-P's geodesic controller (default 5 with --quick, else --runs)")
-    parser.add_argument("--sweep-samples", type=int, help="fresh samples per model for the lambda sweep "
-                                                          "(default 5,000 with --quick, else 100,000)")
+    parser.add_argument(
+        "--geodesic-runs", type=int, help="runs for RCCM-P's geodesic controller (default 5 with --quick, else --runs)"
+    )
+    parser.add_argument(
+        "--sweep-samples",
+        type=int,
+        help="fresh samples per model for the lambda sweep (default 5,000 with --quick, else 100,000)",
+    )
     parser.add_argument("--timing-calls", type=int, help="controller calls per controller (default 600 / 2000)")
-    parser.add_argument("--planning-runs", type=int,
-                        help="closed-loop runs per disturbance kind of the planning figure (default 2 with --quick, "
-                             "else the scenario's)")
-    parser.add_argument("--recipes", nargs="+", metavar="NAME",
-                        help="full run: retrain only these recipes (names in recipes/, e.g. pvtol_rccm_p)")
+    parser.add_argument(
+        "--planning-runs",
+        type=int,
+        help="closed-loop runs per disturbance kind of the planning figure (default 2 with --quick, "
+        "else the scenario's)",
+    )
+    parser.add_argument(
+        "--recipes",
+        nargs="+",
+        metavar="NAME",
+        help="full run: retrain only these recipes (names in recipes/, e.g. pvtol_rccm_p)",
+    )
     parser.add_argument("--models-dir", help="evaluate the model files of this folder instead (no retraining)")
     parser.add_argument("--skip", nargs="+", choices=SECTIONS, help="leave these parts out")
     parser.add_argument("--estimate", action="store_true", help="print the full run's estimated time and exit")
     parser.add_argument("--geodesic-seconds-per-run", type=float, default=18.0, help=argparse.SUPPRESS)
-    parser.add_argument("--geodesic-budget", type=float, default=90.0,
-                        help="--quick: an RCCM-P Table 2 cell flies all --runs if its controller's measured cost "
-                             "projects to at most this many seconds, else --geodesic-runs (default 90)")
-    parser.add_argument("--extras-budget", type=float, default=300.0,
-                        help="--quick: seconds after which the models beyond Table 2's cells are not flown "
-                             "(default 300)")
+    parser.add_argument(
+        "--geodesic-budget",
+        type=float,
+        default=90.0,
+        help="--quick: an RCCM-P Table 2 cell flies all --runs if its controller's measured cost "
+        "projects to at most this many seconds, else --geodesic-runs (default 90)",
+    )
+    parser.add_argument(
+        "--extras-budget",
+        type=float,
+        default=300.0,
+        help="--quick: seconds after which the models beyond Table 2's cells are not flown (default 300)",
+    )
     parser.set_defaults(handler=cmd_reproduce)

@@ -38,8 +38,10 @@ def cmd_systems(args: argparse.Namespace) -> int:
         print(f"  U  = {_format_box(system.U)}")
         print(f"  X0 = {_format_box(system.X0)}")
         print(f"  Xe0= {_format_box(system.Xe0)}")
-        print(f"  equilibrium x = {np.round(system.equilibrium_state, 4).tolist()}, "
-              f"u = {None if u_eq is None else np.round(u_eq, 4).tolist()}")
+        print(
+            f"  equilibrium x = {np.round(system.equilibrium_state, 4).tolist()}, "
+            f"u = {None if u_eq is None else np.round(u_eq, 4).tolist()}"
+        )
         print(f"  outputs: {', '.join(system.outputs)}")
     return 0
 
@@ -83,20 +85,27 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         print(json.dumps(report, indent=2))
     else:
         summary = report["summary"]
-        print(f"{args.system}, controller {report['config']['controller']}, {args.runs} runs of {args.horizon:g} s, "
-              f"disturbance {args.disturbance} (sigma {args.sigma:g}), seed {args.seed}")
-        print(f"  total position tracking error: {summary['tracking_error_mean']:.4f} "
-              f"+- {summary['tracking_error_std']:.4f}")
-        print(f"  max position deviation: median {summary['max_position_deviation_median']:.4f}, "
-              f"worst {summary['max_position_deviation_max']:.4f}")
-        print(f"  runs inside the certified domain X: {summary['inside_domain_fraction']:.0%}, "
-              f"inputs inside U: {summary['inputs_inside_fraction']:.0%}")
+        print(
+            f"{args.system}, controller {report['config']['controller']}, {args.runs} runs of {args.horizon:g} s, "
+            f"disturbance {args.disturbance} (sigma {args.sigma:g}), seed {args.seed}"
+        )
+        print(
+            f"  total position tracking error: {summary['tracking_error_mean']:.4f} "
+            f"+- {summary['tracking_error_std']:.4f}"
+        )
+        print(
+            f"  max position deviation: median {summary['max_position_deviation_median']:.4f}, "
+            f"worst {summary['max_position_deviation_max']:.4f}"
+        )
+        print(
+            f"  runs inside the certified domain X: {summary['inside_domain_fraction']:.0%}, "
+            f"inputs inside U: {summary['inputs_inside_fraction']:.0%}"
+        )
         for name, radius in summary["tube_radii"].items():
             print(f"  {name} tube {radius:.4g}: {summary['tube_exits'][name]} of {args.runs} runs left it")
         if args.out:
             print(f"  wrote {args.out}")
     return 0
-
 
 
 def register(commands: argparse._SubParsersAction) -> None:
@@ -105,9 +114,7 @@ def register(commands: argparse._SubParsersAction) -> None:
     systems.add_argument("--json", action="store_true", help="print JSON")
     systems.set_defaults(handler=cmd_systems)
 
-    fit = commands.add_parser(
-        "fit-ground-effect", help="refit the Neural Lander's ground-effect network from a seed"
-    )
+    fit = commands.add_parser("fit-ground-effect", help="refit the Neural Lander's ground-effect network from a seed")
     fit.add_argument("--seed", type=int, default=0)
     fit.add_argument("--steps", type=int, default=3000)
     fit.add_argument("--samples", type=int, default=20000)

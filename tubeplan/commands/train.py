@@ -89,9 +89,13 @@ def cmd_train(args: argparse.Namespace) -> int:
     if not args.system or not args.out:
         raise CommandError("train needs SYSTEM and --out (or --recipe FILE)")
     config = _read_train_config(args)
-    settings = VerificationSettings(samples=args.verify_samples, falsifier=falsifier_settings(args),
-                                    budget=args.budget, continuum=not getattr(args, "no_continuum", False),
-                                    max_depth=getattr(args, "max_depth", 6))
+    settings = VerificationSettings(
+        samples=args.verify_samples,
+        falsifier=falsifier_settings(args),
+        budget=args.budget,
+        continuum=not getattr(args, "no_continuum", False),
+        max_depth=getattr(args, "max_depth", 6),
+    )
     out = Path(args.out)
     _train_stage(config, settings, out, out.with_suffix(".ckpt"), args.resume)
     return 0
@@ -110,8 +114,13 @@ def _train_stage(config, settings, out: Path, checkpoint: Path, resume: bool):
 
     record_provenance = provenance(config.model_dump(), config.seed)
     if config.method == "rccm":
-        model = fit(config, verification=settings, log=lambda line: print(line, flush=True),
-                    provenance=record_provenance, system=load_system(config.system))
+        model = fit(
+            config,
+            verification=settings,
+            log=lambda line: print(line, flush=True),
+            provenance=record_provenance,
+            system=load_system(config.system),
+        )
     elif config.method == "nnrccm_gain":  # the gain form: its teacher or its starting model, no checkpoints
         from tubeplan.certify.model_file import GainFormModel, load_model
 
@@ -119,8 +128,15 @@ def _train_stage(config, settings, out: Path, checkpoint: Path, resume: bool):
         teacher = load_model(config.teacher) if config.teacher and not config.init_from else None
         if init is not None and not isinstance(init, GainFormModel):
             raise CommandError(f"{config.init_from}: not a gain-form model (method nnrccm_gain)")
-        model = fit(config, verification=settings, log=lambda line: print(line, flush=True),
-                    provenance=record_provenance, system=load_system(config.system), init=init, teacher=teacher)
+        model = fit(
+            config,
+            verification=settings,
+            log=lambda line: print(line, flush=True),
+            provenance=record_provenance,
+            system=load_system(config.system),
+            init=init,
+            teacher=teacher,
+        )
     else:
         state = None
         if resume and checkpoint.exists():
@@ -141,8 +157,15 @@ def _train_stage(config, settings, out: Path, checkpoint: Path, resume: bool):
             if current.epoch == config.epochs:
                 bar.close()
 
-        model = fit(config, verification=settings, state=state, on_epoch=on_epoch, log=print,
-                    provenance=record_provenance, **inputs)
+        model = fit(
+            config,
+            verification=settings,
+            state=state,
+            on_epoch=on_epoch,
+            log=print,
+            provenance=record_provenance,
+            **inputs,
+        )
         bar.close()
     save_model(out, model)
     print(f"wrote {out}")
@@ -174,8 +197,11 @@ def _run_recipe(args: argparse.Namespace) -> int:
         raise CommandError(str(error)) from None
     if args.system and args.system != recipe.system:
         raise CommandError(f"{path}: a recipe for {recipe.system!r}, not {args.system!r}")
-    final = Path(args.out) if args.out else (Path(recipe.model) if Path(recipe.model).is_absolute()
-                                             else PROJECT_ROOT / recipe.model)
+    final = (
+        Path(args.out)
+        if args.out
+        else (Path(recipe.model) if Path(recipe.model).is_absolute() else PROJECT_ROOT / recipe.model)
+    )
     work = Path(args.stages_dir) if args.stages_dir else Path("runs") / "recipes" / path.stem
     stage_paths = [work / f"{k + 1}-{s.name}.safetensors" for k, s in enumerate(recipe.stages[:-1])] + [final]
     for stage in recipe.stages:
@@ -201,27 +227,35 @@ def _run_recipe(args: argparse.Namespace) -> int:
                 print(f"{label}: reusing {out}")
                 continue
         verification = stage_verification(recipe, index)
-        falsifier = (FalsifierSettings.scaled(verification.falsifier_starts, iters=verification.falsifier_iters)
-                     if verification.falsifier_starts else None)
-        settings = VerificationSettings(samples=verification.samples, falsifier=falsifier,
-                                        budget=verification.budget)
-        print(f"{label}: training into {out} (verified on {verification.samples:,} samples"
-              f"{', falsifier ' + format(verification.falsifier_starts, ',') + ' starts' if falsifier else ''})",
-              flush=True)
+        falsifier = (
+            FalsifierSettings.scaled(verification.falsifier_starts, iters=verification.falsifier_iters)
+            if verification.falsifier_starts
+            else None
+        )
+        settings = VerificationSettings(samples=verification.samples, falsifier=falsifier, budget=verification.budget)
+        print(
+            f"{label}: training into {out} (verified on {verification.samples:,} samples"
+            f"{', falsifier ' + format(verification.falsifier_starts, ',') + ' starts' if falsifier else ''})",
+            flush=True,
+        )
         _train_stage(config, settings, out, work / f"{index + 1}-{stage.name}.ckpt", args.resume)
         print(f"{label}: done at {time.perf_counter() - began:.0f} s", flush=True)
     return 0
 
 
-
 def register(commands: argparse._SubParsersAction) -> None:
-    train = commands.add_parser("train", help="train an NN-RCCM controller and metric (or search an RCCM-P "
-                                                 "metric by SDP), then verify it")
+    train = commands.add_parser(
+        "train", help="train an NN-RCCM controller and metric (or search an RCCM-P metric by SDP), then verify it"
+    )
     train.add_argument("system", nargs="?", help="the system (not needed with --recipe)")
     train.add_argument("--recipe", help="a recipe file: every stage of one model in order (see tubeplan.recipes)")
     train.add_argument("--stages-dir", help="--recipe: where intermediate stages go (default runs/recipes/NAME)")
-    train.add_argument("--method", choices=["nnrccm", "nnccm", "rccm"], default=None,
-                       help="nnrccm (default), the NN-CCM baseline, or the SDP-searched RCCM-P baseline")
+    train.add_argument(
+        "--method",
+        choices=["nnrccm", "nnccm", "rccm"],
+        default=None,
+        help="nnrccm (default), the NN-CCM baseline, or the SDP-searched RCCM-P baseline",
+    )
     train.add_argument("--output", help="training output z, e.g. position or position,input")
     train.add_argument("--objective", choices=["eigen", "tail", "paper", "distill"], default=None)
     train.add_argument("--config", help="YAML file of training settings (TrainConfig fields)")
@@ -232,14 +266,20 @@ def register(commands: argparse._SubParsersAction) -> None:
     train.add_argument("--grid", type=int, help="rccm: grid points per metric state")
     train.add_argument("--lambdas", type=float, nargs="+", help="rccm: contraction rates of the line search")
     train.add_argument("--verify-samples", type=int, default=1_000_000)
-    train.add_argument("--budget", type=float, default=None,
-                       help="violation budget of the recorded tubes (default 0.01; 0 for rccm, whose grid "
-                            "certificate must hold at every fresh sample)")
+    train.add_argument(
+        "--budget",
+        type=float,
+        default=None,
+        help="violation budget of the recorded tubes (default 0.01; 0 for rccm, whose grid "
+        "certificate must hold at every fresh sample)",
+    )
     add_falsifier_options(train)
-    train.add_argument("--no-continuum", action="store_true",
-                       help="rccm: skip the cell certificate over the continuum")
+    train.add_argument("--no-continuum", action="store_true", help="rccm: skip the cell certificate over the continuum")
     train.add_argument("--max-depth", type=int, default=6, help="rccm: subdivisions of a cell (default 6)")
-    train.add_argument("--resume", action="store_true", help="continue from OUT's checkpoint (--recipe: and reuse "
-                                                             "the stages already written with the same config)")
+    train.add_argument(
+        "--resume",
+        action="store_true",
+        help="continue from OUT's checkpoint (--recipe: and reuse the stages already written with the same config)",
+    )
     train.add_argument("--out", help="the model file to write (--recipe: default the recipe's model)")
     train.set_defaults(handler=cmd_train)

@@ -31,41 +31,58 @@ def print_report(report: VerificationReport | dict, budget: float) -> None:
     if ccm is not None and ccm.tubes:
         own = ccm.tubes.get(float(budget)) or next(iter(ccm.tubes.values()))
         with_w_ub = "-" if ccm.tube_with_w_ub is None else f"{ccm.tube_with_w_ub:.4g}"
-        print(f"NN-CCM certificate: CCM condition violated at {ccm.ccm_violation_fraction:.2%}; tube for all "
-              f"states sqrt(w_bar / w_lb) eps / lambda = {own.tube_all_states:.4g} (w_bar {own.w_bar:.4g}), "
-              f"with w_ub: {with_w_ub}")
+        print(
+            f"NN-CCM certificate: CCM condition violated at {ccm.ccm_violation_fraction:.2%}; tube for all "
+            f"states sqrt(w_bar / w_lb) eps / lambda = {own.tube_all_states:.4g} (w_bar {own.w_bar:.4g}), "
+            f"with w_ub: {with_w_ub}"
+        )
     falsifier = report.falsifier
-    print(f"verification on {report.samples:,} fresh samples ({report.boundary_fraction:.0%} of them on "
-          f"faces and corners of the domain; seed {report.seed}, float64), lambda {report.lam:g}, "
-          f"sigma {sigma:g}: {report.seconds.get('sampling', float('nan')):.0f} s")
+    print(
+        f"verification on {report.samples:,} fresh samples ({report.boundary_fraction:.0%} of them on "
+        f"faces and corners of the domain; seed {report.seed}, float64), lambda {report.lam:g}, "
+        f"sigma {sigma:g}: {report.seconds.get('sampling', float('nan')):.0f} s"
+    )
     if falsifier is not None:
         settings = falsifier.settings
-        print(f"  falsifier: projected {settings['method']} ascent, {settings['iters']} steps, "
-              f"{settings['starts']:,} starts on lambda_max(Q), {settings['mu_starts']:,} on mu, "
-              f"{settings['output_starts']:,} per output ({falsifier.points:,} end points): "
-              f"{falsifier.seconds:.0f} s")
+        print(
+            f"  falsifier: projected {settings['method']} ascent, {settings['iters']} steps, "
+            f"{settings['starts']:,} starts on lambda_max(Q), {settings['mu_starts']:,} on mu, "
+            f"{settings['output_starts']:,} per output ({falsifier.points:,} end points): "
+            f"{falsifier.seconds:.0f} s"
+        )
     else:
         print("  falsifier: not run (random samples only: a budget-0 row then is a sampling statement)")
     budget0 = report.budget0
     if budget0 is not None and not budget0.certified:
         point = budget0.worst_q_point or {}
-        print(f"  BUDGET 0: NO TUBE. Q is not negative definite at {budget0.q_failures_random:,} random samples"
-              f" and {budget0.q_failures_falsifier:,} falsifier points; worst lambda_max(Q) = "
-              f"{budget0.worst_q_eigenvalue:+.4g} at x = {_vector(point.get('x', []))}, "
-              f"x* = {_vector(point.get('x_ref', []))}, u* = {_vector(point.get('u_ref', []))}, "
-              f"w = {_vector(point.get('w', []))}")
+        print(
+            f"  BUDGET 0: NO TUBE. Q is not negative definite at {budget0.q_failures_random:,} random samples"
+            f" and {budget0.q_failures_falsifier:,} falsifier points; worst lambda_max(Q) = "
+            f"{budget0.worst_q_eigenvalue:+.4g} at x = {_vector(point.get('x', []))}, "
+            f"x* = {_vector(point.get('x_ref', []))}, u* = {_vector(point.get('u_ref', []))}, "
+            f"w = {_vector(point.get('w', []))}"
+        )
     elif budget0 is not None:
-        print(f"  budget 0: C1 and C2 hold at every one of {budget0.points:,} points (samples and falsifier "
-              f"end points); worst lambda_max(Q) {budget0.worst_q_eigenvalue:+.4g}")
+        print(
+            f"  budget 0: C1 and C2 hold at every one of {budget0.points:,} points (samples and falsifier "
+            f"end points); worst lambda_max(Q) {budget0.worst_q_eigenvalue:+.4g}"
+        )
     boundary = report.q_not_negative_fraction_boundary
     checked = report.c3_c4_samples if report.c3_c4_samples is not None else report.samples
-    print(f"  Q not negative definite at {report.q_not_negative_fraction or 0.0:.3%} of the uniform samples"
-          + (f" and {boundary:.3%} of those on faces and corners; " if boundary is not None else "; ")
-          + (f"C3 violated at {report.c3_violation_fraction:.2%} and max |C4| {report.c4_max_abs:.3g} "
-             f"(on {checked:,})" if report.c3_violation_fraction is not None else "C3 and C4 not checked"))
+    print(
+        f"  Q not negative definite at {report.q_not_negative_fraction or 0.0:.3%} of the uniform samples"
+        + (f" and {boundary:.3%} of those on faces and corners; " if boundary is not None else "; ")
+        + (
+            f"C3 violated at {report.c3_violation_fraction:.2%} and max |C4| {report.c4_max_abs:.3g} (on {checked:,})"
+            if report.c3_violation_fraction is not None
+            else "C3 and C4 not checked"
+        )
+    )
     if report.gain == "explicit":
-        print("  (explicit gain K = Y W^-1: the certificate is C1 and C2; C3 and C4, the conditions under which "
-              "a learned controller can realise such a gain, are reported for comparison only)")
+        print(
+            "  (explicit gain K = Y W^-1: the certificate is C1 and C2; C3 and C4, the conditions under which "
+            "a learned controller can realise such a gain, are reported for comparison only)"
+        )
     budgets = sorted(set(report.budgets) | {float(budget)})
     header = "".join(f" {('budget 0' if b == 0 else f'{b:.1%} statistical'):>26}" for b in budgets)
     print(f"  {'output':<10}{header}")
@@ -79,38 +96,49 @@ def print_report(report: VerificationReport | dict, budget: float) -> None:
             elif not tube.certified:
                 cells.append(f" {'none':>26}")
             else:
-                cells.append(f" {tube.alpha * sigma:>9.4g} ({tube.c1_violation or 0.0:.2%} / "
-                             f"{tube.c2_violation or 0.0:.2%})".rjust(27))
+                cells.append(
+                    f" {tube.alpha * sigma:>9.4g} ({tube.c1_violation or 0.0:.2%} / "
+                    f"{tube.c2_violation or 0.0:.2%})".rjust(27)
+                )
         print(f"  {name:<10}" + "".join(cells))
     consistency = report.consistent_sigma
     if consistency is not None:
         kind = "budget 0" if consistency.budget == 0 else f"the {consistency.budget or 0.0:.1%} statistical tubes"
         envelope = ", ".join(f"{k} {v:.3g}" for k, v in consistency.envelope_at_sigma.items())
-        print(f"  consistent sigma (with {kind}): sigma_c = {consistency.sigma_c:.3g}, bound by "
-              f"{consistency.binding}; the nominal's room inside X at sigma {sigma:g}: {envelope} "
-              "(negative: none)")
+        print(
+            f"  consistent sigma (with {kind}): sigma_c = {consistency.sigma_c:.3g}, bound by "
+            f"{consistency.binding}; the nominal's room inside X at sigma {sigma:g}: {envelope} "
+            "(negative: none)"
+        )
     grid = report.lipschitz_grid
     if grid is not None:
-        print(f"  Proposition 1 (Lipschitz grid, constants estimated on {grid.samples} samples): "
-              f"L_C1 ~ {grid.lipschitz_c1:.3g}, worst margin {grid.worst_margin:.3g}: {grid.verdict}")
+        print(
+            f"  Proposition 1 (Lipschitz grid, constants estimated on {grid.samples} samples): "
+            f"L_C1 ~ {grid.lipschitz_c1:.3g}, worst margin {grid.worst_margin:.3g}: {grid.verdict}"
+        )
 
 
 def print_continuum(continuum) -> None:
     c1 = continuum.c1
     verdict = "CERTIFIED over the continuum" if continuum.certified else "NOT certified over the continuum"
-    print(f"  RCCM-P cell certificate ({', '.join(continuum.coordinates.get('grid', []))} in cells, the vertices of "
-          f"{', '.join(continuum.coordinates.get('vertex', []))}): {verdict}; mu {continuum.mu:.4g}, largest bound of "
-          f"lambda_max(C1d) {continuum.c1_bound:+.3g}, lambda_min(W) >= {continuum.w_bound:.3g}; "
-          f"{c1.evaluated:,} cell bounds, {c1.uncertified} cells left ({c1.violated} with a violated centre): "
-          f"{continuum.seconds:.0f} s")
+    print(
+        f"  RCCM-P cell certificate ({', '.join(continuum.coordinates.get('grid', []))} in cells, the vertices of "
+        f"{', '.join(continuum.coordinates.get('vertex', []))}): {verdict}; mu {continuum.mu:.4g}, largest bound of "
+        f"lambda_max(C1d) {continuum.c1_bound:+.3g}, lambda_min(W) >= {continuum.w_bound:.3g}; "
+        f"{c1.evaluated:,} cell bounds, {c1.uncertified} cells left ({c1.violated} with a violated centre): "
+        f"{continuum.seconds:.0f} s"
+    )
     for depth in c1.by_depth:
         widths = " x ".join(f"{2 * h:.3g}" for h in depth.get("half_width", []))
-        print(f"    depth {depth.get('depth')}: cells {widths}: {depth.get('certified', 0):,} of "
-              f"{depth.get('evaluated', 0):,} (cell, vertex) bounds certified")
+        print(
+            f"    depth {depth.get('depth')}: cells {widths}: {depth.get('certified', 0):,} of "
+            f"{depth.get('evaluated', 0):,} (cell, vertex) bounds certified"
+        )
     for name, tube in continuum.tubes.items():
         state = "certified" if continuum.certified and tube.certified else "not certified"
-        print(f"    {name:<10} tube {tube.radius:.4g} ({state}; sampled b {tube.b_sampled:.4g}, "
-              f"certified b {tube.b:.4g})")
+        print(
+            f"    {name:<10} tube {tube.radius:.4g} ({state}; sampled b {tube.b_sampled:.4g}, certified b {tube.b:.4g})"
+        )
 
 
 def _continuum_certificate(model, report: dict, args: argparse.Namespace):
@@ -142,8 +170,9 @@ def cmd_verify(args: argparse.Namespace) -> int:
         model.system.output(name)  # unknown names fail before any work
     if args.record and outputs is not None:
         raise CommandError("--record verifies every output; drop --outputs")
-    report = verify(model, samples=samples, seed=args.seed, budgets=budgets, outputs=outputs,
-                    falsifier=falsifier_settings(args))
+    report = verify(
+        model, samples=samples, seed=args.seed, budgets=budgets, outputs=outputs, falsifier=falsifier_settings(args)
+    )
     continuum = _continuum_certificate(model, report, args)
     from tubeplan.fitting import continuum_consistency
 
@@ -178,8 +207,15 @@ def cmd_refine(args: argparse.Namespace) -> int:
     for name in outputs:
         model.system.output(name)  # unknown names fail before any work
     budget = float(model.record.get("tube_budget", 0.01)) if args.budget is None else args.budget
-    report = verify(model, samples=args.samples, seed=args.seed, outputs=outputs,
-                    budgets=(0.0, budget), lambdas=tuple(args.lambdas or ()), falsifier=falsifier_settings(args))
+    report = verify(
+        model,
+        samples=args.samples,
+        seed=args.seed,
+        outputs=outputs,
+        budgets=(0.0, budget),
+        lambdas=tuple(args.lambdas or ()),
+        falsifier=falsifier_settings(args),
+    )
     tubes = dict(model.record.get("tubes", {}))
     tubes.update({name: report["tubes"][name][str(budget)] for name in outputs})
     model.record["tubes"] = tubes
@@ -213,8 +249,10 @@ def cmd_export(args: argparse.Namespace) -> int:
     # float32 rounding gives about 1e-6 of |u| (docs in tubeplan.certify.onnx_export); 1000x that is a broken graph
     limit = 1e-3 * max(1.0, parity["max_abs_u"])
     if not parity["max_abs_difference"] <= limit:
-        raise CommandError(f"{args.model}: the ONNX graph differs from the numpy controller by "
-                           f"{parity['max_abs_difference']:.3g} (more than {limit:.3g}); {out} not written")
+        raise CommandError(
+            f"{args.model}: the ONNX graph differs from the numpy controller by "
+            f"{parity['max_abs_difference']:.3g} (more than {limit:.3g}); {out} not written"
+        )
     try:
         atomic_write_bytes(out, data)
     except OSError as error:
@@ -222,11 +260,15 @@ def cmd_export(args: argparse.Namespace) -> int:
         reason = f"{blocker} is a file, not a folder" if blocker else error.strerror or str(error)
         raise CommandError(f"{out}: cannot write the ONNX file ({reason})") from None
     n, m = model.system.n, model.system.m
-    print(f"wrote {out} ({len(data):,} bytes): ONNX opset {OPSET}, float32, x (N, {n}), x_ref (N, {n}), "
-          f"u_ref (N, {m}) -> u (N, {m}), {model.system.name} controller of {args.model}")
-    print(f"  parity with the numpy controller (float64) at {parity['count']:,} random states of the domain "
-          f"(seed {parity['seed']}): max abs difference {parity['max_abs_difference']:.3g} (max |u| "
-          f"{parity['max_abs_u']:.3g})")
+    print(
+        f"wrote {out} ({len(data):,} bytes): ONNX opset {OPSET}, float32, x (N, {n}), x_ref (N, {n}), "
+        f"u_ref (N, {m}) -> u (N, {m}), {model.system.name} controller of {args.model}"
+    )
+    print(
+        f"  parity with the numpy controller (float64) at {parity['count']:,} random states of the domain "
+        f"(seed {parity['seed']}): max abs difference {parity['max_abs_difference']:.3g} (max |u| "
+        f"{parity['max_abs_u']:.3g})"
+    )
     return 0
 
 
@@ -242,8 +284,10 @@ def cmd_attack(args: argparse.Namespace) -> int:
         path = Path(args.nominal)
         plan = read_data_file(path, "plan", CommandError)
         if not isinstance(plan, dict) or not isinstance(plan.get("nominal"), dict):
-            raise CommandError(f"{path}: field 'nominal': not a solved plan file (expected hover, sines or a plan.json "
-                               "with a nominal trajectory)")
+            raise CommandError(
+                f"{path}: field 'nominal': not a solved plan file (expected hover, sines or a plan.json "
+                "with a nominal trajectory)"
+            )
         nominal = plan["nominal"]
     for name, value in (("--restarts", args.restarts), ("--iters", args.iters)):
         if value is not None and value < 1:
@@ -251,8 +295,16 @@ def cmd_attack(args: argparse.Namespace) -> int:
     outputs = [part.strip() for part in args.outputs.split(",") if part.strip()]
     for name in outputs:
         model.system.output(name)
-    result = attack(model, nominal=nominal, outputs=outputs, horizon=args.horizon, dt=args.dt,
-                    restarts=args.restarts, iters=args.iters, seed=args.seed)
+    result = attack(
+        model,
+        nominal=nominal,
+        outputs=outputs,
+        horizon=args.horizon,
+        dt=args.dt,
+        restarts=args.restarts,
+        iters=args.iters,
+        seed=args.seed,
+    )
     data = result.as_dict()
     if args.out:
         atomic_write_json(args.out, data)
@@ -261,13 +313,18 @@ def cmd_attack(args: argparse.Namespace) -> int:
         print(json.dumps(data, indent=2))
     else:
         settings = result.settings
-        how = (f"{settings.restarts} restarts x {settings.iters} steps of gradient ascent through RK4, rounded to "
-               "bang-bang" if settings.method == "gradient" else
-               f"derivative-free search of bang-bang sequences, {settings.budget} runs")
-        print(f"attack on {args.model} ({result.system}, sigma {settings.sigma:g}): nominal {settings.nominal} "
-              f"({settings.nominals}), {settings.horizon:g} s at dt {settings.dt:g}, w piecewise constant on "
-              f"{settings.segment:g} s; {how}, plus constant and sinusoidal pushes; "
-              f"{result.counts.get('simulated_runs', 0)} runs re-simulated in numpy: {result.seconds['total']:.0f} s")
+        how = (
+            f"{settings.restarts} restarts x {settings.iters} steps of gradient ascent through RK4, rounded to "
+            "bang-bang"
+            if settings.method == "gradient"
+            else f"derivative-free search of bang-bang sequences, {settings.budget} runs"
+        )
+        print(
+            f"attack on {args.model} ({result.system}, sigma {settings.sigma:g}): nominal {settings.nominal} "
+            f"({settings.nominals}), {settings.horizon:g} s at dt {settings.dt:g}, w piecewise constant on "
+            f"{settings.segment:g} s; {how}, plus constant and sinusoidal pushes; "
+            f"{result.counts.get('simulated_runs', 0)} runs re-simulated in numpy: {result.seconds['total']:.0f} s"
+        )
         print(f"  {'output':<10} {'worst found':>12} {'by':>10} {'at t':>6} {'tube':>9} {'tube/worst':>11}")
         for name, worst in result.worst.items():
             tube = "none" if worst.tube_radius is None else f"{worst.tube_radius:.4g}"
@@ -276,32 +333,47 @@ def cmd_attack(args: argparse.Namespace) -> int:
         if args.out:
             print(f"  wrote {args.out}")
     for worst in exceeded:
-        print(f"tubeplan: TUBE EXCEEDED: {worst.output} deviation {worst.deviation:.4g} > tube {worst.tube_radius:.4g} "
-              f"({worst.kind}, {worst.detail})", file=sys.stderr)
+        print(
+            f"tubeplan: TUBE EXCEEDED: {worst.output} deviation {worst.deviation:.4g} > tube {worst.tube_radius:.4g} "
+            f"({worst.kind}, {worst.detail})",
+            file=sys.stderr,
+        )
     return 1 if exceeded else 0
 
 
-
 def register(commands: argparse._SubParsersAction) -> None:
-    verify = commands.add_parser("verify", help="check a model's conditions at budget 0: 10^6 fresh samples "
-                                                "and a gradient falsifier (statistical budget rows beside it)")
+    verify = commands.add_parser(
+        "verify",
+        help="check a model's conditions at budget 0: 10^6 fresh samples "
+        "and a gradient falsifier (statistical budget rows beside it)",
+    )
     verify.add_argument("model")
     verify.add_argument("--samples", type=int, default=None, help="fresh samples (default 1,000,000; --quick 100,000)")
     verify.add_argument("--seed", type=int, default=2024)
-    verify.add_argument("--budget", type=float, default=None,
-                        help="the statistical budget recorded with --record (default: the model's, 0.01 or 0 "
-                             "for rccm); budget 0, 0.1% and 1% are always printed")
+    verify.add_argument(
+        "--budget",
+        type=float,
+        default=None,
+        help="the statistical budget recorded with --record (default: the model's, 0.01 or 0 "
+        "for rccm); budget 0, 0.1% and 1% are always printed",
+    )
     verify.add_argument("--outputs", help="comma-separated outputs (default: position, input, each state)")
-    verify.add_argument("--quick", action="store_true",
-                        help="a fast look: 100,000 samples and 512 falsifier starts of 25 steps")
+    verify.add_argument(
+        "--quick", action="store_true", help="a fast look: 100,000 samples and 512 falsifier starts of 25 steps"
+    )
     add_falsifier_options(verify)
-    verify.add_argument("--no-continuum", action="store_true",
-                        help="RCCM-P: skip the cell certificate over the continuum")
+    verify.add_argument(
+        "--no-continuum", action="store_true", help="RCCM-P: skip the cell certificate over the continuum"
+    )
     verify.add_argument("--max-depth", type=int, default=6, help="RCCM-P: subdivisions of a cell (default 6)")
-    verify.add_argument("--record", action="store_true",
-                        help="write this verification, its tubes and the tensor digest into the model file")
-    verify.add_argument("--trust-unverified", action="store_true",
-                        help="load a file whose tensors do not match its recorded digest")
+    verify.add_argument(
+        "--record",
+        action="store_true",
+        help="write this verification, its tubes and the tensor digest into the model file",
+    )
+    verify.add_argument(
+        "--trust-unverified", action="store_true", help="load a file whose tensors do not match its recorded digest"
+    )
     verify.add_argument("--json", action="store_true")
     verify.set_defaults(handler=cmd_verify)
 
@@ -315,17 +387,22 @@ def register(commands: argparse._SubParsersAction) -> None:
     refine.add_argument("--lam", type=float, help="certify at this contraction rate instead of the model's")
     refine.add_argument("--out", help="write the refined model here instead of in place")
     add_falsifier_options(refine)
-    refine.add_argument("--trust-unverified", action="store_true",
-                        help="load a file whose tensors do not match its recorded digest")
+    refine.add_argument(
+        "--trust-unverified", action="store_true", help="load a file whose tensors do not match its recorded digest"
+    )
     refine.set_defaults(handler=cmd_refine)
 
-    export = commands.add_parser("export", help="write a learned model's tracking controller as an ONNX graph "
-                                                "(float32), checked against the numpy controller")
+    export = commands.add_parser(
+        "export",
+        help="write a learned model's tracking controller as an ONNX graph "
+        "(float32), checked against the numpy controller",
+    )
     export.add_argument("model")
     export.add_argument("--onnx", required=True, metavar="OUT.onnx", help="the ONNX file to write")
     export.add_argument("--seed", type=int, default=0, help="seed of the 10^4 parity states (default 0)")
-    export.add_argument("--trust-unverified", action="store_true",
-                        help="load a file whose tensors do not match its recorded digest")
+    export.add_argument(
+        "--trust-unverified", action="store_true", help="load a file whose tensors do not match its recorded digest"
+    )
     export.set_defaults(handler=cmd_export)
 
     attack_cmd = commands.add_parser("attack", help="the worst-case disturbance in closed loop against the tubes")
@@ -339,6 +416,7 @@ def register(commands: argparse._SubParsersAction) -> None:
     attack_cmd.add_argument("--seed", type=int, default=0)
     attack_cmd.add_argument("--json", action="store_true")
     attack_cmd.add_argument("--out", help="write the result (JSON) here")
-    attack_cmd.add_argument("--trust-unverified", action="store_true",
-                            help="load a file whose tensors do not match its recorded digest")
+    attack_cmd.add_argument(
+        "--trust-unverified", action="store_true", help="load a file whose tensors do not match its recorded digest"
+    )
     attack_cmd.set_defaults(handler=cmd_attack)

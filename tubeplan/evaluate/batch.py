@@ -36,10 +36,33 @@ from tubeplan.files import atomic_write_json, atomic_write_text
 from tubeplan.records import BatchResult
 
 COLUMNS = [
-    "scenario", "scenario_file", "model", "model_file", "status", "reason", "kind", "difficulty", "expect",
-    "seed_s", "solve_s", "check_s", "planning_s", "final_time", "cost", "min_clearance", "position_tube",
-    "input_tube", "max_position_deviation", "max_input_deviation", "tube_exits", "collisions", "domain_exits",
-    "closed_loop_runs", "proof", "knots", "solves",
+    "scenario",
+    "scenario_file",
+    "model",
+    "model_file",
+    "status",
+    "reason",
+    "kind",
+    "difficulty",
+    "expect",
+    "seed_s",
+    "solve_s",
+    "check_s",
+    "planning_s",
+    "final_time",
+    "cost",
+    "min_clearance",
+    "position_tube",
+    "input_tube",
+    "max_position_deviation",
+    "max_input_deviation",
+    "tube_exits",
+    "collisions",
+    "domain_exits",
+    "closed_loop_runs",
+    "proof",
+    "knots",
+    "solves",
 ]
 
 
@@ -85,8 +108,14 @@ def _empty_row(scenario: Path, model: Path) -> dict[str, Any]:
     return row
 
 
-def run_pair(scenario_file: str, model_file: str, closed_loop_runs: int | None, time_limit: float,
-             plans_dir: str | None = None, trust_unverified: bool = False) -> dict[str, Any]:
+def run_pair(
+    scenario_file: str,
+    model_file: str,
+    closed_loop_runs: int | None,
+    time_limit: float,
+    plans_dir: str | None = None,
+    trust_unverified: bool = False,
+) -> dict[str, Any]:
     """Plan one pair and summarise it as a row; never raises.  With ``plans_dir`` the full plan
     record is kept there as <scenario>__<model>.json.  A model whose tube claim its networks
     do not back gives the row status ``claim_not_backed``."""
@@ -114,7 +143,8 @@ def run_pair(scenario_file: str, model_file: str, closed_loop_runs: int | None, 
             row["kind"], row["difficulty"] = scenario.generator.kind, scenario.generator.difficulty
         if closed_loop_runs is not None:
             scenario = scenario.model_copy(
-                update={"closed_loop": scenario.closed_loop.model_copy(update={"runs": closed_loop_runs})})
+                update={"closed_loop": scenario.closed_loop.model_copy(update={"runs": closed_loop_runs})}
+            )
         model = _cached_model(str(model_path), trust_unverified)
         record = run_plan(scenario, model, model_path, str(scenario_path))
     except _Timeout:
@@ -137,11 +167,18 @@ def run_pair(scenario_file: str, model_file: str, closed_loop_runs: int | None, 
         atomic_write_json(Path(plans_dir) / f"{row['scenario']}__{row['model']}.json", record.to_data())
     timings = record.timings
     row.update(
-        status=record.status.value, reason=record.reason, seed_s=timings.get("seed"), solve_s=timings.get("solve"),
-        check_s=timings.get("check"), planning_s=timings.get("planning_total"),
-        min_clearance=record.min_clearance, position_tube=record.tubes.position,
-        input_tube=record.tubes.input, proof=record.proof,
-        knots=record.horizon.get("knots"), solves=len(record.attempts),
+        status=record.status.value,
+        reason=record.reason,
+        seed_s=timings.get("seed"),
+        solve_s=timings.get("solve"),
+        check_s=timings.get("check"),
+        planning_s=timings.get("planning_total"),
+        min_clearance=record.min_clearance,
+        position_tube=record.tubes.position,
+        input_tube=record.tubes.input,
+        proof=record.proof,
+        knots=record.horizon.get("knots"),
+        solves=len(record.attempts),
     )
     if record.nominal is not None:
         row.update(final_time=record.nominal.final_time, cost=record.nominal.cost)
@@ -152,7 +189,8 @@ def run_pair(scenario_file: str, model_file: str, closed_loop_runs: int | None, 
             max_position_deviation=max(k.max_position_deviation for k in kinds),
             max_input_deviation=max(k.max_input_deviation for k in kinds),
             tube_exits=sum(max(k.position_tube_exits, k.input_tube_exits) for k in kinds),
-            collisions=loop.collisions, domain_exits=loop.domain_exits,
+            collisions=loop.collisions,
+            domain_exits=loop.domain_exits,
             closed_loop_runs=loop.runs_per_kind * len(loop.kinds),
         )
     return row
@@ -181,15 +219,19 @@ def summarise(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
         statuses: dict[str, int] = {}
         for row in mine:
             statuses[row["status"]] = statuses.get(row["status"], 0) + 1
-        summary.append({
-            "model": model, "pairs": len(mine), "solved": len(solved),
-            "feasibility_rate": len(solved) / len(mine) if mine else 0.0,
-            "planning_median_s": statistics.median(times) if times else None,
-            "planning_p90_s": float(np.quantile(times, 0.9)) if times else None,
-            "tube_exits": sum(row["tube_exits"] or 0 for row in solved),
-            "collisions": sum(row["collisions"] or 0 for row in solved),
-            "statuses": statuses,
-        })
+        summary.append(
+            {
+                "model": model,
+                "pairs": len(mine),
+                "solved": len(solved),
+                "feasibility_rate": len(solved) / len(mine) if mine else 0.0,
+                "planning_median_s": statistics.median(times) if times else None,
+                "planning_p90_s": float(np.quantile(times, 0.9)) if times else None,
+                "tube_exits": sum(row["tube_exits"] or 0 for row in solved),
+                "collisions": sum(row["collisions"] or 0 for row in solved),
+                "statuses": statuses,
+            }
+        )
     return summary
 
 
@@ -228,9 +270,11 @@ def run_batch(
     done = _read_done(journal)
     pairs = [(str(s), str(m.resolve())) for s in scenarios for m in models]
     todo = [pair for pair in pairs if pair not in done]
-    counts = {"solved": sum(1 for p in pairs if p in done and done[p]["status"] == "solved"),
-              "failed": sum(1 for p in pairs if p in done and done[p]["status"] != "solved"),
-              "skipped": len(pairs) - len(todo)}
+    counts = {
+        "solved": sum(1 for p in pairs if p in done and done[p]["status"] == "solved"),
+        "failed": sum(1 for p in pairs if p in done and done[p]["status"] != "solved"),
+        "skipped": len(pairs) - len(todo),
+    }
 
     def record(row: dict[str, Any]) -> None:
         done[(row["scenario_file"], row["model_file"])] = row
@@ -267,8 +311,16 @@ def run_batch(
     atomic_write_json(out / "results.json", result.to_data())
     atomic_write_text(out / "results.csv", _csv(rows, COLUMNS))
     atomic_write_json(out / "summary.json", summary)
-    summary_columns = ["model", "pairs", "solved", "feasibility_rate", "planning_median_s", "planning_p90_s",
-                       "tube_exits", "collisions"]
+    summary_columns = [
+        "model",
+        "pairs",
+        "solved",
+        "feasibility_rate",
+        "planning_median_s",
+        "planning_p90_s",
+        "tube_exits",
+        "collisions",
+    ]
     atomic_write_text(out / "summary.csv", _csv(summary, summary_columns))
     return result
 
@@ -289,8 +341,11 @@ def _run_on_dask(todo, jobs: int, scheduler: str | None, arguments: tuple, recor
         from dask.distributed import as_completed as dask_completed
     except ImportError:
         raise ValueError("the dask engine needs dask[distributed]: pip install 'tubeplan[distributed]'") from None
-    cluster = None if scheduler else LocalCluster(n_workers=max(1, jobs), threads_per_worker=1, processes=True,
-                                                   dashboard_address=None)
+    cluster = (
+        None
+        if scheduler
+        else LocalCluster(n_workers=max(1, jobs), threads_per_worker=1, processes=True, dashboard_address=None)
+    )
     try:
         with Client(scheduler or cluster) as client:
             futures = {client.submit(run_pair, s, m, *arguments, pure=False): (s, m) for s, m in todo}

@@ -43,13 +43,26 @@ def controller_cost(models: dict[str, Any], repeats: int = 2000, seed: int = 0, 
     states = [(x[i].copy(), x_ref[i].copy(), u_ref[i].copy()) for i in range(repeats)]
     laws = {name: model.numpy_controller() for name, model in models.items()}
     timings: dict[str, list[float]] = {name: [] for name in laws}
-    torch_models = {name: m for name, m in models.items() if isinstance(getattr(m, "controller", None), torch.nn.Module)
-                    and m.gain is None}
+    torch_models = {
+        name: m
+        for name, m in models.items()
+        if isinstance(getattr(m, "controller", None), torch.nn.Module) and m.gain is None
+    }
     timings |= {f"{name} (torch)": [] for name in torch_models}
     sessions, unavailable = _onnx_sessions(torch_models)
     timings |= {f"{name} (onnx)": [] for name in sessions}
-    feeds = [{"x": x[None].astype(np.float32), "x_ref": xr[None].astype(np.float32),
-              "u_ref": ur[None].astype(np.float32)} for x, xr, ur in states] if sessions else []
+    feeds = (
+        [
+            {
+                "x": x[None].astype(np.float32),
+                "x_ref": xr[None].astype(np.float32),
+                "u_ref": ur[None].astype(np.float32),
+            }
+            for x, xr, ur in states
+        ]
+        if sessions
+        else []
+    )
     for law in laws.values():  # warm-up
         law(*states[0])
     for session in sessions.values():
@@ -59,7 +72,7 @@ def controller_cost(models: dict[str, Any], repeats: int = 2000, seed: int = 0, 
     block = max(1, repeats // blocks)
     with torch.no_grad():
         for first_call in range(0, repeats, block):
-            chunk = states[first_call:first_call + block]
+            chunk = states[first_call : first_call + block]
             for name, law in laws.items():
                 for args in chunk:
                     start = time.perf_counter()
@@ -72,12 +85,18 @@ def controller_cost(models: dict[str, Any], repeats: int = 2000, seed: int = 0, 
                     model.controller(*tensors)
                     timings[f"{name} (torch)"].append(time.perf_counter() - start)
             for name, session in sessions.items():
-                for feed in feeds[first_call:first_call + block]:
+                for feed in feeds[first_call : first_call + block]:
                     start = time.perf_counter()
                     session.run(["u"], feed)
                     timings[f"{name} (onnx)"].append(time.perf_counter() - start)
-    result: dict[str, Any] = {name: {"median_s": statistics.median(values), "p10_s": float(np.quantile(values, 0.1)),
-                                     "p90_s": float(np.quantile(values, 0.9))} for name, values in timings.items()}
+    result: dict[str, Any] = {
+        name: {
+            "median_s": statistics.median(values),
+            "p10_s": float(np.quantile(values, 0.1)),
+            "p90_s": float(np.quantile(values, 0.9)),
+        }
+        for name, values in timings.items()
+    }
     for name in torch_models:
         for kind in ("torch", "onnx"):
             row = result.get(f"{name} ({kind})")
@@ -126,23 +145,48 @@ def planning_time(scenario_paths: list[Path], model, model_path: Path, repeats: 
         if not totals:
             rows.append({"scenario": path.stem, "status": "/".join(sorted(statuses)), "reason": reason})
             continue
-        rows.append({"scenario": path.stem, "status": "/".join(sorted(statuses)), "reason": reason,
-                     "median_s": statistics.median(totals), "min_s": min(totals), "max_s": max(totals),
-                     **{f"{k}_median_s": statistics.median(v) for k, v in stages.items()}})
+        rows.append(
+            {
+                "scenario": path.stem,
+                "status": "/".join(sorted(statuses)),
+                "reason": reason,
+                "median_s": statistics.median(totals),
+                "min_s": min(totals),
+                "max_s": max(totals),
+                **{f"{k}_median_s": statistics.median(v) for k, v in stages.items()},
+            }
+        )
     return rows
 
 
 PLAN_FAMILY_COLUMNS = [
-    "scenario", "difficulty", "connected", "proof", "status", "reason", "planning_s", "planning_cpu_s", "final_time",
+    "scenario",
+    "difficulty",
+    "connected",
+    "proof",
+    "status",
+    "reason",
+    "planning_s",
+    "planning_cpu_s",
+    "final_time",
     "knots",
-    "solves", "iterations", "max_position_deviation", "position_tube", "max_input_deviation", "input_tube",
-    "tube_exits", "collisions", "domain_exits", "closed_loop_runs",
+    "solves",
+    "iterations",
+    "max_position_deviation",
+    "position_tube",
+    "max_input_deviation",
+    "input_tube",
+    "tube_exits",
+    "collisions",
+    "domain_exits",
+    "closed_loop_runs",
 ]
 """One row per generated scenario of ``tubeplan benchmark plan --family`` (see :func:`plan_family`)."""
 
 
-def _plan_family_row(data: dict[str, Any], model_file: str, closed_loop_runs: int, trust_unverified: bool
-                     ) -> dict[str, Any]:
+def _plan_family_row(
+    data: dict[str, Any], model_file: str, closed_loop_runs: int, trust_unverified: bool
+) -> dict[str, Any]:
     """Plan one generated scenario (plain data) and summarise it as a row; never raises.
 
     ``planning_s`` runs from the scenario data to the checked trajectory: validation, tubes, the
@@ -171,30 +215,48 @@ def _plan_family_row(data: dict[str, Any], model_file: str, closed_loop_runs: in
         try:
             check_geometry(scenario, inflation, scenario.name)
         except ScenarioError as error:  # an end's tube does not fit: not connected, an input error
-            row.update(connected=False, proof="end", status="invalid_input", reason=str(error),
-                       planning_s=time.perf_counter() - started, planning_cpu_s=time.process_time() - started_cpu)
+            row.update(
+                connected=False,
+                proof="end",
+                status="invalid_input",
+                reason=str(error),
+                planning_s=time.perf_counter() - started,
+                planning_cpu_s=time.process_time() - started_cpu,
+            )
             return row
         plan = plan_trajectory(model.system, scenario, tubes)
         row["planning_s"] = time.perf_counter() - started
         row["planning_cpu_s"] = time.process_time() - started_cpu
         space = analyse_free_space(scenario, inflation, scenario.planner.clearance_margin)
-        row.update(connected=space.connected, proof=space.proof, status=plan.status, reason=plan.reason,
-                   final_time=plan.final_time, knots=plan.horizon.get("knots"), solves=len(plan.attempts),
-                   iterations=sum(a.get("iterations", 0) for a in plan.attempts),
-                   position_tube=tubes.position, input_tube=tubes.input)
+        row.update(
+            connected=space.connected,
+            proof=space.proof,
+            status=plan.status,
+            reason=plan.reason,
+            final_time=plan.final_time,
+            knots=plan.horizon.get("knots"),
+            solves=len(plan.attempts),
+            iterations=sum(a.get("iterations", 0) for a in plan.attempts),
+            position_tube=tubes.position,
+            input_tube=tubes.input,
+        )
         if plan.solved and closed_loop_runs > 0:
-            flown = scenario.model_copy(update={"closed_loop": scenario.closed_loop.model_copy(
-                update={"runs": closed_loop_runs})})
+            flown = scenario.model_copy(
+                update={"closed_loop": scenario.closed_loop.model_copy(update={"runs": closed_loop_runs})}
+            )
             loop = closed_loop_check(model, flown, plan, tubes, keep_runs=0)
             if loop.get("diverged"):
                 row.update(status="closed_loop_diverged", reason=loop["reason"])
                 return row
             kinds = loop["kinds"].values()
-            row.update(max_position_deviation=max(k["max_position_deviation"] for k in kinds),
-                       max_input_deviation=max(k["max_input_deviation"] for k in kinds),
-                       tube_exits=sum(max(k["position_tube_exits"], k["input_tube_exits"]) for k in kinds),
-                       collisions=loop["collisions"], domain_exits=loop["domain_exits"],
-                       closed_loop_runs=closed_loop_runs * len(loop["kinds"]))
+            row.update(
+                max_position_deviation=max(k["max_position_deviation"] for k in kinds),
+                max_input_deviation=max(k["max_input_deviation"] for k in kinds),
+                tube_exits=sum(max(k["position_tube_exits"], k["input_tube_exits"]) for k in kinds),
+                collisions=loop["collisions"],
+                domain_exits=loop["domain_exits"],
+                closed_loop_runs=closed_loop_runs * len(loop["kinds"]),
+            )
     except Exception as error:  # noqa: BLE001 - a crash in one scenario is a row, not the end of the run
         row.update(status="crashed", reason=f"{type(error).__name__}: {error}")
     return row
@@ -224,7 +286,9 @@ def summarise_plan_family(rows: list[dict[str, Any]]) -> dict[str, Any]:
             entry["reasons"].append(f"{row['scenario']}: {row['reason']}")
     flown = [row for row in solved if row["closed_loop_runs"]]
     return {
-        "scenarios": len(rows), "connected": len(connected), "solved": len(solved),
+        "scenarios": len(rows),
+        "connected": len(connected),
+        "solved": len(solved),
         "solved_fraction": len(solved) / len(connected) if connected else None,
         "planning_median_s": statistics.median(times) if times else None,
         "planning_p90_s": _quantile(times, 0.9),
@@ -235,16 +299,29 @@ def summarise_plan_family(rows: list[dict[str, Any]]) -> dict[str, Any]:
         "failure_max_s": max(failure_times) if failure_times else None,
         "failure_cpu_max_s": max(failure_cpu) if failure_cpu else None,
         "failures_by_status": by_status,
-        "closed_loop": {"plans": len(flown), "runs": sum(row["closed_loop_runs"] for row in flown),
-                        "tube_exits": sum(row["tube_exits"] or 0 for row in flown),
-                        "collisions": sum(row["collisions"] or 0 for row in flown),
-                        "domain_exits": sum(row["domain_exits"] or 0 for row in flown)},
+        "closed_loop": {
+            "plans": len(flown),
+            "runs": sum(row["closed_loop_runs"] for row in flown),
+            "tube_exits": sum(row["tube_exits"] or 0 for row in flown),
+            "collisions": sum(row["collisions"] or 0 for row in flown),
+            "domain_exits": sum(row["domain_exits"] or 0 for row in flown),
+        },
     }
 
 
-def plan_family(family: str, count: int, sigma: float, model_file: Path, jobs: int = 1, seed: int = 0,
-                closed_loop_runs: int = 1, trust_unverified: bool = False, low: float | None = None,
-                high: float | None = None, progress=None) -> dict[str, Any]:
+def plan_family(
+    family: str,
+    count: int,
+    sigma: float,
+    model_file: Path,
+    jobs: int = 1,
+    seed: int = 0,
+    closed_loop_runs: int = 1,
+    trust_unverified: bool = False,
+    low: float | None = None,
+    high: float | None = None,
+    progress=None,
+) -> dict[str, Any]:
     """Generate ``count`` scenarios of ``family`` at ``sigma`` (``tubeplan.planning.generate``),
     plan each with the model in ``jobs`` worker processes, fly each solved plan in closed loop
     (``closed_loop_runs`` runs per disturbance kind; 0 skips it), and return the rows and their
@@ -278,6 +355,15 @@ def plan_family(family: str, count: int, sigma: float, model_file: Path, jobs: i
                 rows.append(row)
                 if progress:
                     progress(row)
-    return {"family": family, "count": count, "sigma": sigma, "model": model_name, "jobs": jobs, "seed": seed,
-            "closed_loop_runs_per_kind": closed_loop_runs, "columns": PLAN_FAMILY_COLUMNS, "rows": rows,
-            "summary": summarise_plan_family(rows)}
+    return {
+        "family": family,
+        "count": count,
+        "sigma": sigma,
+        "model": model_name,
+        "jobs": jobs,
+        "seed": seed,
+        "closed_loop_runs_per_kind": closed_loop_runs,
+        "columns": PLAN_FAMILY_COLUMNS,
+        "rows": rows,
+        "summary": summarise_plan_family(rows),
+    }

@@ -30,9 +30,16 @@ def cache_dir() -> Path:
 
 
 def _cache_key(model, outputs: list[str]) -> str:
-    claim = {"digest": model.tensors_sha256, "lam": model.lam, "sigma": model.sigma,
-             "budget": model.record.get("tube_budget"), "tubes": {k: model.tubes.get(k) for k in outputs},
-             "samples": QUICK_SAMPLES, "falsifier": QUICK_FALSIFIER.as_dict(), "version": tubeplan.__version__}
+    claim = {
+        "digest": model.tensors_sha256,
+        "lam": model.lam,
+        "sigma": model.sigma,
+        "budget": model.record.get("tube_budget"),
+        "tubes": {k: model.tubes.get(k) for k in outputs},
+        "samples": QUICK_SAMPLES,
+        "falsifier": QUICK_FALSIFIER.as_dict(),
+        "version": tubeplan.__version__,
+    }
     return hashlib.sha256(json.dumps(claim, sort_keys=True, default=str).encode()).hexdigest()
 
 
@@ -57,6 +64,7 @@ def backed_claims(model, source: str, outputs: list[str] | None = None, use_cach
                 pass  # an unwritable cache costs only the time of the next check
     if not report.backed:
         first = report.failures()[0]
-        raise ClaimNotBacked(f"{source}: the recorded tube is not backed by the model's networks: "
-                             f"{first.describe(model.sigma)}")
+        raise ClaimNotBacked(
+            f"{source}: the recorded tube is not backed by the model's networks: {first.describe(model.sigma)}"
+        )
     return report

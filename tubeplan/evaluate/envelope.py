@@ -52,26 +52,42 @@ def envelope_row(name: str, model) -> EnvelopeRow:
         kind = "proven" if verification.continuum.get("certified") else "none"
         source = {k: row.alpha for k, row in record.tubes.items()}
     else:
-        budget = consistency.budget if consistency is not None and consistency.budget is not None else \
-            (0.01 if record.tube_budget is None else record.tube_budget)
+        budget = (
+            consistency.budget
+            if consistency is not None and consistency.budget is not None
+            else (0.01 if record.tube_budget is None else record.tube_budget)
+        )
         kind = "budget 0" if budget == 0 and verification.certified else f"statistical {budget:.1%}"
         source = {k: rows[budget].alpha for k, rows in verification.tubes.items() if budget in rows}
     gains = {k: float(v) for k, v in source.items() if k in names and math.isfinite(float(v))}
     # for a proven model the record's sigma_c is that of the continuum certificate's tubes
     kept = consistency if consistency is not None and kind != "none" else None
     return EnvelopeRow(
-        model=name, method=record.method, certificate=kind, gains=gains,
+        model=name,
+        method=record.method,
+        certificate=kind,
+        gains=gains,
         sigma_c=None if kept is None else kept.sigma_c,
         binding=None if kept is None else kept.binding,
         envelope_at_sigma_c={} if kept is None else dict(kept.envelope_at_sigma_c),
         envelope_at_sigma={} if kept is None else dict(kept.envelope_at_sigma),
-        sigma=float(model.sigma), x_cert=model.system.domain_overrides)
+        sigma=float(model.sigma),
+        x_cert=model.system.domain_overrides,
+    )
 
 
 def envelope_table(rows: list[EnvelopeRow], states: tuple[str, ...]) -> str:
     """A Markdown table of the rows (the README's trade-off table)."""
-    head = ["model", "certificate", "position", "input", *states, "sigma_c", "envelope at sigma_c",
-            "envelope at sigma 1"]
+    head = [
+        "model",
+        "certificate",
+        "position",
+        "input",
+        *states,
+        "sigma_c",
+        "envelope at sigma_c",
+        "envelope at sigma 1",
+    ]
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
 
     def gain(row: EnvelopeRow, key: str) -> str:
@@ -81,9 +97,15 @@ def envelope_table(rows: list[EnvelopeRow], states: tuple[str, ...]) -> str:
         return ", ".join(f"{k} {v:.2f}" if v > 0 else f"{k} none" for k, v in values.items()) or "none"
 
     for row in rows:
-        cells = [row.model, row.certificate, gain(row, "position"), gain(row, "input"),
-                 *(gain(row, s) for s in states),
-                 "none" if row.sigma_c is None else f"{row.sigma_c:.3f}",
-                 envelope(row.envelope_at_sigma_c), envelope(row.envelope_at_sigma)]
+        cells = [
+            row.model,
+            row.certificate,
+            gain(row, "position"),
+            gain(row, "input"),
+            *(gain(row, s) for s in states),
+            "none" if row.sigma_c is None else f"{row.sigma_c:.3f}",
+            envelope(row.envelope_at_sigma_c),
+            envelope(row.envelope_at_sigma),
+        ]
         lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines)

@@ -55,13 +55,17 @@ def resolve_model_path(scenario: Scenario, scenario_path: Path | None, override:
 def tubes_from_model(model, sigma: float, source: str) -> PlanningTubes:
     """Radii alpha * sigma from the model's verified tubes; sigma above the certified one fails."""
     if sigma > model.sigma + 1e-12:
-        raise ScenarioError(f"{source}: field 'sigma': {sigma:g} exceeds the disturbance bound {model.sigma:g} "
-                            "the model was certified for")
+        raise ScenarioError(
+            f"{source}: field 'sigma': {sigma:g} exceeds the disturbance bound {model.sigma:g} "
+            "the model was certified for"
+        )
     tubes = model.tubes
     missing = [name for name in ("position", "input") if name not in tubes]
     if missing:
-        raise ScenarioError(f"{source}: the model has no verified {' or '.join(missing)} tube; "
-                            "refine it with `tubeplan refine MODEL --outputs position,input,...`")
+        raise ScenarioError(
+            f"{source}: the model has no verified {' or '.join(missing)} tube; "
+            "refine it with `tubeplan refine MODEL --outputs position,input,...`"
+        )
     states = {name: float(tubes[name]["alpha"]) * sigma for name in model.system.state_names if name in tubes}
     return PlanningTubes(float(tubes["position"]["alpha"]) * sigma, float(tubes["input"]["alpha"]) * sigma, states)
 
@@ -106,17 +110,23 @@ def plan_certification(model, sigma: float, domain_notes: list[str]) -> PlanCert
     if not kind.startswith("budget 0"):
         reason = f"not certified: the tubes are not a budget-0 certificate ({kind})"
     elif consistency is None or sigma_c is None or consistency.budget != 0:
-        reason = ("not certified: the model's record has no consistent sigma of its budget-0 tubes "
-                  "(re-verify with `tubeplan verify MODEL --record`)")
+        reason = (
+            "not certified: the model's record has no consistent sigma of its budget-0 tubes "
+            "(re-verify with `tubeplan verify MODEL --record`)"
+        )
     elif sigma > sigma_c + 1e-12:
-        reason = (f"not certified: sigma above the model's consistent sigma ({sigma:g} > sigma_c "
-                  f"{sigma_c:.5g}, bound by {binding})")
+        reason = (
+            f"not certified: sigma above the model's consistent sigma ({sigma:g} > sigma_c "
+            f"{sigma_c:.5g}, bound by {binding})"
+        )
     elif domain_notes:
         reason = "not certified: a state's tube leaves the nominal no room inside X_cert (see the notes)"
     else:
         certified = True
-        reason = (f"certified end to end: budget-0 tubes, sigma {sigma:g} <= sigma_c {sigma_c:.3g}, "
-                  "nominal inside the tightened X_cert")
+        reason = (
+            f"certified end to end: budget-0 tubes, sigma {sigma:g} <= sigma_c {sigma_c:.3g}, "
+            "nominal inside the tightened X_cert"
+        )
     return PlanCertification(certified=certified, sigma=float(sigma), sigma_c=sigma_c, binding=binding, reason=reason)
 
 
@@ -141,8 +151,9 @@ def _diverged_runs(system, scenario: Scenario, x: np.ndarray, position_rows: lis
     return np.flatnonzero(bad)
 
 
-def closed_loop_check(model, scenario: Scenario, plan: PlanResult, tubes: PlanningTubes, keep_runs: int = 3
-                      ) -> dict[str, Any]:
+def closed_loop_check(
+    model, scenario: Scenario, plan: PlanResult, tubes: PlanningTubes, keep_runs: int = 3
+) -> dict[str, Any]:
     """Fly the plan with the model's controller under each disturbance kind."""
     if plan.x is None or plan.u is None or plan.final_time is None:
         raise ValueError("closed_loop_check needs a solved plan (its states, inputs and final time)")
@@ -159,8 +170,7 @@ def closed_loop_check(model, scenario: Scenario, plan: PlanResult, tubes: Planni
     x_dense = dense_states(system, plan.x, plan.u, plan.final_time, per_interval)
     u_dense = np.repeat(plan.u, per_interval, axis=0)
     u_dense = np.concatenate([u_dense, u_dense[-1:]])
-    nominal = TabulatedNominal(t=np.linspace(0.0, plan.final_time, steps + 1), x=x_dense, u=u_dense,
-                               hold_input=True)
+    nominal = TabulatedNominal(t=np.linspace(0.0, plan.final_time, steps + 1), x=x_dense, u=u_dense, hold_input=True)
     controller = model.numpy_controller()
     obstacles = scenario.obstacle_union()
     kinds: dict[str, Callable[[float, np.ndarray], np.ndarray]] = {
@@ -174,7 +184,7 @@ def closed_loop_check(model, scenario: Scenario, plan: PlanResult, tubes: Planni
     names = list(kinds)
 
     def stacked(t: float, x: np.ndarray) -> np.ndarray:
-        return np.concatenate([kinds[name](t, x[i * runs:(i + 1) * runs]) for i, name in enumerate(names)])
+        return np.concatenate([kinds[name](t, x[i * runs : (i + 1) * runs]) for i, name in enumerate(names)])
 
     everything = simulate(system, controller, nominal, stacked, plan.final_time, dt, runs=runs * len(names))
     position_rows = list(planning_adapter(system).position)
@@ -182,20 +192,33 @@ def closed_loop_check(model, scenario: Scenario, plan: PlanResult, tubes: Planni
     if len(diverged):
         # a diverged run: no figure of the deviations means anything, so say it instead
         bad = diverged
-        return {"runs_per_kind": runs, "dt": dt, "diverged": True, "kinds": {},
-                "reason": f"{len(bad)} of {runs * len(names)} closed-loop runs diverged (a state not finite, or "
-                          f"{DIVERGENCE_FACTOR:g} times beyond X or the workspace) "
-                          f"(first: {names[int(bad[0]) // max(runs, 1)]} run {int(bad[0]) % max(runs, 1)}) at "
-                          f"dt {dt:.3g} s", "all_inside_tubes": False, "collisions": 0, "domain_exits": 0}
+        return {
+            "runs_per_kind": runs,
+            "dt": dt,
+            "diverged": True,
+            "kinds": {},
+            "reason": f"{len(bad)} of {runs * len(names)} closed-loop runs diverged (a state not finite, or "
+            f"{DIVERGENCE_FACTOR:g} times beyond X or the workspace) "
+            f"(first: {names[int(bad[0]) // max(runs, 1)]} run {int(bad[0]) % max(runs, 1)}) at "
+            f"dt {dt:.3g} s",
+            "all_inside_tubes": False,
+            "collisions": 0,
+            "domain_exits": 0,
+        }
     all_position = everything.max_deviation(system.output("position"))
     all_inputs = everything.max_deviation(system.output("input"))
     points = shapely.points(everything.x[..., position_rows].reshape(-1, 2))
-    all_distance = (shapely.distance(obstacles, points).reshape(runs * len(names), -1).min(axis=1)
-                    if not obstacles.is_empty else np.full(runs * len(names), np.inf))
+    all_distance = (
+        shapely.distance(obstacles, points).reshape(runs * len(names), -1).min(axis=1)
+        if not obstacles.is_empty
+        else np.full(runs * len(names), np.inf)
+    )
     all_inside = everything.inside_box(system.X, system.dynamics_states)
     # per dynamics state: the largest deviation from the nominal and whether the run left X there
-    state_deviation = {system.state_names[i]: np.abs(everything.x[..., i] - everything.x_ref[..., i]).max(axis=1)
-                       for i in system.dynamics_states}
+    state_deviation = {
+        system.state_names[i]: np.abs(everything.x[..., i] - everything.x_ref[..., i]).max(axis=1)
+        for i in system.dynamics_states
+    }
     state_inside = {system.state_names[i]: everything.inside_box(system.X, (i,)) for i in system.dynamics_states}
     all_inputs_inside = everything.inputs_inside(system.U)
     for index, kind in enumerate(names):
@@ -217,8 +240,9 @@ def closed_loop_check(model, scenario: Scenario, plan: PlanResult, tubes: Planni
             "domain_exits_by_state": {name: int(np.sum(~inside[part])) for name, inside in state_inside.items()},
             "max_state_deviation": {name: float(d[part].max()) for name, d in state_deviation.items()},
             "input_limit_exits": int(np.sum(~all_inputs_inside[part])),
-            "trajectories": x_part[:keep_runs, np.unique(np.r_[0:steps:max(1, steps // 400), steps])][
-                ..., position_rows].tolist(),
+            "trajectories": x_part[:keep_runs, np.unique(np.r_[0 : steps : max(1, steps // 400), steps])][
+                ..., position_rows
+            ].tolist(),
         }
     kinds_report = report["kinds"].values()
     report["diverged"] = False
@@ -237,8 +261,10 @@ def run_plan(scenario: Scenario, model, model_path: Path, source: str, closed_lo
         raise ScenarioError(f"{source}: the model's system cannot be planned: {error}") from None
     for field, endpoint in (("start", scenario.start), ("goal", scenario.goal)):
         if endpoint.state is not None and len(endpoint.state) != model.system.n:
-            raise ScenarioError(f"{source}: field '{field}.state': {len(endpoint.state)} entries, but the model's "
-                                f"system {model.system.name} has {model.system.n} states")
+            raise ScenarioError(
+                f"{source}: field '{field}.state': {len(endpoint.state)} entries, but the model's "
+                f"system {model.system.name} has {model.system.n} states"
+            )
     tubes = tubes_from_model(model, scenario.sigma, source)
     check_geometry(scenario, tubes.position + scenario.vehicle_radius, source)
     started = time.perf_counter()
@@ -247,8 +273,12 @@ def run_plan(scenario: Scenario, model, model_path: Path, source: str, closed_lo
     record: dict[str, Any] = {
         "scenario": scenario.model_dump(mode="json"),
         "scenario_file": source,
-        "model": {"path": str(model_path), "method": model.metadata.method,
-                  "tube_budget": model.metadata.tube_budget, "certificate": certificate_kind(model)},
+        "model": {
+            "path": str(model_path),
+            "method": model.metadata.method,
+            "tube_budget": model.metadata.tube_budget,
+            "certificate": certificate_kind(model),
+        },
         "tubes": {"position": tubes.position, "input": tubes.input, "states": tubes.states},
         "certification": plan_certification(model, scenario.sigma, plan.domain_notes).to_data(),
         "status": plan.status,
@@ -269,8 +299,14 @@ def run_plan(scenario: Scenario, model, model_path: Path, source: str, closed_lo
     if plan.solved:
         if plan.t is None or plan.x is None or plan.u is None:
             raise ValueError("a solved plan must carry its times, states and inputs")
-        record["nominal"] = {"t": plan.t.tolist(), "x": plan.x.tolist(), "u": plan.u.tolist(),
-                             "final_time": plan.final_time, "cost": plan.cost, "substeps": plan.substeps}
+        record["nominal"] = {
+            "t": plan.t.tolist(),
+            "x": plan.x.tolist(),
+            "u": plan.u.tolist(),
+            "final_time": plan.final_time,
+            "cost": plan.cost,
+            "substeps": plan.substeps,
+        }
         if closed_loop and scenario.closed_loop.runs > 0:
             started = time.perf_counter()
             record["closed_loop"] = closed_loop_check(model, scenario, plan, tubes)

@@ -44,8 +44,7 @@ METHOD_LABELS: dict[str, str] = {"nnccm": "NN-CCM", "nnrccm": "NN-RCCM-P", "rccm
 
 METHODS: tuple[str, ...] = ("nnccm", "nnrccm", "rccm")
 
-PAPER_SYSTEMS: dict[str, str] = {"pvtol": "PVTOL", "quadrotor": "Quad.", "neural_lander": "NL",
-                                 "two_link_arm": "TLPRA"}
+PAPER_SYSTEMS: dict[str, str] = {"pvtol": "PVTOL", "quadrotor": "Quad.", "neural_lander": "NL", "two_link_arm": "TLPRA"}
 """tubeplan's system names and the paper's row labels (Table 2)."""
 
 PAPER_TABLE2: dict[str, dict[str, tuple[float, float] | None]] = {
@@ -68,17 +67,17 @@ SWEEP_BUDGET = 0.01
 
 KNOWN_GAPS: dict[tuple[str, str], str] = {
     ("quadrotor", "rccm"): "no RCCM-P model file: the dense gridded SDP for the quadrotor needs about 4 TB; "
-                           "recipes/quadrotor_rccm_p.yaml makes one by cutting planes (issue 14 item 3)",
+    "recipes/quadrotor_rccm_p.yaml makes one by cutting planes (issue 14 item 3)",
     ("neural_lander", "rccm"): "NA in the paper too: RCCM-P needs polynomial dynamics (the ground-effect "
-                               "network is not)",
+    "network is not)",
     ("two_link_arm", "rccm"): "NA in the paper too: RCCM-P needs polynomial dynamics",
 }
 """Why a (system, method) cell has no model, where the project knows; else a generic reason."""
 
 KNOWN_REFUSALS: dict[str, str] = {
     "two_link_arm": "the paper's X0 is a single state on the boundary of X and the equilibrium torque lies on "
-                    "U's boundary, so no reference of the paper's sets stays inside X and U (models/README.md; "
-                    "corrected sets: issue 14 item 2)",
+    "U's boundary, so no reference of the paper's sets stays inside X and U (models/README.md; "
+    "corrected sets: issue 14 item 2)",
 }
 """What the project knows about a system whose paper protocol refuses (appended to the reason)."""
 
@@ -86,8 +85,10 @@ DOCUMENTED_TRAINING_S: dict[str, tuple[float, str]] = {
     "pvtol_nnccm": (600.0, "models/README.md: about 10 minutes"),
     "pvtol_nnrccm_p": ((8.4 + 7.5 + 4.0 + 4.0 + 4.5) * 60, "models/README.md: 8.4, 7.5, 4.0, 4.0, 4.5 min"),
     "pvtol_nnrccm_p_position": ((6.1 + 5.6 + 4.0 + 4.0) * 60, "models/README.md: 6.1, 5.6, 4.0, 4.0 min"),
-    "pvtol_nnrccm_p_budget0": (((8.4 + 7.5 + 4.0 + 4.0 + 4.5) + (5.7 + 10.1 + 10 + 11.5)) * 60,
-                               "README.md: the 5 pvtol_nnrccm_p stages, then 5.7, 10.1, 10, 11.5 min"),
+    "pvtol_nnrccm_p_budget0": (
+        ((8.4 + 7.5 + 4.0 + 4.0 + 4.5) + (5.7 + 10.1 + 10 + 11.5)) * 60,
+        "README.md: the 5 pvtol_nnrccm_p stages, then 5.7, 10.1, 10, 11.5 min",
+    ),
     "pvtol_nnrccm_p_quick": (600.0, "models/README.md: about 10 minutes on both cores"),
     "neural_lander_nnccm": (180.0, "models/README.md: under 3 minutes"),
     "neural_lander_nnrccm_p": (360.0, "models/README.md: under 3 minutes per stage, 2 stages"),
@@ -201,11 +202,18 @@ def model_entry(name: str, path: str, record: dict[str, Any]) -> ModelEntry | No
         row = tubes.get(output)
         return None if row is None else _finite(float(row["alpha"]) * sigma)
 
-    return ModelEntry(name=name, path=path, system=str(record["system"]), method=str(method),
-                      outputs=list(config.get("outputs") or []), lam=_finite(record.get("lam")),
-                      tube_budget=_finite(record.get("tube_budget")),
-                      certificate=certificate_of(record), position_tube=radius("position"),
-                      input_tube=radius("input"))
+    return ModelEntry(
+        name=name,
+        path=path,
+        system=str(record["system"]),
+        method=str(method),
+        outputs=list(config.get("outputs") or []),
+        lam=_finite(record.get("lam")),
+        tube_budget=_finite(record.get("tube_budget")),
+        certificate=certificate_of(record),
+        position_tube=radius("position"),
+        input_tube=radius("input"),
+    )
 
 
 def _preference(entry: ModelEntry) -> tuple:
@@ -224,8 +232,7 @@ def primary_models(entries: list[ModelEntry]) -> dict[tuple[str, str], ModelEntr
 
 
 def missing_reason(system: str, method: str, models_dir: str) -> str:
-    return KNOWN_GAPS.get((system, method),
-                          f"no {METHOD_LABELS.get(method, method)} model of {system} in {models_dir}")
+    return KNOWN_GAPS.get((system, method), f"no {METHOD_LABELS.get(method, method)} model of {system} in {models_dir}")
 
 
 # ----------------------------------------------------------------------------------------------
@@ -299,8 +306,21 @@ class Table2(_Record):
         table.rows = [TrackingRow.from_json(r) if isinstance(r, dict) else r for r in table.rows]
         return table
 
-    CSV_COLUMNS = ("system", "method", "model", "primary", "runs", "mean", "std", "paper_mean", "paper_std",
-                   "paper_note", "certificate", "reason", "note")
+    CSV_COLUMNS = (
+        "system",
+        "method",
+        "model",
+        "primary",
+        "runs",
+        "mean",
+        "std",
+        "paper_mean",
+        "paper_std",
+        "paper_note",
+        "certificate",
+        "reason",
+        "note",
+    )
 
     def csv_rows(self) -> list[list[Any]]:
         return [[getattr(r, c) for c in self.CSV_COLUMNS] for r in self.rows]
@@ -343,10 +363,22 @@ def references_key(system, runs: int, seed: int) -> tuple:
     return (system.name, tuple(np.round(system.X.low, 12)), tuple(np.round(system.X.high, 12)), runs, seed)
 
 
-def table2_row(system: str, method: str, model=None, entry: ModelEntry | None = None, runs: int = 100,
-               seed: int = 0, horizon: float = 10.0, dt: float = 0.01, sigma: float = 1.0, primary: bool = True,
-               reason: str | None = None, note: str | None = None, curve_points: int = 101,
-               references: Any = None) -> TrackingRow:
+def table2_row(
+    system: str,
+    method: str,
+    model=None,
+    entry: ModelEntry | None = None,
+    runs: int = 100,
+    seed: int = 0,
+    horizon: float = 10.0,
+    dt: float = 0.01,
+    sigma: float = 1.0,
+    primary: bool = True,
+    reason: str | None = None,
+    note: str | None = None,
+    curve_points: int = 101,
+    references: Any = None,
+) -> TrackingRow:
     """One Table 2 cell: the paper's protocol (:func:`tubeplan.evaluate.tracking.run_tracking_experiment`:
     ``runs`` references from the paper's generator with x(0) = x*(0), the piecewise-constant
     disturbance, sigma) with ``model``'s controller; without a model, or where the simulation
@@ -357,11 +389,23 @@ def table2_row(system: str, method: str, model=None, entry: ModelEntry | None = 
     from tubeplan.sim.disturbances import make_disturbance
 
     paper_mean, paper_std, paper_note = paper_figure(system, method)
-    base = TrackingRow(system=system, method=method, label=METHOD_LABELS.get(method, method),
-                       model=entry.name if entry else None, primary=primary, runs=runs if model is not None else 0,
-                       mean=None, std=None, paper_mean=paper_mean, paper_std=paper_std, paper_note=paper_note,
-                       reason=reason, note=note, certificate=entry.certificate if entry else None,
-                       outputs=list(entry.outputs) if entry else [])
+    base = TrackingRow(
+        system=system,
+        method=method,
+        label=METHOD_LABELS.get(method, method),
+        model=entry.name if entry else None,
+        primary=primary,
+        runs=runs if model is not None else 0,
+        mean=None,
+        std=None,
+        paper_mean=paper_mean,
+        paper_std=paper_std,
+        paper_note=paper_note,
+        reason=reason,
+        note=note,
+        certificate=entry.certificate if entry else None,
+        outputs=list(entry.outputs) if entry else [],
+    )
     if model is None:
         if base.reason is None:
             base.reason = "no model"
@@ -371,8 +415,9 @@ def table2_row(system: str, method: str, model=None, entry: ModelEntry | None = 
         if runs < 1:
             raise ValueError(f"runs must be at least 1, got {runs}")
         if sigma > model.sigma + 1e-12:
-            raise ValueError(f"sigma {sigma:g} exceeds the disturbance bound {model.sigma:g} the model was "
-                             "certified for")
+            raise ValueError(
+                f"sigma {sigma:g} exceeds the disturbance bound {model.sigma:g} the model was certified for"
+            )
         system_model = model.system
         if references is None:
             references = paper_references(system_model, runs, horizon, dt, seed)
@@ -380,8 +425,9 @@ def table2_row(system: str, method: str, model=None, entry: ModelEntry | None = 
             raise references
         nominal = references
         law = model.numpy_controller()
-        tube_radii = {name: float(model.tubes[name]["alpha"]) * sigma for name in ("position", "input")
-                      if name in model.tubes}
+        tube_radii = {
+            name: float(model.tubes[name]["alpha"]) * sigma for name in ("position", "input") if name in model.tubes
+        }
         plant_name = getattr(system_model, "plant_system", None)  # a learned model of a true system (the rope)
         if plant_name:
             from tubeplan.files import load_system
@@ -409,13 +455,17 @@ def table2_row(system: str, method: str, model=None, entry: ModelEntry | None = 
     base.std = float(np.std(tracking))
     tube_radii = {name: radius for name, radius in tube_radii.items() if math.isfinite(radius)}  # no tube: none
     base.tube_radii = tube_radii
-    base.tube_exits = {name: int(np.sum(~inside)) for name, inside in result.inside_tubes(system_model,
-                                                                                         tube_radii).items()}
+    base.tube_exits = {
+        name: int(np.sum(~inside)) for name, inside in result.inside_tubes(system_model, tube_radii).items()
+    }
     base.max_position_deviation = float(np.max(result.max_deviation(position)))
     base.inside_domain_fraction = float(np.mean(result.inside_box(system_model.X, system_model.dynamics_states)))
     base.inputs_inside_fraction = float(np.mean(result.inputs_inside(system_model.U)))
-    base.curve = Curve(t=[float(v) for v in result.t[::step]], mean=[float(v) for v in deviation.mean(axis=0)[::step]],
-                       std=[float(v) for v in deviation.std(axis=0)[::step]])
+    base.curve = Curve(
+        t=[float(v) for v in result.t[::step]],
+        mean=[float(v) for v in deviation.mean(axis=0)[::step]],
+        std=[float(v) for v in deviation.std(axis=0)[::step]],
+    )
     base.seconds = time.perf_counter() - began
     return base
 
@@ -480,12 +530,21 @@ class TubeFigure(_Record):
     CSV_COLUMNS = ("system", "method", "model", "quantity", "lambda", "radius", "budget", "samples")
 
     def csv_rows(self) -> list[list[Any]]:
-        return [[s.system, s.method, s.model, s.quantity, lam, r, s.budget, s.samples]
-                for s in self.sweeps for lam, r in zip(s.lambdas, s.radii)]
+        return [
+            [s.system, s.method, s.model, s.quantity, lam, r, s.budget, s.samples]
+            for s in self.sweeps
+            for lam, r in zip(s.lambdas, s.radii)
+        ]
 
 
-def tube_sweep(model, entry: ModelEntry, lambdas: tuple[float, ...] = DEFAULT_LAMBDAS, samples: int = 20_000,
-               seed: int = 2024, budget: float = SWEEP_BUDGET) -> list[TubeSweep]:
+def tube_sweep(
+    model,
+    entry: ModelEntry,
+    lambdas: tuple[float, ...] = DEFAULT_LAMBDAS,
+    samples: int = 20_000,
+    seed: int = 2024,
+    budget: float = SWEEP_BUDGET,
+) -> list[TubeSweep]:
     """The tubes of ``model`` at each rate of ``lambdas`` from the verifier's functions: fresh
     samples (:func:`~tubeplan.certify.verify.draw_verification_samples`), per-sample requirements
     at each rate (:func:`~tubeplan.certify.verify.requirements_in_chunks`, Q being affine in
@@ -501,8 +560,17 @@ def tube_sweep(model, entry: ModelEntry, lambdas: tuple[float, ...] = DEFAULT_LA
     lams = tuple(float(lam) for lam in lambdas)
     record = model.record
     basis = budget_label(entry.tube_budget, record)
-    common = dict(system=entry.system, method=entry.method, label=entry.label, model=entry.name,
-                  lambdas=list(lams), budget=budget, samples=samples, seed=seed, recorded_lam=entry.lam)
+    common: dict[str, Any] = dict(
+        system=entry.system,
+        method=entry.method,
+        label=entry.label,
+        model=entry.name,
+        lambdas=list(lams),
+        budget=budget,
+        samples=samples,
+        seed=seed,
+        recorded_lam=entry.lam,
+    )
     fresh, uniform = draw_verification_samples(model, samples, seed)
     if entry.method == "nnccm":
         index = torch.as_tensor(np.flatnonzero(uniform))
@@ -515,14 +583,20 @@ def tube_sweep(model, entry: ModelEntry, lambdas: tuple[float, ...] = DEFAULT_LA
             radii.append(_finite(report["tubes"][str(budget)]["tube_all_states"]))
         ccm = (record.get("verification") or {}).get("ccm") or {}
         recorded = ((ccm.get("tubes") or {}).get(str(float(entry.tube_budget or 0.01))) or {}).get("tube_all_states")
-        return [TubeSweep(quantity="all_states_ccm", radii=radii, recorded_radius=_finite(recorded),
-                          recorded_basis=f"CCM tube for all states, {basis}", **common)]  # type: ignore[arg-type]
+        return [
+            TubeSweep(
+                quantity="all_states_ccm",
+                radii=radii,
+                recorded_radius=_finite(recorded),
+                recorded_basis=f"CCM tube for all states, {basis}",
+                **common,
+            )
+        ]
     by_lam, _, _, _ = requirements_in_chunks(model, fresh, lams, ["position", "input"])
     sweeps = []
     for output, recorded in (("position", entry.position_tube), ("input", entry.input_tube)):
         radii = [_finite(certified_tube(by_lam[lam].subset(uniform), output, budget).alpha * sigma) for lam in lams]
-        sweeps.append(TubeSweep(quantity=output, radii=radii, recorded_radius=recorded, recorded_basis=basis,
-                                **common))  # type: ignore[arg-type]
+        sweeps.append(TubeSweep(quantity=output, radii=radii, recorded_radius=recorded, recorded_basis=basis, **common))
     return sweeps
 
 
@@ -571,8 +645,9 @@ class ControllerTiming(_Record):
         return [[self.system, r.label, r.model, r.kind, r.median_s, r.p10_s, r.p90_s, r.note] for r in self.rows]
 
 
-def controller_timing(nn_model, nn_entry: ModelEntry, rccm_model, rccm_entry: ModelEntry,
-                      repeats: int = 2000) -> ControllerTiming:
+def controller_timing(
+    nn_model, nn_entry: ModelEntry, rccm_model, rccm_entry: ModelEntry, repeats: int = 2000
+) -> ControllerTiming:
     """NN numpy, NN torch (and ONNX where onnxruntime is installed) and the RCCM-P geodesic
     controller on the same states, taking turns in blocks (one run: the same machine state)."""
     from tubeplan.evaluate.benchmarks import controller_cost
@@ -580,10 +655,11 @@ def controller_timing(nn_model, nn_entry: ModelEntry, rccm_model, rccm_entry: Mo
     result = controller_cost({nn_entry.name: nn_model, rccm_entry.name: rccm_model}, repeats=repeats)
     rows = []
     for key, kind, label, name in (
-            (nn_entry.name, "numpy", f"{nn_entry.label} (numpy)", nn_entry.name),
-            (f"{nn_entry.name} (torch)", "torch", f"{nn_entry.label} (torch)", nn_entry.name),
-            (f"{nn_entry.name} (onnx)", "onnx", f"{nn_entry.label} (ONNX)", nn_entry.name),
-            (rccm_entry.name, "geodesic", f"{rccm_entry.label} (geodesic)", rccm_entry.name)):
+        (nn_entry.name, "numpy", f"{nn_entry.label} (numpy)", nn_entry.name),
+        (f"{nn_entry.name} (torch)", "torch", f"{nn_entry.label} (torch)", nn_entry.name),
+        (f"{nn_entry.name} (onnx)", "onnx", f"{nn_entry.label} (ONNX)", nn_entry.name),
+        (rccm_entry.name, "geodesic", f"{rccm_entry.label} (geodesic)", rccm_entry.name),
+    ):
         row = result.get(key)
         if row is None:
             continue
@@ -598,8 +674,13 @@ def controller_timing(nn_model, nn_entry: ModelEntry, rccm_model, rccm_entry: Mo
         other = by_kind.get(kind)
         return None if geodesic is None or not other else geodesic / other
 
-    return ControllerTiming(system=nn_entry.system, calls=int(result["calls"]), rows=rows,
-                            ratio_numpy=ratio("numpy"), ratio_torch=ratio("torch"))
+    return ControllerTiming(
+        system=nn_entry.system,
+        calls=int(result["calls"]),
+        rows=rows,
+        ratio_numpy=ratio("numpy"),
+        ratio_torch=ratio("torch"),
+    )
 
 
 # ----------------------------------------------------------------------------------------------
@@ -642,18 +723,47 @@ class ViolationRecord(_Record):
     def from_json(cls, data: dict[str, Any]) -> ViolationRecord:
         return _from_json(cls, data)
 
-    CSV_COLUMNS = ("system", "method", "model", "train_c1_last", "train_c3_last", "train_ccm_last", "test_c1",
-                   "test_c2", "test_q_indefinite", "test_c3", "test_c4_max_abs", "budget0_certified",
-                   "q_failures_random", "q_failures_falsifier", "falsifier_points", "continuum_certified")
+    CSV_COLUMNS = (
+        "system",
+        "method",
+        "model",
+        "train_c1_last",
+        "train_c3_last",
+        "train_ccm_last",
+        "test_c1",
+        "test_c2",
+        "test_q_indefinite",
+        "test_c3",
+        "test_c4_max_abs",
+        "budget0_certified",
+        "q_failures_random",
+        "q_failures_falsifier",
+        "falsifier_points",
+        "continuum_certified",
+    )
 
     def csv_row(self) -> list[Any]:
         def last(values: list[float | None]) -> float | None:
             return values[-1] if values else None
 
-        return [self.system, self.method, self.model, last(self.train_c1), last(self.train_c3),
-                last(self.train_ccm), self.test_c1, self.test_c2, self.test_q_indefinite, self.test_c3,
-                self.test_c4_max_abs, self.budget0_certified, self.q_failures_random, self.q_failures_falsifier,
-                self.falsifier_points, self.continuum_certified]
+        return [
+            self.system,
+            self.method,
+            self.model,
+            last(self.train_c1),
+            last(self.train_c3),
+            last(self.train_ccm),
+            self.test_c1,
+            self.test_c2,
+            self.test_q_indefinite,
+            self.test_c3,
+            self.test_c4_max_abs,
+            self.budget0_certified,
+            self.q_failures_random,
+            self.q_failures_falsifier,
+            self.falsifier_points,
+            self.continuum_certified,
+        ]
 
 
 def violation_record(entry: ModelEntry, record: dict[str, Any]) -> ViolationRecord:
@@ -661,7 +771,7 @@ def violation_record(entry: ModelEntry, record: dict[str, Any]) -> ViolationReco
     history = record.get("history") or []
     verification = record.get("verification") or {}
     budget = entry.tube_budget
-    position = ((verification.get("tubes") or {}).get("position") or {})
+    position = (verification.get("tubes") or {}).get("position") or {}
     at_budget = position.get(str(float(budget))) if budget is not None else None
     budget0 = verification.get("budget0") or {}
     continuum = verification.get("continuum")
@@ -671,20 +781,29 @@ def violation_record(entry: ModelEntry, record: dict[str, Any]) -> ViolationReco
 
     falsifier = verification.get("falsifier") or {}
     return ViolationRecord(
-        system=entry.system, method=entry.method, label=entry.label, model=entry.name,
+        system=entry.system,
+        method=entry.method,
+        label=entry.label,
+        model=entry.name,
         epochs=[int(e.get("epoch", i + 1)) for i, e in enumerate(history)],
-        train_c1=series("c1_viol", "q_viol"), train_c3=series("c3_viol"), train_ccm=series("ccm_viol"),
-        test_c1=_finite((at_budget or {}).get("c1_violation")), test_c2=_finite((at_budget or {}).get("c2_violation")),
+        train_c1=series("c1_viol", "q_viol"),
+        train_c3=series("c3_viol"),
+        train_ccm=series("ccm_viol"),
+        test_c1=_finite((at_budget or {}).get("c1_violation")),
+        test_c2=_finite((at_budget or {}).get("c2_violation")),
         test_q_indefinite=_finite(verification.get("q_not_negative_fraction")),
         test_q_indefinite_boundary=_finite(verification.get("q_not_negative_fraction_boundary")),
         test_c3=_finite(verification.get("c3_violation_fraction")),
         test_c4_max_abs=_finite(verification.get("c4_max_abs")),
-        test_samples=verification.get("samples"), tube_budget=budget,
-        budget0_certified=budget0.get("certified"), q_failures_random=budget0.get("q_failures_random"),
+        test_samples=verification.get("samples"),
+        tube_budget=budget,
+        budget0_certified=budget0.get("certified"),
+        q_failures_random=budget0.get("q_failures_random"),
         q_failures_falsifier=budget0.get("q_failures_falsifier"),
         falsifier_points=falsifier.get("points"),
         continuum_certified=None if continuum is None else bool(continuum.get("certified")),
-        certificate=entry.certificate)
+        certificate=entry.certificate,
+    )
 
 
 # ----------------------------------------------------------------------------------------------
@@ -740,10 +859,15 @@ def ccm_planning_row(scenario, source: str, entry: ModelEntry, record: dict[str,
     ccm = (record.get("verification") or {}).get("ccm") or {}
     key = str(float(entry.tube_budget if entry.tube_budget is not None else 0.01))
     tube = _finite(((ccm.get("tubes") or {}).get(key) or {}).get("tube_all_states"))
-    row = PlanningRow(label=f"{entry.label} (CCM tube for all states)", model=entry.name,
-                      tube_kind=f"CCM tube sqrt(w_bar / w_lb) eps / lambda, {budget_label(entry.tube_budget)}",
-                      position_tube=None if tube is None else tube * float(scenario.sigma), status="solvable",
-                      reason=None, certificate=entry.certificate)
+    row = PlanningRow(
+        label=f"{entry.label} (CCM tube for all states)",
+        model=entry.name,
+        tube_kind=f"CCM tube sqrt(w_bar / w_lb) eps / lambda, {budget_label(entry.tube_budget)}",
+        position_tube=None if tube is None else tube * float(scenario.sigma),
+        status="solvable",
+        reason=None,
+        certificate=entry.certificate,
+    )
     if tube is None:
         row.status, row.reason = "no_tube", "the record has no CCM tube at its budget"
         return row
@@ -773,10 +897,15 @@ def planning_row(scenario, source: str, model, entry: ModelEntry, closed_loop: b
 
     began = time.perf_counter()
     tube = None if entry.position_tube is None else entry.position_tube * float(scenario.sigma)
-    row = PlanningRow(label=f"{entry.label} (position tube, {budget_label(entry.tube_budget)})", model=entry.name,
-                      tube_kind=f"recorded position tube, {budget_label(entry.tube_budget, model.record)}",
-                      position_tube=tube,
-                      status="failed", reason=None, certificate=entry.certificate)
+    row = PlanningRow(
+        label=f"{entry.label} (position tube, {budget_label(entry.tube_budget)})",
+        model=entry.name,
+        tube_kind=f"recorded position tube, {budget_label(entry.tube_budget, model.record)}",
+        position_tube=tube,
+        status="failed",
+        reason=None,
+        certificate=entry.certificate,
+    )
     try:
         result = run_plan(scenario, model, Path(entry.path), source, closed_loop=closed_loop)
     except ScenarioError as error:
@@ -833,10 +962,16 @@ def _fmt(value: float | None, digits: int = 3) -> str:
     return f"{value:.{digits}g}"
 
 
-def unreproduced_claims(table: Table2 | None, tubes: TubeFigure | None, timing: list[ControllerTiming],
-                        violations: list[ViolationRecord], entries: list[ModelEntry],
-                        tolerance: float = 0.10, planning: PlanningFigure | None = None,
-                        records: dict[str, dict[str, Any]] | None = None) -> list[Claim]:
+def unreproduced_claims(
+    table: Table2 | None,
+    tubes: TubeFigure | None,
+    timing: list[ControllerTiming],
+    violations: list[ViolationRecord],
+    entries: list[ModelEntry],
+    tolerance: float = 0.10,
+    planning: PlanningFigure | None = None,
+    records: dict[str, dict[str, Any]] | None = None,
+) -> list[Claim]:
     """The paper's claims beside tubeplan's measurements (from the records made in this run and
     the model files' recorded verification); the ones tubeplan does not reproduce stay, as
     measured, with the reason."""
@@ -844,170 +979,234 @@ def unreproduced_claims(table: Table2 | None, tubes: TubeFigure | None, timing: 
     primary = primary_models(entries)
     pvtol_nn = primary.get(("pvtol", "nnrccm"))
     if pvtol_nn is not None:
-        claims.append(Claim(
-            claim="PVTOL NN-RCCM-P position tube 0.788 (the paper's public code checkpoint)",
-            paper="0.788",
-            tubeplan=f"{_fmt(pvtol_nn.position_tube)} ({pvtol_nn.name}: {budget_label(pvtol_nn.tube_budget)}; "
-                     f"certificate: {pvtol_nn.certificate})",
-            verdict="not reproduced",
-            reason="the checkpoint's own conditions fail at about 96% of samples (measured by the project with "
-                   "an independent checker, docs/design.md section 9): 0.788 is not backed by the matrix "
-                   "inequalities it claims; tubeplan's figure is its verifier's, with its budget",
-            source="docs/design.md section 9; models/README.md"))
+        claims.append(
+            Claim(
+                claim="PVTOL NN-RCCM-P position tube 0.788 (the paper's public code checkpoint)",
+                paper="0.788",
+                tubeplan=f"{_fmt(pvtol_nn.position_tube)} ({pvtol_nn.name}: {budget_label(pvtol_nn.tube_budget)}; "
+                f"certificate: {pvtol_nn.certificate})",
+                verdict="not reproduced",
+                reason="the checkpoint's own conditions fail at about 96% of samples (measured by the project with "
+                "an independent checker, docs/design.md section 9): 0.788 is not backed by the matrix "
+                "inequalities it claims; tubeplan's figure is its verifier's, with its budget",
+                source="docs/design.md section 9; models/README.md",
+            )
+        )
     learned = [e for e in entries if e.method in ("nnccm", "nnrccm")]
     budget0 = [e.name for e in learned if e.tube_budget == 0 and "none" not in e.certificate]
-    claims.append(Claim(
-        claim="learned tubes hold for all states (the paper's certificate from pointwise training)",
-        paper="a tube for every learned model",
-        tubeplan=f"{len(budget0)} of {len(learned)} learned models have a budget-0 tube "
-                 f"({', '.join(budget0) or 'none'}); the others are statistical (1%)",
-        verdict="not reproduced" if len(budget0) < len(learned) else "reproduced",
-        reason="the gradient falsifier finds points where Q is not negative definite (docs/design.md section "
-               "11); a budget-0 tube is the largest requirement over 10^6 samples and the falsifier's "
-               "points, not a proof over the continuum",
-        source="each model file's recorded verification (budget0, falsifier)"))
+    claims.append(
+        Claim(
+            claim="learned tubes hold for all states (the paper's certificate from pointwise training)",
+            paper="a tube for every learned model",
+            tubeplan=f"{len(budget0)} of {len(learned)} learned models have a budget-0 tube "
+            f"({', '.join(budget0) or 'none'}); the others are statistical (1%)",
+            verdict="not reproduced" if len(budget0) < len(learned) else "reproduced",
+            reason="the gradient falsifier finds points where Q is not negative definite (docs/design.md section "
+            "11); a budget-0 tube is the largest requirement over 10^6 samples and the falsifier's "
+            "points, not a proof over the continuum",
+            source="each model file's recorded verification (budget0, falsifier)",
+        )
+    )
     if table is not None:
         anchor = table.cell("pvtol", "nnrccm")
         protocol = ""
-        if anchor is not None and anchor.mean is not None and anchor.paper_mean is not None and \
-                abs(anchor.mean - anchor.paper_mean) <= tolerance * anchor.paper_mean:
-            protocol = (f"; the same protocol gives the paper's PVTOL NN-RCCM-P figure ({anchor.mean:.3g} against "
-                        f"{anchor.paper_mean:g}), so the gap is in the trained model, not the protocol")
+        if (
+            anchor is not None
+            and anchor.mean is not None
+            and anchor.paper_mean is not None
+            and abs(anchor.mean - anchor.paper_mean) <= tolerance * anchor.paper_mean
+        ):
+            protocol = (
+                f"; the same protocol gives the paper's PVTOL NN-RCCM-P figure ({anchor.mean:.3g} against "
+                f"{anchor.paper_mean:g}), so the gap is in the trained model, not the protocol"
+            )
         for row in table.rows:
             if not row.primary or row.paper_mean is None:
                 continue
             paper = f"{row.paper_mean:g} +- {row.paper_std:g}"
             if row.mean is None:
-                claims.append(Claim(
-                    claim=f"Table 2, {PAPER_SYSTEMS.get(row.system, row.system)} {row.label}", paper=paper,
-                    tubeplan="none", verdict="not reproduced", reason=row.reason or "no figure",
-                    source="table2.json"))
+                claims.append(
+                    Claim(
+                        claim=f"Table 2, {PAPER_SYSTEMS.get(row.system, row.system)} {row.label}",
+                        paper=paper,
+                        tubeplan="none",
+                        verdict="not reproduced",
+                        reason=row.reason or "no figure",
+                        source="table2.json",
+                    )
+                )
             elif row.mean > row.paper_mean * (1 + tolerance):
-                claims.append(Claim(
-                    claim=f"Table 2, {PAPER_SYSTEMS.get(row.system, row.system)} {row.label}", paper=paper,
-                    tubeplan=f"{row.mean:.3g} +- {row.std:.2g} ({row.runs} runs, {row.model})",
-                    verdict="not reproduced",
-                    reason="tubeplan's model tracks worse than the paper's (more than 10% above it)"
-                           + protocol + "; closing it is issue 14 item 2" + (f"; {row.note}" if row.note else ""),
-                    source="table2.json"))
+                claims.append(
+                    Claim(
+                        claim=f"Table 2, {PAPER_SYSTEMS.get(row.system, row.system)} {row.label}",
+                        paper=paper,
+                        tubeplan=f"{row.mean:.3g} +- {row.std:.2g} ({row.runs} runs, {row.model})",
+                        verdict="not reproduced",
+                        reason="tubeplan's model tracks worse than the paper's (more than 10% above it)"
+                        + protocol
+                        + "; closing it is issue 14 item 2"
+                        + (f"; {row.note}" if row.note else ""),
+                        source="table2.json",
+                    )
+                )
         for system, method in (("neural_lander", "nnrccm"), ("neural_lander", "nnccm")):
             cell = table.cell(system, method)
             if cell is not None and cell.mean is not None and cell.inputs_inside_fraction is not None:
-                claims.append(Claim(
-                    claim=f"Neural Lander {METHOD_LABELS[method]} tracking inside the paper's sets",
-                    paper="X and U of the paper's appendix",
-                    tubeplan=f"inputs inside U in {cell.inputs_inside_fraction:.0%} of the runs",
-                    verdict="not reproduced" if cell.inputs_inside_fraction < 1 else "reproduced",
-                    reason="hovering needs a_z = 9.8 and the paper's U caps a_z at 9: the paper's sets are "
-                           "inconsistent (issue 14 item 2)",
-                    source="table2.json (inputs_inside_fraction)"))
+                claims.append(
+                    Claim(
+                        claim=f"Neural Lander {METHOD_LABELS[method]} tracking inside the paper's sets",
+                        paper="X and U of the paper's appendix",
+                        tubeplan=f"inputs inside U in {cell.inputs_inside_fraction:.0%} of the runs",
+                        verdict="not reproduced" if cell.inputs_inside_fraction < 1 else "reproduced",
+                        reason="hovering needs a_z = 9.8 and the paper's U caps a_z at 9: the paper's sets are "
+                        "inconsistent (issue 14 item 2)",
+                        source="table2.json (inputs_inside_fraction)",
+                    )
+                )
     if tubes is not None:
         for sweep in tubes.sweeps:
             if sweep.quantity != "position" or sweep.method != "nnrccm":
                 continue
             missing = [lam for lam, r in zip(sweep.lambdas, sweep.radii) if r is None]
             if missing:
-                claims.append(Claim(
-                    claim=f"{sweep.system} NN-RCCM-P position tubes over lambda in [0.5, 2.0]",
-                    paper="a tube at every lambda (error bars over the range)",
-                    tubeplan=f"{sweep.model}: a tube at {len(sweep.available)} of {len(sweep.lambdas)} rates "
-                             f"(none at {', '.join(f'{lam:g}' for lam in missing)}; {100 * sweep.budget:g}% "
-                             f"statistical, {sweep.samples} samples)",
-                    verdict="not reproduced",
-                    reason="the shipped model was trained at one rate; at the rates above it C1/C2 fail at more "
-                           "than the budget (the paper trains a model per rate; the full run does not either)",
-                    source="tubes.json"))
+                claims.append(
+                    Claim(
+                        claim=f"{sweep.system} NN-RCCM-P position tubes over lambda in [0.5, 2.0]",
+                        paper="a tube at every lambda (error bars over the range)",
+                        tubeplan=f"{sweep.model}: a tube at {len(sweep.available)} of {len(sweep.lambdas)} rates "
+                        f"(none at {', '.join(f'{lam:g}' for lam in missing)}; {100 * sweep.budget:g}% "
+                        f"statistical, {sweep.samples} samples)",
+                        verdict="not reproduced",
+                        reason="the shipped model was trained at one rate; at the rates above it C1/C2 fail at more "
+                        "than the budget (the paper trains a model per rate; the full run does not either)",
+                        source="tubes.json",
+                    )
+                )
     for t in timing:
         if t.ratio_torch is None and t.ratio_numpy is None:
             continue
         within = t.ratio_torch is not None and 0.5 * t.paper_ratio <= t.ratio_torch <= 2 * t.paper_ratio
-        claims.append(Claim(
-            claim=f"{t.system}: NN-RCCM controller about 50 times cheaper than RCCM-P's geodesic controller",
-            paper="about 50x (i7-1065G7)",
-            tubeplan=f"{_fmt(t.ratio_torch)}x against the torch NN controller, {_fmt(t.ratio_numpy)}x against "
-                     f"numpy ({t.calls} calls)",
-            verdict="reproduced" if within else "not reproduced",
-            reason="measured on a shared 2-core machine (noisy); the numpy controller is tubeplan's fast path, "
-                   "the torch one is closest to the paper's implementation"
-                   + ("; this RCCM-P model's geodesic needs no NLP (a constant metric: the straight line, in closed "
-                      "form), so it is as cheap as the network" if (t.ratio_numpy or 0) < 2 else ""),
-            source="controller_time.json"))
+        claims.append(
+            Claim(
+                claim=f"{t.system}: NN-RCCM controller about 50 times cheaper than RCCM-P's geodesic controller",
+                paper="about 50x (i7-1065G7)",
+                tubeplan=f"{_fmt(t.ratio_torch)}x against the torch NN controller, {_fmt(t.ratio_numpy)}x against "
+                f"numpy ({t.calls} calls)",
+                verdict="reproduced" if within else "not reproduced",
+                reason="measured on a shared 2-core machine (noisy); the numpy controller is tubeplan's fast path, "
+                "the torch one is closest to the paper's implementation"
+                + (
+                    "; this RCCM-P model's geodesic needs no NLP (a constant metric: the straight line, in closed "
+                    "form), so it is as cheap as the network"
+                    if (t.ratio_numpy or 0) < 2
+                    else ""
+                ),
+                source="controller_time.json",
+            )
+        )
     records = records or {}
     for system in sorted({e.system for e in entries}):
         nn, ccm = primary.get((system, "nnrccm")), primary.get((system, "nnccm"))
         if nn is None or ccm is None:
             continue
-        ccm_tube = _finite(((((records.get(ccm.name) or {}).get("verification") or {}).get("ccm") or {})
-                            .get("tubes") or {}).get(str(float(ccm.tube_budget or 0.01)), {}).get("tube_all_states"))
+        ccm_tube = _finite(
+            ((((records.get(ccm.name) or {}).get("verification") or {}).get("ccm") or {}).get("tubes") or {})
+            .get(str(float(ccm.tube_budget or 0.01)), {})
+            .get("tube_all_states")
+        )
         if nn.position_tube is not None and ccm_tube is not None:
-            claims.append(Claim(
-                claim=f"{system}: NN-RCCM-P's position tube much smaller than NN-CCM's tube",
-                paper="much smaller (its Fig. 3)",
-                tubeplan=f"{_fmt(nn.position_tube)} ({nn.name}, {budget_label(nn.tube_budget)}) against NN-CCM's CCM "
-                         f"tube for all states {_fmt(ccm_tube)} ({ccm.name}, {budget_label(ccm.tube_budget)})",
-                verdict="reproduced" if nn.position_tube < ccm_tube else "not reproduced",
-                reason="both from the recorded verification; neither is a budget-0 certificate unless it says so",
-                source="the model files' recorded verification"))
+            claims.append(
+                Claim(
+                    claim=f"{system}: NN-RCCM-P's position tube much smaller than NN-CCM's tube",
+                    paper="much smaller (its Fig. 3)",
+                    tubeplan=f"{_fmt(nn.position_tube)} ({nn.name}, {budget_label(nn.tube_budget)}) against "
+                    f"NN-CCM's CCM tube for all states {_fmt(ccm_tube)} ({ccm.name}, {budget_label(ccm.tube_budget)})",
+                    verdict="reproduced" if nn.position_tube < ccm_tube else "not reproduced",
+                    reason="both from the recorded verification; neither is a budget-0 certificate unless it says so",
+                    source="the model files' recorded verification",
+                )
+            )
         if ccm.input_tube is not None:
-            claims.append(Claim(
-                claim=f"{system}: NN-CCM cannot provide control (input) tubes",
-                paper="no input tube for NN-CCM",
-                tubeplan=f"tubeplan's RCCM verifier on NN-CCM's networks: input tube {_fmt(ccm.input_tube)}, position "
-                         f"{_fmt(ccm.position_tube)} ({budget_label(ccm.tube_budget)})",
-                verdict="not reproduced",
-                reason="the verifier computes tubes for any metric and controller pair (the L-infinity gain of the "
-                       "closed loop), whichever method trained them; NN-CCM's are large, not absent",
-                source="the model file's recorded verification"))
+            claims.append(
+                Claim(
+                    claim=f"{system}: NN-CCM cannot provide control (input) tubes",
+                    paper="no input tube for NN-CCM",
+                    tubeplan=f"tubeplan's RCCM verifier on NN-CCM's networks: input tube {_fmt(ccm.input_tube)}, "
+                    f"position {_fmt(ccm.position_tube)} ({budget_label(ccm.tube_budget)})",
+                    verdict="not reproduced",
+                    reason="the verifier computes tubes for any metric and controller pair (the L-infinity gain of the "
+                    "closed loop), whichever method trained them; NN-CCM's are large, not absent",
+                    source="the model file's recorded verification",
+                )
+            )
         by_model = {v.model: v for v in violations}
         v_nn, v_ccm = by_model.get(nn.name), by_model.get(ccm.name)
-        if v_nn is not None and v_ccm is not None and v_nn.test_q_indefinite is not None and \
-                v_ccm.test_q_indefinite is not None:
+        if (
+            v_nn is not None
+            and v_ccm is not None
+            and v_nn.test_q_indefinite is not None
+            and v_ccm.test_q_indefinite is not None
+        ):
             low, high = sorted([v_nn.test_q_indefinite, v_ccm.test_q_indefinite])
             same = high <= 3 * low or high < 1e-4
-            claims.append(Claim(
-                claim=f"{system}: NN-RCCM-P breaches its inequalities about as often as NN-CCM",
-                paper="almost the same frequency of certificate breaches (its Fig. 6)",
-                tubeplan=f"Q not negative definite at {100 * v_nn.test_q_indefinite:.3g}% ({nn.name}) and "
-                         f"{100 * v_ccm.test_q_indefinite:.3g}% ({ccm.name}) of the fresh uniform samples",
-                verdict="reproduced" if same else "not reproduced",
-                reason="the same verifier on both; 'about the same' read as within a factor 3, or both below 0.01%",
-                source="violations.json"))
+            claims.append(
+                Claim(
+                    claim=f"{system}: NN-RCCM-P breaches its inequalities about as often as NN-CCM",
+                    paper="almost the same frequency of certificate breaches (its Fig. 6)",
+                    tubeplan=f"Q not negative definite at {100 * v_nn.test_q_indefinite:.3g}% ({nn.name}) and "
+                    f"{100 * v_ccm.test_q_indefinite:.3g}% ({ccm.name}) of the fresh uniform samples",
+                    verdict="reproduced" if same else "not reproduced",
+                    reason="the same verifier on both; 'about the same' read as within a factor 3, or both below 0.01%",
+                    source="violations.json",
+                )
+            )
     if table is not None:
         inside = [r for r in table.rows if r.mean is not None and r.tube_radii]
         exits = sum(sum(r.tube_exits.values()) for r in inside)
         if inside:
-            claims.append(Claim(
-                claim="the tracking error stays inside the tubes",
-                paper="within the pre-computed bounds",
-                tubeplan=f"{exits} tube exits over {sum(r.runs for r in inside)} runs of {len(inside)} models",
-                verdict="reproduced" if exits == 0 else "not reproduced",
-                reason="the recorded position and input tubes (with their budgets) against every run's largest "
-                       "deviation", source="table2.json (tube_exits)"))
+            claims.append(
+                Claim(
+                    claim="the tracking error stays inside the tubes",
+                    paper="within the pre-computed bounds",
+                    tubeplan=f"{exits} tube exits over {sum(r.runs for r in inside)} runs of {len(inside)} models",
+                    verdict="reproduced" if exits == 0 else "not reproduced",
+                    reason="the recorded position and input tubes (with their budgets) against every run's largest "
+                    "deviation",
+                    source="table2.json (tube_exits)",
+                )
+            )
     if planning is not None:
         ccm_rows = [r for r in planning.rows if r.label.startswith("NN-CCM (CCM tube")]
         nn_rows = [r for r in planning.rows if r.label.startswith("NN-RCCM-P")]
         if ccm_rows and nn_rows:
             ok = ccm_rows[0].status == "goal_unsafe" and nn_rows[0].status == "solved" and not nn_rows[0].tube_exits
-            claims.append(Claim(
-                claim="PVTOL planning: NN-CCM's tube makes the goal unsafe, NN-RCCM-P plans and flies",
-                paper="its Fig. 7",
-                tubeplan=f"NN-CCM ({_fmt(ccm_rows[0].position_tube)}): {ccm_rows[0].status}; NN-RCCM-P "
-                         f"({_fmt(nn_rows[0].position_tube)}, {nn_rows[0].model}): {nn_rows[0].status}, "
-                         f"{nn_rows[0].closed_loop_runs} closed-loop runs, {nn_rows[0].tube_exits} tube exits",
-                verdict="reproduced" if ok else "not reproduced",
-                reason="NN-RCCM-P's tubes here are statistical (1%), not a budget-0 certificate; the plan says "
-                       "'not certified'", source="motion_planning.json"))
+            claims.append(
+                Claim(
+                    claim="PVTOL planning: NN-CCM's tube makes the goal unsafe, NN-RCCM-P plans and flies",
+                    paper="its Fig. 7",
+                    tubeplan=f"NN-CCM ({_fmt(ccm_rows[0].position_tube)}): {ccm_rows[0].status}; NN-RCCM-P "
+                    f"({_fmt(nn_rows[0].position_tube)}, {nn_rows[0].model}): {nn_rows[0].status}, "
+                    f"{nn_rows[0].closed_loop_runs} closed-loop runs, {nn_rows[0].tube_exits} tube exits",
+                    verdict="reproduced" if ok else "not reproduced",
+                    reason="NN-RCCM-P's tubes here are statistical (1%), not a budget-0 certificate; the plan says "
+                    "'not certified'",
+                    source="motion_planning.json",
+                )
+            )
     rccm = primary.get(("pvtol", "rccm"))
     if rccm is not None:
-        claims.append(Claim(
-            claim="PVTOL RCCM-P tubes (Zhao et al. 2022, SOS on polynomial-approximated dynamics)",
-            paper="0.571 / 0.569 (position / input)",
-            tubeplan=f"{_fmt(rccm.position_tube)} / {_fmt(rccm.input_tube)} ({rccm.name}: "
-                     f"{rccm.certificate})",
-            verdict="reproduced" if rccm.position_tube is not None and abs(rccm.position_tube - 0.571) < 0.03
-            else "not reproduced",
-            reason="tubeplan's gridded SDP with a cell certificate for the true sin and cos",
-            source="the model file's recorded verification"))
+        claims.append(
+            Claim(
+                claim="PVTOL RCCM-P tubes (Zhao et al. 2022, SOS on polynomial-approximated dynamics)",
+                paper="0.571 / 0.569 (position / input)",
+                tubeplan=f"{_fmt(rccm.position_tube)} / {_fmt(rccm.input_tube)} ({rccm.name}: {rccm.certificate})",
+                verdict="reproduced"
+                if rccm.position_tube is not None and abs(rccm.position_tube - 0.571) < 0.03
+                else "not reproduced",
+                reason="tubeplan's gridded SDP with a cell certificate for the true sin and cos",
+                source="the model file's recorded verification",
+            )
+        )
     return claims
 
 
@@ -1105,9 +1304,14 @@ def _sample_epochs(recipe: Any) -> int:
     return total
 
 
-def full_run_estimate(recipes: dict[str, Any], records: dict[str, dict[str, Any]],
-                      geodesic_rows: int = 0, geodesic_seconds_per_run: float | None = None,
-                      runs: int = 100, measured: dict[str, float] | None = None) -> FullRunEstimate:
+def full_run_estimate(
+    recipes: dict[str, Any],
+    records: dict[str, dict[str, Any]],
+    geodesic_rows: int = 0,
+    geodesic_seconds_per_run: float | None = None,
+    runs: int = 100,
+    measured: dict[str, float] | None = None,
+) -> FullRunEstimate:
     """See :class:`FullRunEstimate`; ``records`` by model file stem, ``recipes`` by recipe name."""
     recipes = recipes_by_name(recipes)
     rows, unknown = [], []
@@ -1140,8 +1344,10 @@ def full_run_estimate(recipes: dict[str, Any], records: dict[str, dict[str, Any]
         if training is None and sample_epochs > 0 and (rates.get(recipe.system) or every_rate):
             rate = float(np.median(rates.get(recipe.system) or every_rate))
             training = rate * sample_epochs
-            basis = (f"no recorded or documented time: {sample_epochs:,} sample-epochs at the median rate of the "
-                     f"documented {recipe.system if recipe.system in rates else 'learned'} recipes")
+            basis = (
+                f"no recorded or documented time: {sample_epochs:,} sample-epochs at the median rate of the "
+                f"documented {recipe.system if recipe.system in rates else 'learned'} recipes"
+            )
             total += training
         elif training is None:
             unknown.append(name)
@@ -1151,9 +1357,18 @@ def full_run_estimate(recipes: dict[str, Any], records: dict[str, dict[str, Any]
         if verify_s is not None:
             total += verify_s
             basis += "; recorded verification seconds"
-        rows.append(RecipeEstimate(recipe=name, model=recipe.model, stages=len(recipe.stages),
-                                   sample_epochs=sample_epochs, training_s=training, verification_s=verify_s,
-                                   basis=basis.strip("; "), measured_s=(measured or {}).get(name)))
+        rows.append(
+            RecipeEstimate(
+                recipe=name,
+                model=recipe.model,
+                stages=len(recipe.stages),
+                sample_epochs=sample_epochs,
+                training_s=training,
+                verification_s=verify_s,
+                basis=basis.strip("; "),
+                measured_s=(measured or {}).get(name),
+            )
+        )
     evaluation = None if geodesic_seconds_per_run is None else geodesic_rows * runs * geodesic_seconds_per_run
     if evaluation is not None:
         total += evaluation
@@ -1187,8 +1402,10 @@ def _pm(mean: float | None, std: float | None) -> str:
 def table2_markdown(table: Table2) -> list[str]:
     """Table 2 as the paper lays it out (primary rows), ours beside the paper's."""
     systems = list(dict.fromkeys(r.system for r in table.rows))
-    lines = ["| system | " + " | ".join(f"{METHOD_LABELS[m]}: paper | {METHOD_LABELS[m]}: tubeplan" for m in METHODS)
-             + " |", "|---|" + "---:|---:|" * len(METHODS)]
+    lines = [
+        "| system | " + " | ".join(f"{METHOD_LABELS[m]}: paper | {METHOD_LABELS[m]}: tubeplan" for m in METHODS) + " |",
+        "|---|" + "---:|---:|" * len(METHODS),
+    ]
     notes = []
     for system in systems:
         cells = []
@@ -1214,15 +1431,21 @@ def table2_markdown(table: Table2) -> list[str]:
 
 def table2_text(table: Table2) -> str:
     """Table 2 for a terminal (ours vs paper, one line per cell)."""
-    out = [f"Table 2: total position tracking error, mean +- std (paper's protocol, sigma {table.sigma:g}, "
-           f"seed {table.seed})", f"  {'system':<14} {'method':<10} {'paper':>16} {'tubeplan':>18}  model / reason"]
+    out = [
+        f"Table 2: total position tracking error, mean +- std (paper's protocol, sigma {table.sigma:g}, "
+        f"seed {table.seed})",
+        f"  {'system':<14} {'method':<10} {'paper':>16} {'tubeplan':>18}  model / reason",
+    ]
     for row in table.rows:
         if not row.primary:
             continue
         paper = row.paper_note if row.paper_mean is None else f"{row.paper_mean:g} +- {row.paper_std:g}"
         ours = "none" if row.mean is None else f"{row.mean:.4f} +- {row.std:.4f}"
-        tail = (f"{row.model} ({row.runs} runs{'; ' + row.note if row.note else ''})" if row.mean is not None
-                else f"{row.reason}")
+        tail = (
+            f"{row.model} ({row.runs} runs{'; ' + row.note if row.note else ''})"
+            if row.mean is not None
+            else f"{row.reason}"
+        )
         out.append(f"  {row.system:<14} {row.label:<10} {paper!s:>16} {ours:>18}  {tail}")
     return "\n".join(out)
 
@@ -1277,74 +1500,109 @@ def _minutes(seconds: float | None) -> str:
 def render_report(report: ReproduceReport) -> str:
     """REPORT.md: every table and figure with the command that made it and the paper's figure."""
     lines = [f"# tubeplan reproduces NN-RCCM (ICML 2024): {report.mode} run", ""]
-    git = (report.provenance.get("git") or {})
-    lines += [f"Made by `{' '.join(report.provenance.get('command', ['tubeplan', 'reproduce']))}` "
-              f"(seed {report.seed}, models from `{report.models_dir}`, systems {', '.join(report.systems)}; "
-              f"commit {git.get('commit') or 'unknown'}{' with uncommitted changes' if git.get('dirty') else ''}) "
-              f"in {report.seconds.get('total', 0.0):.0f} s of wall time on this machine "
-              "(shared CPUs: timings are noisy). File schemas: `docs/reproduce.md`.", ""]
+    git = report.provenance.get("git") or {}
+    lines += [
+        f"Made by `{' '.join(report.provenance.get('command', ['tubeplan', 'reproduce']))}` "
+        f"(seed {report.seed}, models from `{report.models_dir}`, systems {', '.join(report.systems)}; "
+        f"commit {git.get('commit') or 'unknown'}{' with uncommitted changes' if git.get('dirty') else ''}) "
+        f"in {report.seconds.get('total', 0.0):.0f} s of wall time on this machine "
+        "(shared CPUs: timings are noisy). File schemas: `docs/reproduce.md`.",
+        "",
+    ]
     lines += [f"- {note}" for note in report.notes]
     lines += ["", "## Tables and figures", "", "| table / figure | files | command | paper |", "|---|---|---|---|"]
     for fig in report.figures:
         lines.append(f"| {fig.title} | {', '.join(f'`{f}`' for f in fig.files)} | `{fig.command}` | {fig.paper} |")
     if report.table2 is not None:
         table = report.table2
-        lines += ["", "## Table 2: total position tracking error", "",
-                  f"Mean +- std over the runs of the paper's protocol (sigma {table.sigma:g}, {table.horizon:g} s "
-                  f"at dt {table.dt:g}, piecewise-constant disturbance, x(0) = x*(0), seed {table.seed}); one model "
-                  "per cell (for NN-RCCM-P the paper's design, z = positions, where tubeplan has one).", ""]
+        lines += [
+            "",
+            "## Table 2: total position tracking error",
+            "",
+            f"Mean +- std over the runs of the paper's protocol (sigma {table.sigma:g}, {table.horizon:g} s "
+            f"at dt {table.dt:g}, piecewise-constant disturbance, x(0) = x*(0), seed {table.seed}); one model "
+            "per cell (for NN-RCCM-P the paper's design, z = positions, where tubeplan has one).",
+            "",
+        ]
         lines += table2_markdown(table)
         others = [r for r in table.rows if not r.primary]
         if others:
-            lines += ["", "Every other model tubeplan has (same protocol):", "",
-                      "| system | method | model | z | runs | tracking error | paper | tubes (exits) | certificate |",
-                      "|---|---|---|---|---:|---:|---:|---|---|"]
+            lines += [
+                "",
+                "Every other model tubeplan has (same protocol):",
+                "",
+                "| system | method | model | z | runs | tracking error | paper | tubes (exits) | certificate |",
+                "|---|---|---|---|---:|---:|---:|---|---|",
+            ]
             for r in others:
                 paper = r.paper_note if r.paper_mean is None else f"{r.paper_mean:g}"
                 tubes = ", ".join(f"{k} {v:.3g} ({r.tube_exits.get(k, 0)})" for k, v in r.tube_radii.items())
                 ours = _pm(r.mean, r.std) if r.mean is not None else f"none ({r.reason})"
                 if r.note:
                     ours += f"; {r.note}"
-                lines.append(f"| {r.system} | {r.label} | {r.model} | {', '.join(r.outputs)} | {r.runs} | {ours} | "
-                             f"{paper} | {tubes} | {r.certificate} |")
+                lines.append(
+                    f"| {r.system} | {r.label} | {r.model} | {', '.join(r.outputs)} | {r.runs} | {ours} | "
+                    f"{paper} | {tubes} | {r.certificate} |"
+                )
     if report.tubes is not None:
-        lines += ["", "## Tube sizes over lambda in [0.5, 2.0]", "",
-                  "The recorded tube is the model file's own, with its basis; the sweep is statistical (the "
-                  "budget's share of fresh uniform samples may violate C1/C2) and says at how many rates a tube "
-                  "exists at all. The paper's bars (its Figs. 3 and 4) have no published numbers.", "",
-                  "| system | method | model | quantity | recorded tube (basis, lambda) | sweep mean +- std | "
-                  "rates with a tube | sweep basis |", "|---|---|---|---|---|---:|---:|---|"]
+        lines += [
+            "",
+            "## Tube sizes over lambda in [0.5, 2.0]",
+            "",
+            "The recorded tube is the model file's own, with its basis; the sweep is statistical (the "
+            "budget's share of fresh uniform samples may violate C1/C2) and says at how many rates a tube "
+            "exists at all. The paper's bars (its Figs. 3 and 4) have no published numbers.",
+            "",
+            "| system | method | model | quantity | recorded tube (basis, lambda) | sweep mean +- std | "
+            "rates with a tube | sweep basis |",
+            "|---|---|---|---|---|---:|---:|---|",
+        ]
         for s in report.tubes.sweeps:
-            lines.append(f"| {s.system} | {s.label} | {s.model} | {s.quantity} | {_fmt(s.recorded_radius)} "
-                         f"({s.recorded_basis}, {_fmt(s.recorded_lam)}) | {_pm(s.mean, s.std)} | "
-                         f"{len(s.available)} of {len(s.lambdas)} | {100 * s.budget:g}% statistical, {s.samples} "
-                         "samples |")
+            lines.append(
+                f"| {s.system} | {s.label} | {s.model} | {s.quantity} | {_fmt(s.recorded_radius)} "
+                f"({s.recorded_basis}, {_fmt(s.recorded_lam)}) | {_pm(s.mean, s.std)} | "
+                f"{len(s.available)} of {len(s.lambdas)} | {100 * s.budget:g}% statistical, {s.samples} "
+                "samples |"
+            )
         for failure in report.tubes.failures:
-            lines.append(f"| {failure.get('system', '')} | {failure.get('method', '')} | {failure.get('model', '')} | "
-                         f"- | none ({failure.get('reason', '')}) | | | |")
+            lines.append(
+                f"| {failure.get('system', '')} | {failure.get('method', '')} | {failure.get('model', '')} | "
+                f"- | none ({failure.get('reason', '')}) | | | |"
+            )
     if report.timing:
         lines += ["", "## Controller execution time", ""]
         for t in report.timing:
-            lines += [f"{t.system}, {t.calls} calls on the same states, side by side in one run (median, p10-p90); the "
-                      f"geodesic controller over the NN one: {_fmt(t.ratio_torch)}x (torch), {_fmt(t.ratio_numpy)}x "
-                      f"(numpy); paper: about {t.paper_ratio:g}x.", "",
-                      "| controller | model | median (ms) | p10 (ms) | p90 (ms) |", "|---|---|---:|---:|---:|"]
+            lines += [
+                f"{t.system}, {t.calls} calls on the same states, side by side in one run (median, p10-p90); the "
+                f"geodesic controller over the NN one: {_fmt(t.ratio_torch)}x (torch), {_fmt(t.ratio_numpy)}x "
+                f"(numpy); paper: about {t.paper_ratio:g}x.",
+                "",
+                "| controller | model | median (ms) | p10 (ms) | p90 (ms) |",
+                "|---|---|---:|---:|---:|",
+            ]
             for tr in t.rows:
                 if tr.median_s is None:
                     lines.append(f"| {tr.label} | {tr.model} | {tr.note or 'none'} | | |")
                     continue
-                lines.append(f"| {tr.label} | {tr.model} | {1e3 * tr.median_s:.4g} | {1e3 * (tr.p10_s or 0):.4g} | "
-                             f"{1e3 * (tr.p90_s or 0):.4g} |")
+                lines.append(
+                    f"| {tr.label} | {tr.model} | {1e3 * tr.median_s:.4g} | {1e3 * (tr.p10_s or 0):.4g} | "
+                    f"{1e3 * (tr.p90_s or 0):.4g} |"
+                )
             lines.append("")
     if report.violations:
-        lines += ["", "## Violations of C1..C4 and the budget-0 status", "",
-                  "Training: the last epoch of the recorded history (C1: share of training samples where Q is not "
-                  "negative definite; C2 and C4 are not recorded per epoch). Test: the recorded verification on "
-                  "fresh float64 samples (C1, C2 at the recorded tube's budget; C4 is an equality: its largest "
-                  "|entry|). Budget 0: Q negative definite at every fresh sample and every falsifier point.", "",
-                  "| system | method | model | train C1 | train C3 | test C1 | test C2 | Q indefinite (uniform / "
-                  "faces) | test C3 | test C4 max | budget 0 | falsifier points with Q indefinite | certificate |",
-                  "|---|---|---|---:|---:|---:|---:|---:|---:|---:|---|---:|---|"]
+        lines += [
+            "",
+            "## Violations of C1..C4 and the budget-0 status",
+            "",
+            "Training: the last epoch of the recorded history (C1: share of training samples where Q is not "
+            "negative definite; C2 and C4 are not recorded per epoch). Test: the recorded verification on "
+            "fresh float64 samples (C1, C2 at the recorded tube's budget; C4 is an equality: its largest "
+            "|entry|). Budget 0: Q negative definite at every fresh sample and every falsifier point.",
+            "",
+            "| system | method | model | train C1 | train C3 | test C1 | test C2 | Q indefinite (uniform / "
+            "faces) | test C3 | test C4 max | budget 0 | falsifier points with Q indefinite | certificate |",
+            "|---|---|---|---:|---:|---:|---:|---:|---:|---:|---|---:|---|",
+        ]
 
         def pct(v: float | None) -> str:
             return "-" if v is None else f"{100 * v:.3g}%"
@@ -1354,46 +1612,73 @@ def render_report(report: ReproduceReport) -> str:
             budget0 = "-" if v.budget0_certified is None else ("**yes**" if v.budget0_certified else "no")
             if v.continuum_certified:
                 budget0 += " (continuum proof)"
-            falsified = ("-" if v.q_failures_falsifier is None
-                         else f"{v.q_failures_falsifier:,} of {v.falsifier_points or 0:,}")
+            falsified = (
+                "-" if v.q_failures_falsifier is None else f"{v.q_failures_falsifier:,} of {v.falsifier_points or 0:,}"
+            )
             c3 = v.train_c3[-1] if v.train_c3 else None
-            lines.append(f"| {v.system} | {v.label} | {v.model} | {pct(c1)} | {pct(c3)} "
-                         f"| {pct(v.test_c1)} | {pct(v.test_c2)} | {pct(v.test_q_indefinite)} / "
-                         f"{pct(v.test_q_indefinite_boundary)} | {pct(v.test_c3)} | {_fmt(v.test_c4_max_abs)} | "
-                         f"{budget0} | {falsified} | {v.certificate} |")
+            lines.append(
+                f"| {v.system} | {v.label} | {v.model} | {pct(c1)} | {pct(c3)} "
+                f"| {pct(v.test_c1)} | {pct(v.test_c2)} | {pct(v.test_q_indefinite)} / "
+                f"{pct(v.test_q_indefinite_boundary)} | {pct(v.test_c3)} | {_fmt(v.test_c4_max_abs)} | "
+                f"{budget0} | {falsified} | {v.certificate} |"
+            )
     if report.planning is not None:
         p = report.planning
-        lines += ["", f"## Motion planning: the published PVTOL scenario at sigma = {p.sigma:g}", "",
-                  f"`{p.scenario_file}`. Paper (its Fig. 7): NN-CCM's tube makes the goal unsafe; NN-RCCM-P plans "
-                  "and flies.", "", "| tube | model | position tube | status | final time | clearance | closed-loop "
-                  "runs | max deviation | exits | collisions | reason |",
-                  "|---|---|---:|---|---:|---:|---:|---:|---:|---:|---|"]
+        lines += [
+            "",
+            f"## Motion planning: the published PVTOL scenario at sigma = {p.sigma:g}",
+            "",
+            f"`{p.scenario_file}`. Paper (its Fig. 7): NN-CCM's tube makes the goal unsafe; NN-RCCM-P plans and flies.",
+            "",
+            "| tube | model | position tube | status | final time | clearance | closed-loop "
+            "runs | max deviation | exits | collisions | reason |",
+            "|---|---|---:|---|---:|---:|---:|---:|---:|---:|---|",
+        ]
         for pr in p.rows:
             exits = "-" if pr.tube_exits is None else pr.tube_exits
             collisions = "-" if pr.collisions is None else pr.collisions
-            lines.append(f"| {pr.label} | {pr.model} | {_fmt(pr.position_tube)} | {pr.status} | "
-                         f"{_fmt(pr.final_time)} | {_fmt(pr.min_clearance)} | {pr.closed_loop_runs} | "
-                         f"{_fmt(pr.max_position_deviation)} | {exits} | {collisions} | {pr.reason or ''} |")
+            lines.append(
+                f"| {pr.label} | {pr.model} | {_fmt(pr.position_tube)} | {pr.status} | "
+                f"{_fmt(pr.final_time)} | {_fmt(pr.min_clearance)} | {pr.closed_loop_runs} | "
+                f"{_fmt(pr.max_position_deviation)} | {exits} | {collisions} | {pr.reason or ''} |"
+            )
     if report.claims:
-        lines += ["", "## Claims of the paper that tubeplan does not reproduce (and the ones it does)", "",
-                  "| claim | paper | tubeplan (measured) | verdict | reason | source |", "|---|---|---|---|---|---|"]
+        lines += [
+            "",
+            "## Claims of the paper that tubeplan does not reproduce (and the ones it does)",
+            "",
+            "| claim | paper | tubeplan (measured) | verdict | reason | source |",
+            "|---|---|---|---|---|---|",
+        ]
         order = {"not reproduced": 0, "not measured": 1, "reproduced": 2}
         for c in sorted(report.claims, key=lambda c: order.get(c.verdict, 3)):
             lines.append(f"| {c.claim} | {c.paper} | {c.tubeplan} | **{c.verdict}** | {c.reason} | {c.source} |")
     if report.estimate is not None:
         e = report.estimate
-        lines += ["", "## The full run (retraining every recipe): an estimate", "",
-                  f"About **{_minutes(e.total_s)}** on this 2-core machine, an *estimate*: training from the recorded "
-                  "SDP solve seconds (RCCM-P) or the documented wall times (the learned recipes' records carry epochs, "
-                  "not seconds), the final verification from each model's recorded seconds"
-                  + (f", and {_minutes(e.evaluation_s)} for 100 runs of each geodesic-controller row" if e.evaluation_s
-                     else "") + "." + (f" No time known for: {', '.join(e.unknown)}." if e.unknown else ""), "",
-                  "| recipe | stages | training | final verification | measured in this run | basis |",
-                  "|---|---:|---:|---:|---:|---|"]
+        lines += [
+            "",
+            "## The full run (retraining every recipe): an estimate",
+            "",
+            f"About **{_minutes(e.total_s)}** on this 2-core machine, an *estimate*: training from the recorded "
+            "SDP solve seconds (RCCM-P) or the documented wall times (the learned recipes' records carry epochs, "
+            "not seconds), the final verification from each model's recorded seconds"
+            + (
+                f", and {_minutes(e.evaluation_s)} for 100 runs of each geodesic-controller row"
+                if e.evaluation_s
+                else ""
+            )
+            + "."
+            + (f" No time known for: {', '.join(e.unknown)}." if e.unknown else ""),
+            "",
+            "| recipe | stages | training | final verification | measured in this run | basis |",
+            "|---|---:|---:|---:|---:|---|",
+        ]
         for re_ in e.recipes:
             measured = "-" if re_.measured_s is None else _minutes(re_.measured_s)
-            lines.append(f"| {re_.recipe} | {re_.stages} | {_minutes(re_.training_s)} | "
-                         f"{_minutes(re_.verification_s)} | {measured} | {re_.basis} |")
+            lines.append(
+                f"| {re_.recipe} | {re_.stages} | {_minutes(re_.training_s)} | "
+                f"{_minutes(re_.verification_s)} | {measured} | {re_.basis} |"
+            )
     lines += ["", "## Wall time of this run", "", "| part | seconds |", "|---|---:|"]
     lines += [f"| {k} | {v:.1f} |" for k, v in report.seconds.items()]
     return "\n".join(lines) + "\n"

@@ -42,13 +42,17 @@ def run_tracking_experiment(
     tube_radii: dict[str, float] = {}
     if model is not None:
         if sigma > model.sigma + 1e-12:
-            raise ValueError(f"sigma {sigma:g} exceeds the disturbance bound {model.sigma:g} "
-                             "the model was certified for")
+            raise ValueError(
+                f"sigma {sigma:g} exceeds the disturbance bound {model.sigma:g} the model was certified for"
+            )
         law = model.numpy_controller()
         controller = "model"
         # an output without a verified tube (alpha inf) has no radius to check against
-        tube_radii = {name: float(model.tubes[name]["alpha"]) * sigma for name in ("position", "input")
-                      if name in model.tubes and np.isfinite(float(model.tubes[name]["alpha"]))}
+        tube_radii = {
+            name: float(model.tubes[name]["alpha"]) * sigma
+            for name in ("position", "input")
+            if name in model.tubes and np.isfinite(float(model.tubes[name]["alpha"]))
+        }
     elif controller == "lqr":
         law = LinearFeedback(-lqr_gain(system))
     elif controller == "open-loop":
@@ -64,8 +68,17 @@ def run_tracking_experiment(
     inside_domain = result.inside_box(system.X, system.dynamics_states)
     inputs_inside = result.inputs_inside(system.U)
     inside_tubes = result.inside_tubes(system, tube_radii)
-    config = dict(system=system.name, plant=plant.name, controller=controller, runs=runs, horizon=horizon, dt=dt,
-                  disturbance=disturbance, sigma=sigma, seed=seed)
+    config = dict(
+        system=system.name,
+        plant=plant.name,
+        controller=controller,
+        runs=runs,
+        horizon=horizon,
+        dt=dt,
+        disturbance=disturbance,
+        sigma=sigma,
+        seed=seed,
+    )
     return {
         "config": config,
         "summary": {

@@ -49,16 +49,20 @@ class PlanningAdapter:
         if self.attitude is None:
             return velocity
         c, s = np.cos(attitude), np.sin(attitude)
-        return np.stack([c * velocity[..., 0] + s * velocity[..., 1],
-                         -s * velocity[..., 0] + c * velocity[..., 1]], axis=-1)
+        return np.stack(
+            [c * velocity[..., 0] + s * velocity[..., 1], -s * velocity[..., 0] + c * velocity[..., 1]], axis=-1
+        )
 
     def describe(self) -> dict[str, object]:
         """Plain data: the role of each named state."""
         name = self.state_names.__getitem__
-        return {"system": self.system_name, "position": [name(i) for i in self.position],
-                "attitude": None if self.attitude is None else name(self.attitude),
-                "body_velocity": [name(i) for i in self.body_velocity],
-                "attitude_rate": None if self.attitude_rate is None else name(self.attitude_rate)}
+        return {
+            "system": self.system_name,
+            "position": [name(i) for i in self.position],
+            "attitude": None if self.attitude is None else name(self.attitude),
+            "body_velocity": [name(i) for i in self.body_velocity],
+            "attitude_rate": None if self.attitude_rate is None else name(self.attitude_rate),
+        }
 
 
 def planning_adapter(system: ControlAffineSystem) -> PlanningAdapter:
@@ -68,12 +72,15 @@ def planning_adapter(system: ControlAffineSystem) -> PlanningAdapter:
     if not isinstance(data, dict):
         raise PlanningAdapterError(
             f"system {system.name!r} has no planning adapter (a `planning` mapping of position, attitude, "
-            "body_velocity and attitude_rate state names): the planner plans planar vehicles that declare one")
+            "body_velocity and attitude_rate state names): the planner plans planar vehicles that declare one"
+        )
 
     def index(role: str, name: str) -> int:
         if name not in system.state_names:
-            raise PlanningAdapterError(f"system {system.name!r}: planning {role} names {name!r}, which is not one of "
-                                       f"its states ({', '.join(system.state_names)})")
+            raise PlanningAdapterError(
+                f"system {system.name!r}: planning {role} names {name!r}, which is not one of "
+                f"its states ({', '.join(system.state_names)})"
+            )
         return system.state_names.index(name)
 
     try:
@@ -82,16 +89,20 @@ def planning_adapter(system: ControlAffineSystem) -> PlanningAdapter:
     except KeyError as missing:
         raise PlanningAdapterError(f"system {system.name!r}: its planning adapter lacks {missing}") from None
     if len(position) != 2 or len(velocity) != 2:
-        raise PlanningAdapterError(f"system {system.name!r}: the planar planner needs two position and two velocity "
-                                   "states")
+        raise PlanningAdapterError(
+            f"system {system.name!r}: the planar planner needs two position and two velocity states"
+        )
     attitude = data.get("attitude")
     rate = data.get("attitude_rate")
     return PlanningAdapter(
-        system_name=system.name, n=system.n, position=position,
+        system_name=system.name,
+        n=system.n,
+        position=position,
         attitude=None if attitude is None else index("attitude", attitude),
         body_velocity=velocity,
         attitude_rate=None if rate is None else index("attitude_rate", rate),
-        state_names=tuple(system.state_names))
+        state_names=tuple(system.state_names),
+    )
 
 
 __all__ = ["PlanningAdapter", "PlanningAdapterError", "planning_adapter"]

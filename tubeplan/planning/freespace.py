@@ -82,26 +82,38 @@ def analyse_free_space(scenario: Scenario, inflation: float, margin: float) -> F
         return FreeSpace(free, free_margin, inflation, margin, proof, reason)
 
     if free.is_empty:
-        return result("empty", f"no free space is left once the obstacles and the workspace edges are inflated by "
-                               f"{inflation:.3g} m (tube + vehicle radius)")
+        return result(
+            "empty",
+            f"no free space is left once the obstacles and the workspace edges are inflated by "
+            f"{inflation:.3g} m (tube + vehicle radius)",
+        )
     for name, point in (("start", start), ("goal", goal)):
         if not shapely.contains_xy(free, *point):
-            return result(name, f"the {name}'s tube does not fit: it lies outside the free space once the obstacles "
-                                f"and the workspace edges are inflated by {inflation:.3g} m (tube + vehicle radius)")
+            return result(
+                name,
+                f"the {name}'s tube does not fit: it lies outside the free space once the obstacles "
+                f"and the workspace edges are inflated by {inflation:.3g} m (tube + vehicle radius)",
+            )
     parts = list(getattr(free, "geoms", [free]))
     part = _part_of(free, start)
     if part is None or not shapely.contains_xy(parts[part], *goal):
-        return result("separated", f"the inflated obstacles separate the start from the goal: no path exists for "
-                                   f"this tube size (inflation {inflation:.3g} m)")
+        return result(
+            "separated",
+            f"the inflated obstacles separate the start from the goal: no path exists for "
+            f"this tube size (inflation {inflation:.3g} m)",
+        )
     if margin > 0:
         # the end points may sit inside the margin band: they join the part they touch
         start_part = _part_of(free_margin, start, reach=margin)
         goal_part = _part_of(free_margin, goal, reach=margin)
         if start_part is None or start_part != goal_part:
-            return result("narrow", f"every path from start to goal passes closer than {inflation + margin:.3g} m "
-                                    f"(tube + vehicle radius {inflation:.3g} + clearance margin {margin:.3g}) to an "
-                                    f"obstacle or the workspace edge: a gap narrower than "
-                                    f"{2 * (inflation + margin):.3g} m leaves no room for the tube and the margin")
+            return result(
+                "narrow",
+                f"every path from start to goal passes closer than {inflation + margin:.3g} m "
+                f"(tube + vehicle radius {inflation:.3g} + clearance margin {margin:.3g}) to an "
+                f"obstacle or the workspace edge: a gap narrower than "
+                f"{2 * (inflation + margin):.3g} m leaves no room for the tube and the margin",
+            )
     return result(None, "")
 
 

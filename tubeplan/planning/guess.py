@@ -18,8 +18,9 @@ from tubeplan.planning.transcription import rk4_step_function
 from tubeplan.systems.base import ControlAffineSystem
 
 
-def timed_reference(arc: np.ndarray, times: np.ndarray, points: np.ndarray, knot_times: np.ndarray
-                    ) -> tuple[np.ndarray, np.ndarray]:
+def timed_reference(
+    arc: np.ndarray, times: np.ndarray, points: np.ndarray, knot_times: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
     """Positions (K, 2) and velocities (K, 2) along the polyline ``points`` at ``knot_times``,
     with the arc length reached at each time given by (``times``, ``arc``)."""
     lengths = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(points, axis=0), axis=1))])
@@ -48,9 +49,17 @@ def discrete_lqr(system: ControlAffineSystem, h: float) -> np.ndarray:
     return np.linalg.solve(R + Bd.T @ P @ Bd, Bd.T @ P @ Ad)
 
 
-def tracking_rollout(system: ControlAffineSystem, adapter: PlanningAdapter, start: np.ndarray,
-                     positions: np.ndarray, velocities: np.ndarray, h: float, substeps: int,
-                     u_low: np.ndarray, u_high: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def tracking_rollout(
+    system: ControlAffineSystem,
+    adapter: PlanningAdapter,
+    start: np.ndarray,
+    positions: np.ndarray,
+    velocities: np.ndarray,
+    h: float,
+    substeps: int,
+    u_low: np.ndarray,
+    u_high: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray]:
     """Knot states (K, n) and held inputs (K - 1, m) of an LQR tracker flying the reference
     (level attitude, the reference velocity in the body frame), integrated with the
     transcription's own RK4 interval map."""
@@ -68,7 +77,7 @@ def tracking_rollout(system: ControlAffineSystem, adapter: PlanningAdapter, star
         U[k] = np.clip(u_hover - gain @ (X[k] - reference[k]), u_low, u_high)
         X[k + 1] = np.asarray(step(X[k], U[k], h)[0]).ravel()
         if not np.all(np.isfinite(X[k + 1])):  # a guess only: fall back to the reference
-            X[k + 1:] = reference[k + 1:]
+            X[k + 1 :] = reference[k + 1 :]
             U[k:] = u_hover
             break
     return X, U

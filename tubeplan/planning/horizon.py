@@ -36,8 +36,9 @@ def segment_speeds(points: np.ndarray, v_low: np.ndarray, v_high: np.ndarray, cr
     return np.maximum(SPEED_SAFETY * speeds, 1e-3)
 
 
-def speed_profile(points: np.ndarray, v_low: np.ndarray, v_high: np.ndarray, cruise: float, acceleration: float,
-                  samples: int = 2000) -> tuple[np.ndarray, np.ndarray]:
+def speed_profile(
+    points: np.ndarray, v_low: np.ndarray, v_high: np.ndarray, cruise: float, acceleration: float, samples: int = 2000
+) -> tuple[np.ndarray, np.ndarray]:
     """Arc length (samples,) and the time (samples,) at which a vehicle reaches it along the
     polyline (k, 2), from hover to hover: each segment at its level-flight speed, slowing to
     rest at the ends and to a turn speed at each corner (the slower neighbour's speed times
@@ -68,8 +69,9 @@ def speed_profile(points: np.ndarray, v_low: np.ndarray, v_high: np.ndarray, cru
     return arc, times
 
 
-def estimate_duration(points: np.ndarray, v_low: np.ndarray, v_high: np.ndarray, cruise: float,
-                      acceleration: float) -> float:
+def estimate_duration(
+    points: np.ndarray, v_low: np.ndarray, v_high: np.ndarray, cruise: float, acceleration: float
+) -> float:
     """Seconds to fly the polyline (k, 2) from hover to hover (see :func:`speed_profile`)."""
     if len(points) < 2:
         return 0.0

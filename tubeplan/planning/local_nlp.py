@@ -42,8 +42,9 @@ def _sx_nonzeros(expr: ca.SX) -> list[ca.SX]:
     return cast(list[ca.SX], expr.nonzeros())
 
 
-def _local_derivatives(fun: ca.Function, nv: int, nd: int, rows: int, hessian: bool
-                       ) -> tuple[ca.Function, np.ndarray, np.ndarray, ca.Function | None, np.ndarray, np.ndarray]:
+def _local_derivatives(
+    fun: ca.Function, nv: int, nd: int, rows: int, hessian: bool
+) -> tuple[ca.Function, np.ndarray, np.ndarray, ca.Function | None, np.ndarray, np.ndarray]:
     """The nonzeros of d fun / d v (with their (row, var) positions) and of the upper triangle of
     the Hessian of sigma^T fun (with their (var, var) positions), as functions of (v, d[, sigma])."""
     v, d, sigma = ca.SX.sym("v", nv), ca.SX.sym("d", nd), ca.SX.sym("sigma", rows)
@@ -52,14 +53,27 @@ def _local_derivatives(fun: ca.Function, nv: int, nd: int, rows: int, hessian: b
     jac_rows, jac_cols = jac.sparsity().get_triplet()
     jac_fun = ca.Function("local_jac", [v, d], [ca.vertcat(*_sx_nonzeros(jac)) if jac.nnz() else ca.SX(0, 1)])
     if not hessian:
-        return jac_fun, np.array(jac_rows, dtype=int), np.array(jac_cols, dtype=int), None, np.zeros(0, int), \
-            np.zeros(0, int)
+        return (
+            jac_fun,
+            np.array(jac_rows, dtype=int),
+            np.array(jac_cols, dtype=int),
+            None,
+            np.zeros(0, int),
+            np.zeros(0, int),
+        )
     hess = ca.triu(ca.hessian(ca.dot(sigma, out), v)[0])
     hess_rows, hess_cols = hess.sparsity().get_triplet()
-    hess_fun = ca.Function("local_hess", [v, d, sigma],
-                           [ca.vertcat(*_sx_nonzeros(hess)) if hess.nnz() else ca.SX(0, 1)])
-    return jac_fun, np.array(jac_rows, dtype=int), np.array(jac_cols, dtype=int), hess_fun, \
-        np.array(hess_rows, dtype=int), np.array(hess_cols, dtype=int)
+    hess_fun = ca.Function(
+        "local_hess", [v, d, sigma], [ca.vertcat(*_sx_nonzeros(hess)) if hess.nnz() else ca.SX(0, 1)]
+    )
+    return (
+        jac_fun,
+        np.array(jac_rows, dtype=int),
+        np.array(jac_cols, dtype=int),
+        hess_fun,
+        np.array(hess_rows, dtype=int),
+        np.array(hess_cols, dtype=int),
+    )
 
 
 def _gather(w: ca.MX, indices: np.ndarray) -> ca.MX:
@@ -76,8 +90,9 @@ def _summed(rows: np.ndarray, cols: np.ndarray, values: ca.MX, shape: tuple[int,
         return ca.MX(*shape)
     keys = cols.astype(np.int64) * shape[0] + rows
     unique, inverse = np.unique(keys, return_inverse=True)
-    summing = ca.DM(ca.Sparsity.triplet(len(unique), len(keys), inverse.tolist(), list(range(len(keys)))),
-                    np.ones(len(keys)))
+    summing = ca.DM(
+        ca.Sparsity.triplet(len(unique), len(keys), inverse.tolist(), list(range(len(keys)))), np.ones(len(keys))
+    )
     sparsity = ca.Sparsity.triplet(shape[0], shape[1], (unique % shape[0]).tolist(), (unique // shape[0]).tolist())
     return ca.MX(sparsity, ca.mtimes(summing, values))
 
@@ -134,7 +149,7 @@ class LocalNLP:
             if len(hr):
                 # _local_derivatives returns a Hessian function whenever hessian=True (as above)
                 assert hfun is not None
-                sigma = ca.reshape(lam_g[term.offset:term.offset + K * term.rows], term.rows, K)
+                sigma = ca.reshape(lam_g[term.offset : term.offset + K * term.rows], term.rows, K)
                 hess_values.append(ca.vec(hfun.map(K)(V, D, sigma)))
                 hess_rows.append(term.indices[:, hr].ravel())
                 hess_cols.append(term.indices[:, hc].ravel())
@@ -170,7 +185,8 @@ class LocalNLP:
         upper_rows, upper_cols = np.minimum(rows, cols), np.maximum(rows, cols)
         hess = _summed(upper_rows, upper_cols, stacked(hess_values), (n, n))
         return {
-            "f": f, "g": g,
+            "f": f,
+            "g": g,
             # Ipopt's interface reads the gradient as a dense vector
             "grad_f": ca.Function("grad_f", [w, p], [f, ca.densify(grad)]),
             "jac_g": ca.Function("jac_g", [w, p], [g, jac]),

@@ -105,8 +105,10 @@ class Workspace(_Strict):
             if not low < high:
                 raise ValueError(f"workspace {name} bounds [{low}, {high}] are empty")
             if high - low > MAX_WORKSPACE_SIDE:
-                raise ValueError(f"workspace {name} side {high - low:g} m exceeds the limit {MAX_WORKSPACE_SIDE:g} m: "
-                                 "the seed search and the knot grid cannot cover a larger field in bounded time")
+                raise ValueError(
+                    f"workspace {name} side {high - low:g} m exceeds the limit {MAX_WORKSPACE_SIDE:g} m: "
+                    "the seed search and the knot grid cannot cover a larger field in bounded time"
+                )
         return self
 
     def geometry(self) -> Polygon:
@@ -194,10 +196,15 @@ class ClosedLoopOptions(_Strict):
     @classmethod
     def _step(cls, value: float) -> float:
         if value < MIN_DT:
-            raise ValueError(f"{value:g} s is below the limit {MIN_DT:g} s: a long plan's closed-loop runs would "
-                             "take hours")
-        return _at_most(value, MAX_DT, " s", "a larger step does not integrate the vehicle and its controller "
-                                            "faithfully (the closed loop may diverge)")
+            raise ValueError(
+                f"{value:g} s is below the limit {MIN_DT:g} s: a long plan's closed-loop runs would take hours"
+            )
+        return _at_most(
+            value,
+            MAX_DT,
+            " s",
+            "a larger step does not integrate the vehicle and its controller faithfully (the closed loop may diverge)",
+        )
 
 
 class GeneratorInfo(_Strict):
@@ -271,12 +278,17 @@ def check_geometry(scenario: Scenario, inflation: float, source: str) -> None:
     for field, endpoint in (("start", scenario.start), ("goal", scenario.goal)):
         point = Point(endpoint.position)
         if not workspace.buffer(1e-9).contains(point):
-            raise ScenarioError(f"{source}: field '{field}.position': {list(endpoint.position)} lies outside the "
-                                "workspace")
+            raise ScenarioError(
+                f"{source}: field '{field}.position': {list(endpoint.position)} lies outside the workspace"
+            )
         if not inflated.is_empty and inflated.contains(point):
             raise ScenarioError(
                 f"{source}: field '{field}.position': {list(endpoint.position)} lies inside an obstacle inflated by "
-                f"{inflation:.3g} (tube radius + vehicle radius)")
-        if endpoint.state is not None and not math.isclose(endpoint.state[0], endpoint.position[0]) or (
-                endpoint.state is not None and not math.isclose(endpoint.state[1], endpoint.position[1])):
+                f"{inflation:.3g} (tube radius + vehicle radius)"
+            )
+        if (
+            endpoint.state is not None
+            and not math.isclose(endpoint.state[0], endpoint.position[0])
+            or (endpoint.state is not None and not math.isclose(endpoint.state[1], endpoint.position[1]))
+        ):
             raise ScenarioError(f"{source}: field '{field}.state': its position differs from '{field}.position'")

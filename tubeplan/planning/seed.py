@@ -45,8 +45,9 @@ CHECK_RESOLUTION = 0.05
 """OMPL's motion validity checks are this far apart (m)."""
 
 
-def _ompl_path(start, goal, region: Polygon, planner: str, time_limit: float, seed: int
-               ) -> tuple[np.ndarray | None, str]:
+def _ompl_path(
+    start, goal, region: Polygon, planner: str, time_limit: float, seed: int
+) -> tuple[np.ndarray | None, str]:
     """One OMPL search in ``region`` (start and goal inside it); the simplified path, or the
     unsimplified one when the simplification cuts a corner of the region, or None and why."""
     from ompl import base as ob
@@ -77,8 +78,9 @@ def _ompl_path(start, goal, region: Polygon, planner: str, time_limit: float, se
     setup.setPlanner(getattr(og, planner)(setup.getSpaceInformation()))
     solved = setup.solve(float(time_limit))
     if not solved or not setup.haveExactSolutionPath():
-        return None, (f"OMPL {planner} found no path to the goal in {time_limit:g} s (the inflated obstacles may "
-                      "block it)")
+        return None, (
+            f"OMPL {planner} found no path to the goal in {time_limit:g} s (the inflated obstacles may block it)"
+        )
 
     def points_of(path) -> np.ndarray:
         return np.array([[path.getState(i)[0], path.getState(i)[1]] for i in range(path.getStateCount())])
@@ -106,19 +108,27 @@ def seed_path(
     if planner not in _PLANNERS:
         raise ValueError(f"unknown OMPL planner {planner!r}; known: {', '.join(sorted(_PLANNERS))}")
     if free_space.is_empty:
-        return SeedPath(None, "no free space is left once the obstacles are inflated by the tube",
-                        proven_infeasible=True)
+        return SeedPath(
+            None, "no free space is left once the obstacles are inflated by the tube", proven_infeasible=True
+        )
     for name, point in (("start", start), ("goal", goal)):
         if not shapely.contains_xy(free_space, *point):
-            return SeedPath(None, f"the {name}'s tube does not fit: it lies outside the free space once the "
-                                  "obstacles and the workspace edges are inflated by the tube", proven_infeasible=True)
+            return SeedPath(
+                None,
+                f"the {name}'s tube does not fit: it lies outside the free space once the "
+                "obstacles and the workspace edges are inflated by the tube",
+                proven_infeasible=True,
+            )
     # An exact answer before any search: start and goal in different connected parts of the
     # free space means no path exists at all.
     parts = list(getattr(free_space, "geoms", [free_space]))
     start_part = next(i for i, part in enumerate(parts) if shapely.contains_xy(part, *start))
     if not shapely.contains_xy(parts[start_part], *goal):
-        return SeedPath(None, "the inflated obstacles separate the start from the goal: "
-                              "no path exists for this tube size", proven_infeasible=True)
+        return SeedPath(
+            None,
+            "the inflated obstacles separate the start from the goal: no path exists for this tube size",
+            proven_infeasible=True,
+        )
     points, reason = _ompl_path(start, goal, parts[start_part], planner, time_limit, seed)
     return SeedPath(points, reason, planner=planner, seed=seed)
 
@@ -205,8 +215,14 @@ def seed_paths(
             points = np.concatenate([points, [goal]])
         path = SeedPath(points, planner=planner, seed=seed + run)
         # every path in ``found`` has points (failures go to ``failures``)
-        twin = next((i for i, other in enumerate(found)
-                     if other.points is not None and same_homotopy(points, other.points, holes)), None)
+        twin = next(
+            (
+                i
+                for i, other in enumerate(found)
+                if other.points is not None and same_homotopy(points, other.points, holes)
+            ),
+            None,
+        )
         if twin is None:
             found.append(path)
         elif path.length < found[twin].length:
@@ -221,5 +237,13 @@ def resample(points: np.ndarray, count: int) -> np.ndarray:
     return np.stack([np.interp(targets, lengths, points[:, i]) for i in range(2)], axis=1)
 
 
-__all__ = ["PLANNERS", "SeedPath", "obstacle_points", "resample", "same_homotopy", "seed_path", "seed_paths",
-           "winding_numbers"]
+__all__ = [
+    "PLANNERS",
+    "SeedPath",
+    "obstacle_points",
+    "resample",
+    "same_homotopy",
+    "seed_path",
+    "seed_paths",
+    "winding_numbers",
+]

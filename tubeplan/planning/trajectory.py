@@ -132,8 +132,9 @@ class PlanResult:
         return self.status == PlanStatus.SOLVED
 
 
-def dense_states(system: ControlAffineSystem, x_knots: np.ndarray, u: np.ndarray, final_time: float,
-                 substeps_per_interval: int) -> np.ndarray:
+def dense_states(
+    system: ControlAffineSystem, x_knots: np.ndarray, u: np.ndarray, final_time: float, substeps_per_interval: int
+) -> np.ndarray:
     """The plan between its knots: from each knot state x_k, integrate u_k over its interval
     with fine RK4 steps (as multiple shooting does), (N * substeps + 1, n).
 
@@ -167,8 +168,9 @@ def _fine_states_function(system: ControlAffineSystem, steps: int):
     return ca.Function("fine_states", [x, u, h], [ca.horzcat(*inner)])
 
 
-def knot_mismatch(system: ControlAffineSystem, x_knots: np.ndarray, u: np.ndarray, final_time: float,
-                  steps_per_interval: int) -> np.ndarray:
+def knot_mismatch(
+    system: ControlAffineSystem, x_knots: np.ndarray, u: np.ndarray, final_time: float, steps_per_interval: int
+) -> np.ndarray:
     """|x(t_k+1) - x_k+1| (N, n) where x(t_k+1) integrates u_k from x_k with fine RK4 steps: how far
     the optimiser's coarser RK4 (its substeps) lands from the finely integrated flight; the
     dense nominal jumps by this much at each knot."""
@@ -180,8 +182,9 @@ def knot_mismatch(system: ControlAffineSystem, x_knots: np.ndarray, u: np.ndarra
     return np.abs(ends - x_knots[1:])
 
 
-def tightened_bounds(system: ControlAffineSystem, tubes: PlanningTubes, fallback_fraction: float = 0.1
-                     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, list[str]]:
+def tightened_bounds(
+    system: ControlAffineSystem, tubes: PlanningTubes, fallback_fraction: float = 0.1
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, list[str]]:
     """u bounds shrunk by the input tube; bounds on the dynamics states shrunk by their tubes
     where the tube leaves room, else shrunk by ``fallback_fraction`` of the half-width (room for
     the controller, not a certificate) with a note."""
@@ -199,21 +202,26 @@ def tightened_bounds(system: ControlAffineSystem, tubes: PlanningTubes, fallback
         else:
             margin = fallback_fraction * half
             x_low[i], x_high[i] = system.X.low[i] + margin, system.X.high[i] - margin
-            notes.append(f"{name}: tube radius {radius:.3g} is not below the half-width {half:.3g} of X, so "
-                         f"staying inside the certified domain is not certified for {name}; the nominal keeps "
-                         f"{margin:.3g} inside X and the closed-loop runs check it")
+            notes.append(
+                f"{name}: tube radius {radius:.3g} is not below the half-width {half:.3g} of X, so "
+                f"staying inside the certified domain is not certified for {name}; the nominal keeps "
+                f"{margin:.3g} inside X and the closed-loop runs check it"
+            )
     return u_low, u_high, x_low, x_high, notes
 
 
-def smoothness(adapter: PlanningAdapter, x: np.ndarray, u: np.ndarray, final_time: float,
-               u_hover: np.ndarray) -> dict[str, float]:
+def smoothness(
+    adapter: PlanningAdapter, x: np.ndarray, u: np.ndarray, final_time: float, u_hover: np.ndarray
+) -> dict[str, float]:
     """How a nominal flies: RMS and largest input rate (N/s, from hover at both ends), and how
     often the attitude changes sign by more than 0.01 rad (a roll left, then right)."""
     h = final_time / u.shape[0]
     padded = np.concatenate([u_hover[None], u, u_hover[None]])
     rate = np.diff(padded, axis=0) / h
-    out = {"input_rate_rms": float(np.sqrt(np.mean(np.sum(rate**2, axis=1)))),
-           "input_rate_max": float(np.max(np.abs(rate)))}
+    out = {
+        "input_rate_rms": float(np.sqrt(np.mean(np.sum(rate**2, axis=1)))),
+        "input_rate_max": float(np.max(np.abs(rate))),
+    }
     if adapter.attitude is not None:
         attitude = x[:, adapter.attitude]
         signs = np.sign(attitude[np.abs(attitude) > 0.01])
@@ -221,8 +229,9 @@ def smoothness(adapter: PlanningAdapter, x: np.ndarray, u: np.ndarray, final_tim
     return out
 
 
-def _acceleration(system: ControlAffineSystem, adapter: PlanningAdapter, u_high: np.ndarray,
-                  x_high: np.ndarray) -> float:
+def _acceleration(
+    system: ControlAffineSystem, adapter: PlanningAdapter, u_high: np.ndarray, x_high: np.ndarray
+) -> float:
     """A sustainable acceleration in the plane (m/s^2) for the duration estimate: the smaller of
     tilting to half the attitude bound at hover thrust and half the thrust margin at level
     attitude, halved again for the time the attitude takes to change."""
@@ -248,15 +257,16 @@ def _acceleration(system: ControlAffineSystem, adapter: PlanningAdapter, u_high:
     return 0.5 * min(usable) if usable else 1.0
 
 
-def _velocity_bounds(adapter: PlanningAdapter, x_low: np.ndarray, x_high: np.ndarray
-                     ) -> tuple[np.ndarray, np.ndarray]:
+def _velocity_bounds(adapter: PlanningAdapter, x_low: np.ndarray, x_high: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     rows = list(adapter.body_velocity)
-    return np.where(np.isfinite(x_low[rows]), x_low[rows], -np.inf), np.where(np.isfinite(x_high[rows]),
-                                                                               x_high[rows], np.inf)
+    return np.where(np.isfinite(x_low[rows]), x_low[rows], -np.inf), np.where(
+        np.isfinite(x_high[rows]), x_high[rows], np.inf
+    )
 
 
-def _shortest_flight_time(scenario: Scenario, adapter: PlanningAdapter, x_low: np.ndarray,
-                          x_high: np.ndarray) -> float | None:
+def _shortest_flight_time(
+    scenario: Scenario, adapter: PlanningAdapter, x_low: np.ndarray, x_high: np.ndarray
+) -> float | None:
     """A lower bound on the final time: the straight distance to the goal's tolerance disc at the
     largest speed any attitude gives the tightened body-velocity box (its corner's norm: the
     rotation keeps the norm); None when a velocity is unbounded."""
@@ -304,10 +314,14 @@ def plan_trajectory(system: ControlAffineSystem, scenario: Scenario, tubes: Plan
     inflation = tubes.position + scenario.vehicle_radius
     margin = options.clearance_margin
     u_low, u_high, x_low, x_high, notes = tightened_bounds(system, tubes, options.domain_fallback)
-    bounds = {"u_low": u_low.tolist(), "u_high": u_high.tolist(),
-              "x_low": [None if not np.isfinite(v) else float(v) for v in x_low],
-              "x_high": [None if not np.isfinite(v) else float(v) for v in x_high],
-              "inflation": inflation, "clearance_margin": margin}
+    bounds = {
+        "u_low": u_low.tolist(),
+        "u_high": u_high.tolist(),
+        "x_low": [None if not np.isfinite(v) else float(v) for v in x_low],
+        "x_high": [None if not np.isfinite(v) else float(v) for v in x_high],
+        "inflation": inflation,
+        "clearance_margin": margin,
+    }
     timings = {"seed": 0.0, "solve": 0.0, "check": 0.0}
 
     def finish(result: PlanResult, attempts: list[dict[str, Any]]) -> PlanResult:
@@ -316,9 +330,14 @@ def plan_trajectory(system: ControlAffineSystem, scenario: Scenario, tubes: Plan
         return result
 
     if np.any(u_low >= u_high):
-        return finish(PlanResult(PlanStatus.TUBE_TOO_LARGE,
-                                 f"the input tube radius {tubes.input:.3g} leaves no room inside U "
-                                 f"(half-width {0.5 * float(np.min(system.U.high - system.U.low)):.3g})"), [])
+        return finish(
+            PlanResult(
+                PlanStatus.TUBE_TOO_LARGE,
+                f"the input tube radius {tubes.input:.3g} leaves no room inside U "
+                f"(half-width {0.5 * float(np.min(system.U.high - system.U.low)):.3g})",
+            ),
+            [],
+        )
     clock = time.perf_counter()
     space = analyse_free_space(scenario, inflation, margin)
     timings["seed"] += time.perf_counter() - clock
@@ -329,13 +348,30 @@ def plan_trajectory(system: ControlAffineSystem, scenario: Scenario, tubes: Plan
     if options.max_time is not None and fastest is not None and fastest > options.max_time:
         low, high = _velocity_bounds(adapter, x_low, x_high)
         speed = float(np.hypot(*np.maximum(np.abs(low), np.abs(high))))
-        return finish(PlanResult(PlanStatus.INFEASIBLE,
-                                 f"even straight to the goal at {speed:.3g} m/s, the largest speed the tightened "
-                                 f"body-velocity bounds allow, the flight takes {fastest:.3g} s: more than max_time "
-                                 f"{options.max_time:g} s", proof="time"), [])
+        return finish(
+            PlanResult(
+                PlanStatus.INFEASIBLE,
+                f"even straight to the goal at {speed:.3g} m/s, the largest speed the tightened "
+                f"body-velocity bounds allow, the flight takes {fastest:.3g} s: more than max_time "
+                f"{options.max_time:g} s",
+                proof="time",
+            ),
+            [],
+        )
 
-    context = _Context(system, adapter, scenario, inflation, u_low, u_high, x_low, x_high,
-                       started_cpu + options.time_limit, started + WALL_BACKSTOP * options.time_limit, timings)
+    context = _Context(
+        system,
+        adapter,
+        scenario,
+        inflation,
+        u_low,
+        u_high,
+        x_low,
+        x_high,
+        started_cpu + options.time_limit,
+        started + WALL_BACKSTOP * options.time_limit,
+        timings,
+    )
     clock = time.perf_counter()
     # seeds keep a little more than the margin where the passages stay wide with it (a cushion
     # that leaves a passage a hair wide would only slow OMPL down), so the guess starts strictly
@@ -386,53 +422,107 @@ def _plan_route(context: _Context, route: SeedPath, number: int, attempts: list[
     arc, times = speed_profile(route_points, v_low, v_high, options.cruise_speed, acceleration)
     estimate = max(float(times[-1]), 0.5)
     knots = options.knots or choose_knots(estimate, options.knot_interval, *KNOTS_BY_DURATION)
-    substeps = _substeps_for_corners(scenario, context.inflation, options.clearance_margin, options.substeps,
-                                     float(np.median(np.diff(arc) / np.maximum(np.diff(times), 1e-9))),
-                                     estimate / knots)
+    substeps = _substeps_for_corners(
+        scenario,
+        context.inflation,
+        options.clearance_margin,
+        options.substeps,
+        float(np.median(np.diff(arc) / np.maximum(np.diff(times), 1e-9))),
+        estimate / knots,
+    )
     cap = time_cap(estimate, options.max_time)
     guess_time = min(estimate, 0.9 * cap)
-    horizon = {"estimated_duration": estimate, "time_cap": cap, "knots": knots,
-               "knots_chosen_by": "scenario" if options.knots else
-               f"duration: a knot per {options.knot_interval:g} s, within "
-               f"{KNOTS_BY_DURATION[0]}..{KNOTS_BY_DURATION[1]}"}
+    horizon = {
+        "estimated_duration": estimate,
+        "time_cap": cap,
+        "knots": knots,
+        "knots_chosen_by": "scenario"
+        if options.knots
+        else f"duration: a knot per {options.knot_interval:g} s, within {KNOTS_BY_DURATION[0]}..{KNOTS_BY_DURATION[1]}",
+    }
     margin = options.clearance_margin
     start = endpoint_state(scenario.start, adapter, system)
     reach = context.inflation + margin + OBSTACLE_REACH
     weights = Weights(options.time_weight, options.rate_weight, options.attitude_rate_weight)
 
-    def prepare(count: int, X: np.ndarray, U: np.ndarray, final_time: float,
-                extra: dict[int, np.ndarray] | None = None, substeps: int = substeps
-                ) -> tuple[PlanNLP, np.ndarray]:
+    def prepare(
+        count: int,
+        X: np.ndarray,
+        U: np.ndarray,
+        final_time: float,
+        extra: dict[int, np.ndarray] | None = None,
+        substeps: int = substeps,
+    ) -> tuple[PlanNLP, np.ndarray]:
         """The NLP on ``count`` knots with the obstacles near the guess (X, U) imposed (and
         ``extra`` pairs), and the guess packed with its dual multipliers."""
         points = constrained_points(system, adapter, substeps, X, U, final_time)
         pairs = _near_points(scenario, points, point_times(count, substeps), reach, max(3.0, SLIDE_WINDOW * count))
         for index, where in (extra or {}).items():
             pairs[index] = np.union1d(pairs.get(index, np.zeros(0, dtype=int)), where)
-        nlp = PlanNLP(system, adapter, scenario, count, substeps, pairs, context.u_low, context.u_high,
-                      context.x_low, context.x_high, weights, time_ref=guess_time, time_cap=cap)
+        nlp = PlanNLP(
+            system,
+            adapter,
+            scenario,
+            count,
+            substeps,
+            pairs,
+            context.u_low,
+            context.u_high,
+            context.x_low,
+            context.x_high,
+            weights,
+            time_ref=guess_time,
+            time_cap=cap,
+        )
         return nlp, nlp.pack(X, U, final_time, nlp.dual_guess(points))
 
     def rollout(count: int) -> tuple[np.ndarray, np.ndarray]:
         positions, velocities = timed_reference(arc, times, route_points, np.linspace(0.0, guess_time, count + 1))
-        return tracking_rollout(system, adapter, start, positions, velocities, guess_time / count,
-                                substeps, context.u_low, context.u_high)
+        return tracking_rollout(
+            system, adapter, start, positions, velocities, guess_time / count, substeps, context.u_low, context.u_high
+        )
 
     def record(outcome: SolveOutcome, stage: str, inflation: float, margin_used: float, nlp: PlanNLP) -> None:
-        attempts.append({"route": number, "planner": route.planner, "seed": route.seed,
-                         "route_length": route.length, **horizon, "solve_knots": nlp.knots, "stage": stage,
-                         "inflation": inflation, "clearance_margin": margin_used,
-                         "ipopt_status": outcome.return_status, "iterations": outcome.iterations,
-                         "seconds": outcome.seconds, "status": "solved" if outcome.success else "solver_failed",
-                         "reason": "" if outcome.success else describe_binding(outcome.binding),
-                         "binding": outcome.binding})
+        attempts.append(
+            {
+                "route": number,
+                "planner": route.planner,
+                "seed": route.seed,
+                "route_length": route.length,
+                **horizon,
+                "solve_knots": nlp.knots,
+                "stage": stage,
+                "inflation": inflation,
+                "clearance_margin": margin_used,
+                "ipopt_status": outcome.return_status,
+                "iterations": outcome.iterations,
+                "seconds": outcome.seconds,
+                "status": "solved" if outcome.success else "solver_failed",
+                "reason": "" if outcome.success else describe_binding(outcome.binding),
+                "binding": outcome.binding,
+            }
+        )
 
-    def solve(nlp: PlanNLP, w: np.ndarray, inflation: float, margin_used: float, stage: str, iterations: int,
-              warm: SolveOutcome | None = None) -> SolveOutcome:
+    def solve(
+        nlp: PlanNLP,
+        w: np.ndarray,
+        inflation: float,
+        margin_used: float,
+        stage: str,
+        iterations: int,
+        warm: SolveOutcome | None = None,
+    ) -> SolveOutcome:
         clock = time.perf_counter()
-        outcome = nlp.solve(w, inflation, margin_used, min(options.ipopt_time, context.remaining()),
-                            min(iterations, options.ipopt_max_iter), None if warm is None else warm.lam_g,
-                            None if warm is None else warm.lam_x, wall_time=context.remaining_wall())
+        outcome = nlp.solve(
+            w,
+            inflation,
+            margin_used,
+            min(options.ipopt_time, context.remaining()),
+            min(iterations, options.ipopt_max_iter),
+            None if warm is None else warm.lam_g,
+            None if warm is None else warm.lam_x,
+            wall_time=context.remaining_wall(),
+        )
         context.timings["solve"] += time.perf_counter() - clock
         record(outcome, stage, inflation, margin_used, nlp)
         return outcome
@@ -448,9 +538,15 @@ def _plan_route(context: _Context, route: SeedPath, number: int, attempts: list[
         for fraction in CONTINUATION:
             if context.remaining() <= 0.1:
                 return outcome, first, f"; the continuation ran out of time before {fraction:g} x tube"
-            step = solve(nlp, w0 if previous is None else previous.w, fraction * context.inflation, margin,
-                         f"{prefix}continuation {fraction:g} x tube",
-                         FIRST_ITERATIONS if previous is None else STEP_ITERATIONS, warm=previous)
+            step = solve(
+                nlp,
+                w0 if previous is None else previous.w,
+                fraction * context.inflation,
+                margin,
+                f"{prefix}continuation {fraction:g} x tube",
+                FIRST_ITERATIONS if previous is None else STEP_ITERATIONS,
+                warm=previous,
+            )
             if not step.success:
                 return step, first, f"; the continuation stopped at {fraction:g} x tube ({step.return_status})"
             previous = outcome = step
@@ -478,13 +574,21 @@ def _plan_route(context: _Context, route: SeedPath, number: int, attempts: list[
         horizon["knot_mismatch_m"] = check["mismatch"]
         if check["ok"]:
             X, U, final_time = nlp.unpack(outcome.w)
-            return PlanResult(PlanStatus.SOLVED, "", t=np.linspace(0.0, final_time, knots + 1), x=X, u=U,
-                              final_time=final_time, cost=outcome.objective, substeps=nlp.substeps,
-                              min_clearance=check["clearance"], horizon=horizon,
-                              smoothness=smoothness(adapter, X, U, final_time, system.equilibrium_input()))
+            return PlanResult(
+                PlanStatus.SOLVED,
+                "",
+                t=np.linspace(0.0, final_time, knots + 1),
+                x=X,
+                u=U,
+                final_time=final_time,
+                cost=outcome.objective,
+                substeps=nlp.substeps,
+                min_clearance=check["clearance"],
+                horizon=horizon,
+                smoothness=smoothness(adapter, X, U, final_time, system.equilibrium_input()),
+            )
         if context.remaining() <= 0.1:
-            return PlanResult(check["status"], check["reason"] + " and no time was left to re-solve",
-                              horizon=horizon)
+            return PlanResult(check["status"], check["reason"] + " and no time was left to re-solve", horizon=horizon)
         previous_nlp, previous = nlp, outcome
         clock = time.perf_counter()
         if check["status"] == "integration":
@@ -516,8 +620,7 @@ def _plan_route(context: _Context, route: SeedPath, number: int, attempts: list[
                 nlp, outcome, w = previous_nlp, previous, None
         if w is None:
             margin = margin + 1.5 * check.get("shortfall", 0.02) + 0.01
-            outcome = solve(nlp, previous.w, context.inflation, margin, "larger margin", STEP_ITERATIONS,
-                            warm=previous)
+            outcome = solve(nlp, previous.w, context.inflation, margin, "larger margin", STEP_ITERATIONS, warm=previous)
             if not outcome.success and context.remaining() > 0.1:
                 # the warm step from the old margin's solution stalled: once more, cold from it
                 outcome = solve(nlp, previous.w, context.inflation, margin, "larger margin, cold", FIRST_ITERATIONS)
@@ -526,8 +629,9 @@ def _plan_route(context: _Context, route: SeedPath, number: int, attempts: list[
     return PlanResult(check["status"], check["reason"], horizon=horizon)
 
 
-def _substeps_for_corners(scenario: Scenario, inflation: float, margin: float, least: int, speed: float,
-                          interval: float) -> int:
+def _substeps_for_corners(
+    scenario: Scenario, inflation: float, margin: float, least: int, speed: float, interval: float
+) -> int:
     """RK4 substeps per interval (at least ``least``) so that the constrained points along a
     route are close enough for the sharpest inflated corner: a chord of length d past a corner
     of radius R cuts d^2 / (8 R) into it, which twice the clearance margin should cover (the
@@ -557,8 +661,9 @@ def point_times(knots: int, substeps: int) -> np.ndarray:
     return np.concatenate([np.arange(1, knots + 1, dtype=float), inner])
 
 
-def _near_points(scenario: Scenario, points: np.ndarray, times: np.ndarray, reach: float,
-                 window: float) -> dict[int, np.ndarray]:
+def _near_points(
+    scenario: Scenario, points: np.ndarray, times: np.ndarray, reach: float, window: float
+) -> dict[int, np.ndarray]:
     """For each obstacle, the indices of ``points`` (count, 2) it is imposed at: those whose time
     lies within ``window`` knot intervals of a guess point within ``reach`` of it (the optimum's
     timing differs from the guess's, so a point slides along the route); every point for every
@@ -576,8 +681,11 @@ def _near_points(scenario: Scenario, points: np.ndarray, times: np.ndarray, reac
         if not len(near_times):
             continue
         # distance in time from each point to the nearest near one
-        where = np.clip(np.searchsorted(near_times, times), 1, len(near_times)) if len(near_times) > 1 else \
-            np.ones(len(times), dtype=int)
+        where = (
+            np.clip(np.searchsorted(near_times, times), 1, len(near_times))
+            if len(near_times) > 1
+            else np.ones(len(times), dtype=int)
+        )
         before = near_times[np.maximum(where - 1, 0)]
         after = near_times[np.minimum(where, len(near_times) - 1)]
         gap = np.minimum(np.abs(times - before), np.abs(times - after))
@@ -591,8 +699,9 @@ def _dense_check(context: _Context, nlp: PlanNLP, w: np.ndarray) -> dict[str, An
     system, scenario = context.system, context.scenario
     X, U, final_time = nlp.unpack(w)
     dense = dense_states(system, X, U, final_time, DENSE_FACTOR * nlp.substeps)
-    mismatch = float(np.max(knot_mismatch(system, X, U, final_time, DENSE_FACTOR * nlp.substeps)[
-        :, list(context.adapter.position)]))
+    mismatch = float(
+        np.max(knot_mismatch(system, X, U, final_time, DENSE_FACTOR * nlp.substeps)[:, list(context.adapter.position)])
+    )
     positions = dense[:, list(context.adapter.position)]
     points = shapely.points(positions)
     inflation = context.inflation
@@ -610,16 +719,32 @@ def _dense_check(context: _Context, nlp: PlanNLP, w: np.ndarray) -> dict[str, An
     if ok:
         return {"ok": True, "clearance": clearance, "mismatch": mismatch}
     if mismatch > KNOT_MISMATCH:
-        return {"ok": False, "missing": [], "mismatch": mismatch, "status": "integration",
-                "reason": f"the knots' RK4 lands {mismatch:.3g} m from the finely integrated flight "
-                          f"(more than {KNOT_MISMATCH:g} m) even with {nlp.substeps} substeps"}
-    if not inside:
-        return {"ok": False, "missing": [], "shortfall": 0.02, "status": "collision_between_knots",
-                "mismatch": mismatch, "reason": "the nominal path leaves the workspace between knots"}
-    return {"ok": False, "missing": missing, "shortfall": inflation - clearance, "status": "collision_between_knots",
+        return {
+            "ok": False,
+            "missing": [],
             "mismatch": mismatch,
-            "reason": f"the nominal path comes within {clearance:.3g} m of an obstacle between knots "
-                      f"(needs {inflation:.3g})"}
+            "status": "integration",
+            "reason": f"the knots' RK4 lands {mismatch:.3g} m from the finely integrated flight "
+            f"(more than {KNOT_MISMATCH:g} m) even with {nlp.substeps} substeps",
+        }
+    if not inside:
+        return {
+            "ok": False,
+            "missing": [],
+            "shortfall": 0.02,
+            "status": "collision_between_knots",
+            "mismatch": mismatch,
+            "reason": "the nominal path leaves the workspace between knots",
+        }
+    return {
+        "ok": False,
+        "missing": missing,
+        "shortfall": inflation - clearance,
+        "status": "collision_between_knots",
+        "mismatch": mismatch,
+        "reason": f"the nominal path comes within {clearance:.3g} m of an obstacle between knots "
+        f"(needs {inflation:.3g})",
+    }
 
 
 __all__ = ["PlanResult", "PlanningTubes", "dense_states", "plan_trajectory", "smoothness", "tightened_bounds"]

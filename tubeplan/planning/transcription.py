@@ -92,8 +92,7 @@ WARM_OPTIONS: dict[str, Any] = {
 SUCCESS = ("Solve_Succeeded", "Solved_To_Acceptable_Level")
 
 
-def rk4_step_function(system: ControlAffineSystem, substeps: int, position: tuple[int, int] = (0, 1)
-                      ) -> ca.Function:
+def rk4_step_function(system: ControlAffineSystem, substeps: int, position: tuple[int, int] = (0, 1)) -> ca.Function:
     """(x, u, h) -> (x after h, positions (2, substeps - 1) at the inner substeps)."""
     x = ca.SX.sym("x", system.n)
     u = ca.SX.sym("u", system.m)
@@ -116,8 +115,14 @@ def rk4_step_function(system: ControlAffineSystem, substeps: int, position: tupl
     return ca.Function("rk4_interval", [x, u, h], [state, inner_positions])
 
 
-def constrained_points(system: ControlAffineSystem, adapter: PlanningAdapter, substeps: int, X: np.ndarray,
-                       U: np.ndarray, final_time: float) -> np.ndarray:
+def constrained_points(
+    system: ControlAffineSystem,
+    adapter: PlanningAdapter,
+    substeps: int,
+    X: np.ndarray,
+    U: np.ndarray,
+    final_time: float,
+) -> np.ndarray:
     """The positions the obstacle constraints act on (count, 2): the knots 1..N, then the inner
     RK4 substeps of each interval in order."""
     knots = np.asarray(X)[1:, list(adapter.position)]
@@ -161,15 +166,29 @@ class PlanNLP:
     def obstacle_indices(self) -> list[int]:
         return sorted(self.obstacle_points)
 
-    def __init__(self, system: ControlAffineSystem, adapter: PlanningAdapter, scenario: Scenario, knots: int,
-                 substeps: int, obstacle_points: dict[int, np.ndarray], u_low: np.ndarray, u_high: np.ndarray,
-                 x_low: np.ndarray, x_high: np.ndarray, weights: Weights, time_ref: float, time_cap: float,
-                 time_min: float = 0.1):
+    def __init__(
+        self,
+        system: ControlAffineSystem,
+        adapter: PlanningAdapter,
+        scenario: Scenario,
+        knots: int,
+        substeps: int,
+        obstacle_points: dict[int, np.ndarray],
+        u_low: np.ndarray,
+        u_high: np.ndarray,
+        x_low: np.ndarray,
+        x_high: np.ndarray,
+        weights: Weights,
+        time_ref: float,
+        time_cap: float,
+        time_min: float = 0.1,
+    ):
         self.system, self.adapter, self.scenario = system, adapter, scenario
         self.knots, self.substeps = knots, substeps
         # obstacle index -> the constrained points (indices, see ``constrained_points``) it is imposed at
-        self.obstacle_points = {int(i): np.asarray(points, dtype=int) for i, points in obstacle_points.items()
-                                if len(points)}
+        self.obstacle_points = {
+            int(i): np.asarray(points, dtype=int) for i, points in obstacle_points.items() if len(points)
+        }
         self.time_ref, self.time_cap = float(time_ref), float(time_cap)
         n, m, N = system.n, system.m, knots
         self.n, self.m = n, m
@@ -191,8 +210,11 @@ class PlanNLP:
         halfplanes = {}
         for index in polygons:
             obstacle = scenario.obstacles[index]
-            polygon = obstacle if isinstance(obstacle, ConvexPolygon) else ConvexPolygon(
-                vertices=list(np.asarray(obstacle.geometry().exterior.coords)[:-1].tolist()))
+            polygon = (
+                obstacle
+                if isinstance(obstacle, ConvexPolygon)
+                else ConvexPolygon(vertices=list(np.asarray(obstacle.geometry().exterior.coords)[:-1].tolist()))
+            )
             halfplanes[index] = polygon.halfplanes()
         lam_count = sum(halfplanes[i][0].shape[0] * len(self.obstacle_points[i]) for i in polygons)
         size = n * (N + 1) + m * N + N + lam_count
@@ -226,14 +248,20 @@ class PlanNLP:
         def rows_meta(count_: int, kind, group, point, low, high, radius=0.0, obstacle=-1) -> None:
             """Per-row data of the rows just added (row order: instance after instance)."""
             kinds.append(np.broadcast_to(np.asarray(kind, dtype=object), (count_,)).copy())
-            for store, value in ((groups, group), (points_of_row, point), (radii, radius), (lows, low),
-                                 (highs, high), (obstacles_of_row, obstacle)):
+            for store, value in (
+                (groups, group),
+                (points_of_row, point),
+                (radii, radius),
+                (lows, low),
+                (highs, high),
+                (obstacles_of_row, obstacle),
+            ):
                 store.append(np.broadcast_to(np.asarray(value, dtype=float), (count_,)).copy())
 
         no_data = ca.SX.sym("d", 0)
         z = ca.SX.sym("z", n + m + 1)  # one interval's x_k, u_k and time scale
         interval = rk4_step_function(system, substeps, adapter.position)
-        next_state, inner = interval(z[:n], z[n:n + m], scale * z[n + m])
+        next_state, inner = interval(z[:n], z[n : n + m], scale * z[n + m])
         z_at = np.concatenate([x_at[:-1], u_at, s_at[:, None]], axis=1)  # (N, n + m + 1)
 
         # dynamics: x_k+1 - F(x_k, u_k, h_k)
@@ -243,8 +271,10 @@ class PlanNLP:
         rows_meta(N * n, "equality", label("dynamics (multiple-shooting defects)"), -1, 0.0, 0.0)
         if N > 1:
             pair = ca.SX.sym("s", 2)
-            nlp.constraint(ca.Function("equal_intervals", [pair, no_data], [pair[1] - pair[0]]),
-                           np.stack([s_at[:-1], s_at[1:]], axis=1))
+            nlp.constraint(
+                ca.Function("equal_intervals", [pair, no_data], [pair[1] - pair[0]]),
+                np.stack([s_at[:-1], s_at[1:]], axis=1),
+            )
             rows_meta(N - 1, "equality", label("equal knot intervals"), -1, 0.0, 0.0)
 
         # the position of each constrained point, as a function of a term's local variables:
@@ -273,14 +303,26 @@ class PlanNLP:
         workspace = label("workspace edge")
         for variables, where, indices, chosen in point_terms(np.arange(count)):
             nlp.constraint(ca.Function("workspace", [variables, no_data], [where]), indices)
-            rows_meta(2 * len(chosen), np.tile(["workspace x", "workspace z"], len(chosen)), workspace,
-                      np.repeat(chosen, 2), np.tile([ws.x[0], ws.z[0]], len(chosen)),
-                      np.tile([ws.x[1], ws.z[1]], len(chosen)))
+            rows_meta(
+                2 * len(chosen),
+                np.tile(["workspace x", "workspace z"], len(chosen)),
+                workspace,
+                np.repeat(chosen, 2),
+                np.tile([ws.x[0], ws.z[0]], len(chosen)),
+                np.tile([ws.x[1], ws.z[1]], len(chosen)),
+            )
         goal_position = self.goal[[px, pz]]
-        nlp.constraint(ca.Function("goal", [position, no_data], [ca.sumsqr(position - goal_position)]),
-                       knot_position_at[N - 1:N])
-        rows_meta(1, "goal", label(f"goal position within {scenario.goal.tolerance:g} m"), -1, -np.inf,
-                  scenario.goal.tolerance ** 2)
+        nlp.constraint(
+            ca.Function("goal", [position, no_data], [ca.sumsqr(position - goal_position)]), knot_position_at[N - 1 : N]
+        )
+        rows_meta(
+            1,
+            "goal",
+            label(f"goal position within {scenario.goal.tolerance:g} m"),
+            -1,
+            -np.inf,
+            scenario.goal.tolerance**2,
+        )
 
         # circles: squared distance from the centre, per (circle, point) pair
         centre = ca.SX.sym("c", 2)
@@ -301,46 +343,73 @@ class PlanNLP:
             faces = A.shape[0]
             where_all = self.obstacle_points[index]
             lam_at = self._lam_slice.start + offset + np.arange(len(where_all) * faces).reshape(-1, faces)
-            self._dual_groups.append((offset, faces, np.repeat(A[None], len(where_all), axis=0),
-                                      np.repeat(b[None], len(where_all), axis=0), where_all))
+            self._dual_groups.append(
+                (
+                    offset,
+                    faces,
+                    np.repeat(A[None], len(where_all), axis=0),
+                    np.repeat(b[None], len(where_all), axis=0),
+                    where_all,
+                )
+            )
             lam_keys += [(int(index), int(j), face) for j in where_all for face in range(faces)]
             offset += faces * len(where_all)
             row_of = {int(j): r for r, j in enumerate(where_all)}
             group = label(_describe_obstacle(index, scenario.obstacles[index]))
             dual_lam = ca.SX.sym("l", faces)
             for variables, where, indices, chosen in point_terms(where_all):
-                fun = ca.Function("polygon", [ca.vertcat(variables, dual_lam), no_data],
-                                  [ca.vertcat(ca.dot(dual_lam, ca.mtimes(ca.DM(A), where) - ca.DM(b)),
-                                              ca.sumsqr(ca.mtimes(ca.DM(A.T), dual_lam)))])
+                fun = ca.Function(
+                    "polygon",
+                    [ca.vertcat(variables, dual_lam), no_data],
+                    [
+                        ca.vertcat(
+                            ca.dot(dual_lam, ca.mtimes(ca.DM(A), where) - ca.DM(b)),
+                            ca.sumsqr(ca.mtimes(ca.DM(A.T), dual_lam)),
+                        )
+                    ],
+                )
                 lam_rows = lam_at[[row_of[int(j)] for j in chosen]]
                 nlp.constraint(fun, np.concatenate([indices, lam_rows], axis=1))
-                rows_meta(2 * len(chosen), np.tile(["polygon", "dual norm"], len(chosen)), group,
-                          np.repeat(chosen, 2), np.tile([0.0, -np.inf], len(chosen)),
-                          np.tile([np.inf, 1.0], len(chosen)), 0.0, index)
+                rows_meta(
+                    2 * len(chosen),
+                    np.tile(["polygon", "dual norm"], len(chosen)),
+                    group,
+                    np.repeat(chosen, 2),
+                    np.tile([0.0, -np.inf], len(chosen)),
+                    np.tile([np.inf, 1.0], len(chosen)),
+                    0.0,
+                    index,
+                )
 
         # cost: effort and time per interval, input rate per change (hover before and after),
         # attitude rate per interval (trapezoid)
         us = ca.SX.sym("us", m + 1)  # u_k and its time scale
         h = scale * us[m]
-        nlp.objective(ca.Function("effort_time", [us, no_data],
-                                  [h * (ca.sumsqr(us[:m] - u_hover) + weights.time)]),
-                      np.concatenate([u_at, s_at[:, None]], axis=1))
+        nlp.objective(
+            ca.Function("effort_time", [us, no_data], [h * (ca.sumsqr(us[:m] - u_hover) + weights.time)]),
+            np.concatenate([u_at, s_at[:, None]], axis=1),
+        )
         if weights.rate > 0:
             change = ca.SX.sym("change", 2 * m + 1)  # u_k-1, u_k and a time scale
-            rate = weights.rate * ca.sumsqr(change[m:2 * m] - change[:m]) / (scale * change[2 * m])
-            nlp.objective(ca.Function("rate", [change, no_data], [rate]),
-                          np.concatenate([u_at[:-1], u_at[1:], s_at[1:, None]], axis=1))
+            rate = weights.rate * ca.sumsqr(change[m : 2 * m] - change[:m]) / (scale * change[2 * m])
+            nlp.objective(
+                ca.Function("rate", [change, no_data], [rate]),
+                np.concatenate([u_at[:-1], u_at[1:], s_at[1:, None]], axis=1),
+            )
             hover = ca.SX.sym("hover", m)
-            nlp.objective(ca.Function("rate_ends", [us, hover],
-                                      [weights.rate * ca.sumsqr(us[:m] - hover) / (scale * us[m])]),
-                          np.concatenate([u_at[[0, N - 1]], s_at[[0, N - 1], None]], axis=1),
-                          np.tile(u_hover, (2, 1)))
+            nlp.objective(
+                ca.Function("rate_ends", [us, hover], [weights.rate * ca.sumsqr(us[:m] - hover) / (scale * us[m])]),
+                np.concatenate([u_at[[0, N - 1]], s_at[[0, N - 1], None]], axis=1),
+                np.tile(u_hover, (2, 1)),
+            )
         if adapter.attitude_rate is not None and weights.attitude_rate > 0:
             omega = ca.SX.sym("omega", 3)  # the rate at both knots and the time scale
             r = adapter.attitude_rate
             attitude = weights.attitude_rate * 0.5 * (omega[0] ** 2 + omega[1] ** 2) * scale * omega[2]
-            nlp.objective(ca.Function("attitude_rate", [omega, no_data], [attitude]),
-                          np.stack([x_at[:-1, r], x_at[1:, r], s_at], axis=1))
+            nlp.objective(
+                ca.Function("attitude_rate", [omega, no_data], [attitude]),
+                np.stack([x_at[:-1, r], x_at[1:, r], s_at], axis=1),
+            )
 
         built = nlp.build()
         f, g = built["f"], built["g"]
@@ -374,9 +443,12 @@ class PlanNLP:
         goal_rows = [i for i in range(n) if i not in adapter.position]
         X_low[goal_rows, N] = X_high[goal_rows, N] = self.goal[goal_rows]
         lbx[self._x_slice], ubx[self._x_slice] = X_low.T.ravel(), X_high.T.ravel()
-        state_labels = np.array([label(f"state {name} in [{lo:.3g}, {hi:.3g}] (X shrunk by its tube)")
-                                 if np.isfinite(lo) else -1
-                                 for name, lo, hi in zip(system.state_names, x_low, x_high)])
+        state_labels = np.array(
+            [
+                label(f"state {name} in [{lo:.3g}, {hi:.3g}] (X shrunk by its tube)") if np.isfinite(lo) else -1
+                for name, lo, hi in zip(system.state_names, x_low, x_high)
+            ]
+        )
         self._x_labels[self._x_slice] = np.tile(state_labels, N + 1)
         # the fixed end states are not "bounds that bind": they are the problem's data
         fixed = np.zeros((N + 1, n), dtype=bool)
@@ -385,8 +457,10 @@ class PlanNLP:
         self._x_labels[self._x_slice][fixed.ravel()] = -1
         lbx[self._u_slice] = np.tile(u_low, N)
         ubx[self._u_slice] = np.tile(u_high, N)
-        input_labels = [label(f"input {name} in [{lo:.3g}, {hi:.3g}] (U shrunk by the input tube)")
-                        for name, lo, hi in zip(system.input_names, u_low, u_high)]
+        input_labels = [
+            label(f"input {name} in [{lo:.3g}, {hi:.3g}] (U shrunk by the input tube)")
+            for name, lo, hi in zip(system.input_names, u_low, u_high)
+        ]
         self._x_labels[self._u_slice] = np.tile(input_labels, N)
         lbx[self._s_slice] = time_min / self.time_ref
         ubx[self._s_slice] = self.time_cap / self.time_ref
@@ -421,7 +495,7 @@ class PlanNLP:
             signed = np.einsum("kfd,kd->kf", A_all, points[pair_point]) - b_all
             guess = np.zeros((len(pair_point), faces))
             guess[np.arange(len(pair_point)), np.argmax(signed, axis=1)] = 1.0
-            lam[offset:offset + guess.size] = guess.ravel()  # column-major of (faces, pairs)
+            lam[offset : offset + guess.size] = guess.ravel()  # column-major of (faces, pairs)
         return lam
 
     def constrained_points(self, X: np.ndarray, U: np.ndarray, final_time: float) -> np.ndarray:
@@ -481,18 +555,33 @@ class PlanNLP:
         return lbg, ubg
 
     def _solver(self, warm: bool, cpu_time: float, max_iter: int, wall_time: float) -> ca.Function:
-        options = dict(IPOPT_OPTIONS) | {"max_cpu_time": max(float(cpu_time), 0.05),
-                                         "max_wall_time": max(float(wall_time), 0.05), "max_iter": int(max_iter)}
+        options = dict(IPOPT_OPTIONS) | {
+            "max_cpu_time": max(float(cpu_time), 0.05),
+            "max_wall_time": max(float(wall_time), 0.05),
+            "max_iter": int(max_iter),
+        }
         if warm:
             options |= WARM_OPTIONS
         # casadi's stubs type nlpsol's problem as a dict of SX; its API takes MX expressions as well
         problem = cast(dict[str, ca.SX], {"x": self.w, "f": self.f, "g": self.g})
-        return ca.nlpsol("plan", "ipopt", problem,
-                         {"print_time": False, "error_on_fail": False, "ipopt": options, **self._derivatives})
+        return ca.nlpsol(
+            "plan",
+            "ipopt",
+            problem,
+            {"print_time": False, "error_on_fail": False, "ipopt": options, **self._derivatives},
+        )
 
-    def solve(self, w0: np.ndarray, inflation: float, margin: float, cpu_time: float, max_iter: int = 1000,
-              lam_g0: np.ndarray | None = None, lam_x0: np.ndarray | None = None,
-              wall_time: float | None = None) -> SolveOutcome:
+    def solve(
+        self,
+        w0: np.ndarray,
+        inflation: float,
+        margin: float,
+        cpu_time: float,
+        max_iter: int = 1000,
+        lam_g0: np.ndarray | None = None,
+        lam_x0: np.ndarray | None = None,
+        wall_time: float | None = None,
+    ) -> SolveOutcome:
         """One Ipopt solve from ``w0`` (warm-started with multipliers when given), stopped after
         ``max_iter`` iterations or ``cpu_time`` CPU seconds (or ``wall_time`` wall seconds,
         default four times ``cpu_time``)."""
@@ -510,17 +599,32 @@ class PlanNLP:
         seconds = time.perf_counter() - started
         status = str(stats.get("return_status", "unknown"))
         w = np.asarray(result["x"]).ravel()
-        outcome = SolveOutcome(status in SUCCESS, status, int(stats.get("iter_count", -1)), seconds, w,
-                               np.asarray(result["lam_g"]).ravel(), np.asarray(result["lam_x"]).ravel(),
-                               float(result["f"]))
+        outcome = SolveOutcome(
+            status in SUCCESS,
+            status,
+            int(stats.get("iter_count", -1)),
+            seconds,
+            w,
+            np.asarray(result["lam_g"]).ravel(),
+            np.asarray(result["lam_x"]).ravel(),
+            float(result["f"]),
+        )
         if not outcome.success:
             g = np.asarray(self._g_function(w)).ravel()
             outcome.binding = self.binding(w, g, lbg, ubg, outcome.lam_g, outcome.lam_x)
         return outcome
 
     # ---- diagnosis ----------------------------------------------------------------------
-    def binding(self, w: np.ndarray, g: np.ndarray, lbg: np.ndarray, ubg: np.ndarray, lam_g: np.ndarray,
-                lam_x: np.ndarray, top: int = 3) -> list[dict[str, Any]]:
+    def binding(
+        self,
+        w: np.ndarray,
+        g: np.ndarray,
+        lbg: np.ndarray,
+        ubg: np.ndarray,
+        lam_g: np.ndarray,
+        lam_x: np.ndarray,
+        top: int = 3,
+    ) -> list[dict[str, Any]]:
         """The constraints that bind at ``w``: the most violated groups (metres for obstacles and
         the workspace, the bound's units otherwise), or, when nothing is violated (a time or
         iteration limit), the groups with the largest multipliers."""
@@ -557,8 +661,11 @@ class PlanNLP:
         dynamics = int(self._g_labels[0]) if len(self._g_labels) else -1
         active = sorted(((v, g_) for g_, v in strength.items() if v > 1e-6 and g_ != dynamics), reverse=True)
         cap_label = int(self._x_labels[self._s_slice.start])
-        return at_cap + [{"constraint": self.labels[g_], "multiplier": v} for v, g_ in active[:top]
-                         if not (at_cap and g_ == cap_label)]
+        return at_cap + [
+            {"constraint": self.labels[g_], "multiplier": v}
+            for v, g_ in active[:top]
+            if not (at_cap and g_ == cap_label)
+        ]
 
 
 def endpoint_state(endpoint, adapter: PlanningAdapter, system: ControlAffineSystem) -> np.ndarray:
@@ -574,11 +681,14 @@ def endpoint_state(endpoint, adapter: PlanningAdapter, system: ControlAffineSyst
 
 def _describe_obstacle(index: int, obstacle) -> str:
     if isinstance(obstacle, Circle):
-        return (f"obstacle {index} (circle at ({obstacle.center[0]:.3g}, {obstacle.center[1]:.3g}), "
-                f"radius {obstacle.radius:.3g})")
+        return (
+            f"obstacle {index} (circle at ({obstacle.center[0]:.3g}, {obstacle.center[1]:.3g}), "
+            f"radius {obstacle.radius:.3g})"
+        )
     bounds = obstacle.geometry().bounds
-    return (f"obstacle {index} ({obstacle.type} in [{bounds[0]:.3g}, {bounds[2]:.3g}] x "
-            f"[{bounds[1]:.3g}, {bounds[3]:.3g}])")
+    return (
+        f"obstacle {index} ({obstacle.type} in [{bounds[0]:.3g}, {bounds[2]:.3g}] x [{bounds[1]:.3g}, {bounds[3]:.3g}])"
+    )
 
 
 def describe_binding(binding: list[dict[str, Any]]) -> str:
@@ -596,5 +706,14 @@ def describe_binding(binding: list[dict[str, Any]]) -> str:
     return "binding: " + "; ".join(parts)
 
 
-__all__ = ["IPOPT_OPTIONS", "PlanNLP", "SolveOutcome", "WARM_OPTIONS", "Weights", "describe_binding",
-           "constrained_points", "endpoint_state", "rk4_step_function"]
+__all__ = [
+    "IPOPT_OPTIONS",
+    "PlanNLP",
+    "SolveOutcome",
+    "WARM_OPTIONS",
+    "Weights",
+    "describe_binding",
+    "constrained_points",
+    "endpoint_state",
+    "rk4_step_function",
+]

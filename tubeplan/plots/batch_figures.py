@@ -13,8 +13,13 @@ import numpy as np  # noqa: E402
 
 from tubeplan.records import BatchResult, PlanRecord, RowStatus  # noqa: E402
 
-KIND_UNITS = {"gap": "gap width, m", "corridor": "corridor width, m", "forest": "trees", "slalom": "opening, m",
-              "window": "window width, m"}
+KIND_UNITS = {
+    "gap": "gap width, m",
+    "corridor": "corridor width, m",
+    "forest": "trees",
+    "slalom": "opening, m",
+    "window": "window width, m",
+}
 
 
 def feasibility_figure(result: BatchResult, ax=None):
@@ -69,7 +74,7 @@ def gallery_figure(records: list[PlanRecord], columns: int = 2):
         workspace_figure(record, ax)
         ax.set_title(f"{record.scenario.name} / {Path(record.model.path).stem}: {record.status.value}", fontsize=9)
         ax.get_legend().remove()
-    for ax in axes.ravel()[len(records):]:
+    for ax in axes.ravel()[len(records) :]:
         ax.axis("off")
     figure.tight_layout()
     return figure

@@ -45,8 +45,15 @@ def workspace_figure(record: PlanRecord | dict[str, Any], ax=None):
     obstacles = scenario.obstacle_union()
     inflation = float(record.bounds.get("inflation", 0.0))
     if not obstacles.is_empty:
-        _fill(ax, obstacles.buffer(inflation), facecolor="#f4c7c3", edgecolor="#d9534f", lw=0.8, ls="--",
-              label=f"inflated by {inflation:.2f} m")
+        _fill(
+            ax,
+            obstacles.buffer(inflation),
+            facecolor="#f4c7c3",
+            edgecolor="#d9534f",
+            lw=0.8,
+            ls="--",
+            label=f"inflated by {inflation:.2f} m",
+        )
         _fill(ax, obstacles, facecolor="#555555", edgecolor="black", lw=0.8, label="obstacles")
     if record.seed_path:
         seed = np.asarray(record.seed_path)
@@ -63,8 +70,14 @@ def workspace_figure(record: PlanRecord | dict[str, Any], ax=None):
         for index, (kind, data) in enumerate(loop.kinds.items()):
             for run, trajectory in enumerate(data.trajectories):
                 path = np.asarray(trajectory)
-                ax.plot(path[:, 0], path[:, 1], lw=0.8, color=f"C{index + 1}", alpha=0.8,
-                        label=f"closed loop ({kind})" if run == 0 else None)
+                ax.plot(
+                    path[:, 0],
+                    path[:, 1],
+                    lw=0.8,
+                    color=f"C{index + 1}",
+                    alpha=0.8,
+                    label=f"closed loop ({kind})" if run == 0 else None,
+                )
     ax.plot(*scenario.start.position, "o", color="green", label="start")
     ax.plot(*scenario.goal.position, "*", color="gold", markersize=14, markeredgecolor="black", label="goal")
     ax.set_xlabel("px (m)")
@@ -89,8 +102,15 @@ def input_figure(record: PlanRecord | dict[str, Any], axes=None):
     bounds = record.bounds
     for j, ax in enumerate(axes):
         ax.stairs(u[:, j], t, color="#08519c", lw=1.5, label="nominal u*")
-        ax.fill_between(t[:-1], u[:, j] - tube, u[:, j] + tube, step="post", color="#9ecae1", alpha=0.6,
-                        label=f"input tube {tube:.2f}")
+        ax.fill_between(
+            t[:-1],
+            u[:, j] - tube,
+            u[:, j] + tube,
+            step="post",
+            color="#9ecae1",
+            alpha=0.6,
+            label=f"input tube {tube:.2f}",
+        )
         ax.axhline(bounds["u_low"][j], color="#d9534f", ls="--", lw=1, label="U shrunk by the tube")
         ax.axhline(bounds["u_high"][j], color="#d9534f", ls="--", lw=1)
         ax.axhline(bounds["u_low"][j] - tube, color="black", lw=0.8, label="U")

@@ -60,13 +60,20 @@ def tracking_error_figure(table: Table2) -> Figure:
             std = np.asarray(row.curve.std)
             keep = mean > 0  # x(0) = x*(0): the error starts at 0, off a log axis
             paper = "" if row.paper_mean is None else f"; paper {row.paper_mean:g}"
-            ax.plot(t[keep], mean[keep], color=COLOURS[method],
-                    label=f"{row.label} ({row.mean:.3g}, {row.runs} runs{paper})")
+            ax.plot(
+                t[keep],
+                mean[keep],
+                color=COLOURS[method],
+                label=f"{row.label} ({row.mean:.3g}, {row.runs} runs{paper})",
+            )
             low = np.maximum(mean - std, mean * 1e-2)
             ax.fill_between(t[keep], low[keep], (mean + std)[keep], color=COLOURS[method], alpha=0.25, lw=0)
             drawn = True
-        missing = [f"{METHOD_LABELS[m]}: none" for m in METHODS
-                   if (row := table.cell(system, m)) is not None and row.curve is None]
+        missing = [
+            f"{METHOD_LABELS[m]}: none"
+            for m in METHODS
+            if (row := table.cell(system, m)) is not None and row.curve is None
+        ]
         if drawn:
             ax.set_yscale("log")
             ax.legend(fontsize=7, loc="lower right")
@@ -99,13 +106,28 @@ def tube_figure(tubes: TubeFigure, quantity: str = "position") -> Figure:
                 continue
             label = METHOD_LABELS[method] + (" (all states, CCM)" if sweep.quantity == "all_states_ccm" else "")
             if sweep.mean is not None:
-                ax.bar(x, sweep.mean, width * 0.9, yerr=sweep.std, color=COLOURS[method], capsize=3,
-                       label=None if label in labelled else label)
+                ax.bar(
+                    x,
+                    sweep.mean,
+                    width * 0.9,
+                    yerr=sweep.std,
+                    color=COLOURS[method],
+                    capsize=3,
+                    label=None if label in labelled else label,
+                )
                 labelled.add(label)
             if sweep.recorded_radius is not None:
                 ax.plot([x], [sweep.recorded_radius], marker="D", color="black", ms=4, ls="none")
-            ax.text(x, 0.01, f"{len(sweep.available)}/{len(sweep.lambdas)}", ha="center", va="bottom", fontsize=7,
-                    transform=ax.get_xaxis_transform(), color="white" if sweep.mean is not None else "black")
+            ax.text(
+                x,
+                0.01,
+                f"{len(sweep.available)}/{len(sweep.lambdas)}",
+                ha="center",
+                va="bottom",
+                fontsize=7,
+                transform=ax.get_xaxis_transform(),
+                color="white" if sweep.mean is not None else "black",
+            )
     ax.plot([], [], marker="D", color="black", ls="none", ms=4, label="recorded tube (its own budget)")
     ax.set_xticks(range(len(systems)))
     ax.set_xticklabels([_system_title(s) for s in systems], fontsize=8)
@@ -116,8 +138,11 @@ def tube_figure(tubes: TubeFigure, quantity: str = "position") -> Figure:
     ax.set_ylabel(f"{'position' if quantity == 'position' else 'input'} tube radius (sigma = 1)")
     budget = sweeps[0].budget if sweeps else 0.01
     samples = sweeps[0].samples if sweeps else 0
-    ax.set_title(f"{quantity} tubes over lambda in [0.5, 2.0]: mean +- std over the rates with a tube\n(rates with "
-                 f"a tube at the bar's foot; {100 * budget:g}% statistical, {samples} samples per model)", fontsize=8)
+    ax.set_title(
+        f"{quantity} tubes over lambda in [0.5, 2.0]: mean +- std over the rates with a tube\n(rates with "
+        f"a tube at the bar's foot; {100 * budget:g}% statistical, {samples} samples per model)",
+        fontsize=8,
+    )
     ax.legend(fontsize=7)
     return figure
 
@@ -138,12 +163,14 @@ def controller_time_figure(timings: list[ControllerTiming]) -> Figure:
         if rows:
             ax.set_yscale("log")
         ax.set_ylabel("ms per call (median, p10-p90)")
-        ratio = " / ".join(f"{v:.0f}x {k}" for k, v in (("torch", timing.ratio_torch), ("numpy", timing.ratio_numpy))
-                           if v is not None)
+        ratio = " / ".join(
+            f"{v:.0f}x {k}" for k, v in (("torch", timing.ratio_torch), ("numpy", timing.ratio_numpy)) if v is not None
+        )
         ax.set_title(f"{timing.system}: geodesic over NN {ratio}; paper about {timing.paper_ratio:g}x", fontsize=8)
     if not timings:
-        axes[0].text(0.5, 0.5, "no system with both an NN and an RCCM-P model", ha="center",
-                     transform=axes[0].transAxes)
+        axes[0].text(
+            0.5, 0.5, "no system with both an NN and an RCCM-P model", ha="center", transform=axes[0].transAxes
+        )
     return figure
 
 
@@ -151,27 +178,39 @@ def violation_figure(violations: list[ViolationRecord]) -> Figure:
     """Per model: C1 (and NN-CCM's CCM condition) and C3 violation fractions per training epoch
     (lines) and at test (markers at the right, from the recorded verification), one panel per
     model; the budget-0 / falsifier status in each title."""
-    figure, axes = _figure(max(1, len(violations)), width=3.6, height=3.0,
-                           rows=max(1, int(np.ceil(len(violations) / 4))))
+    figure, axes = _figure(
+        max(1, len(violations)), width=3.6, height=3.0, rows=max(1, int(np.ceil(len(violations) / 4)))
+    )
     for ax, v in zip(axes, violations):
         epochs = np.asarray(v.epochs, dtype=float)
         end = (epochs[-1] if len(epochs) else 0) + 1.5
-        for values, name, colour in ((v.train_c1, "C1 (train)", "tab:blue"), (v.train_ccm, "CCM (train)", "tab:orange"),
-                                     (v.train_c3, "C3 (train)", "tab:green")):
+        for values, name, colour in (
+            (v.train_c1, "C1 (train)", "tab:blue"),
+            (v.train_ccm, "CCM (train)", "tab:orange"),
+            (v.train_c3, "C3 (train)", "tab:green"),
+        ):
             if values and any(x is not None for x in values):
                 y = np.array([np.nan if x is None else max(x, 1e-6) for x in values])
                 ax.plot(epochs, y, color=colour, label=name, lw=1)
-        for k, (value, name, colour, marker) in enumerate(((v.test_c1, "C1 (test)", "tab:blue", "o"),
-                                                           (v.test_c2, "C2 (test)", "tab:purple", "s"),
-                                                           (v.test_q_indefinite, "Q indefinite (test)", "tab:red", "x"),
-                                                           (v.test_c3, "C3 (test)", "tab:green", "^"))):
+        for k, (value, name, colour, marker) in enumerate(
+            (
+                (v.test_c1, "C1 (test)", "tab:blue", "o"),
+                (v.test_c2, "C2 (test)", "tab:purple", "s"),
+                (v.test_q_indefinite, "Q indefinite (test)", "tab:red", "x"),
+                (v.test_c3, "C3 (test)", "tab:green", "^"),
+            )
+        ):
             if value is not None:  # side by side at the right of the training epochs
                 ax.plot([end + 0.4 * k], [max(value, 1e-6)], marker=marker, color=colour, ls="none", label=name)
         ax.set_yscale("log")  # every value is clipped to 1e-6 and above
         ax.set_ylim(5e-7, 1.5)
-        status = ("budget 0: yes" if v.budget0_certified else
-                  f"budget 0: no ({v.q_failures_falsifier or 0:,} falsifier pts)" if v.budget0_certified is not None
-                  else "budget 0: -")
+        status = (
+            "budget 0: yes"
+            if v.budget0_certified
+            else f"budget 0: no ({v.q_failures_falsifier or 0:,} falsifier pts)"
+            if v.budget0_certified is not None
+            else "budget 0: -"
+        )
         if v.continuum_certified:
             status += ", proof"
         ax.set_title(f"{v.model}\n{status}", fontsize=7)
@@ -202,9 +241,12 @@ def motion_planning_figure(planning: PlanningFigure) -> Figure:
     for ax, row in zip(axes, planning.rows):
         if row.plan is not None and row.plan.get("nominal"):
             workspace_figure(row.plan, ax)
-            ax.set_title(f"{row.label}: {row.status}\nposition tube {row.position_tube:.3g}, "
-                         f"T = {row.final_time:.1f} s, {row.closed_loop_runs} closed-loop runs, "
-                         f"{row.tube_exits} exits", fontsize=8)
+            ax.set_title(
+                f"{row.label}: {row.status}\nposition tube {row.position_tube:.3g}, "
+                f"T = {row.final_time:.1f} s, {row.closed_loop_runs} closed-loop runs, "
+                f"{row.tube_exits} exits",
+                fontsize=8,
+            )
             continue
         ws = scenario["workspace"]
         ax.set_xlim(*ws["x"])
@@ -221,13 +263,25 @@ def motion_planning_figure(planning: PlanningFigure) -> Figure:
         tube_text = "none" if row.position_tube is None else f"{row.position_tube:.3g}"
         ax.set_title(f"{row.label}: {row.status}\ntube {tube_text} (obstacles inflated in red)", fontsize=8)
         if row.reason:
-            wrapped = "\n".join(row.reason[i:i + 60] for i in range(0, min(len(row.reason), 240), 60))
-            ax.text(0.02, 0.02, wrapped, transform=ax.transAxes, fontsize=6, va="bottom",
-                    bbox={"facecolor": "white", "alpha": 0.8, "lw": 0})
+            wrapped = "\n".join(row.reason[i : i + 60] for i in range(0, min(len(row.reason), 240), 60))
+            ax.text(
+                0.02,
+                0.02,
+                wrapped,
+                transform=ax.transAxes,
+                fontsize=6,
+                va="bottom",
+                bbox={"facecolor": "white", "alpha": 0.8, "lw": 0},
+            )
         ax.legend(fontsize=7, loc="upper left")
     figure.suptitle(f"{planning.scenario_file} at sigma = {planning.sigma:g}", fontsize=10)
     return figure
 
 
-__all__ = ["controller_time_figure", "motion_planning_figure", "tracking_error_figure", "tube_figure",
-           "violation_figure"]
+__all__ = [
+    "controller_time_figure",
+    "motion_planning_figure",
+    "tracking_error_figure",
+    "tube_figure",
+    "violation_figure",
+]

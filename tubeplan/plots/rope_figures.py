@@ -26,8 +26,12 @@ def free_end_tube(result, report: dict[str, Any], ax=None):
     radius = report["summary"]["tubes"]["free_end"]["radius"]
     if radius is not None:
         ax.axhline(radius, color="tab:red", linewidth=1.5, label=f"free-end tube {radius:.3g} m")
-    ax.plot([], [], color="tab:blue", label=f"{deviation.shape[0]} runs on the true rope"
-            + ("" if radius is not None else " (no verified tube)"))
+    ax.plot(
+        [],
+        [],
+        color="tab:blue",
+        label=f"{deviation.shape[0]} runs on the true rope" + ("" if radius is not None else " (no verified tube)"),
+    )
     ax.set_xlabel("t (s)")
     ax.set_ylabel("free-end deviation (m)")
     ax.set_ylim(bottom=0)

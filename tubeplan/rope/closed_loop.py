@@ -39,8 +39,9 @@ def lumped_disturbance(model_system, plant, result: SimulationResult) -> np.ndar
     return np.linalg.norm(residual / np.asarray(model_system.disturbance_scale), axis=-1).reshape(result.x.shape[:2])
 
 
-def run_rope_experiment(model, runs: int = 100, horizon: float = 10.0, dt: float = 0.01, seed: int = 0,
-                        disturbance: str = "paper") -> tuple[dict[str, Any], SimulationResult]:
+def run_rope_experiment(
+    model, runs: int = 100, horizon: float = 10.0, dt: float = 0.01, seed: int = 0, disturbance: str = "paper"
+) -> tuple[dict[str, Any], SimulationResult]:
     """The report (plain data) and the simulation. ``model``: a learned model of the system ``rope``."""
     system = model.system
     plant = Rope()
@@ -64,13 +65,25 @@ def run_rope_experiment(model, runs: int = 100, horizon: float = 10.0, dt: float
         inside = largest[name] <= radius
         exits = ~inside
         finite = bool(np.isfinite(radius))
-        tubes[name] = {"radius": radius if finite else None, "exits": int(exits.sum()) if finite else None,
-                       "largest": float(largest[name].max()),
-                       "largest_excess": float(np.max(largest[name] - radius)) if finite and exits.any() else 0.0}
+        tubes[name] = {
+            "radius": radius if finite else None,
+            "exits": int(exits.sum()) if finite else None,
+            "largest": float(largest[name].max()),
+            "largest_excess": float(np.max(largest[name] - radius)) if finite and exits.any() else 0.0,
+        }
     inside_domain = result.inside_box(system.X, system.dynamics_states)
     lumped = lumped_disturbance(system, plant, result)
-    config = dict(system=system.name, plant=plant.name, runs=runs, horizon=horizon, dt=dt, disturbance=disturbance,
-                  sigma=sigma, seed=seed, tube_budget=model.record.get("tube_budget"))
+    config = dict(
+        system=system.name,
+        plant=plant.name,
+        runs=runs,
+        horizon=horizon,
+        dt=dt,
+        disturbance=disturbance,
+        sigma=sigma,
+        seed=seed,
+        tube_budget=model.record.get("tube_budget"),
+    )
     report = {
         "config": config,
         "summary": {
@@ -86,10 +99,16 @@ def run_rope_experiment(model, runs: int = 100, horizon: float = 10.0, dt: float
             "lumped_disturbance_over_bound_fraction": float(np.mean(lumped > 1.0)),
             "runs_with_lumped_disturbance_over_bound": int(np.sum(np.any(lumped > 1.0, axis=1))),
         },
-        "runs": [{"tracking_error": float(tracking[i]), "free_end_error": float(end_tracking[i]),
-                  "max_free_end_deviation": float(largest["free_end"][i]),
-                  "max_position_deviation": float(largest["position"][i]),
-                  "inside_domain": bool(inside_domain[i])} for i in range(runs)],
+        "runs": [
+            {
+                "tracking_error": float(tracking[i]),
+                "free_end_error": float(end_tracking[i]),
+                "max_free_end_deviation": float(largest["free_end"][i]),
+                "max_position_deviation": float(largest["position"][i]),
+                "inside_domain": bool(inside_domain[i]),
+            }
+            for i in range(runs)
+        ],
         "provenance": provenance(config, seed),
     }
     return report, result

@@ -114,6 +114,7 @@ def generate_demonstrations(system: ControlAffineSystem, settings: Demonstration
             hold_input = u  # recorded inputs are held over each recording interval
             inputs.append(hold_input.copy())
             rates.append(system.xdot(x, hold_input))
+
         def rhs(s: float, y: np.ndarray, u: np.ndarray = hold_input) -> np.ndarray:
             return system.xdot(y, u)
 

@@ -45,8 +45,9 @@ def _flat(data: dict[str, Any], indices: np.ndarray) -> tuple[np.ndarray, np.nda
     return x, u, xdot
 
 
-def fit_dynamics(system: ControlAffineSystem, data: dict[str, Any], train: np.ndarray,
-                 settings: FitSettings) -> tuple[Layers, tuple[np.ndarray, np.ndarray], dict[str, Any]]:
+def fit_dynamics(
+    system: ControlAffineSystem, data: dict[str, Any], train: np.ndarray, settings: FitSettings
+) -> tuple[Layers, tuple[np.ndarray, np.ndarray], dict[str, Any]]:
     """The fitted network's layers and linear part (raw states in, raw rates out) and a summary
     (loss, seconds)."""
     started = time.perf_counter()
@@ -104,19 +105,29 @@ def fit_dynamics(system: ControlAffineSystem, data: dict[str, Any], train: np.nd
     linear = (linear_weight, linear_bias - at_rest)
     with torch.no_grad():
         full = float(torch.mean((net(z) - y) ** 2))
-    return layers, linear, {"train_points": int(len(z)), "final_batch_loss": float(np.mean(losses[-100:])),
-                    "train_mse_normalised": full, "seconds": time.perf_counter() - started,
-                    "settings": asdict(settings)}
+    return (
+        layers,
+        linear,
+        {
+            "train_points": int(len(z)),
+            "final_batch_loss": float(np.mean(losses[-100:])),
+            "train_mse_normalised": full,
+            "seconds": time.perf_counter() - started,
+            "settings": asdict(settings),
+        },
+    )
 
 
-def _rollout(system: ControlAffineSystem, x0: np.ndarray, inputs: np.ndarray, dt: float,
-             substeps: int = 2) -> np.ndarray:
+def _rollout(
+    system: ControlAffineSystem, x0: np.ndarray, inputs: np.ndarray, dt: float, substeps: int = 2
+) -> np.ndarray:
     """States (T, K + 1, n) of the system from x0 (T, n) with inputs (T, K, m) held over dt."""
     states = [x0]
     x = x0
     h = dt / substeps
     for k in range(inputs.shape[1]):
         u = inputs[:, k]
+
         def rhs(t: float, y: np.ndarray, u: np.ndarray = u) -> np.ndarray:
             return system.xdot(y, u)
 
@@ -126,8 +137,9 @@ def _rollout(system: ControlAffineSystem, x0: np.ndarray, inputs: np.ndarray, dt
     return np.stack(states, axis=1)
 
 
-def prediction_errors(model: LearnedRope, data: dict[str, Any], held: np.ndarray,
-                      horizons: tuple[float, ...] = (0.1, 0.5, 1.0)) -> dict[str, Any]:
+def prediction_errors(
+    model: LearnedRope, data: dict[str, Any], held: np.ndarray, horizons: tuple[float, ...] = (0.1, 0.5, 1.0)
+) -> dict[str, Any]:
     """Held-out errors of the model: one step (rate; state after one recording interval) and
     open-loop rollouts with the recorded inputs (free end and state, per horizon)."""
     dt = float(data["record_dt"])
@@ -141,8 +153,9 @@ def prediction_errors(model: LearnedRope, data: dict[str, Any], held: np.ndarray
         "rate_rms": float(np.sqrt(np.mean(np.sum(rate_error**2, axis=-1)))),
         "rate_relative": relative_rate,
         "one_step_state_rms": float(np.sqrt(np.mean(np.sum(one_step**2, axis=-1)))),
-        "one_step_free_end_rms_m": float(np.sqrt(np.mean(np.sum(
-            (free_end(next_states + one_step) - free_end(next_states)) ** 2, axis=-1)))),
+        "one_step_free_end_rms_m": float(
+            np.sqrt(np.mean(np.sum((free_end(next_states + one_step) - free_end(next_states)) ** 2, axis=-1)))
+        ),
         "record_dt": dt,
         "rollouts": {},
     }
@@ -150,7 +163,7 @@ def prediction_errors(model: LearnedRope, data: dict[str, Any], held: np.ndarray
     for horizon in horizons:
         steps = min(int(round(horizon / dt)), data["u"].shape[1])
         predicted = _rollout(model, recorded[:, 0], data["u"][held, :steps], dt)
-        actual = recorded[:, :steps + 1]
+        actual = recorded[:, : steps + 1]
         end_error = np.linalg.norm(free_end(predicted) - free_end(actual), axis=-1)
         state_error = np.linalg.norm(predicted - actual, axis=-1)
         report["rollouts"][f"{horizon:g}"] = {
@@ -162,16 +175,22 @@ def prediction_errors(model: LearnedRope, data: dict[str, Any], held: np.ndarray
     return report
 
 
-def residual_terms(true_system: ControlAffineSystem, model: LearnedRope,
-                   x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def residual_terms(
+    true_system: ControlAffineSystem, model: LearnedRope, x: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
     """On the learned rows: the model error ``f(x) - f_hat(x)`` (N, 18) (B is the same for both)
     and the true force channel ``Bw(x)`` (N, 18, 2)."""
     rows = list(LEARNED_ROWS)
     return (true_system.f(x) - model.f(x))[:, rows], true_system.Bw(x)[:, rows]
 
 
-def model_error_bound(true_system: ControlAffineSystem, model: LearnedRope, points: dict[str, np.ndarray],
-                      scale_from: str = "held_out", bound_from: tuple[str, ...] = ("held_out",)) -> dict[str, Any]:
+def model_error_bound(
+    true_system: ControlAffineSystem,
+    model: LearnedRope,
+    points: dict[str, np.ndarray],
+    scale_from: str = "held_out",
+    bound_from: tuple[str, ...] = ("held_out",),
+) -> dict[str, Any]:
     """Per-row scales ``s`` (from the ``scale_from`` points: the 99th percentile of |error| plus
     the largest norm of the force channel's row) and, per named set of points, the largest
     ``||s^-1 e(x)|| + ||s^-1 Bw(x)||_2`` (the worst force ``||w|| <= 1`` exactly, by the triangle
@@ -184,10 +203,18 @@ def model_error_bound(true_system: ControlAffineSystem, model: LearnedRope, poin
         e, bw = residual_terms(true_system, model, x)
         lumped = np.linalg.norm(e / scale, axis=-1) + np.linalg.norm(bw / scale[None, :, None], ord=2, axis=(-2, -1))
         error_only = np.linalg.norm(e / scale, axis=-1)
-        per_set[name] = {"points": int(len(x)), "max": float(lumped.max()),
-                         "quantile_0.999": float(np.quantile(lumped, 0.999)),
-                         "model_error_only_max": float(error_only.max()),
-                         "model_error_rms": float(np.sqrt(np.mean(np.sum(e**2, axis=-1))))}
+        per_set[name] = {
+            "points": int(len(x)),
+            "max": float(lumped.max()),
+            "quantile_0.999": float(np.quantile(lumped, 0.999)),
+            "model_error_only_max": float(error_only.max()),
+            "model_error_rms": float(np.sqrt(np.mean(np.sum(e**2, axis=-1)))),
+        }
     rho = max(per_set[name]["max"] for name in bound_from)
-    return {"scale": scale.tolist(), "rho": rho, "disturbance_scale": (rho * scale).tolist(), "sets": per_set,
-            "bound_from": list(bound_from)}
+    return {
+        "scale": scale.tolist(),
+        "rho": rho,
+        "disturbance_scale": (rho * scale).tolist(),
+        "sets": per_set,
+        "bound_from": list(bound_from),
+    }

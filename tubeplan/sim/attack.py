@@ -71,13 +71,19 @@ def fused_tracking_controller(module: TrackingController) -> TorchController:
     weight = torch.cat([first1.weight, first2.weight]).detach()
     full = torch.zeros(weight.shape[0], 2 * n, dtype=weight.dtype)
     full[:, index] = weight[:, : len(index)]  # zero columns for the states the networks ignore
-    full[:, n:] = weight[:, len(index):]
+    full[:, n:] = weight[:, len(index) :]
     first_t, first_b = full.T.contiguous(), torch.cat([first1.bias, first2.bias]).detach()
     hidden = first1.weight.shape[0]
-    rest1 = [(layer.weight.detach().T.contiguous(), layer.bias.detach())
-             for layer in list(module.phi1)[1:] if isinstance(layer, torch.nn.Linear)]
-    rest2 = [(layer.weight.detach().T.contiguous(), layer.bias.detach())
-             for layer in list(module.phi2)[1:] if isinstance(layer, torch.nn.Linear)]
+    rest1 = [
+        (layer.weight.detach().T.contiguous(), layer.bias.detach())
+        for layer in list(module.phi1)[1:]
+        if isinstance(layer, torch.nn.Linear)
+    ]
+    rest2 = [
+        (layer.weight.detach().T.contiguous(), layer.bias.detach())
+        for layer in list(module.phi2)[1:]
+        if isinstance(layer, torch.nn.Linear)
+    ]
 
     def tail(h: torch.Tensor, layers: list[tuple[torch.Tensor, torch.Tensor]]) -> torch.Tensor:
         for weight_t, bias in layers[:-1]:
@@ -126,8 +132,7 @@ class AttackTarget:
         # writes no .grad to the model's weights.
         controller = model.controller
         torch_law = fused_tracking_controller(controller) if _is_tracking_controller(controller) else controller
-        return cls(model.system, float(model.sigma), model.numpy_controller, torch_law,
-                   model.gain is None, alphas)
+        return cls(model.system, float(model.sigma), model.numpy_controller, torch_law, model.gain is None, alphas)
 
 
 # ---- nominals on the simulation grid --------------------------------------------------------
@@ -171,12 +176,17 @@ class AttackNominal:
 
             return NominalInput(x0=x0.copy(), input_signal=picked, hold=nominal.hold)
         x, u = np.asarray(nominal.x, dtype=float), np.asarray(nominal.u, dtype=float)
-        return TabulatedNominal(t=nominal.t, x=x[index] if x.ndim == 3 else x, u=u[index] if u.ndim == 3 else u,
-                                hold_input=nominal.hold_input)
+        return TabulatedNominal(
+            t=nominal.t,
+            x=x[index] if x.ndim == 3 else x,
+            u=u[index] if u.ndim == 3 else u,
+            hold_input=nominal.hold_input,
+        )
 
 
-def nominal_from_simulator(system: ControlAffineSystem, nominal: NominalInput | TabulatedNominal,
-                           horizon: float, dt: float, label: str) -> AttackNominal:
+def nominal_from_simulator(
+    system: ControlAffineSystem, nominal: NominalInput | TabulatedNominal, horizon: float, dt: float, label: str
+) -> AttackNominal:
     """Tabulate what :func:`simulate` feeds the controller at each grid time and RK4 stage.
 
     A NominalInput's x* is integrated with the same RK4 steps (x*(0) batch N); a
@@ -233,19 +243,22 @@ def nominal_from_simulator(system: ControlAffineSystem, nominal: NominalInput | 
 def hover_nominal(system: ControlAffineSystem, horizon: float, dt: float) -> AttackNominal:
     """x* = the equilibrium state, u* = the equilibrium input (N = 1)."""
     x_eq, u_eq = np.asarray(system.equilibrium_state, dtype=float), system.equilibrium_input()
-    return nominal_from_simulator(system, NominalInput(x0=x_eq[None].copy(), input_signal=lambda t: u_eq[None]),
-                                  horizon, dt, "hover")
+    return nominal_from_simulator(
+        system, NominalInput(x0=x_eq[None].copy(), input_signal=lambda t: u_eq[None]), horizon, dt, "hover"
+    )
 
 
-def sines_nominal(system: ControlAffineSystem, horizon: float, dt: float, count: int = 4, seed: int = 0,
-                  amplitude: float = 0.1) -> AttackNominal:
+def sines_nominal(
+    system: ControlAffineSystem, horizon: float, dt: float, count: int = 4, seed: int = 0, amplitude: float = 0.1
+) -> AttackNominal:
     """``count`` reference trajectories of :func:`tubeplan.sim.reference.sample_references`."""
     references = sample_references(system, count, horizon=horizon, dt=dt, amplitude=amplitude, seed=seed)
     return nominal_from_simulator(system, references, horizon, dt, "sines")
 
 
-def plan_nominal(system: ControlAffineSystem, t: np.ndarray, x: np.ndarray, u: np.ndarray, dt: float = 0.01
-                 ) -> AttackNominal:
+def plan_nominal(
+    system: ControlAffineSystem, t: np.ndarray, x: np.ndarray, u: np.ndarray, dt: float = 0.01
+) -> AttackNominal:
     """A plan's nominal (plan.json "nominal": t (K+1,), x (K+1, n), u (K, m) held on intervals),
     fed to the simulator as :func:`tubeplan.evaluate.plan_run.closed_loop_check` does: whole
     steps per interval (dt shrinks to fit), dense states restarting at each knot, held inputs."""
@@ -265,8 +278,9 @@ def plan_nominal(system: ControlAffineSystem, t: np.ndarray, x: np.ndarray, u: n
     return nominal_from_simulator(system, table, steps * step, step, "plan")
 
 
-def make_nominal(system: ControlAffineSystem, nominal: Any, horizon: float, dt: float, seed: int = 0,
-                 references: int = 4) -> AttackNominal:
+def make_nominal(
+    system: ControlAffineSystem, nominal: Any, horizon: float, dt: float, seed: int = 0, references: int = 4
+) -> AttackNominal:
     """``"hover"``, ``"sines"``, an :class:`AttackNominal`, a TabulatedNominal, a NominalInput or a
     plan.json "nominal" mapping (t, x, u) -> :class:`AttackNominal`."""
     if isinstance(nominal, AttackNominal):
@@ -357,9 +371,17 @@ def _torch_dynamics(system: ControlAffineSystem) -> Callable[[torch.Tensor, torc
     return xdot
 
 
-def torch_rollout(system: ControlAffineSystem, controller: TorchController, x_stage: torch.Tensor,
-                  u_stage: torch.Tensor, x_last: torch.Tensor, u_last: torch.Tensor, w_stage: torch.Tensor,
-                  dt: float, hold: bool = False) -> tuple[torch.Tensor, torch.Tensor]:
+def torch_rollout(
+    system: ControlAffineSystem,
+    controller: TorchController,
+    x_stage: torch.Tensor,
+    u_stage: torch.Tensor,
+    x_last: torch.Tensor,
+    u_last: torch.Tensor,
+    w_stage: torch.Tensor,
+    dt: float,
+    hold: bool = False,
+) -> tuple[torch.Tensor, torch.Tensor]:
     """The simulator's RK4 closed loop in torch, from x(0) = x*(0).
 
     x_stage (B, T, 4, n), u_stage (B, T, 4, m): the reference at each step's RK4 stages;
@@ -387,8 +409,9 @@ def torch_rollout(system: ControlAffineSystem, controller: TorchController, x_st
     return torch.stack(xs, dim=1), torch.stack(us, dim=1)
 
 
-def _torch_deviations(x: torch.Tensor, u: torch.Tensor, x_ref: torch.Tensor, u_ref: torch.Tensor,
-                      outputs: Sequence[OutputMap]) -> torch.Tensor:
+def _torch_deviations(
+    x: torch.Tensor, u: torch.Tensor, x_ref: torch.Tensor, u_ref: torch.Tensor, outputs: Sequence[OutputMap]
+) -> torch.Tensor:
     """max over time of ||C (x - x*) + D (u - u*)|| per row and output, (B, len(outputs))."""
     ex, eu = x - x_ref, u - u_ref
     columns = []
@@ -424,13 +447,30 @@ class _Rollout:
     def run(self, v: torch.Tensor, outputs: Sequence[OutputMap]) -> torch.Tensor:
         """v (B, S, p) in the unit ball -> max deviations (B, len(outputs)) with w = sigma v."""
         w_stage = (self.sigma * v)[:, self.stage_segment]
-        x, u = torch_rollout(self.system, self.controller, self.x_stage, self.u_stage, self.x_grid[:, -1],
-                             self.u_grid[:, -1], w_stage, self.nominal.dt, self.hold)
+        x, u = torch_rollout(
+            self.system,
+            self.controller,
+            self.x_stage,
+            self.u_stage,
+            self.x_grid[:, -1],
+            self.u_grid[:, -1],
+            w_stage,
+            self.nominal.dt,
+            self.hold,
+        )
         return _torch_deviations(x, u, self.x_grid, self.u_grid, outputs)
 
 
-def _ascend(rollout: _Rollout, outputs: Sequence[OutputMap], target_output: np.ndarray, v0: np.ndarray,
-            iters: int, lr: float, lr_final: float, optimizer: str) -> tuple[np.ndarray, np.ndarray]:
+def _ascend(
+    rollout: _Rollout,
+    outputs: Sequence[OutputMap],
+    target_output: np.ndarray,
+    v0: np.ndarray,
+    iters: int,
+    lr: float,
+    lr_final: float,
+    optimizer: str,
+) -> tuple[np.ndarray, np.ndarray]:
     """Projected ascent of each row's own output (``target_output`` (B,)) from v0 (B, S, p).
 
     Returns the best iterate per row (B, S, p) and its torch deviation (B,).
@@ -500,18 +540,39 @@ class WorstCase:
     sinusoid: Mapping[str, Any] | None = None
 
     def as_dict(self) -> dict[str, Any]:
-        return {"output": self.output, "deviation": self.deviation, "time": self.time, "kind": self.kind,
-                "detail": self.detail, "nominal_index": self.nominal_index, "torch_deviation": self.torch_deviation,
-                "tube_radius": self.tube_radius, "tightness": self.tightness, "exceeded": self.exceeded,
-                "by_kind": dict(self.by_kind), "values": None if self.values is None else self.values.tolist(),
-                "sinusoid": None if self.sinusoid is None else dict(self.sinusoid)}
+        return {
+            "output": self.output,
+            "deviation": self.deviation,
+            "time": self.time,
+            "kind": self.kind,
+            "detail": self.detail,
+            "nominal_index": self.nominal_index,
+            "torch_deviation": self.torch_deviation,
+            "tube_radius": self.tube_radius,
+            "tightness": self.tightness,
+            "exceeded": self.exceeded,
+            "by_kind": dict(self.by_kind),
+            "values": None if self.values is None else self.values.tolist(),
+            "sinusoid": None if self.sinusoid is None else dict(self.sinusoid),
+        }
 
     @classmethod
     def from_dict(cls, data: Mapping[str, Any]) -> WorstCase:
-        return cls(data["output"], float(data["deviation"]), float(data["time"]), data["kind"], data["detail"],
-                   int(data["nominal_index"]), data.get("torch_deviation"), data.get("tube_radius"),
-                   data.get("tightness"), data.get("exceeded"), dict(data.get("by_kind", {})),
-                   _array_or_none(data.get("values")), data.get("sinusoid"))
+        return cls(
+            data["output"],
+            float(data["deviation"]),
+            float(data["time"]),
+            data["kind"],
+            data["detail"],
+            int(data["nominal_index"]),
+            data.get("torch_deviation"),
+            data.get("tube_radius"),
+            data.get("tightness"),
+            data.get("exceeded"),
+            dict(data.get("by_kind", {})),
+            _array_or_none(data.get("values")),
+            data.get("sinusoid"),
+        )
 
 
 @dataclass(frozen=True)
@@ -569,16 +630,25 @@ class AttackResult:
     torch_numpy_gap: float | None
 
     def as_dict(self) -> dict[str, Any]:
-        return {"system": self.system, "settings": self.settings.as_dict(),
-                "worst": {name: case.as_dict() for name, case in self.worst.items()},
-                "counts": {k: (dict(v) if isinstance(v, Mapping) else v) for k, v in self.counts.items()},
-                "seconds": dict(self.seconds), "torch_numpy_gap": self.torch_numpy_gap}
+        return {
+            "system": self.system,
+            "settings": self.settings.as_dict(),
+            "worst": {name: case.as_dict() for name, case in self.worst.items()},
+            "counts": {k: (dict(v) if isinstance(v, Mapping) else v) for k, v in self.counts.items()},
+            "seconds": dict(self.seconds),
+            "torch_numpy_gap": self.torch_numpy_gap,
+        }
 
     @classmethod
     def from_dict(cls, data: Mapping[str, Any]) -> AttackResult:
-        return cls(data["system"], AttackSettings.from_dict(data["settings"]),
-                   {name: WorstCase.from_dict(case) for name, case in data["worst"].items()},
-                   dict(data["counts"]), dict(data["seconds"]), data.get("torch_numpy_gap"))
+        return cls(
+            data["system"],
+            AttackSettings.from_dict(data["settings"]),
+            {name: WorstCase.from_dict(case) for name, case in data["worst"].items()},
+            dict(data["counts"]),
+            dict(data["seconds"]),
+            data.get("torch_numpy_gap"),
+        )
 
 
 # ---- candidate bookkeeping --------------------------------------------------------------------
@@ -629,8 +699,15 @@ class _FlipState(TypedDict):
 class _Ledger:
     """Every simulated candidate, the clocks and the counts."""
 
-    def __init__(self, target: AttackTarget, nominal: AttackNominal, outputs: Sequence[OutputMap],
-                 sigma: float, segment: float, segments: int) -> None:
+    def __init__(
+        self,
+        target: AttackTarget,
+        nominal: AttackNominal,
+        outputs: Sequence[OutputMap],
+        sigma: float,
+        segment: float,
+        segments: int,
+    ) -> None:
         self.target, self.nominal, self.outputs = target, nominal, outputs
         self.sigma, self.segment, self.segments = sigma, segment, segments
         self.rows: list[_Row] = []
@@ -652,11 +729,24 @@ class _Ledger:
                 direction[i] = row.sinusoid["direction"]
                 period[i], phase[i] = row.sinusoid["period"], row.sinusoid["phase"]
         has_sine = bool(np.any(period > 0))
-        disturbance = CandidateDisturbance(values, self.segment, self.sigma, direction if has_sine else None,
-                                           period if has_sine else None, phase if has_sine else None)
+        disturbance = CandidateDisturbance(
+            values,
+            self.segment,
+            self.sigma,
+            direction if has_sine else None,
+            period if has_sine else None,
+            phase if has_sine else None,
+        )
         index = np.array([row.nominal for row in rows])
-        result = simulate(self.target.system, self.target.numpy_controller(), self.nominal.rows(index),
-                          disturbance, self.nominal.horizon, self.nominal.dt, runs=count)
+        result = simulate(
+            self.target.system,
+            self.target.numpy_controller(),
+            self.nominal.rows(index),
+            disturbance,
+            self.nominal.horizon,
+            self.nominal.dt,
+            runs=count,
+        )
         for output_index, output in enumerate(self.outputs):
             deviation = result.deviation(output)
             for i, row in enumerate(rows):
@@ -678,9 +768,17 @@ class _Ledger:
         return max(pool, key=lambda row: row.numpy_deviation[output_index])
 
 
-def _fixed_candidates(p: int, segments: int, sigma: float, nominals: int, periods: Sequence[float],
-                      phases: Sequence[float], random_directions: int, random_sequences: int,
-                      rng: np.random.Generator) -> list[_Row]:
+def _fixed_candidates(
+    p: int,
+    segments: int,
+    sigma: float,
+    nominals: int,
+    periods: Sequence[float],
+    phases: Sequence[float],
+    random_directions: int,
+    random_sequences: int,
+    rng: np.random.Generator,
+) -> list[_Row]:
     """Constant pushes (+-sigma e_j, random directions), sinusoids, random bang-bang sequences."""
     directions: list[tuple[np.ndarray, str]] = []
     for j in range(p):
@@ -700,12 +798,25 @@ def _fixed_candidates(p: int, segments: int, sigma: float, nominals: int, period
         for d, name in wave_directions:
             for period in periods:
                 for phase in phases:
-                    rows.append(_Row("sinusoid", f"sigma {name} sin(2 pi t / {period:g} + {phase:.4g})", nominal,
-                                     None, {"direction": d.tolist(), "period": float(period), "phase": float(phase)}))
+                    rows.append(
+                        _Row(
+                            "sinusoid",
+                            f"sigma {name} sin(2 pi t / {period:g} + {phase:.4g})",
+                            nominal,
+                            None,
+                            {"direction": d.tolist(), "period": float(period), "phase": float(phase)},
+                        )
+                    )
     for i in range(random_sequences):
         nominal = i % nominals
-        rows.append(_Row("random", f"random bang-bang sequence {i}", nominal,
-                         bang_bang(rng.standard_normal((segments, p)), sigma)))
+        rows.append(
+            _Row(
+                "random",
+                f"random bang-bang sequence {i}",
+                nominal,
+                bang_bang(rng.standard_normal((segments, p)), sigma),
+            )
+        )
     return rows
 
 
@@ -723,10 +834,24 @@ def _initial_v(rng: np.random.Generator, rows: int, restarts: int, segments: int
     return v
 
 
-def _gradient_rows(target: AttackTarget, controller: TorchController, nominal: AttackNominal,
-                   outputs: Sequence[OutputMap], names: Sequence[str], sigma: float, segment: float, segments: int,
-                   restarts: int, iters: int, lr: float, lr_final: float, optimizer: str, hold: bool,
-                   rng: np.random.Generator, kinds: tuple[str, ...]) -> tuple[list[_Row], int, int]:
+def _gradient_rows(
+    target: AttackTarget,
+    controller: TorchController,
+    nominal: AttackNominal,
+    outputs: Sequence[OutputMap],
+    names: Sequence[str],
+    sigma: float,
+    segment: float,
+    segments: int,
+    restarts: int,
+    iters: int,
+    lr: float,
+    lr_final: float,
+    optimizer: str,
+    hold: bool,
+    rng: np.random.Generator,
+    kinds: tuple[str, ...],
+) -> tuple[list[_Row], int, int]:
     """One ascent per output x nominal x restart (all in one batch); returns the candidate rows
     (per kind in ``kinds``: the raw best iterate "gradient", its rounding "bang-bang" or
     "surrogate"), the number of ascent steps and of row rollouts."""
@@ -749,9 +874,17 @@ def _gradient_rows(target: AttackTarget, controller: TorchController, nominal: A
         for kind, values in candidates:
             torch_values = rollout.run(torch.as_tensor(values / sigma if sigma > 0 else values), outputs).numpy()
             for b in range(batch):
-                detail = (f"{kind} of the {names[target_output[b]]} ascent, restart {b % restarts}")
-                rows.append(_Row(kind, detail, int(nominal_row[b]), values[b], torch=torch_values[b],
-                                 source=int(target_output[b])))
+                detail = f"{kind} of the {names[target_output[b]]} ascent, restart {b % restarts}"
+                rows.append(
+                    _Row(
+                        kind,
+                        detail,
+                        int(nominal_row[b]),
+                        values[b],
+                        torch=torch_values[b],
+                        source=int(target_output[b]),
+                    )
+                )
     return rows, iters, iters * batch + len(candidates) * batch
 
 
@@ -769,10 +902,12 @@ def _flip_search(ledger: _Ledger, budget: int, flips_per_round: int) -> None:
             sine = best.sinusoid
             if sine is None:
                 raise ValueError(f"candidate {best.detail!r} has neither segment values nor a sinusoid")
-            wave = (np.sin(2 * np.pi * mids / sine["period"] + sine["phase"])[:, None]
-                    * np.asarray(sine["direction"])[None])
-            ledger.simulate([_Row("flip", f"segment rounding of {best.detail}", best.nominal,
-                                  bang_bang(wave, ledger.sigma))])
+            wave = (
+                np.sin(2 * np.pi * mids / sine["period"] + sine["phase"])[:, None] * np.asarray(sine["direction"])[None]
+            )
+            ledger.simulate(
+                [_Row("flip", f"segment rounding of {best.detail}", best.nominal, bang_bang(wave, ledger.sigma))]
+            )
             budget -= 1
         state[o] = {"row": ledger.best(o, piecewise_only=True), "tried": set()}
     while budget > 0 and state:
@@ -780,8 +915,9 @@ def _flip_search(ledger: _Ledger, budget: int, flips_per_round: int) -> None:
         for o, s in list(state.items()):
             row = s["row"]
             # the segment that ends at (or contains) the peak, then earlier ones, then later ones
-            peak = min(max(math.ceil(row.numpy_peak[o] / ledger.segment - _SEGMENT_TOLERANCE) - 1, 0),
-                       ledger.segments - 1)
+            peak = min(
+                max(math.ceil(row.numpy_peak[o] / ledger.segment - _SEGMENT_TOLERANCE) - 1, 0), ledger.segments - 1
+            )
             order = list(range(peak, -1, -1)) + list(range(peak + 1, ledger.segments))
             fresh = [j for j in order if j not in s["tried"]][:flips_per_round]
             if not fresh:
@@ -793,8 +929,14 @@ def _flip_search(ledger: _Ledger, budget: int, flips_per_round: int) -> None:
                 s["tried"].add(j)
                 values = row.values.copy()
                 values[j] = -values[j]
-                proposals.append((o, _Row("flip", f"flip search: segment {j} negated ({len(s['tried'])} tried)",
-                                          row.nominal, values)))
+                proposals.append(
+                    (
+                        o,
+                        _Row(
+                            "flip", f"flip search: segment {j} negated ({len(s['tried'])} tried)", row.nominal, values
+                        ),
+                    )
+                )
         if not proposals:
             break
         ledger.simulate([row for _, row in proposals])
@@ -907,15 +1049,31 @@ def attack(
     ledger = _Ledger(target, nominal, maps, sigma, segment, segments)
     torch_seconds, torch_iterations, torch_rollouts = 0.0, 0, 0
 
-    fixed = _fixed_candidates(system.p, segments, sigma, nominal.count, periods, phases, random_directions,
-                              random_sequences, rng)
+    fixed = _fixed_candidates(
+        system.p, segments, sigma, nominal.count, periods, phases, random_directions, random_sequences, rng
+    )
     if method == "gradient":
         if target.torch_controller is None:  # refused above; narrows the type
             raise ValueError("the gradient attack needs the model's exact differentiable controller")
         clock = time.perf_counter()
         rows, torch_iterations, torch_rollouts = _gradient_rows(
-            target, target.torch_controller, nominal, maps, names, sigma, segment, segments, restarts, iters, lr,
-            lr_final, optimizer, hold, rng, ("gradient", "bang-bang"))
+            target,
+            target.torch_controller,
+            nominal,
+            maps,
+            names,
+            sigma,
+            segment,
+            segments,
+            restarts,
+            iters,
+            lr,
+            lr_final,
+            optimizer,
+            hold,
+            rng,
+            ("gradient", "bang-bang"),
+        )
         torch_seconds = time.perf_counter() - clock
         ledger.simulate(fixed + rows)
     else:
@@ -928,11 +1086,27 @@ def attack(
             # best rounding per output (the geodesic re-simulation is the expensive part)
             clock = time.perf_counter()
             rows, torch_iterations, torch_rollouts = _gradient_rows(
-                target, target.torch_controller, nominal, maps, names, sigma, segment, segments, restarts, iters,
-                lr, lr_final, optimizer, hold, rng, ("surrogate",))
+                target,
+                target.torch_controller,
+                nominal,
+                maps,
+                names,
+                sigma,
+                segment,
+                segments,
+                restarts,
+                iters,
+                lr,
+                lr_final,
+                optimizer,
+                hold,
+                rng,
+                ("surrogate",),
+            )
             torch_seconds = time.perf_counter() - clock
-            chosen = [max((row for row in rows if row.source == o), key=_torch_deviation_of(o))
-                      for o in range(len(maps))]
+            chosen = [
+                max((row for row in rows if row.source == o), key=_torch_deviation_of(o)) for o in range(len(maps))
+            ]
             chosen = chosen[: budget - spent]
             ledger.simulate(chosen)
             spent += len(chosen)
@@ -948,25 +1122,53 @@ def attack(
         radius = None if alpha is None else float(alpha) * sigma
         deviation = float(row.numpy_deviation[o])
         worst[name] = WorstCase(
-            output=name, deviation=deviation, time=float(row.numpy_peak[o]), kind=row.kind, detail=row.detail,
+            output=name,
+            deviation=deviation,
+            time=float(row.numpy_peak[o]),
+            kind=row.kind,
+            detail=row.detail,
             nominal_index=row.nominal,
             torch_deviation=float(row.torch_deviation[o]) if row.kind in ("gradient", "bang-bang") else None,
             tube_radius=radius,
             tightness=None if radius is None or deviation == 0 else radius / deviation,
-            exceeded=None if radius is None else bool(deviation > radius), by_kind=by_kind,
-            values=None if row.values is None else np.array(row.values), sinusoid=row.sinusoid)
+            exceeded=None if radius is None else bool(deviation > radius),
+            by_kind=by_kind,
+            values=None if row.values is None else np.array(row.values),
+            sinusoid=row.sinusoid,
+        )
     checked = [row for row in ledger.rows if row.torch is not None and row.kind != "surrogate"]
     gap = max((float(np.max(np.abs(row.torch_deviation - row.numpy_deviation))) for row in checked), default=None)
     kind_counts: dict[str, int] = {}
     for row in ledger.rows:
         kind_counts[row.kind] = kind_counts.get(row.kind, 0) + 1
     settings = AttackSettings(
-        method=method, nominal=nominal.label, nominals=nominal.count, outputs=names, horizon=horizon, dt=dt,
-        segment=segment, segments=segments, sigma=sigma, seed=seed, restarts=restarts, iters=iters, lr=lr,
-        lr_final=lr_final, optimizer=optimizer, periods=tuple(float(p) for p in periods),
-        phases=tuple(float(p) for p in phases), random_directions=random_directions,
-        random_sequences=random_sequences, budget=budget)
-    counts = {"torch_iterations": torch_iterations, "torch_rollouts": torch_rollouts,
-              "simulations": ledger.simulations, "simulated_runs": ledger.simulated_runs, "candidates": kind_counts}
+        method=method,
+        nominal=nominal.label,
+        nominals=nominal.count,
+        outputs=names,
+        horizon=horizon,
+        dt=dt,
+        segment=segment,
+        segments=segments,
+        sigma=sigma,
+        seed=seed,
+        restarts=restarts,
+        iters=iters,
+        lr=lr,
+        lr_final=lr_final,
+        optimizer=optimizer,
+        periods=tuple(float(p) for p in periods),
+        phases=tuple(float(p) for p in phases),
+        random_directions=random_directions,
+        random_sequences=random_sequences,
+        budget=budget,
+    )
+    counts = {
+        "torch_iterations": torch_iterations,
+        "torch_rollouts": torch_rollouts,
+        "simulations": ledger.simulations,
+        "simulated_runs": ledger.simulated_runs,
+        "candidates": kind_counts,
+    }
     seconds = {"torch": torch_seconds, "numpy": ledger.numpy_seconds, "total": time.perf_counter() - started}
     return AttackResult(system.name, settings, worst, counts, seconds, gap)

@@ -216,8 +216,10 @@ def simulate(
         runs = next((c for c in candidates if c is not None), 1)
     plant = system if plant is None else plant
     if (plant.n, plant.m) != (system.n, system.m):
-        raise ValueError(f"plant {plant.name} has {plant.n} states and {plant.m} inputs, the nominal's system "
-                         f"{system.name} {system.n} and {system.m}")
+        raise ValueError(
+            f"plant {plant.name} has {plant.n} states and {plant.m} inputs, the nominal's system "
+            f"{system.name} {system.n} and {system.m}"
+        )
     n, m, p = system.n, system.m, plant.p
 
     held_input: list[np.ndarray] = []  # the sample of the current step when ``hold`` is set

@@ -201,9 +201,7 @@ class ControlAffineSystem(ABC):
     def _check_numpy(self, a, size: int, what: str) -> np.ndarray:
         a = np.asarray(a, dtype=float)
         if a.ndim not in (1, 2) or a.shape[-1] != size:
-            raise SystemInputError(
-                f"{self.name}: {what} must have shape ({size},) or (batch, {size}), got {a.shape}"
-            )
+            raise SystemInputError(f"{self.name}: {what} must have shape ({size},) or (batch, {size}), got {a.shape}")
         if not np.all(np.isfinite(a)):
             raise SystemInputError(f"{self.name}: {what} contains NaN or infinite entries")
         return a
@@ -217,9 +215,7 @@ class ControlAffineSystem(ABC):
         if not isinstance(a, torch.Tensor):
             raise SystemInputError(f"{self.name}: {what} must be a torch tensor like the state")
         if a.ndim < 1 or a.shape[-1] != size:
-            raise SystemInputError(
-                f"{self.name}: {what} must have shape (..., {size}), got {tuple(a.shape)}"
-            )
+            raise SystemInputError(f"{self.name}: {what} must have shape (..., {size}), got {tuple(a.shape)}")
 
     # ---- CasADi ---------------------------------------------------------------------------
     @functools.cached_property
@@ -305,14 +301,15 @@ class ControlAffineSystem(ABC):
         unknown = [name for name in names if name not in self.outputs]
         if unknown:
             raise ValueError(
-                f"{self.name}: unknown output {', '.join(map(repr, unknown))}; "
-                f"known: {', '.join(self.outputs)}"
+                f"{self.name}: unknown output {', '.join(map(repr, unknown))}; known: {', '.join(self.outputs)}"
             )
         weights = weights or {}
         stray = sorted(set(weights) - set(names))
         if stray:
-            raise ValueError(f"{self.name}: output weights for {', '.join(map(repr, stray))}, which is not among "
-                             f"the outputs {', '.join(names)}")
+            raise ValueError(
+                f"{self.name}: output weights for {', '.join(map(repr, stray))}, which is not among "
+                f"the outputs {', '.join(names)}"
+            )
         bad = {k: v for k, v in weights.items() if not (np.isfinite(v) and v > 0)}
         if bad:
             raise ValueError(f"{self.name}: output weights must be positive and finite, got {bad}")
@@ -321,8 +318,9 @@ class ControlAffineSystem(ABC):
             return maps[0]
         scale = [float(weights.get(name, 1.0)) for name in names]
         label = "+".join(name if name not in weights else f"{scale[i]:g}*{name}" for i, name in enumerate(names))
-        return OutputMap(label, np.vstack([w * o.C for w, o in zip(scale, maps)]),
-                         np.vstack([w * o.D for w, o in zip(scale, maps)]))
+        return OutputMap(
+            label, np.vstack([w * o.C for w, o in zip(scale, maps)]), np.vstack([w * o.D for w, o in zip(scale, maps)])
+        )
 
     def state_index(self, name: str) -> int:
         try:
@@ -342,8 +340,10 @@ class ControlAffineSystem(ABC):
             i = self.state_index(name)
             values = np.asarray(interval, dtype=float)
             if values.shape != (2,) or not np.all(np.isfinite(values)) or values[0] >= values[1]:
-                raise ValueError(f"{self.name}: certified domain of {name!r} must be [low, high] with low < high, "
-                                 f"got {list(interval)}")
+                raise ValueError(
+                    f"{self.name}: certified domain of {name!r} must be [low, high] with low < high, "
+                    f"got {list(interval)}"
+                )
             low[i], high[i] = values
         # A shallow copy keeps the cached CasADi functions (none depends on X); the instance
         # attribute shadows the class's X.
@@ -355,8 +355,11 @@ class ControlAffineSystem(ABC):
     def domain_overrides(self) -> dict[str, list[float]]:
         """The states whose interval in X differs from the paper's (the class's X)."""
         base = type(self).X
-        return {name: [float(self.X.low[i]), float(self.X.high[i])] for i, name in enumerate(self.state_names)
-                if self.X.low[i] != base.low[i] or self.X.high[i] != base.high[i]}
+        return {
+            name: [float(self.X.low[i]), float(self.X.high[i])]
+            for i, name in enumerate(self.state_names)
+            if self.X.low[i] != base.low[i] or self.X.high[i] != base.high[i]
+        }
 
     # ---- description ------------------------------------------------------------------------
     def describe(self) -> dict[str, Any]:

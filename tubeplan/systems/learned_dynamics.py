@@ -40,9 +40,11 @@ Linear = tuple[np.ndarray, np.ndarray]
 
 
 def layers_to_tensors(layers: Layers, linear: Linear, disturbance_scale: np.ndarray) -> dict[str, np.ndarray]:
-    tensors = {"disturbance_scale": np.asarray(disturbance_scale, dtype=np.float64),
-               "linear_weight": np.asarray(linear[0], dtype=np.float64),
-               "linear_bias": np.asarray(linear[1], dtype=np.float64)}
+    tensors = {
+        "disturbance_scale": np.asarray(disturbance_scale, dtype=np.float64),
+        "linear_weight": np.asarray(linear[0], dtype=np.float64),
+        "linear_bias": np.asarray(linear[1], dtype=np.float64),
+    }
     for index, (weight, bias) in enumerate(layers):
         tensors[f"layer{index}.weight"] = np.asarray(weight, dtype=np.float64)
         tensors[f"layer{index}.bias"] = np.asarray(bias, dtype=np.float64)
@@ -53,9 +55,10 @@ def layers_from_tensors(tensors: Mapping[str, np.ndarray]) -> tuple[Layers, Line
     """(layers, linear part, disturbance_scale) from the named arrays; a bad layout raises ``ValueError``."""
     count = sum(1 for key in tensors if key.endswith(".weight"))
     try:
-        layers = [(np.asarray(tensors[f"layer{i}.weight"], dtype=float), np.asarray(tensors[f"layer{i}.bias"],
-                                                                                     dtype=float))
-                  for i in range(count)]
+        layers = [
+            (np.asarray(tensors[f"layer{i}.weight"], dtype=float), np.asarray(tensors[f"layer{i}.bias"], dtype=float))
+            for i in range(count)
+        ]
         scale = np.asarray(tensors["disturbance_scale"], dtype=float)
         linear = (np.asarray(tensors["linear_weight"], dtype=float), np.asarray(tensors["linear_bias"], dtype=float))
     except KeyError as missing:
@@ -73,8 +76,10 @@ class LearnedRope(ControlAffineSystem):
     """The learned control-affine model of the rope (see the module docstring)."""
 
     name = "rope"
-    description = ("learned control-affine model of the 10-link rope (tanh network fitted to expert demonstrations "
-                   "of rope_true), the model error lumped into an 18-D disturbance; flown on rope_true")
+    description = (
+        "learned control-affine model of the 10-link rope (tanh network fitted to expert demonstrations "
+        "of rope_true), the model error lumped into an 18-D disturbance; flown on rope_true"
+    )
     state_names = Rope.state_names
     input_names = Rope.input_names
     disturbance_dim = len(LEARNED_ROWS)
@@ -91,8 +96,11 @@ class LearnedRope(ControlAffineSystem):
         self.layers = [(np.array(w, dtype=float), np.array(b, dtype=float)) for w, b in layers]
         self.disturbance_scale = np.array(disturbance_scale, dtype=float)
         rows, inputs = len(LEARNED_ROWS), len(NETWORK_INPUTS)
-        self.linear = ((np.zeros((rows, inputs)), np.zeros(rows)) if linear is None
-                       else (np.array(linear[0], dtype=float), np.array(linear[1], dtype=float)))
+        self.linear = (
+            (np.zeros((rows, inputs)), np.zeros(rows))
+            if linear is None
+            else (np.array(linear[0], dtype=float), np.array(linear[1], dtype=float))
+        )
 
     def _f(self, x, ops):
         z = [x[i] for i in NETWORK_INPUTS]

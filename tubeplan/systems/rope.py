@@ -71,16 +71,23 @@ def _elastic(values, ops_zero):
 def mass_rows(theta, ops):
     """The scaled mass matrix M / (m l^2) of the free angles: N(max(i, j)) cos(th_i - th_j)."""
     count = len(theta)
-    return [[NODES_BELOW[max(i, j)] * (ops.cos(theta[i] - theta[j]) if i != j else 1.0 + 0.0 * theta[i])
-             for j in range(count)] for i in range(count)]
+    return [
+        [
+            NODES_BELOW[max(i, j)] * (ops.cos(theta[i] - theta[j]) if i != j else 1.0 + 0.0 * theta[i])
+            for j in range(count)
+        ]
+        for i in range(count)
+    ]
 
 
 def angle_rates(x, ops):
     """thdot (nine components) from the state: M^-1 (p - M_(theta, gripper) v)."""
     vx, vy = x[2], x[3]
-    theta, momenta = x[4:4 + FREE_LINKS], x[4 + FREE_LINKS:]
-    rhs = [_S[i] * momenta[i] - NODES_BELOW[i] * (ops.cos(theta[i]) * vx + ops.sin(theta[i]) * vy) / LENGTH
-           for i in range(FREE_LINKS)]
+    theta, momenta = x[4 : 4 + FREE_LINKS], x[4 + FREE_LINKS :]
+    rhs = [
+        _S[i] * momenta[i] - NODES_BELOW[i] * (ops.cos(theta[i]) * vx + ops.sin(theta[i]) * vy) / LENGTH
+        for i in range(FREE_LINKS)
+    ]
     return ops.solve(mass_rows(theta, ops), rhs, x[0])
 
 
@@ -88,14 +95,18 @@ class Rope(ControlAffineSystem):
     """The true 10-link rope (see the module docstring for the model and the units)."""
 
     name = "rope_true"
-    description = ("true 10-link planar rope (gripper-held, damped, bending stiffness), gripper acceleration "
-                   "inputs, a force on the free end; the simulator the learned rope model stands for")
+    description = (
+        "true 10-link planar rope (gripper-held, damped, bending stiffness), gripper acceleration "
+        "inputs, a force on the free end; the simulator the learned rope model stands for"
+    )
     state_names = STATE_NAMES
     input_names = ("ax", "ay")
     disturbance_dim = 2
     position_states = ("px", "py")
-    X = Box([-1.0, -1.0, -0.25, -0.25, *[-0.3] * 7, -0.4, -0.55, *[-0.8] * 7, -1.0, -1.3],
-            [1.0, 1.0, 0.25, 0.25, *[0.3] * 7, 0.4, 0.55, *[0.8] * 7, 1.0, 1.3])
+    X = Box(
+        [-1.0, -1.0, -0.25, -0.25, *[-0.3] * 7, -0.4, -0.55, *[-0.8] * 7, -1.0, -1.3],
+        [1.0, 1.0, 0.25, 0.25, *[0.3] * 7, 0.4, 0.55, *[0.8] * 7, 1.0, 1.3],
+    )
     U = Box([-1.0, -1.0], [1.0, 1.0])
     X0 = Box([-0.2, -0.2, *[0.0] * 20], [0.2, 0.2, *[0.0] * 20])
     Xe0 = Box([-0.05, -0.05, *[0.0] * 20], [0.05, 0.05, *[0.0] * 20])
@@ -103,18 +114,23 @@ class Rope(ControlAffineSystem):
 
     def _f(self, x, ops):
         vx, vy = x[2], x[3]
-        theta = x[4:4 + FREE_LINKS]
+        theta = x[4 : 4 + FREE_LINKS]
         rates = angle_rates(x, ops)
         zero = 0.0 * x[0]
         spring = _elastic(theta, zero)
         damper = _elastic(rates, zero)
         momentum_rates = []
         for i in range(FREE_LINKS):
-            coriolis = sum(NODES_BELOW[max(i, j)] * ops.sin(theta[i] - theta[j]) * rates[j]
-                           for j in range(FREE_LINKS) if j != i)
+            coriolis = sum(
+                NODES_BELOW[max(i, j)] * ops.sin(theta[i] - theta[j]) * rates[j] for j in range(FREE_LINKS) if j != i
+            )
             gripper = NODES_BELOW[i] * (ops.cos(theta[i]) * vy - ops.sin(theta[i]) * vx) / LENGTH
-            rate = (rates[i] * (gripper - coriolis) - _G * NODES_BELOW[i] * ops.sin(theta[i])
-                    - _K * spring[i] - _D * damper[i])
+            rate = (
+                rates[i] * (gripper - coriolis)
+                - _G * NODES_BELOW[i] * ops.sin(theta[i])
+                - _K * spring[i]
+                - _D * damper[i]
+            )
             momentum_rates.append(rate / _S[i])
         return [vx, vy, 0.0, 0.0, *rates, *momentum_rates]
 
@@ -122,9 +138,10 @@ class Rope(ControlAffineSystem):
         return [[0.0, 0.0], [0.0, 0.0], [1.0, 0.0], [0.0, 1.0]] + [[0.0, 0.0]] * (2 * FREE_LINKS)
 
     def _Bw(self, x, ops):
-        theta = x[4:4 + FREE_LINKS]
-        return ([[0.0, 0.0]] * (4 + FREE_LINKS)
-                + [[_F * ops.cos(th) / _S[i], _F * ops.sin(th) / _S[i]] for i, th in enumerate(theta)])
+        theta = x[4 : 4 + FREE_LINKS]
+        return [[0.0, 0.0]] * (4 + FREE_LINKS) + [
+            [_F * ops.cos(th) / _S[i], _F * ops.sin(th) / _S[i]] for i, th in enumerate(theta)
+        ]
 
 
 # ---- geometry and energy (numpy), for plots, tests and the free end's tube ---------------------
@@ -132,7 +149,7 @@ def node_positions(x: np.ndarray) -> np.ndarray:
     """(..., 22) -> (..., 11, 2): the gripper and the ten nodes (node 1 below it, node 10 the free end)."""
     x = np.asarray(x, dtype=float)
     gripper = x[..., 0:2]
-    theta = x[..., 4:4 + FREE_LINKS]
+    theta = x[..., 4 : 4 + FREE_LINKS]
     steps = LENGTH * np.stack([np.sin(theta), -np.cos(theta)], axis=-1)
     first = gripper + np.array([0.0, -LENGTH])
     chain = first[..., None, :] + np.cumsum(steps, axis=-2)
@@ -162,7 +179,7 @@ def energy(x: np.ndarray) -> np.ndarray:
     """(..., 22) -> (...): kinetic + gravitational + spring energy of the rope (J), in the inertial
     frame; with the gripper at rest and no input or disturbance it can only decrease (damping)."""
     x = np.asarray(x, dtype=float)
-    theta = x[..., 4:4 + FREE_LINKS]
+    theta = x[..., 4 : 4 + FREE_LINKS]
     rates = joint_rates(x)
     e = LENGTH * np.stack([np.cos(theta), np.sin(theta)], axis=-1) * rates[..., None]
     velocities = x[..., None, 2:4] + np.cumsum(e, axis=-2)  # nodes 2..10
