@@ -68,6 +68,7 @@ def test_the_package_entry_builds_the_config_from_a_system_name():
         fit(TrainConfig(**TINY, output_weights={"vz": 0.5}), verification=QUICK)
 
 
+@pytest.mark.slow
 def test_distill_objective_fits_the_teacher_metric_and_gain():
     """A hundred steps of the distill objective cut the error of W (in the teacher's metric) and
     the relative error of K against an RCCM-P teacher (measured 0.83 -> 0.45 and 0.56 -> 0.08);

@@ -46,6 +46,7 @@ def test_triangles_are_in_clarabels_order_and_scale():
     assert triangle_vector(constant, 3).tolist() == pytest.approx([0, 0, 1, np.sqrt(2), 0, 1])
 
 
+@pytest.mark.slow
 def test_with_the_dense_schemes_points_both_schemes_give_the_same_alpha():
     config = RCCMConfig(degree=2, grid=3, lambdas=[1.2])
     dense = search_metric(config)

@@ -87,6 +87,7 @@ def test_stage_errors_name_the_stage_and_field(stages, message):
         stage_configs(recipe, "r.yaml", [Path(f"s{k}") for k in range(len(stages))])
 
 
+@pytest.mark.slow
 def test_train_recipe_runs_every_stage_and_resumes(tmp_path, monkeypatch, capsys):
     monkeypatch.chdir(tmp_path)
     data = recipe_data(model=str(tmp_path / "out" / "model.safetensors"))
