@@ -38,7 +38,13 @@ from pydantic import BaseModel, ConfigDict, Field, field_validator
 from torch import nn
 
 from tubeplan.certify.conditions import output_requirement, sample_terms, schur_mu
-from tubeplan.certify.geodesic import GeodesicController, GeodesicStatistics, chebyshev_matrices, clenshaw_curtis
+from tubeplan.certify.geodesic import (
+    GeodesicController,
+    GeodesicStatistics,
+    chebyshev_matrices,
+    clenshaw_curtis,
+    geodesic_ipopt_options,
+)
 from tubeplan.certify.networks import DualMetric, mlp
 from tubeplan.certify.objectives import largest_eigenvalues, upper_tail_mean
 from tubeplan.certify.tubes import Samples, draw_samples
@@ -295,19 +301,7 @@ class NetworkGeodesicController(GeodesicController):
             "geodesic_nn",
             "ipopt",
             {"x": flat, "p": endpoints, "f": energy, "g": ca.vertcat(boundary, *residuals, *inside)},
-            {
-                "ipopt.print_level": 0,
-                "print_time": False,
-                "ipopt.sb": "yes",
-                "ipopt.tol": tol,
-                "ipopt.max_iter": max_iter,
-                "ipopt.warm_start_init_point": "yes",
-                "ipopt.mu_init": 1e-4,
-                "ipopt.warm_start_bound_push": 1e-9,
-                "ipopt.warm_start_slack_bound_push": 1e-9,
-                "ipopt.warm_start_mult_bound_push": 1e-9,
-                "ipopt.hessian_approximation": hessian,
-            },
+            geodesic_ipopt_options(tol, max_iter, **{"ipopt.hessian_approximation": hessian}),
         )
         self._feedback = ca.Function("feedback", [flat], [feedback, energy])
         equalities = 2 * n + n * nodes

@@ -11,6 +11,7 @@ call of the same batch row.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Any
 
 import casadi as ca
 import numpy as np
@@ -49,6 +50,24 @@ def chebyshev_matrices(degree: int, s: np.ndarray) -> tuple[np.ndarray, np.ndarr
         T[:, k] = 2 * t * T[:, k - 1] - T[:, k - 2]
         dT[:, k] = 2 * T[:, k - 1] + 2 * t * dT[:, k - 1] - dT[:, k - 2]
     return T, 2 * dT
+
+
+def geodesic_ipopt_options(tol: float, max_iter: int, **extra: Any) -> dict[str, Any]:
+    """Ipopt options of a geodesic solve: quiet, warm-started from the previous call's curve
+    (a small initial barrier and bound pushes keep the warm start where it was)."""
+    return {
+        "ipopt.print_level": 0,
+        "print_time": False,
+        "ipopt.sb": "yes",
+        "ipopt.tol": tol,
+        "ipopt.max_iter": max_iter,
+        "ipopt.warm_start_init_point": "yes",
+        "ipopt.mu_init": 1e-4,
+        "ipopt.warm_start_bound_push": 1e-9,
+        "ipopt.warm_start_slack_bound_push": 1e-9,
+        "ipopt.warm_start_mult_bound_push": 1e-9,
+        **extra,
+    }
 
 
 @dataclass
@@ -118,18 +137,7 @@ class GeodesicController:
             "geodesic",
             "ipopt",
             {"x": flat, "p": endpoints, "f": energy, "g": ca.vertcat(boundary, *residuals, *inside)},
-            {
-                "ipopt.print_level": 0,
-                "print_time": False,
-                "ipopt.sb": "yes",
-                "ipopt.tol": tol,
-                "ipopt.max_iter": max_iter,
-                "ipopt.warm_start_init_point": "yes",
-                "ipopt.mu_init": 1e-4,
-                "ipopt.warm_start_bound_push": 1e-9,
-                "ipopt.warm_start_slack_bound_push": 1e-9,
-                "ipopt.warm_start_mult_bound_push": 1e-9,
-            },
+            geodesic_ipopt_options(tol, max_iter),
         )
         self._feedback = ca.Function("feedback", [flat], [feedback, energy])
         # Equalities, then the metric states of the curve kept inside X (where W is certified).
