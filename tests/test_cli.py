@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import argparse
 import json
 import subprocess
 import sys
@@ -10,7 +11,7 @@ import pytest
 import torch
 
 import tubeplan
-from tubeplan.cli import main
+from tubeplan.cli import build_parser, main
 
 
 def run_cli(*args: str) -> subprocess.CompletedProcess:
@@ -271,3 +272,21 @@ def test_attack_command_reports_tightness_and_fails_loudly_above_the_tube(tmp_pa
     assert "tube/worst" in captured.out and "TUBE EXCEEDED: position deviation" in captured.err
     assert main(["attack", str(shipped), "--nominal", str(tmp_path / "none.json")]) == 2
     assert "plan file not found" in capsys.readouterr().err
+
+
+def _every_parser(parser: argparse.ArgumentParser, path: tuple[str, ...] = ()):
+    yield path, parser
+    for action in parser._actions:
+        if isinstance(action, argparse._SubParsersAction):
+            for name, child in action.choices.items():
+                yield from _every_parser(child, (*path, name))
+
+
+def test_every_command_formats_its_help():
+    """argparse expands % in help strings only when --help is asked for, so a stray "1%" breaks one
+    command's help and nothing else: format every (sub)command's help here."""
+    parsers = list(_every_parser(build_parser()))
+    assert len(parsers) > 15
+    for path, parser in parsers:
+        text = parser.format_help()
+        assert text.startswith("usage: tubeplan"), path

@@ -355,7 +355,7 @@ def register(commands: argparse._SubParsersAction) -> None:
         type=float,
         default=None,
         help="the statistical budget recorded with --record (default: the model's, 0.01 or 0 "
-        "for rccm); budget 0, 0.1% and 1% are always printed",
+        "for rccm); budget 0, 0.1%% and 1%% are always printed",
     )
     verify.add_argument("--outputs", help="comma-separated outputs (default: position, input, each state)")
     verify.add_argument(
