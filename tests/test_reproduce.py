@@ -70,6 +70,37 @@ def test_model_entries_from_records_and_the_paper_design_stands_in_table2():
     )
 
 
+def _measured_row(model: str, outputs: list[str], mean: float | None, runs: int = 100, method: str = "nnrccm"):
+    row = rp.table2_row("neural_lander", method, reason="stand-in", seed=0)
+    row.model, row.outputs, row.mean, row.std, row.runs, row.reason = model, outputs, mean, 0.001, runs, None
+    return row
+
+
+def test_each_table2_cell_is_its_lowest_full_protocol_row_of_the_paper_design():
+    rows = [
+        _measured_row("base", ["position"], 0.0184),
+        _measured_row("tight", ["position"], 0.0070),
+        _measured_row("corrected", ["position"], 0.0063),
+        _measured_row("few_runs", ["position"], 0.0010, runs=5),  # not the full protocol
+        _measured_row("with_inputs", ["position", "input"], 0.0050),  # not the paper's NN-RCCM-P design
+        _measured_row("failed", ["position"], None),
+        _measured_row("ccm_a", ["position", "input"], 0.05, method="nnccm"),
+        _measured_row("ccm_b", ["position", "input"], 0.03, method="nnccm"),
+    ]
+    table = rp.Table2(rows=rp.choose_cells(rows), seed=0, horizon=10.0, dt=0.01, sigma=1.0)
+    cell = table.cell("neural_lander", "nnrccm")
+    assert cell is not None and cell.model == "corrected" and cell.mean == 0.0063
+    assert "lowest of 3" in (cell.note or "") and "paper's design" in (cell.note or "")
+    assert [r.model for r in rows if r.primary] == ["corrected", "ccm_b"]
+    assert len(table.rows) == 8  # every measured model stays in the table, below the cell
+
+
+def test_a_cell_without_any_measured_row_keeps_its_provisional_row():
+    rows = [_measured_row("only", ["position"], None)]
+    rows[0].primary = True
+    assert rp.choose_cells(rows)[0].primary
+
+
 def test_shipped_records_are_discovered_with_system_and_method():
     entry = rp.model_entry(LANDER.stem, str(LANDER), read_record(LANDER))
     assert entry is not None

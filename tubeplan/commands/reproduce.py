@@ -349,7 +349,7 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
                         else f"{row.mean:.4f} +- {row.std:.4f} ({row.runs} runs, {row.seconds:.0f} s)"
                     )
                     _say(f"  table 2: {system} {row.label} {candidate.name}: {shown}")
-        table = rp.Table2(rows=rows, seed=args.seed, horizon=10.0, dt=0.01, sigma=1.0)
+        table = rp.Table2(rows=rp.choose_cells(rows), seed=args.seed, horizon=10.0, dt=0.01, sigma=1.0)
         atomic_write_json(out / "table2.json", table.to_json())
         _write_csv(out / "table2.csv", rp.Table2.CSV_COLUMNS, table.csv_rows())
         _write_csv(

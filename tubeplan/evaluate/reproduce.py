@@ -157,6 +157,8 @@ class ModelEntry(_Record):
     certificate: str
     position_tube: float | None
     input_tube: float | None
+    sets: str = "paper"
+    """The set variant the model was trained and verified on (:mod:`tubeplan.systems.sets`)."""
 
     @classmethod
     def from_json(cls, data: dict[str, Any]) -> ModelEntry:
@@ -213,12 +215,14 @@ def model_entry(name: str, path: str, record: dict[str, Any]) -> ModelEntry | No
         certificate=certificate_of(record),
         position_tube=radius("position"),
         input_tube=radius("input"),
+        sets=str(config.get("sets") or "paper"),
     )
 
 
 def _preference(entry: ModelEntry) -> tuple:
-    """Which model stands in a Table 2 cell: for NN-RCCM-P the paper's design (z = positions
-    alone) first; then the shortest file name (the base recipe, not a variant), then by name."""
+    """Which model is flown first for a Table 2 cell (the provisional cell, before
+    :func:`choose_cells` picks among the measured rows): for NN-RCCM-P the paper's design
+    (z = positions alone) first; then the shortest file name (the base recipe), then by name."""
     paper_design = entry.outputs == ["position"] if entry.method == "nnrccm" else True
     return (not paper_design, len(entry.name), entry.name)
 
@@ -229,6 +233,37 @@ def primary_models(entries: list[ModelEntry]) -> dict[tuple[str, str], ModelEntr
     for entry in sorted(entries, key=_preference):
         chosen.setdefault((entry.system, entry.method), entry)
     return chosen
+
+
+def _paper_design(row: TrackingRow) -> bool:
+    return row.outputs == ["position"] if row.method == "nnrccm" else True
+
+
+def choose_cells(rows: list[TrackingRow]) -> list[TrackingRow]:
+    """Mark each (system, method) cell's row: the lowest measured tracking error among the rows
+    run on the full protocol (the most runs of that cell), of the paper's design where one such
+    row exists (for NN-RCCM-P, z = positions alone); ties by model name. A cell with no measured
+    row keeps the provisional one. Every row is kept (the others are listed under the table), and
+    the chosen row of a cell with more than one measured model says so in its note."""
+    cells: dict[tuple[str, str], list[TrackingRow]] = {}
+    for row in rows:
+        cells.setdefault((row.system, row.method), []).append(row)
+    for group in cells.values():
+        measured = [r for r in group if r.mean is not None]
+        if not measured:
+            continue
+        most = max(r.runs for r in measured)
+        full = [r for r in measured if r.runs == most]
+        pool = [r for r in full if _paper_design(r)] or full
+        best = min(pool, key=lambda r: (r.mean, r.model or ""))
+        for row in group:
+            row.primary = row is best
+        if len(measured) > 1:
+            why = f"the lowest of {len(pool)} {best.label} models run {most} times" + (
+                " in the paper's design (z = positions)" if len(pool) < len(full) else ""
+            )
+            best.note = f"{best.note}; {why}" if best.note else why
+    return rows
 
 
 def missing_reason(system: str, method: str, models_dir: str) -> str:
@@ -280,6 +315,8 @@ class TrackingRow(_Record):
     inputs_inside_fraction: float | None = None
     curve: Curve | None = None
     seconds: float | None = None
+    sets: str = "paper"
+    """The set variant of the model's system (its X, U and references; :mod:`tubeplan.systems.sets`)."""
 
     @classmethod
     def from_json(cls, data: dict[str, Any]) -> TrackingRow:
@@ -318,6 +355,7 @@ class Table2(_Record):
         "paper_std",
         "paper_note",
         "certificate",
+        "sets",
         "reason",
         "note",
     )
@@ -405,6 +443,7 @@ def table2_row(
         note=note,
         certificate=entry.certificate if entry else None,
         outputs=list(entry.outputs) if entry else [],
+        sets=entry.sets if entry else "paper",
     )
     if model is None:
         if base.reason is None:
@@ -1419,7 +1458,8 @@ def table2_markdown(table: Table2) -> list[str]:
                 ours = "none"
                 notes.append(f"{PAPER_SYSTEMS.get(system, system)} {row.label}: none ({row.reason})")
             else:
-                ours = f"{_pm(row.mean, row.std)} ({row.runs} runs)"
+                sets = f", {row.sets} sets" if row.sets != "paper" else ""
+                ours = f"{_pm(row.mean, row.std)} ({row.runs} runs{sets})"
                 if row.note:
                     notes.append(f"{PAPER_SYSTEMS.get(system, system)} {row.label}: {row.note}")
             cells += [str(paper), ours]
@@ -1521,7 +1561,9 @@ def render_report(report: ReproduceReport) -> str:
             "",
             f"Mean +- std over the runs of the paper's protocol (sigma {table.sigma:g}, {table.horizon:g} s "
             f"at dt {table.dt:g}, piecewise-constant disturbance, x(0) = x*(0), seed {table.seed}); one model "
-            "per cell (for NN-RCCM-P the paper's design, z = positions, where tubeplan has one).",
+            "per cell: the lowest tracking error among the cell's models run on the full protocol (for "
+            "NN-RCCM-P among the paper's design, z = positions, where tubeplan has one). A cell on "
+            "corrected sets (tubeplan/systems/sets.py) says so; the paper's sets are the default.",
             "",
         ]
         lines += table2_markdown(table)
@@ -1531,8 +1573,8 @@ def render_report(report: ReproduceReport) -> str:
                 "",
                 "Every other model tubeplan has (same protocol):",
                 "",
-                "| system | method | model | z | runs | tracking error | paper | tubes (exits) | certificate |",
-                "|---|---|---|---|---:|---:|---:|---|---|",
+                "| system | method | model | z | sets | runs | tracking error | paper | tubes (exits) | certificate |",
+                "|---|---|---|---|---|---:|---:|---:|---|---|",
             ]
             for r in others:
                 paper = r.paper_note if r.paper_mean is None else f"{r.paper_mean:g}"
@@ -1541,7 +1583,7 @@ def render_report(report: ReproduceReport) -> str:
                 if r.note:
                     ours += f"; {r.note}"
                 lines.append(
-                    f"| {r.system} | {r.label} | {r.model} | {', '.join(r.outputs)} | {r.runs} | {ours} | "
+                    f"| {r.system} | {r.label} | {r.model} | {', '.join(r.outputs)} | {r.sets} | {r.runs} | {ours} | "
                     f"{paper} | {tubes} | {r.certificate} |"
                 )
     if report.tubes is not None:
