@@ -11,6 +11,10 @@
         (the paper's sets have none inside X and U)
     .venv/bin/python scripts/table2_measurements.py quadrotor-inputs MODEL
         the inputs a quadrotor controller uses under the protocol, against the paper's U (+-1)
+    .venv/bin/python scripts/table2_measurements.py quadrotor-lqr [MODEL ...]
+        full-state LQR controllers of growing gain on the quadrotor (and the named learned models):
+        tracking error beside the inputs they use against the paper's U (+-1), so that the gain
+        the paper's 0.032 needs, and whether it fits inside U, is a measured figure
 """
 
 from __future__ import annotations
@@ -96,10 +100,15 @@ def arm(models: list[str]) -> None:
         )
     for q, r in ((1, 1.0), (100, 0.1), (100, 0.01), (1000, 0.01)):
         gain = full_state_lqr(system, q, r)
-        print(
-            f"LQR, position weight {q:g}, R {r:g} I (|K| {np.abs(gain).max():.0f}): "
-            f"{tracking(system, LinearFeedback(gain))}"
-        )
+        for clip in (False, True):
+            law = LinearFeedback(gain)
+            result = fly(system, saturated(system, law) if clip else law)
+            error = result.tracking_error(system.output("position"))
+            print(
+                f"LQR{' clipped to U' if clip else ''}, position weight {q:g}, R {r:g} I "
+                f"(|K| {np.abs(gain).max():.0f}): {error.mean():.4f} +- {error.std():.4f}; {input_usage(system, result)}",
+                flush=True,
+            )
 
 
 def quadrotor_inputs(path: str) -> None:
@@ -114,8 +123,38 @@ def quadrotor_inputs(path: str) -> None:
     )
 
 
+def saturated(system, law):
+    """The same law with its input clipped to U: what a feedback that never leaves U can do."""
+
+    def clipped(x, x_ref, u_ref):
+        return np.clip(law(x, x_ref, u_ref), system.U.low, system.U.high)
+
+    return clipped
+
+
+def input_usage(system, result) -> str:
+    """The feedback's share of steps with an input outside U, and the largest input per channel."""
+    size = result.u
+    outside = ((size < system.U.low) | (size > system.U.high)).any(axis=-1).mean()
+    return f"inputs outside U at {outside:.1%} of the steps, max |u| {np.abs(size).max(axis=(0, 1)).round(2)}"
+
+
+def quadrotor_lqr(models: list[str]) -> None:
+    system = load_system("quadrotor")
+    laws = [(path, load_model(path).numpy_controller()) for path in models]
+    for q, r in ((1, 1.0), (10, 1.0), (100, 1.0), (100, 0.1), (1000, 0.1), (1000, 0.01)):
+        gain = full_state_lqr(system, q, r)
+        label = f"position weight {q:g}, R {r:g} I (|K| {np.abs(gain).max():.1f})"
+        laws.append((f"LQR, {label}", LinearFeedback(gain)))
+        laws.append((f"LQR clipped to U, {label}", saturated(system, LinearFeedback(gain))))
+    for name, law in laws:
+        result = fly(system, law)
+        error = result.tracking_error(system.output("position"))
+        print(f"{name}: {error.mean():.4f} +- {error.std():.4f}; {input_usage(system, result)}", flush=True)
+
+
 def main(argv: list[str]) -> int:
-    if not argv or argv[0] not in ("ground-effect", "arm", "quadrotor-inputs"):
+    if not argv or argv[0] not in ("ground-effect", "arm", "quadrotor-inputs", "quadrotor-lqr"):
         print(__doc__)
         return 2
     command, models = argv[0], argv[1:]
@@ -123,6 +162,8 @@ def main(argv: list[str]) -> int:
         ground_effect(models)
     elif command == "arm":
         arm(models)
+    elif command == "quadrotor-lqr":
+        quadrotor_lqr(models)
     else:
         quadrotor_inputs(models[0])
     return 0
