@@ -122,6 +122,30 @@ def test_falsifier_is_deterministic_and_stays_in_the_domain():
     assert json.dumps(first.as_dict())  # plain data
 
 
+def test_verify_samples_and_searches_the_error_set_it_is_given(monkeypatch):
+    """An error set passed to verify() is the one its samples and falsifier use, not only the one
+    sigma_c is checked against (the model's own is the default)."""
+    import tubeplan.certify.verify as verify_module
+
+    model = PlantedModel()  # trained on an error box of 2.0, clipped to X
+    small = SampleDomain.of_box(model.system, 0.05, True, model.sigma)
+    samples, _ = draw_verification_samples(model, 4_000, seed=1, domain=small)
+    assert float((samples.x - samples.x_ref).abs().max()) <= 0.05 + 1e-12
+    wide, _ = draw_verification_samples(model, 4_000, seed=1)
+    assert float((wide.x - wide.x_ref).abs().max()) > 0.5
+    seen = []
+    real_falsify = verify_module.falsify
+
+    def spy(*args, **kwargs):
+        seen.append(kwargs["domain"])
+        return real_falsify(*args, **kwargs)
+
+    monkeypatch.setattr(verify_module, "falsify", spy)
+    settings = FalsifierSettings(starts=16, mu_starts=4, output_starts=4, iters=5, seed=3)
+    report = verify(model, samples=2_000, outputs=["position"], budgets=(0.0,), error_box=0.05, falsifier=settings)
+    assert np.allclose(seen[0].error, 0.05) and report["error_box"] == 0.05
+
+
 def test_boundary_samples_sit_on_faces():
     model = PlantedModel()
     samples, uniform = draw_verification_samples(model, 1000, seed=0, boundary_fraction=0.3)

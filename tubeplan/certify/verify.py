@@ -114,13 +114,19 @@ def _detached(terms: SampleTerms) -> SampleTerms:
 
 
 def draw_verification_samples(
-    model, count: int, seed: int, boundary_fraction: float = 0.25, chunk: int = 65536
+    model,
+    count: int,
+    seed: int,
+    boundary_fraction: float = 0.25,
+    chunk: int = 65536,
+    domain: SampleDomain | None = None,
 ) -> tuple[Samples, np.ndarray]:
-    """``count`` fresh float64 samples of the model's domain (never the training stream) and a
-    mask (count,) of the uniform ones: a ``boundary_fraction`` share sits on faces and corners
-    (see SampleDomain.sample).  The uniform ones measure violation fractions (a budget is a
-    share of the domain's volume); all of them search for the worst case."""
-    domain = SampleDomain.of_model(model)
+    """``count`` fresh float64 samples of ``domain`` (default: the model's own,
+    :meth:`SampleDomain.of_model`; never the training stream) and a mask (count,) of the uniform
+    ones: a ``boundary_fraction`` share sits on faces and corners (see SampleDomain.sample).  The
+    uniform ones measure violation fractions (a budget is a share of the domain's volume); all of
+    them search for the worst case."""
+    domain = domain or SampleDomain.of_model(model)
     parts, masks = [], []
     for index, start in enumerate(range(0, count, chunk)):
         rng = np.random.default_rng([seed, 7919, index])
@@ -153,8 +159,10 @@ def verify(
     error_box = config.get("error_box", 1.0) if error_box is None else error_box
     error = error_half_widths(system, error_box)
     clip = bool(config.get("clip_to_domain", False))
+    # the error set the samples and the falsifier search is the one sigma_c is checked against
+    domain = SampleDomain.of_box(system, error_box, clip, model.sigma)
     began = time.perf_counter()
-    fresh, uniform = draw_verification_samples(model, samples, seed, boundary_fraction)
+    fresh, uniform = draw_verification_samples(model, samples, seed, boundary_fraction, domain=domain)
     lams = tuple(dict.fromkeys((model.lam, *lambdas)))
     by_lam, m_scale, c3_max, c4_max = requirements_in_chunks(
         model, fresh, lams, outputs, ccm_samples=min(samples, CCM_CHECK_SAMPLES)
@@ -167,7 +175,7 @@ def verify(
     points = fresh.subset(slice(0, 0))
     if falsifier is not None:
         objectives = ["q", "mu", *(f"b:{name}" for name in outputs)]
-        found = falsify(model, objectives, falsifier, pool=fresh, pool_requirements=req)
+        found = falsify(model, objectives, falsifier, domain=domain, pool=fresh, pool_requirements=req)
         points = found.points()
         point_req, _, _, _ = requirements_in_chunks(model, points, (model.lam,), outputs)
         certificate_req = Requirements.concatenate([req, point_req[model.lam]])
