@@ -595,6 +595,41 @@ def test_counterexample_guided_training_replays_bounded_falsifier_points(tmp_pat
     assert torch.equal(loaded.replay.x, state.replay.x)
 
 
+def test_the_refine_round_restarts_the_tail_climbs_from_the_worst_points_found():
+    from tubeplan.certify.trainer import TrainConfig, counterexamples, train
+    from tubeplan.certify.verify import requirements_in_chunks
+
+    plain = TrainConfig(
+        samples=256,
+        batch_size=128,
+        epochs=1,
+        mining_samples=0,
+        hidden=[16, 16],
+        outputs=["position", "input"],
+        falsifier_starts=32,
+        falsifier_tail_starts=16,
+        falsifier_iters=3,
+        seed=2,
+    )
+    state = train(plain)
+    system = get_system("pvtol")
+    first = counterexamples(plain, system, state, seed=5)
+    refined = counterexamples(plain.model_copy(update={"falsifier_refine": True}), system, state, seed=5)
+    assert len(first) == 32 + 3 * 16 and len(refined) == len(first) + 3 * 16
+    # the first round's points are kept as they were; the restarts only add to them
+    assert torch.equal(refined.x[: len(first)], first.x)
+
+    class View:
+        metric, controller, lam, sigma, gain = state.metric.double(), state.controller.double(), plain.lam, 1.0, None
+
+    View.system = system
+    as64 = refined.subset(slice(0, len(refined)))
+    as64 = type(as64)(*(t.double() for t in (as64.x, as64.x_ref, as64.u_ref, as64.w)))
+    req = requirements_in_chunks(View, as64, (plain.lam,), ["position"])[0][plain.lam]
+    first_b, restart_b = req.b["position"][: len(first)], req.b["position"][len(first) :]
+    assert restart_b.max() >= first_b.max() - 1e-9  # restarted from the worst, they end no lower
+
+
 def test_objectives_are_chosen_by_name_from_the_config():
     from tubeplan.certify.objectives import OBJECTIVES, CCMObjective, objective_for
     from tubeplan.certify.trainer import TrainConfig

@@ -146,6 +146,20 @@ def test_verify_samples_and_searches_the_error_set_it_is_given(monkeypatch):
     assert np.allclose(seen[0].error, 0.05) and report["error_box"] == 0.05
 
 
+def test_verify_restarts_the_tail_climbs_from_the_worst_points_and_counts_them():
+    model = PlantedModel()
+    once = FalsifierSettings(starts=16, mu_starts=8, output_starts=4, iters=5, seed=3, refine_rounds=0)
+    twice = FalsifierSettings(starts=16, mu_starts=8, output_starts=4, iters=5, seed=3, refine_rounds=1)
+    plain = verify(model, samples=2_000, outputs=["position"], budgets=(0.0,), falsifier=once)
+    refined = verify(model, samples=2_000, outputs=["position"], budgets=(0.0,), falsifier=twice)
+    assert "refine" not in plain["falsifier"] and len(refined["falsifier"]["refine"]) == 1
+    assert refined["falsifier"]["points"] == plain["falsifier"]["points"] + 8 + 4
+    assert refined["budget0"]["points"] == plain["budget0"]["points"] + 8 + 4
+    # more points can only raise the budget-0 maximum
+    assert refined["tubes"]["position"]["0.0"]["alpha"] >= plain["tubes"]["position"]["0.0"]["alpha"]
+    assert FalsifierSettings.from_dict({"starts": 5}).refine_rounds == 0  # records from before the round
+
+
 def test_boundary_samples_sit_on_faces():
     model = PlantedModel()
     samples, uniform = draw_verification_samples(model, 1000, seed=0, boundary_fraction=0.3)

@@ -185,6 +185,13 @@ class FalsifierSettings:
     search_dtype: str = "float32"
     """Precision of the ascent (float32 is about twice as fast); the end points are always
     re-evaluated in float64, and those values are the ones reported and certified against."""
+    refine_rounds: int = 1
+    """Rounds of the mu and b climbs restarted from the worst points found so far (the samples
+    and every earlier end point, those of the lambda_max(Q) climb included) before the tube is
+    read. mu_i grows without bound as lambda_max(Q) approaches 0 from below, and the Q climb
+    ends nearer that edge than the mu climb's own starts, so one round of restarts from there
+    finds larger mu_i (measured on a PVTOL model: 0.130 -> 0.149, the tube up by 7%); 0 turns it
+    off (:func:`tubeplan.certify.verify.verify` reads it)."""
 
     def __post_init__(self) -> None:
         if self.method not in ("sign", "adam"):
@@ -193,6 +200,8 @@ class FalsifierSettings:
             raise ValueError(f"falsifier search_dtype must be float32 or float64, got {self.search_dtype!r}")
         if self.starts < 1 or self.mu_starts < 0 or self.output_starts < 0 or self.iters < 0:
             raise ValueError("falsifier starts must be >= 1 and iters >= 0")
+        if self.refine_rounds < 0:
+            raise ValueError("falsifier refine_rounds must be >= 0")
         if not (0 < self.final_step <= self.step):
             raise ValueError("falsifier steps must satisfy 0 < final_step <= step")
 
@@ -213,7 +222,7 @@ class FalsifierSettings:
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> FalsifierSettings:
-        return cls(**data)
+        return cls(**{"refine_rounds": 0, **data})  # a record from before refine_rounds had none
 
 
 def _point(samples: Samples, index: int, system: ControlAffineSystem) -> dict[str, Any]:

@@ -20,6 +20,7 @@ The training loss is not the goal: :mod:`tubeplan.certify.verify` is.
 from __future__ import annotations
 
 import copy
+import dataclasses
 import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -132,6 +133,10 @@ class TrainConfig(BaseModel):
     """Also climb log mu_i and log b_i of each training output (each block of ``outputs`` on its
     own, unweighted) from this many starts per objective: the points that set the budget-0 tube,
     which the tail objective then trains on (0: only lambda_max(Q) is searched)."""
+    falsifier_refine: bool = False
+    """Then restart the mu and b climbs from the worst of all those end points (as the verifier
+    does, :attr:`FalsifierSettings.refine_rounds`): the Q climb ends nearest the edge where mu_i
+    grows without bound, so the points that set the verified budget-0 tube are found there."""
     falsifier_iters: int = Field(15, ge=1)
     """Ascent steps of each of those searches."""
     replay_size: int = Field(20_000, ge=1)
@@ -373,7 +378,15 @@ def counterexamples(config: TrainConfig, system: ControlAffineSystem, state: Tra
         seed=seed,
     )
     objectives = ["q"] + (["mu", *(f"b:{name}" for name in config.outputs)] if tail else [])
-    points = falsify(view, objectives, settings, domain=_training_domain(config, system)).points()
+    domain = _training_domain(config, system)
+    points = falsify(view, objectives, settings, domain=domain).points()
+    if tail and config.falsifier_refine:
+        from tubeplan.certify.verify import requirements_in_chunks
+
+        found = requirements_in_chunks(view, points, (view.lam,), list(config.outputs))[0][view.lam]
+        restart = dataclasses.replace(settings, worst_share=1.0, seed=seed + 1)
+        again = falsify(view, objectives[1:], restart, domain=domain, pool=points, pool_requirements=found)
+        points = points.cat(again.points())
     return Samples(*(t.detach().float() for t in (points.x, points.x_ref, points.u_ref, points.w)))
 
 

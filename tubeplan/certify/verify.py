@@ -15,6 +15,7 @@ statistical statements about random samples only, and are labelled so.
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from typing import Any
 
@@ -180,6 +181,24 @@ def verify(
         point_req, _, _, _ = requirements_in_chunks(model, points, (model.lam,), outputs)
         certificate_req = Requirements.concatenate([req, point_req[model.lam]])
         falsifier_report = found.as_dict()
+        searched = fresh.cat(points)
+        rounds = []
+        for round_index in range(falsifier.refine_rounds):
+            # every start of the tail climbs from the worst point found so far, Q climbs included
+            restart = dataclasses.replace(falsifier, worst_share=1.0, seed=falsifier.seed + 1 + round_index)
+            again = falsify(
+                model, objectives[1:], restart, domain=domain, pool=searched, pool_requirements=certificate_req
+            )
+            more = again.points()
+            more_req, _, _, _ = requirements_in_chunks(model, more, (model.lam,), outputs)
+            points, searched = points.cat(more), searched.cat(more)
+            certificate_req = Requirements.concatenate([certificate_req, more_req[model.lam]])
+            rounds.append(again.as_dict())
+        if rounds:
+            falsifier_report["refine"] = rounds
+            falsifier_report["points"] += sum(r["points"] for r in rounds)
+            falsifier_report["q_failures"] += sum(r["q_failures"] for r in rounds)
+            falsifier_report["seconds"] += sum(r["seconds"] for r in rounds)
     tubes: dict[str, dict[str, Any]] = {}
     for name in outputs:
         tubes[name] = {}

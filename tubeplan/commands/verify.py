@@ -47,8 +47,14 @@ def print_report(report: VerificationReport | dict, budget: float) -> None:
         print(
             f"  falsifier: projected {settings['method']} ascent, {settings['iters']} steps, "
             f"{settings['starts']:,} starts on lambda_max(Q), {settings['mu_starts']:,} on mu, "
-            f"{settings['output_starts']:,} per output ({falsifier.points:,} end points): "
-            f"{falsifier.seconds:.0f} s"
+            f"{settings['output_starts']:,} per output"
+            + (
+                f", then {len(refined)} round{'s' if len(refined) > 1 else ''} of the mu and output climbs "
+                "restarted from the worst points found"
+                if (refined := getattr(falsifier, "refine", None))
+                else ""
+            )
+            + f" ({falsifier.points:,} end points): {falsifier.seconds:.0f} s"
         )
     else:
         print("  falsifier: not run (random samples only: a budget-0 row then is a sampling statement)")
