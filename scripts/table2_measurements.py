@@ -106,7 +106,8 @@ def arm(models: list[str]) -> None:
             error = result.tracking_error(system.output("position"))
             print(
                 f"LQR{' clipped to U' if clip else ''}, position weight {q:g}, R {r:g} I "
-                f"(|K| {np.abs(gain).max():.0f}): {error.mean():.4f} +- {error.std():.4f}; {input_usage(system, result)}",
+                f"(|K| {np.abs(gain).max():.0f}): {error.mean():.4f} +- {error.std():.4f}; "
+                f"{input_usage(system, result)}",
                 flush=True,
             )
 
