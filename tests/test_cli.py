@@ -122,11 +122,17 @@ def test_train_verify_and_resume_tiny(tmp_path, capsys):
     # the verifier's JSON is data, and the same seed gives the same report
     quick = ["--falsifier-starts", "32", "--falsifier-iters", "5"]
     assert main(["verify", str(out), "--samples", "1000", "--json", *quick]) == 0
-    first = json.loads(capsys.readouterr().out)
-    first.pop("seconds"), first["falsifier"].pop("seconds")
+
+    def without_timings(report):
+        report.pop("seconds"), report["falsifier"].pop("seconds")
+        for refine_round in report["falsifier"].get("refine", []):
+            refine_round.pop("seconds")
+        return report
+
+    first = without_timings(json.loads(capsys.readouterr().out))
+    assert len(first["falsifier"]["refine"]) == 1  # the restart round ran and is reported
     assert main(["verify", str(out), "--samples", "1000", "--json", *quick]) == 0
-    again = json.loads(capsys.readouterr().out)
-    again.pop("seconds"), again["falsifier"].pop("seconds")
+    again = without_timings(json.loads(capsys.readouterr().out))
     assert again == first
     # resume from the checkpoint to 3 epochs gives the same weights as training 3 epochs at once
     assert main(args[:-2] + ["--config", str(config), "--epochs", "3", "--resume", "--out", str(out)]) == 0
