@@ -95,6 +95,13 @@ def test_each_table2_cell_is_its_lowest_full_protocol_row_of_the_paper_design():
     assert len(table.rows) == 8  # every measured model stays in the table, below the cell
 
 
+def test_systems_outside_the_paper_are_reported_only_with_a_model():
+    rope = rp.model_entry("rope_nnrccm_p", "r", {**_record("nnrccm", ["position"]), "system": "rope"})
+    assert rope is not None
+    names = ["pvtol", "two_link_arm", "rope_true", "rope"]
+    assert rp.reported_systems(names, [rope]) == ["pvtol", "two_link_arm", "rope"]
+
+
 def test_a_cell_without_any_measured_row_keeps_its_provisional_row():
     rows = [_measured_row("only", ["position"], None)]
     rows[0].primary = True

@@ -242,6 +242,8 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
             notes.append(f"retraining failed for {', '.join(failed)} (logs in {out / 'logs'}); their rows say so")
         seconds["training"] = time.perf_counter() - began
     entries, records = _discover(models_dir, systems)
+    if not args.systems:
+        systems = rp.reported_systems(systems, entries)
     primary = rp.primary_models(entries)
     cache: dict[str, Any] = {}
     figure_files: list[rp.FigureFile] = []

@@ -266,6 +266,13 @@ def choose_cells(rows: list[TrackingRow]) -> list[TrackingRow]:
     return rows
 
 
+def reported_systems(systems: list[str], entries: list[ModelEntry]) -> list[str]:
+    """The systems the report has rows for when none were named: every system of the paper's
+    Table 2, and any other only where it has a model (the rope's controllers are trained on the
+    learned ``rope``, so ``rope_true`` would be a row of "none")."""
+    return [s for s in systems if s in PAPER_TABLE2 or any(e.system == s for e in entries)]
+
+
 def missing_reason(system: str, method: str, models_dir: str) -> str:
     return KNOWN_GAPS.get((system, method), f"no {METHOD_LABELS.get(method, method)} model of {system} in {models_dir}")
 
