@@ -598,20 +598,24 @@ def test_counterexample_guided_training_replays_bounded_falsifier_points(tmp_pat
 def test_the_refine_round_restarts_the_tail_climbs_from_the_worst_points_found():
     from tubeplan.certify.trainer import TrainConfig, counterexamples, train
     from tubeplan.certify.verify import requirements_in_chunks
+    from tubeplan.files import MODELS_DIR
 
-    plain = TrainConfig(
+    plain = TrainConfig(  # the shipped budget-0 model's networks: Q < 0 at the falsifier's points
+        init_from=str(MODELS_DIR / "pvtol_nnrccm_p_states.safetensors"),
         samples=256,
         batch_size=128,
-        epochs=1,
+        epochs=0,
         mining_samples=0,
-        hidden=[16, 16],
+        lam_margin=0.0,  # the rate it was trained at, where its Q < 0
         outputs=["position", "input"],
         falsifier_starts=32,
         falsifier_tail_starts=16,
         falsifier_iters=3,
         seed=2,
     )
-    state = train(plain)
+    with pytest.raises(ValueError, match="pass the model it names as init"):
+        train(plain)  # the core reads no file
+    state = train(plain, init=load_model(plain.init_from))
     system = get_system("pvtol")
     first = counterexamples(plain, system, state, seed=5)
     refined = counterexamples(plain.model_copy(update={"falsifier_refine": True}), system, state, seed=5)
@@ -628,6 +632,7 @@ def test_the_refine_round_restarts_the_tail_climbs_from_the_worst_points_found()
     req = requirements_in_chunks(View, as64, (plain.lam,), ["position"])[0][plain.lam]
     first_b, restart_b = req.b["position"][: len(first)], req.b["position"][len(first) :]
     assert restart_b.max() >= first_b.max() - 1e-9  # restarted from the worst, they end no lower
+    assert req.q_negative[: len(first)].any()  # so there was a point to restart from
 
 
 def test_objectives_are_chosen_by_name_from_the_config():

@@ -143,7 +143,8 @@ def test_verify_samples_and_searches_the_error_set_it_is_given(monkeypatch):
     monkeypatch.setattr(verify_module, "falsify", spy)
     settings = FalsifierSettings(starts=16, mu_starts=4, output_starts=4, iters=5, seed=3)
     report = verify(model, samples=2_000, outputs=["position"], budgets=(0.0,), error_box=0.05, falsifier=settings)
-    assert np.allclose(seen[0].error, 0.05) and report["error_box"] == 0.05
+    assert len(seen) == 2  # the first round and the restart round
+    assert all(np.allclose(domain.error, 0.05) for domain in seen) and report["error_box"] == 0.05
 
 
 def test_verify_restarts_the_tail_climbs_from_the_worst_points_and_counts_them():
@@ -158,6 +159,10 @@ def test_verify_restarts_the_tail_climbs_from_the_worst_points_and_counts_them()
     # more points can only raise the budget-0 maximum
     assert refined["tubes"]["position"]["0.0"]["alpha"] >= plain["tubes"]["position"]["0.0"]["alpha"]
     assert FalsifierSettings.from_dict({"starts": 5}).refine_rounds == 0  # records from before the round
+    # with no tail climbs asked for there is nothing to restart (and no failure)
+    q_only = FalsifierSettings(starts=8, mu_starts=0, output_starts=0, iters=3, seed=3)
+    report = verify(model, samples=500, outputs=["position"], budgets=(0.0,), falsifier=q_only)
+    assert "refine" not in report["falsifier"] and report["falsifier"]["points"] == 8
 
 
 def test_boundary_samples_sit_on_faces():

@@ -70,9 +70,12 @@ def test_model_entries_from_records_and_the_paper_design_stands_in_table2():
     )
 
 
-def _measured_row(model: str, outputs: list[str], mean: float | None, runs: int = 100, method: str = "nnrccm"):
+def _measured_row(
+    model: str, outputs: list[str], mean: float | None, runs: int = 100, method: str = "nnrccm", sets: str = "paper"
+):
     row = rp.table2_row("neural_lander", method, reason="stand-in", seed=0)
     row.model, row.outputs, row.mean, row.std, row.runs, row.reason = model, outputs, mean, 0.001, runs, None
+    row.sets = sets
     return row
 
 
@@ -80,7 +83,7 @@ def test_each_table2_cell_is_its_lowest_full_protocol_row_of_the_paper_design():
     rows = [
         _measured_row("base", ["position"], 0.0184),
         _measured_row("tight", ["position"], 0.0070),
-        _measured_row("corrected", ["position"], 0.0063),
+        _measured_row("corrected", ["position"], 0.0063, sets="corrected"),  # other sets, other references
         _measured_row("few_runs", ["position"], 0.0010, runs=5),  # not the full protocol
         _measured_row("with_inputs", ["position", "input"], 0.0050),  # not the paper's NN-RCCM-P design
         _measured_row("failed", ["position"], None),
@@ -89,10 +92,16 @@ def test_each_table2_cell_is_its_lowest_full_protocol_row_of_the_paper_design():
     ]
     table = rp.Table2(rows=rp.choose_cells(rows), seed=0, horizon=10.0, dt=0.01, sigma=1.0)
     cell = table.cell("neural_lander", "nnrccm")
-    assert cell is not None and cell.model == "corrected" and cell.mean == 0.0063
-    assert "lowest of 3" in (cell.note or "") and "paper's design" in (cell.note or "")
-    assert [r.model for r in rows if r.primary] == ["corrected", "ccm_b"]
+    # the lowest of the paper's design on the paper's sets: not few_runs (5 runs), with_inputs
+    # (z = positions and inputs) or corrected (lower, but flown on the corrected sets' references)
+    assert cell is not None and cell.model == "tight" and cell.mean == 0.0070
+    note = cell.note or ""
+    assert "lowest of 2" in note and "paper's design" in note and "corrected sets" in note
+    assert [r.model for r in rows if r.primary] == ["tight", "ccm_b"]
     assert len(table.rows) == 8  # every measured model stays in the table, below the cell
+    # with no row on the paper's sets, the corrected one stands in the cell
+    only_corrected = rp.choose_cells([_measured_row("corrected", ["position"], 0.0063, sets="corrected")])
+    assert only_corrected[0].primary
 
 
 def test_systems_outside_the_paper_are_reported_only_with_a_model():
@@ -103,9 +112,23 @@ def test_systems_outside_the_paper_are_reported_only_with_a_model():
 
 
 def test_a_cell_without_any_measured_row_keeps_its_provisional_row():
-    rows = [_measured_row("only", ["position"], None)]
-    rows[0].primary = True
-    assert rp.choose_cells(rows)[0].primary
+    rows = [_measured_row("first", ["position"], None), _measured_row("second", ["position"], None)]
+    rows[0].primary, rows[1].primary = False, True
+    assert [r.primary for r in rp.choose_cells(rows)] == [False, True]
+
+
+def test_every_section_names_the_model_the_table_chose():
+    base = rp.model_entry("neural_lander_nnrccm_p", "a", {**_record("nnrccm", ["position"]), "system": "neural_lander"})
+    tight = rp.model_entry(
+        "neural_lander_nnrccm_p_tight", "b", {**_record("nnrccm", ["position"]), "system": "neural_lander"}
+    )
+    assert base is not None and tight is not None
+    assert rp.cell_models([base, tight])[("neural_lander", "nnrccm")].name == base.name  # provisional
+    rows = rp.choose_cells(
+        [_measured_row(base.name, ["position"], 0.0184), _measured_row(tight.name, ["position"], 0.0070)]
+    )
+    table = rp.Table2(rows=rows, seed=0, horizon=10.0, dt=0.01, sigma=1.0)
+    assert rp.cell_models([base, tight], table)[("neural_lander", "nnrccm")].name == tight.name
 
 
 def test_shipped_records_are_discovered_with_system_and_method():

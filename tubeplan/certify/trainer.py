@@ -384,9 +384,14 @@ def counterexamples(config: TrainConfig, system: ControlAffineSystem, state: Tra
         from tubeplan.certify.verify import requirements_in_chunks
 
         found = requirements_in_chunks(view, points, (view.lam,), list(config.outputs))[0][view.lam]
-        restart = dataclasses.replace(settings, worst_share=1.0, seed=seed + 1)
-        again = falsify(view, objectives[1:], restart, domain=domain, pool=points, pool_requirements=found)
-        points = points.cat(again.points())
+        usable = np.flatnonzero(found.q_negative)  # restart near the edge of Q < 0, not from its failures
+        if usable.size:
+            restart = dataclasses.replace(settings, worst_share=1.0, seed=seed + 1)
+            pool = points.subset(torch.as_tensor(usable))
+            again = falsify(
+                view, objectives[1:], restart, domain=domain, pool=pool, pool_requirements=found.subset(usable)
+            )
+            points = points.cat(again.points())
     return Samples(*(t.detach().float() for t in (points.x, points.x_ref, points.u_ref, points.w)))
 
 
@@ -436,6 +441,13 @@ def train(
     """
     system = config.build_system(system)
     if state is None:
+        if config.init_from and init is None:
+            # the core reads no file: a config that names a start without the model given would
+            # silently train from random networks
+            raise ValueError(
+                f"init_from {config.init_from!r}: pass the model it names as init "
+                "(tubeplan.files.load_fit_inputs reads it)"
+            )
         state = build_state(config, system)
         if init is not None:
             if init.system.name != system.name:

@@ -183,11 +183,21 @@ def verify(
         falsifier_report = found.as_dict()
         searched = fresh.cat(points)
         rounds = []
-        for round_index in range(falsifier.refine_rounds):
-            # every start of the tail climbs from the worst point found so far, Q climbs included
+        tail_climbs = falsifier.mu_starts > 0 or (falsifier.output_starts > 0 and len(outputs) > 0)
+        for round_index in range(falsifier.refine_rounds if tail_climbs else 0):
+            # every start of the tail climbs from the worst point found so far, Q climbs included;
+            # only where Q < 0 (a point where Q fails already leaves no tube, and its mu is infinite)
+            usable = np.flatnonzero(certificate_req.q_negative)
+            if usable.size == 0:
+                break
             restart = dataclasses.replace(falsifier, worst_share=1.0, seed=falsifier.seed + 1 + round_index)
             again = falsify(
-                model, objectives[1:], restart, domain=domain, pool=searched, pool_requirements=certificate_req
+                model,
+                objectives[1:],
+                restart,
+                domain=domain,
+                pool=searched.subset(torch.as_tensor(usable)),
+                pool_requirements=certificate_req.subset(usable),
             )
             more = again.points()
             more_req, _, _, _ = requirements_in_chunks(model, more, (model.lam,), outputs)
@@ -199,6 +209,10 @@ def verify(
             falsifier_report["points"] += sum(r["points"] for r in rounds)
             falsifier_report["q_failures"] += sum(r["q_failures"] for r in rounds)
             falsifier_report["seconds"] += sum(r["seconds"] for r in rounds)
+            for entry in rounds:
+                if entry["worst_q_eigenvalue"] > falsifier_report["worst_q_eigenvalue"]:
+                    falsifier_report["worst_q_eigenvalue"] = entry["worst_q_eigenvalue"]
+                    falsifier_report["worst_q_point"] = entry["worst_q_point"]
     tubes: dict[str, dict[str, Any]] = {}
     for name in outputs:
         tubes[name] = {}
@@ -265,7 +279,7 @@ def verify(
     return {
         "gain": "explicit" if model.gain is not None else "autograd",
         "ccm": report_ccm,
-        "lipschitz_grid": lipschitz_report(model, samples=min(samples, 2000), seed=seed),
+        "lipschitz_grid": lipschitz_report(model, samples=min(samples, 2000), seed=seed, error_box=error_box),
         "samples": samples,
         "boundary_fraction": boundary_fraction,
         "boundary_samples": int(round(boundary_fraction * samples)),
@@ -357,7 +371,12 @@ def ccm_report(model, samples: Samples, budgets: tuple[float, ...]) -> dict[str,
 
 
 def lipschitz_report(
-    model, samples: int = 2000, seed: int = 31, step: float = 1e-4, budget_mu: float | None = None
+    model,
+    samples: int = 2000,
+    seed: int = 31,
+    step: float = 1e-4,
+    budget_mu: float | None = None,
+    error_box: ErrorSet | None = None,
 ) -> dict[str, Any]:
     """The grid argument of the paper's Proposition 1, with its constants estimated on samples.
 
@@ -376,7 +395,7 @@ def lipschitz_report(
         system,
         samples,
         rng,
-        config.get("error_box", 1.0),
+        config.get("error_box", 1.0) if error_box is None else error_box,
         model.sigma,
         dtype=torch.float64,
         clip_to_domain=bool(config.get("clip_to_domain", False)),

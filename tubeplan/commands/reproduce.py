@@ -352,6 +352,7 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
                     )
                     _say(f"  table 2: {system} {row.label} {candidate.name}: {shown}")
         table = rp.Table2(rows=rp.choose_cells(rows), seed=args.seed, horizon=10.0, dt=0.01, sigma=1.0)
+        primary = rp.cell_models(entries, table)  # the later sections name the cell's chosen model
         atomic_write_json(out / "table2.json", table.to_json())
         _write_csv(out / "table2.csv", rp.Table2.CSV_COLUMNS, table.csv_rows())
         _write_csv(

@@ -242,7 +242,8 @@ def _paper_design(row: TrackingRow) -> bool:
 def choose_cells(rows: list[TrackingRow]) -> list[TrackingRow]:
     """Mark each (system, method) cell's row: the lowest measured tracking error among the rows
     run on the full protocol (the most runs of that cell), of the paper's design where one such
-    row exists (for NN-RCCM-P, z = positions alone); ties by model name. A cell with no measured
+    row exists (for NN-RCCM-P, z = positions alone), and on the paper's sets where one such row
+    exists (a model on corrected sets flies other references); ties by model name. A cell with no measured
     row keeps the provisional one. Every row is kept (the others are listed under the table), and
     the chosen row of a cell with more than one measured model says so in its note."""
     cells: dict[tuple[str, str], list[TrackingRow]] = {}
@@ -255,15 +256,31 @@ def choose_cells(rows: list[TrackingRow]) -> list[TrackingRow]:
         most = max(r.runs for r in measured)
         full = [r for r in measured if r.runs == most]
         pool = [r for r in full if _paper_design(r)] or full
+        pool = [r for r in pool if r.sets == "paper"] or pool  # means on other sets fly other references
         best = min(pool, key=lambda r: (r.mean, r.model or ""))
         for row in group:
             row.primary = row is best
         if len(measured) > 1:
             why = f"the lowest of {len(pool)} {best.label} models run {most} times" + (
-                " in the paper's design (z = positions)" if len(pool) < len(full) else ""
+                " in the paper's design (z = positions)" if any(not _paper_design(r) for r in full) else ""
             )
+            if best.sets == "paper" and any(r.sets != "paper" for r in full):
+                why += " on the paper's sets (a model on corrected sets is listed below)"
             best.note = f"{best.note}; {why}" if best.note else why
     return rows
+
+
+def cell_models(entries: list[ModelEntry], table: Table2 | None = None) -> dict[tuple[str, str], ModelEntry]:
+    """The model of each (system, method) cell: the one :func:`choose_cells` put in Table 2 where
+    the table has it, else the provisional :func:`primary_models` choice; the tube, timing,
+    violation and claim sections use these, so every section names the same model per cell."""
+    chosen = primary_models(entries)
+    if table is not None:
+        by_name = {e.name: e for e in entries}
+        for row in table.rows:
+            if row.primary and row.model in by_name:
+                chosen[(row.system, row.method)] = by_name[row.model]
+    return chosen
 
 
 def reported_systems(systems: list[str], entries: list[ModelEntry]) -> list[str]:
@@ -1022,7 +1039,7 @@ def unreproduced_claims(
     the model files' recorded verification); the ones tubeplan does not reproduce stay, as
     measured, with the reason."""
     claims: list[Claim] = []
-    primary = primary_models(entries)
+    primary = cell_models(entries, table)
     pvtol_nn = primary.get(("pvtol", "nnrccm"))
     if pvtol_nn is not None:
         claims.append(
