@@ -1586,8 +1586,8 @@ def render_report(report: ReproduceReport) -> str:
             f"Mean +- std over the runs of the paper's protocol (sigma {table.sigma:g}, {table.horizon:g} s "
             f"at dt {table.dt:g}, piecewise-constant disturbance, x(0) = x*(0), seed {table.seed}); one model "
             "per cell: the lowest tracking error among the cell's models run on the full protocol (for "
-            "NN-RCCM-P among the paper's design, z = positions, where tubeplan has one). A cell on "
-            "corrected sets (tubeplan/systems/sets.py) says so; the paper's sets are the default.",
+            "NN-RCCM-P among the paper's design, z = positions, where tubeplan has one), on the paper's "
+            "sets where a model has them; a cell on corrected sets (tubeplan/systems/sets.py) says so.",
             "",
         ]
         lines += table2_markdown(table)
