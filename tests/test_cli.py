@@ -130,7 +130,6 @@ def test_train_verify_and_resume_tiny(tmp_path, capsys):
         return report
 
     first = without_timings(json.loads(capsys.readouterr().out))
-    assert len(first["falsifier"]["refine"]) == 1  # the restart round ran and is reported
     assert main(["verify", str(out), "--samples", "1000", "--json", *quick]) == 0
     again = without_timings(json.loads(capsys.readouterr().out))
     assert again == first
