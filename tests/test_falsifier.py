@@ -140,7 +140,10 @@ def test_verify_samples_and_searches_the_error_set_it_is_given(monkeypatch):
         seen.append(kwargs["domain"])
         return real_falsify(*args, **kwargs)
 
-    monkeypatch.setattr(verify_module, "falsify", spy)
+    import tubeplan.certify.falsifier as falsifier_module
+
+    monkeypatch.setattr(verify_module, "falsify", spy)  # the first round
+    monkeypatch.setattr(falsifier_module, "falsify", spy)  # the restart round (restart_from_worst)
     settings = FalsifierSettings(starts=16, mu_starts=4, output_starts=4, iters=5, seed=3)
     report = verify(model, samples=2_000, outputs=["position"], budgets=(0.0,), error_box=0.05, falsifier=settings)
     assert len(seen) == 2  # the first round and the restart round

@@ -20,7 +20,7 @@ from __future__ import annotations
 
 import copy
 import time
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -464,6 +464,29 @@ def _pool_ranking(objective: str, pool_requirements: Requirements) -> np.ndarray
     else:
         score = pool_requirements.b[objective[2:]]
     return np.argsort(-score, kind="stable")
+
+
+def restart_from_worst(
+    model,
+    objectives: list[str],
+    settings: FalsifierSettings,
+    pool: Samples,
+    pool_requirements: Requirements,
+    seed: int,
+    domain: SampleDomain | None = None,
+) -> FalsifierResult | None:
+    """One restart round (``settings.refine_rounds``): the ``mu`` and ``b:<output>`` climbs of
+    ``objectives``, every start taken from the worst points of ``pool`` where Q < 0 (mu_i grows
+    without bound at that edge; a point where Q fails already leaves no tube). None when there is
+    no such point or no tail climb to run."""
+    tail = [o for o in objectives if o != "q"]
+    counts = [settings.mu_starts if o == "mu" else settings.output_starts for o in tail]
+    usable = np.flatnonzero(pool_requirements.q_negative)
+    if not any(counts) or usable.size == 0:
+        return None
+    restart = replace(settings, worst_share=1.0, seed=seed)
+    chosen = pool.subset(torch.as_tensor(usable))
+    return falsify(model, tail, restart, domain=domain, pool=chosen, pool_requirements=pool_requirements.subset(usable))
 
 
 def falsify(

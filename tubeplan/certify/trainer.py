@@ -20,7 +20,6 @@ The training loss is not the goal: :mod:`tubeplan.certify.verify` is.
 from __future__ import annotations
 
 import copy
-import dataclasses
 import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -358,7 +357,7 @@ def _training_domain(config: TrainConfig, system: ControlAffineSystem):
 
 def counterexamples(config: TrainConfig, system: ControlAffineSystem, state: TrainingState, seed: int) -> Samples:
     """The falsifier's end points on lambda_max(Q) for the current networks, float32."""
-    from tubeplan.certify.falsifier import FalsifierSettings, falsify
+    from tubeplan.certify.falsifier import FalsifierSettings, falsify, restart_from_worst
 
     # The falsifier searches in float32 and reports in float64: it gets float64 copies.
     view = _NetworksUnderTraining(
@@ -384,13 +383,8 @@ def counterexamples(config: TrainConfig, system: ControlAffineSystem, state: Tra
         from tubeplan.certify.verify import requirements_in_chunks
 
         found = requirements_in_chunks(view, points, (view.lam,), list(config.outputs))[0][view.lam]
-        usable = np.flatnonzero(found.q_negative)  # restart near the edge of Q < 0, not from its failures
-        if usable.size:
-            restart = dataclasses.replace(settings, worst_share=1.0, seed=seed + 1)
-            pool = points.subset(torch.as_tensor(usable))
-            again = falsify(
-                view, objectives[1:], restart, domain=domain, pool=pool, pool_requirements=found.subset(usable)
-            )
+        again = restart_from_worst(view, objectives, settings, points, found, seed + 1, domain)
+        if again is not None:
             points = points.cat(again.points())
     return Samples(*(t.detach().float() for t in (points.x, points.x_ref, points.u_ref, points.w)))
 

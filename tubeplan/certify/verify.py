@@ -15,7 +15,6 @@ statistical statements about random samples only, and are labelled so.
 
 from __future__ import annotations
 
-import dataclasses
 import time
 from typing import Any
 
@@ -23,7 +22,7 @@ import numpy as np
 import torch
 
 from tubeplan.certify.conditions import SampleTerms, ccm_matrices, mu_requirement, sample_terms
-from tubeplan.certify.falsifier import FalsifierSettings, SampleDomain, falsify
+from tubeplan.certify.falsifier import FalsifierSettings, SampleDomain, falsify, restart_from_worst
 from tubeplan.certify.tubes import (
     ErrorSet,
     Requirements,
@@ -183,22 +182,12 @@ def verify(
         falsifier_report = found.as_dict()
         searched = fresh.cat(points)
         rounds = []
-        tail_climbs = falsifier.mu_starts > 0 or (falsifier.output_starts > 0 and len(outputs) > 0)
-        for round_index in range(falsifier.refine_rounds if tail_climbs else 0):
-            # every start of the tail climbs from the worst point found so far, Q climbs included;
-            # only where Q < 0 (a point where Q fails already leaves no tube, and its mu is infinite)
-            usable = np.flatnonzero(certificate_req.q_negative)
-            if usable.size == 0:
-                break
-            restart = dataclasses.replace(falsifier, worst_share=1.0, seed=falsifier.seed + 1 + round_index)
-            again = falsify(
-                model,
-                objectives[1:],
-                restart,
-                domain=domain,
-                pool=searched.subset(torch.as_tensor(usable)),
-                pool_requirements=certificate_req.subset(usable),
+        for round_index in range(falsifier.refine_rounds):
+            again = restart_from_worst(
+                model, objectives, falsifier, searched, certificate_req, falsifier.seed + 1 + round_index, domain
             )
+            if again is None:
+                break
             more = again.points()
             more_req, _, _, _ = requirements_in_chunks(model, more, (model.lam,), outputs)
             points, searched = points.cat(more), searched.cat(more)
