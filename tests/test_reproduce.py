@@ -28,6 +28,25 @@ def _record(method: str, outputs: list[str], budget: float | None = 0.01, **extr
     }
 
 
+def _tube_sweep() -> rp.TubeSweep:
+    """A PVTOL position sweep at two rates, the second without a tube."""
+    return rp.TubeSweep(
+        system="pvtol",
+        method="nnrccm",
+        label="NN-RCCM-P",
+        model="m",
+        quantity="position",
+        lambdas=[0.5, 1.0],
+        radii=[0.4, None],
+        budget=0.01,
+        samples=10,
+        seed=1,
+        recorded_lam=0.5,
+        recorded_radius=0.45,
+        recorded_basis="1% statistical",
+    )
+
+
 def test_table2_paper_column_and_missing_models_give_none_rows_with_reasons():
     row = rp.table2_row("pvtol", "nnrccm", reason="no NN-RCCM-P model of pvtol in /nowhere")
     assert (row.paper_mean, row.paper_std) == (0.064, 0.042)
@@ -188,21 +207,7 @@ def test_records_round_trip_through_json():
     )
     data = json.loads(json.dumps(table.to_json(), allow_nan=False))
     assert rp.Table2.from_json(data) == table
-    sweep = rp.TubeSweep(
-        system="pvtol",
-        method="nnrccm",
-        label="NN-RCCM-P",
-        model="m",
-        quantity="position",
-        lambdas=[0.5, 1.0],
-        radii=[0.4, None],
-        budget=0.01,
-        samples=10,
-        seed=1,
-        recorded_lam=0.5,
-        recorded_radius=0.45,
-        recorded_basis="1% statistical",
-    )
+    sweep = _tube_sweep()
     tubes = rp.TubeFigure(sweeps=[sweep])
     assert rp.TubeFigure.from_json(json.loads(json.dumps(tubes.to_json()))) == tubes
     assert sweep.mean == 0.4 and sweep.std == 0.0 and sweep.available == [0.4]
@@ -366,21 +371,7 @@ def test_figures_draw_records_without_pyplot_state():
         curve=rp.Curve(t=[0.0, 1.0, 2.0], mean=[0.0, 0.1, 0.2], std=[0.0, 0.02, 0.03]),
     )
     table = rp.Table2(rows=[row, rp.table2_row("pvtol", "rccm", reason="none")], seed=0, horizon=2, dt=0.01, sigma=1.0)
-    sweep = rp.TubeSweep(
-        system="pvtol",
-        method="nnrccm",
-        label="NN-RCCM-P",
-        model="m",
-        quantity="position",
-        lambdas=[0.5, 1.0],
-        radii=[0.4, None],
-        budget=0.01,
-        samples=10,
-        seed=1,
-        recorded_lam=0.5,
-        recorded_radius=0.45,
-        recorded_basis="1% statistical",
-    )
+    sweep = _tube_sweep()
     timing = rp.ControllerTiming(
         system="pvtol",
         calls=5,
