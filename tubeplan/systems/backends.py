@@ -119,7 +119,11 @@ class TorchBackend:
         return [h[..., k] for k in range(h.shape[-1])]
 
     def solve(self, rows, rhs, like):
-        x = torch.linalg.solve(self.matrix(rows, like), self.vector(rhs, like).unsqueeze(-1)).squeeze(-1)
+        # Not torch.linalg.solve (nor lu_solve): in torch 2.13 their forward-mode derivative under
+        # vmap(jacfwd(.)), which the conditions use, is wrong by O(1) while jacrev and unbatched
+        # jacfwd are right (tests/test_systems.py checks every system's batched Jacobian).  The
+        # systems that call this solve small, well-conditioned mass matrices, where inv is exact enough.
+        x = (torch.linalg.inv(self.matrix(rows, like)) @ self.vector(rhs, like).unsqueeze(-1)).squeeze(-1)
         return list(x.unbind(-1))
 
 
