@@ -23,13 +23,13 @@ import sys
 from pathlib import Path
 
 import numpy as np
-import scipy.linalg
 
 ROOT = Path(__file__).resolve().parents[1]
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
 from tubeplan.certify.model_file import load_model  # noqa: E402
+from tubeplan.evaluate.feedback import clipped_to, full_state_lqr  # noqa: E402
 from tubeplan.files import load_system  # noqa: E402
 from tubeplan.sim.closed_loop import LinearFeedback, simulate  # noqa: E402
 from tubeplan.sim.disturbances import make_disturbance  # noqa: E402
@@ -37,18 +37,6 @@ from tubeplan.sim.reference import sample_references  # noqa: E402
 from tubeplan.systems.neural_lander import NeuralLander  # noqa: E402
 
 RUNS, HORIZON, DT = 100, 10.0, 0.01
-
-
-def full_state_lqr(system, position_weight: float, input_weight: float) -> np.ndarray:
-    """K (m, n) of u = u* + K (x - x*): LQR at the equilibrium with Q = diag(position_weight on the
-    positions, 1 elsewhere), R = input_weight I."""
-    x_eq, u_eq = system.equilibrium_state, system.equilibrium_input()
-    A = np.array(system.casadi_functions["A"](x_eq, u_eq, np.zeros(system.p)))
-    B = system.B(x_eq)
-    weights = np.ones(system.n)
-    weights[[system.state_index(name) for name in system.position_states]] = position_weight
-    P = scipy.linalg.solve_continuous_are(A, B, np.diag(weights), input_weight * np.eye(system.m))
-    return -(B.T @ P) / input_weight
 
 
 def fly(system, law):
@@ -102,7 +90,7 @@ def arm(models: list[str]) -> None:
         gain = full_state_lqr(system, q, r)
         for clip in (False, True):
             law = LinearFeedback(gain)
-            result = fly(system, saturated(system, law) if clip else law)
+            result = fly(system, clipped_to(system.U, law) if clip else law)
             error = result.tracking_error(system.output("position"))
             print(
                 f"LQR{' clipped to U' if clip else ''}, position weight {q:g}, R {r:g} I "
@@ -124,15 +112,6 @@ def quadrotor_inputs(path: str) -> None:
     )
 
 
-def saturated(system, law):
-    """The same law with its input clipped to U: what a feedback that never leaves U can do."""
-
-    def clipped(x, x_ref, u_ref):
-        return np.clip(law(x, x_ref, u_ref), system.U.low, system.U.high)
-
-    return clipped
-
-
 def input_usage(system, result) -> str:
     """The feedback's share of steps with an input outside U, and the largest input per channel."""
     size = result.u
@@ -147,7 +126,7 @@ def quadrotor_lqr(models: list[str]) -> None:
         gain = full_state_lqr(system, q, r)
         label = f"position weight {q:g}, R {r:g} I (|K| {np.abs(gain).max():.1f})"
         laws.append((f"LQR, {label}", LinearFeedback(gain)))
-        laws.append((f"LQR clipped to U, {label}", saturated(system, LinearFeedback(gain))))
+        laws.append((f"LQR clipped to U, {label}", clipped_to(system.U, LinearFeedback(gain))))
     for name, law in laws:
         result = fly(system, law)
         error = result.tracking_error(system.output("position"))

@@ -439,6 +439,9 @@ def test_reproduce_command_writes_every_file_and_a_none_row_for_a_missing_model(
         "violations.csv",
         "claims.json",
         "full_run_estimate.json",
+        "feedback.json",
+        "feedback.csv",
+        "feedback.png",
     ):
         assert (out / name).is_file(), name
     table = rp.Table2.from_json(json.loads((out / "table2.json").read_text()))
@@ -450,6 +453,7 @@ def test_reproduce_command_writes_every_file_and_a_none_row_for_a_missing_model(
     report = (out / "REPORT.md").read_text()
     assert "| NL | 0.008 +- 0.003 | none |" in report and "0.007 +- 0.002" in report
     assert "## Claims of the paper that tubeplan does not reproduce" in report
+    assert "## Linear feedback on the same protocol" in report and "| neural_lander | corrected |" in report
     printed = capsys.readouterr().out
     assert "Table 2: total position tracking error" in printed
     sweeps = rp.TubeFigure.from_json(json.loads((out / "tubes.json").read_text())).sweeps

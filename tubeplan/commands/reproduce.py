@@ -24,7 +24,7 @@ from typing import Any
 
 from tubeplan.commands.base import CommandError, single_threaded_torch
 
-SECTIONS = ("table2", "tubes", "timing", "violations", "planning")
+SECTIONS = ("table2", "feedback", "tubes", "timing", "violations", "planning")
 PLANNING_SCENARIO = "scenarios/zhao2022_nnrccm.yaml"
 """The published PVTOL scenario (Zhao et al. 2022) at sigma = 1, naming the plannable NN-RCCM-P
 model (z = positions and inputs, the paper's planning design)."""
@@ -384,6 +384,47 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
         seconds["table2"] = time.perf_counter() - started
         _say(rp.table2_text(table))
 
+    # Linear feedback on the same protocol: can a feedback inside U reach the paper's figures?
+    feedback = None
+    if "feedback" not in skip:
+        from tubeplan.evaluate import feedback as fb
+        from tubeplan.files import load_system
+
+        started = time.perf_counter()
+        feedback_rows, feedback_failures = [], []
+        for system in systems:
+            if system not in rp.PAPER_TABLE2:
+                continue
+            sets = fb.frontier_sets(system)
+            try:
+                plant = load_system(system, sets=sets)
+                references = rp.paper_references(plant, args.runs, seed=args.seed)
+                if isinstance(references, Exception):
+                    raise references
+                system_rows = fb.feedback_rows(plant, references, seed=args.seed)
+            except Exception as error:  # noqa: BLE001 - a system without rows is a failure with its reason
+                feedback_failures.append({"system": system, "reason": f"{type(error).__name__}: {error}"})
+                continue
+            feedback_rows += system_rows
+            best = fb.FeedbackFrontier(system_rows, args.seed).best_inside_u(system)
+            _say(
+                f"  feedback: {system} ({sets} sets): {len(system_rows)} LQR rows; best inside U "
+                + (f"{best.mean:.4f} (|K| {best.gain:.3g})" if best is not None and best.mean is not None else "none")
+            )
+        feedback = fb.FeedbackFrontier(feedback_rows, args.seed, feedback_failures)
+        atomic_write_json(out / "feedback.json", feedback.to_json())
+        _write_csv(out / "feedback.csv", fb.FeedbackFrontier.CSV_COLUMNS, feedback.csv_rows())
+        _write_figure(out / "feedback.png", figures.feedback_figure, feedback, table, notes=notes)
+        figure_files.append(
+            rp.FigureFile(
+                "linear feedback on the same protocol: tracking error against inputs outside U",
+                ["feedback.png", "feedback.json", "feedback.csv"],
+                f"{invocation} (LQR gains of the equilibrium, unclipped and clipped to U, {args.runs} runs)",
+                "Table 2 (is the paper's figure reachable inside U?)",
+            )
+        )
+        seconds["feedback"] = time.perf_counter() - started
+
     # Tube sizes over lambda
     tubes = None
     if "tubes" not in skip:
@@ -585,7 +626,9 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
         )
         seconds["planning"] = time.perf_counter() - started
 
-    claims = rp.unreproduced_claims(table, tubes, timings, violations, entries, planning=planning, records=records)
+    claims = rp.unreproduced_claims(
+        table, tubes, timings, violations, entries, planning=planning, records=records, feedback=feedback
+    )
     atomic_write_json(out / "claims.json", [c.to_json() for c in claims])
     estimate = rp.full_run_estimate(
         {n: r for n, r in recipes.items() if r.system in systems},
@@ -620,6 +663,7 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
         models_dir=str(models_dir),
         entries=entries,
         table2=table,
+        feedback=feedback,
         tubes=tubes,
         timing=timings,
         violations=violations,

@@ -33,11 +33,14 @@ import math
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, TypeVar
+from typing import TYPE_CHECKING, Any, TypeVar
 
 import numpy as np
 
 from tubeplan.records import ModelRecord
+
+if TYPE_CHECKING:  # feedback imports this module's records
+    from tubeplan.evaluate.feedback import FeedbackFrontier
 
 METHOD_LABELS: dict[str, str] = {"nnccm": "NN-CCM", "nnrccm": "NN-RCCM-P", "rccm": "RCCM-P"}
 """The paper's column names, keyed by the ``method`` a model's recorded config carries."""
@@ -1025,6 +1028,27 @@ def _fmt(value: float | None, digits: int = 3) -> str:
     return f"{value:.{digits}g}"
 
 
+def _feedback_reason(feedback: FeedbackFrontier | None, row: TrackingRow, protocol: str, gap: bool = True) -> str:
+    """Why a Table 2 cell is behind the paper, from the linear-feedback frontier of the same
+    protocol: whether any feedback that stays inside U reaches the paper's figure there."""
+    if feedback is None or row.paper_mean is None:
+        return protocol + ("; closing it is issue 14 item 2" if gap else "")
+    explained = feedback.explain(row.system, row.paper_mean)
+    if explained is None:
+        return protocol + ("; closing it is issue 14 item 2" if gap else "")
+    best = feedback.best_inside_u(row.system)
+    inside = (
+        f"; this cell's model keeps its inputs inside U in {row.inputs_inside_fraction:.0%} of the runs"
+        if row.inputs_inside_fraction is not None
+        else ""
+    )
+    if best is not None and best.mean is not None and best.mean > row.paper_mean:
+        return f"; no linear feedback that stays inside U reaches the paper's figure here: {explained}{inside}"
+    return f"; a linear feedback inside U does reach it here ({explained}){inside}" + (
+        ", so the gap is in the trained model; closing it is issue 14 item 2" if gap else ""
+    )
+
+
 def unreproduced_claims(
     table: Table2 | None,
     tubes: TubeFigure | None,
@@ -1034,6 +1058,7 @@ def unreproduced_claims(
     tolerance: float = 0.10,
     planning: PlanningFigure | None = None,
     records: dict[str, dict[str, Any]] | None = None,
+    feedback: FeedbackFrontier | None = None,
 ) -> list[Claim]:
     """The paper's claims beside tubeplan's measurements (from the records made in this run and
     the model files' recorded verification); the ones tubeplan does not reproduce stay, as
@@ -1094,7 +1119,7 @@ def unreproduced_claims(
                         paper=paper,
                         tubeplan="none",
                         verdict="not reproduced",
-                        reason=row.reason or "no figure",
+                        reason=(row.reason or "no figure") + _feedback_reason(feedback, row, "", gap=False),
                         source="table2.json",
                     )
                 )
@@ -1106,8 +1131,7 @@ def unreproduced_claims(
                         tubeplan=f"{row.mean:.3g} +- {row.std:.2g} ({row.runs} runs, {row.model})",
                         verdict="not reproduced",
                         reason="tubeplan's model tracks worse than the paper's (more than 10% above it)"
-                        + protocol
-                        + "; closing it is issue 14 item 2"
+                        + _feedback_reason(feedback, row, protocol)
                         + (f"; {row.note}" if row.note else ""),
                         source="table2.json",
                     )
@@ -1534,6 +1558,8 @@ class ReproduceReport(_Record):
     seconds: dict[str, float]
     notes: list[str] = field(default_factory=list)
     provenance: dict[str, Any] = field(default_factory=dict)
+    feedback: FeedbackFrontier | None = None
+    """The linear-feedback frontier of Table 2's protocol (:mod:`tubeplan.evaluate.feedback`)."""
 
     def to_json(self) -> dict[str, Any]:
         data = _json_safe(dataclasses.asdict(self))
@@ -1554,11 +1580,80 @@ class ReproduceReport(_Record):
         report.claims = [Claim.from_json(c) for c in data.get("claims", [])]
         report.estimate = FullRunEstimate.from_json(data["estimate"]) if data.get("estimate") else None
         report.figures = [FigureFile.from_json(f) for f in data.get("figures", [])]
+        if data.get("feedback"):
+            from tubeplan.evaluate.feedback import FeedbackFrontier
+
+            report.feedback = FeedbackFrontier.from_json(data["feedback"])
         return report
 
 
 def _minutes(seconds: float | None) -> str:
     return "unknown" if seconds is None else f"{seconds / 60:.1f} min"
+
+
+def feedback_markdown(feedback: FeedbackFrontier, table: Table2 | None) -> list[str]:
+    """REPORT.md's section on the linear-feedback frontier: per system, each LQR gain unclipped and
+    clipped to U beside the paper's Table 2 figures and the learned cells' use of U."""
+    lines = [
+        "",
+        "## Linear feedback on the same protocol: what the paper's figures cost in inputs outside U",
+        "",
+        "Full-state LQR gains of the equilibrium (Q = diag(position weight on the positions, 1 elsewhere), "
+        "R = input weight I), flown on Table 2's references and disturbances, once as they are and once "
+        "clipped to U (a feedback that never leaves U). 'inside U' is the share of runs whose input stayed "
+        "inside U at every step; 'steps outside U' the share of steps with an input outside it. Systems with "
+        "corrected sets fly them (the paper's lander U cannot hold hover; no reference of the paper's arm "
+        "sets stays inside X).",
+        "",
+        "| system | sets | Q positions / R | max abs K | tracking error | inside U (runs) | steps outside U | "
+        "clipped to U: tracking error | inside X (runs), unclipped / clipped |",
+        "|---|---|---|---:|---:|---:|---:|---:|---|",
+    ]
+    for system in dict.fromkeys(r.system for r in feedback.rows):
+        rows = feedback.of(system)
+        for free in (r for r in rows if not r.clipped):
+            clip = next(
+                (
+                    r
+                    for r in rows
+                    if r.clipped and r.position_weight == free.position_weight and r.input_weight == free.input_weight
+                ),
+                None,
+            )
+            shown = _pm(free.mean, free.std) if free.mean is not None else f"none ({free.reason})"
+            clipped = (_pm(clip.mean, clip.std) if clip.mean is not None else "none") if clip else "-"
+            domain = f"{free.inside_domain:.0%} / {clip.inside_domain:.0%}" if clip else f"{free.inside_domain:.0%}"
+            lines.append(
+                f"| {system} | {free.sets} | {free.position_weight:g} / {free.input_weight:g} | {free.gain:.3g} | "
+                f"{shown} | {free.inputs_inside:.0%} | {free.steps_outside:.1%} | {clipped} | {domain} |"
+            )
+    lines += ["", "What it says about each Table 2 cell behind the paper:", ""]
+    for system in dict.fromkeys(r.system for r in feedback.rows):
+        for method in METHODS:
+            paper_mean, _, _ = paper_figure(system, method)
+            if paper_mean is None:
+                continue
+            cell = table.cell(system, method) if table is not None else None
+            explained = feedback.explain(system, paper_mean)
+            if explained is None:
+                continue
+            ours = (
+                f"tubeplan {_pm(cell.mean, cell.std)}"
+                + (
+                    f", inputs inside U in {cell.inputs_inside_fraction:.0%} of its runs"
+                    if cell.inputs_inside_fraction is not None
+                    else ""
+                )
+                if cell is not None and cell.mean is not None
+                else "tubeplan none"
+            )
+            lines.append(
+                f"- {PAPER_SYSTEMS.get(system, system)} {METHOD_LABELS[method]} (paper {paper_mean:g}; {ours}): "
+                f"{explained}"
+            )
+    for failure in feedback.failures:
+        lines.append(f"- {failure['system']}: no rows ({failure['reason']})")
+    return lines
 
 
 def render_report(report: ReproduceReport) -> str:
@@ -1610,6 +1705,8 @@ def render_report(report: ReproduceReport) -> str:
                     f"| {r.system} | {r.label} | {r.model} | {', '.join(r.outputs)} | {r.sets} | {r.runs} | {ours} | "
                     f"{paper} | {tubes} | {r.certificate} |"
                 )
+    if report.feedback is not None:
+        lines += feedback_markdown(report.feedback, report.table2)
     if report.tubes is not None:
         lines += [
             "",

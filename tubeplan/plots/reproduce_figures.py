@@ -16,6 +16,7 @@ matplotlib.use("Agg")
 import numpy as np  # noqa: E402
 from matplotlib.figure import Figure  # noqa: E402
 
+from tubeplan.evaluate.feedback import FeedbackFrontier  # noqa: E402
 from tubeplan.evaluate.reproduce import (  # noqa: E402
     METHOD_LABELS,
     METHODS,
@@ -25,6 +26,7 @@ from tubeplan.evaluate.reproduce import (  # noqa: E402
     Table2,
     TubeFigure,
     ViolationRecord,
+    paper_figure,
 )
 
 COLOURS = {"nnccm": "tab:orange", "nnrccm": "tab:blue", "rccm": "tab:gray"}
@@ -285,3 +287,50 @@ __all__ = [
     "tube_figure",
     "violation_figure",
 ]
+
+
+def feedback_figure(feedback: FeedbackFrontier, table: Table2 | None = None) -> Figure:
+    """Tracking error against LQR gain, unclipped (filled, labelled with the share of steps
+    outside U) and clipped to U (open), one panel per system, with the paper's Table 2 figures
+    and tubeplan's cells as horizontal lines."""
+    systems = list(dict.fromkeys(r.system for r in feedback.rows))
+    figure, axes = _figure(max(1, len(systems)))
+    for ax, system in zip(axes, systems):
+        rows = feedback.of(system)
+        for clipped, marker, label in ((False, "o-", "LQR"), (True, "s--", "LQR clipped to U")):
+            chosen = [r for r in rows if r.clipped == clipped and r.mean is not None]
+            if not chosen:
+                continue
+            ax.plot(
+                [r.gain for r in chosen],
+                [r.mean for r in chosen],
+                marker,
+                color="black",
+                mfc="none" if clipped else "black",
+                label=label,
+            )
+            if not clipped:
+                for r in chosen:
+                    ax.annotate(
+                        f"{r.steps_outside:.0%}",
+                        (r.gain, r.mean),
+                        textcoords="offset points",
+                        xytext=(4, 4),
+                        fontsize=7,
+                    )
+        for method in METHODS:
+            paper_mean, _, _ = paper_figure(system, method)
+            if paper_mean is not None:
+                ax.axhline(paper_mean, color=COLOURS[method], ls=":", label=f"paper {METHOD_LABELS[method]}")
+            cell = table.cell(system, method) if table is not None else None
+            if cell is not None and cell.mean is not None:
+                ax.axhline(cell.mean, color=COLOURS[method], ls="-", lw=0.8, label=f"tubeplan {METHOD_LABELS[method]}")
+        ax.set_xscale("log")
+        ax.set_yscale("log")
+        ax.set_xlabel("max |K| of the LQR gain")
+        ax.set_ylabel("total position tracking error")
+        sets = rows[0].sets if rows else "paper"
+        ax.set_title(f"{_system_title(system)}, {sets} sets", fontsize=9)
+        ax.legend(fontsize=6)
+    figure.suptitle("linear feedback on Table 2's protocol (labels: steps with inputs outside U)", fontsize=10)
+    return figure
