@@ -118,3 +118,63 @@ def test_train_recipe_bad_input_is_one_line(tmp_path, capsys):
     assert "missing.yaml: recipe file not found" in capsys.readouterr().err
     assert main(["train"]) != 0
     assert "train needs SYSTEM and --out (or --recipe FILE)" in capsys.readouterr().err
+
+
+def _shipped_recipes():
+    from tubeplan.evaluate.model_table import load_recipes
+    from tubeplan.files import PROJECT_ROOT
+
+    return load_recipes(PROJECT_ROOT / "recipes", PROJECT_ROOT), PROJECT_ROOT
+
+
+def test_from_scratch_prepends_the_chain_that_makes_the_starting_model():
+    from tubeplan.recipes import from_scratch
+
+    recipes, root = _shipped_recipes()
+    name = "recipes/pvtol_nnrccm_p_xcert.yaml"
+    own = recipes[name]
+    chain = from_scratch(own, name, recipes, root)
+    lengths = [len(recipes[f"recipes/{r}.yaml"].stages) for r in ("pvtol_nnccm", "pvtol_nnrccm_p_budget0")]
+    lengths.append(len(recipes["recipes/pvtol_nnrccm_p_states.yaml"].stages))
+    assert len(chain.stages) == sum(lengths) + len(own.stages)
+    assert chain.stages[0].name == "pvtol_nnccm.nnccm" and "init_from" not in chain.stages[0].settings()
+    assert [s.name for s in chain.stages[-len(own.stages) :]] == [s.name for s in own.stages]
+    assert chain.model == own.model
+    # every stage after the first chains from the one before it: no stage reads a shipped model
+    paths = [Path(f"runs/x/{k}.safetensors") for k in range(len(chain.stages))]
+    configs = stage_configs(chain, name, paths)
+    assert configs[0].init_from is None
+    assert all(c.init_from == str(paths[k]) for k, c in enumerate(configs[1:]))
+    # a maker's last stage keeps the full verification its own recipe gave it
+    states_last = sum(lengths) - 1
+    assert stage_verification(chain, states_last).samples == 1_000_000
+    # the final stage is the recipe's own, unchanged
+    assert chain.stages[-1].settings() == own.stages[-1].settings()
+
+
+def test_from_scratch_leaves_a_recipe_that_starts_from_nothing_and_refuses_a_loop(tmp_path):
+    from tubeplan.recipes import from_scratch
+
+    recipes, root = _shipped_recipes()
+    name = "recipes/pvtol_nnccm.yaml"
+    assert from_scratch(recipes[name], name, recipes, root) is recipes[name]
+    a = parse_recipe(
+        recipe_data(model="models/a.safetensors", stages=[{"name": "s", **TINY, "init_from": "models/b.safetensors"}]),
+        "a.yaml",
+    )
+    b = parse_recipe(
+        recipe_data(model="models/b.safetensors", stages=[{"name": "s", **TINY, "init_from": "models/a.safetensors"}]),
+        "b.yaml",
+    )
+    with pytest.raises(RecipeError, match="start from each other"):
+        from_scratch(a, "a.yaml", {"a.yaml": a, "b.yaml": b}, tmp_path)
+
+
+def test_train_recipe_dry_run_lists_the_chain_without_training(capsys):
+    from tubeplan.files import PROJECT_ROOT
+
+    recipe = str(PROJECT_ROOT / "recipes" / "pvtol_nnrccm_p_position_b0.yaml")
+    assert main(["train", "--recipe", recipe, "--from-scratch", "--dry-run"]) == 0
+    out = capsys.readouterr().out
+    assert "7 stages for pvtol" in out and "1. pvtol_nnccm.nnccm: from nothing" in out
+    assert "7. cegis-strong" in out and "models/pvtol_nnrccm_p_position_b0.safetensors" in out

@@ -121,6 +121,58 @@ def stage_configs(
     return configs
 
 
+def from_scratch(recipe: Recipe, source: str, recipes: dict[str, Recipe], root: Path) -> Recipe:
+    """``recipe`` with the stages of the recipes that make its starting model prepended, recursively,
+    so that one run trains the whole chain from nothing.
+
+    ``recipes``: every recipe by its source name (``recipes/NAME.yaml``, as
+    ``tubeplan.evaluate.model_table.load_recipes`` returns them); ``root``: the folder the model
+    paths are relative to.  Where the first stage names ``init_from: models/X.safetensors`` and a
+    recipe makes X, that recipe's expanded stages come first, named ``<its stem>.<stage>``, its
+    last stage keeps its own (full) verification, and the first stage starts from it instead of
+    the file.  A chain that loops raises RecipeError naming the recipes."""
+
+    def made_by(model: str) -> tuple[str, Recipe] | None:
+        wanted = (root / model).resolve() if not Path(model).is_absolute() else Path(model).resolve()
+        for name, other in recipes.items():
+            path = Path(other.model)
+            if (path if path.is_absolute() else root / path).resolve() == wanted:
+                return name, other
+        return None
+
+    def expand(current: Recipe, name: str, seen: tuple[str, ...]) -> list[tuple[str, Stage]]:
+        """(the recipe stem a stage comes from, the stage) for ``current``'s whole chain."""
+        if name in seen:
+            raise RecipeError(f"{source}: the recipes start from each other: {' -> '.join((*seen, name))}")
+        stem = Path(name).stem
+        own = [(stem, stage) for stage in current.stages]
+        start = current.stages[0].settings().get("init_from")
+        maker = made_by(start) if isinstance(start, str) and start != PREVIOUS else None
+        if maker is None:
+            return own
+        maker_name, maker_recipe = maker
+        prefix = expand(maker_recipe, maker_name, (*seen, name))
+        # The prefix's last stage made the maker's shipped model: keep the verification it had there.
+        last_stem, last = prefix[-1]
+        final_check = stage_verification(maker_recipe, len(maker_recipe.stages) - 1)
+        prefix[-1] = (last_stem, last.model_copy(update={"verify": final_check}))
+        head = current.stages[0]
+        chained = Stage(
+            **{k: v for k, v in head.settings().items() if k != "init_from"}, name=head.name, verify=head.verify
+        )
+        return [*prefix, (stem, chained), *own[1:]]
+
+    chain = expand(recipe, source, ())
+    if len(chain) == len(recipe.stages):
+        return recipe
+    own_stem = Path(source).stem
+    stages = [
+        stage if stem == own_stem else stage.model_copy(update={"name": f"{stem}.{stage.name}"})
+        for stem, stage in chain
+    ]
+    return Recipe(system=recipe.system, model=recipe.model, description=recipe.description, stages=stages)
+
+
 def stage_verification(recipe: Recipe, index: int) -> StageVerification:
     """A stage's verification settings: its own, else light for intermediate stages and full
     for the last."""

@@ -197,6 +197,14 @@ def _run_recipe(args: argparse.Namespace) -> int:
         raise CommandError(str(error)) from None
     if args.system and args.system != recipe.system:
         raise CommandError(f"{path}: a recipe for {recipe.system!r}, not {args.system!r}")
+    if args.from_scratch:
+        from tubeplan.evaluate.model_table import load_recipes
+        from tubeplan.recipes import from_scratch
+
+        try:
+            recipe = from_scratch(recipe, str(path), load_recipes(path.parent, path.parent.parent), PROJECT_ROOT)
+        except RecipeError as error:
+            raise CommandError(str(error)) from None
     final = (
         Path(args.out)
         if args.out
@@ -213,6 +221,17 @@ def _run_recipe(args: argparse.Namespace) -> int:
         configs = stage_configs(recipe, str(path), stage_paths)
     except RecipeError as error:
         raise CommandError(str(error)) from None
+    if args.dry_run:
+        print(f"{path}: {len(configs)} stage{'s' if len(configs) != 1 else ''} for {recipe.system}")
+        for index, (stage, config) in enumerate(zip(recipe.stages, configs)):
+            check = stage_verification(recipe, index)
+            start = getattr(config, "init_from", None) or "nothing"
+            print(
+                f"  {index + 1:>2}. {stage.name}: from {start} into {stage_paths[index]} "
+                f"({getattr(config, 'epochs', '-')} epochs; verified on {check.samples:,} samples, "
+                f"{check.falsifier_starts:,} falsifier starts)"
+            )
+        return 0
     began = time.perf_counter()
     for index, (stage, config) in enumerate(zip(recipe.stages, configs)):
         out = stage_paths[index]
@@ -282,4 +301,13 @@ def register(commands: argparse._SubParsersAction) -> None:
         help="continue from OUT's checkpoint (--recipe: and reuse the stages already written with the same config)",
     )
     train.add_argument("--out", help="the model file to write (--recipe: default the recipe's model)")
+    train.add_argument(
+        "--from-scratch",
+        action="store_true",
+        help="--recipe: first run the recipes that make its starting model (recursively), so one command "
+        "trains the whole chain from nothing; their stages go to the stages folder, not models/",
+    )
+    train.add_argument(
+        "--dry-run", action="store_true", help="--recipe: list the stages (and where each starts and writes), then stop"
+    )
     train.set_defaults(handler=cmd_train)

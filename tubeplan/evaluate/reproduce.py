@@ -99,6 +99,10 @@ DOCUMENTED_TRAINING_S: dict[str, tuple[float, str]] = {
     "quadrotor_nnrccm_p": (240.0, "models/README.md: about 4 minutes"),
     "two_link_arm_nnccm": (360.0, "models/README.md: about 6 minutes"),
     "two_link_arm_nnrccm_p": (120.0, "models/README.md: about 2 minutes"),
+    "pvtol_nnrccm_p_xcert": (
+        (21 + 25 + 29 + 2.7) * 60,
+        "recipes/README.md: 21, 25, 29 min (shared machine), then 2.7 min for the certification stage",
+    ),
 }
 """Documented training wall times (2-core machine) of the recipes whose model records do not carry
 one (the learned methods record epochs, not seconds).  Used for the full-run *estimate* only."""
