@@ -228,6 +228,25 @@ def test_search_respects_its_budget_and_finds_the_constant_push():
     assert result.torch_numpy_gap is None  # surrogate rows are not a check of an exact rollout
 
 
+def test_a_diverging_closed_loop_is_an_unbounded_worst_case_not_a_crash():
+    # k dt = 200 is far outside RK4's stability region (a growth of about 7e7 a step): every run
+    # overflows within the horizon, and the attack says so
+    system, k, sigma, T = _Scalar(), 4000.0, 1.0, 2.0
+    target = _linear_target(system, [[k]], sigma, {"position": 0.01}, differentiable=False)
+    result = attack(
+        target, "hover", outputs=["position"], horizon=T, dt=0.05, segment=0.25, budget=6, restarts=2, iters=5, seed=0
+    )
+    worst = result.worst["position"]
+    assert worst.diverged and math.isinf(worst.deviation)
+    assert worst.exceeded is True and worst.tightness == 0.0
+    assert 0 < worst.time < T  # the longest horizon over which the loop stayed finite
+    assert worst.left_domain_at is not None and worst.left_domain_at <= worst.time  # it left X first
+    assert result.counts["diverged"] == result.counts["simulated_runs"]
+    data = json.loads(json.dumps(result.as_dict(), allow_nan=False))  # strict JSON: null for unbounded
+    assert data["worst"]["position"]["deviation"] is None
+    assert AttackResult.from_dict(data).worst["position"].deviation == math.inf
+
+
 @pytest.fixture(scope="module")
 def pvtol_target():
     import tubeplan

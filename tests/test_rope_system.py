@@ -60,7 +60,6 @@ def test_jacobian_against_finite_differences(rope):
     assert np.allclose(jac.numpy(), A, atol=1e-8)
 
 
-
 def test_batched_forward_jacobian_matches_casadi(rope):
     """vmap(jacfwd(f)), the form the certificate conditions use: torch 2.13's forward-mode
     derivative of linalg.solve under vmap is wrong, so the backend's solve must not rely on it."""
@@ -68,6 +67,7 @@ def test_batched_forward_jacobian_matches_casadi(rope):
     batched = torch.func.vmap(torch.func.jacfwd(rope.f))(torch.tensor(x)).numpy()
     symbolic = np.stack([np.array(rope.casadi_functions["A"](xi, np.zeros(2), np.zeros(2))) for xi in x])
     np.testing.assert_allclose(batched, symbolic, rtol=1e-9, atol=1e-9 * np.abs(symbolic).max())
+
 
 def test_matches_the_euler_lagrange_equations(rope):
     """An independent derivation: the Lagrangian of the bead chain in (p, theta) with CasADi's

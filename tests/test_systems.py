@@ -294,7 +294,6 @@ def test_jacobians_agree_between_autograd_casadi_and_finite_differences(system):
             np.testing.assert_allclose(fd_jac, casadi_jac, rtol=1e-6, atol=1e-6 * scale, err_msg=f"{label} at {x}")
 
 
-
 def test_batched_forward_jacobian_matches_casadi(system):
     """vmap(jacfwd(f)) over a batch, as tubeplan.certify.conditions differentiates the dynamics."""
     x, _, _ = random_point(system, SEEDS[system.name] + 4, 4)
@@ -302,6 +301,7 @@ def test_batched_forward_jacobian_matches_casadi(system):
     symbolic = casadi_jacobians(system.name)
     for xi, jac in zip(x, batched):
         np.testing.assert_allclose(jac, np.array(symbolic(xi)[0]), rtol=1e-12, atol=1e-12)
+
 
 def test_casadi_A_is_the_jacobian_of_xdot(system):
     x, u, w = random_point(system, SEEDS[system.name] + 2, 4)

@@ -338,10 +338,22 @@ def cmd_attack(args: argparse.Namespace) -> int:
             print(f"  {name:<10} {worst.deviation:>12.4g} {worst.kind:>10} {worst.time:>6.2f} {tube:>9} {ratio:>11}")
         if args.out:
             print(f"  wrote {args.out}")
+        diverged = [w for w in result.worst.values() if w.diverged]
+        if diverged:
+            first = diverged[0]
+            where = (
+                f"the state left X at t = {first.left_domain_at:.2f} s, where the certificate says nothing"
+                if first.left_domain_at is not None
+                else "the state stayed inside X until then"
+            )
+            print(
+                f"  the closed loop diverged under {result.counts.get('diverged', 0)} candidates "
+                f"(e.g. {first.kind}: {first.detail}); finite until t = {first.time:.2f} s, and {where}"
+            )
     for worst in exceeded:
         print(
             f"tubeplan: TUBE EXCEEDED: {worst.output} deviation {worst.deviation:.4g} > tube {worst.tube_radius:.4g} "
-            f"({worst.kind}, {worst.detail})",
+            f"({worst.kind}, {worst.detail}{'; diverged' if worst.diverged else ''})",
             file=sys.stderr,
         )
     return 1 if exceeded else 0

@@ -40,7 +40,7 @@ from tubeplan.sim.closed_loop import (
     time_grid,
 )
 from tubeplan.sim.reference import sample_references
-from tubeplan.systems.base import ControlAffineSystem, OutputMap
+from tubeplan.systems.base import ControlAffineSystem, OutputMap, SystemInputError
 
 if TYPE_CHECKING:
     from tubeplan.certify.networks import TrackingController
@@ -507,6 +507,15 @@ def _ascend(
 
 
 # ---- results ---------------------------------------------------------------------------------
+def _finite_or_none(value: float) -> float | None:
+    """JSON has no infinity: an unbounded deviation is written as null."""
+    return float(value) if math.isfinite(value) else None
+
+
+def _inf_if_none(value: float | None) -> float:
+    return math.inf if value is None else float(value)
+
+
 def _array_or_none(value: Any) -> np.ndarray | None:
     return None if value is None else np.asarray(value, dtype=float)
 
@@ -538,11 +547,17 @@ class WorstCase:
     by_kind: Mapping[str, float]
     values: np.ndarray | None
     sinusoid: Mapping[str, Any] | None = None
+    diverged: bool = False
+    """The closed loop under this w became unbounded (a non-finite state or input): deviation is
+    infinite, ``time`` the longest horizon over which it stayed finite."""
+    left_domain_at: float | None = None
+    """For a diverged case: when the state first left X before it diverged (None: it diverged
+    inside X, which no certificate allows; the certificate speaks only of states inside X)."""
 
     def as_dict(self) -> dict[str, Any]:
         return {
             "output": self.output,
-            "deviation": self.deviation,
+            "deviation": _finite_or_none(self.deviation),  # null: unbounded (diverged)
             "time": self.time,
             "kind": self.kind,
             "detail": self.detail,
@@ -551,16 +566,18 @@ class WorstCase:
             "tube_radius": self.tube_radius,
             "tightness": self.tightness,
             "exceeded": self.exceeded,
-            "by_kind": dict(self.by_kind),
+            "by_kind": {kind: _finite_or_none(value) for kind, value in self.by_kind.items()},
             "values": None if self.values is None else self.values.tolist(),
             "sinusoid": None if self.sinusoid is None else dict(self.sinusoid),
+            "diverged": self.diverged,
+            "left_domain_at": self.left_domain_at,
         }
 
     @classmethod
     def from_dict(cls, data: Mapping[str, Any]) -> WorstCase:
         return cls(
             data["output"],
-            float(data["deviation"]),
+            _inf_if_none(data["deviation"]),
             float(data["time"]),
             data["kind"],
             data["detail"],
@@ -569,9 +586,11 @@ class WorstCase:
             data.get("tube_radius"),
             data.get("tightness"),
             data.get("exceeded"),
-            dict(data.get("by_kind", {})),
+            {kind: _inf_if_none(value) for kind, value in data.get("by_kind", {}).items()},
             _array_or_none(data.get("values")),
             data.get("sinusoid"),
+            bool(data.get("diverged", False)),
+            data.get("left_domain_at"),
         )
 
 
@@ -663,6 +682,8 @@ class _Row:
     source: int | None = None  # the output whose ascent gave the row
     deviation: np.ndarray | None = None  # numpy deviation per output
     peak: np.ndarray | None = None  # time of the numpy peak per output
+    finite_until: float | None = None  # diverged rows: the longest horizon the state stayed finite
+    left_domain_at: float | None = None  # diverged rows: when the state first left X (None: it did not)
 
     @property
     def numpy_deviation(self) -> np.ndarray:
@@ -715,10 +736,50 @@ class _Ledger:
         self.numpy_seconds = 0.0
 
     def simulate(self, rows: list[_Row]) -> None:
-        """Run rows through the production simulator (one batched call) and record them."""
+        """Run rows through the production simulator (one batched call) and record them; when
+        the batch diverges (a non-finite state or input), each row runs alone and a row that
+        diverges on its own is recorded with an infinite deviation (:meth:`_diverged`)."""
         if not rows:
             return
+        try:
+            self._simulate(rows)
+        except SystemInputError:
+            if len(rows) == 1:
+                self._diverged(rows[0])
+                return
+            for row in rows:
+                self.simulate([row])
+
+    def _diverged(self, row: _Row) -> None:
+        """An unbounded row: an infinite deviation for every output (where, see :meth:`locate`)."""
+        row.deviation = np.full(len(self.outputs), np.inf)
+        row.peak = np.full(len(self.outputs), self.nominal.horizon)  # the flip search may flip any segment
+        self.rows.append(row)
+        self.simulations += 1
+
+    def locate(self, row: _Row) -> None:
+        """For a diverged row: ``finite_until``, the longest horizon (halving from the nominal's)
+        over which the closed loop stays finite, and ``left_domain_at``, when the state first
+        left X on that prefix (None if it stayed inside: then the divergence began inside X)."""
         started = time.perf_counter()
+        horizon, system = self.nominal.horizon, self.target.system
+        states = list(system.dynamics_states)
+        while horizon > 4 * self.nominal.dt:
+            horizon = round(horizon / 2 / self.nominal.dt) * self.nominal.dt
+            try:
+                result = self._run([row], horizon)
+            except SystemInputError:
+                continue
+            row.finite_until = float(horizon)
+            values = result.x[0][:, states]
+            inside = np.all((values >= system.X.low[states]) & (values <= system.X.high[states]), axis=1)
+            outside = np.flatnonzero(~inside)
+            row.left_domain_at = float(result.t[outside[0]]) if outside.size else None
+            break
+        self.simulations += 1
+        self.numpy_seconds += time.perf_counter() - started
+
+    def _run(self, rows: list[_Row], horizon: float):
         count, p = len(rows), self.target.system.p
         values = np.zeros((count, self.segments, p))
         direction, period, phase = np.zeros((count, p)), np.zeros(count), np.zeros(count)
@@ -738,15 +799,20 @@ class _Ledger:
             phase if has_sine else None,
         )
         index = np.array([row.nominal for row in rows])
-        result = simulate(
-            self.target.system,
-            self.target.numpy_controller(),
-            self.nominal.rows(index),
-            disturbance,
-            self.nominal.horizon,
-            self.nominal.dt,
-            runs=count,
-        )
+        with np.errstate(all="ignore"):  # a diverging run raises below; overflow on its way is no news
+            return simulate(
+                self.target.system,
+                self.target.numpy_controller(),
+                self.nominal.rows(index),
+                disturbance,
+                horizon,
+                self.nominal.dt,
+                runs=count,
+            )
+
+    def _simulate(self, rows: list[_Row]) -> None:
+        started = time.perf_counter()
+        result = self._run(rows, self.nominal.horizon)
         for output_index, output in enumerate(self.outputs):
             deviation = result.deviation(output)
             for i, row in enumerate(rows):
@@ -1121,10 +1187,13 @@ def attack(
         alpha = target.alphas.get(name)
         radius = None if alpha is None else float(alpha) * sigma
         deviation = float(row.numpy_deviation[o])
+        diverged = not math.isfinite(deviation)
+        if diverged and row.finite_until is None:
+            ledger.locate(row)
         worst[name] = WorstCase(
             output=name,
             deviation=deviation,
-            time=float(row.numpy_peak[o]),
+            time=float(row.finite_until or 0.0) if diverged else float(row.numpy_peak[o]),
             kind=row.kind,
             detail=row.detail,
             nominal_index=row.nominal,
@@ -1135,8 +1204,14 @@ def attack(
             by_kind=by_kind,
             values=None if row.values is None else np.array(row.values),
             sinusoid=row.sinusoid,
+            diverged=diverged,
+            left_domain_at=row.left_domain_at if diverged else None,
         )
-    checked = [row for row in ledger.rows if row.torch is not None and row.kind != "surrogate"]
+    checked = [
+        row
+        for row in ledger.rows
+        if row.torch is not None and row.kind != "surrogate" and np.all(np.isfinite(row.numpy_deviation))
+    ]
     gap = max((float(np.max(np.abs(row.torch_deviation - row.numpy_deviation))) for row in checked), default=None)
     kind_counts: dict[str, int] = {}
     for row in ledger.rows:
@@ -1169,6 +1244,7 @@ def attack(
         "simulations": ledger.simulations,
         "simulated_runs": ledger.simulated_runs,
         "candidates": kind_counts,
+        "diverged": sum(1 for row in ledger.rows if not np.all(np.isfinite(row.numpy_deviation))),
     }
     seconds = {"torch": torch_seconds, "numpy": ledger.numpy_seconds, "total": time.perf_counter() - started}
     return AttackResult(system.name, settings, worst, counts, seconds, gap)
