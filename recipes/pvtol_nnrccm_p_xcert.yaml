@@ -6,7 +6,9 @@
 # climbs on lambda_max(Q) and 1,024 on mu and on each output's b per epoch. The last stage trains
 # nothing (epochs: 0): it certifies the third stage's networks on X_cert narrowed to vx +-1.8 and
 # vz +-0.9, because the falsifier's largest mu and b sit at x on the corners of those faces
-# (docs/verification.md); training on the narrowed domain lost budget 0 (run c10 there).
+# (docs/verification.md); training on the narrowed domain lost budget 0 (run c10 there). It is
+# verified with a falsifier four times the default (40,000 starts): the default one read its
+# budget-0 tubes 0.4% low.
 #   .venv/bin/tubeplan train --recipe recipes/pvtol_nnrccm_p_xcert.yaml
 system: pvtol
 model: models/pvtol_nnrccm_p_xcert.safetensors
@@ -106,4 +108,4 @@ stages:
     falsifier_iters: 30
     replay_size: 40000
     q_weight: 1000.0
-    verify: {samples: 1000000, falsifier_starts: 10000, falsifier_iters: 50}
+    verify: {samples: 1000000, falsifier_starts: 40000, falsifier_iters: 50}
