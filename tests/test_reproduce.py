@@ -473,3 +473,18 @@ def test_full_run_rewrites_recipes_to_start_from_the_retrained_models(tmp_path):
     assert rewritten["stages"][0]["init_from"] == str(tmp_path.resolve() / "pvtol_nnccm.safetensors")
     assert data["stages"][0]["init_from"] == "models/pvtol_nnccm.safetensors"  # the input is not changed
     assert all(stage.get("init_from", "previous") == "previous" for stage in rewritten["stages"][1:])
+
+
+def test_a_cell_matched_only_without_a_certificate_says_so():
+    uncertified = "none: the conditions fail at more than 1.0% of the samples, so there is no tube at any budget"
+    rows = [
+        _measured_row("nl_fast", ["position"], 0.0356, method="nnccm"),
+        _measured_row("nl_lambda8", ["position"], 0.0081, method="nnccm"),
+    ]
+    rows[1].certificate = uncertified
+    chosen = next(r for r in rp.choose_cells(rows) if r.primary)
+    assert chosen.model == "nl_lambda8" and uncertified in chosen.note
+    table = rp.Table2(rows=rows, seed=0, horizon=10, dt=0.01, sigma=1)
+    claims = {c.claim: c for c in rp.unreproduced_claims(table, None, [], [], [])}
+    claim = claims["Table 2, NL NN-CCM"]
+    assert claim.verdict == "reproduced" and "without a certificate" in claim.reason

@@ -18,6 +18,7 @@ the workspace) gives the status ``closed_loop_diverged`` and no deviation figure
 
 from __future__ import annotations
 
+import math
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -89,6 +90,9 @@ def certificate_kind(model_or_record: Any) -> str:
         if budget0 is not None and not budget0.certified:
             return "none: the verifier found points where the conditions fail"
         return "budget 0: the conditions hold at every verification sample and falsifier point (no proof)"
+    alphas = [row.alpha for row in record.tubes.values()]
+    if alphas and not any(alpha is not None and math.isfinite(alpha) for alpha in alphas):
+        return f"none: the conditions fail at more than {budget:.1%} of the samples, so there is no tube at any budget"
     head = f"statistical: C1 and C2 may fail on {budget:.1%} of the domain's volume"
     if budget0 is not None and not budget0.certified:
         return head + "; the verifier finds no budget-0 tube for this model"

@@ -274,6 +274,9 @@ def choose_cells(rows: list[TrackingRow]) -> list[TrackingRow]:
             if best.sets == "paper" and any(r.sets != "paper" for r in full):
                 why += " on the paper's sets (a model on corrected sets is listed below)"
             best.note = f"{best.note}; {why}" if best.note else why
+        if best.certificate and best.certificate.startswith("none"):
+            # the cell's figure comes from a controller without any tube: say so beside it
+            best.note = f"{best.note}; its certificate: {best.certificate}" if best.note else best.certificate
     return rows
 
 
@@ -1124,6 +1127,17 @@ def unreproduced_claims(
                         tubeplan="none",
                         verdict="not reproduced",
                         reason=(row.reason or "no figure") + _feedback_reason(feedback, row, "", gap=False),
+                        source="table2.json",
+                    )
+                )
+            elif row.mean <= row.paper_mean * (1 + tolerance) and (row.certificate or "").startswith("none"):
+                claims.append(
+                    Claim(
+                        claim=f"Table 2, {PAPER_SYSTEMS.get(row.system, row.system)} {row.label}",
+                        paper=paper,
+                        tubeplan=f"{row.mean:.3g} +- {row.std:.2g} ({row.runs} runs, {row.model})",
+                        verdict="reproduced",
+                        reason=f"matched only by a controller without a certificate ({row.model}: {row.certificate})",
                         source="table2.json",
                     )
                 )
