@@ -97,19 +97,9 @@ def test_explanation_says_whether_a_feedback_inside_u_reaches_the_paper():
 
 
 def test_a_table2_claim_behind_the_paper_carries_the_frontier_reason():
-    cell = rp.TrackingRow(
-        system="quadrotor",
-        method="nnrccm",
-        label="NN-RCCM-P",
-        model="q",
-        primary=True,
-        runs=100,
-        mean=0.04,
-        std=0.006,
-        paper_mean=0.032,
-        paper_std=0.015,
-        inputs_inside_fraction=0.2,
-    )
+    cell = rp.table2_row("quadrotor", "nnrccm", reason="stand-in")  # the paper's figures, no model flown
+    cell.model, cell.runs, cell.mean, cell.std, cell.reason = "q", 100, 0.04, 0.006, None
+    cell.inputs_inside_fraction = 0.2
     table = rp.Table2(rows=[cell], seed=0, horizon=10, dt=0.01, sigma=1)
     frontier = FeedbackFrontier([_row(5, False, 0.27), _row(5, True, 0.16), _row(100, False, 0.024, 0.35)], seed=0)
     claims = {c.claim: c for c in rp.unreproduced_claims(table, None, [], [], [], feedback=frontier)}

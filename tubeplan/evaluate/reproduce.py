@@ -1118,42 +1118,33 @@ def unreproduced_claims(
         for row in table.rows:
             if not row.primary or row.paper_mean is None:
                 continue
-            paper = f"{row.paper_mean:g} +- {row.paper_std:g}"
+
+            def cell_claim(verdict: str, reason: str, row: TrackingRow = row) -> Claim:
+                measured = (
+                    "none" if row.mean is None else f"{row.mean:.3g} +- {row.std:.2g} ({row.runs} runs, {row.model})"
+                )
+                return Claim(
+                    claim=f"Table 2, {PAPER_SYSTEMS.get(row.system, row.system)} {row.label}",
+                    paper=f"{row.paper_mean:g} +- {row.paper_std:g}",
+                    tubeplan=measured,
+                    verdict=verdict,
+                    reason=reason,
+                    source="table2.json",
+                )
+
             if row.mean is None:
-                claims.append(
-                    Claim(
-                        claim=f"Table 2, {PAPER_SYSTEMS.get(row.system, row.system)} {row.label}",
-                        paper=paper,
-                        tubeplan="none",
-                        verdict="not reproduced",
-                        reason=(row.reason or "no figure") + _feedback_reason(feedback, row, "", gap=False),
-                        source="table2.json",
-                    )
-                )
+                reason = (row.reason or "no figure") + _feedback_reason(feedback, row, "", gap=False)
+                claims.append(cell_claim("not reproduced", reason))
             elif row.mean <= row.paper_mean * (1 + tolerance) and (row.certificate or "").startswith("none"):
-                claims.append(
-                    Claim(
-                        claim=f"Table 2, {PAPER_SYSTEMS.get(row.system, row.system)} {row.label}",
-                        paper=paper,
-                        tubeplan=f"{row.mean:.3g} +- {row.std:.2g} ({row.runs} runs, {row.model})",
-                        verdict="reproduced",
-                        reason=f"matched only by a controller without a certificate ({row.model}: {row.certificate})",
-                        source="table2.json",
-                    )
-                )
+                reason = f"matched only by a controller without a certificate ({row.model}: {row.certificate})"
+                claims.append(cell_claim("reproduced", reason))
             elif row.mean > row.paper_mean * (1 + tolerance):
-                claims.append(
-                    Claim(
-                        claim=f"Table 2, {PAPER_SYSTEMS.get(row.system, row.system)} {row.label}",
-                        paper=paper,
-                        tubeplan=f"{row.mean:.3g} +- {row.std:.2g} ({row.runs} runs, {row.model})",
-                        verdict="not reproduced",
-                        reason="tubeplan's model tracks worse than the paper's (more than 10% above it)"
-                        + _feedback_reason(feedback, row, protocol)
-                        + (f"; {row.note}" if row.note else ""),
-                        source="table2.json",
-                    )
+                reason = (
+                    "tubeplan's model tracks worse than the paper's (more than 10% above it)"
+                    + _feedback_reason(feedback, row, protocol)
+                    + (f"; {row.note}" if row.note else "")
                 )
+                claims.append(cell_claim("not reproduced", reason))
         for system, method in (("neural_lander", "nnrccm"), ("neural_lander", "nnccm")):
             cell = table.cell(system, method)
             if cell is not None and cell.mean is not None and cell.inputs_inside_fraction is not None:
