@@ -276,7 +276,8 @@ def choose_cells(rows: list[TrackingRow]) -> list[TrackingRow]:
             best.note = f"{best.note}; {why}" if best.note else why
         if best.certificate and best.certificate.startswith("none"):
             # the cell's figure comes from a controller without any tube: say so beside it
-            best.note = f"{best.note}; its certificate: {best.certificate}" if best.note else best.certificate
+            mark = f"its certificate: {best.certificate}"
+            best.note = f"{best.note}; {mark}" if best.note else mark
     return rows
 
 
@@ -519,6 +520,8 @@ def table2_row(
     except Exception as error:  # noqa: BLE001 - one failed row becomes a row with its reason
         base.runs = 0
         base.reason = f"{type(error).__name__}: {str(error).strip()}"
+        if "NaN or infinite" in str(error):
+            base.reason = f"the closed loop diverged ({str(error).strip()})"
         if system in KNOWN_REFUSALS and "reference" in str(error):
             base.reason += f" ({KNOWN_REFUSALS[system]})"
         base.seconds = time.perf_counter() - began
@@ -1600,7 +1603,7 @@ def _minutes(seconds: float | None) -> str:
     return "unknown" if seconds is None else f"{seconds / 60:.1f} min"
 
 
-def feedback_markdown(feedback: FeedbackFrontier, table: Table2 | None) -> list[str]:
+def feedback_markdown(feedback: FeedbackFrontier, table: Table2 | None, tolerance: float = 0.10) -> list[str]:
     """REPORT.md's section on the linear-feedback frontier: per system, each LQR gain unclipped and
     clipped to U beside the paper's Table 2 figures and the learned cells' use of U."""
     lines = [
@@ -1643,6 +1646,8 @@ def feedback_markdown(feedback: FeedbackFrontier, table: Table2 | None) -> list[
             if paper_mean is None:
                 continue
             cell = table.cell(system, method) if table is not None else None
+            if cell is not None and cell.mean is not None and cell.mean <= paper_mean * (1 + tolerance):
+                continue  # the cell is not behind the paper
             explained = feedback.explain(system, paper_mean)
             if explained is None:
                 continue
