@@ -488,3 +488,15 @@ def test_a_cell_matched_only_without_a_certificate_says_so():
     claims = {c.claim: c for c in rp.unreproduced_claims(table, None, [], [], [])}
     claim = claims["Table 2, NL NN-CCM"]
     assert claim.verdict == "reproduced" and "without a certificate" in claim.reason
+
+
+def test_the_planning_figure_uses_an_nnccm_model_that_has_a_ccm_tube():
+    with_tube = _record("nnccm", ["position"], verification={"ccm": {"tubes": {"0.01": {"tube_all_states": 19.9}}}})
+    without = _record("nnccm", ["position"], verification={"ccm": {"tubes": {"0.01": {"tube_all_states": None}}}})
+    records = {"pvtol_nnccm": with_tube, "pvtol_nnccm_fast": without}
+    entries = [rp.model_entry(name, name, record) for name, record in records.items()]
+    fast = next(e for e in entries if e.name == "pvtol_nnccm_fast")
+    assert rp.planning_ccm_entry(entries, records, fast).name == "pvtol_nnccm"  # the cell has no tube
+    base = next(e for e in entries if e.name == "pvtol_nnccm")
+    assert rp.planning_ccm_entry(entries, records, base) is base
+    assert rp.ccm_tube(base, with_tube) == 19.9 and rp.ccm_tube(fast, without) is None

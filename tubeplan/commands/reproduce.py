@@ -571,7 +571,7 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
                 update={"closed_loop": scenario.closed_loop.model_copy(update={"runs": planning_runs})}
             )
         rows_p = []
-        ccm = primary.get(("pvtol", "nnccm"))
+        ccm = rp.planning_ccm_entry(entries, records, primary.get(("pvtol", "nnccm")))
         if ccm is not None:
             rows_p.append(rp.ccm_planning_row(scenario, PLANNING_SCENARIO, ccm, records[ccm.name]))
             model = _load(ccm, cache)

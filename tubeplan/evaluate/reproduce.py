@@ -927,14 +927,35 @@ class PlanningFigure(_Record):
         return figure
 
 
+def ccm_tube(entry: ModelEntry, record: dict[str, Any]) -> float | None:
+    """An NN-CCM record's CCM tube for all states at its budget (None where it has none)."""
+    ccm = (record.get("verification") or {}).get("ccm") or {}
+    key = str(float(entry.tube_budget if entry.tube_budget is not None else 0.01))
+    return _finite(((ccm.get("tubes") or {}).get(key) or {}).get("tube_all_states"))
+
+
+def planning_ccm_entry(
+    entries: list[ModelEntry], records: dict[str, dict[str, Any]], cell: ModelEntry | None
+) -> ModelEntry | None:
+    """The PVTOL NN-CCM model of the planning figure: the Table 2 cell's where it has a CCM tube,
+    else the PVTOL NN-CCM model with the smallest finite CCM tube (the paper's figure compares
+    the planner against NN-CCM's *tube*, which a controller without a certificate does not have)."""
+    if cell is not None and ccm_tube(cell, records[cell.name]) is not None:
+        return cell
+    tubed = [
+        (tube, e.name, e)
+        for e in entries
+        if e.system == "pvtol" and e.method == "nnccm" and (tube := ccm_tube(e, records[e.name])) is not None
+    ]
+    return min(tubed)[2] if tubed else cell
+
+
 def ccm_planning_row(scenario, source: str, entry: ModelEntry, record: dict[str, Any]) -> PlanningRow:
     """NN-CCM with its own tube (the CCM tube for all states, the paper's NN-CCM tube): whether
     the start and goal lie clear of the obstacles inflated by it (:func:`check_geometry`)."""
     from tubeplan.planning.scenario import ScenarioError, check_geometry
 
-    ccm = (record.get("verification") or {}).get("ccm") or {}
-    key = str(float(entry.tube_budget if entry.tube_budget is not None else 0.01))
-    tube = _finite(((ccm.get("tubes") or {}).get(key) or {}).get("tube_all_states"))
+    tube = ccm_tube(entry, record)
     row = PlanningRow(
         label=f"{entry.label} (CCM tube for all states)",
         model=entry.name,
