@@ -494,7 +494,9 @@ def test_the_planning_figure_uses_an_nnccm_model_that_has_a_ccm_tube():
     with_tube = _record("nnccm", ["position"], verification={"ccm": {"tubes": {"0.01": {"tube_all_states": 19.9}}}})
     without = _record("nnccm", ["position"], verification={"ccm": {"tubes": {"0.01": {"tube_all_states": None}}}})
     records = {"pvtol_nnccm": with_tube, "pvtol_nnccm_fast": without}
-    entries = [rp.model_entry(name, name, record) for name, record in records.items()]
+    entries = [
+        rp.ModelEntry(name, name, "pvtol", "nnccm", ["position"], 0.5, 0.01, "-", None, None) for name in records
+    ]
     fast = next(e for e in entries if e.name == "pvtol_nnccm_fast")
     assert rp.planning_ccm_entry(entries, records, fast).name == "pvtol_nnccm"  # the cell has no tube
     base = next(e for e in entries if e.name == "pvtol_nnccm")
