@@ -228,6 +228,17 @@ def test_search_respects_its_budget_and_finds_the_constant_push():
     assert result.torch_numpy_gap is None  # surrogate rows are not a check of an exact rollout
 
 
+def test_an_output_without_a_tube_has_no_radius_and_writes_strict_json():
+    system, k, sigma, T = _Scalar(), 1.5, 1.0, 1.0
+    target = _linear_target(system, [[k]], sigma, {"position": math.inf}, differentiable=False)
+    result = attack(
+        target, "hover", outputs=["position"], horizon=T, dt=0.05, segment=0.25, budget=4, restarts=2, iters=5, seed=0
+    )
+    worst = result.worst["position"]
+    assert worst.tube_radius is None and worst.tightness is None and worst.exceeded is None
+    json.dumps(result.as_dict(), allow_nan=False)
+
+
 def test_a_diverging_closed_loop_is_an_unbounded_worst_case_not_a_crash():
     # k dt = 200 is far outside RK4's stability region (a growth of about 7e7 a step): every run
     # overflows within the horizon, and the attack says so

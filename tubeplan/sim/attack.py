@@ -1185,7 +1185,8 @@ def attack(
         for candidate in ledger.rows:
             by_kind[candidate.kind] = max(by_kind.get(candidate.kind, -np.inf), float(candidate.numpy_deviation[o]))
         alpha = target.alphas.get(name)
-        radius = None if alpha is None else float(alpha) * sigma
+        # an infinite alpha is a model without a tube for this output: nothing to compare against
+        radius = None if alpha is None or not math.isfinite(float(alpha)) else float(alpha) * sigma
         deviation = float(row.numpy_deviation[o])
         diverged = not math.isfinite(deviation)
         if diverged and row.finite_until is None:
