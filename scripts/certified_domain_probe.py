@@ -1,0 +1,51 @@
+#!/usr/bin/env python
+"""Budget-0 tubes of one model's networks verified on narrower certified domains (issue 12,
+docs/verification.md): where does the budget-0 maximum sit?
+
+    .venv/bin/python scripts/certified_domain_probe.py MODEL '{}' '{"vz": [-0.9, 0.9]}' ...
+
+Each JSON argument narrows the model's recorded ``certified_domain`` (state -> [low, high]); each
+is verified on 200,000 fresh samples (seed 2024) and a 2,000-start falsifier of 30 steps (with its
+restart round), so the figures are a probe, not the model's claim (``tubeplan verify`` is).
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+if str(ROOT) not in sys.path:
+    sys.path.insert(0, str(ROOT))
+
+from tubeplan.certify.falsifier import FalsifierSettings  # noqa: E402
+from tubeplan.certify.model_file import load_model  # noqa: E402
+from tubeplan.certify.verify import verify  # noqa: E402
+
+
+def main(argv: list[str]) -> int:
+    if len(argv) < 2:
+        print(__doc__)
+        return 2
+    path, domains = argv[0], argv[1:]
+    for spec in domains:
+        model = load_model(path)
+        domain = dict(model.record["config"].get("certified_domain") or {})
+        domain.update(json.loads(spec))
+        model.system = model.system.with_domain(domain)
+        began = time.perf_counter()
+        falsifier = FalsifierSettings(starts=2000, mu_starts=500, output_starts=200, iters=30)
+        report = verify(model, samples=200_000, falsifier=falsifier)
+        tubes = {name: round(rows["0.0"]["alpha"], 4) for name, rows in report["tubes"].items()}
+        print(
+            f"{spec}: worst lambda_max(Q) {report['falsifier']['worst_q_eigenvalue']:.4f}; budget 0 {tubes}; "
+            f"sigma_c {report['consistent_sigma'].get('sigma_c')} ({time.perf_counter() - began:.0f} s)",
+            flush=True,
+        )
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main(sys.argv[1:]))
