@@ -58,6 +58,12 @@ def test_frontier_flies_each_gain_unclipped_and_clipped_on_the_same_references()
         assert row.runs == 3 and row.system == "pvtol" and row.sets == "paper"
         if row.clipped:  # a clipped feedback stays inside U by construction
             assert row.inputs_inside == 1.0 and row.steps_outside == 0.0
+    # the stiff unclipped gain overflows within the second: a row without figures, not made-up shares
+    stiff = rows[2]
+    assert stiff.mean is None and "diverged" in stiff.reason
+    assert stiff.inputs_inside is None and stiff.steps_outside is None and stiff.inside_domain is None
+    section = "\n".join(rp.feedback_markdown(FeedbackFrontier(rows, seed=0), None))
+    assert "| pvtol | paper | 1000 / 0.01 | 224 | none (diverged" in section and "| - | - |" in section
     low, low_clipped = rows[0], rows[1]
     if low.steps_outside == 0.0:  # a gain that never leaves U is unchanged by the clipping
         assert low.mean == low_clipped.mean

@@ -71,7 +71,8 @@ class FeedbackRow(_Record):
     gain: the largest |K_ij|; clipped: the input clipped to U; mean, std: total position tracking
     error over ``runs`` runs (None where the closed loop diverged); inputs_inside: the share of runs
     whose input stayed inside U at every step; steps_outside: the share of steps with an input
-    outside U; inside_domain: the share of runs that stayed inside X (dynamics states)."""
+    outside U; inside_domain: the share of runs that stayed inside X (dynamics states). The three
+    shares are None where the simulation stopped on a non-finite state (nothing was measured)."""
 
     system: str
     sets: str
@@ -82,9 +83,9 @@ class FeedbackRow(_Record):
     runs: int
     mean: float | None
     std: float | None
-    inputs_inside: float
-    steps_outside: float
-    inside_domain: float
+    inputs_inside: float | None
+    steps_outside: float | None
+    inside_domain: float | None
     reason: str | None = None
     """Why there is no figure (the closed loop diverged), or None."""
 
@@ -138,7 +139,11 @@ class FeedbackFrontier(_Record):
 
     def smallest_gain_reaching(self, system: str, target: float) -> FeedbackRow | None:
         """The unclipped gain of smallest size whose tracking error is at most ``target``."""
-        rows = [r for r in self.of(system) if not r.clipped and r.mean is not None and r.mean <= target]
+        rows = [
+            r
+            for r in self.of(system)
+            if not r.clipped and r.mean is not None and r.steps_outside is not None and r.mean <= target
+        ]
         return min(rows, key=lambda r: r.gain) if rows else None
 
     def explain(self, system: str, target: float) -> str | None:
@@ -198,9 +203,9 @@ def feedback_rows(
                 runs=runs,
                 mean=None,
                 std=None,
-                inputs_inside=0.0,
-                steps_outside=1.0,
-                inside_domain=0.0,
+                inputs_inside=None,
+                steps_outside=None,
+                inside_domain=None,
             )
             try:
                 with np.errstate(all="ignore"):

@@ -1624,6 +1624,11 @@ def _minutes(seconds: float | None) -> str:
     return "unknown" if seconds is None else f"{seconds / 60:.1f} min"
 
 
+def _share(value: float | None, digits: int = 0) -> str:
+    """A share as a percentage, '-' where nothing was measured."""
+    return "-" if value is None else f"{value:.{digits}%}"
+
+
 def feedback_markdown(feedback: FeedbackFrontier, table: Table2 | None, tolerance: float = 0.10) -> list[str]:
     """REPORT.md's section on the linear-feedback frontier: per system, each LQR gain unclipped and
     clipped to U beside the paper's Table 2 figures and the learned cells' use of U."""
@@ -1655,10 +1660,12 @@ def feedback_markdown(feedback: FeedbackFrontier, table: Table2 | None, toleranc
             )
             shown = _pm(free.mean, free.std) if free.mean is not None else f"none ({free.reason})"
             clipped = (_pm(clip.mean, clip.std) if clip.mean is not None else "none") if clip else "-"
-            domain = f"{free.inside_domain:.0%} / {clip.inside_domain:.0%}" if clip else f"{free.inside_domain:.0%}"
+            domain = (
+                f"{_share(free.inside_domain)} / {_share(clip.inside_domain)}" if clip else _share(free.inside_domain)
+            )
             lines.append(
                 f"| {system} | {free.sets} | {free.position_weight:g} / {free.input_weight:g} | {free.gain:.3g} | "
-                f"{shown} | {free.inputs_inside:.0%} | {free.steps_outside:.1%} | {clipped} | {domain} |"
+                f"{shown} | {_share(free.inputs_inside)} | {_share(free.steps_outside, 1)} | {clipped} | {domain} |"
             )
     lines += ["", "What it says about each Table 2 cell behind the paper:", ""]
     for system in dict.fromkeys(r.system for r in feedback.rows):

@@ -312,7 +312,7 @@ def feedback_figure(feedback: FeedbackFrontier, table: Table2 | None = None) -> 
             if not clipped:
                 for r in chosen:
                     ax.annotate(
-                        f"{r.steps_outside:.0%}",
+                        "-" if r.steps_outside is None else f"{r.steps_outside:.0%}",
                         (r.gain, r.mean),
                         textcoords="offset points",
                         xytext=(4, 4),
