@@ -5,6 +5,8 @@ before any network is trained:
     .venv/bin/python scripts/rope_certificate_probes.py linear      # constant metric + LQR gain, boxes about hanging
     .venv/bin/python scripts/rope_certificate_probes.py variation   # ||A(x) - A(hanging)||, true rope and learned model
     .venv/bin/python scripts/rope_certificate_probes.py modes       # open-loop modes, PBH controllability, LQR decay
+    .venv/bin/python scripts/rope_certificate_probes.py error-by-box  # the lumped residual over boxes about hanging
+    .venv/bin/python scripts/rope_certificate_probes.py lqr-peak    # worst-case deviations of an LQR under the bound
 
 Boxes are ``s * X`` about the hanging state (s the share of X's half-widths); Jacobians are the
 CasADi ones of the systems' single definition; seed 0 throughout.
@@ -37,22 +39,26 @@ def box_samples(system, share: float, count: int, rng: np.random.Generator) -> n
 
 
 def linear() -> None:
-    rope = load_system("rope")
-    x0 = rope.equilibrium_state
-    A0, B = jacobians(rope, x0[None])[0], rope.B(x0)
-    P = scipy.linalg.solve_continuous_are(A0, B, 10 * np.eye(rope.n), np.eye(rope.m))
-    K = -B.T @ P
-    closed = A0 + B @ K
-    M = scipy.linalg.solve_continuous_lyapunov(closed.T, -np.eye(rope.n))
-    lam = 0.25 * 0.5 / np.linalg.eigvalsh(M).max()  # a quarter of the rate M certifies at hanging
-    print(f"learned rope, LQR (Q = 10 I, R = I), constant Lyapunov metric, lambda {lam:.4f}")
     rng = np.random.default_rng(0)
-    for share in (0.0, 0.005, 0.01, 0.02, 0.05):
-        A = jacobians(rope, box_samples(rope, share, 500, rng))
-        Q = np.einsum("ij,bjk->bik", M, A + B @ K)
-        Q = Q + Q.transpose(0, 2, 1) + 2 * lam * M
-        worst = np.linalg.eigvalsh(Q)[:, -1]
-        print(f"  box {share:.1%} of X: Q negative definite at {np.mean(worst < 0):.1%} of 500 samples")
+    for name in ("rope", "rope_true"):
+        system = load_system(name)
+        # The gripper position weighted (see modes()): the slowest closed-loop mode is the rope's.
+        A0, B, K = _position_weighted_lqr(system)
+        closed = A0 + B @ K
+        rate = -np.linalg.eigvals(closed).real.max()
+        lam = 0.1 * rate
+        # The metric of the closed loop shifted by 1.5 lambda, so that it certifies lambda at x0 with room.
+        M = scipy.linalg.solve_continuous_lyapunov((closed + 1.5 * lam * np.eye(system.n)).T, -np.eye(system.n))
+        print(
+            f"{name}: LQR (Q = diag(100 p, 10 v, 1 rope), R = 0.01 I; slowest mode {rate:.2f} 1/s), "
+            f"constant Lyapunov metric, lambda {lam:.3f}"
+        )
+        for share in (0.0, 0.01, 0.02, 0.05, 0.1, 0.2):
+            A = jacobians(system, box_samples(system, share, 500, rng))
+            Q = np.einsum("ij,bjk->bik", M, A + B @ K)
+            Q = Q + Q.transpose(0, 2, 1) + 2 * lam * M
+            worst = np.linalg.eigvalsh(Q)[:, -1]
+            print(f"  box {share:.1%} of X: Q negative definite at {np.mean(worst < 0):.1%} of 500 samples")
 
 
 def variation() -> None:
@@ -79,14 +85,99 @@ def modes() -> None:
         print(f"{name}: open-loop modes (real, imag, |w' B|)")
         for i in np.argsort(values.real):
             print(f"  {values[i].real:9.4f} {values[i].imag:+9.3f}j  {reach[i]:.2e}")
-        for q, r in ((1.0, 1.0), (10.0, 1.0), (100.0, 1.0), (1.0, 0.01)):
-            P = scipy.linalg.solve_continuous_are(A0, B, q * np.eye(system.n), r * np.eye(system.m))
-            decay = -np.linalg.eigvals(A0 - B @ B.T @ P / r).real.max()
-            print(f"  LQR Q = {q:g} I, R = {r:g} I: slowest closed-loop decay {decay:.4f} 1/s")
+        # With Q = q I the slowest closed-loop mode is the gripper's position, not the rope: the
+        # momenta carry the gripper velocity (L_k ~ 2 v), so the cost weighs v about 37 times as
+        # much as p and the cheap-control pole tends to sqrt(1/37) = 0.164.  Weighting the gripper
+        # position more moves it; the rope's own modes are then the slowest.
+        weightings = [(q, q, q, r) for q, r in ((1.0, 1.0), (10.0, 1.0), (100.0, 1.0), (1.0, 0.01))]
+        weightings += [(100.0, 10.0, 1.0, 0.01), (1e3, 100.0, 1.0, 1e-3)]
+        for position, velocity, rope, r in weightings:
+            weights = np.array([position] * 2 + [velocity] * 2 + [rope] * (system.n - 4))
+            uniform = position == velocity == rope
+            q_text = f"{position:g} I" if uniform else f"diag(p {position:g}, v {velocity:g}, rope {rope:g})"
+            P = scipy.linalg.solve_continuous_are(A0, B, np.diag(weights), r * np.eye(system.m))
+            closed = A0 - B @ B.T @ P / r
+            values, vectors = np.linalg.eig(closed)
+            slowest = int(np.argmax(values.real))
+            mode = np.abs(vectors[:, slowest])
+            where = system.state_names[int(np.argmax(mode))]
+            print(
+                f"  LQR Q = {q_text}, R = {r:g} I: slowest closed-loop decay {-values[slowest].real:.4f} 1/s "
+                f"(mode largest in {where})"
+            )
+
+
+def _position_weighted_lqr(system) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(A at hanging, B, K): the LQR of the linearisation with the gripper position weighted
+    (Q = diag(100 p, 10 v, 1 rope), R = 0.01 I), whose slowest closed-loop mode is the rope's."""
+    x0 = system.equilibrium_state
+    A0, B = jacobians(system, x0[None])[0], system.B(x0)
+    weights = np.diag([100.0] * 2 + [10.0] * 2 + [1.0] * (system.n - 4))
+    P = scipy.linalg.solve_continuous_are(A0, B, weights, 0.01 * np.eye(system.m))
+    return A0, B, -B.T @ P / 0.01
+
+
+def error_by_box() -> None:
+    """The lumped residual (model error + the free-end force at its bound) in units of the shipped
+    bound (1 = rho, the held-out maximum), at uniform samples of boxes about hanging."""
+    from tubeplan.rope.dynamics_fit import residual_terms
+
+    rope, true_rope = load_system("rope"), load_system("rope_true")
+    bound = rope.disturbance_scale  # rho s, per learned row
+    rng = np.random.default_rng(0)
+    print(
+        "lumped residual ||e / (rho s)|| + ||Bw_force / (rho s)||, in units of the shipped bound "
+        "(3,000 samples per box)"
+    )
+    for share in (0.02, 0.05, 0.1, 0.2, 0.5, 1.0):
+        x = box_samples(rope, share, 3000, rng)
+        error, channel = residual_terms(true_rope, rope, x)
+        model = np.linalg.norm(error / bound, axis=-1)
+        force = np.linalg.norm(channel / bound[None, :, None], ord=2, axis=(-2, -1))
+        lumped = model + force
+        print(
+            f"  box {share:.0%} of X: max {lumped.max():.3f}, 99.9% {np.quantile(lumped, 0.999):.3f}; "
+            f"model error alone max {model.max():.3f}, the force alone max {force.max():.3f}"
+        )
+
+
+def lqr_peak() -> None:
+    """Worst-case deviation per state of the learned rope's linearisation at hanging under the
+    position-weighted LQR and the shipped lumped bound (||w|| <= 1): the L1 norm of each state's
+    impulse response, int ||e_i' exp(A_cl t) Bw|| dt (exact for a linear loop), over X's half-width."""
+    rope = load_system("rope")
+    A0, B, K = _position_weighted_lqr(rope)
+    closed = A0 + B @ K
+    Bw = rope.Bw(rope.equilibrium_state)
+    dt, horizon = 0.002, 30.0
+    step = scipy.linalg.expm(closed * dt)
+    response, peak_state, peak_input = Bw.copy(), np.zeros(rope.n), np.zeros(rope.m)
+    for _ in range(int(horizon / dt)):
+        peak_state += np.linalg.norm(response, axis=1) * dt
+        peak_input += np.linalg.norm(K @ response, axis=1) * dt
+        response = step @ response
+    ratio = peak_state / rope.X.half_width
+    print(
+        f"learned rope, LQR (slowest mode {-np.linalg.eigvals(closed).real.max():.2f} 1/s) under the lumped bound: "
+        "worst-case deviation / X half-width per state"
+    )
+    print("  " + ", ".join(f"{name} {value:.3g}" for name, value in zip(rope.state_names, ratio)))
+    print(f"  input (m/s^2): {', '.join(f'{v:.3g}' for v in peak_input)} (U half-width 1)")
+    rope_states = slice(2, rope.n)
+    print(
+        f"  the smallest ratio among the dynamics states: {ratio[rope_states].min():.3g}; a bound "
+        f"{1 / ratio[rope_states].max():.3g} times the shipped one would bring every state inside X"
+    )
 
 
 def main(argv: list[str]) -> int:
-    probes = {"linear": linear, "variation": variation, "modes": modes}
+    probes = {
+        "linear": linear,
+        "variation": variation,
+        "modes": modes,
+        "error-by-box": error_by_box,
+        "lqr-peak": lqr_peak,
+    }
     if len(argv) != 1 or argv[0] not in probes:
         print(__doc__)
         return 2
