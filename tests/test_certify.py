@@ -350,6 +350,21 @@ def test_lipschitz_grid_report_follows_proposition_one():
         assert report["grid_spacing"] == pytest.approx(report["worst_margin"] / report["lipschitz_c1"])
 
 
+def test_lipschitz_grid_at_the_certificates_mu_has_a_margin_and_a_grid():
+    # At the largest mu of its own samples the binding sample has zero margin by construction; at
+    # a mu above every sample's (the verifier passes its budget-0 mu) a model whose Q < 0 there has
+    # room at every sample, so the grid argument gives a spacing.
+    from tubeplan.certify.model_file import load_model
+    from tubeplan.certify.verify import lipschitz_report
+
+    model = load_model("models/pvtol_nnrccm_p_xcert.safetensors")
+    own = lipschitz_report(model, samples=200)
+    assert abs(own["worst_margin"]) <= 1e-9 and "certifies nothing" in own["verdict"]
+    report = lipschitz_report(model, samples=200, budget_mu=1.5 * own["mu"])
+    assert report["worst_margin"] > 0 and "would certify C1" in report["verdict"]
+    assert report["grid_spacing"] == pytest.approx(report["worst_margin"] / report["lipschitz_c1"])
+
+
 @pytest.mark.parametrize("lam_c2, binding", [(1.0, "C2: alpha = max b_i")])
 def test_gradient_refinement_agrees_with_the_exact_tube(lam_c2, binding):
     """With the networks fixed, the paper's gradient refinement of (alpha, mu) converges to the

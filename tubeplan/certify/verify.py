@@ -268,7 +268,15 @@ def verify(
     return {
         "gain": "explicit" if model.gain is not None else "autograd",
         "ccm": report_ccm,
-        "lipschitz_grid": lipschitz_report(model, samples=min(samples, 2000), seed=seed, error_box=error_box),
+        "lipschitz_grid": lipschitz_report(
+            model,
+            samples=min(samples, 2000),
+            seed=seed,
+            error_box=error_box,
+            # The certificate's mu (over every fresh sample and falsifier point), not the largest of
+            # the grid's own samples: at that one the margin would be zero by construction.
+            budget_mu=float(np.max(certificate_req.mu)) if budget0["certified"] else None,
+        ),
         "samples": samples,
         "boundary_fraction": boundary_fraction,
         "boundary_samples": int(round(boundary_fraction * samples)),
@@ -372,8 +380,10 @@ def lipschitz_report(
     Sup norms S and Lipschitz constants L of M, Mdot, A, B, Bw and K are estimated as the
     largest norms and largest finite-difference slopes (random unit directions in the joint
     space of x, x*, u*, w) seen on ``samples`` points: these are lower bounds of the true
-    constants, so the grid that results is optimistic.  With mu = ``budget_mu`` (default: the
-    largest mu_i where Q < 0), C1 holds on the whole box if lambda_max(C1) < -L tau at every grid
+    constants, so the grid that results is optimistic.  With mu = ``budget_mu`` (the verifier
+    passes its budget-0 mu, the largest mu_i over all its samples and falsifier points, when budget 0
+    holds; default: the largest mu_i of these samples where Q < 0, whose binding sample then has no
+    margin by construction), C1 holds on the whole box if lambda_max(C1) < -L tau at every grid
     point of spacing tau; the report gives the margin, L_C1, the spacing that margin allows
     and the number of grid points it would take.
     """
