@@ -8,6 +8,9 @@ before any network is trained:
     .venv/bin/python scripts/rope_certificate_probes.py error-by-box  # the lumped residual over boxes about hanging
     .venv/bin/python scripts/rope_certificate_probes.py lqr-peak    # worst-case deviations of an LQR under the bound
 
+``--models-dir DIR`` reads the learned rope from ``DIR/rope_dynamics.safetensors`` instead of the
+shipped one (to compare fits: ``tubeplan rope fit --out DIR/rope_dynamics.safetensors``).
+
 Boxes are ``s * X`` about the hanging state (s the share of X's half-widths); Jacobians are the
 CasADi ones of the systems' single definition; seed 0 throughout.
 """
@@ -24,7 +27,14 @@ ROOT = Path(__file__).resolve().parents[1]
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
-from tubeplan.files import load_system  # noqa: E402
+from tubeplan import files  # noqa: E402
+
+MODELS_DIR: Path | None = None
+"""Where the learned rope's parameters are read from (None: the shipped models/)."""
+
+
+def load_system(name: str):
+    return files.load_system(name, models_dir=MODELS_DIR)
 
 
 def jacobians(system, states: np.ndarray) -> np.ndarray:
@@ -166,11 +176,15 @@ def lqr_peak() -> None:
     rope_states = slice(2, rope.n)
     print(
         f"  the smallest ratio among the dynamics states: {ratio[rope_states].min():.3g}; a bound "
-        f"{1 / ratio[rope_states].max():.3g} times the shipped one would bring every state inside X"
+        f"{1 / ratio[rope_states].max():.3g} times the model's would bring every state inside X"
     )
 
 
 def main(argv: list[str]) -> int:
+    global MODELS_DIR
+    if len(argv) == 3 and argv[1] == "--models-dir":
+        MODELS_DIR = Path(argv[2])
+        argv = argv[:1]
     probes = {
         "linear": linear,
         "variation": variation,

@@ -172,7 +172,7 @@ def test_the_shipped_learned_rope_loads_and_stands_for_the_true_rope():
 def test_the_certificate_probes_print_what_docs_rope_md_quotes():
     # docs/rope.md: the slowest mode of a uniformly weighted LQR is the gripper's position
     # (0.165 1/s), the position-weighted LQR reaches 1.70 1/s, and under the shipped bound that
-    # LQR's worst case needs a bound 0.0216 times the shipped one to stay inside X.
+    # LQR's worst case needs a bound 0.0216 times the shipped model's to stay inside X.
     import subprocess
     import sys
 
@@ -186,4 +186,4 @@ def test_the_certificate_probes_print_what_docs_rope_md_quotes():
     modes = probe("modes")
     assert "LQR Q = 1 I, R = 1 I: slowest closed-loop decay 0.1648 1/s (mode largest in px)" in modes
     assert "R = 0.01 I: slowest closed-loop decay 1.7029 1/s (mode largest in L2)" in modes
-    assert "a bound 0.0216 times the shipped one would bring every state inside X" in probe("lqr-peak")
+    assert "a bound 0.0216 times the model's would bring every state inside X" in probe("lqr-peak")
