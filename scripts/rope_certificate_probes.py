@@ -7,6 +7,7 @@ before any network is trained:
     .venv/bin/python scripts/rope_certificate_probes.py modes       # open-loop modes, PBH controllability, LQR decay
     .venv/bin/python scripts/rope_certificate_probes.py error-by-box  # the lumped residual over boxes about hanging
     .venv/bin/python scripts/rope_certificate_probes.py lqr-peak    # worst-case deviations of an LQR under the bound
+    .venv/bin/python scripts/rope_certificate_probes.py damping     # the whole chain again at 1x, 3x, 10x joint damping
 
 ``--models-dir DIR`` reads the learned rope from ``DIR/rope_dynamics.safetensors`` instead of the
 shipped one (to compare fits: ``tubeplan rope fit --out DIR/rope_dynamics.safetensors``).
@@ -151,11 +152,11 @@ def error_by_box() -> None:
         )
 
 
-def lqr_peak() -> None:
-    """Worst-case deviation per state of the learned rope's linearisation at hanging under the
-    position-weighted LQR and the shipped lumped bound (||w|| <= 1): the L1 norm of each state's
-    impulse response, int ||e_i' exp(A_cl t) Bw|| dt (exact for a linear loop), over X's half-width."""
-    rope = load_system("rope")
+def lqr_worst_case(rope) -> tuple[float, np.ndarray, np.ndarray]:
+    """(slowest closed-loop decay, worst-case deviation / X half-width per state (n,), worst-case
+    input deviation (m,)) of the learned rope's linearisation at hanging under the position-weighted
+    LQR and its lumped bound (||w|| <= 1): the L1 norm of each row of the impulse response,
+    int ||e_i' exp(A_cl t) Bw|| dt, which is the exact worst case of a linear loop."""
     A0, B, K = _position_weighted_lqr(rope)
     closed = A0 + B @ K
     Bw = rope.Bw(rope.equilibrium_state)
@@ -166,9 +167,15 @@ def lqr_peak() -> None:
         peak_state += np.linalg.norm(response, axis=1) * dt
         peak_input += np.linalg.norm(K @ response, axis=1) * dt
         response = step @ response
-    ratio = peak_state / rope.X.half_width
+    return float(-np.linalg.eigvals(closed).real.max()), peak_state / rope.X.half_width, peak_input
+
+
+def lqr_peak() -> None:
+    """Worst-case deviation per state under the position-weighted LQR and the lumped bound."""
+    rope = load_system("rope")
+    slowest, ratio, peak_input = lqr_worst_case(rope)
     print(
-        f"learned rope, LQR (slowest mode {-np.linalg.eigvals(closed).real.max():.2f} 1/s) under the lumped bound: "
+        f"learned rope, LQR (slowest mode {slowest:.2f} 1/s) under the lumped bound: "
         "worst-case deviation / X half-width per state"
     )
     print("  " + ", ".join(f"{name} {value:.3g}" for name, value in zip(rope.state_names, ratio)))
@@ -178,6 +185,41 @@ def lqr_peak() -> None:
         f"  the smallest ratio among the dynamics states: {ratio[rope_states].min():.3g}; a bound "
         f"{1 / ratio[rope_states].max():.3g} times the model's would bring every state inside X"
     )
+
+
+def damping() -> None:
+    """The chain (demonstrations, fit, bound, LQR worst case) on true ropes with 1, 3 and 10 times
+    the joint damping, at RK4 steps of 1 ms (10 times the damping is unstable at the shipped 10 ms).
+    Each fit is judged against its own bound."""
+    from tubeplan.rope.demonstrations import DemonstrationSettings, generate_demonstrations, split_trajectories
+    from tubeplan.rope.dynamics_fit import FitSettings, _flat, fit_dynamics, model_error_bound
+    from tubeplan.systems.learned_dynamics import LEARNED_ROWS, LearnedRope
+    from tubeplan.systems.rope import DAMPING, Rope
+
+    for multiple in (1.0, 3.0, 10.0):
+        true_rope = Rope(damping=multiple * DAMPING)
+        fastest = float(np.abs(np.linalg.eigvals(jacobians(true_rope, true_rope.equilibrium_state[None])[0])).max())
+        data = generate_demonstrations(true_rope, DemonstrationSettings(dt=0.001, record_every=20))
+        for key in ("x", "u", "xdot"):
+            data[key] = np.asarray(data[key], dtype=np.float64)
+        settings = FitSettings()
+        train, held = split_trajectories(data["x"].shape[0], settings.held_out_fraction, settings.seed)
+        layers, linear, _ = fit_dynamics(true_rope, data, train, settings)
+        unscaled = LearnedRope(layers, np.ones(len(LEARNED_ROWS)), linear)
+        x, u, xdot = _flat(data, held)
+        rows = list(LEARNED_ROWS)
+        rate_error = float(np.linalg.norm((unscaled.xdot(x, u) - xdot)[:, rows]) / np.linalg.norm(xdot[:, rows]))
+        bound = model_error_bound(true_rope, unscaled, {"held_out": x})
+        model = LearnedRope(layers, np.asarray(bound["disturbance_scale"]), linear)
+        slowest, ratio, _ = lqr_worst_case(model)
+        dynamics = ratio[2:]
+        print(
+            f"damping x{multiple:g}: fastest open-loop mode |eig| {fastest:.0f} 1/s; held-out rate error "
+            f"{rate_error:.1%}, rho {bound['rho']:.1f}, mean rho s {np.mean(bound['disturbance_scale']):.1f}; "
+            f"LQR (slowest {slowest:.2f} 1/s) worst case / X {dynamics.min():.2g} to {dynamics.max():.3g}, "
+            f"bound factor needed {1 / dynamics.max():.3g}",
+            flush=True,
+        )
 
 
 def main(argv: list[str]) -> int:
@@ -191,6 +233,7 @@ def main(argv: list[str]) -> int:
         "modes": modes,
         "error-by-box": error_by_box,
         "lqr-peak": lqr_peak,
+        "damping": damping,
     }
     if len(argv) != 1 or argv[0] not in probes:
         print(__doc__)

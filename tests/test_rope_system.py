@@ -118,9 +118,8 @@ def test_energy_decreases_without_input_when_damped(rope):
     assert energies[-1] < energies[0] - 1e-3
 
 
-def test_energy_is_conserved_without_damping(rope, monkeypatch):
-    monkeypatch.setattr(R, "_D", 0.0)
-    energies = _energy_along(rope, steps=200, dt=0.001)
+def test_energy_is_conserved_without_damping():
+    energies = _energy_along(R.Rope(damping=0.0), steps=200, dt=0.001)
     # RK4's drift only (it falls as dt^4: 2.4e-5 J over 0.4 s at dt 0.002, 1.2e-6 J at 0.001), against the
     # more than 1e-3 J the damped rope loses in the test above
     assert np.ptp(energies) < 5e-6
@@ -132,3 +131,13 @@ def test_free_end_force_enters_the_momenta(rope):
     # hanging straight down, a horizontal force F gives every angle's momentum l F (per MOMENTUM_UNITS)
     assert np.allclose(Bw[13:, 0], R.LENGTH * R.FORCE_BOUND / R.MOMENTUM_UNITS)
     assert np.allclose(Bw[13:, 1], 0.0)
+
+
+def test_a_larger_joint_damping_damps_the_bending_more():
+    # The damper acts on relative rates only: more of it lets the rope lose energy faster. (Ten
+    # times the damping is too stiff for RK4 at dt 0.01, the step of the demonstrations: 1 ms here.)
+    stiff_loss = _energy_along(R.Rope(damping=10 * R.DAMPING), steps=300, dt=0.001)
+    shipped_loss = _energy_along(R.Rope(), steps=300, dt=0.001)
+    assert stiff_loss[-1] < shipped_loss[-1] < shipped_loss[0]
+    with pytest.raises(ValueError, match="damping must be finite"):
+        R.Rope(damping=-1.0)

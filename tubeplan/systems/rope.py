@@ -56,7 +56,6 @@ MOMENTUM_UNITS = MOMENTUM_SCALE * MASS * LENGTH**2 * np.array(NODES_BELOW, dtype
 # Dimensionless coefficients of the scaled equations (all divided by m l^2).
 _G = GRAVITY / LENGTH
 _K = STIFFNESS / (MASS * LENGTH**2)
-_D = DAMPING / (MASS * LENGTH**2)
 _F = FORCE_BOUND / (MASS * LENGTH)
 _S = tuple(MOMENTUM_SCALE * n for n in NODES_BELOW)  # MOMENTUM_UNITS / (m l^2)
 
@@ -112,6 +111,14 @@ class Rope(ControlAffineSystem):
     Xe0 = Box([-0.05, -0.05, *[0.0] * 20], [0.05, 0.05, *[0.0] * 20])
     equilibrium_state = as_float_array([0.0] * 22)  # hanging straight down, gripper at rest
 
+    def __init__(self, damping: float = DAMPING) -> None:
+        """``damping``: each joint's damper (N m s / rad); the shipped rope, its demonstrations and
+        its learned model use ``DAMPING``, other values are for studies (docs/rope.md)."""
+        if not (np.isfinite(damping) and damping >= 0):
+            raise ValueError(f"rope damping must be finite and >= 0, got {damping}")
+        self.damping = float(damping)
+        self._damping_rate = self.damping / (MASS * LENGTH**2)
+
     def _f(self, x, ops):
         vx, vy = x[2], x[3]
         theta = x[4 : 4 + FREE_LINKS]
@@ -129,7 +136,7 @@ class Rope(ControlAffineSystem):
                 rates[i] * (gripper - coriolis)
                 - _G * NODES_BELOW[i] * ops.sin(theta[i])
                 - _K * spring[i]
-                - _D * damper[i]
+                - self._damping_rate * damper[i]
             )
             momentum_rates.append(rate / _S[i])
         return [vx, vy, 0.0, 0.0, *rates, *momentum_rates]
