@@ -48,6 +48,14 @@ def _write_csv(path: Path, header: tuple[str, ...] | list[str], rows: list[list[
     atomic_write_text(path, buffer.getvalue())
 
 
+def _write_table(out: Path, stem: str, record) -> None:
+    """``stem``.json and ``stem``.csv of a record with ``to_json``, ``CSV_COLUMNS`` and ``csv_rows``."""
+    from tubeplan.files import atomic_write_json
+
+    atomic_write_json(out / f"{stem}.json", record.to_json())
+    _write_csv(out / f"{stem}.csv", type(record).CSV_COLUMNS, record.csv_rows())
+
+
 def _write_figure(path: Path, draw, *records, notes: list[str] | None = None) -> None:
     """``draw(*records)`` saved as a PNG; a figure that fails to draw is a note, not the end of the run
     (its JSON and CSV are written already)."""
@@ -353,8 +361,7 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
                     _say(f"  table 2: {system} {row.label} {candidate.name}: {shown}")
         table = rp.Table2(rows=rp.choose_cells(rows), seed=args.seed, horizon=10.0, dt=0.01, sigma=1.0)
         primary = rp.cell_models(entries, table)  # the later sections name the cell's chosen model
-        atomic_write_json(out / "table2.json", table.to_json())
-        _write_csv(out / "table2.csv", rp.Table2.CSV_COLUMNS, table.csv_rows())
+        _write_table(out, "table2", table)
         _write_csv(
             out / "tracking_error.csv",
             ("system", "method", "model", "t", "mean", "std"),
@@ -412,8 +419,7 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
                 + (f"{best.mean:.4f} (|K| {best.gain:.3g})" if best is not None and best.mean is not None else "none")
             )
         feedback = fb.FeedbackFrontier(feedback_rows, args.seed, feedback_failures)
-        atomic_write_json(out / "feedback.json", feedback.to_json())
-        _write_csv(out / "feedback.csv", fb.FeedbackFrontier.CSV_COLUMNS, feedback.csv_rows())
+        _write_table(out, "feedback", feedback)
         _write_figure(out / "feedback.png", figures.feedback_figure, feedback, table, notes=notes)
         figure_files.append(
             rp.FigureFile(
@@ -456,8 +462,7 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
                     f"over lambda {rp._pm(s.mean, s.std)} at {len(s.available)} of {len(s.lambdas)} rates"
                 )
         tubes = rp.TubeFigure(sweeps=sweeps, failures=failures)
-        atomic_write_json(out / "tubes.json", tubes.to_json())
-        _write_csv(out / "tubes.csv", rp.TubeFigure.CSV_COLUMNS, tubes.csv_rows())
+        _write_table(out, "tubes", tubes)
         _write_figure(out / "tube_position.png", figures.tube_figure, tubes, "position", notes=notes)
         _write_figure(out / "tube_input.png", figures.tube_figure, tubes, "input", notes=notes)
         refine = f"tubeplan refine MODEL --outputs position,input --lambdas {' '.join(map(str, rp.DEFAULT_LAMBDAS))}"
