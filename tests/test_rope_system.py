@@ -69,6 +69,17 @@ def test_batched_forward_jacobian_matches_casadi(rope):
     np.testing.assert_allclose(batched, symbolic, rtol=1e-9, atol=1e-9 * np.abs(symbolic).max())
 
 
+def test_batched_forward_jacobian_in_float32(rope):
+    """The trainer differentiates in float32; there inv's forward-mode derivative under vmap once
+    made a float64 tangent and failed ("expected scalar type Double but found Float")."""
+    x = torch.tensor(_states(rope, 3, seed=6))
+    jacobian = torch.func.vmap(torch.func.jacfwd(rope.f))
+    single, double = jacobian(x.float()), jacobian(x)
+    assert rope.f(x.float()).dtype == torch.float32
+    scale = double.abs().max().item()
+    np.testing.assert_allclose(single.double().numpy(), double.numpy(), rtol=1e-4, atol=1e-5 * scale)
+
+
 def test_matches_the_euler_lagrange_equations(rope):
     """An independent derivation: the Lagrangian of the bead chain in (p, theta) with CasADi's
     derivatives, against the system's Hamiltonian-form rows."""

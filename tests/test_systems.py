@@ -303,6 +303,17 @@ def test_batched_forward_jacobian_matches_casadi(system):
         np.testing.assert_allclose(jac, np.array(symbolic(xi)[0]), rtol=1e-12, atol=1e-12)
 
 
+def test_batched_forward_jacobian_in_float32(system):
+    """The trainer differentiates in float32: vmap(jacfwd(f)) must run there and agree with float64
+    (rope_true's mass-matrix solve once failed in float32 with a float64 tangent)."""
+    x, _, _ = random_point(system, SEEDS[system.name] + 5, 3)
+    jacobian = torch.func.vmap(torch.func.jacfwd(system.f))
+    single = jacobian(to_torch(x).float())
+    double = jacobian(to_torch(x))
+    scale = max(1.0, double.abs().max().item())
+    np.testing.assert_allclose(single.double().numpy(), double.numpy(), rtol=1e-4, atol=1e-5 * scale)
+
+
 def test_casadi_A_is_the_jacobian_of_xdot(system):
     x, u, w = random_point(system, SEEDS[system.name] + 2, 4)
     for xi, ui, wi in zip(x, u, w):

@@ -123,7 +123,10 @@ class TorchBackend:
         # vmap(jacfwd(.)), which the conditions use, is wrong by O(1) while jacrev and unbatched
         # jacfwd are right (tests/test_systems.py checks every system's batched Jacobian).  The
         # systems that call this solve small, well-conditioned mass matrices, where inv is exact enough.
-        x = (torch.linalg.inv(self.matrix(rows, like)) @ self.vector(rhs, like).unsqueeze(-1)).squeeze(-1)
+        # In float64 whatever the state's dtype: in float32, inv's forward-mode derivative under vmap
+        # makes a float64 tangent and the product fails ("expected scalar type Double but found Float").
+        a, b = self.matrix(rows, like), self.vector(rhs, like)
+        x = (torch.linalg.inv(a.double()) @ b.double().unsqueeze(-1)).squeeze(-1).to(like.dtype)
         return list(x.unbind(-1))
 
 
