@@ -35,9 +35,10 @@ from tubeplan.certify.conditions import (
     mu_requirement,
     sample_terms,
 )
+from tubeplan.certify.linear_start import apply_linear_start, linear_start
 from tubeplan.certify.networks import DualMetric, TrackingController
 from tubeplan.certify.objectives import BatchTerms, largest_eigenvalues, objective_for
-from tubeplan.certify.tubes import Samples, draw_samples
+from tubeplan.certify.tubes import Samples, draw_samples, error_half_widths
 from tubeplan.systems import get_system
 from tubeplan.systems.base import ControlAffineSystem
 from tubeplan.systems.sets import set_names, with_sets
@@ -158,6 +159,11 @@ class TrainConfig(BaseModel):
     init_from: str | None = None
     """A model file whose networks start the training (same sizes), e.g. an NN-CCM model: a
     metric that already contracts robustly, which the tube objective then shapes."""
+    linear_start: bool = False
+    """Start the networks from the linearisation at the equilibrium (an LQR gain and the constant
+    metric of its closed loop, :mod:`tubeplan.certify.linear_start`), which certify the training
+    rate near the equilibrium before training; random networks start far from any certificate,
+    and on the rope training never found one from there. Not with ``init_from``."""
     seed: int = 0
 
     @field_validator("error_box")
@@ -172,6 +178,12 @@ class TrainConfig(BaseModel):
     def _known_sets(self) -> TrainConfig:
         if self.sets not in set_names(self.system):
             raise ValueError(f"{self.system}: unknown sets {self.sets!r}; known: {', '.join(set_names(self.system))}")
+        return self
+
+    @model_validator(mode="after")
+    def _one_start(self) -> TrainConfig:
+        if self.linear_start and self.init_from:
+            raise ValueError("linear_start and init_from both name a start for the networks: choose one")
         return self
 
     @model_validator(mode="after")
@@ -443,6 +455,12 @@ def train(
                 "(tubeplan.files.load_fit_inputs reads it)"
             )
         state = build_state(config, system)
+        if config.linear_start:
+            pair = linear_start(system, training_rate(config), config.w_lb)
+            apply_linear_start(pair, state.metric, state.controller, error_half_widths(system, config.error_box))
+            if config.train_mu and config.objective == "eigen":
+                with torch.no_grad():
+                    state.log_mu.copy_(_starting_log_mu(config, system, state))
         if init is not None:
             if init.system.name != system.name:
                 raise ValueError(f"{config.init_from or 'init'}: a model of {init.system.name}, not {system.name}")
