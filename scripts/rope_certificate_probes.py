@@ -8,6 +8,7 @@ before any network is trained:
     .venv/bin/python scripts/rope_certificate_probes.py error-by-box  # the lumped residual over boxes about hanging
     .venv/bin/python scripts/rope_certificate_probes.py lqr-peak    # worst-case deviations of an LQR under the bound
     .venv/bin/python scripts/rope_certificate_probes.py damping     # the whole chain again at 1x, 3x, 10x joint damping
+    .venv/bin/python scripts/rope_certificate_probes.py error-on-box  # the sigma a certificate on a box must reach
 
 ``--models-dir DIR`` reads the learned rope from ``DIR/rope_dynamics.safetensors`` instead of the
 shipped one (to compare fits: ``tubeplan rope fit --out DIR/rope_dynamics.safetensors``).
@@ -222,6 +223,44 @@ def damping() -> None:
         )
 
 
+def error_on_box() -> None:
+    """The disturbance bound a certificate of the learned rope over a box about hanging needs so
+    that it covers the true rope there: the lumped residual in units of the model's Bw_hat (the
+    sigma it must be certified at), largest over 20,000 uniform samples and a 400-start projected
+    sign ascent of 50 steps, on the boxes the certified models of docs/rope.md use."""
+    import torch
+
+    from tubeplan.systems.learned_dynamics import LEARNED_ROWS
+
+    rope, true_rope = load_system("rope"), load_system("rope_true")
+    rows = list(LEARNED_ROWS)
+    scale = torch.as_tensor(rope.disturbance_scale)  # rho s: Bw_hat = [0; diag(rho s)]
+
+    def needed_sigma(x: torch.Tensor) -> torch.Tensor:  # (N, n) -> (N,)
+        error = (true_rope.f(x) - rope.f(x))[:, rows] / scale
+        force = true_rope.Bw(x)[:, rows] / scale[:, None]
+        return torch.linalg.vector_norm(error, dim=-1) + torch.linalg.matrix_norm(force, ord=2)
+
+    rng = np.random.default_rng(0)
+    for share in (0.01, 0.02, 0.05):
+        low = torch.as_tensor(rope.X.center - share * rope.X.half_width)
+        high = torch.as_tensor(rope.X.center + share * rope.X.half_width)
+        sampled = needed_sigma(torch.as_tensor(box_samples(rope, share, 20000, rng))).max()
+        x = torch.as_tensor(box_samples(rope, share, 400, rng)).requires_grad_(True)
+        step = 0.05 * (high - low)
+        for _ in range(50):
+            (gradient,) = torch.autograd.grad(needed_sigma(x).sum(), x)
+            with torch.no_grad():
+                x = torch.clamp(x + step * torch.sign(gradient), low, high)
+                step = 0.93 * step
+            x.requires_grad_(True)
+        climbed = needed_sigma(x.detach()).max()
+        print(
+            f"  box {share:.0%} of X: sigma needed {max(float(sampled), float(climbed)):.4g} "
+            f"(20,000 samples {float(sampled):.4g}, ascent {float(climbed):.4g})"
+        )
+
+
 def main(argv: list[str]) -> int:
     global MODELS_DIR
     if len(argv) == 3 and argv[1] == "--models-dir":
@@ -234,6 +273,7 @@ def main(argv: list[str]) -> int:
         "error-by-box": error_by_box,
         "lqr-peak": lqr_peak,
         "damping": damping,
+        "error-on-box": error_on_box,
     }
     if len(argv) != 1 or argv[0] not in probes:
         print(__doc__)

@@ -62,9 +62,10 @@ def linearisation(system: ControlAffineSystem) -> tuple[np.ndarray, np.ndarray]:
     return A.detach().numpy().astype(float), np.asarray(system.B(x0), dtype=float)
 
 
-def linear_start(system: ControlAffineSystem, rate: float, w_lb: float) -> LinearStart:
+def linear_start(system: ControlAffineSystem, rate: float, w_lb: float, mu_trained: bool = False) -> LinearStart:
     """The LQR gain and constant metric described in the module docstring; ``rate`` is the
-    contraction rate trained at (the conditions' lambda)."""
+    contraction rate trained at (the conditions' lambda); ``mu_trained``: mu is trained, so C1's
+    disturbance block does not bind the metric's scale (mu absorbs it)."""
     A, B = linearisation(system)
     state_weight = np.diag(1.0 / np.asarray(system.X.half_width, dtype=float) ** 2)
     input_weight = np.diag(1.0 / np.asarray(system.U.half_width, dtype=float) ** 2)
@@ -81,16 +82,20 @@ def linear_start(system: ControlAffineSystem, rate: float, w_lb: float) -> Linea
     M = 0.5 * (M + M.T)
     W = np.linalg.inv(M)
     W = 0.5 * (W + W.T)
-    W *= _best_scale(system, closed, W, rate, w_lb)
+    W *= _best_scale(system, closed, W, rate, w_lb, mu_trained)
     return LinearStart(gain=gain, metric=W, slowest_decay=decay)
 
 
-def _best_scale(system: ControlAffineSystem, closed: np.ndarray, W: np.ndarray, rate: float, w_lb: float) -> float:
-    """The factor c of W that leaves the most room in C1 (mu = 1) and C3 at the equilibrium, their
-    largest eigenvalues scaling as 1/c and c, with c W >= 2 w_lb I."""
+def _best_scale(
+    system: ControlAffineSystem, closed: np.ndarray, W: np.ndarray, rate: float, w_lb: float, mu_trained: bool
+) -> float:
+    """The factor c of W that leaves the most room in C1 (mu = 1; Q alone when mu is trained) and
+    C3 at the equilibrium, their largest eigenvalues scaling as 1/c and c, with c W >= 2 w_lb I.
+    (The eigen objective's hinges have an absolute margin, so the scale matters to training even
+    though the signs the verifier checks do not depend on it.)"""
     x0 = np.asarray(system.equilibrium_state, dtype=float)
     M = np.linalg.inv(W)
-    MBw = M @ np.asarray(system.Bw(x0), dtype=float)
+    MBw = M @ np.asarray(system.Bw(x0), dtype=float) * (0.0 if mu_trained else 1.0)
     Q = closed.T @ M + M @ closed + rate * M
     # C3 reads df/dx; on the annihilator of B the closed loop's B K drops out, so closed serves.
     annihilator = scipy.linalg.null_space(np.asarray(system.B(x0), dtype=float).T)

@@ -456,7 +456,8 @@ def train(
             )
         state = build_state(config, system)
         if config.linear_start:
-            pair = linear_start(system, training_rate(config), config.w_lb)
+            mu_trained = config.train_mu and config.objective == "eigen"
+            pair = linear_start(system, training_rate(config), config.w_lb, mu_trained)
             apply_linear_start(pair, state.metric, state.controller, error_half_widths(system, config.error_box))
             if config.train_mu and config.objective == "eigen":
                 with torch.no_grad():
