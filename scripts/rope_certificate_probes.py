@@ -9,6 +9,7 @@ before any network is trained:
     .venv/bin/python scripts/rope_certificate_probes.py lqr-peak    # worst-case deviations of an LQR under the bound
     .venv/bin/python scripts/rope_certificate_probes.py damping     # the whole chain again at 1x, 3x, 10x joint damping
     .venv/bin/python scripts/rope_certificate_probes.py error-on-box  # the sigma a certificate on a box must reach
+    .venv/bin/python scripts/rope_certificate_probes.py linear-start  # the untrained linear start, verified
 
 ``--models-dir DIR`` reads the learned rope from ``DIR/rope_dynamics.safetensors`` instead of the
 shipped one (to compare fits: ``tubeplan rope fit --out DIR/rope_dynamics.safetensors``).
@@ -242,7 +243,7 @@ def error_on_box() -> None:
         return torch.linalg.vector_norm(error, dim=-1) + torch.linalg.matrix_norm(force, ord=2)
 
     rng = np.random.default_rng(0)
-    for share in (0.01, 0.02, 0.05):
+    for share in (0.0025, 0.01, 0.02, 0.05):
         low = torch.as_tensor(rope.X.center - share * rope.X.half_width)
         high = torch.as_tensor(rope.X.center + share * rope.X.half_width)
         sampled = needed_sigma(torch.as_tensor(box_samples(rope, share, 20000, rng))).max()
@@ -256,9 +257,68 @@ def error_on_box() -> None:
             x.requires_grad_(True)
         climbed = needed_sigma(x.detach()).max()
         print(
-            f"  box {share:.0%} of X: sigma needed {max(float(sampled), float(climbed)):.4g} "
+            f"  box {share:.2%} of X: sigma needed {max(float(sampled), float(climbed)):.4g} "
             f"(20,000 samples {float(sampled):.4g}, ascent {float(climbed):.4g})"
         )
+
+
+def box_config(system_name: str, share: float, sigma: float, epochs: int = 0) -> dict:
+    """A training config whose certified domain is ``share`` of X's half-widths in every dynamics
+    state, and its error box in every state, started from the linearisation (lambda trained 0.4,
+    mu trained)."""
+    system = load_system(system_name)
+    dynamics = [system.state_names[i] for i in system.dynamics_states]
+    half = dict(zip(system.state_names, system.X.half_width))
+    domain = {name: [-share * float(half[name]), share * float(half[name])] for name in dynamics}
+    # The error box in every state, the gripper's position too: the controller reads x - x*, and
+    # a position error of X's 1 m against errors of millimetres elsewhere saturates its tanh.
+    errors = {name: share * float(value) for name, value in half.items()}
+    return dict(
+        system=system_name,
+        objective="eigen",
+        hidden=[32, 32],
+        samples=6144,
+        batch_size=512,
+        epochs=epochs,
+        mining_samples=2048,
+        outputs=["position", "input"],
+        lr_schedule="cosine",
+        sigma=sigma,
+        certified_domain=domain,
+        error_box=errors,
+        lam=0.2,
+        lam_margin=0.2,
+        train_mu=True,
+        linear_start=True,
+    )
+
+
+def linear_start_probe() -> None:
+    """The linear start alone (epochs 0), verified: on the true rope over 2% of X at sigma 0.04
+    (a free-end force up to 0.8 mN), and on the learned rope over 1% and 0.25% of X at sigma 0.01."""
+    import tempfile
+
+    import yaml
+
+    from tubeplan.cli import main as tubeplan_main
+
+    with tempfile.TemporaryDirectory() as folder:
+        for system_name, share, sigma in (("rope_true", 0.02, 0.04), ("rope", 0.01, 0.01), ("rope", 0.0025, 0.01)):
+            config = Path(folder) / f"{system_name}.yaml"
+            config.write_text(yaml.safe_dump(box_config(system_name, share, sigma)))
+            print(f"== {system_name}: the linear start over {share:.2%} of X, sigma {sigma}", flush=True)
+            arguments = [
+                "train",
+                system_name,
+                "--config",
+                str(config),
+                "--out",
+                str(Path(folder) / "model.safetensors"),
+            ]
+            arguments += ["--verify-samples", "20000", "--falsifier-starts", "400", "--falsifier-iters", "20"]
+            if MODELS_DIR is not None:
+                raise SystemExit("linear-start reads the shipped learned rope (no --models-dir)")
+            tubeplan_main(arguments)
 
 
 def main(argv: list[str]) -> int:
@@ -274,6 +334,7 @@ def main(argv: list[str]) -> int:
         "lqr-peak": lqr_peak,
         "damping": damping,
         "error-on-box": error_on_box,
+        "linear-start": linear_start_probe,
     }
     if len(argv) != 1 or argv[0] not in probes:
         print(__doc__)
