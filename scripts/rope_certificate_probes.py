@@ -10,6 +10,7 @@ before any network is trained:
     .venv/bin/python scripts/rope_certificate_probes.py damping     # the whole chain again at 1x, 3x, 10x joint damping
     .venv/bin/python scripts/rope_certificate_probes.py error-on-box  # the sigma a certificate on a box must reach
     .venv/bin/python scripts/rope_certificate_probes.py linear-start  # the untrained linear start, verified
+    .venv/bin/python scripts/rope_certificate_probes.py ellipsoid   # exact worst case vs a constant metric's tube
 
 ``--models-dir DIR`` reads the learned rope from ``DIR/rope_dynamics.safetensors`` instead of the
 shipped one (to compare fits: ``tubeplan rope fit --out DIR/rope_dynamics.safetensors``).
@@ -262,6 +263,39 @@ def error_on_box() -> None:
         )
 
 
+def ellipsoid() -> None:
+    """The cost of one constant-metric ellipsoid on the true rope at hanging: for the prescribed-
+    degree LQR of the linear start (rate 0.4, Bryson's weights over X), the exact worst case of
+    the free-end force alone (the impulse response's L1 norm) against the RCCM tube of a constant
+    metric (mu and the tubes of the conditions at x = x*), per unit sigma, over X's half-widths."""
+    from tubeplan.certify.linear_start import linearisation
+
+    true_rope = load_system("rope_true")
+    A, B = linearisation(true_rope)
+    Bw = np.asarray(true_rope.Bw(true_rope.equilibrium_state))
+    half, n, rate = true_rope.X.half_width, true_rope.n, 0.4
+    bryson = np.diag(1.0 / half**2)
+    P = scipy.linalg.solve_continuous_are(A + 2 * rate * np.eye(n), B, bryson, np.eye(true_rope.m))
+    closed = A - B @ B.T @ P
+    step, response, worst = scipy.linalg.expm(closed * 0.002), Bw.copy(), np.zeros(n)
+    for _ in range(20000):
+        worst += np.linalg.norm(response, axis=1) * 0.002
+        response = step @ response
+    dynamics = slice(2, n)
+    print(f"  exact worst case of the force (L1), largest over X's half-widths: {(worst / half)[dynamics].max():.3g}")
+    for label, right in (("-I", np.eye(n)), ("-D (Bryson)", bryson)):
+        best = np.inf
+        for lam in rate * np.array([0.5, 1.0, 2.0, 3.0]):
+            M = scipy.linalg.solve_continuous_lyapunov((closed + 0.75 * lam * np.eye(n)).T, -right)
+            M = 0.5 * (M + M.T)
+            Q = closed.T @ M + M @ closed + lam * M
+            MBw = M @ Bw
+            mu = np.linalg.eigvalsh(MBw.T @ np.linalg.solve(-Q, MBw)).max()
+            tubes = np.sqrt(mu * np.diag(np.linalg.inv(M)) / lam)
+            best = min(best, float((tubes / half)[dynamics].max()))
+        print(f"  RCCM tube of the constant metric of the Lyapunov equation with {label}: {best:.3g}")
+
+
 def box_config(system_name: str, share: float, sigma: float, epochs: int = 0) -> dict:
     """A training config whose certified domain is ``share`` of X's half-widths in every dynamics
     state, and its error box in every state, started from the linearisation (lambda trained 0.4,
@@ -335,6 +369,7 @@ def main(argv: list[str]) -> int:
         "damping": damping,
         "error-on-box": error_on_box,
         "linear-start": linear_start_probe,
+        "ellipsoid": ellipsoid,
     }
     if len(argv) != 1 or argv[0] not in probes:
         print(__doc__)

@@ -187,3 +187,8 @@ def test_the_certificate_probes_print_what_docs_rope_md_quotes():
     assert "LQR Q = 1 I, R = 1 I: slowest closed-loop decay 0.1648 1/s (mode largest in px)" in modes
     assert "R = 0.01 I: slowest closed-loop decay 1.7029 1/s (mode largest in L2)" in modes
     assert "a bound 0.0216 times the model's would bring every state inside X" in probe("lqr-peak")
+    # docs/rope.md: a constant metric's RCCM tube of the true rope is 30 to 60 times the exact
+    # worst case of the free-end force under the linear start's LQR.
+    ellipsoid = probe("ellipsoid")
+    assert "exact worst case of the force (L1), largest over X's half-widths: 0.392" in ellipsoid
+    assert "with -I: 22.6" in ellipsoid and "with -D (Bryson): 11.1" in ellipsoid
