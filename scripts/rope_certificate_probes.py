@@ -329,30 +329,24 @@ def box_config(system_name: str, share: float, sigma: float, epochs: int = 0) ->
 
 def linear_start_probe() -> None:
     """The linear start alone (epochs 0), verified: on the true rope over 2% of X at sigma 0.04
-    (a free-end force up to 0.8 mN), and on the learned rope over 1% and 0.25% of X at sigma 0.01."""
-    import tempfile
-
+    (a free-end force up to 0.8 mN), and on the learned rope over 1% and 0.25% of X at sigma 0.01.
+    The configs and models stay in runs/rope_linear_start/."""
     import yaml
 
     from tubeplan.cli import main as tubeplan_main
 
-    with tempfile.TemporaryDirectory() as folder:
-        for system_name, share, sigma in (("rope_true", 0.02, 0.04), ("rope", 0.01, 0.01), ("rope", 0.0025, 0.01)):
-            config = Path(folder) / f"{system_name}.yaml"
-            config.write_text(yaml.safe_dump(box_config(system_name, share, sigma)))
-            print(f"== {system_name}: the linear start over {share:.2%} of X, sigma {sigma}", flush=True)
-            arguments = [
-                "train",
-                system_name,
-                "--config",
-                str(config),
-                "--out",
-                str(Path(folder) / "model.safetensors"),
-            ]
-            arguments += ["--verify-samples", "20000", "--falsifier-starts", "400", "--falsifier-iters", "20"]
-            if MODELS_DIR is not None:
-                raise SystemExit("linear-start reads the shipped learned rope (no --models-dir)")
-            tubeplan_main(arguments)
+    if MODELS_DIR is not None:
+        raise SystemExit("linear-start reads the shipped learned rope (no --models-dir)")
+    folder = ROOT / "runs" / "rope_linear_start"  # the models stay there for a longer verification
+    folder.mkdir(parents=True, exist_ok=True)
+    for system_name, share, sigma in (("rope_true", 0.02, 0.04), ("rope", 0.01, 0.01), ("rope", 0.0025, 0.01)):
+        stem = f"{system_name}_box{share:g}"
+        config = folder / f"{stem}.yaml"
+        config.write_text(yaml.safe_dump(box_config(system_name, share, sigma)))
+        print(f"== {system_name}: the linear start over {share:.2%} of X, sigma {sigma}", flush=True)
+        out = folder / f"{stem}.safetensors"
+        arguments = ["train", system_name, "--config", str(config), "--out", str(out), "--verify-samples", "20000"]
+        tubeplan_main(arguments + ["--falsifier-starts", "400", "--falsifier-iters", "20"])
 
 
 def main(argv: list[str]) -> int:
