@@ -239,10 +239,28 @@ def test_an_output_without_a_tube_has_no_radius_and_writes_strict_json():
     json.dumps(result.as_dict(), allow_nan=False)
 
 
+def test_a_step_rk4_cannot_take_is_refused_with_the_step_it_needs():
+    # xdot = -(a + k) x: the loop decays at 4000.5 1/s, and RK4 at dt 0.05 (z = -200) multiplies
+    # the mode by about 7e7 a step; the largest stable step is 2.785 / 4000.5 = 7.0e-4.
+    system, k, sigma = _Scalar(), 4000.0, 1.0
+    target = _linear_target(system, [[k]], sigma, {"position": 0.01}, differentiable=False)
+    with pytest.raises(ValueError, match=r"dt 0.05 is too large.*\|lambda\| = 4e\+03 1/s.*use dt 0.00069 or smaller"):
+        attack(target, "hover", outputs=["position"], horizon=2.0, dt=0.05, segment=0.25, budget=6, restarts=2, iters=5)
+
+
+def test_rk4_amplification_matches_its_stability_boundary():
+    from tubeplan.sim.closed_loop import rk4_amplification
+
+    # on the negative real axis RK4 is stable up to z = -2.785 (the polynomial's real root of |R| = 1)
+    assert rk4_amplification(np.array([-2.78]))[0] < 1 < rk4_amplification(np.array([-2.80]))[0]
+    assert rk4_amplification(np.array([0.0]))[0] == 1.0
+    np.testing.assert_allclose(rk4_amplification(np.array([-0.1])), [np.exp(-0.1)], rtol=1e-6)
+
+
 def test_a_diverging_closed_loop_is_an_unbounded_worst_case_not_a_crash():
-    # k dt = 200 is far outside RK4's stability region (a growth of about 7e7 a step): every run
-    # overflows within the horizon, and the attack says so
-    system, k, sigma, T = _Scalar(), 4000.0, 1.0, 2.0
+    # u = +4000 x: the loop itself grows at 3999.5 1/s (no step refuses it: its mode does not
+    # decay), so every run overflows within the horizon, and the attack says so
+    system, k, sigma, T = _Scalar(), -4000.0, 1.0, 2.0
     target = _linear_target(system, [[k]], sigma, {"position": 0.01}, differentiable=False)
     result = attack(
         target, "hover", outputs=["position"], horizon=T, dt=0.05, segment=0.25, budget=6, restarts=2, iters=5, seed=0

@@ -10,6 +10,7 @@ RK4 stage, i.e. the loop is simulated in continuous time.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 
@@ -30,6 +31,60 @@ def rk4_step(rhs: Callable[[float, np.ndarray], np.ndarray], t: float, y: np.nda
     k3 = rhs(t + dt / 2, y + dt / 2 * k2)
     k4 = rhs(t + dt, y + dt * k3)
     return y + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+
+
+def rk4_amplification(z: np.ndarray) -> np.ndarray:
+    """|R(z)| of RK4's stability polynomial R(z) = 1 + z + z^2/2 + z^3/6 + z^4/24 at z = lambda dt:
+    one step multiplies the mode exp(lambda t) by R(lambda dt)."""
+    z = np.asarray(z, dtype=complex)
+    return np.abs(1 + z + z**2 / 2 + z**3 / 6 + z**4 / 24)
+
+
+def closed_loop_jacobian(
+    system: ControlAffineSystem, controller: Controller, x_ref: np.ndarray, u_ref: np.ndarray, step: float = 1e-6
+) -> np.ndarray:
+    """(n, n): d/dx of f(x) + B(x) u(x, x_ref, u_ref) at x = x_ref, by central differences of the
+    numpy dynamics and controller; x_ref (n,), u_ref (m,)."""
+    x_ref, u_ref = np.asarray(x_ref, dtype=float), np.asarray(u_ref, dtype=float)
+
+    def rate(x: np.ndarray) -> np.ndarray:
+        u = np.asarray(controller(x[None], x_ref[None], u_ref[None]), dtype=float).reshape(1, -1)
+        return system.xdot(x[None], u)[0]
+
+    columns = [(rate(x_ref + step * e) - rate(x_ref - step * e)) / (2 * step) for e in np.eye(system.n)]
+    return np.stack(columns, axis=1)
+
+
+def check_rk4_step(
+    system: ControlAffineSystem, controller: Controller, x_ref: np.ndarray, u_ref: np.ndarray, dt: float
+) -> None:
+    """Raise ``ValueError`` when RK4 at ``dt`` would amplify a decaying mode of the closed loop
+    linearised at (x_ref, u_ref): its runs would then diverge from the integrator, not from the
+    physics or the disturbance (on the rope a linear-start gain puts a mode at 200 1/s, which the
+    attack's default 0.02 s step turned into tube exits). A necessary check only: the loop is
+    linearised at one state."""
+    eigenvalues = np.linalg.eigvals(closed_loop_jacobian(system, controller, x_ref, u_ref))
+    decaying = eigenvalues[eigenvalues.real < 0]
+    if decaying.size == 0 or np.all(rk4_amplification(decaying * dt) <= 1.0 + 1e-12):
+        return
+
+    def amplifies(step: float) -> bool:
+        return bool(np.any(rk4_amplification(decaying * step) > 1.0 + 1e-12))
+
+    stable, unstable = dt, dt
+    while amplifies(stable):
+        unstable, stable = stable, 0.5 * stable
+    for _ in range(50):  # the largest stable step, bisected along the rays lambda dt
+        middle = 0.5 * (stable + unstable)
+        stable, unstable = (stable, middle) if amplifies(middle) else (middle, unstable)
+    unit = 10.0 ** (math.floor(math.log10(stable)) - 1)
+    stable = math.floor(stable / unit) * unit  # two digits, rounded down so that it stays stable
+    fastest = float(np.abs(decaying).max())
+    raise ValueError(
+        f"dt {dt:g} is too large for this closed loop: linearised at the nominal's start it has a mode "
+        f"of |lambda| = {fastest:.3g} 1/s that decays, and RK4 at dt {dt:g} amplifies it; use dt {stable:.2g} "
+        "or smaller"
+    )
 
 
 def time_grid(horizon: float, dt: float) -> np.ndarray:
