@@ -248,6 +248,24 @@ def test_a_step_rk4_cannot_take_is_refused_with_the_step_it_needs():
         attack(target, "hover", outputs=["position"], horizon=2.0, dt=0.05, segment=0.25, budget=6, restarts=2, iters=5)
 
 
+def test_the_tracking_experiment_refuses_a_step_rk4_cannot_take():
+    # a PVTOL controller with 1e4 times the LQR gain puts closed-loop modes far beyond RK4's
+    # region at dt 0.01; tubeplan simulate must refuse instead of reporting the integrator's runs
+    from types import SimpleNamespace
+
+    from tubeplan.evaluate.tracking import run_tracking_experiment
+    from tubeplan.sim.closed_loop import LinearFeedback
+    from tubeplan.sim.reference import lqr_gain
+    from tubeplan.systems import get_system
+
+    pvtol = get_system("pvtol")
+    stiff = SimpleNamespace(
+        system=pvtol, sigma=1.0, tubes={}, numpy_controller=lambda: LinearFeedback(-1e4 * lqr_gain(pvtol))
+    )
+    with pytest.raises(ValueError, match="dt 0.01 is too large for this closed loop"):
+        run_tracking_experiment("pvtol", model=stiff, runs=1, horizon=1.0, dt=0.01)
+
+
 def test_rk4_amplification_matches_its_stability_boundary():
     from tubeplan.sim.closed_loop import rk4_amplification
 

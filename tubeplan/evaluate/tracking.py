@@ -9,7 +9,7 @@ import numpy as np
 
 from tubeplan.files import load_system
 from tubeplan.provenance import provenance
-from tubeplan.sim.closed_loop import LinearFeedback, feedforward_controller, simulate
+from tubeplan.sim.closed_loop import LinearFeedback, check_rk4_step, feedforward_controller, simulate
 from tubeplan.sim.disturbances import make_disturbance
 from tubeplan.sim.reference import lqr_gain, sample_references
 
@@ -59,6 +59,10 @@ def run_tracking_experiment(
         law = feedforward_controller
     else:
         raise ValueError(f"unknown controller {controller!r}; known: lqr, open-loop")
+    if not getattr(law, "sample_and_hold", False):
+        # as in tubeplan attack: at a step RK4 cannot take, the runs would be the integrator's
+        start, start_input = np.atleast_2d(nominal.x0)[0], np.atleast_2d(nominal.input_signal(0.0))[0]
+        check_rk4_step(plant, law, start, start_input, dt)
     noise = make_disturbance(disturbance, runs, plant.p, sigma, horizon, seed=seed + 1)
     result = simulate(system, law, nominal, noise, horizon, dt, plant=plant)
     position = system.output("position")
