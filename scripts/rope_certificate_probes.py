@@ -155,6 +155,18 @@ def error_by_box() -> None:
         )
 
 
+def impulse_l1(closed: np.ndarray, channel: np.ndarray, outputs: np.ndarray, horizon: float = 30.0) -> np.ndarray:
+    """(k,): int ||C_i exp(A_cl t) Bw|| dt for each row C_i of ``outputs`` (k, n), the exact worst
+    case of output i of the linear loop under any ||w|| <= 1 (steps of 2 ms)."""
+    dt = 0.002
+    step = scipy.linalg.expm(closed * dt)
+    response, peak = np.array(channel, dtype=float), np.zeros(outputs.shape[0])
+    for _ in range(int(horizon / dt)):
+        peak += np.linalg.norm(outputs @ response, axis=1) * dt
+        response = step @ response
+    return peak
+
+
 def lqr_worst_case(rope) -> tuple[float, np.ndarray, np.ndarray]:
     """(slowest closed-loop decay, worst-case deviation / X half-width per state (n,), worst-case
     input deviation (m,)) of the learned rope's linearisation at hanging under the position-weighted
@@ -162,14 +174,8 @@ def lqr_worst_case(rope) -> tuple[float, np.ndarray, np.ndarray]:
     int ||e_i' exp(A_cl t) Bw|| dt, which is the exact worst case of a linear loop."""
     A0, B, K = _position_weighted_lqr(rope)
     closed = A0 + B @ K
-    Bw = rope.Bw(rope.equilibrium_state)
-    dt, horizon = 0.002, 30.0
-    step = scipy.linalg.expm(closed * dt)
-    response, peak_state, peak_input = Bw.copy(), np.zeros(rope.n), np.zeros(rope.m)
-    for _ in range(int(horizon / dt)):
-        peak_state += np.linalg.norm(response, axis=1) * dt
-        peak_input += np.linalg.norm(K @ response, axis=1) * dt
-        response = step @ response
+    peak = impulse_l1(closed, rope.Bw(rope.equilibrium_state), np.vstack([np.eye(rope.n), K]))
+    peak_state, peak_input = peak[: rope.n], peak[rope.n :]
     return float(-np.linalg.eigvals(closed).real.max()), peak_state / rope.X.half_width, peak_input
 
 
@@ -277,10 +283,7 @@ def ellipsoid() -> None:
     bryson = np.diag(1.0 / half**2)
     P = scipy.linalg.solve_continuous_are(A + 2 * rate * np.eye(n), B, bryson, np.eye(true_rope.m))
     closed = A - B @ B.T @ P
-    step, response, worst = scipy.linalg.expm(closed * 0.002), Bw.copy(), np.zeros(n)
-    for _ in range(20000):
-        worst += np.linalg.norm(response, axis=1) * 0.002
-        response = step @ response
+    worst = impulse_l1(closed, Bw, np.eye(n))
     dynamics = slice(2, n)
     print(f"  exact worst case of the force (L1), largest over X's half-widths: {(worst / half)[dynamics].max():.3g}")
     for label, right in (("-I", np.eye(n)), ("-D (Bryson)", bryson)):

@@ -36,7 +36,7 @@ from tubeplan.systems.base import ControlAffineSystem
 
 @dataclass(frozen=True)
 class LinearStart:
-    """The linear pair and what it was built with (recorded in the model's training report)."""
+    """The linear pair and the slowest decay of its closed loop."""
 
     gain: np.ndarray
     """K0, (m, n): u - u* = K0 (x - x*) near the equilibrium."""
@@ -44,13 +44,6 @@ class LinearStart:
     """W0, (n, n), symmetric positive definite."""
     slowest_decay: float
     """-max Re eig(A + B K0), 1/s."""
-
-    def to_json(self) -> dict:
-        eigenvalues = np.linalg.eigvalsh(self.metric)
-        return {
-            "slowest_decay": self.slowest_decay,
-            "metric_eigenvalues": [float(eigenvalues.min()), float(eigenvalues.max())],
-        }
 
 
 def linearisation(system: ControlAffineSystem) -> tuple[np.ndarray, np.ndarray]:
@@ -76,8 +69,9 @@ def linear_start(system: ControlAffineSystem, rate: float, w_lb: float, mu_train
     closed = A + B @ gain
     decay = float(-np.linalg.eigvals(closed).real.max())
     shifted = closed + 1.5 * rate * np.eye(system.n)
-    # -I, not Bryson's -D: on the true rope's smallest box, -D gave tubes at the equilibrium two to
-    # three times smaller but left Q > 0 at 1% of the box's samples, where -I holds at all of them.
+    # -I, not Bryson's -D: on the true rope, -D gives tubes at the equilibrium about half as large
+    # (scripts/rope_certificate_probes.py ellipsoid) but left Q > 0 at 1% of its 2% box's samples,
+    # where -I holds at all of them.
     M = scipy.linalg.solve_continuous_lyapunov(shifted.T, -np.eye(system.n))
     M = 0.5 * (M + M.T)
     W = np.linalg.inv(M)
@@ -95,16 +89,21 @@ def _best_scale(
     though the signs the verifier checks do not depend on it.)"""
     x0 = np.asarray(system.equilibrium_state, dtype=float)
     M = np.linalg.inv(W)
-    MBw = M @ np.asarray(system.Bw(x0), dtype=float) * (0.0 if mu_trained else 1.0)
+    MBw = M @ np.asarray(system.Bw(x0), dtype=float)
     Q = closed.T @ M + M @ closed + rate * M
     # C3 reads df/dx; on the annihilator of B the closed loop's B K drops out, so closed serves.
     annihilator = scipy.linalg.null_space(np.asarray(system.B(x0), dtype=float).T)
     dual = annihilator.T @ (closed @ W + W @ closed.T + 2.0 * rate * W) @ annihilator
-    p = MBw.shape[1]
+    dual_max = float(np.linalg.eigvalsh(0.5 * (dual + dual.T)).max())
+
+    def first_max(c: float) -> float:
+        if mu_trained:
+            return float(np.linalg.eigvalsh(Q / c).max())
+        c1 = np.block([[Q / c, MBw / c], [MBw.T / c, -np.eye(MBw.shape[1])]])
+        return float(np.linalg.eigvalsh(c1).max())
 
     def room(c: float) -> float:
-        c1 = np.block([[Q / c, MBw / c], [MBw.T / c, -np.eye(p)]])
-        return -max(np.linalg.eigvalsh(c1).max(), c * np.linalg.eigvalsh(0.5 * (dual + dual.T)).max())
+        return -max(first_max(c), c * dual_max)
 
     smallest = 2.0 * w_lb / np.linalg.eigvalsh(W).min()
     candidates = smallest * np.logspace(0, 8, 161)

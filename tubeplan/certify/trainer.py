@@ -459,7 +459,7 @@ def train(
             mu_trained = config.train_mu and config.objective == "eigen"
             pair = linear_start(system, training_rate(config), config.w_lb, mu_trained)
             apply_linear_start(pair, state.metric, state.controller, error_half_widths(system, config.error_box))
-            if config.train_mu and config.objective == "eigen":
+            if mu_trained:
                 with torch.no_grad():
                     state.log_mu.copy_(_starting_log_mu(config, system, state))
         if init is not None:

@@ -1111,11 +1111,12 @@ def attack(
     nominal = make_nominal(system, nominal, horizon, dt, seed, references)
     horizon, dt = nominal.horizon, nominal.dt
     # a sample-and-hold production controller (the geodesic one) is rolled out held in torch too
-    hold = bool(getattr(target.numpy_controller(), "sample_and_hold", False))
+    production = target.numpy_controller()
+    hold = bool(getattr(production, "sample_and_hold", False))
     if not hold:
         # A step RK4 cannot take turns a decaying mode into growth: the worst case found would be
         # the integrator's. (A held controller makes a discrete loop; the check is for RK4's.)
-        check_rk4_step(system, target.numpy_controller(), nominal.x_grid[0, 0], nominal.u_grid[0, 0], dt)
+        check_rk4_step(system, production, nominal.x_grid[0, 0], nominal.u_grid[0, 0], dt)
     segments = segment_count(horizon, segment)
     ledger = _Ledger(target, nominal, maps, sigma, segment, segments)
     torch_seconds, torch_iterations, torch_rollouts = 0.0, 0, 0
