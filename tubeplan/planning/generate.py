@@ -8,13 +8,19 @@ Kinds:
   turn, so the path weaves up and down; difficulty = the height of each wall's opening.
 - ``window``: a horizontal slab across the field with one opening (a window) that the vehicle
   climbs through from below; difficulty = the window width.
+- ``maze``: a square grid maze (a random spanning tree of the cells, with a share of extra
+  openings so that routes have alternatives), its walls merged into long boxes, the start in a
+  corner cell and the goal in the cell furthest from it along the maze; difficulty = the corridor
+  width.  Size, wall thickness and the share of extra openings are parameters (:class:`MazeShape`).
 
 The knot count is left to the planner (chosen by the estimated duration).
 """
 
 from __future__ import annotations
 
+from collections import deque
 from collections.abc import Callable
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -23,7 +29,7 @@ from shapely.geometry import Point
 
 from tubeplan.planning.scenario import parse_scenario
 
-KINDS = ("gap", "forest", "corridor", "slalom", "window")
+KINDS = ("gap", "forest", "corridor", "slalom", "window", "maze")
 
 
 def _common(name: str, kind: str, difficulty: float, seed: int) -> dict[str, Any]:
@@ -147,12 +153,172 @@ def window_scenario(index: int, width: float, rng: np.random.Generator) -> dict[
     return data
 
 
+@dataclass(frozen=True)
+class MazeShape:
+    """The shape of a generated maze beside its corridor width."""
+
+    size: float = 90.0
+    """Side of the square field (m); the cell grid is as large as fits."""
+    wall: float = 0.5
+    """Wall thickness (m)."""
+    loops: float = 0.1
+    """Share of the walls a perfect maze keeps inside that are opened as well: 0 gives exactly one
+    route between any two cells; more gives alternatives (other homotopy classes)."""
+
+
+def maze_cells(cells: int, loops: float, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+    """The walls of a ``cells`` x ``cells`` grid maze: ``east[i, j]`` between cell (i, j) and
+    (i + 1, j) (cells - 1, cells), ``north[i, j]`` between (i, j) and (i, j + 1) (cells, cells - 1).
+    A random depth-first spanning tree (every cell reachable), then ``loops`` of the remaining
+    interior walls opened."""
+    east = np.ones((cells - 1, cells), dtype=bool)
+    north = np.ones((cells, cells - 1), dtype=bool)
+    seen = np.zeros((cells, cells), dtype=bool)
+    stack = [(0, 0)]
+    seen[0, 0] = True
+    while stack:
+        i, j = stack[-1]
+        options = [
+            (a, b)
+            for a, b in ((i + 1, j), (i - 1, j), (i, j + 1), (i, j - 1))
+            if 0 <= a < cells and 0 <= b < cells and not seen[a, b]
+        ]
+        if not options:
+            stack.pop()
+            continue
+        a, b = options[int(rng.integers(len(options)))]
+        if a != i:
+            east[min(a, i), j] = False
+        else:
+            north[i, min(b, j)] = False
+        seen[a, b] = True
+        stack.append((a, b))
+    standing = [("east", i, j) for i, j in zip(*np.nonzero(east))] + [
+        ("north", i, j) for i, j in zip(*np.nonzero(north))
+    ]
+    for index in rng.permutation(len(standing))[: int(round(loops * len(standing)))]:
+        kind, i, j = standing[index]
+        (east if kind == "east" else north)[i, j] = False
+    return east, north
+
+
+def maze_distances(east: np.ndarray, north: np.ndarray, start: tuple[int, int]) -> np.ndarray:
+    """Steps from ``start`` to every cell through the open walls (breadth first), (cells, cells)."""
+    cells = north.shape[0]
+    distance = np.full((cells, cells), -1, dtype=int)
+    distance[start] = 0
+    queue = deque([start])
+    while queue:
+        i, j = queue.popleft()
+        moves = []
+        if i + 1 < cells and not east[i, j]:
+            moves.append((i + 1, j))
+        if i > 0 and not east[i - 1, j]:
+            moves.append((i - 1, j))
+        if j + 1 < cells and not north[i, j]:
+            moves.append((i, j + 1))
+        if j > 0 and not north[i, j - 1]:
+            moves.append((i, j - 1))
+        for cell in moves:
+            if distance[cell] < 0:
+                distance[cell] = distance[i, j] + 1
+                queue.append(cell)
+    return distance
+
+
+def _runs(present: np.ndarray) -> list[tuple[int, int]]:
+    """(first, last) of each run of consecutive True entries."""
+    runs, first = [], None
+    for index, value in enumerate(present):
+        if value and first is None:
+            first = index
+        if not value and first is not None:
+            runs.append((first, index - 1))
+            first = None
+    if first is not None:
+        runs.append((first, len(present) - 1))
+    return runs
+
+
+def maze_scenario(
+    index: int, corridor: float, rng: np.random.Generator, shape: MazeShape = MazeShape()
+) -> dict[str, Any]:
+    """A grid maze of corridors ``corridor`` wide (module doc); its walls, outer ones included,
+    are merged into one box per straight run."""
+    data = _common(f"maze_{index:04d}", "maze", corridor, int(rng.integers(1 << 30)))
+    pitch = corridor + shape.wall
+    cells = int((shape.size - shape.wall) // pitch)
+    if cells < 2:
+        raise ValueError(
+            f"a maze of {shape.size:g} m with {corridor:g} m corridors and {shape.wall:g} m walls "
+            "has fewer than 2 cells a side"
+        )
+    east, north = maze_cells(cells, shape.loops, rng)
+    side = cells * pitch + shape.wall
+
+    def r(value: float) -> float:
+        return round(float(value), 6)
+
+    obstacles = []
+    for line in range(cells + 1):  # vertical walls at x = line * pitch
+        present = np.ones(cells, dtype=bool) if line in (0, cells) else east[line - 1]
+        for first, last in _runs(present):
+            obstacles.append(
+                {
+                    "type": "box",
+                    "min": [r(line * pitch), r(first * pitch)],
+                    "max": [r(line * pitch + shape.wall), r((last + 1) * pitch + shape.wall)],
+                }
+            )
+    for line in range(cells + 1):  # horizontal walls at z = line * pitch
+        present = np.ones(cells, dtype=bool) if line in (0, cells) else north[:, line - 1]
+        for first, last in _runs(present):
+            obstacles.append(
+                {
+                    "type": "box",
+                    "min": [r(first * pitch), r(line * pitch)],
+                    "max": [r((last + 1) * pitch + shape.wall), r(line * pitch + shape.wall)],
+                }
+            )
+    corners = [(0, 0), (cells - 1, 0), (0, cells - 1), (cells - 1, cells - 1)]
+    start = corners[int(rng.integers(4))]
+    distance = maze_distances(east, north, start)
+    goal = np.unravel_index(int(np.argmax(distance)), distance.shape)
+
+    def centre(cell) -> list[float]:
+        return [r(cell[0] * pitch + shape.wall + corridor / 2), r(cell[1] * pitch + shape.wall + corridor / 2)]
+
+    data.update(
+        {
+            "workspace": {"x": [0.0, r(side)], "z": [0.0, r(side)]},
+            "start": {"position": centre(start)},
+            "goal": {"position": centre(goal), "tolerance": 0.1},
+            "obstacles": obstacles,
+        }
+    )
+    data["generator"]["parameters"] = {
+        "size": shape.size,
+        "wall": shape.wall,
+        "loops": shape.loops,
+        "cells": cells,
+        "route_cells": int(distance[goal]),
+    }
+    return data
+
+
 def generate(
-    kind: str, count: int, seed: int, low: float | None = None, high: float | None = None, sigma: float = 1.0
+    kind: str,
+    count: int,
+    seed: int,
+    low: float | None = None,
+    high: float | None = None,
+    sigma: float = 1.0,
+    maze: MazeShape | None = None,
 ) -> list[dict]:
     """``count`` scenarios of ``kind`` with the difficulty spread evenly over [low, high]
     (defaults: gap width 0.6..3.0 m, 4..30 trees, corridor width 0.8..3.0 m, slalom opening
-    1.5..4.0 m, window width 1.0..3.0 m) and the disturbance bound ``sigma``."""
+    1.5..4.0 m, window width 1.0..3.0 m, maze corridor 3.0..5.0 m) and the disturbance bound
+    ``sigma``; ``maze`` shapes the mazes (default :class:`MazeShape`)."""
     if kind not in KINDS:
         raise ValueError(f"unknown scenario kind {kind!r}; known: {', '.join(KINDS)}")
     if count < 1:
@@ -163,6 +329,7 @@ def generate(
         "corridor": (0.8, 3.0),
         "slalom": (1.5, 4.0),
         "window": (1.0, 3.0),
+        "maze": (3.0, 5.0),
     }[kind]
     low = defaults[0] if low is None else low
     high = defaults[1] if high is None else high
@@ -176,6 +343,7 @@ def generate(
         "corridor": corridor_scenario,
         "slalom": slalom_scenario,
         "window": window_scenario,
+        "maze": lambda index, width, rng: maze_scenario(index, width, rng, maze or MazeShape()),
     }
     scenarios = []
     for index, level in enumerate(levels):

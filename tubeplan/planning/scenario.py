@@ -20,13 +20,18 @@ MAX_WORKSPACE_SIDE = 200.0
 most MAX_KNOTS knots, so a larger field is neither explored nor resolved in bounded time."""
 MAX_COORDINATE = 1.0e4
 """Largest |coordinate| of an obstacle (m): far beyond any workspace the planner accepts."""
-MAX_KNOTS = 400
-"""Most multiple-shooting intervals of one NLP (Ipopt's time per iteration grows with them)."""
+MAX_KNOTS = 4000
+"""Most multiple-shooting intervals of one NLP (a 600 s route at a knot per 0.5 s has 1,200; the
+banded KKT matrix keeps Ipopt's time per iteration linear in them)."""
 MIN_DT, MAX_DT = 1e-3, 0.05
 """Closed-loop step bounds (s): above 0.05 s the RK4 closed loop of the vehicle and its
 controller is not integrated faithfully (the attitude loop's time constant is a few tenths of a
 second: at 0.1 s the paper-protocol deviation of a gap plan was 20% off its 0.01 s value, at 0.05 s
 within 1%) and a run may diverge; below 1 ms a long plan's runs take hours."""
+
+MAX_OBSTACLES = 20_000
+"""Most obstacles of one scenario (a map's occupied cells merge into a few hundred boxes; the
+seed search, the corridors and the dense check index them with an R-tree)."""
 
 FiniteFloat = Annotated[float, Field(allow_inf_nan=False)]
 Point2 = tuple[FiniteFloat, FiniteFloat]
@@ -163,6 +168,18 @@ class PlannerOptions(_Strict):
     max_time: FiniteFloat | None = Field(None, gt=0, le=3600.0)
     """Upper bound (cap) on the final time in seconds; default: three times the duration
     estimated from the seed path and the tightened speed bounds (at least 20 s more)."""
+    seed_search: Literal["auto", "ompl", "grid"] = "auto"
+    """How the seed route is found: ``ompl`` (sampling, several homotopy classes), ``grid``
+    (Dijkstra on a raster of the free space: exhaustive and deterministic, for maps), ``auto``:
+    grid on a large map (see ``tubeplan.planning.trajectory.LARGE_MAP``), else OMPL with the
+    grid as the fallback when OMPL finds nothing."""
+    grid_resolution: FiniteFloat = Field(0.25, ge=0.02, le=5.0)
+    """Cell size (m) of the grid seed search."""
+    obstacle_constraints: Literal["auto", "near", "corridors"] = "auto"
+    """How obstacles enter the NLP: ``near`` (each obstacle near the route as a distance
+    constraint at the points near it), ``corridors`` (one obstacle-free convex polygon per seed
+    segment: a few linear rows per point), ``auto``: corridors on a large map or a route
+    estimated longer than ``tubeplan.planning.trajectory.LONG_ROUTE`` seconds, else near."""
     ompl_planner: Literal["RRTConnect", "RRTstar", "PRM", "BITstar", "KPIECE1"] = "RRTConnect"
     ompl_time: FiniteFloat = Field(0.5, gt=0, le=60.0)
     """Time budget of one OMPL search in seconds."""
@@ -214,6 +231,8 @@ class GeneratorInfo(_Strict):
     difficulty: FiniteFloat
     """Gap, corridor or window width or slalom opening in m, or the number of trees."""
     seed: int
+    parameters: dict[str, float] | None = None
+    """The generator's other settings (a maze's size, wall thickness, share of extra openings)."""
 
 
 class Scenario(_Strict):
@@ -221,7 +240,7 @@ class Scenario(_Strict):
     workspace: Workspace
     start: Endpoint
     goal: Goal
-    obstacles: list[Obstacle] = Field(default_factory=list, max_length=1000)
+    obstacles: list[Obstacle] = Field(default_factory=list, max_length=MAX_OBSTACLES)
     vehicle_radius: FiniteFloat = Field(0.0, ge=0, le=100.0)
     sigma: FiniteFloat = Field(1.0, ge=0)
     model: str | None = None

@@ -31,10 +31,12 @@ import numpy as np
 import shapely
 
 from tubeplan.planning.adapter import PlanningAdapter, planning_adapter
+from tubeplan.planning.corridors import Corridor, CorridorError, corridor_pairs, safe_corridors
 from tubeplan.planning.freespace import analyse_free_space, free_region
+from tubeplan.planning.grid_seed import grid_seed_path
 from tubeplan.planning.guess import timed_reference, tracking_rollout
 from tubeplan.planning.horizon import choose_knots, speed_profile, time_cap
-from tubeplan.planning.scenario import Circle, Scenario
+from tubeplan.planning.scenario import MAX_KNOTS, Circle, Scenario
 from tubeplan.planning.seed import SeedPath, seed_paths
 from tubeplan.planning.transcription import (
     PlanNLP,
@@ -85,8 +87,25 @@ KNOT_MISMATCH, MAX_SUBSTEPS = 0.01, 4
 (the jump of the dense nominal at that knot); above it the interval gets another RK4 substep,
 up to MAX_SUBSTEPS.  One substep keeps it below 4 mm on the benchmark families (1.6 s intervals
 of a slow slalom) at a third of the cost of two."""
+LARGE_MAP = (2500.0, 50)
+"""A map is large when its workspace covers more than this many m^2 or it has more than this many
+obstacles: its seed comes from the grid search and its obstacles enter as corridors (``auto``)."""
+LONG_ROUTE = 60.0
+"""A route estimated longer than this (s) takes corridors (``auto``): the obstacle-by-obstacle
+form grows with the walls passed times the points."""
+KNOTS_IN_CORRIDORS = 20
+"""Fewest knots of a corridor plan (its knot count follows the duration without an upper cap)."""
+CORRIDOR_REACH = 4.0
+"""How far (m) beyond its seed segment a corridor may extend."""
 SEED_CUSHION = 0.05
 """Extra clearance (m) the seed routes keep beyond the margin where the free space allows it."""
+
+
+def is_large_map(scenario: Scenario) -> bool:
+    """Whether the scenario is a map rather than a small scene (see LARGE_MAP)."""
+    ws = scenario.workspace
+    area = (ws.x[1] - ws.x[0]) * (ws.z[1] - ws.z[0])
+    return area > LARGE_MAP[0] or len(scenario.obstacles) > LARGE_MAP[1]
 
 
 @dataclass(frozen=True)
@@ -295,6 +314,10 @@ class _Context:
     wall_deadline: float
     """End of the wall-clock backstop (``time.perf_counter``)."""
     timings: dict[str, float]
+    obstacle_geometries: list[Any] = field(default_factory=list)
+    """The scenario's obstacles as shapely polygons, in order."""
+    obstacle_tree: Any = None
+    """An R-tree (shapely STRtree) of ``obstacle_geometries``; None without obstacles."""
 
     def remaining(self) -> float:
         """CPU seconds left (none once the wall-clock backstop has passed)."""
@@ -372,6 +395,8 @@ def plan_trajectory(system: ControlAffineSystem, scenario: Scenario, tubes: Plan
         started + WALL_BACKSTOP * options.time_limit,
         timings,
     )
+    context.obstacle_geometries = [obstacle.geometry() for obstacle in scenario.obstacles]
+    context.obstacle_tree = shapely.STRtree(context.obstacle_geometries) if scenario.obstacles else None
     clock = time.perf_counter()
     # seeds keep a little more than the margin where the passages stay wide with it (a cushion
     # that leaves a passage a hair wide would only slow OMPL down), so the guess starts strictly
@@ -381,8 +406,16 @@ def plan_trajectory(system: ControlAffineSystem, scenario: Scenario, tubes: Plan
     if analyse_free_space(scenario, inflation, margin + 3 * SEED_CUSHION).connected:
         region = free_region(scenario, inflation + margin + SEED_CUSHION)
     count = options.retries + 1
-    ompl_time = min(options.ompl_time, max(context.remaining() / count, 0.01))  # OMPL shares the budget
-    routes = seed_paths(start, goal, region, (options.ompl_planner,), ompl_time, options.seed, count=count)
+    search = options.seed_search
+    if search == "auto":
+        search = "grid" if is_large_map(scenario) else "ompl"
+    routes: list[SeedPath] = []
+    if search == "ompl":
+        ompl_time = min(options.ompl_time, max(context.remaining() / count, 0.01))  # OMPL shares the budget
+        routes = seed_paths(start, goal, region, (options.ompl_planner,), ompl_time, options.seed, count=count)
+    if search == "grid" or (options.seed_search == "auto" and not any(r.points is not None for r in routes)):
+        found = [route for route in routes if route.points is not None]
+        routes = [_grid_route(start, goal, region, options.grid_resolution), *found]
     timings["seed"] += time.perf_counter() - clock
     attempts: list[dict[str, Any]] = []
     routes_found = [route for route in routes if route.points is not None]
@@ -410,6 +443,27 @@ def plan_trajectory(system: ControlAffineSystem, scenario: Scenario, tubes: Plan
     return finish(last, attempts)
 
 
+def _grid_route(start, goal, region, resolution: float) -> SeedPath:
+    """The grid search's route (:mod:`tubeplan.planning.grid_seed`) in the part of ``region``
+    that holds the ends; ends in the margin band join it by a straight piece, as OMPL's do."""
+    from tubeplan.planning.freespace import _part_of
+    from tubeplan.planning.seed import _entry
+
+    entry, exit_ = _entry(region, start), _entry(region, goal)
+    if entry is None or exit_ is None:
+        return SeedPath(None, "the start or the goal has no free space within reach", planner="grid")
+    parts = list(getattr(region, "geoms", [region]))
+    index = _part_of(region, entry)
+    points, reason = grid_seed_path(entry, exit_, parts[index] if index is not None else region, resolution)
+    if points is None:
+        return SeedPath(None, reason, planner="grid")
+    if tuple(points[0]) != tuple(start):
+        points = np.concatenate([[start], points])
+    if tuple(points[-1]) != tuple(goal):
+        points = np.concatenate([points, [goal]])
+    return SeedPath(points, planner="grid")
+
+
 def _plan_route(context: _Context, route: SeedPath, number: int, attempts: list[dict[str, Any]]) -> PlanResult:
     """Solve along one seed route: horizon, guess, solve (with continuation), dense check."""
     system, adapter, scenario = context.system, context.adapter, context.scenario
@@ -421,15 +475,34 @@ def _plan_route(context: _Context, route: SeedPath, number: int, attempts: list[
     acceleration = _acceleration(system, adapter, context.u_high, context.x_high)
     arc, times = speed_profile(route_points, v_low, v_high, options.cruise_speed, acceleration)
     estimate = max(float(times[-1]), 0.5)
-    knots = options.knots or choose_knots(estimate, options.knot_interval, *KNOTS_BY_DURATION)
-    substeps = _substeps_for_corners(
-        scenario,
-        context.inflation,
-        options.clearance_margin,
-        options.substeps,
-        float(np.median(np.diff(arc) / np.maximum(np.diff(times), 1e-9))),
-        estimate / knots,
-    )
+    mode = options.obstacle_constraints
+    if mode == "auto":
+        mode = "corridors" if is_large_map(scenario) or estimate > LONG_ROUTE else "near"
+    corridors: list[Corridor] | None = None
+    if mode == "corridors":
+        try:
+            ws = scenario.workspace
+            corridors = safe_corridors(
+                route_points,
+                context.obstacle_geometries,
+                (ws.x[0], ws.z[0], ws.x[1], ws.z[1]),
+                context.inflation + options.clearance_margin + CORRIDOR_REACH,
+            )
+        except CorridorError as error:
+            return PlanResult(PlanStatus.SOLVER_FAILED, f"no safe corridor along the seed route: {error}")
+        knots = options.knots or choose_knots(estimate, options.knot_interval, KNOTS_IN_CORRIDORS, MAX_KNOTS)
+        # inside a convex corridor the chord between two points stays clear: no corner substeps
+        substeps = options.substeps
+    else:
+        knots = options.knots or choose_knots(estimate, options.knot_interval, *KNOTS_BY_DURATION)
+        substeps = _substeps_for_corners(
+            scenario,
+            context.inflation,
+            options.clearance_margin,
+            options.substeps,
+            float(np.median(np.diff(arc) / np.maximum(np.diff(times), 1e-9))),
+            estimate / knots,
+        )
     cap = time_cap(estimate, options.max_time)
     guess_time = min(estimate, 0.9 * cap)
     horizon = {
@@ -438,8 +511,21 @@ def _plan_route(context: _Context, route: SeedPath, number: int, attempts: list[
         "knots": knots,
         "knots_chosen_by": "scenario"
         if options.knots
-        else f"duration: a knot per {options.knot_interval:g} s, within {KNOTS_BY_DURATION[0]}..{KNOTS_BY_DURATION[1]}",
+        else f"duration: a knot per {options.knot_interval:g} s, "
+        + (
+            f"at least {KNOTS_IN_CORRIDORS}"
+            if corridors is not None
+            else f"within {KNOTS_BY_DURATION[0]}..{KNOTS_BY_DURATION[1]}"
+        ),
+        "obstacles_as": "corridors" if corridors is not None else "near obstacles",
+        "corridors": 0 if corridors is None else len(corridors),
     }
+    lengths = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(route_points, axis=0), axis=1))])
+    knot_segment: np.ndarray | None = None
+    if corridors is not None:
+        # each knot's corridor: that of the seed segment the guess reaches at the knot's time
+        reached = np.interp(np.arange(1, knots + 1) * times[-1] / knots, times, arc)
+        knot_segment = np.clip(np.searchsorted(lengths, reached, side="right") - 1, 0, len(corridors) - 1)
     margin = options.clearance_margin
     start = endpoint_state(scenario.start, adapter, system)
     reach = context.inflation + margin + OBSTACLE_REACH
@@ -456,7 +542,12 @@ def _plan_route(context: _Context, route: SeedPath, number: int, attempts: list[
         """The NLP on ``count`` knots with the obstacles near the guess (X, U) imposed (and
         ``extra`` pairs), and the guess packed with its dual multipliers."""
         points = constrained_points(system, adapter, substeps, X, U, final_time)
-        pairs = _near_points(scenario, points, point_times(count, substeps), reach, max(3.0, SLIDE_WINDOW * count))
+        pairs_in_corridors = None
+        if corridors is not None and knot_segment is not None:
+            pairs: dict[int, np.ndarray] = {}
+            pairs_in_corridors = corridor_pairs(knot_segment, substeps, len(corridors) - 1)
+        else:
+            pairs = _near_points(scenario, points, point_times(count, substeps), reach, max(3.0, SLIDE_WINDOW * count))
         for index, where in (extra or {}).items():
             pairs[index] = np.union1d(pairs.get(index, np.zeros(0, dtype=int)), where)
         nlp = PlanNLP(
@@ -473,6 +564,8 @@ def _plan_route(context: _Context, route: SeedPath, number: int, attempts: list[
             weights,
             time_ref=guess_time,
             time_cap=cap,
+            corridors=corridors,
+            corridor_pairs=pairs_in_corridors,
         )
         return nlp, nlp.pack(X, U, final_time, nlp.dual_guess(points))
 
@@ -707,11 +800,16 @@ def _dense_check(context: _Context, nlp: PlanNLP, w: np.ndarray) -> dict[str, An
     inflation = context.inflation
     clearance = float("inf")
     missing = []
-    for index, obstacle in enumerate(scenario.obstacles):
-        distance = float(np.min(shapely.distance(obstacle.geometry(), points)))
-        clearance = min(clearance, distance)
-        if distance < inflation - 1e-4 and len(nlp.obstacle_points.get(index, ())) < nlp.point_count:
-            missing.append(index)  # an obstacle imposed at only some points (or none) is too close
+    if context.obstacle_tree is not None:
+        # the nearest obstacle of each point through the R-tree: the cost follows the points, not
+        # points times obstacles
+        _, distances = context.obstacle_tree.query_nearest(points, return_distance=True, all_matches=False)
+        clearance = float(np.min(distances))
+        if nlp.corridors is None:
+            close = context.obstacle_tree.query(points, predicate="dwithin", distance=inflation - 1e-4)[1]
+            for index in np.unique(close):
+                if len(nlp.obstacle_points.get(int(index), ())) < nlp.point_count:
+                    missing.append(int(index))  # an obstacle imposed at only some points (or none) is too close
     workspace = scenario.workspace.geometry().buffer(-inflation + 1e-6, join_style="mitre")
     inside = bool(np.all(shapely.contains_xy(workspace, positions[:, 0], positions[:, 1])))
     context.timings["check"] += time.perf_counter() - clock

@@ -40,6 +40,7 @@ import casadi as ca
 import numpy as np
 
 from tubeplan.planning.adapter import PlanningAdapter
+from tubeplan.planning.corridors import BOX_FACE, Corridor
 from tubeplan.planning.local_nlp import LocalNLP
 from tubeplan.planning.scenario import Circle, ConvexPolygon, Scenario
 from tubeplan.systems.base import ControlAffineSystem
@@ -182,8 +183,14 @@ class PlanNLP:
         time_ref: float,
         time_cap: float,
         time_min: float = 0.1,
+        corridors: list[Corridor] | None = None,
+        corridor_pairs: np.ndarray | None = None,
     ):
         self.system, self.adapter, self.scenario = system, adapter, scenario
+        self.corridors = corridors
+        """With corridors, each constrained point keeps inside the corridors ``corridor_pairs``
+        (P, 2) of (point, corridor) give it (a few linear rows each) instead of clear of each
+        obstacle near it."""
         self.knots, self.substeps = knots, substeps
         # obstacle index -> the constrained points (indices, see ``constrained_points``) it is imposed at
         self.obstacle_points = {
@@ -334,6 +341,43 @@ class PlanNLP:
                 fun = ca.Function("circle", [variables, centre], [ca.sumsqr(where - centre)])
                 nlp.constraint(fun, indices, np.tile(obstacle.center, (len(chosen), 1)))
                 rows_meta(len(chosen), "circle", group, chosen, 0.0, np.inf, obstacle.radius, index)
+        # corridors: each (point, corridor) pair's faces, one linear row each
+        # (normal . p <= offset - clearance)
+        self.corridor_pairs = None if corridor_pairs is None else np.asarray(corridor_pairs, dtype=int).reshape(-1, 2)
+        if corridors is not None and self.corridor_pairs is not None:
+            normal = ca.SX.sym("n", 2)
+            obstacle_labels: dict[int, int] = {}
+            pair_points, pair_corridors = self.corridor_pairs[:, 0], self.corridor_pairs[:, 1]
+            for variables, where, indices, chosen in point_terms(np.unique(pair_points)):
+                row_of = {int(point): r for r, point in enumerate(chosen)}
+                selected = np.isin(pair_points, chosen)
+                faces = [corridors[int(c)] for c in pair_corridors[selected]]
+                sizes = np.array([len(c.offsets) for c in faces])
+                owners = np.concatenate([c.obstacles for c in faces])
+                for owner in np.unique(owners):
+                    if int(owner) not in obstacle_labels:
+                        obstacle_labels[int(owner)] = label(
+                            "corridor bounds (the box around a seed segment)"
+                            if owner == BOX_FACE
+                            else _describe_obstacle(int(owner), scenario.obstacles[int(owner)])
+                        )
+                rows = np.array([row_of[int(point)] for point in pair_points[selected]])
+                nlp.constraint(
+                    ca.Function("corridor", [variables, normal], [ca.dot(normal, where)]),
+                    np.repeat(indices[rows], sizes, axis=0),
+                    np.concatenate([c.normals for c in faces]),
+                )
+                rows_meta(
+                    int(sizes.sum()),
+                    "corridor",
+                    np.array([obstacle_labels[int(o)] for o in owners]),
+                    np.repeat(pair_points[selected], sizes),
+                    -np.inf,
+                    np.inf,
+                    np.concatenate([c.offsets for c in faces]),
+                    owners,
+                )
+
         # polygons: distance(p, polygon) >= d  <=  exists l >= 0: (A p - b)^T l >= d, ||A^T l|| <= 1
         self._dual_groups = []  # (offset in lam, faces, A (pairs, faces, 2), b (pairs, faces), points)
         lam_keys: list[tuple[int, int, int]] = []  # (obstacle, point, face) of each multiplier variable
@@ -552,6 +596,8 @@ class PlanNLP:
         lbg[rows] = (self._g_radius[rows] + clearance[points[rows]]) ** 2
         rows = np.flatnonzero(kinds == "polygon")
         lbg[rows] = clearance[points[rows]]
+        rows = np.flatnonzero(kinds == "corridor")
+        ubg[rows] = self._g_radius[rows] - clearance[points[rows]]
         return lbg, ubg
 
     def _solver(self, warm: bool, cpu_time: float, max_iter: int, wall_time: float) -> ca.Function:
