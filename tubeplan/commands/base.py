@@ -47,3 +47,29 @@ def falsifier_settings(args: argparse.Namespace):
         return None
     iters = 50 if args.falsifier_iters is None else args.falsifier_iters
     return FalsifierSettings.scaled(starts or 10_000, iters=iters)
+
+
+def add_maze_arguments(parser: argparse.ArgumentParser, prefix: str = "") -> None:
+    """The maze generator's shape options (``--size``, ``--wall``, ``--loops``)."""
+    parser.add_argument(
+        "--size", type=float, nargs="+", help=prefix + "field side(s) in m (default 90; several: used in turn)"
+    )
+    parser.add_argument("--wall", type=float, default=0.5, help=prefix + "wall thickness in m (default 0.5)")
+    parser.add_argument(
+        "--loops", type=float, default=0.1, help=prefix + "share of the inner walls also opened (default 0.1)"
+    )
+
+
+def maze_shapes(args: argparse.Namespace):
+    """The MazeShapes the maze options ask for (one per ``--size``), checked."""
+    from tubeplan.planning.generate import MazeShape
+
+    sizes = args.size or [MazeShape().size]
+    for size in sizes:
+        if not 5.0 <= size <= 200.0:
+            raise CommandError(f"--size {size:g}: a maze side must lie in [5, 200] m")
+    if not 0.05 <= args.wall <= 5.0:
+        raise CommandError(f"--wall {args.wall:g}: the wall thickness must lie in [0.05, 5] m")
+    if not 0.0 <= args.loops <= 1.0:
+        raise CommandError(f"--loops {args.loops:g}: the share of extra openings must lie in [0, 1]")
+    return [MazeShape(size=size, wall=args.wall, loops=args.loops) for size in sizes]

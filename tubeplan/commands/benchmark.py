@@ -8,6 +8,8 @@ from pathlib import Path
 
 from tubeplan.commands.base import (
     CommandError,
+    add_maze_arguments,
+    maze_shapes,
     single_threaded_torch,
 )
 from tubeplan.files import MODELS_DIR, atomic_write_json
@@ -111,6 +113,7 @@ def _benchmark_plan_family(args: argparse.Namespace, model_paths: list[Path]) ->
             trust_unverified=args.trust_unverified,
             low=args.low,
             high=args.high,
+            maze=maze_shapes(args),
         )
         results.append(result)
         summary = result["summary"]
@@ -142,6 +145,17 @@ def _benchmark_plan_family(args: argparse.Namespace, model_paths: list[Path]) ->
             print(f"  {status}: {entry['count']} ({entry['connected']} connected)")
             for reason in entry["reasons"]:
                 print(f"    {reason}")
+        if summary["by_duration"]:
+            print("  planning time against the route's final time (solved plans):")
+            header = ("final time s", "plans", "median s", "max s", "s per route s", "knots")
+            print("    " + " ".join(f"{name:>{width}}" for name, width in zip(header, (14, 6, 9, 7, 14, 6))))
+            for entry in summary["by_duration"]:
+                span = f"{entry['final_time_from']:g}-{entry['final_time_to']:g}".replace("-inf", "+")
+                print(
+                    f"    {span:>14} {entry['plans']:>6} {entry['planning_median_s']:>9.3f} "
+                    f"{entry['planning_max_s']:>7.3f} {entry['planning_per_route_second_median']:>14.4f} "
+                    f"{entry['knots_median']:>6.0f}"
+                )
         loop = summary["closed_loop"]
         if loop["plans"]:
             print(
@@ -203,7 +217,7 @@ def register(commands: argparse._SubParsersAction) -> None:
     bench.add_argument("--json", action="store_true", help="envelope: print the rows as JSON")
     bench.add_argument(
         "--family",
-        choices=["forest", "gap", "corridor", "slalom", "window"],
+        choices=["forest", "gap", "corridor", "slalom", "window", "maze"],
         help="plan: generated scenarios of this family instead of files (see --count, --sigma)",
     )
     bench.add_argument("--count", type=int, help="plan --family: number of scenarios")
@@ -218,6 +232,7 @@ def register(commands: argparse._SubParsersAction) -> None:
         default=1,
         help="plan --family: closed-loop runs per disturbance kind of each solved plan (0 skips)",
     )
+    add_maze_arguments(bench, "plan --family maze: ")
     bench.add_argument("--out", help="plan --family: write the rows and the summary here (JSON)")
     bench.add_argument(
         "--trust-unverified", action="store_true", help="plan --family: skip the re-check of the model's tube claim"

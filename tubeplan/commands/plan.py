@@ -7,6 +7,8 @@ from pathlib import Path
 
 from tubeplan.commands.base import (
     CommandError,
+    add_maze_arguments,
+    maze_shapes,
     single_threaded_torch,
 )
 from tubeplan.files import MODELS_DIR, atomic_write_json
@@ -66,9 +68,9 @@ def print_plan(record: PlanRecord, model_path: Path, claim_checked: bool = True)
     if record.nominal is not None:
         smooth = record.smoothness
         cost = "-" if record.nominal.cost is None else f"{record.nominal.cost:.2f}"
-        clearance = "-" if record.min_clearance is None else f"{record.min_clearance:.3f}"
+        clearance = "none (no obstacles)" if record.min_clearance is None else f"{record.min_clearance:.3f} m"
         print(
-            f"  final time {record.nominal.final_time:.2f} s, cost {cost}, clearance {clearance} m"
+            f"  final time {record.nominal.final_time:.2f} s, cost {cost}, clearance {clearance}"
             + (
                 f", input rate rms {smooth['input_rate_rms']:.3g} N/s, attitude reversals "
                 f"{smooth.get('attitude_reversals', '-')}"
@@ -179,7 +181,8 @@ def cmd_generate(args: argparse.Namespace) -> int:
     from tubeplan.files import atomic_write_text
     from tubeplan.planning.generate import generate
 
-    scenarios = generate(args.kind, args.count, args.seed, args.low, args.high, sigma=args.sigma)
+    shapes = maze_shapes(args)
+    scenarios = generate(args.kind, args.count, args.seed, args.low, args.high, sigma=args.sigma, maze=shapes)
     out = Path(args.out)
     for data in scenarios:
         atomic_write_text(out / f"{data['name']}.yaml", yaml.safe_dump(data, sort_keys=False))
@@ -209,7 +212,7 @@ def register(commands: argparse._SubParsersAction) -> None:
     scenarios_cmd = commands.add_parser("scenarios", help="scenario tools")
     scenario_verbs = scenarios_cmd.add_subparsers(dest="verb", metavar="VERB", required=True)
     generate = scenario_verbs.add_parser("generate", help="write generated scenarios of controlled difficulty")
-    generate.add_argument("--kind", required=True, choices=["gap", "forest", "corridor", "slalom", "window"])
+    generate.add_argument("--kind", required=True, choices=["gap", "forest", "corridor", "slalom", "window", "maze"])
     generate.add_argument("--count", type=int, required=True)
     generate.add_argument("--seed", type=int, default=0)
     generate.add_argument(
@@ -220,6 +223,7 @@ def register(commands: argparse._SubParsersAction) -> None:
     )
     generate.add_argument("--high", type=float)
     generate.add_argument("--sigma", type=float, default=1.0, help="disturbance bound of the scenarios")
+    add_maze_arguments(generate, "maze: ")
     generate.add_argument("--out", required=True)
     generate.set_defaults(handler=cmd_generate)
 

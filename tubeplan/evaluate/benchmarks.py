@@ -169,7 +169,11 @@ PLAN_FAMILY_COLUMNS = [
     "planning_s",
     "planning_cpu_s",
     "final_time",
+    "estimated_duration",
+    "route_length",
+    "obstacles",
     "knots",
+    "obstacles_as",
     "solves",
     "iterations",
     "max_position_deviation",
@@ -180,8 +184,12 @@ PLAN_FAMILY_COLUMNS = [
     "collisions",
     "domain_exits",
     "closed_loop_runs",
+    "closed_loop_s",
 ]
 """One row per generated scenario of ``tubeplan benchmark plan --family`` (see :func:`plan_family`)."""
+
+DURATION_BINS = ((0.0, 30.0), (30.0, 60.0), (60.0, 120.0), (120.0, 240.0), (240.0, 480.0), (480.0, float("inf")))
+"""Final-time bins (s) of the planning-time-against-duration table."""
 
 
 def _plan_family_row(
@@ -235,6 +243,12 @@ def _plan_family_row(
             reason=plan.reason,
             final_time=plan.final_time,
             knots=plan.horizon.get("knots"),
+            estimated_duration=plan.horizon.get("estimated_duration"),
+            route_length=None
+            if plan.seed_points is None
+            else float(np.sum(np.linalg.norm(np.diff(plan.seed_points, axis=0), axis=1))),
+            obstacles=len(scenario.obstacles),
+            obstacles_as=plan.horizon.get("obstacles_as"),
             solves=len(plan.attempts),
             iterations=sum(a.get("iterations", 0) for a in plan.attempts),
             position_tube=tubes.position,
@@ -244,7 +258,9 @@ def _plan_family_row(
             flown = scenario.model_copy(
                 update={"closed_loop": scenario.closed_loop.model_copy(update={"runs": closed_loop_runs})}
             )
+            flying = time.perf_counter()
             loop = closed_loop_check(model, flown, plan, tubes, keep_runs=0)
+            row["closed_loop_s"] = time.perf_counter() - flying
             if loop.get("diverged"):
                 row.update(status="closed_loop_diverged", reason=loop["reason"])
                 return row
@@ -285,6 +301,23 @@ def summarise_plan_family(rows: list[dict[str, Any]]) -> dict[str, Any]:
         if len(entry["reasons"]) < 3:
             entry["reasons"].append(f"{row['scenario']}: {row['reason']}")
     flown = [row for row in solved if row["closed_loop_runs"]]
+    by_duration = []
+    for low, high in DURATION_BINS:
+        inside = [row for row in solved if row["final_time"] is not None and low <= row["final_time"] < high]
+        if inside:
+            planning = [row["planning_s"] for row in inside]
+            per_second = [row["planning_s"] / row["final_time"] for row in inside]
+            by_duration.append(
+                {
+                    "final_time_from": low,
+                    "final_time_to": high,
+                    "plans": len(inside),
+                    "planning_median_s": statistics.median(planning),
+                    "planning_max_s": max(planning),
+                    "planning_per_route_second_median": statistics.median(per_second),
+                    "knots_median": statistics.median([row["knots"] or 0 for row in inside]),
+                }
+            )
     return {
         "scenarios": len(rows),
         "connected": len(connected),
@@ -299,6 +332,7 @@ def summarise_plan_family(rows: list[dict[str, Any]]) -> dict[str, Any]:
         "failure_max_s": max(failure_times) if failure_times else None,
         "failure_cpu_max_s": max(failure_cpu) if failure_cpu else None,
         "failures_by_status": by_status,
+        "by_duration": by_duration,
         "closed_loop": {
             "plans": len(flown),
             "runs": sum(row["closed_loop_runs"] for row in flown),
@@ -321,6 +355,7 @@ def plan_family(
     low: float | None = None,
     high: float | None = None,
     progress=None,
+    maze=None,
 ) -> dict[str, Any]:
     """Generate ``count`` scenarios of ``family`` at ``sigma`` (``tubeplan.planning.generate``),
     plan each with the model in ``jobs`` worker processes, fly each solved plan in closed loop
@@ -332,7 +367,7 @@ def plan_family(
     from tubeplan.evaluate.batch import _warm_claim_cache
     from tubeplan.planning.generate import generate
 
-    scenarios = generate(family, count, seed, low, high, sigma=sigma)
+    scenarios = generate(family, count, seed, low, high, sigma=sigma, maze=maze)
     model_name = str(Path(model_file).resolve())
     if not trust_unverified:
         _warm_claim_cache([model_name])  # once here, so the workers read the checked claim from the cache

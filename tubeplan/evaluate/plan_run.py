@@ -239,7 +239,7 @@ def closed_loop_check(
             "input_tube": tubes.input,
             "input_tube_exits": int(np.sum(inputs > tubes.input)),
             "collisions": int(np.sum(collided)),
-            "min_clearance": float(distance.min()),
+            "min_clearance": float(distance.min()) if np.isfinite(distance.min()) else None,
             "domain_exits": int(np.sum(~inside_domain)),
             "domain_exits_by_state": {name: int(np.sum(~inside[part])) for name, inside in state_inside.items()},
             "max_state_deviation": {name: float(d[part].max()) for name, d in state_deviation.items()},

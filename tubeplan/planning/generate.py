@@ -19,7 +19,7 @@ The knot count is left to the planner (chosen by the estimated duration).
 from __future__ import annotations
 
 from collections import deque
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -313,12 +313,13 @@ def generate(
     low: float | None = None,
     high: float | None = None,
     sigma: float = 1.0,
-    maze: MazeShape | None = None,
+    maze: MazeShape | Sequence[MazeShape] | None = None,
 ) -> list[dict]:
     """``count`` scenarios of ``kind`` with the difficulty spread evenly over [low, high]
     (defaults: gap width 0.6..3.0 m, 4..30 trees, corridor width 0.8..3.0 m, slalom opening
     1.5..4.0 m, window width 1.0..3.0 m, maze corridor 3.0..5.0 m) and the disturbance bound
-    ``sigma``; ``maze`` shapes the mazes (default :class:`MazeShape`)."""
+    ``sigma``; ``maze`` shapes the mazes (default :class:`MazeShape`; several shapes are used in
+    turn, scenario by scenario)."""
     if kind not in KINDS:
         raise ValueError(f"unknown scenario kind {kind!r}; known: {', '.join(KINDS)}")
     if count < 1:
@@ -335,6 +336,9 @@ def generate(
     high = defaults[1] if high is None else high
     if not low <= high:
         raise ValueError(f"difficulty range [{low}, {high}] is empty")
+    shapes = [MazeShape()] if maze is None else [maze] if isinstance(maze, MazeShape) else list(maze)
+    if not shapes:
+        raise ValueError("no maze shape given")
     rng = np.random.default_rng(seed)
     levels = np.linspace(low, high, count)
     # forest takes an integer tree count; the others a float width/opening
@@ -343,7 +347,7 @@ def generate(
         "corridor": corridor_scenario,
         "slalom": slalom_scenario,
         "window": window_scenario,
-        "maze": lambda index, width, rng: maze_scenario(index, width, rng, maze or MazeShape()),
+        "maze": lambda index, width, rng: maze_scenario(index, width, rng, shapes[index % len(shapes)]),
     }
     scenarios = []
     for index, level in enumerate(levels):

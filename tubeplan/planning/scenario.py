@@ -191,12 +191,14 @@ class PlannerOptions(_Strict):
     """For a state whose tube is too large to tighten X by, keep the nominal this fraction of
     X's half-width inside X instead (room for the controller; not a certificate)."""
     ipopt_max_iter: int = Field(1000, ge=1, le=100_000)
-    ipopt_time: FiniteFloat = Field(5.0, gt=0, le=600.0)
-    """CPU-time limit of one Ipopt solve in seconds (the plan's ``time_limit`` also bounds it)."""
-    time_limit: FiniteFloat = Field(2.5, gt=0, le=600.0)
+    ipopt_time: FiniteFloat | None = Field(None, gt=0, le=600.0)
+    """CPU-time limit of one Ipopt solve in seconds; default: what is left of the plan's budget."""
+    time_limit: FiniteFloat | None = Field(None, gt=0, le=600.0)
     """CPU-time budget of the whole planning (OMPL, Ipopt, checks) in seconds: a plan that needs
     longer fails with the reason and the constraints that bound its solve (a wall-clock backstop
-    of four times this ends a run that gets no processor)."""
+    of four times this ends a run that gets no processor).  Default: 2.5 s, plus 0.03 s per
+    second by which the route's estimated duration exceeds 60 s (a 300 s maze route: 9.7 s), so
+    that the budget grows with the route as the planner's cost does."""
     retries: int = Field(2, ge=0, le=10)
     """Extra seed routes (OMPL paths of another homotopy, shortest first) after a failed one."""
     seed: int = 0

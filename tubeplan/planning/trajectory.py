@@ -97,6 +97,9 @@ KNOTS_IN_CORRIDORS = 20
 """Fewest knots of a corridor plan (its knot count follows the duration without an upper cap)."""
 CORRIDOR_REACH = 4.0
 """How far (m) beyond its seed segment a corridor may extend."""
+BASE_TIME_LIMIT, ROUTE_TIME_RATE = 2.5, 0.03
+"""The default planning budget (CPU s): BASE_TIME_LIMIT, plus ROUTE_TIME_RATE per second by which
+the route's estimated duration exceeds LONG_ROUTE."""
 SEED_CUSHION = 0.05
 """Extra clearance (m) the seed routes keep beyond the margin where the free space allows it."""
 
@@ -318,6 +321,18 @@ class _Context:
     """The scenario's obstacles as shapely polygons, in order."""
     obstacle_tree: Any = None
     """An R-tree (shapely STRtree) of ``obstacle_geometries``; None without obstacles."""
+    started_cpu: float = 0.0
+    started_wall: float = 0.0
+
+    def budget_for_route(self, estimate: float) -> float:
+        """The plan's CPU budget (s) once a route of ``estimate`` seconds is known: the scenario's
+        ``time_limit``, else the default that grows with the route; the deadlines follow it."""
+        if self.scenario.planner.time_limit is not None:
+            return self.scenario.planner.time_limit
+        budget = BASE_TIME_LIMIT + ROUTE_TIME_RATE * max(0.0, estimate - LONG_ROUTE)
+        self.deadline = max(self.deadline, self.started_cpu + budget)
+        self.wall_deadline = max(self.wall_deadline, self.started_wall + WALL_BACKSTOP * budget)
+        return budget
 
     def remaining(self) -> float:
         """CPU seconds left (none once the wall-clock backstop has passed)."""
@@ -391,9 +406,11 @@ def plan_trajectory(system: ControlAffineSystem, scenario: Scenario, tubes: Plan
         u_high,
         x_low,
         x_high,
-        started_cpu + options.time_limit,
-        started + WALL_BACKSTOP * options.time_limit,
+        started_cpu + (options.time_limit or BASE_TIME_LIMIT),
+        started + WALL_BACKSTOP * (options.time_limit or BASE_TIME_LIMIT),
         timings,
+        started_cpu=started_cpu,
+        started_wall=started,
     )
     context.obstacle_geometries = [obstacle.geometry() for obstacle in scenario.obstacles]
     context.obstacle_tree = shapely.STRtree(context.obstacle_geometries) if scenario.obstacles else None
@@ -438,7 +455,8 @@ def plan_trajectory(system: ControlAffineSystem, scenario: Scenario, tubes: Plan
         last.seed_points = routes_found[0].points
     suffix = f"after {tried} route{'s' if tried > 1 else ''}, {len(attempts)} solve{'s' if len(attempts) > 1 else ''}"
     if context.remaining() <= 0.05:
-        suffix = f"planning time limit {options.time_limit:g} s (CPU) reached {suffix}"
+        budget = context.deadline - started_cpu
+        suffix = f"planning time limit {budget:.3g} s (CPU) reached {suffix}"
     last.reason += f" ({suffix})"
     return finish(last, attempts)
 
@@ -475,6 +493,7 @@ def _plan_route(context: _Context, route: SeedPath, number: int, attempts: list[
     acceleration = _acceleration(system, adapter, context.u_high, context.x_high)
     arc, times = speed_profile(route_points, v_low, v_high, options.cruise_speed, acceleration)
     estimate = max(float(times[-1]), 0.5)
+    context.budget_for_route(estimate)
     mode = options.obstacle_constraints
     if mode == "auto":
         mode = "corridors" if is_large_map(scenario) or estimate > LONG_ROUTE else "near"
@@ -610,7 +629,7 @@ def _plan_route(context: _Context, route: SeedPath, number: int, attempts: list[
             w,
             inflation,
             margin_used,
-            min(options.ipopt_time, context.remaining()),
+            min(options.ipopt_time or np.inf, context.remaining()),
             min(iterations, options.ipopt_max_iter),
             None if warm is None else warm.lam_g,
             None if warm is None else warm.lam_x,
@@ -798,7 +817,7 @@ def _dense_check(context: _Context, nlp: PlanNLP, w: np.ndarray) -> dict[str, An
     positions = dense[:, list(context.adapter.position)]
     points = shapely.points(positions)
     inflation = context.inflation
-    clearance = float("inf")
+    clearance: float | None = None  # no obstacle: no clearance to report (JSON has no inf)
     missing = []
     if context.obstacle_tree is not None:
         # the nearest obstacle of each point through the R-tree: the cost follows the points, not
@@ -813,7 +832,8 @@ def _dense_check(context: _Context, nlp: PlanNLP, w: np.ndarray) -> dict[str, An
     workspace = scenario.workspace.geometry().buffer(-inflation + 1e-6, join_style="mitre")
     inside = bool(np.all(shapely.contains_xy(workspace, positions[:, 0], positions[:, 1])))
     context.timings["check"] += time.perf_counter() - clock
-    ok = inside and clearance >= inflation - 1e-4 and mismatch <= KNOT_MISMATCH
+    clear = clearance is None or clearance >= inflation - 1e-4
+    ok = inside and clear and mismatch <= KNOT_MISMATCH
     if ok:
         return {"ok": True, "clearance": clearance, "mismatch": mismatch}
     if mismatch > KNOT_MISMATCH:
@@ -837,7 +857,7 @@ def _dense_check(context: _Context, nlp: PlanNLP, w: np.ndarray) -> dict[str, An
     return {
         "ok": False,
         "missing": missing,
-        "shortfall": inflation - clearance,
+        "shortfall": inflation - (clearance or 0.0),
         "status": "collision_between_knots",
         "mismatch": mismatch,
         "reason": f"the nominal path comes within {clearance:.3g} m of an obstacle between knots "
