@@ -150,7 +150,8 @@ def _benchmark_plan_family(args: argparse.Namespace, model_paths: list[Path]) ->
             header = ("final time s", "plans", "median s", "max s", "s per route s", "knots")
             print("    " + " ".join(f"{name:>{width}}" for name, width in zip(header, (14, 6, 9, 7, 14, 6))))
             for entry in summary["by_duration"]:
-                span = f"{entry['final_time_from']:g}-{entry['final_time_to']:g}".replace("-inf", "+")
+                upper = entry["final_time_to"]
+                span = f"{entry['final_time_from']:g}" + ("+" if upper is None else f"-{upper:g}")
                 print(
                     f"    {span:>14} {entry['plans']:>6} {entry['planning_median_s']:>9.3f} "
                     f"{entry['planning_max_s']:>7.3f} {entry['planning_per_route_second_median']:>14.4f} "

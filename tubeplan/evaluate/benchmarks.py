@@ -310,7 +310,7 @@ def summarise_plan_family(rows: list[dict[str, Any]]) -> dict[str, Any]:
             by_duration.append(
                 {
                     "final_time_from": low,
-                    "final_time_to": high,
+                    "final_time_to": high if np.isfinite(high) else None,
                     "plans": len(inside),
                     "planning_median_s": statistics.median(planning),
                     "planning_max_s": max(planning),

@@ -49,6 +49,10 @@ def discrete_lqr(system: ControlAffineSystem, h: float) -> np.ndarray:
     return np.linalg.solve(R + Bd.T @ P @ Bd, Bd.T @ P @ Ad)
 
 
+LOST_TRACK = 1.0
+"""Distance (m) from the reference at which the tracker's rollout is abandoned for the reference."""
+
+
 def tracking_rollout(
     system: ControlAffineSystem,
     adapter: PlanningAdapter,
@@ -73,13 +77,17 @@ def tracking_rollout(
     X = np.zeros((count, system.n))
     U = np.zeros((count - 1, system.m))
     X[0] = start
+    rows = list(adapter.position)
     for k in range(count - 1):
         U[k] = np.clip(u_hover - gain @ (X[k] - reference[k]), u_low, u_high)
         X[k + 1] = np.asarray(step(X[k], U[k], h)[0]).ravel()
-        if not np.all(np.isfinite(X[k + 1])):  # a guess only: fall back to the reference
-            X[k + 1 :] = reference[k + 1 :]
-            U[k:] = u_hover
-            break
+        off = X[k + 1, rows] - reference[k + 1, rows]
+        if not np.all(np.isfinite(X[k + 1])) or float(np.hypot(*off)) > LOST_TRACK:
+            # the tracker lost the reference (its inputs saturate in a narrow U): the reference
+            # itself, hovering thrust along a kinematically consistent path, is the better guess
+            # (its dynamics defects are the path's small accelerations)
+            reference[0] = start
+            return reference, np.tile(u_hover, (count - 1, 1))
     return X, U
 
 
