@@ -66,7 +66,48 @@ def load_scenario(path: str | os.PathLike):
     a missing file, bad YAML or a bad field raises ``ScenarioError`` naming the file."""
     from tubeplan.planning.scenario import ScenarioError, parse_scenario
 
-    return parse_scenario(read_data_file(path, "scenario", ScenarioError), str(path))
+    data = read_data_file(path, "scenario", ScenarioError)
+    if isinstance(data, dict) and data.get("map") is not None:
+        data = with_map_obstacles(data, Path(path))
+    return parse_scenario(data, str(path))
+
+
+def with_map_obstacles(data: dict[str, Any], path: Path) -> dict[str, Any]:
+    """The scenario data with its map's obstacles after the inline ones (and the map's extent as
+    the workspace when it gives none); the map file is found relative to the scenario file."""
+    from pydantic import ValidationError
+
+    from tubeplan.maps import load_map
+    from tubeplan.planning.scenario import MapSource, ScenarioError
+
+    try:
+        source = MapSource.model_validate(data["map"])
+    except ValidationError as error:
+        first = error.errors()[0]
+        field = ".".join(str(p) for p in ("map", *first["loc"]))
+        message = "unknown key" if first["type"] == "extra_forbidden" else first["msg"]
+        raise ScenarioError(f"{path}: field '{field}': {message}") from None
+    map_path = Path(source.file) if Path(source.file).is_absolute() else path.parent / source.file
+    if not map_path.is_file():
+        raise ScenarioError(f"{path}: field 'map.file': {map_path} does not exist")
+    converted = load_map(map_path, source.unknown, source.coordinates)
+    xmin, zmin, xmax, zmax = converted.extent
+    for field in ("start", "goal") if converted.kind == "ros" else ():  # a grid map is all that is known
+        position = (data.get(field) or {}).get("position") if isinstance(data.get(field), dict) else None
+        if isinstance(position, list) and len(position) == 2 and all(isinstance(v, int | float) for v in position):
+            if not (xmin - 1e-9 <= position[0] <= xmax + 1e-9 and zmin - 1e-9 <= position[1] <= zmax + 1e-9):
+                raise ScenarioError(
+                    f"{path}: field '{field}.position': {position} lies outside the map {map_path} "
+                    f"(x in [{xmin:.6g}, {xmax:.6g}], z in [{zmin:.6g}, {zmax:.6g}]: check its origin and resolution)"
+                )
+    inline = data.get("obstacles") or []
+    if not isinstance(inline, list):
+        return data  # the schema reports it
+    out = dict(data)
+    out["obstacles"] = list(inline) + converted.obstacles
+    out.setdefault("workspace", {"x": [xmin, xmax], "z": [zmin, zmax]})
+    out["map"] = {**source.model_dump(exclude={"converted"}), "converted": converted.summary()}
+    return out
 
 
 def read_tensors(path: str | os.PathLike, what: str) -> tuple[dict[str, Any], dict[str, str]]:

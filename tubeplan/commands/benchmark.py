@@ -114,6 +114,7 @@ def _benchmark_plan_family(args: argparse.Namespace, model_paths: list[Path]) ->
             low=args.low,
             high=args.high,
             maze=maze_shapes(args),
+            planner=_planner_options(args.planner),
         )
         results.append(result)
         summary = result["summary"]
@@ -169,6 +170,27 @@ def _benchmark_plan_family(args: argparse.Namespace, model_paths: list[Path]) ->
         atomic_write_json(Path(args.out), results[0] if len(results) == 1 else results)
         print(f"  wrote {args.out}")
     return 0
+
+
+def _planner_options(pairs: list[str]) -> dict:
+    """``KEY=VALUE`` settings (values read as YAML), checked against the planner's schema."""
+    import yaml
+    from pydantic import ValidationError
+
+    from tubeplan.planning.scenario import PlannerOptions
+
+    options = {}
+    for pair in pairs:
+        key, equals, value = pair.partition("=")
+        if not equals or not key:
+            raise CommandError(f"--planner {pair!r}: expected KEY=VALUE")
+        options[key.strip()] = yaml.safe_load(value)
+    try:
+        PlannerOptions.model_validate(options)
+    except ValidationError as error:
+        first = error.errors()[0]
+        raise CommandError(f"--planner: field '{'.'.join(map(str, first['loc']))}': {first['msg']}") from None
+    return options
 
 
 def _print_tube_table(models: dict) -> None:
@@ -234,6 +256,13 @@ def register(commands: argparse._SubParsersAction) -> None:
         help="plan --family: closed-loop runs per disturbance kind of each solved plan (0 skips)",
     )
     add_maze_arguments(bench, "plan --family maze: ")
+    bench.add_argument(
+        "--planner",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="plan --family: a planner setting for every scenario (YAML value; repeat for several)",
+    )
     bench.add_argument("--out", help="plan --family: write the rows and the summary here (JSON)")
     bench.add_argument(
         "--trust-unverified", action="store_true", help="plan --family: skip the re-check of the model's tube claim"

@@ -356,6 +356,7 @@ def plan_family(
     high: float | None = None,
     progress=None,
     maze=None,
+    planner: dict[str, Any] | None = None,
 ) -> dict[str, Any]:
     """Generate ``count`` scenarios of ``family`` at ``sigma`` (``tubeplan.planning.generate``),
     plan each with the model in ``jobs`` worker processes, fly each solved plan in closed loop
@@ -368,6 +369,8 @@ def plan_family(
     from tubeplan.planning.generate import generate
 
     scenarios = generate(family, count, seed, low, high, sigma=sigma, maze=maze)
+    for data in scenarios:  # planner settings for every scenario (``--planner KEY=VALUE``)
+        data["planner"] = {**data.get("planner", {}), **(planner or {})}
     model_name = str(Path(model_file).resolve())
     if not trust_unverified:
         _warm_claim_cache([model_name])  # once here, so the workers read the checked claim from the cache
@@ -398,6 +401,7 @@ def plan_family(
         "jobs": jobs,
         "seed": seed,
         "closed_loop_runs_per_kind": closed_loop_runs,
+        "planner": planner or {},
         "columns": PLAN_FAMILY_COLUMNS,
         "rows": rows,
         "summary": summarise_plan_family(rows),

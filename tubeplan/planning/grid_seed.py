@@ -117,7 +117,9 @@ def grid_seed_path(start, goal, region: Polygon, resolution: float) -> tuple[np.
         points = np.concatenate([ends[:1], np.stack([xs[index // shape[1]], zs[index % shape[1]]], axis=1), ends[1:]])
         if not region.buffer(1e-9).contains(LineString(points)):
             continue
-        within = region.buffer(-cushion) if cushion > 0 else region
+        # the raster measures room from cell centres: the polygon keeps a cell and a half less
+        slack = cushion - 1.5 * resolution
+        within = region.buffer(-slack) if slack > 0 else region
         ends_room = region.intersection(
             shapely.union_all(shapely.buffer(shapely.points(ends), cushion + 2 * resolution))
         )

@@ -8,7 +8,7 @@ the reason.
 from __future__ import annotations
 
 import math
-from typing import Annotated, Literal
+from typing import Annotated, Any, Literal
 
 import numpy as np
 import shapely
@@ -237,12 +237,27 @@ class GeneratorInfo(_Strict):
     """The generator's other settings (a maze's size, wall thickness, share of extra openings)."""
 
 
+class MapSource(_Strict):
+    """Obstacles from a map file: a ROS ``map_server`` YAML (with its image) or GeoJSON."""
+
+    file: str = Field(min_length=1)
+    """The map file, relative to the scenario file."""
+    unknown: Literal["occupied", "free"] = "occupied"
+    """What a ROS map's unknown cells are (occupied unless the author knows better)."""
+    coordinates: Literal["metres", "lonlat"] = "metres"
+    """GeoJSON coordinates: metres in the plane, or WGS84 longitude and latitude (projected)."""
+    converted: dict[str, Any] | None = None
+    """Written by the loader: how many pieces the map became, its extent, the conversion time."""
+
+
 class Scenario(_Strict):
     name: str
     workspace: Workspace
     start: Endpoint
     goal: Goal
     obstacles: list[Obstacle] = Field(default_factory=list, max_length=MAX_OBSTACLES)
+    """Obstacles given inline, followed by those of ``map`` once it is read."""
+    map: MapSource | None = None
     vehicle_radius: FiniteFloat = Field(0.0, ge=0, le=100.0)
     sigma: FiniteFloat = Field(1.0, ge=0)
     model: str | None = None
