@@ -265,6 +265,15 @@ class Nominal(Record):
     substeps: int = 1
 
 
+class DeviationTrace(Record):
+    """Deviations from the nominal along a whole flight: at each window end ``t`` (s), the largest
+    position and input deviation over the runs and over that window (so no peak is thinned away)."""
+
+    t: list[float]
+    position: list[float]
+    input: list[float]
+
+
 class ClosedLoopKind(Record):
     """The runs of one disturbance kind flown on the plan."""
 
@@ -282,6 +291,8 @@ class ClosedLoopKind(Record):
     input_limit_exits: int | None = None
     trajectories: list[list[list[float]]] = Field(default_factory=list)
     """The first few runs' positions, thinned (runs, points, 2)."""
+    trace: DeviationTrace | None = None
+    """The deviations along the whole flight (largest over the runs, per window of time)."""
 
     @property
     def tube_exits(self) -> int:

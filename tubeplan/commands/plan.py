@@ -116,6 +116,16 @@ def cmd_render(args: argparse.Namespace) -> int:
     except ValidationError as error:
         first = error.errors()[0]
         raise CommandError(f"{path}: field {'.'.join(str(p) for p in first['loc'])!r}: {first['msg']}") from None
+    if args.animate:
+        from tubeplan.plots.plan_animation import animate_plan
+
+        if args.speed <= 0 or args.fps < 1:
+            raise CommandError(f"--speed must be positive and --fps at least 1 (got {args.speed:g}, {args.fps})")
+        if record.nominal is None:
+            raise CommandError(f"{path}: the plan has no trajectory to animate (status {record.status.value})")
+        written, frames, speed = animate_plan(record, Path(args.animate), args.speed, args.fps)
+        print(f"wrote {written} ({frames} frames at {args.fps} fps, {speed:g}x real time)")
+        return 0
     figures = save_plan_figures(record, Path(args.out) if args.out else path.parent)
     print(f"wrote {', '.join(figures)}")
     return 0
@@ -243,4 +253,9 @@ def register(commands: argparse._SubParsersAction) -> None:
     render = commands.add_parser("render", help="redraw the figures of a plan file")
     render.add_argument("plan")
     render.add_argument("--out", help="output folder (default: next to the plan file)")
+    render.add_argument(
+        "--animate", metavar="OUT", help="write an animation (.gif, or .mp4 where ffmpeg is present) instead"
+    )
+    render.add_argument("--speed", type=float, default=1.0, help="animation: times real time (default 1)")
+    render.add_argument("--fps", type=int, default=15, help="animation: frames per second (default 15)")
     render.set_defaults(handler=cmd_render)

@@ -155,6 +155,17 @@ def _diverged_runs(system, scenario: Scenario, x: np.ndarray, position_rows: lis
     return np.flatnonzero(bad)
 
 
+TRACE_POINTS = 2000
+"""Most points of a flight's deviation trace (a 600 s flight: one per 0.3 s, each its window's peak)."""
+
+
+def _window_max(deviation: np.ndarray, window: int) -> np.ndarray:
+    """The largest deviation over the runs and over each window of ``window`` steps, (windows,)."""
+    peak = deviation.max(axis=0)
+    padded = np.concatenate([peak, np.full((-len(peak)) % window, -np.inf)])
+    return padded.reshape(-1, window).max(axis=1)
+
+
 def closed_loop_check(
     model, scenario: Scenario, plan: PlanResult, tubes: PlanningTubes, keep_runs: int = 3
 ) -> dict[str, Any]:
@@ -209,8 +220,10 @@ def closed_loop_check(
             "collisions": 0,
             "domain_exits": 0,
         }
-    all_position = everything.max_deviation(system.output("position"))
-    all_inputs = everything.max_deviation(system.output("input"))
+    position_deviation = everything.deviation(system.output("position"))  # (runs, steps + 1)
+    input_deviation = everything.deviation(system.output("input"))
+    all_position, all_inputs = position_deviation.max(axis=1), input_deviation.max(axis=1)
+    window = max(1, int(np.ceil((steps + 1) / TRACE_POINTS)))
     points = shapely.points(everything.x[..., position_rows].reshape(-1, 2))
     all_distance = (
         shapely.distance(obstacles, points).reshape(runs * len(names), -1).min(axis=1)
@@ -247,6 +260,11 @@ def closed_loop_check(
             "trajectories": x_part[:keep_runs, np.unique(np.r_[0 : steps : max(1, steps // 400), steps])][
                 ..., position_rows
             ].tolist(),
+            "trace": {
+                "t": everything.t[np.minimum(np.arange(window - 1, steps + window, window), steps)].tolist(),
+                "position": _window_max(position_deviation[part], window).tolist(),
+                "input": _window_max(input_deviation[part], window).tolist(),
+            },
         }
     kinds_report = report["kinds"].values()
     report["diverged"] = False

@@ -446,6 +446,10 @@ def plan_trajectory(system: ControlAffineSystem, scenario: Scenario, tubes: Plan
             break
         tried += 1
         result = _plan_route(context, route, number, attempts)
+        if not result.solved and result.horizon.get("obstacles_as") == "near obstacles" and context.remaining() > 0.1:
+            # the obstacle-by-obstacle form failed along this route: its corridors are a smaller,
+            # linear problem (on the families they solve every scenario the other form does)
+            result = _plan_route(context, route, number, attempts, mode="corridors")
         result.seed_points = route.points
         if result.solved:
             return finish(result, attempts)
@@ -482,7 +486,9 @@ def _grid_route(start, goal, region, resolution: float) -> SeedPath:
     return SeedPath(points, planner="grid")
 
 
-def _plan_route(context: _Context, route: SeedPath, number: int, attempts: list[dict[str, Any]]) -> PlanResult:
+def _plan_route(
+    context: _Context, route: SeedPath, number: int, attempts: list[dict[str, Any]], mode: str | None = None
+) -> PlanResult:
     """Solve along one seed route: horizon, guess, solve (with continuation), dense check."""
     system, adapter, scenario = context.system, context.adapter, context.scenario
     options = scenario.planner
@@ -494,9 +500,9 @@ def _plan_route(context: _Context, route: SeedPath, number: int, attempts: list[
     arc, times = speed_profile(route_points, v_low, v_high, options.cruise_speed, acceleration)
     estimate = max(float(times[-1]), 0.5)
     context.budget_for_route(estimate)
-    mode = options.obstacle_constraints
+    mode = mode or options.obstacle_constraints
     if mode == "auto":
-        mode = "corridors" if is_large_map(scenario) or estimate > LONG_ROUTE else "near"
+        mode = "corridors" if is_large_map(scenario) or scenario.map or estimate > LONG_ROUTE else "near"
     corridors: list[Corridor] | None = None
     if mode == "corridors":
         try:

@@ -50,11 +50,20 @@ class NumpyBackend:
     cos = staticmethod(np.cos)
 
     def vector(self, entries: Sequence[Any], like: Any) -> np.ndarray:
-        shape = np.shape(like)
-        return np.stack([np.broadcast_to(np.asarray(e, dtype=float), shape) for e in entries], axis=-1)
+        # one preallocated array, each entry assigned (and broadcast) in place: a batched
+        # closed-loop simulation calls this at every RK4 stage, where stacking broadcast views
+        # cost more than the arithmetic
+        out = np.empty(np.shape(like) + (len(entries),))
+        for index, entry in enumerate(entries):
+            out[..., index] = entry
+        return out
 
     def matrix(self, rows: Sequence[Sequence[Any]], like: Any) -> np.ndarray:
-        return np.stack([self.vector(row, like) for row in rows], axis=-2)
+        out = np.empty(np.shape(like) + (len(rows), len(rows[0]) if rows else 0))
+        for i, row in enumerate(rows):
+            for j, entry in enumerate(row):
+                out[..., i, j] = entry
+        return out
 
     def relu_mlp(self, inputs, layers):
         h = np.stack([np.asarray(c, dtype=float) for c in np.broadcast_arrays(*inputs)], axis=-1)
