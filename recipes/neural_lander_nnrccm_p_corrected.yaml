@@ -4,6 +4,7 @@
 #   .venv/bin/tubeplan train --recipe recipes/neural_lander_nnrccm_p_corrected.yaml
 system: neural_lander
 model: models/neural_lander_nnrccm_p_corrected.safetensors
+recommended: true
 description: >-
   Neural Lander NN-RCCM-P (positions) on the corrected sets, one tail stage starting from
   models/neural_lander_nnrccm_p_tight.safetensors (made by recipes/neural_lander_nnrccm_p_tight.yaml; train that first).

@@ -12,6 +12,7 @@
 #   .venv/bin/tubeplan train --recipe recipes/pvtol_nnrccm_p_xcert.yaml
 system: pvtol
 model: models/pvtol_nnrccm_p_xcert.safetensors
+recommended: true
 description: >-
   PVTOL NN-RCCM-P on X_cert (vx +-1.8, vz +-0.9, phidot +-1.7), three tail stages and a certification stage starting from
   models/pvtol_nnrccm_p_states.safetensors (made by recipes/pvtol_nnrccm_p_states.yaml; train that first).

@@ -21,6 +21,7 @@
 #   .venv/bin/tubeplan train --recipe recipes/quadrotor_rccm_p.yaml
 system: quadrotor
 model: models/quadrotor_rccm_p.safetensors
+recommended: true
 description: Quadrotor RCCM-P (SDP by cutting planes, constant metric, z = [positions; 0.1 inputs]) on phi, theta +-pi/6, f in [0.75 g, 1.25 g]; needs no other model.
 stages:
   - name: sdp

@@ -3,6 +3,7 @@
 #   .venv/bin/tubeplan train --recipe recipes/two_link_arm_nnrccm_p.yaml
 system: two_link_arm
 model: models/two_link_arm_nnrccm_p.safetensors
+recommended: true
 description: >-
   Two-link arm NN-RCCM-P (joint angles), one eigen stage starting from
   models/two_link_arm_nnccm.safetensors (made by recipes/two_link_arm_nnccm.yaml; train that first).

@@ -32,7 +32,7 @@ def test_gap_difficulty_is_the_gap_width():
 
 def test_generator_errors():
     with pytest.raises(ValueError, match="unknown scenario kind"):
-        generate("maze", 2, 0)
+        generate("labyrinth", 2, 0)
     with pytest.raises(ValueError, match="count"):
         generate("gap", 0, 0)
 

@@ -65,9 +65,18 @@ def test_continuation_grows_the_tube_back_to_the_certified_one(monkeypatch):
     assert plan.min_clearance >= inflation - 1e-4
 
 
-def test_a_failed_route_hands_over_to_the_next_homotopy(monkeypatch):
+def test_a_failed_route_hands_over_to_the_corridors_along_it(monkeypatch):
     failing_first(monkeypatch, 2)  # the certified solve and the first continuation step of route 0
     plan = plan_trajectory(PVTOL, disc(), TUBES)
+    assert plan.solved, plan.reason
+    assert {a["route"] for a in plan.attempts} == {0}  # ``auto``: the same route, as corridors
+    assert plan.horizon["obstacles_as"] == "corridors"
+    assert plan.attempts[1]["reason"] and "binding" in plan.attempts[1]["reason"]
+
+
+def test_a_failed_route_hands_over_to_the_next_homotopy(monkeypatch):
+    failing_first(monkeypatch, 2)  # the certified solve and the first continuation step of route 0
+    plan = plan_trajectory(PVTOL, disc(obstacle_constraints="near"), TUBES)
     assert plan.solved, plan.reason
     assert {a["route"] for a in plan.attempts} == {0, 1}
     assert plan.attempts[-1]["route"] == 1 and plan.attempts[-1]["status"] == "solved"

@@ -71,6 +71,8 @@ class Recipe(BaseModel):
     model: str
     """Where the last stage's model is written (relative to the repository or absolute)."""
     description: str = ""
+    recommended: bool = False
+    """The model to use for its system (``tubeplan models`` marks it): one recipe per system."""
     stages: list[Stage] = Field(min_length=1)
 
     @field_validator("stages")

@@ -1,4 +1,5 @@
-"""``tubeplan models-readme``: models/README.md from its template and the records."""
+"""``tubeplan models``: the shipped models from their records; ``tubeplan models-readme``:
+models/README.md from its template and the records."""
 
 from __future__ import annotations
 
@@ -43,7 +44,54 @@ def cmd_models_readme(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_models(args: argparse.Namespace) -> int:
+    """One row per model file: system, method, outputs, certificate kind, sigma_c and the tubes
+    it plans with, all read from the record (never from the file name); ``*`` marks the model
+    each system's recipes recommend."""
+    import json
+
+    from tubeplan.evaluate.model_table import load_recipes, load_records, model_rows
+    from tubeplan.files import PROJECT_ROOT
+
+    models = Path(args.models) if args.models else MODELS_DIR
+    recipes_dir = Path(args.recipes) if args.recipes else PROJECT_ROOT / "recipes"
+    rows = model_rows(load_records(models), load_recipes(recipes_dir) if recipes_dir.is_dir() else {})
+    if not rows:
+        raise CommandError(f"{models}: no model files with a record")
+    if args.json:
+        print(json.dumps([row.to_data() for row in rows], indent=2))
+        return 0
+    print(render_model_rows(rows))
+    return 0
+
+
+def render_model_rows(rows) -> str:
+    """The rows as a Markdown table (``*``: recommended)."""
+    lines = [
+        "| model | system | method | outputs | certificate | sigma_c | position / input tube (sigma = 1) |",
+        "|---|---|---|---|---|---:|---|",
+    ]
+    for row in rows:
+        sigma_c = "-" if row.sigma_c is None else f"{row.sigma_c:.3g}"
+        mark = " *" if row.recommended else ""
+        lines.append(
+            f"| `{row.name}`{mark} | {row.system} | {row.method} | {', '.join(row.outputs)} | {row.certificate} | "
+            f"{sigma_c} | {row.tubes} |"
+        )
+    lines.append("")
+    lines.append("`*` recommended for its system (its recipe says `recommended: true`).")
+    return "\n".join(lines)
+
+
 def register(commands: argparse._SubParsersAction) -> None:
+    listing = commands.add_parser(
+        "models", help="the shipped models: system, method, outputs, certificate, sigma_c, tubes (from their records)"
+    )
+    listing.add_argument("--json", action="store_true", help="print the rows as JSON")
+    listing.add_argument("--models", help="the models folder (default: the shipped models/)")
+    listing.add_argument("--recipes", help="the recipes folder (default: the repository's recipes/)")
+    listing.set_defaults(handler=cmd_models)
+
     readme = commands.add_parser(
         "models-readme",
         help="write models/README.md: its template with the tube tables from every model file's record and the recipes",

@@ -27,8 +27,9 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
+from tubeplan.evaluate.plan_run import certificate_kind
 from tubeplan.recipes import Recipe
-from tubeplan.records import ModelRecord, VerificationReport
+from tubeplan.records import ModelRecord, Record, VerificationReport
 
 TEMPLATE_NAME = "README.template.md"
 MARKER = re.compile(r"^<!-- generated: (budget-0 table|recipe (\S+)|tubes (\S+)) -->$")
@@ -360,3 +361,53 @@ def models_readme(
     while out and not out[-1].strip():
         out.pop()
     return "\n".join(out) + "\n"
+
+
+class ModelRow(Record):
+    """One shipped model as ``tubeplan models`` lists it, read from its record."""
+
+    name: str
+    system: str
+    method: str
+    outputs: list[str]
+    certificate: str
+    """``proven`` (over the continuum), ``budget 0`` (every sample and falsifier point, no proof),
+    ``statistical 1%`` (a share of the domain may violate), or ``none``."""
+    sigma_c: float | None
+    tubes: str
+    """The position / input tube radii at sigma = 1 the planner uses, with their basis."""
+    recommended: bool = False
+
+
+def _certificate_short(record: ModelRecord) -> str:
+    kind = certificate_kind(record)
+    if kind.startswith("budget 0, proven"):
+        return "proven"
+    if kind.startswith("budget 0"):
+        return "budget 0"
+    if kind.startswith("statistical"):
+        return f"statistical {_budget(record.tube_budget or 0.01)}"
+    return kind.split(":")[0]
+
+
+def model_rows(records: dict[str, ModelRecord], recipes: dict[str, Recipe]) -> list[ModelRow]:
+    """A row per model record, recommended ones first within their system."""
+    recommended = {Path(recipe.model).stem for recipe in recipes.values() if recipe.recommended}
+    rows = []
+    for name, record in records.items():
+        verification = record.verification
+        consistent = None if verification is None else verification.consistent_sigma
+        outputs = list(record.config.get("outputs") or (verification.tubes if verification else record.tubes))
+        rows.append(
+            ModelRow(
+                name=name,
+                system=record.system,
+                method=record.method,
+                outputs=outputs,
+                certificate=_certificate_short(record),
+                sigma_c=None if consistent is None else consistent.sigma_c,
+                tubes=_recorded_cell(record) if record.tubes else "none",
+                recommended=name in recommended,
+            )
+        )
+    return sorted(rows, key=lambda row: (row.system, not row.recommended, row.name))

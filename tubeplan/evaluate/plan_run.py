@@ -36,7 +36,9 @@ from tubeplan.records import ModelRecord, PlanCertification, PlanRecord
 from tubeplan.sim.closed_loop import TabulatedNominal, simulate
 from tubeplan.sim.disturbances import ConstantDisturbance, PaperProtocolDisturbance, SinusoidalWind
 
-DEFAULT_MODEL = "pvtol_nnrccm_p.safetensors"
+DEFAULT_MODEL = "pvtol_nnrccm_p_xcert.safetensors"
+"""The model a scenario without a `model:` plans with: the recommended PVTOL model, budget-0 tubes
+(sigma_c 0.524), so a plan at a wind up to sigma_c is certified end to end."""
 
 
 def resolve_model_path(scenario: Scenario, scenario_path: Path | None, override: str | None) -> Path:

@@ -178,9 +178,10 @@ class PlannerOptions(_Strict):
     obstacle_constraints: Literal["auto", "near", "corridors"] = "auto"
     """How obstacles enter the NLP: ``near`` (each obstacle near the route as a distance
     constraint at the points near it), ``corridors`` (one obstacle-free convex polygon per seed
-    segment: a few linear rows per point), ``auto``: corridors for a map, a large workspace or a
-    route estimated longer than ``tubeplan.planning.trajectory.LONG_ROUTE`` seconds, else near,
-    and corridors along the same route when near fails."""
+    segment: a few linear rows per point), ``auto``: near for a small scene (at most
+    ``FEW_OBSTACLES`` obstacles, a route of at most ``LONG_ROUTE`` seconds, no map: see
+    ``tubeplan.planning.trajectory``) on part of the budget, then corridors along the same route
+    if it fails; corridors otherwise."""
     ompl_planner: Literal["RRTConnect", "RRTstar", "PRM", "BITstar", "KPIECE1"] = "RRTConnect"
     ompl_time: FiniteFloat = Field(0.5, gt=0, le=60.0)
     """Time budget of one OMPL search in seconds."""

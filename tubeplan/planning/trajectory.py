@@ -93,6 +93,14 @@ obstacles: its seed comes from the grid search and its obstacles enter as corrid
 LONG_ROUTE = 60.0
 """A route estimated longer than this (s) takes corridors (``auto``): the obstacle-by-obstacle
 form grows with the walls passed times the points."""
+FEW_OBSTACLES = 12
+"""A scene with at most this many obstacles and a route of at most LONG_ROUTE seconds takes the
+obstacle-by-obstacle form (``auto``): it imposes each obstacle exactly, not through the corridor
+of one seed route, and found shorter flights on the shipped scenes (cluttered: 11.5 s against
+15.5 s); with more obstacles it grows with them (a 22 m maze of 24 walls ran out of its budget)."""
+NEAR_SHARE = 0.6
+"""Share of the remaining budget the obstacle-by-obstacle form gets under ``auto`` before the
+corridors take over along the same route."""
 KNOTS_IN_CORRIDORS = 20
 """Fewest knots of a corridor plan (its knot count follows the duration without an upper cap)."""
 CORRIDOR_REACH = 4.0
@@ -445,8 +453,22 @@ def plan_trajectory(system: ControlAffineSystem, scenario: Scenario, tubes: Plan
         if context.remaining() <= 0.05:
             break
         tried += 1
+        deadlines = (context.deadline, context.wall_deadline)
+        fallback = options.obstacle_constraints == "auto"
+        if fallback:
+            # near obstacles first, on part of the budget: the rest is the corridors' if it fails
+            context.deadline = time.process_time() + NEAR_SHARE * context.remaining()
         result = _plan_route(context, route, number, attempts)
-        if not result.solved and result.horizon.get("obstacles_as") == "near obstacles" and context.remaining() > 0.1:
+        context.deadline, context.wall_deadline = (
+            max(context.deadline, deadlines[0]),
+            max(context.wall_deadline, deadlines[1]),
+        )
+        if (
+            fallback
+            and not result.solved
+            and result.horizon.get("obstacles_as") == "near obstacles"
+            and context.remaining() > 0.1
+        ):
             # the obstacle-by-obstacle form failed along this route: its corridors are a smaller,
             # linear problem (on the families they solve every scenario the other form does)
             result = _plan_route(context, route, number, attempts, mode="corridors")
@@ -502,7 +524,8 @@ def _plan_route(
     context.budget_for_route(estimate)
     mode = mode or options.obstacle_constraints
     if mode == "auto":
-        mode = "corridors" if is_large_map(scenario) or scenario.map or estimate > LONG_ROUTE else "near"
+        small = len(scenario.obstacles) <= FEW_OBSTACLES and estimate <= LONG_ROUTE
+        mode = "near" if small and not is_large_map(scenario) and scenario.map is None else "corridors"
     corridors: list[Corridor] | None = None
     if mode == "corridors":
         try:

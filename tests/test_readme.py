@@ -1,0 +1,35 @@
+"""The README's front door stays short and its model table stays true to the records."""
+
+from __future__ import annotations
+
+import re
+from pathlib import Path
+
+from tubeplan.evaluate.model_table import load_recipes, load_records, model_rows
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def test_readme_is_a_front_door():
+    text = (ROOT / "README.md").read_text()
+    assert len(text.splitlines()) <= 150
+    assert "bash scripts/setup.sh" in text and ".venv/bin/python -m pytest -q" in text
+    for link in re.findall(r"\]\(([^)#]+)\)", text):
+        assert (ROOT / link).exists(), f"README links to a missing file: {link}"
+
+
+def test_readme_model_table_matches_the_records():
+    text = (ROOT / "README.md").read_text()
+    table = text.split("<!-- models:begin -->")[1].split("<!-- models:end -->")[0]
+    rows = {row.name: row for row in model_rows(load_records(ROOT / "models"), load_recipes(ROOT / "recipes"))}
+    listed = 0
+    for line in table.strip().splitlines()[2:]:
+        cells = [cell.strip() for cell in line.strip("|").split("|")]
+        name = cells[0].strip("`* ").rstrip("`")
+        row = rows[name]
+        sigma_c = "-" if row.sigma_c is None else f"{row.sigma_c:.3g}"
+        assert cells[0].endswith("*") == row.recommended, name
+        assert cells[1:] == [row.system, row.certificate, sigma_c, row.tubes], name
+        listed += 1
+    assert listed >= 4
+    assert {row.system for row in rows.values() if row.recommended} >= {"pvtol", "quadrotor"}
