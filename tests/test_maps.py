@@ -194,3 +194,18 @@ def test_geojson_in_longitude_and_latitude_is_projected(tmp_path):
 def test_shipped_example_maps_load(scenario):
     loaded = load_scenario(REPO / "scenarios" / scenario)
     assert loaded.map is not None and loaded.map.converted["pieces"] == len(loaded.obstacles) > 5
+
+
+def test_scenarios_import_writes_a_scenario_that_plans(tmp_path, capsys):
+    out = tmp_path / "campus.yaml"
+    campus = REPO / "scenarios" / "maps" / "campus.geojson"
+    assert main(["scenarios", "import", str(campus), "--start", "2", "2", "--goal", "50", "38", "--out", str(out)]) == 0
+    assert "11 obstacles" in capsys.readouterr().out
+    scenario = load_scenario(out)
+    assert len(scenario.obstacles) == 11 and scenario.workspace.x == (0.0, 54.0)  # polygons, ends and 2 m
+    # an end inside a building is refused, and nothing is written
+    bad = tmp_path / "bad.yaml"
+    assert (
+        main(["scenarios", "import", str(campus), "--start", "10", "10", "--goal", "50", "38", "--out", str(bad)]) == 2
+    )
+    assert "field 'start.position'" in capsys.readouterr().err and not bad.exists()

@@ -72,6 +72,10 @@ def load_scenario(path: str | os.PathLike):
     return parse_scenario(data, str(path))
 
 
+GEOJSON_MARGIN = 2.0
+"""Room (m) around a GeoJSON map's polygons and the ends when the scenario gives no workspace."""
+
+
 def with_map_obstacles(data: dict[str, Any], path: Path) -> dict[str, Any]:
     """The scenario data with its map's obstacles after the inline ones (and the map's extent as
     the workspace when it gives none); the map file is found relative to the scenario file."""
@@ -105,6 +109,23 @@ def with_map_obstacles(data: dict[str, Any], path: Path) -> dict[str, Any]:
         return data  # the schema reports it
     out = dict(data)
     out["obstacles"] = list(inline) + converted.obstacles
+    if converted.kind == "geojson":
+        # polygons do not bound the plane: the workspace holds them, the ends and a margin
+        ends = [
+            data[field]["position"]
+            for field in ("start", "goal")
+            if isinstance(data.get(field), dict) and isinstance(data[field].get("position"), list)
+        ]
+        for end in ends:
+            if len(end) == 2 and all(isinstance(v, int | float) for v in end):
+                xmin, xmax = min(xmin, end[0]), max(xmax, end[0])
+                zmin, zmax = min(zmin, end[1]), max(zmax, end[1])
+        xmin, zmin, xmax, zmax = (
+            xmin - GEOJSON_MARGIN,
+            zmin - GEOJSON_MARGIN,
+            xmax + GEOJSON_MARGIN,
+            zmax + GEOJSON_MARGIN,
+        )
     out.setdefault("workspace", {"x": [xmin, xmax], "z": [zmin, zmax]})
     out["map"] = {**source.model_dump(exclude={"converted"}), "converted": converted.summary()}
     return out

@@ -1,4 +1,4 @@
-"""The planning commands: ``plan``, ``render``, ``batch``, ``scenarios generate``."""
+"""The planning commands: ``plan``, ``render``, ``batch``, ``scenarios generate``, ``scenarios import``."""
 
 from __future__ import annotations
 
@@ -200,6 +200,55 @@ def cmd_generate(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_import(args: argparse.Namespace) -> int:
+    """A scenario file that refers to a map: the map read and converted once to check it (its
+    extent, start and goal inside it and clear of its obstacles), written atomically."""
+    import os
+
+    import yaml
+
+    from tubeplan.files import atomic_write_text, with_map_obstacles
+    from tubeplan.planning.scenario import check_geometry, parse_scenario
+
+    map_path, out = Path(args.map), Path(args.out)
+    if not map_path.is_file():
+        raise CommandError(f"{map_path}: map file not found")
+    if out.suffix.lower() not in (".yaml", ".yml"):
+        raise CommandError(f"{out}: the scenario is written as .yaml")
+    out.parent.mkdir(parents=True, exist_ok=True)  # the map is found relative to it
+    relative = os.path.relpath(map_path.resolve(), out.resolve().parent)
+    source: dict = {"file": relative, "unknown": args.unknown, "coordinates": args.coordinates}
+    data = {
+        "name": args.name or map_path.stem,
+        "map": source,
+        "start": {"position": [float(v) for v in args.start]},
+        "goal": {"position": [float(v) for v in args.goal], "tolerance": 0.1},
+        "vehicle_radius": args.vehicle_radius,
+        "sigma": args.sigma,
+        "planner": {"seed": 0},
+        "closed_loop": {"runs": 5, "seed": 0},
+    }
+    if args.model:
+        data["model"] = os.path.relpath(Path(args.model).resolve(), out.resolve().parent)
+    full = with_map_obstacles(data, out)
+    if "workspace" not in data and full.get("workspace"):
+        data["workspace"] = full["workspace"]
+    scenario = parse_scenario(full, str(out))
+    check_geometry(scenario, scenario.vehicle_radius, str(out))  # the ends clear of the map's obstacles
+    converted = full["map"]["converted"]
+    header = (
+        f"# Imported from {map_path} by `tubeplan scenarios import`: {converted['pieces']} obstacle pieces "
+        f"({converted['kind']}), converted in {converted['conversion_s']:.3g} s when the file is read.\n"
+    )
+    atomic_write_text(out, header + yaml.safe_dump(data, sort_keys=False))
+    print(
+        f"wrote {out}: {converted['pieces']} obstacles from {map_path} ({converted['kind']}"
+        + (f", {converted['occupied_cells']:,} blocked cells" if converted["occupied_cells"] is not None else "")
+        + f"), converted in {converted['conversion_s']:.3g} s"
+    )
+    return 0
+
+
 def register(commands: argparse._SubParsersAction) -> None:
     batch = commands.add_parser("batch", help="plan every scenario with every model (feasibility table)")
     batch.add_argument("scenarios", nargs="+", help="scenario files, folders or globs")
@@ -236,6 +285,18 @@ def register(commands: argparse._SubParsersAction) -> None:
     add_maze_arguments(generate, "maze: ")
     generate.add_argument("--out", required=True)
     generate.set_defaults(handler=cmd_generate)
+    importer = scenario_verbs.add_parser("import", help="write a scenario file from a map (ROS map_server or GeoJSON)")
+    importer.add_argument("map", help="a ROS map YAML (with its PGM/PNG image) or a .geojson file")
+    importer.add_argument("--start", nargs=2, type=float, required=True, metavar=("X", "Z"))
+    importer.add_argument("--goal", nargs=2, type=float, required=True, metavar=("X", "Z"))
+    importer.add_argument("--out", required=True, help="the scenario file to write (.yaml)")
+    importer.add_argument("--name", help="scenario name (default: the map's file name)")
+    importer.add_argument("--sigma", type=float, default=0.2, help="disturbance bound (default 0.2)")
+    importer.add_argument("--vehicle-radius", type=float, default=0.1, help="vehicle radius in m (default 0.1)")
+    importer.add_argument("--model", help="model file the scenario is meant for (default: the shipped default)")
+    importer.add_argument("--unknown", choices=["occupied", "free"], default="occupied", help="ROS unknown cells")
+    importer.add_argument("--coordinates", choices=["metres", "lonlat"], default="metres", help="GeoJSON coordinates")
+    importer.set_defaults(handler=cmd_import)
 
     plan = commands.add_parser("plan", help="plan a PVTOL scenario with tube-tightened constraints and fly it")
     plan.add_argument("scenario")
