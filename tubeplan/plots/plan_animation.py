@@ -57,7 +57,7 @@ def animate_plan(
     size = max(ws.x[1] - ws.x[0], ws.z[1] - ws.z[0])
     arm = arm if arm is not None else max(0.25, 0.012 * size)  # visible on a large map
     large = is_large(record)
-    runs = []
+    runs: list[np.ndarray] = []
     if record.closed_loop is not None:
         for data in record.closed_loop.kinds.values():
             runs.extend(np.asarray(path) for path in data.trajectories[:1])
