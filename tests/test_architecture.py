@@ -63,3 +63,23 @@ def test_the_checker_finds_what_it_looks_for(tmp_path):
         "line 5: calls print()",
         "line 6: calls .read_text()",
     ]
+
+
+def test_plotting_modules_leave_the_backend_alone():
+    """A notebook's backend stays: the plotting modules never call matplotlib.use (the CLI picks Agg)."""
+    import importlib
+
+    import matplotlib
+
+    matplotlib.use("svg")
+    for name in (
+        "plan_figures",
+        "batch_figures",
+        "record_figures",
+        "reproduce_figures",
+        "rope_figures",
+        "plan_animation",
+    ):
+        importlib.import_module(f"tubeplan.plots.{name}")
+    assert matplotlib.get_backend() == "svg"
+    matplotlib.use("Agg")

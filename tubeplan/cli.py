@@ -5,6 +5,7 @@ printed, only there and in the evaluation layer."""
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 from collections.abc import Sequence
 
@@ -25,6 +26,10 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
+    # the commands draw into files: the non-interactive backend, chosen here at the edge (the
+    # plotting modules leave a notebook's backend alone)
+    if "MPLBACKEND" not in os.environ:
+        os.environ["MPLBACKEND"] = "Agg"
     parser = build_parser()
     args = parser.parse_args(argv)
     if not getattr(args, "handler", None):

@@ -5,13 +5,10 @@ from __future__ import annotations
 from collections.abc import Sequence
 from pathlib import Path
 
-import matplotlib
+import matplotlib.pyplot as plt
+import numpy as np
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-
-from tubeplan.records import BatchResult, PlanRecord, RowStatus  # noqa: E402
+from tubeplan.records import BatchResult, PlanRecord, RowStatus
 
 KIND_UNITS = {
     "gap": "gap width, m",

@@ -4,13 +4,10 @@ from __future__ import annotations
 
 import math
 
-import matplotlib
+import matplotlib.pyplot as plt
+import numpy as np
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-
-from tubeplan.records import ModelRecord, VerificationReport  # noqa: E402
+from tubeplan.records import ModelRecord, VerificationReport
 
 HISTORY_FRACTIONS = {
     "q_viol": "Q not negative definite",

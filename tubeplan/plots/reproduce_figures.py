@@ -10,14 +10,11 @@ from __future__ import annotations
 
 from typing import Any
 
-import matplotlib
+import numpy as np
+from matplotlib.figure import Figure
 
-matplotlib.use("Agg")
-import numpy as np  # noqa: E402
-from matplotlib.figure import Figure  # noqa: E402
-
-from tubeplan.evaluate.feedback import FeedbackFrontier  # noqa: E402
-from tubeplan.evaluate.reproduce import (  # noqa: E402
+from tubeplan.evaluate.feedback import FeedbackFrontier
+from tubeplan.evaluate.reproduce import (
     METHOD_LABELS,
     METHODS,
     PAPER_SYSTEMS,

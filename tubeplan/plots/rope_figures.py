@@ -7,13 +7,10 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
-import matplotlib
+import matplotlib.pyplot as plt
+import numpy as np
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-
-from tubeplan.systems.rope import free_end, node_positions  # noqa: E402
+from tubeplan.systems.rope import free_end, node_positions
 
 
 def free_end_tube(result, report: dict[str, Any], ax=None):
