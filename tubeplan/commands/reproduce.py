@@ -287,19 +287,15 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
                     is_primary = candidate is entry
                     runs, note = args.runs, None
                     if candidate.method == "rccm" and not isinstance(model, str):
-                        # one controller call per run and step (1,000 steps of 10 s at dt 0.01): do all runs fit?
-                        # seconds a call on a tracking run's states, one call per run and step (an upper
-                        # bound where the controller is batched over the runs)
-                        per_call = rp.controller_seconds_per_call(model)
-                        projected = per_call * args.runs * 1000
-                        fits = args.quick and args.geodesic_runs is None and projected <= args.geodesic_budget
+                        # decided by the controller's kind, never by a measured time, so that the
+                        # report is the same on a busy machine: a geodesic that solves an NLP at every
+                        # control step flies --geodesic-runs; a closed-form one (a constant metric) all
+                        closed_form = bool(getattr(model.numpy_controller(), "closed_form", False))
+                        fits = args.quick and args.geodesic_runs is None and closed_form
                         if not fits:
                             slow_geodesic.append(candidate.name)
                             runs = geodesic_runs
-                            how = (
-                                f"its controller takes {1e3 * per_call:.3g} ms a call (a geodesic NLP at every "
-                                f"step): about {projected / 60:.0f} min for {args.runs} runs"
-                            )
+                            how = "its controller solves a geodesic NLP at every control step"
                             if args.quick and not is_primary:
                                 rows.append(
                                     rp.table2_row(
@@ -315,20 +311,6 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
                             if runs < args.runs:
                                 why = "--quick; the full run uses" if args.quick else "--geodesic-runs; the default is"
                                 note = f"{runs} runs, not {args.runs}: {how} ({why} {args.runs})"
-                    if args.quick and not is_primary and time.perf_counter() - began > args.extras_budget:
-                        rows.append(
-                            rp.table2_row(
-                                system,
-                                method,
-                                entry=candidate,
-                                primary=False,
-                                seed=args.seed,
-                                reason=f"not run in --quick: the {args.extras_budget:.0f} s it "
-                                "leaves for the models beyond Table 2 were spent (the full "
-                                "run runs it)",
-                            )
-                        )
-                        continue
                     if isinstance(model, str):
                         rows.append(
                             rp.table2_row(
@@ -737,17 +719,4 @@ def register(commands: argparse._SubParsersAction) -> None:
     parser.add_argument("--skip", nargs="+", choices=SECTIONS, help="leave these parts out")
     parser.add_argument("--estimate", action="store_true", help="print the full run's estimated time and exit")
     parser.add_argument("--geodesic-seconds-per-run", type=float, default=18.0, help=argparse.SUPPRESS)
-    parser.add_argument(
-        "--geodesic-budget",
-        type=float,
-        default=90.0,
-        help="--quick: an RCCM-P Table 2 cell flies all --runs if its controller's measured cost "
-        "projects to at most this many seconds, else --geodesic-runs (default 90)",
-    )
-    parser.add_argument(
-        "--extras-budget",
-        type=float,
-        default=300.0,
-        help="--quick: seconds after which the models beyond Table 2's cells are not flown (default 300)",
-    )
     parser.set_defaults(handler=cmd_reproduce)
