@@ -331,6 +331,8 @@ class _Context:
     """An R-tree (shapely STRtree) of ``obstacle_geometries``; None without obstacles."""
     started_cpu: float = 0.0
     started_wall: float = 0.0
+    share_deadline: float | None = None
+    """An earlier end (``time.process_time``) for one attempt that leaves the rest to a fallback."""
 
     def budget_for_route(self, estimate: float) -> float:
         """The plan's CPU budget (s) once a route of ``estimate`` seconds is known: the scenario's
@@ -346,7 +348,8 @@ class _Context:
         """CPU seconds left (none once the wall-clock backstop has passed)."""
         if time.perf_counter() >= self.wall_deadline:
             return 0.0
-        return self.deadline - time.process_time()
+        end = self.deadline if self.share_deadline is None else min(self.deadline, self.share_deadline)
+        return end - time.process_time()
 
     def remaining_wall(self) -> float:
         return self.wall_deadline - time.perf_counter()
@@ -453,16 +456,12 @@ def plan_trajectory(system: ControlAffineSystem, scenario: Scenario, tubes: Plan
         if context.remaining() <= 0.05:
             break
         tried += 1
-        deadlines = (context.deadline, context.wall_deadline)
         fallback = options.obstacle_constraints == "auto"
         if fallback:
             # near obstacles first, on part of the budget: the rest is the corridors' if it fails
-            context.deadline = time.process_time() + NEAR_SHARE * context.remaining()
+            context.share_deadline = time.process_time() + NEAR_SHARE * context.remaining()
         result = _plan_route(context, route, number, attempts)
-        context.deadline, context.wall_deadline = (
-            max(context.deadline, deadlines[0]),
-            max(context.wall_deadline, deadlines[1]),
-        )
+        context.share_deadline = None
         if (
             fallback
             and not result.solved
