@@ -14,8 +14,7 @@ from PIL import Image
 from shapely.geometry import Polygon, box
 
 from tubeplan.cli import main
-from tubeplan.files import load_scenario
-from tubeplan.maps import load_geojson, load_ros_map
+from tubeplan.files import load_scenario, read_map
 from tubeplan.planning.occupancy import GridFrame, convex_pieces, grid_obstacles, is_convex, occupied_runs
 from tubeplan.planning.scenario import ScenarioError
 
@@ -68,13 +67,13 @@ def test_ros_thresholds_negate_and_unknown(tmp_path):
     pixels[0, 0] = 0  # occupied (top-left pixel: the top row of the map)
     pixels[9, 9] = 205  # unknown
     path = _ros_map(tmp_path, pixels)
-    converted = load_ros_map(path)
+    converted = read_map(path)
     assert converted.cells == 2 and len(converted.obstacles) == 2
     assert converted.extent == (0.0, 0.0, 1.0, 1.0)
     top_left = next(o for o in converted.obstacles if o["min"][0] == 0.0)
     assert top_left == {"type": "box", "min": [0.0, 0.9], "max": [0.1, 1.0]}
-    assert load_ros_map(path, unknown_occupied=False).cells == 1
-    negated = load_ros_map(_ros_map(tmp_path, 255 - pixels, negate=1))
+    assert read_map(path, unknown="free").cells == 1
+    negated = read_map(_ros_map(tmp_path, 255 - pixels, negate=1))
     assert negated.cells == 2
 
 
@@ -93,14 +92,14 @@ def test_ros_thresholds_negate_and_unknown(tmp_path):
 def test_bad_ros_maps_name_the_field(tmp_path, fields, field, reason):
     path = _ros_map(tmp_path, np.full((4, 4), 254), **fields)
     with pytest.raises(ScenarioError, match=rf"{path}: field '{field}': .*{reason}"):
-        load_ros_map(path)
+        read_map(path)
 
 
 def test_an_image_that_is_not_one(tmp_path):
     path = _ros_map(tmp_path, np.full((4, 4), 254))
     (tmp_path / "map.pgm").write_text("not an image")
     with pytest.raises(ScenarioError, match="field 'image': .* is not a readable image"):
-        load_ros_map(path)
+        read_map(path)
 
 
 def _scenario(tmp_path: Path, **fields) -> Path:
@@ -169,15 +168,15 @@ def test_geojson_feature_collection_and_errors(tmp_path):
     path = tmp_path / "map.geojson"
     path.write_text(json.dumps(data))
     with pytest.raises(ScenarioError, match=r"field '\(top level\).features\[1\].geometry.type': 'Point'"):
-        load_geojson(path)
+        read_map(path)
     data["features"].pop()
     path.write_text(json.dumps(data))
-    converted = load_geojson(path)
+    converted = read_map(path)
     assert len(converted.obstacles) == 2 and converted.extent == (0.0, 0.0, 4.0, 4.0)
     bow_tie = {"type": "Polygon", "coordinates": [[[0, 0], [1, 1], [1, 0], [0, 1], [0, 0]]]}
     path.write_text(json.dumps(bow_tie))
     with pytest.raises(ScenarioError, match="is not valid"):
-        load_geojson(path)
+        read_map(path)
 
 
 def test_geojson_in_longitude_and_latitude_is_projected(tmp_path):
@@ -185,7 +184,7 @@ def test_geojson_in_longitude_and_latitude_is_projected(tmp_path):
     square = {"type": "Polygon", "coordinates": [[[10, 0], [10.001, 0], [10.001, 0.001], [10, 0.001], [10, 0]]]}
     path = tmp_path / "map.geojson"
     path.write_text(json.dumps(square))
-    extent = load_geojson(path, lonlat=True).extent
+    extent = read_map(path, coordinates="lonlat").extent
     assert math.isclose(extent[2] - extent[0], 111.195, rel_tol=1e-3)
     assert math.isclose(extent[3] - extent[1], 111.195, rel_tol=1e-3)
 

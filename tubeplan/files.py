@@ -50,7 +50,7 @@ def read_data_file(path: str | os.PathLike, what: str, error: type[Exception] = 
     if not path.is_file():
         raise error(f"{path}: {what} file not found")
     text = path.read_text()
-    if path.suffix == ".json":
+    if path.suffix in (".json", ".geojson"):
         try:
             return json.loads(text)
         except json.JSONDecodeError as problem:
@@ -72,6 +72,17 @@ def load_scenario(path: str | os.PathLike):
     return parse_scenario(data, str(path))
 
 
+def read_map(path: str | os.PathLike, unknown: str = "occupied", coordinates: str = "metres"):
+    """A map file (ROS map_server YAML or GeoJSON) read and converted into obstacles
+    (:class:`tubeplan.maps.ConvertedMap`); every problem names the file, the field and the reason."""
+    from tubeplan.maps import load_map, map_kind
+    from tubeplan.planning.scenario import ScenarioError
+
+    path = Path(path)
+    map_kind(path)  # a file of another kind is refused before it is parsed
+    return load_map(path, read_data_file(path, "map", ScenarioError), unknown, coordinates)
+
+
 GEOJSON_MARGIN = 2.0
 """Room (m) around a GeoJSON map's polygons and the ends when the scenario gives no workspace."""
 
@@ -81,7 +92,6 @@ def with_map_obstacles(data: dict[str, Any], path: Path) -> dict[str, Any]:
     the workspace when it gives none); the map file is found relative to the scenario file."""
     from pydantic import ValidationError
 
-    from tubeplan.maps import load_map
     from tubeplan.planning.scenario import MapSource, ScenarioError
 
     try:
@@ -94,7 +104,7 @@ def with_map_obstacles(data: dict[str, Any], path: Path) -> dict[str, Any]:
     map_path = Path(source.file) if Path(source.file).is_absolute() else path.parent / source.file
     if not map_path.is_file():
         raise ScenarioError(f"{path}: field 'map.file': {map_path} does not exist")
-    converted = load_map(map_path, source.unknown, source.coordinates)
+    converted = read_map(map_path, source.unknown, source.coordinates)
     xmin, zmin, xmax, zmax = converted.extent
     for field in ("start", "goal") if converted.kind == "ros" else ():  # a grid map is all that is known
         position = (data.get(field) or {}).get("position") if isinstance(data.get(field), dict) else None

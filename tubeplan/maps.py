@@ -7,19 +7,19 @@
   percent, above 100 unknown).  The occupied cells (and the unknown ones, unless the scenario
   says ``unknown: free``) become an exact cover of boxes (:func:`tubeplan.planning.occupancy.grid_obstacles`).
 - A GeoJSON file (Polygon, MultiPolygon, Feature, FeatureCollection; read with the standard
-  ``json`` module and shapely's ``shape``) gives obstacle polygons, holes and non-convex outlines
+  ``json`` module, then shapely's ``shape``) gives obstacle polygons, holes and non-convex outlines
   included, decomposed into convex pieces.  Coordinates are metres in the plane unless the
   scenario says ``coordinates: lonlat`` (the GeoJSON standard's WGS84 degrees), which are
   projected onto the local tangent plane at the map's centre (equirectangular: within 0.1% over
   a few kilometres).
 
-Every problem is a :class:`~tubeplan.planning.scenario.ScenarioError` naming the file, the
-field and the reason.
+The files are parsed by :func:`tubeplan.files.read_map` (YAML or JSON); only a ROS map's image
+is opened here.  Every problem is a :class:`~tubeplan.planning.scenario.ScenarioError` naming
+the file, the field and the reason.
 """
 
 from __future__ import annotations
 
-import json
 import math
 import time
 from dataclasses import dataclass
@@ -76,13 +76,12 @@ def map_kind(path: Path) -> str:
     raise ScenarioError(f"{path}: not a map file (expected a ROS map .yaml or a .geojson file)")
 
 
-def load_map(path: Path, unknown: str = "occupied", coordinates: str = "metres") -> ConvertedMap:
-    """Read a ROS map or a GeoJSON file (by its suffix) into obstacles."""
-    if not path.is_file():
-        raise ScenarioError(f"{path}: map file not found")
+def load_map(path: Path, data: Any, unknown: str = "occupied", coordinates: str = "metres") -> ConvertedMap:
+    """A ROS map or GeoJSON file's parsed content ``data`` (by the file's suffix) into obstacles;
+    ``path`` names the file in errors and locates a ROS map's image."""
     if map_kind(path) == "ros":
-        return load_ros_map(path, unknown_occupied=unknown == "occupied")
-    return load_geojson(path, lonlat=coordinates == "lonlat")
+        return load_ros_map(path, data, unknown_occupied=unknown == "occupied")
+    return load_geojson(path, data, lonlat=coordinates == "lonlat")
 
 
 def _number(data: dict, key: str, path: Path, default: float | None = None) -> float:
@@ -94,16 +93,11 @@ def _number(data: dict, key: str, path: Path, default: float | None = None) -> f
     return float(value)
 
 
-def load_ros_map(path: Path, unknown_occupied: bool = True) -> ConvertedMap:
-    """A ROS ``map_server`` map (YAML and image) as boxes (module doc)."""
-    import yaml
+def load_ros_map(path: Path, data: Any, unknown_occupied: bool = True) -> ConvertedMap:
+    """A ROS ``map_server`` map (its YAML's content ``data``, and its image) as boxes (module doc)."""
     from PIL import Image, UnidentifiedImageError
 
     started = time.perf_counter()
-    try:
-        data = yaml.safe_load(path.read_text())
-    except yaml.YAMLError as problem:
-        raise ScenarioError(f"{path}: not valid YAML ({str(problem).splitlines()[0]})") from None
     if not isinstance(data, dict):
         raise ScenarioError(f"{path}: a ROS map file is a mapping (image, resolution, origin, ...)")
     image_name = data.get("image")
@@ -197,16 +191,12 @@ def _geometries(data: Any, path: Path, where: str) -> list[Any]:
     return [geometry]
 
 
-def load_geojson(path: Path, lonlat: bool = False) -> ConvertedMap:
-    """A GeoJSON file's polygons as convex obstacles (module doc)."""
+def load_geojson(path: Path, data: Any, lonlat: bool = False) -> ConvertedMap:
+    """A GeoJSON file's content ``data`` as convex obstacles (module doc)."""
     import shapely
     from shapely.affinity import affine_transform
 
     started = time.perf_counter()
-    try:
-        data = json.loads(path.read_text())
-    except json.JSONDecodeError as problem:
-        raise ScenarioError(f"{path}: not valid JSON ({problem.msg} at line {problem.lineno})") from None
     geometries = _geometries(data, path, "(top level)")
     if not geometries:
         raise ScenarioError(f"{path}: the GeoJSON holds no Polygon or MultiPolygon")
