@@ -1,6 +1,6 @@
 # Quadrotor NN-RCCM-P (z = positions, the paper's design) trained at contraction rate 2 (issue 14,
 # Table 2): the paper's 0.032 needs about three times the feedback gain of the lambda 0.5 model
-# (scripts/table2_measurements.py quadrotor-lqr). The certificate's rate is chosen after training
+# (experiments/table2_measurements.py quadrotor-lqr). The certificate's rate is chosen after training
 # (0.8 on the selection set).
 #   .venv/bin/tubeplan train --recipe recipes/quadrotor_nnrccm_p_fast.yaml
 system: quadrotor

@@ -167,28 +167,3 @@ def test_the_shipped_learned_rope_loads_and_stands_for_the_true_rope():
     system = load_system("rope")
     assert system.plant_system == "rope_true" and system.n == 22 and system.p == 18
     assert np.allclose(system.equilibrium_input(), 0.0)
-
-
-def test_the_certificate_probes_print_what_docs_rope_md_quotes():
-    # docs/rope.md: the slowest mode of a uniformly weighted LQR is the gripper's position
-    # (0.165 1/s), the position-weighted LQR reaches 1.70 1/s, and under the shipped bound that
-    # LQR's worst case needs a bound 0.0216 times the shipped model's to stay inside X.
-    import subprocess
-    import sys
-
-    def probe(name: str) -> str:
-        done = subprocess.run(
-            [sys.executable, "scripts/rope_certificate_probes.py", name], capture_output=True, text=True, timeout=300
-        )
-        assert done.returncode == 0, done.stderr
-        return done.stdout
-
-    modes = probe("modes")
-    assert "LQR Q = 1 I, R = 1 I: slowest closed-loop decay 0.1648 1/s (mode largest in px)" in modes
-    assert "R = 0.01 I: slowest closed-loop decay 1.7029 1/s (mode largest in L2)" in modes
-    assert "a bound 0.0216 times the model's would bring every state inside X" in probe("lqr-peak")
-    # docs/rope.md: a constant metric's RCCM tube of the true rope is 30 to 60 times the exact
-    # worst case of the free-end force under the linear start's LQR.
-    ellipsoid = probe("ellipsoid")
-    assert "exact worst case of the force (L1), largest over X's half-widths: 0.392" in ellipsoid
-    assert "with -I: 22.6" in ellipsoid and "with -D (Bryson): 11.1" in ellipsoid

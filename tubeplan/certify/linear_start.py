@@ -70,7 +70,7 @@ def linear_start(system: ControlAffineSystem, rate: float, w_lb: float, mu_train
     decay = float(-np.linalg.eigvals(closed).real.max())
     shifted = closed + 1.5 * rate * np.eye(system.n)
     # -I, not Bryson's -D: on the true rope, -D gives tubes at the equilibrium about half as large
-    # (scripts/rope_certificate_probes.py ellipsoid) but left Q > 0 at 1% of its 2% box's samples,
+    # (experiments/rope_certificate_probes.py ellipsoid) but left Q > 0 at 1% of its 2% box's samples,
     # where -I holds at all of them.
     M = scipy.linalg.solve_continuous_lyapunov(shifted.T, -np.eye(system.n))
     M = 0.5 * (M + M.T)

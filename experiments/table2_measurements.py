@@ -2,16 +2,16 @@
 """Measurements behind models/README.md's Table 2 notes (issue 14), each on the paper's protocol
 (100 references, seed 0; piecewise-constant disturbance, seed 1; sigma = 1; 10 s at dt 0.01).
 
-    .venv/bin/python scripts/table2_measurements.py ground-effect [MODEL ...]
+    .venv/bin/python experiments/table2_measurements.py ground-effect [MODEL ...]
         the same controllers on the Neural Lander with its ground-effect network and with the
         network's output zeroed (Fa = 0), beside full-state LQR controllers of growing gain, and
         the network's Jacobian over X: does the network keep the lander from the paper's 0.007?
-    .venv/bin/python scripts/table2_measurements.py arm [MODEL ...]
+    .venv/bin/python experiments/table2_measurements.py arm [MODEL ...]
         learned arm controllers and full-state LQR flown on references of the corrected sets
         (the paper's sets have none inside X and U)
-    .venv/bin/python scripts/table2_measurements.py quadrotor-inputs MODEL
+    .venv/bin/python experiments/table2_measurements.py quadrotor-inputs MODEL
         the inputs a quadrotor controller uses under the protocol, against the paper's U (+-1)
-    .venv/bin/python scripts/table2_measurements.py quadrotor-lqr [MODEL ...]
+    .venv/bin/python experiments/table2_measurements.py quadrotor-lqr [MODEL ...]
         full-state LQR controllers of growing gain on the quadrotor (and the named learned models):
         tracking error beside the inputs they use against the paper's U (+-1), so that the gain
         the paper's 0.032 needs, and whether it fits inside U, is a measured figure

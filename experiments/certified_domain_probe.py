@@ -2,7 +2,7 @@
 """Budget-0 tubes of one model's networks verified on narrower certified domains (issue 12,
 docs/verification.md): where does the budget-0 maximum sit?
 
-    .venv/bin/python scripts/certified_domain_probe.py MODEL '{}' '{"vz": [-0.9, 0.9]}' ...
+    .venv/bin/python experiments/certified_domain_probe.py MODEL '{}' '{"vz": [-0.9, 0.9]}' ...
 
 Each JSON argument narrows the model's recorded ``certified_domain`` (state -> [low, high]); each
 is verified on 200,000 fresh samples (seed 2024) and a 2,000-start falsifier of 30 steps (with its

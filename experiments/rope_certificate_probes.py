@@ -2,15 +2,15 @@
 """What any contraction certificate of the rope must overcome (issue 15, docs/rope.md), measured
 before any network is trained:
 
-    .venv/bin/python scripts/rope_certificate_probes.py linear      # constant metric + LQR gain, boxes about hanging
-    .venv/bin/python scripts/rope_certificate_probes.py variation   # ||A(x) - A(hanging)||, true rope and learned model
-    .venv/bin/python scripts/rope_certificate_probes.py modes       # open-loop modes, PBH controllability, LQR decay
-    .venv/bin/python scripts/rope_certificate_probes.py error-by-box  # the lumped residual over boxes about hanging
-    .venv/bin/python scripts/rope_certificate_probes.py lqr-peak    # worst-case deviations of an LQR under the bound
-    .venv/bin/python scripts/rope_certificate_probes.py damping     # the whole chain again at 1x, 3x, 10x joint damping
-    .venv/bin/python scripts/rope_certificate_probes.py error-on-box  # the sigma a certificate on a box must reach
-    .venv/bin/python scripts/rope_certificate_probes.py linear-start  # the untrained linear start, verified
-    .venv/bin/python scripts/rope_certificate_probes.py ellipsoid   # exact worst case vs a constant metric's tube
+    experiments/rope_certificate_probes.py linear      # constant metric + LQR gain, boxes about hanging
+    experiments/rope_certificate_probes.py variation   # ||A(x) - A(hanging)||, true rope and learned model
+    experiments/rope_certificate_probes.py modes       # open-loop modes, PBH controllability, LQR decay
+    experiments/rope_certificate_probes.py error-by-box  # the lumped residual over boxes about hanging
+    experiments/rope_certificate_probes.py lqr-peak    # worst-case deviations of an LQR under the bound
+    experiments/rope_certificate_probes.py damping     # the whole chain again at 1x, 3x, 10x joint damping
+    experiments/rope_certificate_probes.py error-on-box  # the sigma a certificate on a box must reach
+    experiments/rope_certificate_probes.py linear-start  # the untrained linear start, verified
+    experiments/rope_certificate_probes.py ellipsoid   # exact worst case vs a constant metric's tube
 
 ``--models-dir DIR`` reads the learned rope from ``DIR/rope_dynamics.safetensors`` instead of the
 shipped one (to compare fits: ``tubeplan rope fit --out DIR/rope_dynamics.safetensors``).
