@@ -33,3 +33,27 @@ def test_readme_model_table_matches_the_records():
         listed += 1
     assert listed >= 4
     assert {row.system for row in rows.values() if row.recommended} >= {"pvtol", "quadrotor"}
+
+
+def test_models_command_lists_from_the_records(capsys, tmp_path):
+    import json
+
+    from tubeplan.cli import main
+
+    assert main(["models", "--json"]) == 0
+    rows = json.loads(capsys.readouterr().out)
+    by_name = {row["name"]: row for row in rows}
+    assert (
+        by_name["pvtol_nnrccm_p_xcert"]["recommended"] and by_name["pvtol_nnrccm_p_xcert"]["certificate"] == "budget 0"
+    )
+    assert by_name["pvtol_rccm_p"]["certificate"] == "proven" and not by_name["pvtol_rccm_p"]["recommended"]
+    assert by_name["pvtol_nnrccm_p"]["certificate"] == "statistical 1%"
+    # read from the record, never from the file name: a copy under another name says the same
+    import shutil
+
+    shutil.copy(ROOT / "models" / "pvtol_rccm_p.safetensors", tmp_path / "mystery.safetensors")
+    assert main(["models", "--json", "--models", str(tmp_path), "--recipes", str(tmp_path)]) == 0
+    (row,) = json.loads(capsys.readouterr().out)
+    assert (row["name"], row["method"], row["certificate"]) == ("mystery", "rccm", "proven")
+    assert main(["models", "--models", str(tmp_path / "none")]) == 2
+    assert "no model files" in capsys.readouterr().err
