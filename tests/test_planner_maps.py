@@ -105,3 +105,35 @@ def test_maze_generator_cli_writes_valid_files(tmp_path, capsys):
         main(["scenarios", "generate", "--kind", "maze", "--count", "1", "--size", "500", "--out", str(tmp_path)]) == 2
     )
     assert "--size 500" in capsys.readouterr().err
+
+
+def test_corridors_get_the_whole_budget_and_near_obstacles_only_a_share(monkeypatch):
+    import tubeplan.planning.transcription as transcription
+    from tubeplan.planning.trajectory import BASE_TIME_LIMIT, NEAR_SHARE
+
+    original = transcription.PlanNLP.solve
+    budgets: list[tuple[bool, float]] = []
+
+    def solve(self, w0, inflation, margin, cpu_time, *args, **kwargs):
+        budgets.append((self.corridors is not None, cpu_time))
+        return original(self, w0, inflation, margin, cpu_time, *args, **kwargs)
+
+    monkeypatch.setattr(transcription.PlanNLP, "solve", solve)
+    data = generate("maze", 1, seed=7, low=3.0, high=3.0, sigma=0.2, maze=MazeShape(size=30.0))[0]
+    plan_trajectory(PVTOL, parse_scenario(data, "maze"), TUBES)
+    in_corridors, cpu_time = budgets[0]
+    assert in_corridors and cpu_time > NEAR_SHARE * BASE_TIME_LIMIT  # not cut to the near form's share
+    budgets.clear()
+    small = parse_scenario(
+        {
+            "name": "disc",
+            "workspace": {"x": [-1.0, 11.0], "z": [-4.0, 3.0]},
+            "start": {"position": [0.0, 0.0]},
+            "goal": {"position": [10.0, 0.0]},
+            "obstacles": [{"type": "circle", "center": [5.0, 0.3], "radius": 1.0}],
+        },
+        "disc",
+    )
+    plan_trajectory(PVTOL, small, TUBES)
+    in_corridors, cpu_time = budgets[0]
+    assert not in_corridors and cpu_time <= NEAR_SHARE * BASE_TIME_LIMIT + 1e-6

@@ -457,10 +457,7 @@ def plan_trajectory(system: ControlAffineSystem, scenario: Scenario, tubes: Plan
             break
         tried += 1
         fallback = options.obstacle_constraints == "auto"
-        if fallback:
-            # near obstacles first, on part of the budget: the rest is the corridors' if it fails
-            context.share_deadline = time.process_time() + NEAR_SHARE * context.remaining()
-        result = _plan_route(context, route, number, attempts)
+        result = _plan_route(context, route, number, attempts, share_near=fallback)
         context.share_deadline = None
         if (
             fallback
@@ -508,9 +505,16 @@ def _grid_route(start, goal, region, resolution: float) -> SeedPath:
 
 
 def _plan_route(
-    context: _Context, route: SeedPath, number: int, attempts: list[dict[str, Any]], mode: str | None = None
+    context: _Context,
+    route: SeedPath,
+    number: int,
+    attempts: list[dict[str, Any]],
+    mode: str | None = None,
+    share_near: bool = False,
 ) -> PlanResult:
-    """Solve along one seed route: horizon, guess, solve (with continuation), dense check."""
+    """Solve along one seed route: horizon, guess, solve (with continuation), dense check.
+    ``mode`` overrides the scenario's ``obstacle_constraints``; with ``share_near`` the
+    obstacle-by-obstacle form gets NEAR_SHARE of the remaining budget (the caller clears it)."""
     system, adapter, scenario = context.system, context.adapter, context.scenario
     options = scenario.planner
     route_points = route.points
@@ -542,6 +546,9 @@ def _plan_route(
         substeps = options.substeps
     else:
         knots = options.knots or choose_knots(estimate, options.knot_interval, *KNOTS_BY_DURATION)
+        if share_near:
+            # near obstacles first, on part of the budget: the rest is the corridors' if it fails
+            context.share_deadline = time.process_time() + NEAR_SHARE * context.remaining()
         substeps = _substeps_for_corners(
             scenario,
             context.inflation,
