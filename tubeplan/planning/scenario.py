@@ -179,7 +179,7 @@ class PlannerOptions(_Strict):
     """How obstacles enter the NLP: ``near`` (each obstacle near the route as a distance
     constraint at the points near it), ``corridors`` (one obstacle-free convex polygon per seed
     segment: a few linear rows per point), ``auto``: near for a small scene (at most
-    ``FEW_OBSTACLES`` obstacles, a route of at most ``LONG_ROUTE`` seconds, no map: see
+    ``FEW_OBSTACLES`` obstacles, a route of at most ``LONG_ROUTE`` (120) seconds, no map: see
     ``tubeplan.planning.trajectory``) on part of the budget, then corridors along the same route
     if it fails; corridors otherwise."""
     ompl_planner: Literal["RRTConnect", "RRTstar", "PRM", "BITstar", "KPIECE1"] = "RRTConnect"

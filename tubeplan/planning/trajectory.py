@@ -90,9 +90,10 @@ of a slow slalom) at a third of the cost of two."""
 LARGE_MAP = (2500.0, 50)
 """A map is large when its workspace covers more than this many m^2 or it has more than this many
 obstacles: its seed comes from the grid search and its obstacles enter as corridors (``auto``)."""
-LONG_ROUTE = 60.0
+LONG_ROUTE = 120.0
 """A route estimated longer than this (s) takes corridors (``auto``): the obstacle-by-obstacle
-form grows with the walls passed times the points."""
+form grows with the walls passed times the points (at 81 s the published scenario's sigma = 1
+route still plans faster obstacle by obstacle: 0.30 s against 0.42 s)."""
 FEW_OBSTACLES = 12
 """A scene with at most this many obstacles and a route of at most LONG_ROUTE seconds takes the
 obstacle-by-obstacle form (``auto``): it imposes each obstacle exactly, not through the corridor
@@ -105,9 +106,9 @@ KNOTS_IN_CORRIDORS = 20
 """Fewest knots of a corridor plan (its knot count follows the duration without an upper cap)."""
 CORRIDOR_REACH = 4.0
 """How far (m) beyond its seed segment a corridor may extend."""
-BASE_TIME_LIMIT, ROUTE_TIME_RATE = 2.5, 0.03
+BASE_TIME_LIMIT, ROUTE_TIME_RATE, BUDGET_FREE_ROUTE = 2.5, 0.03, 60.0
 """The default planning budget (CPU s): BASE_TIME_LIMIT, plus ROUTE_TIME_RATE per second by which
-the route's estimated duration exceeds LONG_ROUTE."""
+the route's estimated duration exceeds BUDGET_FREE_ROUTE."""
 SEED_CUSHION = 0.05
 """Extra clearance (m) the seed routes keep beyond the margin where the free space allows it."""
 
@@ -339,7 +340,7 @@ class _Context:
         ``time_limit``, else the default that grows with the route; the deadlines follow it."""
         if self.scenario.planner.time_limit is not None:
             return self.scenario.planner.time_limit
-        budget = BASE_TIME_LIMIT + ROUTE_TIME_RATE * max(0.0, estimate - LONG_ROUTE)
+        budget = BASE_TIME_LIMIT + ROUTE_TIME_RATE * max(0.0, estimate - BUDGET_FREE_ROUTE)
         self.deadline = max(self.deadline, self.started_cpu + budget)
         self.wall_deadline = max(self.wall_deadline, self.started_wall + WALL_BACKSTOP * budget)
         return budget
