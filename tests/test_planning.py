@@ -222,8 +222,8 @@ def test_plan_command_errors_are_one_line(tmp_path, fixture_model, capsys):
 
 @pytest.mark.slow
 def test_shipped_model_plans_the_light_wind_scenario_and_stays_in_its_tubes(tmp_path):
-    """The README's main job: solved, and every closed-loop run stays inside the verified
-    position and input tubes without collision."""
+    """The README's main job: solved, certified, and every closed-loop run stays inside the
+    verified position and input tubes without collision."""
     from tubeplan.certify.model_file import load_model
     from tubeplan.evaluate.plan_run import DEFAULT_MODEL, run_plan
 
@@ -238,12 +238,15 @@ def test_shipped_model_plans_the_light_wind_scenario_and_stays_in_its_tubes(tmp_
     for kind in loop.kinds.values():
         assert kind.max_position_deviation <= record.tubes.position
         assert kind.max_input_deviation <= record.tubes.input
-    # at the paper's sigma = 1 the verified input tube fits inside U: the tightened input bounds
-    # keep room for the nominal (the position tube is what the obstacles then decide on)
+    # the default model's tubes are budget 0 and this sigma is below its sigma_c: certified end to end
+    assert record.certification is not None and record.certification.certified, record.certification
+    # the statistical model's verified input tube fits inside U at the paper's sigma = 1: the
+    # tightened input bounds keep room for the nominal (the position tube is what the obstacles decide)
     from tubeplan.evaluate.plan_run import tubes_from_model
     from tubeplan.planning.trajectory import tightened_bounds
 
-    u_low, u_high, *_ = tightened_bounds(PVTOL, tubes_from_model(model, 1.0, str(model_path)))
+    statistical = ROOT / "models" / "pvtol_nnrccm_p.safetensors"
+    u_low, u_high, *_ = tightened_bounds(PVTOL, tubes_from_model(load_model(statistical), 1.0, str(statistical)))
     assert np.all(u_high - u_low > 0.5)
 
 
