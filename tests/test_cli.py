@@ -295,3 +295,21 @@ def test_every_command_formats_its_help():
     for path, parser in parsers:
         text = parser.format_help()
         assert text.startswith("usage: tubeplan"), path
+
+
+def test_a_closed_pipe_ends_quietly():
+    """`tubeplan models | head -1`: no traceback when the reader stops early."""
+    import subprocess
+
+    done = subprocess.run(
+        f"{sys.executable} -m tubeplan models | head -1", shell=True, capture_output=True, text=True, timeout=120
+    )
+    assert done.stdout.startswith("| model")
+    assert "Traceback" not in done.stderr and "BrokenPipe" not in done.stderr
+    # a reader that closes before anything is read: exit 141 (as a signal-killed pipe writer), no traceback
+    command = [sys.executable, "-m", "tubeplan", "models"]
+    process = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    assert process.stdout is not None and process.stderr is not None
+    process.stdout.close()
+    error = process.stderr.read().decode()
+    assert process.wait() == 141 and "Traceback" not in error

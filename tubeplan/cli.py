@@ -36,7 +36,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         parser.print_help()
         return 0
     try:
-        return args.handler(args)
+        status = args.handler(args)
+        sys.stdout.flush()  # a reader that went away shows here, inside the handling below
+        return status
     except (CommandError, ValueError, KeyError, FileNotFoundError, RuntimeError) as error:
         message = str(error).strip() or type(error).__name__
         print(f"tubeplan: error: {message}", file=sys.stderr)
@@ -44,6 +46,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("tubeplan: interrupted", file=sys.stderr)
         return 130
+    except BrokenPipeError:
+        # the reader went away (`tubeplan plan ... | head`): stop quietly, as other tools do; the
+        # files already written are complete (they are written atomically, before printing)
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 141
 
 
 if __name__ == "__main__":
