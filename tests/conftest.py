@@ -49,3 +49,25 @@ def fixture_model(tmp_path_factory):
     path = tmp_path_factory.mktemp("model") / "fixture.safetensors"
     save_model(path, model)
     return path
+
+
+@pytest.fixture
+def disc_scenario():
+    """A factory of the one-disc scene the planner tests share: start (0, 0), goal (10, 0), a
+    disc of radius 1 at (5, 0.3) (nearer the top edge, so passing below is shorter); keyword
+    arguments are planner settings."""
+    from tubeplan.planning.scenario import parse_scenario
+
+    def make(**planner):
+        data = {
+            "name": "disc",
+            "workspace": {"x": [-1.0, 11.0], "z": [-4.0, 3.0]},
+            "start": {"position": [0.0, 0.0]},
+            "goal": {"position": [10.0, 0.0], "tolerance": 0.1},
+            "obstacles": [{"type": "circle", "center": [5.0, 0.3], "radius": 1.0}],
+            "vehicle_radius": 0.05,
+            "planner": {"seed": 0, **planner},
+        }
+        return parse_scenario(data, "disc.yaml")
+
+    return make

@@ -87,18 +87,9 @@ def test_winding_numbers_and_homotopy():
     assert same_homotopy(above, above_too, hole)
 
 
-def test_seed_routes_are_distinct_homotopies_shortest_first():
+def test_seed_routes_are_distinct_homotopies_shortest_first(disc_scenario):
     # one disc on the straight line, nearer to the top edge: going below is shorter
-    scenario = parse_scenario(
-        {
-            "name": "disc",
-            "workspace": {"x": [-1.0, 11.0], "z": [-4.0, 3.0]},
-            "start": {"position": [0.0, 0.0]},
-            "goal": {"position": [10.0, 0.0]},
-            "obstacles": [{"type": "circle", "center": [5.0, 0.3], "radius": 1.0}],
-        },
-        "d.yaml",
-    )
+    scenario = disc_scenario()
     space = analyse_free_space(scenario, 0.3, 0.05)
     routes = seed_paths((0.0, 0.0), (10.0, 0.0), space.free_margin, ("RRTConnect",), 0.5, seed=0, count=8)
     assert len(routes) == 2

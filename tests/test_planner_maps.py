@@ -107,7 +107,7 @@ def test_maze_generator_cli_writes_valid_files(tmp_path, capsys):
     assert "--size 500" in capsys.readouterr().err
 
 
-def test_corridors_get_the_whole_budget_and_near_obstacles_only_a_share(monkeypatch):
+def test_corridors_get_the_whole_budget_and_near_obstacles_only_a_share(monkeypatch, disc_scenario):
     import tubeplan.planning.transcription as transcription
     from tubeplan.planning.trajectory import BASE_TIME_LIMIT, NEAR_SHARE
 
@@ -124,16 +124,6 @@ def test_corridors_get_the_whole_budget_and_near_obstacles_only_a_share(monkeypa
     in_corridors, cpu_time = budgets[0]
     assert in_corridors and cpu_time > NEAR_SHARE * BASE_TIME_LIMIT  # not cut to the near form's share
     budgets.clear()
-    small = parse_scenario(
-        {
-            "name": "disc",
-            "workspace": {"x": [-1.0, 11.0], "z": [-4.0, 3.0]},
-            "start": {"position": [0.0, 0.0]},
-            "goal": {"position": [10.0, 0.0]},
-            "obstacles": [{"type": "circle", "center": [5.0, 0.3], "radius": 1.0}],
-        },
-        "disc",
-    )
-    plan_trajectory(PVTOL, small, TUBES)
+    plan_trajectory(PVTOL, disc_scenario(), TUBES)  # a small scene: near obstacles first
     in_corridors, cpu_time = budgets[0]
     assert not in_corridors and cpu_time <= NEAR_SHARE * BASE_TIME_LIMIT + 1e-6

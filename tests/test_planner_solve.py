@@ -11,28 +11,12 @@ import pytest
 
 import tubeplan.planning.transcription as transcription
 from tubeplan.files import load_scenario
-from tubeplan.planning.scenario import parse_scenario
 from tubeplan.planning.trajectory import CONTINUATION, PlanningTubes, dense_states, plan_trajectory
 from tubeplan.systems import get_system
 
 ROOT = Path(__file__).resolve().parent.parent
 PVTOL = get_system("pvtol")
 TUBES = PlanningTubes(position=0.3, input=0.3, states={"phi": 0.2, "vx": 0.5, "vz": 0.4, "phidot": 2.0})
-
-
-def disc(**planner):
-    return parse_scenario(
-        {
-            "name": "disc",
-            "workspace": {"x": [-1.0, 11.0], "z": [-4.0, 3.0]},
-            "start": {"position": [0.0, 0.0]},
-            "goal": {"position": [10.0, 0.0], "tolerance": 0.1},
-            "obstacles": [{"type": "circle", "center": [5.0, 0.3], "radius": 1.0}],
-            "vehicle_radius": 0.05,
-            "planner": {"seed": 0, **planner},
-        },
-        "disc.yaml",
-    )
 
 
 def failing_first(monkeypatch, calls: int) -> list:
@@ -50,9 +34,9 @@ def failing_first(monkeypatch, calls: int) -> list:
     return seen
 
 
-def test_continuation_grows_the_tube_back_to_the_certified_one(monkeypatch):
+def test_continuation_grows_the_tube_back_to_the_certified_one(monkeypatch, disc_scenario):
     seen = failing_first(monkeypatch, 1)
-    plan = plan_trajectory(PVTOL, disc(), TUBES)
+    plan = plan_trajectory(PVTOL, disc_scenario(), TUBES)
     assert plan.solved, plan.reason
     stages = [a["stage"] for a in plan.attempts]
     assert stages == ["certified tube"] + [f"continuation {f:g} x tube" for f in CONTINUATION]
@@ -65,32 +49,32 @@ def test_continuation_grows_the_tube_back_to_the_certified_one(monkeypatch):
     assert plan.min_clearance >= inflation - 1e-4
 
 
-def test_a_failed_route_hands_over_to_the_corridors_along_it(monkeypatch):
+def test_a_failed_route_hands_over_to_the_corridors_along_it(monkeypatch, disc_scenario):
     failing_first(monkeypatch, 2)  # the certified solve and the first continuation step of route 0
-    plan = plan_trajectory(PVTOL, disc(), TUBES)
+    plan = plan_trajectory(PVTOL, disc_scenario(), TUBES)
     assert plan.solved, plan.reason
     assert {a["route"] for a in plan.attempts} == {0}  # ``auto``: the same route, as corridors
     assert plan.horizon["obstacles_as"] == "corridors"
     assert plan.attempts[1]["reason"] and "binding" in plan.attempts[1]["reason"]
 
 
-def test_a_failed_route_hands_over_to_the_next_homotopy(monkeypatch):
+def test_a_failed_route_hands_over_to_the_next_homotopy(monkeypatch, disc_scenario):
     failing_first(monkeypatch, 2)  # the certified solve and the first continuation step of route 0
-    plan = plan_trajectory(PVTOL, disc(obstacle_constraints="near"), TUBES)
+    plan = plan_trajectory(PVTOL, disc_scenario(obstacle_constraints="near"), TUBES)
     assert plan.solved, plan.reason
     assert {a["route"] for a in plan.attempts} == {0, 1}
     assert plan.attempts[-1]["route"] == 1 and plan.attempts[-1]["status"] == "solved"
     assert plan.attempts[1]["reason"] and "binding" in plan.attempts[1]["reason"]
 
 
-def test_the_time_budget_ends_planning_with_the_reason():
-    plan = plan_trajectory(PVTOL, disc(time_limit=0.01), TUBES)
+def test_the_time_budget_ends_planning_with_the_reason(disc_scenario):
+    plan = plan_trajectory(PVTOL, disc_scenario(time_limit=0.01), TUBES)
     assert plan.status == "solver_failed"
     assert "planning time limit 0.01 s (CPU) reached" in plan.reason
 
 
-def test_warm_started_margin_re_solve_keeps_a_valid_plan():
-    plan = plan_trajectory(PVTOL, disc(clearance_margin=0.0), TUBES)
+def test_warm_started_margin_re_solve_keeps_a_valid_plan(disc_scenario):
+    plan = plan_trajectory(PVTOL, disc_scenario(clearance_margin=0.0), TUBES)
     assert plan.solved, plan.reason
     dense = dense_states(PVTOL, plan.x, plan.u, plan.final_time, 40)
     assert np.min(np.hypot(dense[:, 0] - 5.0, dense[:, 1] - 0.3)) >= 1.0 + TUBES.position + 0.05 - 1e-4

@@ -18,6 +18,7 @@ from shapely.geometry import LineString, Point, Polygon
 from shapely.ops import nearest_points
 
 from tubeplan.planning.freespace import _part_of
+from tubeplan.planning.grid_seed import grid_seed_path
 
 
 @dataclass(frozen=True)
@@ -230,6 +231,24 @@ def seed_paths(
     return sorted(found, key=lambda p: p.length) if found else failures[:1]
 
 
+def grid_route(start, goal, region: Polygon, resolution: float) -> SeedPath:
+    """The grid search's route (:mod:`tubeplan.planning.grid_seed`) in the part of ``region``
+    that holds the ends; ends in the margin band join it by a straight piece, as OMPL's do."""
+    entry, exit_ = _entry(region, start), _entry(region, goal)
+    if entry is None or exit_ is None:
+        return SeedPath(None, "the start or the goal has no free space within reach", planner="grid")
+    parts = list(getattr(region, "geoms", [region]))
+    index = _part_of(region, entry)
+    points, reason = grid_seed_path(entry, exit_, parts[index] if index is not None else region, resolution)
+    if points is None:
+        return SeedPath(None, reason, planner="grid")
+    if tuple(points[0]) != tuple(start):
+        points = np.concatenate([[start], points])
+    if tuple(points[-1]) != tuple(goal):
+        points = np.concatenate([points, [goal]])
+    return SeedPath(points, planner="grid")
+
+
 def resample(points: np.ndarray, count: int) -> np.ndarray:
     """``count`` points evenly spaced by arc length along a polyline (k, 2) -> (count, 2)."""
     lengths = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(points, axis=0), axis=1))])
@@ -240,6 +259,7 @@ def resample(points: np.ndarray, count: int) -> np.ndarray:
 __all__ = [
     "PLANNERS",
     "SeedPath",
+    "grid_route",
     "obstacle_points",
     "resample",
     "same_homotopy",

@@ -33,11 +33,10 @@ import shapely
 from tubeplan.planning.adapter import PlanningAdapter, planning_adapter
 from tubeplan.planning.corridors import Corridor, CorridorError, corridor_pairs, safe_corridors
 from tubeplan.planning.freespace import analyse_free_space, free_region
-from tubeplan.planning.grid_seed import grid_seed_path
 from tubeplan.planning.guess import timed_reference, tracking_rollout
 from tubeplan.planning.horizon import choose_knots, speed_profile, time_cap
 from tubeplan.planning.scenario import MAX_KNOTS, Circle, Scenario
-from tubeplan.planning.seed import SeedPath, seed_paths
+from tubeplan.planning.seed import SeedPath, grid_route, seed_paths
 from tubeplan.planning.transcription import (
     PlanNLP,
     SolveOutcome,
@@ -444,7 +443,7 @@ def plan_trajectory(system: ControlAffineSystem, scenario: Scenario, tubes: Plan
         routes = seed_paths(start, goal, region, (options.ompl_planner,), ompl_time, options.seed, count=count)
     if search == "grid" or (options.seed_search == "auto" and not any(r.points is not None for r in routes)):
         found = [route for route in routes if route.points is not None]
-        routes = [_grid_route(start, goal, region, options.grid_resolution), *found]
+        routes = [grid_route(start, goal, region, options.grid_resolution), *found]
     timings["seed"] += time.perf_counter() - clock
     attempts: list[dict[str, Any]] = []
     routes_found = [route for route in routes if route.points is not None]
@@ -482,27 +481,6 @@ def plan_trajectory(system: ControlAffineSystem, scenario: Scenario, tubes: Plan
         suffix = f"planning time limit {budget:.3g} s (CPU) reached {suffix}"
     last.reason += f" ({suffix})"
     return finish(last, attempts)
-
-
-def _grid_route(start, goal, region, resolution: float) -> SeedPath:
-    """The grid search's route (:mod:`tubeplan.planning.grid_seed`) in the part of ``region``
-    that holds the ends; ends in the margin band join it by a straight piece, as OMPL's do."""
-    from tubeplan.planning.freespace import _part_of
-    from tubeplan.planning.seed import _entry
-
-    entry, exit_ = _entry(region, start), _entry(region, goal)
-    if entry is None or exit_ is None:
-        return SeedPath(None, "the start or the goal has no free space within reach", planner="grid")
-    parts = list(getattr(region, "geoms", [region]))
-    index = _part_of(region, entry)
-    points, reason = grid_seed_path(entry, exit_, parts[index] if index is not None else region, resolution)
-    if points is None:
-        return SeedPath(None, reason, planner="grid")
-    if tuple(points[0]) != tuple(start):
-        points = np.concatenate([[start], points])
-    if tuple(points[-1]) != tuple(goal):
-        points = np.concatenate([points, [goal]])
-    return SeedPath(points, planner="grid")
 
 
 def _plan_route(
@@ -575,10 +553,10 @@ def _plan_route(
         "obstacles_as": "corridors" if corridors is not None else "near obstacles",
         "corridors": 0 if corridors is None else len(corridors),
     }
-    lengths = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(route_points, axis=0), axis=1))])
     knot_segment: np.ndarray | None = None
     if corridors is not None:
         # each knot's corridor: that of the seed segment the guess reaches at the knot's time
+        lengths = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(route_points, axis=0), axis=1))])
         reached = np.interp(np.arange(1, knots + 1) * times[-1] / knots, times, arc)
         knot_segment = np.clip(np.searchsorted(lengths, reached, side="right") - 1, 0, len(corridors) - 1)
     margin = options.clearance_margin
