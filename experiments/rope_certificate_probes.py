@@ -32,6 +32,7 @@ if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
 from tubeplan import files  # noqa: E402
+from tubeplan.systems.linear import linearise, lqr, peak_gain  # noqa: E402
 
 MODELS_DIR: Path | None = None
 """Where the learned rope's parameters are read from (None: the shipped models/)."""
@@ -109,8 +110,7 @@ def modes() -> None:
             weights = np.array([position] * 2 + [velocity] * 2 + [rope] * (system.n - 4))
             uniform = position == velocity == rope
             q_text = f"{position:g} I" if uniform else f"diag(p {position:g}, v {velocity:g}, rope {rope:g})"
-            P = scipy.linalg.solve_continuous_are(A0, B, np.diag(weights), r * np.eye(system.m))
-            closed = A0 - B @ B.T @ P / r
+            closed = A0 + B @ lqr(A0, B, np.diag(weights), r * np.eye(system.m))
             values, vectors = np.linalg.eig(closed)
             slowest = int(np.argmax(values.real))
             mode = np.abs(vectors[:, slowest])
@@ -127,8 +127,7 @@ def _position_weighted_lqr(system) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     x0 = system.equilibrium_state
     A0, B = jacobians(system, x0[None])[0], system.B(x0)
     weights = np.diag([100.0] * 2 + [10.0] * 2 + [1.0] * (system.n - 4))
-    P = scipy.linalg.solve_continuous_are(A0, B, weights, 0.01 * np.eye(system.m))
-    return A0, B, -B.T @ P / 0.01
+    return A0, B, lqr(A0, B, weights, 0.01 * np.eye(system.m))
 
 
 def error_by_box() -> None:
@@ -155,16 +154,10 @@ def error_by_box() -> None:
         )
 
 
-def impulse_l1(closed: np.ndarray, channel: np.ndarray, outputs: np.ndarray, horizon: float = 30.0) -> np.ndarray:
-    """(k,): int ||C_i exp(A_cl t) Bw|| dt for each row C_i of ``outputs`` (k, n), the exact worst
-    case of output i of the linear loop under any ||w|| <= 1 (steps of 2 ms)."""
-    dt = 0.002
-    step = scipy.linalg.expm(closed * dt)
-    response, peak = np.array(channel, dtype=float), np.zeros(outputs.shape[0])
-    for _ in range(int(horizon / dt)):
-        peak += np.linalg.norm(outputs @ response, axis=1) * dt
-        response = step @ response
-    return peak
+def impulse_l1(closed: np.ndarray, channel: np.ndarray, outputs: np.ndarray) -> np.ndarray:
+    """(k,): the L1 norm of the impulse response of each row C_i of ``outputs`` (k, n), the exact
+    worst case of output i of the linear loop under any ||w|| <= 1."""
+    return np.array([peak_gain(closed, channel, outputs[[i]]) for i in range(outputs.shape[0])])
 
 
 def lqr_worst_case(rope) -> tuple[float, np.ndarray, np.ndarray]:
@@ -201,7 +194,7 @@ def damping() -> None:
     the joint damping, at RK4 steps of 1 ms (10 times the damping is unstable at the shipped 10 ms).
     Each fit is judged against its own bound."""
     from tubeplan.rope.demonstrations import DemonstrationSettings, generate_demonstrations, split_trajectories
-    from tubeplan.rope.dynamics_fit import FitSettings, _flat, fit_dynamics, model_error_bound
+    from tubeplan.rope.dynamics_fit import FitSettings, fit_dynamics, flat_parameters, model_error_bound
     from tubeplan.systems.learned_dynamics import LEARNED_ROWS, LearnedRope
     from tubeplan.systems.rope import DAMPING, Rope
 
@@ -215,7 +208,7 @@ def damping() -> None:
         train, held = split_trajectories(data["x"].shape[0], settings.held_out_fraction, settings.seed)
         layers, linear, _ = fit_dynamics(true_rope, data, train, settings)
         unscaled = LearnedRope(layers, np.ones(len(LEARNED_ROWS)), linear)
-        x, u, xdot = _flat(data, held)
+        x, u, xdot = flat_parameters(data, held)
         rows = list(LEARNED_ROWS)
         rate_error = float(np.linalg.norm((unscaled.xdot(x, u) - xdot)[:, rows]) / np.linalg.norm(xdot[:, rows]))
         bound = model_error_bound(true_rope, unscaled, {"held_out": x})
@@ -274,15 +267,11 @@ def ellipsoid() -> None:
     degree LQR of the linear start (rate 0.4, Bryson's weights over X), the exact worst case of
     the free-end force alone (the impulse response's L1 norm) against the RCCM tube of a constant
     metric (mu and the tubes of the conditions at x = x*), per unit sigma, over X's half-widths."""
-    from tubeplan.certify.linear_start import linearisation
-
     true_rope = load_system("rope_true")
-    A, B = linearisation(true_rope)
-    Bw = np.asarray(true_rope.Bw(true_rope.equilibrium_state))
+    A, B, Bw = linearise(true_rope)
     half, n, rate = true_rope.X.half_width, true_rope.n, 0.4
     bryson = np.diag(1.0 / half**2)
-    P = scipy.linalg.solve_continuous_are(A + 2 * rate * np.eye(n), B, bryson, np.eye(true_rope.m))
-    closed = A - B @ B.T @ P
+    closed = A + B @ lqr(A, B, bryson, np.eye(true_rope.m), shift=2 * rate)
     worst = impulse_l1(closed, Bw, np.eye(n))
     dynamics = slice(2, n)
     print(f"  exact worst case of the force (L1), largest over X's half-widths: {(worst / half)[dynamics].max():.3g}")

@@ -56,7 +56,7 @@ def disc_scenario():
     """A factory of the one-disc scene the planner tests share: start (0, 0), goal (10, 0), a
     disc of radius 1 at (5, 0.3) (nearer the top edge, so passing below is shorter); keyword
     arguments are planner settings."""
-    from tubeplan.planning.scenario import parse_scenario
+    from tubeplan.scenario import parse_scenario
 
     def make(**planner):
         data = {

@@ -1,7 +1,9 @@
 """The layering the docs promise (docs/architecture.md), checked on the source: the math core
-(systems, certify, planning, sim, fitting) reads and writes no file, prints nothing, runs no git
+(systems, certify, planning, sim, fitting, the scenario schema) reads and writes no file, prints nothing, runs no git
 and draws nothing; it imports no edge module.  The edge is cli.py, commands/, evaluate/,
-plots/, files.py, provenance.py and certify/model_file.py (the model-file format)."""
+plots/, files.py, storage.py, provenance.py and certify/model_file.py (the model-file format).
+The layers between the packages are import-linter's contracts ([tool.importlinter] in
+pyproject.toml), run by CI."""
 
 from __future__ import annotations
 
@@ -13,11 +15,12 @@ import pytest
 PACKAGE = Path(__file__).resolve().parents[1] / "tubeplan"
 CORE = sorted(
     [p for folder in ("systems", "certify", "planning", "sim") for p in (PACKAGE / folder).glob("*.py")]
-    + [PACKAGE / "fitting.py"]
+    + [PACKAGE / "fitting.py", PACKAGE / "scenario.py"]
 )
 EDGE_FILES = {PACKAGE / "certify" / "model_file.py"}
 EDGE_MODULES = (
     "tubeplan.files",
+    "tubeplan.storage",
     "tubeplan.provenance",
     "tubeplan.cli",
     "tubeplan.commands",

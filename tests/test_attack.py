@@ -121,6 +121,9 @@ def test_constant_push_is_the_worst_case_of_a_first_order_loop():
     assert worst.by_kind["bang-bang"] == pytest.approx(exact, rel=1e-8)  # the ascent finds it too
     assert worst.time == pytest.approx(T)
     assert worst.tube_radius == pytest.approx(sigma / c)
+    # the exact worst case of the hover linearisation (here the loop itself) over all time
+    assert worst.linear_peak == pytest.approx(sigma / c, rel=1e-6)
+    assert result.worst["input"].linear_peak == pytest.approx(sigma * k / c, rel=1e-6)
     assert worst.tightness == pytest.approx(1 / (1 - math.exp(-c * T)), rel=1e-8)
     assert worst.exceeded is False
     # the input tube was set at half the true gain: the attack shows it is exceeded
@@ -155,6 +158,9 @@ def test_gradient_ascent_finds_the_bang_bang_worst_case_of_an_oscillator():
     assert worst.deviation <= exact * (1 + 2e-5)  # RK4 at dt = 0.05: +5.4e-6 on this very sequence
     assert worst.by_kind["constant"] < 0.8 * exact
     assert result.torch_numpy_gap < 1e-12
+    # over all time the bang-bang sequence sums every half-period: the L1 norm of h
+    forever = sigma / math.pi * one_second / (1 - math.exp(-zeta))
+    assert worst.linear_peak == pytest.approx(forever, rel=1e-4) and worst.linear_peak > worst.deviation
     # the sequence switches at whole seconds: +, -, + over the three seconds (or the mirror image)
     signs = np.sign(worst.values[:, 0]).reshape(3, 10)
     assert np.all(signs == signs[:, :1]) and np.all(signs[:, 0] * signs[0, 0] == [1, -1, 1])
@@ -260,7 +266,7 @@ def test_the_tracking_experiment_refuses_a_step_rk4_cannot_take():
 
     pvtol = get_system("pvtol")
     stiff = SimpleNamespace(
-        system=pvtol, sigma=1.0, tubes={}, numpy_controller=lambda: LinearFeedback(-1e4 * lqr_gain(pvtol))
+        system=pvtol, sigma=1.0, tubes={}, numpy_controller=lambda: LinearFeedback(1e4 * lqr_gain(pvtol))
     )
     with pytest.raises(ValueError, match="dt 0.01 is too large for this closed loop"):
         run_tracking_experiment("pvtol", model=stiff, runs=1, horizon=1.0, dt=0.01)

@@ -11,8 +11,8 @@ import yaml
 from tubeplan.cli import main
 from tubeplan.evaluate.batch import COLUMNS, expand_scenarios, run_batch
 from tubeplan.planning.generate import generate
-from tubeplan.planning.scenario import parse_scenario
 from tubeplan.records import BatchResult, RowStatus
+from tubeplan.scenario import parse_scenario
 
 
 @pytest.mark.parametrize("kind", ["gap", "forest", "corridor"])

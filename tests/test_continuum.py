@@ -28,7 +28,7 @@ from tubeplan.certify.continuum import (
 from tubeplan.certify.intervals import JET_OPS, Interval, Jet2, as_jet
 from tubeplan.certify.model_file import load_model
 from tubeplan.certify.polynomial import PolynomialBasis
-from tubeplan.certify.rccm import GridPoints, _c1_data, _symmetric_basis
+from tubeplan.certify.rccm_problem import GridPoints, c1_data, symmetric_basis
 from tubeplan.systems import get_system
 
 PVTOL = get_system("pvtol")
@@ -203,9 +203,9 @@ def test_c1_points_match_sdp_data_and_verifier(shipped):
     x = PVTOL.X.sample(rng, 6)
     w = rng.uniform(-1, 1, (6, 1))
     C = c1_matrix_points(problem, x, w, 0.5)
-    linear, constant, _ = _c1_data(PVTOL, problem.basis, GridPoints(x, w, x), problem.lam)
+    linear, constant, _ = c1_data(PVTOL, problem.basis, GridPoints(x, w, x), problem.lam)
     upper = [(k, i, j) for k in range(problem.basis.size) for i in range(6) for j in range(i, 6)]
-    assert len(upper) == problem.basis.size * len(_symmetric_basis(6))
+    assert len(upper) == problem.basis.size * len(symmetric_basis(6))
     theta = np.concatenate(
         [[problem.W_coefficients[k, i, j] for k, i, j in upper], problem.Y_coefficients.ravel(), [0.5, 0.0]]
     )

@@ -10,7 +10,7 @@ from shapely.geometry import LineString, Point, box
 from tubeplan.planning.corridors import BOX_FACE, CorridorError, corridor_pairs, safe_corridors
 from tubeplan.planning.generate import MazeShape, generate, maze_cells, maze_distances
 from tubeplan.planning.grid_seed import grid_seed_path, shortcut
-from tubeplan.planning.scenario import parse_scenario
+from tubeplan.scenario import parse_scenario
 
 
 def test_corridor_holds_its_segment_and_no_obstacle():

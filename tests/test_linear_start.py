@@ -8,10 +8,10 @@ import pytest
 import torch
 
 from tubeplan.certify.conditions import c1_matrix, ccm_matrices, sample_terms
-from tubeplan.certify.linear_start import apply_linear_start, linear_start, linearisation
+from tubeplan.certify.linear_start import apply_linear_start, linear_start
 from tubeplan.certify.trainer import TrainConfig, build_state, train, training_rate
 from tubeplan.certify.tubes import draw_samples, error_half_widths
-from tubeplan.systems import get_system
+from tubeplan.systems.linear import linearise
 
 SMALL_BOX = {"phi": [-0.05, 0.05], "vx": [-0.1, 0.1], "vz": [-0.1, 0.1], "phidot": [-0.1, 0.1]}
 
@@ -32,21 +32,11 @@ def _config(**extra) -> TrainConfig:
     return TrainConfig(**{**base, **extra})
 
 
-def test_linearisation_matches_finite_differences():
-    pvtol = get_system("pvtol")
-    A, B = linearisation(pvtol)
-    x0, u0 = pvtol.equilibrium_state, pvtol.equilibrium_input()
-    step = 1e-6
-    columns = [(pvtol.xdot(x0 + step * e, u0) - pvtol.xdot(x0 - step * e, u0)) / (2 * step) for e in np.eye(pvtol.n)]
-    np.testing.assert_allclose(A, np.stack(columns, axis=1), atol=1e-7)
-    np.testing.assert_allclose(B, pvtol.B(x0))
-
-
 def test_every_closed_loop_mode_decays_faster_than_twice_the_rate():
     system = _config().build_system()
     rate = 0.6
     start = linear_start(system, rate, w_lb=0.1)
-    A, B = linearisation(system)
+    A, B, _ = linearise(system)
     assert np.linalg.eigvals(A + B @ start.gain).real.max() < -2 * rate
     assert start.slowest_decay > 2 * rate
     assert np.linalg.eigvalsh(start.metric).min() >= 0.2 - 1e-9  # W0 >= 2 w_lb I

@@ -16,7 +16,7 @@ from shapely.geometry import Polygon, box
 from tubeplan.cli import main
 from tubeplan.files import load_scenario, read_map
 from tubeplan.planning.occupancy import GridFrame, convex_pieces, grid_obstacles, is_convex, occupied_runs
-from tubeplan.planning.scenario import ScenarioError
+from tubeplan.scenario import ScenarioError
 
 REPO = Path(__file__).resolve().parent.parent
 

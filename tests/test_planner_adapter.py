@@ -11,8 +11,8 @@ import pytest
 
 from tubeplan.evaluate.plan_run import run_plan
 from tubeplan.planning.adapter import PlanningAdapterError, planning_adapter
-from tubeplan.planning.scenario import ScenarioError, parse_scenario
 from tubeplan.planning.trajectory import PlanningTubes, dense_states, plan_trajectory
+from tubeplan.scenario import ScenarioError, parse_scenario
 from tubeplan.systems import get_system
 from tubeplan.systems.base import Box, ControlAffineSystem, as_float_array
 

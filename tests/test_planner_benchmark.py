@@ -9,7 +9,7 @@ import pytest
 from tubeplan.cli import main
 from tubeplan.evaluate.benchmarks import PLAN_FAMILY_COLUMNS, summarise_plan_family
 from tubeplan.planning.generate import generate
-from tubeplan.planning.scenario import parse_scenario
+from tubeplan.scenario import parse_scenario
 
 
 @pytest.mark.parametrize("kind", ["slalom", "window"])

@@ -8,9 +8,9 @@ import numpy as np
 import pytest
 
 from tubeplan.planning.freespace import analyse_free_space
-from tubeplan.planning.scenario import parse_scenario
 from tubeplan.planning.seed import same_homotopy, seed_paths, winding_numbers
 from tubeplan.planning.trajectory import PlanningTubes, plan_trajectory
+from tubeplan.scenario import parse_scenario
 from tubeplan.systems import get_system
 
 PVTOL = get_system("pvtol")

@@ -17,8 +17,8 @@ from tubeplan.planning.horizon import (
     speed_profile,
     time_cap,
 )
-from tubeplan.planning.scenario import parse_scenario
 from tubeplan.planning.trajectory import KNOTS_BY_DURATION, PlanningTubes, plan_trajectory
+from tubeplan.scenario import parse_scenario
 from tubeplan.systems import get_system
 
 PVTOL = get_system("pvtol")

@@ -14,9 +14,9 @@ from PIL import Image
 
 from tubeplan.cli import main
 from tubeplan.planning.generate import MazeShape, generate
-from tubeplan.planning.scenario import parse_scenario
 from tubeplan.planning.trajectory import PlanningTubes, dense_states, plan_trajectory
 from tubeplan.records import PlanRecord
+from tubeplan.scenario import parse_scenario
 from tubeplan.systems import get_system
 
 PVTOL = get_system("pvtol")

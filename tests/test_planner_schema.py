@@ -10,7 +10,7 @@ import pytest
 import yaml
 
 from tubeplan.cli import main
-from tubeplan.planning.scenario import MAX_DT, MAX_WORKSPACE_SIDE, ScenarioError, parse_scenario
+from tubeplan.scenario import MAX_DT, MAX_WORKSPACE_SIDE, ScenarioError, parse_scenario
 
 
 def base(**changes):

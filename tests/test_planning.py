@@ -13,8 +13,8 @@ import yaml
 
 from tubeplan.cli import main
 from tubeplan.files import load_scenario
-from tubeplan.planning.scenario import ScenarioError, check_geometry, parse_scenario
 from tubeplan.planning.trajectory import PlanningTubes, dense_states, plan_trajectory
+from tubeplan.scenario import ScenarioError, check_geometry, parse_scenario
 from tubeplan.systems import get_system
 
 ROOT = Path(__file__).resolve().parent.parent

@@ -14,7 +14,6 @@ from tubeplan.certify.polynomial import PolynomialMetric
 from tubeplan.certify.rccm import (
     GridPoints,
     RCCMConfig,
-    _c1_data,
     build_problem,
     classify_coordinates,
     grid_points,
@@ -22,6 +21,7 @@ from tubeplan.certify.rccm import (
     metric_states,
     search_metric,
 )
+from tubeplan.certify.rccm_problem import c1_data
 from tubeplan.certify.verify import verify
 from tubeplan.cli import main
 from tubeplan.sim.closed_loop import NominalInput, simulate
@@ -69,7 +69,7 @@ def test_sdp_data_equal_a_direct_evaluation_of_the_dual_inequalities():
     basis = make_basis(PVTOL, 2)
     x = PVTOL.X.sample(rng, 1)
     w = rng.uniform(-1, 1, (1, 1))
-    linear, constant, dim = _c1_data(PVTOL, basis, GridPoints(x, w, x), lam)
+    linear, constant, dim = c1_data(PVTOL, basis, GridPoints(x, w, x), lam)
     problem = build_problem(PVTOL, RCCMConfig(degree=2, grid=2, lambdas=[lam]), lam)
     theta = rng.standard_normal(dim)
     W_c, Y_c, mu, _ = problem.unpack(theta)

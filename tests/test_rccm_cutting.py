@@ -9,7 +9,7 @@ import torch
 
 from tubeplan.certify.model_file import RCCMModel, load_model, save_model
 from tubeplan.certify.polynomial import PolynomialMetric
-from tubeplan.certify.rccm import GridPoints, RCCMConfig, _c1_data, build_problem, make_basis, search_metric
+from tubeplan.certify.rccm import GridPoints, RCCMConfig, build_problem, make_basis, search_metric
 from tubeplan.certify.rccm_cutting import (
     ConicBlocks,
     c1_matrices,
@@ -20,6 +20,7 @@ from tubeplan.certify.rccm_cutting import (
     triangle_vector,
     vertex_table,
 )
+from tubeplan.certify.rccm_problem import c1_data
 from tubeplan.systems import get_system
 
 PVTOL = get_system("pvtol")
@@ -64,7 +65,7 @@ def test_direct_evaluation_equals_the_sdp_maps():
     x = QUADROTOR.X.sample(rng, 5)
     w = rng.uniform(-1, 1, (5, 3))
     lam = 0.7
-    linear, constant, dim = _c1_data(QUADROTOR, basis, GridPoints(x, w, x), lam)
+    linear, constant, dim = c1_data(QUADROTOR, basis, GridPoints(x, w, x), lam)
     theta = rng.standard_normal(dim)
     problem = build_problem(PVTOL, RCCMConfig(degree=2, grid=2), lam)  # only for unpack's layout
     problem.basis, problem.n, problem.m, problem.dim = basis, QUADROTOR.n, QUADROTOR.m, dim

@@ -122,7 +122,7 @@ def test_tabulated_nominal_is_interpolated_through_knots():
         0.1,
     )
     table = TabulatedNominal(t=t_knots, x=ref.x[0], u=ref.u[0])
-    result = simulate(PVTOL, LinearFeedback(-lqr_gain(PVTOL)), table, ZeroDisturbance(1, 1), 1.0, 0.1)
+    result = simulate(PVTOL, LinearFeedback(lqr_gain(PVTOL)), table, ZeroDisturbance(1, 1), 1.0, 0.1)
     np.testing.assert_allclose(result.x_ref[0], ref.x[0], atol=1e-12)
     np.testing.assert_allclose(result.u_ref[0], ref.u[0], atol=1e-12)
 
@@ -135,7 +135,7 @@ def test_piecewise_constant_signal_holds_values():
 def test_lqr_stabilises_pvtol_from_an_offset():
     nominal = NominalInput(PVTOL.equilibrium_state, lambda t: PVTOL.equilibrium_input())
     x0 = np.array([0.3, -0.2, 0.2, 0.3, -0.2, 0.1])
-    result = simulate(PVTOL, LinearFeedback(-lqr_gain(PVTOL)), nominal, ZeroDisturbance(1, 1), 20.0, 0.02, x0=x0)
+    result = simulate(PVTOL, LinearFeedback(lqr_gain(PVTOL)), nominal, ZeroDisturbance(1, 1), 20.0, 0.02, x0=x0)
     attitude_and_velocity = list(PVTOL.dynamics_states)
     assert np.linalg.norm(result.x[0, -1, attitude_and_velocity]) < 1e-3 * np.linalg.norm(x0)
     # positions are left free: the vehicle comes to rest somewhere

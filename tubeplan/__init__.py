@@ -1,11 +1,6 @@
 """tubeplan: tube-certified motion planning with learned robust contraction metrics."""
 
-from importlib.metadata import PackageNotFoundError, version
-
-try:
-    __version__ = version("tubeplan")
-except PackageNotFoundError:  # running from a source tree that was not installed
-    __version__ = "0+unknown"
+from tubeplan.version import __version__ as __version__
 
 
 def load_model(path, trust_unverified: bool = False):
@@ -21,9 +16,9 @@ def fit(system: str, config=None, **options):
     ``config`` is a TrainConfig, an RCCMConfig or a mapping of their fields (default: the
     paper's NN-RCCM settings). The models the config names (``init_from``, ``teacher``) and a
     system's learned parameters are read from disk here, unless ``options`` pass them."""
+    from tubeplan.certify.model_file import load_fit_inputs
     from tubeplan.certify.rccm import RCCMConfig
     from tubeplan.certify.trainer import TrainConfig
-    from tubeplan.files import load_fit_inputs
     from tubeplan.fitting import fit as _fit
 
     if config is None or isinstance(config, dict):

@@ -9,7 +9,7 @@ records the tubes; for RCCM-P it runs the SDP line search, verifies and, where t
 allows it, proves the conditions over the continuum. Nothing is written to disk and nothing is
 printed: ``on_epoch`` and ``log`` are the caller's hooks (the CLI writes checkpoints and prints
 there). Nothing is read either: the models a config names (``init_from``, ``teacher``) and the
-learned parameters of a system come in as values (``tubeplan.files.load_fit_inputs`` reads them;
+learned parameters of a system come in as values (``tubeplan.certify.model_file.load_fit_inputs`` reads them;
 ``tubeplan.fit`` does that for you).
 """
 
@@ -121,13 +121,13 @@ def fit(
 
     if init is None and config.init_from and state is None:
         raise ValueError(
-            f"init_from names {config.init_from}: pass that model as init= (tubeplan.files.load_fit_inputs reads it)"
+            f"init_from names {config.init_from}: pass that model as init= (model_file.load_fit_inputs reads it)"
         )
     if init is not None and not isinstance(init, LearnedModel):
         raise ValueError(f"{config.init_from or 'init'}: an RCCM-P model, whose networks cannot start a training")
     if config.objective == "distill" and config.teacher and teacher is None:
         raise ValueError(
-            f"teacher names {config.teacher}: pass that model as teacher= (tubeplan.files.load_fit_inputs reads it)"
+            f"teacher names {config.teacher}: pass that model as teacher= (model_file.load_fit_inputs reads it)"
         )
     system = config.build_system(system)
     state = train(config, state, on_epoch=on_epoch, init=init, teacher=teacher, system=system)

@@ -14,7 +14,7 @@
   a few kilometres).
 
 The files are parsed by :func:`tubeplan.files.read_map` (YAML or JSON); only a ROS map's image
-is opened here.  Every problem is a :class:`~tubeplan.planning.scenario.ScenarioError` naming
+is opened here.  Every problem is a :class:`~tubeplan.scenario.ScenarioError` naming
 the file, the field and the reason.
 """
 
@@ -29,7 +29,7 @@ from typing import Any
 import numpy as np
 
 from tubeplan.planning.occupancy import GridFrame, grid_obstacles, polygon_obstacles
-from tubeplan.planning.scenario import ScenarioError
+from tubeplan.scenario import ScenarioError
 
 EARTH_RADIUS = 6_371_008.8
 """Mean Earth radius (m), for the local projection of longitude and latitude."""

@@ -12,14 +12,16 @@ The schemas of the files are documented in docs/records.md.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 from enum import StrEnum
-from typing import Any, Self
+from typing import Any, Self, TypeVar
 
+import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, field_validator
 
-from tubeplan.planning.scenario import Scenario
+from tubeplan.scenario import Scenario
 
 
 class Record(BaseModel):
@@ -55,6 +57,40 @@ def _plain(value: Any) -> Any:
     if isinstance(value, StrEnum):
         return value.value
     return value
+
+
+# ------------------------------------------------------------------------ table rows
+
+
+T = TypeVar("T")
+
+
+def table_record_from_data(cls: type[T], data: dict[str, Any]) -> T:
+    """A dataclass from ``to_json`` data (unknown keys ignored, so older files still load)."""
+    names = {f.name for f in dataclasses.fields(cls)}  # type: ignore[arg-type]
+    return cls(**{k: v for k, v in data.items() if k in names})
+
+
+def json_safe(value: Any) -> Any:
+    """``value`` with every infinite or NaN float replaced by None ("none"): the files are strict JSON."""
+    if isinstance(value, float):
+        return value if math.isfinite(value) else None
+    if isinstance(value, dict):
+        return {k: json_safe(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [json_safe(v) for v in value]
+    if isinstance(value, np.generic):
+        return json_safe(value.item())
+    return value
+
+
+class TableRecord:
+    """A dataclass row of the paper's tables and of the feedback frontier. ``to_json``: the
+    dataclass as plain data (lists, dicts, floats, strings, None; an infinite or NaN figure is
+    None, so the files are strict JSON)."""
+
+    def to_json(self) -> dict[str, Any]:
+        return json_safe(dataclasses.asdict(self))  # type: ignore[call-overload]
 
 
 # ----------------------------------------------------------------------------------- tubes

@@ -32,6 +32,7 @@ import torch
 
 from tubeplan.certify.networks import DualMetric, TrackingController
 from tubeplan.systems.base import ControlAffineSystem
+from tubeplan.systems.linear import linearise, lqr
 
 
 @dataclass(frozen=True)
@@ -46,26 +47,16 @@ class LinearStart:
     """-max Re eig(A + B K0), 1/s."""
 
 
-def linearisation(system: ControlAffineSystem) -> tuple[np.ndarray, np.ndarray]:
-    """(A (n, n), B (n, m)) of the system at its equilibrium state and input, float64."""
-    x0 = np.asarray(system.equilibrium_state, dtype=float)
-    u0 = system.equilibrium_input(x0)
-    u = torch.as_tensor(u0, dtype=torch.float64)
-    A = torch.func.jacfwd(lambda x: system.xdot(x, u))(torch.tensor(x0, dtype=torch.float64))
-    return A.detach().numpy().astype(float), np.asarray(system.B(x0), dtype=float)
-
-
 def linear_start(system: ControlAffineSystem, rate: float, w_lb: float, mu_trained: bool = False) -> LinearStart:
     """The LQR gain and constant metric described in the module docstring; ``rate`` is the
     contraction rate trained at (the conditions' lambda); ``mu_trained``: mu is trained, so C1's
     disturbance block does not bind the metric's scale (mu absorbs it)."""
-    A, B = linearisation(system)
+    A, B, _ = linearise(system)
     state_weight = np.diag(1.0 / np.asarray(system.X.half_width, dtype=float) ** 2)
     input_weight = np.diag(1.0 / np.asarray(system.U.half_width, dtype=float) ** 2)
     # The LQR of (A + 2 rate I, B): every closed-loop eigenvalue of A + B K0 has a real part below
-    # -2 rate, whatever the weights (a prescribed degree of stability; Anderson and Moore, 1971).
-    P = scipy.linalg.solve_continuous_are(A + 2.0 * rate * np.eye(system.n), B, state_weight, input_weight)
-    gain = -np.linalg.solve(input_weight, B.T @ P)
+    # -2 rate, whatever the weights (a prescribed degree of stability).
+    gain = lqr(A, B, state_weight, input_weight, shift=2.0 * rate)
     closed = A + B @ gain
     decay = float(-np.linalg.eigvals(closed).real.max())
     shifted = closed + 1.5 * rate * np.eye(system.n)

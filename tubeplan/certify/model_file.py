@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
+from typing import Any
 
 from safetensors import SafetensorError
 from safetensors.torch import load as load_tensors
@@ -25,7 +26,7 @@ from tubeplan.certify.models import (
 )
 from tubeplan.certify.networks import DualMetric, TrackingController
 from tubeplan.certify.polynomial import PolynomialBasis, PolynomialMetric
-from tubeplan.files import atomic_write_bytes
+from tubeplan.storage import atomic_write_bytes, load_system
 from tubeplan.systems.base import ControlAffineSystem
 
 FORMAT = "tubeplan-model/1"
@@ -105,8 +106,6 @@ def load_model(path: str | Path, trust_unverified: bool = False) -> LearnedModel
             "(edited or corrupted weights); --trust-unverified loads it anyway"
         )
     try:
-        from tubeplan.files import load_system
-
         config = record.get("config", {})
         system = load_system(record["system"], config.get("certified_domain"), sets=config.get("sets"))
     except ValueError as error:
@@ -164,3 +163,15 @@ def _load_gain_form(path: Path, system: ControlAffineSystem, tensors: dict, reco
     metric.eval()
     gain.eval()
     return GainFormModel(system, metric, gain, record["lam"], record["sigma"], record["w_lb"], record, digest)
+
+
+def load_fit_inputs(config, need_init: bool = True) -> dict[str, Any]:
+    """What ``tubeplan.fitting.fit`` takes as values and a config names as files: ``system`` (with
+    its learned parameters), ``init`` (the ``init_from`` model, unless ``need_init`` is false: a
+    resumed training) and ``teacher``."""
+    inputs: dict[str, Any] = {"system": load_system(config.system)}
+    if need_init and getattr(config, "init_from", None):
+        inputs["init"] = load_model(config.init_from)
+    if getattr(config, "objective", None) == "distill" and getattr(config, "teacher", None):
+        inputs["teacher"] = load_model(config.teacher)
+    return inputs

@@ -138,6 +138,63 @@ def fast_tanh(a: np.ndarray) -> np.ndarray:
     return np.copysign((1.0 - e) / (1.0 + e), a)
 
 
+@dataclass(frozen=True)
+class FusedLayers:
+    """A TrackingController's weights (float64) with phi1's and phi2's first layers fused into
+    one product on [x, x - x*]: phi1 and phi2 read the same features, so one (2n, 2H) product
+    replaces two gathers and two products. The later layers stay separate (a block-diagonal
+    product costs more than the two halves). The numpy controller and the attack's torch law are
+    both built from this one fusion."""
+
+    first_t: np.ndarray
+    """(2n, 2H): rows for [x, e], zero rows for the states the networks ignore."""
+    first_b: np.ndarray
+    """(2H,)."""
+    hidden: int
+    rest1: list[tuple[np.ndarray, np.ndarray]]
+    """phi1's later layers as (weight^T, bias), contiguous."""
+    rest2: list[tuple[np.ndarray, np.ndarray]]
+    n: int
+    m: int
+    width: int
+
+    @classmethod
+    def from_layers(
+        cls,
+        state_index: np.ndarray,
+        phi1: list[tuple[np.ndarray, np.ndarray]],
+        phi2: list[tuple[np.ndarray, np.ndarray]],
+        n: int,
+        m: int,
+        width: int,
+    ) -> FusedLayers:
+        first = np.vstack([phi1[0][0], phi2[0][0]])  # (2H, k + n) on [x[state_index], e]
+        full = np.zeros((2 * n, first.shape[0]))
+        full[state_index] = first[:, : len(state_index)].T
+        full[n:] = first[:, len(state_index) :].T
+        return cls(
+            full,
+            np.concatenate([phi1[0][1], phi2[0][1]]),
+            phi1[0][0].shape[0],
+            [(np.ascontiguousarray(w.T), b) for w, b in phi1[1:]],
+            [(np.ascontiguousarray(w.T), b) for w, b in phi2[1:]],
+            n,
+            m,
+            width,
+        )
+
+    @classmethod
+    def from_module(cls, module: TrackingController) -> FusedLayers:
+        return cls.from_layers(
+            module.state_index.numpy().copy(),
+            _mlp_layers(module.phi1),
+            _mlp_layers(module.phi2),
+            module.n,
+            module.m,
+            module.width,
+        )
+
+
 @dataclass
 class NumpyController:
     """The tracking controller in numpy (float64, tanh MLPs): (batch, n) or (n,) arrays."""
@@ -161,18 +218,9 @@ class NumpyController:
         )
 
     def __post_init__(self) -> None:
-        # phi1 and phi2 read the same features: their first layers are fused into one product;
-        # the later layers stay separate (a block-diagonal product costs more than two halves).
-        first = np.vstack([self.phi1[0][0], self.phi2[0][0]])  # (2H, k + n) on [x[state_index], e]
-        # Read [x, e] directly: zero rows for the states the networks ignore (no gather per call).
-        full = np.zeros((2 * self.n, first.shape[0]))
-        full[self.state_index] = first[:, : len(self.state_index)].T
-        full[self.n :] = first[:, len(self.state_index) :].T
-        self._first_t = full
-        self._first_b = np.concatenate([self.phi1[0][1], self.phi2[0][1]])
-        self._hidden = self.phi1[0][0].shape[0]
-        self._rest1 = [(np.ascontiguousarray(w.T), b) for w, b in self.phi1[1:]]
-        self._rest2 = [(np.ascontiguousarray(w.T), b) for w, b in self.phi2[1:]]
+        fused = FusedLayers.from_layers(self.state_index, self.phi1, self.phi2, self.n, self.m, self.width)
+        self._first_t, self._first_b, self._hidden = fused.first_t, fused.first_b, fused.hidden
+        self._rest1, self._rest2 = fused.rest1, fused.rest2
 
     @staticmethod
     def _tail(h, layers):
@@ -204,6 +252,39 @@ class NumpyController:
         phi1 = self._tail(h[..., : self._hidden], self._rest1).reshape(*batch, self.width, self.n)
         phi2 = self._tail(h[..., self._hidden :], self._rest2).reshape(*batch, self.m, self.width)
         return u_ref + (phi2 @ np.tanh(phi1 @ error[..., None]))[..., 0]
+
+
+def fused_torch_controller(
+    module: TrackingController,
+) -> Callable[[torch.Tensor, torch.Tensor, torch.Tensor], torch.Tensor]:
+    """The TrackingController's law on the fused layers of :class:`FusedLayers`, in torch on
+    detached weights of the module's dtype: the same u to rounding, at about 3/4 of the module's
+    cost per call (the attack's ascent calls it 4 times per RK4 step)."""
+    fused = FusedLayers.from_module(module)
+    dtype = module.phi1[0].weight.dtype
+
+    def tensor(a: np.ndarray) -> torch.Tensor:
+        return torch.from_numpy(np.ascontiguousarray(a)).to(dtype)
+
+    first_t, first_b = tensor(fused.first_t), tensor(fused.first_b)
+    rest1 = [(tensor(w), tensor(b)) for w, b in fused.rest1]
+    rest2 = [(tensor(w), tensor(b)) for w, b in fused.rest2]
+    hidden, n, m, width = fused.hidden, fused.n, fused.m, fused.width
+
+    def tail(h: torch.Tensor, layers: list[tuple[torch.Tensor, torch.Tensor]]) -> torch.Tensor:
+        for weight_t, bias in layers[:-1]:
+            h = torch.tanh(torch.addmm(bias, h, weight_t))
+        weight_t, bias = layers[-1]
+        return torch.addmm(bias, h, weight_t)
+
+    def controller(x: torch.Tensor, x_ref: torch.Tensor, u_ref: torch.Tensor) -> torch.Tensor:
+        error = x - x_ref
+        h = torch.tanh(torch.addmm(first_b, torch.cat([x, error], dim=-1), first_t))
+        phi1 = tail(h[:, :hidden], rest1).reshape(-1, width, n)
+        phi2 = tail(h[:, hidden:], rest2).reshape(-1, m, width)
+        return u_ref + (phi2 @ torch.tanh(phi1 @ error.unsqueeze(-1))).squeeze(-1)
+
+    return controller
 
 
 @dataclass

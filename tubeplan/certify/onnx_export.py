@@ -99,7 +99,7 @@ def controller_onnx(model) -> bytes:
     import torch
     from onnx import TensorProto, helper, numpy_helper
 
-    import tubeplan
+    from tubeplan.version import __version__
 
     module = model.controller
     n, m, width = int(module.n), int(module.m), int(module.width)
@@ -165,7 +165,7 @@ def controller_onnx(model) -> bytes:
         graph,
         opset_imports=[helper.make_opsetid("", OPSET)],
         producer_name="tubeplan",
-        producer_version=tubeplan.__version__,
+        producer_version=__version__,
     )
     onnx_model.ir_version = IR_VERSION
     helper.set_model_props(onnx_model, _metadata(model))

@@ -26,7 +26,7 @@ about 4 TB.  This scheme makes it tractable in three ways:
   canonicalisation.
 
 The data of every inequality come from the same builders as the dense scheme
-(:func:`~tubeplan.certify.rccm._c1_data`, :func:`~tubeplan.certify.rccm._c2_data`), so on the same
+(:func:`~tubeplan.certify.rccm.c1_data`, :func:`~tubeplan.certify.rccm.c2_data`), so on the same
 points the two schemes solve the same problem (tests/test_rccm_cutting.py checks the alpha).
 Nothing here prints: progress goes to the ``on_round`` callback as plain data.
 """
@@ -45,7 +45,7 @@ from tubeplan.certify.polynomial import PolynomialBasis
 from tubeplan.systems.base import ControlAffineSystem
 
 if TYPE_CHECKING:
-    from tubeplan.certify.rccm import Coordinates, RCCMConfig, SDPResult
+    from tubeplan.certify.rccm_problem import Coordinates, RCCMConfig, SDPResult
 
 SQRT2 = float(np.sqrt(2.0))
 
@@ -57,7 +57,7 @@ def cutting_coordinates(
     """As :func:`~tubeplan.certify.rccm.classify_coordinates`, except that with a basis of degree
     <= 1 a metric state along which C1d is affine is a vertex coordinate (W and C2d are affine in
     it as well), not a gridded one."""
-    from tubeplan.certify.rccm import Coordinates, classify_coordinates, coordinate_defects
+    from tubeplan.certify.rccm_problem import Coordinates, classify_coordinates, coordinate_defects
 
     coordinates = classify_coordinates(system, basis, sigma, lam, tol)
     if basis.degree > 1:
@@ -243,13 +243,13 @@ def c1_blocks(
     system, basis, x: np.ndarray, w: np.ndarray, lam: float, margin: float, into: ConicBlocks, chunk: int = 64
 ) -> None:
     """C1d + margin I <= 0 at the points: A = tri(L), b = -tri(c) - margin tri(I)."""
-    from tubeplan.certify.rccm import GridPoints, _c1_data
+    from tubeplan.certify.rccm_problem import GridPoints, c1_data
 
     size = system.n + system.p
     eye = triangle_vector(np.eye(size).reshape(1, -1), size)
     for s in range(0, len(x), chunk):
         part = GridPoints(x[s : s + chunk], w[s : s + chunk], x[s : s + chunk])
-        linear, constant, _ = _c1_data(system, basis, part, lam)
+        linear, constant, _ = c1_data(system, basis, part, lam)
         count = len(part.x)
         b = -triangle_vector(constant, size) - margin * np.tile(eye, count)
         into.add(triangle_rows(linear, size), b, size, count)
@@ -259,14 +259,14 @@ def metric_blocks(
     system, basis, output, x: np.ndarray, lam: float, dim: int, w_min: float, into: ConicBlocks, chunk: int = 256
 ) -> None:
     """C2d >= 0 and W >= w_min I at the points: A = -tri(L), b = 0 and -w_min tri(I)."""
-    from tubeplan.certify.rccm import _c2_data
+    from tubeplan.certify.rccm_problem import c2_data
 
     n = system.n
     k = output.C.shape[0]
     eye = triangle_vector(np.eye(n).reshape(1, -1), n)
     for s in range(0, len(x), chunk):
         part = x[s : s + chunk]
-        c2_linear, w_linear, _ = _c2_data(system, basis, part, output, lam, dim)
+        c2_linear, w_linear, _ = c2_data(system, basis, part, output, lam, dim)
         count = len(part)
         into.add(-triangle_rows(c2_linear, n + k), np.zeros(count * (n + k) * (n + k + 1) // 2), n + k, count)
         into.add(-triangle_rows(w_linear, n), -w_min * np.tile(eye, count), n, count)
@@ -312,7 +312,7 @@ class CutSet:
 def initial_cuts(
     system: ControlAffineSystem, config: RCCMConfig, basis: PolynomialBasis, sigma: float, coordinates: Coordinates
 ) -> CutSet:
-    from tubeplan.certify.rccm import grid_points
+    from tubeplan.certify.rccm_problem import grid_points
 
     points = grid_points(system, config.grid, sigma, coordinates)
     metric = metric_points(system, basis, coordinates, config.c2_grid or config.grid)
@@ -353,11 +353,11 @@ def solve_cutting_plane(
 ) -> tuple[SDPResult, CutSet]:
     """Rounds of solve, check and add at one lambda, from ``cuts``; returns the last solve (with
     its rounds in ``SDPResult.rounds``) and the grown cut set."""
-    from tubeplan.certify.rccm import SDPResult, _symmetric_basis
+    from tubeplan.certify.rccm_problem import SDPResult, symmetric_basis
 
     start = time.perf_counter()
     n, m = system.n, system.m
-    dim = basis.size * (len(_symmetric_basis(n)) + m * n) + 2
+    dim = basis.size * (len(symmetric_basis(n)) + m * n) + 2
     output = system.output(config.outputs, config.output_weights)
     gridded = list(coordinates.grid)
     vertices = vertex_table(system, coordinates, sigma)
@@ -384,7 +384,7 @@ def solve_cutting_plane(
                 on_round(entry)
             result = SDPResult(lam, status, float("inf"), float("inf"), time.perf_counter() - start)
             break
-        from tubeplan.certify.rccm import DualProblemData
+        from tubeplan.certify.rccm_problem import DualProblemData
 
         unpack = DualProblemData(basis, n, m, system.p, 0, np.zeros(0), np.zeros(0), np.zeros(0), np.zeros(0), dim)
         W, Y, mu, alpha = unpack.unpack(theta)

@@ -452,7 +452,7 @@ def train(
             # silently train from random networks
             raise ValueError(
                 f"init_from {config.init_from!r}: pass the model it names as init "
-                "(tubeplan.files.load_fit_inputs reads it)"
+                "(certify.model_file.load_fit_inputs reads it)"
             )
         state = build_state(config, system)
         if config.linear_start:

@@ -177,7 +177,7 @@ def _planner_options(pairs: list[str]) -> dict:
     import yaml
     from pydantic import ValidationError
 
-    from tubeplan.planning.scenario import PlannerOptions
+    from tubeplan.scenario import PlannerOptions
 
     options = {}
     for pair in pairs:

@@ -208,7 +208,7 @@ def cmd_import(args: argparse.Namespace) -> int:
     import yaml
 
     from tubeplan.files import atomic_write_text, with_map_obstacles
-    from tubeplan.planning.scenario import check_geometry, parse_scenario
+    from tubeplan.scenario import check_geometry, parse_scenario
 
     map_path, out = Path(args.map), Path(args.out)
     if not map_path.is_file():

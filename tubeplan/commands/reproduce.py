@@ -23,6 +23,7 @@ from pathlib import Path
 from typing import Any
 
 from tubeplan.commands.base import CommandError, single_threaded_torch
+from tubeplan.records import json_safe
 
 SECTIONS = ("table2", "feedback", "tubes", "timing", "violations", "planning")
 PLANNING_SCENARIO = "scenarios/zhao2022_nnrccm.yaml"
@@ -225,15 +226,15 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
             geodesic_seconds_per_run=args.geodesic_seconds_per_run,
         )
         _say(
-            f"full run, an estimate: about {rp._minutes(estimate.total_s)} (training from documented or recorded "
+            f"full run, an estimate: about {rp.minutes_text(estimate.total_s)} (training from documented or recorded "
             f"times, verification from the recorded seconds; unknown for {', '.join(estimate.unknown) or 'none'})"
         )
         if args.estimate:
             atomic_write_json(out / "full_run_estimate.json", estimate.to_json())
             for r in estimate.recipes:
                 _say(
-                    f"  {r.recipe:<28} training {rp._minutes(r.training_s):>10}  verification "
-                    f"{rp._minutes(r.verification_s):>10}  ({r.basis})"
+                    f"  {r.recipe:<28} training {rp.minutes_text(r.training_s):>10}  verification "
+                    f"{rp.minutes_text(r.verification_s):>10}  ({r.basis})"
                 )
             _say(f"wrote {out / 'full_run_estimate.json'}")
             return 0
@@ -440,8 +441,8 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
             sweeps += found
             for s in found:
                 _say(
-                    f"  tubes: {entry.name} {s.quantity}: recorded {rp._fmt(s.recorded_radius)} ({s.recorded_basis}); "
-                    f"over lambda {rp._pm(s.mean, s.std)} at {len(s.available)} of {len(s.lambdas)} rates"
+                    f"  tubes: {entry.name} {s.quantity}: recorded {rp.fmt(s.recorded_radius)} ({s.recorded_basis}); "
+                    f"over lambda {rp.plus_minus(s.mean, s.std)} at {len(s.available)} of {len(s.lambdas)} rates"
                 )
         tubes = rp.TubeFigure(sweeps=sweeps, failures=failures)
         _write_table(out, "tubes", tubes)
@@ -504,7 +505,7 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
             _say(
                 f"  controller time, {system}: "
                 + ", ".join(f"{r.label} {1e3 * r.median_s:.3g} ms" for r in timing.rows if r.median_s is not None)
-                + f"; ratio {rp._fmt(timing.ratio_torch)}x (torch), {rp._fmt(timing.ratio_numpy)}x (numpy); paper 50x"
+                + f"; ratio {rp.fmt(timing.ratio_torch)}x (torch), {rp.fmt(timing.ratio_numpy)}x (numpy); paper 50x"
             )
         atomic_write_json(out / "controller_time.json", [t.to_json() for t in timings])
         _write_csv(
@@ -594,7 +595,7 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
         for prow in rows_p:
             if prow.plan is not None:
                 name = f"plan_{prow.model}.json"
-                atomic_write_json(out / name, rp._json_safe(prow.plan))
+                atomic_write_json(out / name, json_safe(prow.plan))
                 plan_files.append(name)
             _say(f"  planning: {prow.label}: {prow.status}" + (f" ({prow.reason})" if prow.reason else ""))
         data = planning.to_json()
@@ -678,7 +679,7 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
     atomic_write_text(out / "REPORT.md", rp.render_report(report))
     not_reproduced = [c for c in claims if c.verdict == "not reproduced"]
     _say(f"claims not reproduced: {len(not_reproduced)} of {len(claims)} (REPORT.md lists each with its reason)")
-    _say(f"full run, an estimate: about {rp._minutes(estimate.total_s)}")
+    _say(f"full run, an estimate: about {rp.minutes_text(estimate.total_s)}")
     _say(f"wrote {out / 'REPORT.md'} and {len(figure_files)} tables and figures in {seconds['total']:.0f} s")
     return 0
 

@@ -64,7 +64,13 @@ def cmd_fit(args: argparse.Namespace) -> int:
     from tubeplan.files import write_tensors
     from tubeplan.provenance import provenance
     from tubeplan.rope.demonstrations import split_trajectories
-    from tubeplan.rope.dynamics_fit import FitSettings, _flat, fit_dynamics, model_error_bound, prediction_errors
+    from tubeplan.rope.dynamics_fit import (
+        FitSettings,
+        fit_dynamics,
+        flat_parameters,
+        model_error_bound,
+        prediction_errors,
+    )
     from tubeplan.systems import ROPE_DYNAMICS_FILE, get_system
     from tubeplan.systems.learned_dynamics import LearnedRope, layers_to_tensors
 
@@ -78,7 +84,7 @@ def cmd_fit(args: argparse.Namespace) -> int:
     layers, linear, summary = fit_dynamics(true_rope, data, train, settings)
     unscaled = LearnedRope(layers, np.ones(18), linear)
     errors = prediction_errors(unscaled, data, held)
-    held_states = _flat(data, held)[0]
+    held_states = flat_parameters(data, held)[0]
     rng = np.random.default_rng([settings.seed, 2024])
     uniform = true_rope.X.sample(rng, args.uniform_points)
     bound = model_error_bound(true_rope, unscaled, {"held_out": held_states, "uniform_X": uniform})
@@ -126,12 +132,14 @@ def cmd_fit(args: argparse.Namespace) -> int:
 
 def cmd_evaluate(args: argparse.Namespace) -> int:
     from tubeplan.certify.model_file import load_model
+    from tubeplan.provenance import provenance
     from tubeplan.rope.closed_loop import run_rope_experiment
 
     model = load_model(args.model)
     if model.system.name != "rope":
         raise CommandError(f"{args.model}: a model of {model.system.name}, not of the learned rope")
     report, result = run_rope_experiment(model, runs=args.runs, horizon=args.horizon, dt=args.dt, seed=args.seed)
+    report["provenance"] = provenance(report["config"], args.seed)
     summary = report["summary"]
     print(
         f"rope: {args.runs} runs of {args.horizon:g} s on the TRUE rope (rope_true), the model's controller, "

@@ -107,8 +107,8 @@ def _train_stage(config, settings, out: Path, checkpoint: Path, resume: bool):
     import torch
     from tqdm import tqdm
 
-    from tubeplan.certify.model_file import save_model
-    from tubeplan.files import load_checkpoint, load_fit_inputs, load_system, save_checkpoint
+    from tubeplan.certify.model_file import load_fit_inputs, save_model
+    from tubeplan.files import load_checkpoint, load_system, save_checkpoint
     from tubeplan.fitting import fit
     from tubeplan.provenance import provenance
 

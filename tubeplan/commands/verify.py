@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
 from pathlib import Path
 
@@ -331,11 +332,27 @@ def cmd_attack(args: argparse.Namespace) -> int:
             f"{settings.segment:g} s; {how}, plus constant and sinusoidal pushes; "
             f"{result.counts.get('simulated_runs', 0)} runs re-simulated in numpy: {result.seconds['total']:.0f} s"
         )
-        print(f"  {'output':<10} {'worst found':>12} {'by':>10} {'at t':>6} {'tube':>9} {'tube/worst':>11}")
+        print(
+            "  tightness three ways: the certified tube, the exact worst case of the controller's hover "
+            "linearisation (L1 norm of its impulse response from w) and the worst the attack found"
+        )
+        print(
+            f"  {'output':<10} {'tube':>9} {'hover linear':>13} {'worst found':>12} {'by':>10} {'at t':>6} "
+            f"{'tube/worst':>11} {'worst/linear':>13}"
+        )
         for name, worst in result.worst.items():
             tube = "none" if worst.tube_radius is None else f"{worst.tube_radius:.4g}"
             ratio = "-" if worst.tightness is None else f"{worst.tightness:.2f}"
-            print(f"  {name:<10} {worst.deviation:>12.4g} {worst.kind:>10} {worst.time:>6.2f} {tube:>9} {ratio:>11}")
+            linear = "-" if worst.linear_peak is None else f"{worst.linear_peak:.4g}"
+            beyond = (
+                "-"
+                if worst.linear_peak is None or worst.linear_peak == 0 or not math.isfinite(worst.deviation)
+                else f"{worst.deviation / worst.linear_peak:.2f}"
+            )
+            print(
+                f"  {name:<10} {tube:>9} {linear:>13} {worst.deviation:>12.4g} {worst.kind:>10} {worst.time:>6.2f} "
+                f"{ratio:>11} {beyond:>13}"
+            )
         if args.out:
             print(f"  wrote {args.out}")
         diverged = [w for w in result.worst.values() if w.diverged]

@@ -90,7 +90,7 @@ def _alarm(signum, frame):  # pragma: no cover - runs in workers
 
 
 @functools.lru_cache(maxsize=8)
-def _cached_model(path: str, trust_unverified: bool = False):
+def cached_model(path: str, trust_unverified: bool = False):
     """The model, its tube claim re-checked against its networks (cached per digest on disk)
     unless ``trust_unverified``."""
     from tubeplan.certify.model_file import load_model
@@ -125,7 +125,7 @@ def run_pair(
     from tubeplan.evaluate.claims import ClaimNotBacked
     from tubeplan.evaluate.plan_run import run_plan
     from tubeplan.files import load_scenario
-    from tubeplan.planning.scenario import ScenarioError
+    from tubeplan.scenario import ScenarioError
 
     torch.set_num_threads(1)
     scenario_path, model_path = Path(scenario_file), Path(model_file)
@@ -145,7 +145,7 @@ def run_pair(
             scenario = scenario.model_copy(
                 update={"closed_loop": scenario.closed_loop.model_copy(update={"runs": closed_loop_runs})}
             )
-        model = _cached_model(str(model_path), trust_unverified)
+        model = cached_model(str(model_path), trust_unverified)
         record = run_plan(scenario, model, model_path, str(scenario_path))
     except _Timeout:
         row.update(status="timeout", reason=f"no result within {time_limit:g} s")
@@ -287,7 +287,7 @@ def run_batch(
 
     plans_dir = str(out / "plans")
     if todo and not trust_unverified:
-        _warm_claim_cache(sorted({m for _, m in todo}))
+        warm_claim_cache(sorted({m for _, m in todo}))
     arguments = (closed_loop_runs, time_limit, plans_dir, trust_unverified)
     if todo and engine == "dask":
         _run_on_dask(todo, jobs, scheduler, arguments, record)
@@ -325,12 +325,12 @@ def run_batch(
     return result
 
 
-def _warm_claim_cache(model_files: list[str]) -> None:
+def warm_claim_cache(model_files: list[str]) -> None:
     """Check each model's claim once here, so that the workers read the result from the cache
     instead of all computing it at once; any failure is left for the pairs to report as rows."""
     for model_file in model_files:
         try:
-            _cached_model(model_file)
+            cached_model(model_file)
         except Exception:  # noqa: BLE001 - reported per pair by run_pair
             pass
 

@@ -121,7 +121,7 @@ def planning_time(scenario_paths: list[Path], model, model_path: Path, repeats: 
     no plotting, no closed loop) per scenario, with each stage's median."""
     from tubeplan.evaluate.plan_run import run_plan
     from tubeplan.files import load_scenario
-    from tubeplan.planning.scenario import ScenarioError
+    from tubeplan.scenario import ScenarioError
 
     rows: list[dict[str, Any]] = []
     for path in scenario_paths:
@@ -205,17 +205,17 @@ def _plan_family_row(
     space, inflated by the tube, the vehicle radius and the clearance margin, connects them."""
     import torch
 
-    from tubeplan.evaluate.batch import _cached_model
+    from tubeplan.evaluate.batch import cached_model
     from tubeplan.evaluate.plan_run import closed_loop_check, tubes_from_model
     from tubeplan.planning.freespace import analyse_free_space
-    from tubeplan.planning.scenario import ScenarioError, check_geometry, parse_scenario
     from tubeplan.planning.trajectory import plan_trajectory
+    from tubeplan.scenario import ScenarioError, check_geometry, parse_scenario
 
     torch.set_num_threads(1)
     row: dict[str, Any] = {column: None for column in PLAN_FAMILY_COLUMNS}
     row.update(scenario=data.get("name"), difficulty=(data.get("generator") or {}).get("difficulty"))
     try:
-        model = _cached_model(model_file, trust_unverified)
+        model = cached_model(model_file, trust_unverified)
         started, started_cpu = time.perf_counter(), time.process_time()
         scenario = parse_scenario(data, str(data.get("name")))
         tubes = tubes_from_model(model, scenario.sigma, scenario.name)
@@ -365,7 +365,7 @@ def plan_family(
     from concurrent.futures import ProcessPoolExecutor
     from multiprocessing import get_context
 
-    from tubeplan.evaluate.batch import _warm_claim_cache
+    from tubeplan.evaluate.batch import warm_claim_cache
     from tubeplan.planning.generate import generate
 
     scenarios = generate(family, count, seed, low, high, sigma=sigma, maze=maze)
@@ -373,7 +373,7 @@ def plan_family(
         data["planner"] = {**data.get("planner", {}), **(planner or {})}
     model_name = str(Path(model_file).resolve())
     if not trust_unverified:
-        _warm_claim_cache([model_name])  # once here, so the workers read the checked claim from the cache
+        warm_claim_cache([model_name])  # once here, so the workers read the checked claim from the cache
     arguments = (model_name, closed_loop_runs, trust_unverified)
     rows: list[dict[str, Any]] = []
     if jobs <= 1:

@@ -17,10 +17,10 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
-import scipy.linalg
 
-from tubeplan.evaluate.reproduce import _from_json, _Record
+from tubeplan.records import TableRecord, table_record_from_data
 from tubeplan.systems.base import SystemInputError
+from tubeplan.systems.linear import linearise, lqr
 
 LQR_WEIGHTS: tuple[tuple[float, float], ...] = (
     (1.0, 1.0),
@@ -46,13 +46,10 @@ def frontier_sets(system_name: str) -> str:
 def full_state_lqr(system, position_weight: float, input_weight: float) -> np.ndarray:
     """K (m, n) of u = u* + K (x - x*): the LQR gain of ``system`` linearised at its equilibrium,
     Q = diag(``position_weight`` on the position states, 1 elsewhere), R = ``input_weight`` I."""
-    x_eq, u_eq = system.equilibrium_state, system.equilibrium_input()
-    A = np.array(system.casadi_functions["A"](x_eq, u_eq, np.zeros(system.p)))
-    B = system.B(x_eq)
+    A, B, _ = linearise(system)
     weights = np.ones(system.n)
     weights[[system.state_index(name) for name in system.position_states]] = position_weight
-    P = scipy.linalg.solve_continuous_are(A, B, np.diag(weights), input_weight * np.eye(system.m))
-    return -(B.T @ P) / input_weight
+    return lqr(A, B, np.diag(weights), input_weight * np.eye(system.m))
 
 
 def clipped_to(box, law: Callable[[np.ndarray, np.ndarray, np.ndarray], np.ndarray]):
@@ -65,7 +62,7 @@ def clipped_to(box, law: Callable[[np.ndarray, np.ndarray, np.ndarray], np.ndarr
 
 
 @dataclass
-class FeedbackRow(_Record):
+class FeedbackRow(TableRecord):
     """One LQR gain on one system, flown on Table 2's protocol.
 
     gain: the largest |K_ij|; clipped: the input clipped to U; mean, std: total position tracking
@@ -91,11 +88,11 @@ class FeedbackRow(_Record):
 
     @classmethod
     def from_json(cls, data: dict[str, Any]) -> FeedbackRow:
-        return _from_json(cls, data)
+        return table_record_from_data(cls, data)
 
 
 @dataclass
-class FeedbackFrontier(_Record):
+class FeedbackFrontier(TableRecord):
     """Every system's LQR rows; ``failures``: systems with no rows, each with its reason."""
 
     rows: list[FeedbackRow]

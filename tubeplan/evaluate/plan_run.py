@@ -29,10 +29,10 @@ import shapely
 
 from tubeplan.files import MODELS_DIR, PROJECT_ROOT
 from tubeplan.planning.adapter import PlanningAdapterError, planning_adapter
-from tubeplan.planning.scenario import Scenario, ScenarioError, check_geometry
 from tubeplan.planning.trajectory import PlanningTubes, PlanResult, dense_states, plan_trajectory
 from tubeplan.provenance import provenance
 from tubeplan.records import ModelRecord, PlanCertification, PlanRecord
+from tubeplan.scenario import Scenario, ScenarioError, check_geometry
 from tubeplan.sim.closed_loop import TabulatedNominal, simulate
 from tubeplan.sim.disturbances import ConstantDisturbance, PaperProtocolDisturbance, SinusoidalWind
 

@@ -37,7 +37,7 @@ from typing import TYPE_CHECKING, Any, TypeVar
 
 import numpy as np
 
-from tubeplan.records import ModelRecord
+from tubeplan.records import ModelRecord, TableRecord, json_safe, table_record_from_data
 
 if TYPE_CHECKING:  # feedback imports this module's records
     from tubeplan.evaluate.feedback import FeedbackFrontier
@@ -118,39 +118,12 @@ def _finite(value: Any) -> float | None:
     return value if math.isfinite(value) else None
 
 
-def _from_json(cls: type[T], data: dict[str, Any]) -> T:
-    """A dataclass from ``to_json`` data (unknown keys ignored, so older files still load)."""
-    names = {f.name for f in dataclasses.fields(cls)}  # type: ignore[arg-type]
-    return cls(**{k: v for k, v in data.items() if k in names})
-
-
-def _json_safe(value: Any) -> Any:
-    """``value`` with every infinite or NaN float replaced by None ("none"): the files are strict JSON."""
-    if isinstance(value, float):
-        return value if math.isfinite(value) else None
-    if isinstance(value, dict):
-        return {k: _json_safe(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [_json_safe(v) for v in value]
-    if isinstance(value, np.generic):
-        return _json_safe(value.item())
-    return value
-
-
-class _Record:
-    """``to_json``: the dataclass as plain data (lists, dicts, floats, strings, None; an infinite
-    or NaN figure is None)."""
-
-    def to_json(self) -> dict[str, Any]:
-        return _json_safe(dataclasses.asdict(self))  # type: ignore[call-overload]
-
-
 # ----------------------------------------------------------------------------------------------
 # Models: what the model files record
 
 
 @dataclass
-class ModelEntry(_Record):
+class ModelEntry(TableRecord):
     """One model file, from its record: ``method`` is the record's config method (nnccm, nnrccm,
     rccm); ``certificate`` says in words what its recorded tubes rest on."""
 
@@ -169,7 +142,7 @@ class ModelEntry(_Record):
 
     @classmethod
     def from_json(cls, data: dict[str, Any]) -> ModelEntry:
-        return _from_json(cls, data)
+        return table_record_from_data(cls, data)
 
     @property
     def label(self) -> str:
@@ -310,7 +283,7 @@ def missing_reason(system: str, method: str, models_dir: str) -> str:
 
 
 @dataclass
-class Curve(_Record):
+class Curve(TableRecord):
     """The position error ||p(t) - p*(t)|| over the runs: mean and one std at times ``t`` (s)."""
 
     t: list[float]
@@ -319,11 +292,11 @@ class Curve(_Record):
 
     @classmethod
     def from_json(cls, data: dict[str, Any]) -> Curve:
-        return _from_json(cls, data)
+        return table_record_from_data(cls, data)
 
 
 @dataclass
-class TrackingRow(_Record):
+class TrackingRow(TableRecord):
     """One cell of Table 2: ``mean`` / ``std`` of the total position tracking error over ``runs``
     runs (None with a ``reason`` where tubeplan has no figure); the paper's figure beside it
     (``paper_mean`` None: "NA" in the paper, or a system the paper does not have)."""
@@ -355,14 +328,14 @@ class TrackingRow(_Record):
 
     @classmethod
     def from_json(cls, data: dict[str, Any]) -> TrackingRow:
-        row = _from_json(cls, data)
+        row = table_record_from_data(cls, data)
         if isinstance(row.curve, dict):
             row.curve = Curve.from_json(row.curve)
         return row
 
 
 @dataclass
-class Table2(_Record):
+class Table2(TableRecord):
     """Table 2 (and the tracking-error figure): the rows and the protocol they were run with."""
 
     rows: list[TrackingRow]
@@ -374,7 +347,7 @@ class Table2(_Record):
 
     @classmethod
     def from_json(cls, data: dict[str, Any]) -> Table2:
-        table = _from_json(cls, data)
+        table = table_record_from_data(cls, data)
         table.rows = [TrackingRow.from_json(r) if isinstance(r, dict) else r for r in table.rows]
         return table
 
@@ -551,7 +524,7 @@ def table2_row(
 
 
 @dataclass
-class TubeSweep(_Record):
+class TubeSweep(TableRecord):
     """Tube radii (sigma = the model's) of one output of one model at each rate of ``lambdas``;
     ``radii[i]`` None where no tube exists at that rate (C1/C2 fail at more than the budget).
     ``quantity``: "position" or "input" (the RCCM verifier), or "all_states_ccm" (NN-CCM's
@@ -575,7 +548,7 @@ class TubeSweep(_Record):
 
     @classmethod
     def from_json(cls, data: dict[str, Any]) -> TubeSweep:
-        return _from_json(cls, data)
+        return table_record_from_data(cls, data)
 
     @property
     def available(self) -> list[float]:
@@ -591,7 +564,7 @@ class TubeSweep(_Record):
 
 
 @dataclass
-class TubeFigure(_Record):
+class TubeFigure(TableRecord):
     """The tube-size and input-tube figures: every sweep, with the failures (model, reason)."""
 
     sweeps: list[TubeSweep]
@@ -599,7 +572,7 @@ class TubeFigure(_Record):
 
     @classmethod
     def from_json(cls, data: dict[str, Any]) -> TubeFigure:
-        figure = _from_json(cls, data)
+        figure = table_record_from_data(cls, data)
         figure.sweeps = [TubeSweep.from_json(s) if isinstance(s, dict) else s for s in figure.sweeps]
         return figure
 
@@ -681,7 +654,7 @@ def tube_sweep(
 
 
 @dataclass
-class TimingRow(_Record):
+class TimingRow(TableRecord):
     label: str
     model: str
     kind: str
@@ -692,11 +665,11 @@ class TimingRow(_Record):
 
     @classmethod
     def from_json(cls, data: dict[str, Any]) -> TimingRow:
-        return _from_json(cls, data)
+        return table_record_from_data(cls, data)
 
 
 @dataclass
-class ControllerTiming(_Record):
+class ControllerTiming(TableRecord):
     """Seconds per controller call, measured side by side in one run
     (:func:`tubeplan.evaluate.benchmarks.controller_cost`), and the geodesic controller's median
     over each NN row's (``ratio_numpy``, ``ratio_torch``) against the paper's 50."""
@@ -711,7 +684,7 @@ class ControllerTiming(_Record):
 
     @classmethod
     def from_json(cls, data: dict[str, Any]) -> ControllerTiming:
-        timing = _from_json(cls, data)
+        timing = table_record_from_data(cls, data)
         timing.rows = [TimingRow.from_json(r) if isinstance(r, dict) else r for r in timing.rows]
         return timing
 
@@ -764,7 +737,7 @@ def controller_timing(
 
 
 @dataclass
-class ViolationRecord(_Record):
+class ViolationRecord(TableRecord):
     """One model's condition violations.  Training (the recorded history, per epoch): C1 (``c1``,
     the share of training samples where Q is not negative definite at the training tube), C3,
     and for NN-CCM the CCM condition; C2 and C4 are not recorded per epoch.  Test (the recorded
@@ -797,7 +770,7 @@ class ViolationRecord(_Record):
 
     @classmethod
     def from_json(cls, data: dict[str, Any]) -> ViolationRecord:
-        return _from_json(cls, data)
+        return table_record_from_data(cls, data)
 
     CSV_COLUMNS = (
         "system",
@@ -887,7 +860,7 @@ def violation_record(entry: ModelEntry, record: dict[str, Any]) -> ViolationReco
 
 
 @dataclass
-class PlanningRow(_Record):
+class PlanningRow(TableRecord):
     """The published scenario with one model's tube: ``status`` "solved" (then ``plan`` is the
     plan record of :func:`tubeplan.evaluate.plan_run.run_plan`), "goal_unsafe" (the goal lies in
     an obstacle inflated by the tube), or the planner's failure status, with its ``reason``."""
@@ -910,11 +883,11 @@ class PlanningRow(_Record):
 
     @classmethod
     def from_json(cls, data: dict[str, Any]) -> PlanningRow:
-        return _from_json(cls, data)
+        return table_record_from_data(cls, data)
 
 
 @dataclass
-class PlanningFigure(_Record):
+class PlanningFigure(TableRecord):
     scenario_file: str
     scenario: dict[str, Any]
     sigma: float
@@ -922,7 +895,7 @@ class PlanningFigure(_Record):
 
     @classmethod
     def from_json(cls, data: dict[str, Any]) -> PlanningFigure:
-        figure = _from_json(cls, data)
+        figure = table_record_from_data(cls, data)
         figure.rows = [PlanningRow.from_json(r) if isinstance(r, dict) else r for r in figure.rows]
         return figure
 
@@ -953,7 +926,7 @@ def planning_ccm_entry(
 def ccm_planning_row(scenario, source: str, entry: ModelEntry, record: dict[str, Any]) -> PlanningRow:
     """NN-CCM with its own tube (the CCM tube for all states, the paper's NN-CCM tube): whether
     the start and goal lie clear of the obstacles inflated by it (:func:`check_geometry`)."""
-    from tubeplan.planning.scenario import ScenarioError, check_geometry
+    from tubeplan.scenario import ScenarioError, check_geometry
 
     tube = ccm_tube(entry, record)
     row = PlanningRow(
@@ -990,7 +963,7 @@ def planning_row(scenario, source: str, model, entry: ModelEntry, closed_loop: b
     input tubes (:func:`tubeplan.evaluate.plan_run.run_plan`); a rejected scenario or a failed
     plan becomes a row with its reason."""
     from tubeplan.evaluate.plan_run import run_plan
-    from tubeplan.planning.scenario import ScenarioError
+    from tubeplan.scenario import ScenarioError
 
     began = time.perf_counter()
     tube = None if entry.position_tube is None else entry.position_tube * float(scenario.sigma)
@@ -1037,7 +1010,7 @@ def planning_row(scenario, source: str, model, entry: ModelEntry, closed_loop: b
 
 
 @dataclass
-class Claim(_Record):
+class Claim(TableRecord):
     """A claim of the paper beside what tubeplan measures; ``verdict``: "reproduced",
     "not reproduced" or "not measured"; ``reason`` says why where it is not reproduced."""
 
@@ -1050,10 +1023,10 @@ class Claim(_Record):
 
     @classmethod
     def from_json(cls, data: dict[str, Any]) -> Claim:
-        return _from_json(cls, data)
+        return table_record_from_data(cls, data)
 
 
-def _fmt(value: float | None, digits: int = 3) -> str:
+def fmt(value: float | None, digits: int = 3) -> str:
     if value is None:
         return "none"
     return f"{value:.{digits}g}"
@@ -1102,7 +1075,7 @@ def unreproduced_claims(
             Claim(
                 claim="PVTOL NN-RCCM-P position tube 0.788 (the paper's public code checkpoint)",
                 paper="0.788",
-                tubeplan=f"{_fmt(pvtol_nn.position_tube)} ({pvtol_nn.name}: {budget_label(pvtol_nn.tube_budget)}; "
+                tubeplan=f"{fmt(pvtol_nn.position_tube)} ({pvtol_nn.name}: {budget_label(pvtol_nn.tube_budget)}; "
                 f"certificate: {pvtol_nn.certificate})",
                 verdict="not reproduced",
                 reason="the checkpoint's own conditions fail at about 96% of samples (measured by the project with "
@@ -1210,7 +1183,7 @@ def unreproduced_claims(
             Claim(
                 claim=f"{t.system}: NN-RCCM controller about 50 times cheaper than RCCM-P's geodesic controller",
                 paper="about 50x (i7-1065G7)",
-                tubeplan=f"{_fmt(t.ratio_torch)}x against the torch NN controller, {_fmt(t.ratio_numpy)}x against "
+                tubeplan=f"{fmt(t.ratio_torch)}x against the torch NN controller, {fmt(t.ratio_numpy)}x against "
                 f"numpy ({t.calls} calls)",
                 verdict="reproduced" if within else "not reproduced",
                 reason="measured on a shared 2-core machine (noisy); the numpy controller is tubeplan's fast path, "
@@ -1239,8 +1212,8 @@ def unreproduced_claims(
                 Claim(
                     claim=f"{system}: NN-RCCM-P's position tube much smaller than NN-CCM's tube",
                     paper="much smaller (its Fig. 3)",
-                    tubeplan=f"{_fmt(nn.position_tube)} ({nn.name}, {budget_label(nn.tube_budget)}) against "
-                    f"NN-CCM's CCM tube for all states {_fmt(ccm_tube)} ({ccm.name}, {budget_label(ccm.tube_budget)})",
+                    tubeplan=f"{fmt(nn.position_tube)} ({nn.name}, {budget_label(nn.tube_budget)}) against "
+                    f"NN-CCM's CCM tube for all states {fmt(ccm_tube)} ({ccm.name}, {budget_label(ccm.tube_budget)})",
                     verdict="reproduced" if nn.position_tube < ccm_tube else "not reproduced",
                     reason="both from the recorded verification; neither is a budget-0 certificate unless it says so",
                     source="the model files' recorded verification",
@@ -1251,8 +1224,8 @@ def unreproduced_claims(
                 Claim(
                     claim=f"{system}: NN-CCM cannot provide control (input) tubes",
                     paper="no input tube for NN-CCM",
-                    tubeplan=f"tubeplan's RCCM verifier on NN-CCM's networks: input tube {_fmt(ccm.input_tube)}, "
-                    f"position {_fmt(ccm.position_tube)} ({budget_label(ccm.tube_budget)})",
+                    tubeplan=f"tubeplan's RCCM verifier on NN-CCM's networks: input tube {fmt(ccm.input_tube)}, "
+                    f"position {fmt(ccm.position_tube)} ({budget_label(ccm.tube_budget)})",
                     verdict="not reproduced",
                     reason="the verifier computes tubes for any metric and controller pair (the L-infinity gain of the "
                     "closed loop), whichever method trained them; NN-CCM's are large, not absent",
@@ -1304,8 +1277,8 @@ def unreproduced_claims(
                 Claim(
                     claim="PVTOL planning: NN-CCM's tube makes the goal unsafe, NN-RCCM-P plans and flies",
                     paper="its Fig. 7",
-                    tubeplan=f"NN-CCM ({_fmt(ccm_rows[0].position_tube)}): {ccm_rows[0].status}; NN-RCCM-P "
-                    f"({_fmt(nn_rows[0].position_tube)}, {nn_rows[0].model}): {nn_rows[0].status}, "
+                    tubeplan=f"NN-CCM ({fmt(ccm_rows[0].position_tube)}): {ccm_rows[0].status}; NN-RCCM-P "
+                    f"({fmt(nn_rows[0].position_tube)}, {nn_rows[0].model}): {nn_rows[0].status}, "
                     f"{nn_rows[0].closed_loop_runs} closed-loop runs, {nn_rows[0].tube_exits} tube exits",
                     verdict="reproduced" if ok else "not reproduced",
                     reason="NN-RCCM-P's tubes here are statistical (1%), not a budget-0 certificate; the plan says "
@@ -1319,7 +1292,7 @@ def unreproduced_claims(
             Claim(
                 claim="PVTOL RCCM-P tubes (Zhao et al. 2022, SOS on polynomial-approximated dynamics)",
                 paper="0.571 / 0.569 (position / input)",
-                tubeplan=f"{_fmt(rccm.position_tube)} / {_fmt(rccm.input_tube)} ({rccm.name}: {rccm.certificate})",
+                tubeplan=f"{fmt(rccm.position_tube)} / {fmt(rccm.input_tube)} ({rccm.name}: {rccm.certificate})",
                 verdict="reproduced"
                 if rccm.position_tube is not None and abs(rccm.position_tube - 0.571) < 0.03
                 else "not reproduced",
@@ -1335,7 +1308,7 @@ def unreproduced_claims(
 
 
 @dataclass
-class RecipeEstimate(_Record):
+class RecipeEstimate(TableRecord):
     recipe: str
     model: str
     stages: int
@@ -1348,11 +1321,11 @@ class RecipeEstimate(_Record):
 
     @classmethod
     def from_json(cls, data: dict[str, Any]) -> RecipeEstimate:
-        return _from_json(cls, data)
+        return table_record_from_data(cls, data)
 
 
 @dataclass
-class FullRunEstimate(_Record):
+class FullRunEstimate(TableRecord):
     """An *estimate* of the full run (retraining every recipe, then the evaluation): per recipe,
     training seconds (recorded SDP solve seconds for RCCM-P; documented wall times for the
     learned recipes, whose records carry epochs, not seconds) and the recorded seconds of the
@@ -1366,7 +1339,7 @@ class FullRunEstimate(_Record):
 
     @classmethod
     def from_json(cls, data: dict[str, Any]) -> FullRunEstimate:
-        estimate = _from_json(cls, data)
+        estimate = table_record_from_data(cls, data)
         estimate.recipes = [RecipeEstimate.from_json(r) if isinstance(r, dict) else r for r in estimate.recipes]
         return estimate
 
@@ -1500,7 +1473,7 @@ def full_run_estimate(
 
 
 @dataclass
-class FigureFile(_Record):
+class FigureFile(TableRecord):
     """A table or figure of the report: its files, the command that made it, the paper's figure."""
 
     title: str
@@ -1510,10 +1483,10 @@ class FigureFile(_Record):
 
     @classmethod
     def from_json(cls, data: dict[str, Any]) -> FigureFile:
-        return _from_json(cls, data)
+        return table_record_from_data(cls, data)
 
 
-def _pm(mean: float | None, std: float | None) -> str:
+def plus_minus(mean: float | None, std: float | None) -> str:
     if mean is None:
         return "none"
     return f"{mean:.3g} +- {std:.2g}" if std is not None else f"{mean:.3g}"
@@ -1540,7 +1513,7 @@ def table2_markdown(table: Table2) -> list[str]:
                 notes.append(f"{PAPER_SYSTEMS.get(system, system)} {row.label}: none ({row.reason})")
             else:
                 sets = f", {row.sets} sets" if row.sets != "paper" else ""
-                ours = f"{_pm(row.mean, row.std)} ({row.runs} runs{sets})"
+                ours = f"{plus_minus(row.mean, row.std)} ({row.runs} runs{sets})"
                 if row.note:
                     notes.append(f"{PAPER_SYSTEMS.get(system, system)} {row.label}: {row.note}")
             cells += [str(paper), ours]
@@ -1572,7 +1545,7 @@ def table2_text(table: Table2) -> str:
 
 
 @dataclass
-class ReproduceReport(_Record):
+class ReproduceReport(TableRecord):
     """Everything one ``tubeplan reproduce`` run made (report.json), for REPORT.md."""
 
     mode: str
@@ -1595,7 +1568,7 @@ class ReproduceReport(_Record):
     """The linear-feedback frontier of Table 2's protocol (:mod:`tubeplan.evaluate.feedback`)."""
 
     def to_json(self) -> dict[str, Any]:
-        data = _json_safe(dataclasses.asdict(self))
+        data = json_safe(dataclasses.asdict(self))
         if self.planning is not None:  # the plan records live in their own files
             for row in data["planning"]["rows"]:
                 row["plan"] = None
@@ -1603,7 +1576,7 @@ class ReproduceReport(_Record):
 
     @classmethod
     def from_json(cls, data: dict[str, Any]) -> ReproduceReport:
-        report = _from_json(cls, data)
+        report = table_record_from_data(cls, data)
         report.entries = [ModelEntry.from_json(e) for e in data.get("entries", [])]
         report.table2 = Table2.from_json(data["table2"]) if data.get("table2") else None
         report.tubes = TubeFigure.from_json(data["tubes"]) if data.get("tubes") else None
@@ -1620,7 +1593,7 @@ class ReproduceReport(_Record):
         return report
 
 
-def _minutes(seconds: float | None) -> str:
+def minutes_text(seconds: float | None) -> str:
     return "unknown" if seconds is None else f"{seconds / 60:.1f} min"
 
 
@@ -1658,8 +1631,8 @@ def feedback_markdown(feedback: FeedbackFrontier, table: Table2 | None, toleranc
                 ),
                 None,
             )
-            shown = _pm(free.mean, free.std) if free.mean is not None else f"none ({free.reason})"
-            clipped = (_pm(clip.mean, clip.std) if clip.mean is not None else "none") if clip else "-"
+            shown = plus_minus(free.mean, free.std) if free.mean is not None else f"none ({free.reason})"
+            clipped = (plus_minus(clip.mean, clip.std) if clip.mean is not None else "none") if clip else "-"
             domain = (
                 f"{_share(free.inside_domain)} / {_share(clip.inside_domain)}" if clip else _share(free.inside_domain)
             )
@@ -1680,7 +1653,7 @@ def feedback_markdown(feedback: FeedbackFrontier, table: Table2 | None, toleranc
             if explained is None:
                 continue
             ours = (
-                f"tubeplan {_pm(cell.mean, cell.std)}"
+                f"tubeplan {plus_minus(cell.mean, cell.std)}"
                 + (
                     f", inputs inside U in {cell.inputs_inside_fraction:.0%} of its runs"
                     if cell.inputs_inside_fraction is not None
@@ -1740,7 +1713,7 @@ def render_report(report: ReproduceReport) -> str:
             for r in others:
                 paper = r.paper_note if r.paper_mean is None else f"{r.paper_mean:g}"
                 tubes = ", ".join(f"{k} {v:.3g} ({r.tube_exits.get(k, 0)})" for k, v in r.tube_radii.items())
-                ours = _pm(r.mean, r.std) if r.mean is not None else f"none ({r.reason})"
+                ours = plus_minus(r.mean, r.std) if r.mean is not None else f"none ({r.reason})"
                 if r.note:
                     ours += f"; {r.note}"
                 lines.append(
@@ -1764,8 +1737,8 @@ def render_report(report: ReproduceReport) -> str:
         ]
         for s in report.tubes.sweeps:
             lines.append(
-                f"| {s.system} | {s.label} | {s.model} | {s.quantity} | {_fmt(s.recorded_radius)} "
-                f"({s.recorded_basis}, {_fmt(s.recorded_lam)}) | {_pm(s.mean, s.std)} | "
+                f"| {s.system} | {s.label} | {s.model} | {s.quantity} | {fmt(s.recorded_radius)} "
+                f"({s.recorded_basis}, {fmt(s.recorded_lam)}) | {plus_minus(s.mean, s.std)} | "
                 f"{len(s.available)} of {len(s.lambdas)} | {100 * s.budget:g}% statistical, {s.samples} "
                 "samples |"
             )
@@ -1779,7 +1752,7 @@ def render_report(report: ReproduceReport) -> str:
         for t in report.timing:
             lines += [
                 f"{t.system}, {t.calls} calls on the same states, side by side in one run (median, p10-p90); the "
-                f"geodesic controller over the NN one: {_fmt(t.ratio_torch)}x (torch), {_fmt(t.ratio_numpy)}x "
+                f"geodesic controller over the NN one: {fmt(t.ratio_torch)}x (torch), {fmt(t.ratio_numpy)}x "
                 f"(numpy); paper: about {t.paper_ratio:g}x.",
                 "",
                 "| controller | model | median (ms) | p10 (ms) | p90 (ms) |",
@@ -1824,7 +1797,7 @@ def render_report(report: ReproduceReport) -> str:
             lines.append(
                 f"| {v.system} | {v.label} | {v.model} | {pct(c1)} | {pct(c3)} "
                 f"| {pct(v.test_c1)} | {pct(v.test_c2)} | {pct(v.test_q_indefinite)} / "
-                f"{pct(v.test_q_indefinite_boundary)} | {pct(v.test_c3)} | {_fmt(v.test_c4_max_abs)} | "
+                f"{pct(v.test_q_indefinite_boundary)} | {pct(v.test_c3)} | {fmt(v.test_c4_max_abs)} | "
                 f"{budget0} | {falsified} | {v.certificate} |"
             )
     if report.planning is not None:
@@ -1843,9 +1816,9 @@ def render_report(report: ReproduceReport) -> str:
             exits = "-" if pr.tube_exits is None else pr.tube_exits
             collisions = "-" if pr.collisions is None else pr.collisions
             lines.append(
-                f"| {pr.label} | {pr.model} | {_fmt(pr.position_tube)} | {pr.status} | "
-                f"{_fmt(pr.final_time)} | {_fmt(pr.min_clearance)} | {pr.closed_loop_runs} | "
-                f"{_fmt(pr.max_position_deviation)} | {exits} | {collisions} | {pr.reason or ''} |"
+                f"| {pr.label} | {pr.model} | {fmt(pr.position_tube)} | {pr.status} | "
+                f"{fmt(pr.final_time)} | {fmt(pr.min_clearance)} | {pr.closed_loop_runs} | "
+                f"{fmt(pr.max_position_deviation)} | {exits} | {collisions} | {pr.reason or ''} |"
             )
     if report.claims:
         lines += [
@@ -1864,11 +1837,11 @@ def render_report(report: ReproduceReport) -> str:
             "",
             "## The full run (retraining every recipe): an estimate",
             "",
-            f"About **{_minutes(e.total_s)}** on this 2-core machine, an *estimate*: training from the recorded "
+            f"About **{minutes_text(e.total_s)}** on this 2-core machine, an *estimate*: training from the recorded "
             "SDP solve seconds (RCCM-P) or the documented wall times (the learned recipes' records carry epochs, "
             "not seconds), the final verification from each model's recorded seconds"
             + (
-                f", and {_minutes(e.evaluation_s)} for 100 runs of each geodesic-controller row"
+                f", and {minutes_text(e.evaluation_s)} for 100 runs of each geodesic-controller row"
                 if e.evaluation_s
                 else ""
             )
@@ -1879,10 +1852,10 @@ def render_report(report: ReproduceReport) -> str:
             "|---|---:|---:|---:|---:|---|",
         ]
         for re_ in e.recipes:
-            measured = "-" if re_.measured_s is None else _minutes(re_.measured_s)
+            measured = "-" if re_.measured_s is None else minutes_text(re_.measured_s)
             lines.append(
-                f"| {re_.recipe} | {re_.stages} | {_minutes(re_.training_s)} | "
-                f"{_minutes(re_.verification_s)} | {measured} | {re_.basis} |"
+                f"| {re_.recipe} | {re_.stages} | {minutes_text(re_.training_s)} | "
+                f"{minutes_text(re_.verification_s)} | {measured} | {re_.basis} |"
             )
     lines += ["", "## Wall time of this run", "", "| part | seconds |", "|---|---:|"]
     lines += [f"| {k} | {v:.1f} |" for k, v in report.seconds.items()]

@@ -54,7 +54,7 @@ def run_tracking_experiment(
             if name in model.tubes and np.isfinite(float(model.tubes[name]["alpha"]))
         }
     elif controller == "lqr":
-        law = LinearFeedback(-lqr_gain(system))
+        law = LinearFeedback(lqr_gain(system))
     elif controller == "open-loop":
         law = feedforward_controller
     else:

@@ -13,7 +13,7 @@ from dataclasses import dataclass
 import shapely
 from shapely.geometry import Point, Polygon
 
-from tubeplan.planning.scenario import Scenario
+from tubeplan.scenario import Scenario
 
 
 @dataclass(frozen=True)
@@ -50,7 +50,7 @@ def free_region(scenario: Scenario, inflation: float) -> Polygon:
     return inner.difference(obstacles.buffer(inflation, quad_segs=32))
 
 
-def _part_of(region, point, reach: float = 0.0) -> int | None:
+def part_of(region, point, reach: float = 0.0) -> int | None:
     """Index of the connected part of ``region`` that contains ``point`` (or, failing that, the
     nearest part within ``reach`` of it); None if there is none."""
     if region.is_empty:
@@ -95,7 +95,7 @@ def analyse_free_space(scenario: Scenario, inflation: float, margin: float) -> F
                 f"and the workspace edges are inflated by {inflation:.3g} m (tube + vehicle radius)",
             )
     parts = list(getattr(free, "geoms", [free]))
-    part = _part_of(free, start)
+    part = part_of(free, start)
     if part is None or not shapely.contains_xy(parts[part], *goal):
         return result(
             "separated",
@@ -104,8 +104,8 @@ def analyse_free_space(scenario: Scenario, inflation: float, margin: float) -> F
         )
     if margin > 0:
         # the end points may sit inside the margin band: they join the part they touch
-        start_part = _part_of(free_margin, start, reach=margin)
-        goal_part = _part_of(free_margin, goal, reach=margin)
+        start_part = part_of(free_margin, start, reach=margin)
+        goal_part = part_of(free_margin, goal, reach=margin)
         if start_part is None or start_part != goal_part:
             return result(
                 "narrow",

@@ -27,7 +27,7 @@ import numpy as np
 import shapely
 from shapely.geometry import Point
 
-from tubeplan.planning.scenario import parse_scenario
+from tubeplan.scenario import parse_scenario
 
 KINDS = ("gap", "forest", "corridor", "slalom", "window", "maze")
 

@@ -11,11 +11,11 @@ clipped to the tightened input bounds: the same sampled structure the transcript
 from __future__ import annotations
 
 import numpy as np
-import scipy.linalg
 
 from tubeplan.planning.adapter import PlanningAdapter
 from tubeplan.planning.transcription import rk4_step_function
 from tubeplan.systems.base import ControlAffineSystem
+from tubeplan.systems.linear import discrete_lqr, linearise, zero_order_hold
 
 
 def timed_reference(
@@ -32,21 +32,12 @@ def timed_reference(
     return positions, velocities
 
 
-def discrete_lqr(system: ControlAffineSystem, h: float) -> np.ndarray:
-    """Gain K (m, n) of the discrete LQR (Q = I, R = I) for the linearisation at hover, sampled
-    with a zero-order hold of ``h`` seconds."""
-    x_eq = system.equilibrium_state
-    u_eq = system.equilibrium_input()
-    A = np.asarray(system.casadi_functions["A"](x_eq, u_eq, np.zeros(system.p)))
-    B = np.asarray(system.B(x_eq))
-    n, m = system.n, system.m
-    block = np.zeros((n + m, n + m))
-    block[:n, :n], block[:n, n:] = A, B
-    exponential = scipy.linalg.expm(block * h)
-    Ad, Bd = exponential[:n, :n], exponential[:n, n:]
-    Q, R = np.eye(n), np.eye(m)
-    P = scipy.linalg.solve_discrete_are(Ad, Bd, Q, R)
-    return np.linalg.solve(R + Bd.T @ P @ Bd, Bd.T @ P @ Ad)
+def hover_tracking_gain(system: ControlAffineSystem, h: float) -> np.ndarray:
+    """Gain K (m, n), u - u* = K (x - x*), of the discrete LQR (Q = I, R = I) for the
+    linearisation at hover, sampled with a zero-order hold of ``h`` seconds."""
+    A, B, _ = linearise(system)
+    Ad, Bd = zero_order_hold(A, B, h)
+    return discrete_lqr(Ad, Bd, np.eye(system.n), np.eye(system.m))
 
 
 LOST_TRACK = 1.0
@@ -67,7 +58,7 @@ def tracking_rollout(
     """Knot states (K, n) and held inputs (K - 1, m) of an LQR tracker flying the reference
     (level attitude, the reference velocity in the body frame), integrated with the
     transcription's own RK4 interval map."""
-    gain = discrete_lqr(system, h)
+    gain = hover_tracking_gain(system, h)
     step = rk4_step_function(system, substeps, adapter.position)
     u_hover = system.equilibrium_input()
     count = len(positions)
@@ -79,7 +70,7 @@ def tracking_rollout(
     X[0] = start
     rows = list(adapter.position)
     for k in range(count - 1):
-        U[k] = np.clip(u_hover - gain @ (X[k] - reference[k]), u_low, u_high)
+        U[k] = np.clip(u_hover + gain @ (X[k] - reference[k]), u_low, u_high)
         X[k + 1] = np.asarray(step(X[k], U[k], h)[0]).ravel()
         off = X[k + 1, rows] - reference[k + 1, rows]
         if not np.all(np.isfinite(X[k + 1])) or float(np.hypot(*off)) > LOST_TRACK:
@@ -91,4 +82,4 @@ def tracking_rollout(
     return X, U
 
 
-__all__ = ["discrete_lqr", "timed_reference", "tracking_rollout"]
+__all__ = ["hover_tracking_gain", "timed_reference", "tracking_rollout"]

@@ -17,7 +17,7 @@ import shapely
 from shapely.geometry import LineString, Point, Polygon
 from shapely.ops import nearest_points
 
-from tubeplan.planning.freespace import _part_of
+from tubeplan.planning.freespace import part_of
 from tubeplan.planning.grid_seed import grid_seed_path
 
 
@@ -199,7 +199,7 @@ def seed_paths(
     if entry is None or exit_ is None:
         return [SeedPath(None, "the start or the goal has no free space within reach", proven_infeasible=False)]
     parts = list(getattr(region, "geoms", [region]))
-    index = _part_of(region, entry)
+    index = part_of(region, entry)
     part = parts[index] if index is not None else region
     holes = obstacle_points(part)
     found: list[SeedPath] = []
@@ -238,7 +238,7 @@ def grid_route(start, goal, region: Polygon, resolution: float) -> SeedPath:
     if entry is None or exit_ is None:
         return SeedPath(None, "the start or the goal has no free space within reach", planner="grid")
     parts = list(getattr(region, "geoms", [region]))
-    index = _part_of(region, entry)
+    index = part_of(region, entry)
     points, reason = grid_seed_path(entry, exit_, parts[index] if index is not None else region, resolution)
     if points is None:
         return SeedPath(None, reason, planner="grid")

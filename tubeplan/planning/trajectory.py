@@ -35,7 +35,6 @@ from tubeplan.planning.corridors import Corridor, CorridorError, corridor_pairs,
 from tubeplan.planning.freespace import analyse_free_space, free_region
 from tubeplan.planning.guess import timed_reference, tracking_rollout
 from tubeplan.planning.horizon import choose_knots, speed_profile, time_cap
-from tubeplan.planning.scenario import MAX_KNOTS, Circle, Scenario
 from tubeplan.planning.seed import SeedPath, grid_route, seed_paths
 from tubeplan.planning.transcription import (
     PlanNLP,
@@ -47,6 +46,7 @@ from tubeplan.planning.transcription import (
     rk4_step_function,
 )
 from tubeplan.records import PlanStatus
+from tubeplan.scenario import MAX_KNOTS, Circle, Scenario
 from tubeplan.systems.base import ControlAffineSystem
 
 KNOTS_BY_DURATION = (20, 100)

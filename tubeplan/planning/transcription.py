@@ -42,7 +42,7 @@ import numpy as np
 from tubeplan.planning.adapter import PlanningAdapter
 from tubeplan.planning.corridors import BOX_FACE, Corridor
 from tubeplan.planning.local_nlp import LocalNLP
-from tubeplan.planning.scenario import Circle, ConvexPolygon, Scenario
+from tubeplan.scenario import Circle, ConvexPolygon, Scenario
 from tubeplan.systems.base import ControlAffineSystem
 
 IPOPT_OPTIONS: dict[str, Any] = {

@@ -4,11 +4,14 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import matplotlib.pyplot as plt
 import numpy as np
 
-from tubeplan.records import BatchResult, PlanRecord, RowStatus
+if TYPE_CHECKING:  # the records are drawn here, never built: the types are for reading only
+    from tubeplan.records import BatchResult, PlanRecord
+
 
 KIND_UNITS = {
     "gap": "gap width, m",
@@ -30,7 +33,7 @@ def feasibility_figure(result: BatchResult, ax=None):
         if not mine:
             continue
         levels = sorted({r.difficulty for r in mine if r.difficulty is not None})
-        rate = [np.mean([r.status == RowStatus.SOLVED for r in mine if r.difficulty == level]) for level in levels]
+        rate = [np.mean([r.status == "solved" for r in mine if r.difficulty == level]) for level in levels]
         ax.plot(levels, rate, "o-", color=f"C{index}", label=model, alpha=0.85, drawstyle="steps-mid")
     kinds = sorted({r.kind for r in rows if r.kind})
     ax.set_xlabel("difficulty (" + ", ".join(KIND_UNITS.get(k, k) for k in kinds) + ")")
@@ -49,7 +52,7 @@ def timing_figure(result: BatchResult, ax=None):
     rows = result.rows
     models = sorted({r.model for r in rows})
     for index, model in enumerate(models):
-        values = [r.planning_s for r in rows if r.model == model and r.status == RowStatus.SOLVED and r.planning_s]
+        values = [r.planning_s for r in rows if r.model == model and r.status == "solved" and r.planning_s]
         if values:
             ax.hist(values, bins=20, alpha=0.6, color=f"C{index}", label=f"{model} (median {np.median(values):.2f} s)")
     ax.set_xlabel("scenario file to solved trajectory (s)")
@@ -79,7 +82,7 @@ def gallery_figure(records: list[PlanRecord], columns: int = 2):
 
 def gallery_rows(result: BatchResult) -> list[tuple[str, str]]:
     """(scenario, model) of up to four solved pairs spread over the batch, for the gallery."""
-    solved = [r for r in result.rows if r.status == RowStatus.SOLVED]
+    solved = [r for r in result.rows if r.status == "solved"]
     return [(r.scenario, r.model) for r in solved[:: max(1, len(solved) // 4)][:4]]
 
 

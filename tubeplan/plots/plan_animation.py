@@ -5,14 +5,17 @@ from __future__ import annotations
 
 import shutil
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import matplotlib.pyplot as plt
 import numpy as np
 from matplotlib.animation import FFMpegWriter, FuncAnimation, PillowWriter
 from matplotlib.patches import Circle
 
-from tubeplan.plots.plan_figures import _draw_scene, is_large
-from tubeplan.records import PlanRecord
+from tubeplan.plots.plan_figures import draw_scene, is_large
+
+if TYPE_CHECKING:  # the records are drawn here, never built: the types are for reading only
+    from tubeplan.records import PlanRecord
 
 FOLLOW_HALF_WIDTH = 8.0
 """On a map (see ``plan_figures.LARGE_SIDE``) the view follows the vehicle, this many metres
@@ -64,14 +67,14 @@ def animate_plan(
 
     figure = plt.figure(figsize=(9.0, 6.0) if large else (6.0, 6.0))
     ax = figure.add_axes((0.08, 0.08, 0.58, 0.86) if large else (0.1, 0.08, 0.85, 0.86))
-    _draw_scene(ax, record, thin=False)
+    draw_scene(ax, record, thin=False)
     ax.set_aspect("equal")
     ax.set_xlabel("px (m)")
     ax.set_ylabel("pz (m)")
     overview = None
     if large:
         overview = figure.add_axes((0.69, 0.5, 0.3, 0.44))
-        _draw_scene(overview, record, thin=True)
+        draw_scene(overview, record, thin=True)
         overview.set_xlim(*ws.x)
         overview.set_ylim(*ws.z)
         overview.set_aspect("equal")

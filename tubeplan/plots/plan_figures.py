@@ -3,7 +3,7 @@ beyond geometry for display."""
 
 from __future__ import annotations
 
-from typing import Any
+from typing import TYPE_CHECKING
 
 import matplotlib.pyplot as plt
 import numpy as np
@@ -11,7 +11,8 @@ from matplotlib.patches import PathPatch
 from matplotlib.path import Path as MplPath
 from shapely.geometry import LineString
 
-from tubeplan.records import PlanRecord
+if TYPE_CHECKING:  # the records are drawn here, never built: the types are for reading only
+    from tubeplan.records import PlanRecord
 
 
 def _fill(ax, geometry, **style):
@@ -51,20 +52,15 @@ def tightest_point(record: PlanRecord) -> tuple[np.ndarray, float] | None:
     return positions[index], float(distances[index])
 
 
-def _as_record(record: PlanRecord | dict[str, Any]) -> PlanRecord:
-    return record if isinstance(record, PlanRecord) else PlanRecord.from_data(record)
-
-
 def is_large(record: PlanRecord) -> bool:
     ws = record.scenario.workspace
     return max(ws.x[1] - ws.x[0], ws.z[1] - ws.z[0]) > LARGE_SIDE
 
 
-def workspace_figure(record: PlanRecord | dict[str, Any], ax=None, inset: bool = True):
+def workspace_figure(record: PlanRecord, ax=None, inset: bool = True):
     """Obstacles, their inflation, the nominal path with its position tube, closed-loop runs;
     on a map (a side above LARGE_SIDE) an inset zooms on the nominal's tightest passage.
     Returns the axes."""
-    record = _as_record(record)
     scenario = record.scenario
     if ax is None:
         _, ax = plt.subplots(figsize=(6.5, 6.5))
@@ -72,7 +68,7 @@ def workspace_figure(record: PlanRecord | dict[str, Any], ax=None, inset: bool =
     ax.set_xlim(*ws.x)
     ax.set_ylim(*ws.z)
     ax.set_aspect("equal")
-    _draw_scene(ax, record)
+    draw_scene(ax, record)
     large = is_large(record)
     ax.set_xlabel("px (m)")
     ax.set_ylabel("pz (m)")
@@ -86,7 +82,7 @@ def workspace_figure(record: PlanRecord | dict[str, Any], ax=None, inset: bool =
         centre, distance = tight
         half = max(3.0 * (float(record.bounds.get("inflation", 0.0)) + distance), 2.0)
         zoom = ax.inset_axes((1.04, 0.4, 0.6, 0.6))  # beside the map: nothing of it hidden
-        _draw_scene(zoom, record, thin=False)
+        draw_scene(zoom, record, thin=False)
         zoom.set_xlim(centre[0] - half, centre[0] + half)
         zoom.set_ylim(centre[1] - half, centre[1] + half)
         zoom.set_aspect("equal")
@@ -97,7 +93,7 @@ def workspace_figure(record: PlanRecord | dict[str, Any], ax=None, inset: bool =
     return ax
 
 
-def _draw_scene(ax, record: PlanRecord, thin: bool | None = None) -> None:
+def draw_scene(ax, record: PlanRecord, thin: bool | None = None) -> None:
     """Everything of the workspace figure but its frame (used for the map and its inset)."""
     scenario = record.scenario
     thin = is_large(record) if thin is None else thin
@@ -142,9 +138,8 @@ def _draw_scene(ax, record: PlanRecord, thin: bool | None = None) -> None:
     ax.plot(*scenario.goal.position, "*", color="gold", markersize=14, markeredgecolor="black", label="goal")
 
 
-def input_figure(record: PlanRecord | dict[str, Any], axes=None):
+def input_figure(record: PlanRecord, axes=None):
     """Nominal inputs over time with the tightened bounds and the input tube; returns the axes."""
-    record = _as_record(record)
     nominal = record.nominal
     if axes is None:
         _, axes = plt.subplots(2, 1, figsize=(7, 4.5), sharex=True)
@@ -176,14 +171,13 @@ def input_figure(record: PlanRecord | dict[str, Any], axes=None):
     return axes
 
 
-def save_plan_figures(record: PlanRecord | dict[str, Any], directory) -> list[str]:
+def save_plan_figures(record: PlanRecord, directory) -> list[str]:
     """Write workspace.png and inputs.png into ``directory``; returns the paths."""
     from pathlib import Path
 
     directory = Path(directory)
     directory.mkdir(parents=True, exist_ok=True)
     paths = []
-    record = _as_record(record)
     figure, ax = plt.subplots(figsize=(15.0, 10.0) if is_large(record) else (6.5, 6.5))
     workspace_figure(record, ax)
     if is_large(record):

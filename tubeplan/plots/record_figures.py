@@ -3,11 +3,14 @@
 from __future__ import annotations
 
 import math
+from typing import TYPE_CHECKING
 
 import matplotlib.pyplot as plt
 import numpy as np
 
-from tubeplan.records import ModelRecord, VerificationReport
+if TYPE_CHECKING:  # the records are drawn here, never built: the types are for reading only
+    from tubeplan.records import ModelRecord, VerificationReport
+
 
 HISTORY_FRACTIONS = {
     "q_viol": "Q not negative definite",

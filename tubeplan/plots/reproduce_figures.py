@@ -234,12 +234,13 @@ def motion_planning_figure(planning: PlanningFigure) -> Figure:
     from matplotlib.patches import Circle
 
     from tubeplan.plots.plan_figures import workspace_figure
+    from tubeplan.records import PlanRecord
 
     figure, axes = _figure(max(1, len(planning.rows)), width=5.0, height=5.0)
     scenario = planning.scenario
     for ax, row in zip(axes, planning.rows):
         if row.plan is not None and row.plan.get("nominal"):
-            workspace_figure(row.plan, ax)
+            workspace_figure(PlanRecord.from_data(row.plan), ax)
             ax.set_title(
                 f"{row.label}: {row.status}\nposition tube {row.position_tube:.3g}, "
                 f"T = {row.final_time:.1f} s, {row.closed_loop_runs} closed-loop runs, "

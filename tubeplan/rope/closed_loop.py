@@ -8,7 +8,6 @@ from typing import Any
 
 import numpy as np
 
-from tubeplan.provenance import provenance
 from tubeplan.sim.closed_loop import SimulationResult, simulate
 from tubeplan.sim.disturbances import make_disturbance
 from tubeplan.sim.reference import sample_references
@@ -42,7 +41,8 @@ def lumped_disturbance(model_system, plant, result: SimulationResult) -> np.ndar
 def run_rope_experiment(
     model, runs: int = 100, horizon: float = 10.0, dt: float = 0.01, seed: int = 0, disturbance: str = "paper"
 ) -> tuple[dict[str, Any], SimulationResult]:
-    """The report (plain data) and the simulation. ``model``: a learned model of the system ``rope``."""
+    """The report (plain data; the caller adds its provenance) and the simulation. ``model``: a
+    learned model of the system ``rope``."""
     system = model.system
     plant = Rope()
     nominal = sample_references(system, runs, horizon=horizon, dt=dt, seed=seed)
@@ -109,6 +109,5 @@ def run_rope_experiment(
             }
             for i in range(runs)
         ],
-        "provenance": provenance(config, seed),
     }
     return report, result

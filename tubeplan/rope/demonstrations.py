@@ -16,10 +16,10 @@ from dataclasses import asdict, dataclass
 from typing import Any
 
 import numpy as np
-import scipy.linalg
 
 from tubeplan.sim.closed_loop import rk4_step
 from tubeplan.systems.base import ControlAffineSystem
+from tubeplan.systems.linear import linearise, lqr
 
 
 @dataclass(frozen=True)
@@ -63,12 +63,9 @@ class DemonstrationSettings:
 
 def expert_gain(system: ControlAffineSystem, input_weight: float = 1.0) -> np.ndarray:
     """LQR gain K (m, n) of the system linearised at its equilibrium (all 22 states, Q = I,
-    R = ``input_weight`` I): u = u_ref + K (x_ref - x)."""
-    x_eq, u_eq = system.equilibrium_state, system.equilibrium_input()
-    A = np.array(system.casadi_functions["A"](x_eq, u_eq, np.zeros(system.p)))
-    B = system.B(x_eq)
-    P = scipy.linalg.solve_continuous_are(A, B, np.eye(system.n), input_weight * np.eye(system.m))
-    return B.T @ P / input_weight
+    R = ``input_weight`` I): u = u_ref + K (x - x_ref)."""
+    A, B, _ = linearise(system)
+    return lqr(A, B, np.eye(system.n), input_weight * np.eye(system.m))
 
 
 def generate_demonstrations(system: ControlAffineSystem, settings: DemonstrationSettings) -> dict[str, Any]:
@@ -108,7 +105,7 @@ def generate_demonstrations(system: ControlAffineSystem, settings: Demonstration
         position, velocity, acceleration = reference(t)
         x_ref = np.zeros_like(x)
         x_ref[:, 0:2], x_ref[:, 2:4] = position, velocity
-        u = acceleration + (x_ref - x) @ gain.T + noise[:, k // hold]
+        u = acceleration + (x - x_ref) @ gain.T + noise[:, k // hold]
         u = np.clip(u, system.U.low, system.U.high)
         if k % settings.record_every == 0:
             hold_input = u  # recorded inputs are held over each recording interval

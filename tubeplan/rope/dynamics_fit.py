@@ -38,7 +38,7 @@ class FitSettings:
     seed: int = 0
 
 
-def _flat(data: dict[str, Any], indices: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def flat_parameters(data: dict[str, Any], indices: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     x = data["x"][indices, :-1].reshape(-1, data["x"].shape[-1])
     u = data["u"][indices].reshape(-1, data["u"].shape[-1])
     xdot = data["xdot"][indices].reshape(-1, data["xdot"].shape[-1])
@@ -51,7 +51,7 @@ def fit_dynamics(
     """The fitted network's layers and linear part (raw states in, raw rates out) and a summary
     (loss, seconds)."""
     started = time.perf_counter()
-    x, _, xdot = _flat(data, train)
+    x, _, xdot = flat_parameters(data, train)
     inputs = x[:, NETWORK_INPUTS]
     targets = xdot[:, LEARNED_ROWS]
     in_mean, in_scale = inputs.mean(0), inputs.std(0) + 1e-9
@@ -143,7 +143,7 @@ def prediction_errors(
     """Held-out errors of the model: one step (rate; state after one recording interval) and
     open-loop rollouts with the recorded inputs (free end and state, per horizon)."""
     dt = float(data["record_dt"])
-    x, u, xdot = _flat(data, held)
+    x, u, xdot = flat_parameters(data, held)
     rate_error = model.xdot(x, u) - xdot
     relative_rate = float(np.linalg.norm(rate_error) / np.linalg.norm(xdot[:, LEARNED_ROWS]))
     next_states = data["x"][held, 1:].reshape(-1, x.shape[-1])

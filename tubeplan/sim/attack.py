@@ -42,6 +42,7 @@ from tubeplan.sim.closed_loop import (
 )
 from tubeplan.sim.reference import sample_references
 from tubeplan.systems.base import ControlAffineSystem, OutputMap, SystemInputError
+from tubeplan.systems.linear import hover_peaks
 
 if TYPE_CHECKING:
     from tubeplan.certify.networks import TrackingController
@@ -60,46 +61,34 @@ _SEGMENT_TOLERANCE = 1e-9  # a stage time this close (in segments) below a bound
 
 
 # ---- the model's parts ---------------------------------------------------------------------
+def hover_gain(target: AttackTarget) -> np.ndarray:
+    """K (m, n) = du/dx of the target's torch controller at x = x* = the equilibrium, u* its
+    input: the learned controller's differential gain there, or RCCM-P's K(x*)."""
+    if target.torch_controller is None:
+        raise ValueError("hover_gain: the target has no torch controller")
+    system = target.system
+    x_eq = torch.tensor(np.array(system.equilibrium_state, dtype=float), dtype=torch.float64)
+    u_eq = torch.tensor(np.array(system.equilibrium_input(), dtype=float), dtype=torch.float64)
+    law = target.torch_controller
+    jacobian = torch.func.jacrev(lambda x: law(x[None], x_eq[None], u_eq[None])[0])(x_eq.clone())
+    return jacobian.detach().numpy().astype(float)
+
+
+def hover_linear_peaks(target: AttackTarget, maps: Sequence[OutputMap]) -> dict[str, float | None]:
+    """Per unit sigma, the exact worst case of each output of the target's hover linearisation
+    (None for every output where the target has no torch controller or the loop is unstable)."""
+    if target.torch_controller is None:
+        return {output.name: None for output in maps}
+    gain = hover_gain(target)
+    return hover_peaks(target.system, gain, {output.name: (output.C, output.D) for output in maps})
+
+
 def fused_tracking_controller(module: TrackingController) -> TorchController:
-    """The TrackingController's law with phi1's and phi2's first layers fused into one product
-    on [x, x - x*] (as NumpyController does), on detached weights: the same u to rounding, at
-    about 3/4 of the module's cost per call, which dominates the ascent (4 calls per RK4 step)."""
-    first1, first2 = module.phi1[0], module.phi2[0]
-    if not isinstance(first1, torch.nn.Linear) or not isinstance(first2, torch.nn.Linear):
-        raise TypeError("fused_tracking_controller: phi1 and phi2 must start with a Linear layer")
-    n, m, width = module.n, module.m, module.width
-    index = module.state_index
-    weight = torch.cat([first1.weight, first2.weight]).detach()
-    full = torch.zeros(weight.shape[0], 2 * n, dtype=weight.dtype)
-    full[:, index] = weight[:, : len(index)]  # zero columns for the states the networks ignore
-    full[:, n:] = weight[:, len(index) :]
-    first_t, first_b = full.T.contiguous(), torch.cat([first1.bias, first2.bias]).detach()
-    hidden = first1.weight.shape[0]
-    rest1 = [
-        (layer.weight.detach().T.contiguous(), layer.bias.detach())
-        for layer in list(module.phi1)[1:]
-        if isinstance(layer, torch.nn.Linear)
-    ]
-    rest2 = [
-        (layer.weight.detach().T.contiguous(), layer.bias.detach())
-        for layer in list(module.phi2)[1:]
-        if isinstance(layer, torch.nn.Linear)
-    ]
+    """The TrackingController's law in torch on its fused layers
+    (:func:`tubeplan.certify.models.fused_torch_controller`)."""
+    from tubeplan.certify.models import fused_torch_controller
 
-    def tail(h: torch.Tensor, layers: list[tuple[torch.Tensor, torch.Tensor]]) -> torch.Tensor:
-        for weight_t, bias in layers[:-1]:
-            h = torch.tanh(torch.addmm(bias, h, weight_t))
-        weight_t, bias = layers[-1]
-        return torch.addmm(bias, h, weight_t)
-
-    def controller(x: torch.Tensor, x_ref: torch.Tensor, u_ref: torch.Tensor) -> torch.Tensor:
-        error = x - x_ref
-        h = torch.tanh(torch.addmm(first_b, torch.cat([x, error], dim=-1), first_t))
-        phi1 = tail(h[:, :hidden], rest1).reshape(-1, width, n)
-        phi2 = tail(h[:, hidden:], rest2).reshape(-1, m, width)
-        return u_ref + (phi2 @ torch.tanh(phi1 @ error.unsqueeze(-1))).squeeze(-1)
-
-    return controller
+    return fused_torch_controller(module)
 
 
 def _is_tracking_controller(module: Any) -> bool:
@@ -554,6 +543,11 @@ class WorstCase:
     left_domain_at: float | None = None
     """For a diverged case: when the state first left X before it diverged (None: it diverged
     inside X, which no certificate allows; the certificate speaks only of states inside X)."""
+    linear_peak: float | None = None
+    """The exact worst case, at the attack's sigma, of the controller's own hover linearisation
+    (the L1 norm of its impulse response from w, :func:`tubeplan.systems.linear.hover_peaks`):
+    what the controller allows near hover, beside what the certificate claims (tube_radius) and
+    what the attack found (deviation). None for an output of more than three rows."""
 
     def as_dict(self) -> dict[str, Any]:
         return {
@@ -572,6 +566,7 @@ class WorstCase:
             "sinusoid": None if self.sinusoid is None else dict(self.sinusoid),
             "diverged": self.diverged,
             "left_domain_at": self.left_domain_at,
+            "linear_peak": self.linear_peak,
         }
 
     @classmethod
@@ -592,6 +587,7 @@ class WorstCase:
             data.get("sinusoid"),
             bool(data.get("diverged", False)),
             data.get("left_domain_at"),
+            data.get("linear_peak"),
         )
 
 
@@ -1184,6 +1180,7 @@ def attack(
             spent += len(chosen)
         _flip_search(ledger, budget - spent, flips_per_round)
 
+    linear_peaks = hover_linear_peaks(target, maps)
     worst: dict[str, WorstCase] = {}
     for o, name in enumerate(names):
         row = ledger.best(o)
@@ -1213,6 +1210,7 @@ def attack(
             sinusoid=row.sinusoid,
             diverged=diverged,
             left_domain_at=row.left_domain_at if diverged else None,
+            linear_peak=None if linear_peaks[name] is None else float(linear_peaks[name]) * sigma,
         )
     checked = [
         row

@@ -21,10 +21,10 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.linalg
 
 from tubeplan.sim.closed_loop import NominalInput, piecewise_constant_signal, rk4_step, time_grid
 from tubeplan.systems.base import ControlAffineSystem
+from tubeplan.systems.linear import linearise, lqr
 
 
 @dataclass(frozen=True)
@@ -45,7 +45,7 @@ class SinusoidalInputs:
 
 
 def lqr_gain(system: ControlAffineSystem, input_weight: float = 10.0) -> np.ndarray:
-    """Continuous-time LQR gain K (m, n) at the equilibrium; u = u_eq - K (x - x_eq) stabilises
+    """Continuous-time LQR gain K (m, n) at the equilibrium; u = u_eq + K (x - x_eq) stabilises
     the states the dynamics depend on and leaves the others (positions) free.
 
     The design uses the subsystem of the dynamics states (closed under the dynamics by their
@@ -53,13 +53,10 @@ def lqr_gain(system: ControlAffineSystem, input_weight: float = 10.0) -> np.ndar
     (PVTOL's fastest closed-loop pole is then about -29 rad/s, inside RK4's stability region
     at dt = 0.02).  The columns of K for the other states are zero.
     """
-    x_eq, u_eq = system.equilibrium_state, system.equilibrium_input()
     states = list(system.dynamics_states)
-    A = np.array(system.casadi_functions["A"](x_eq, u_eq, np.zeros(system.p)))[np.ix_(states, states)]
-    B = system.B(x_eq)[states]
-    P = scipy.linalg.solve_continuous_are(A, B, np.eye(len(states)), input_weight * np.eye(system.m))
+    A, B, _ = linearise(system)
     gain = np.zeros((system.m, system.n))
-    gain[:, states] = B.T @ P / input_weight
+    gain[:, states] = lqr(A[np.ix_(states, states)], B[states], np.eye(len(states)), input_weight * np.eye(system.m))
     return gain
 
 
@@ -104,7 +101,7 @@ def sample_references(
         inputs = np.empty((runs, grid.size, system.m))
         for k, t in enumerate(grid):
             valid &= np.all((x[:, states] >= low) & (x[:, states] <= high), axis=1)
-            u = sinusoids(t) + (system.equilibrium_state - x) @ gain.T
+            u = sinusoids(t) + (x - system.equilibrium_state) @ gain.T
             if check_inputs:
                 valid &= system.U.contains(u)
             inputs[:, k] = u
