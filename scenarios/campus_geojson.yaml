@@ -8,7 +8,7 @@ start: {position: [2.0, 2.0]}
 goal: {position: [33.0, 13.0], tolerance: 0.1}
 vehicle_radius: 0.1
 sigma: 0.2
-model: models/pvtol_nnrccm_p_xcert.safetensors   # budget-0 tubes, sigma_c 0.524: certified end to end at this wind
+model: models/pvtol_nnrccm_states_xcert.safetensors   # budget-0 tubes, sigma_c 0.524: certified end to end at this wind
 planner: {seed: 0, domain_fallback: 0.25}
 closed_loop: {runs: 5, seed: 0}
 expect: solvable

@@ -15,7 +15,7 @@ obstacles:
   - {type: box, min: [8.5, -3.0], max: [10.0, -0.5]}
 vehicle_radius: 0.1
 sigma: 0.2               # lighter than the paper's 1: the shipped model's input tube fits U only below ~0.9
-model: models/pvtol_nnrccm_p.safetensors   # the planner's reference scene: its tubes at sigma 0.2 are the statistical 1% rows
+model: models/pvtol_nnrccm_position_input.safetensors   # the planner's reference scene: its tubes at sigma 0.2 are the statistical 1% rows
 planner: {time_weight: 10.0, seed: 0, domain_fallback: 0.25}   # knots: chosen by the estimated duration
 closed_loop: {runs: 10, seed: 0}
 expect: solvable

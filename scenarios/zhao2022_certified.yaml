@@ -1,5 +1,5 @@
 # The published reference scenario of Zhao et al. (2022) at the largest wind the learned
-# certified-domain model is self-consistent at: models/pvtol_nnrccm_p_xcert.safetensors has
+# certified-domain model is self-consistent at: models/pvtol_nnrccm_states_xcert.safetensors has
 # budget-0 tubes (position 0.961, input 0.971 per unit sigma) and sigma_c 0.524, so at sigma 0.52
 # the plan is certified end to end (budget-0 tubes, sigma <= sigma_c, the nominal inside X_cert
 # shrunk by the state tubes, no fallback). At sigma = 1 the same model's input tube leaves no room
@@ -20,7 +20,7 @@ obstacles:
   - {type: circle, center: [11.0, 5.0], radius: 0.8}
 vehicle_radius: 0.0      # added to the position tube when obstacles are inflated
 sigma: 0.52              # below the model's consistent sigma 0.524
-model: models/pvtol_nnrccm_p_xcert.safetensors
+model: models/pvtol_nnrccm_states_xcert.safetensors
 planner:
   substeps: 1
   time_weight: 10.0      # cost = integral ||u - u_hover||^2 dt + time_weight * T (Zhao et al.)

@@ -17,7 +17,7 @@ obstacles:
   - {type: circle, center: [11.0, 5.0], radius: 0.8}
 vehicle_radius: 0.0      # added to the position tube when obstacles are inflated
 sigma: 0.2               # a lighter wind than the paper's sigma = 1 (see README, Status)
-model: models/pvtol_nnrccm_p_xcert.safetensors   # budget-0 tubes, sigma_c 0.524: certified end to end at this wind
+model: models/pvtol_nnrccm_states_xcert.safetensors   # budget-0 tubes, sigma_c 0.524: certified end to end at this wind
 planner:
   substeps: 1            # RK4 steps per interval (the planner adds one where a knot lands > 1 cm off the fine flight)
   time_weight: 10.0      # cost = integral ||u - u_hover||^2 dt + time_weight * T (Zhao et al.)

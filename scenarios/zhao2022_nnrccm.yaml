@@ -19,7 +19,7 @@ obstacles:
   - {type: circle, center: [11.0, 5.0], radius: 0.8}
 vehicle_radius: 0.0      # added to the position tube when obstacles are inflated
 sigma: 1.0               # disturbance bound ||w|| <= sigma; must not exceed the model's
-model: models/pvtol_nnrccm_p.safetensors
+model: models/pvtol_nnrccm_position_input.safetensors
 planner:
   substeps: 1            # RK4 steps per interval (the planner adds one where a knot lands > 1 cm off the fine flight)
   time_weight: 10.0      # cost = integral ||u - u_hover||^2 dt + time_weight * T (Zhao et al.)

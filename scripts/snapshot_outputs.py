@@ -60,8 +60,16 @@ def main() -> int:
         if model.stem in ("rope_dynamics", "neural_lander_ground_effect"):
             continue  # a learned dynamics model, not a certificate
         done = tubeplan(
-            args.source, "verify", str(model.relative_to(args.source)), "--samples", "20000",
-            "--falsifier-starts", "200", "--falsifier-iters", "10", "--no-continuum",
+            args.source,
+            "verify",
+            str(model.relative_to(args.source)),
+            "--samples",
+            "20000",
+            "--falsifier-starts",
+            "200",
+            "--falsifier-iters",
+            "10",
+            "--no-continuum",
         )
         text = normalised(done.stdout + done.stderr, args.source) + f"\nexit {done.returncode}\n"
         (args.out / f"verify_{model.stem}.txt").write_text(text)

@@ -304,7 +304,7 @@ def test_a_diverging_closed_loop_is_an_unbounded_worst_case_not_a_crash():
 def pvtol_target():
     import tubeplan
 
-    return AttackTarget.from_model(tubeplan.load_model(MODELS / "pvtol_nnrccm_p.safetensors"))
+    return AttackTarget.from_model(tubeplan.load_model(MODELS / "pvtol_nnrccm_position_input.safetensors"))
 
 
 @pytest.mark.parametrize("kind", ["hover", "sines"])

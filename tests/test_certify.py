@@ -357,7 +357,7 @@ def test_lipschitz_grid_at_the_certificates_mu_has_a_margin_and_a_grid():
     from tubeplan.certify.model_file import load_model
     from tubeplan.certify.verify import lipschitz_report
 
-    model = load_model("models/pvtol_nnrccm_p_xcert.safetensors")
+    model = load_model("models/pvtol_nnrccm_states_xcert.safetensors")
     own = lipschitz_report(model, samples=200)
     assert abs(own["worst_margin"]) <= 1e-9 and "certifies nothing" in own["verdict"]
     report = lipschitz_report(model, samples=200, budget_mu=1.5 * own["mu"])
@@ -435,7 +435,7 @@ def test_trained_mu_starts_at_the_starting_networks_requirement():
 
     from tubeplan.certify.trainer import TrainConfig, train
 
-    start = Path(__file__).resolve().parents[1] / "models" / "pvtol_nnrccm_p.safetensors"
+    start = Path(__file__).resolve().parents[1] / "models" / "pvtol_nnrccm_position_input.safetensors"
     config = TrainConfig(
         samples=256,
         batch_size=128,
@@ -616,7 +616,7 @@ def test_the_refine_round_restarts_the_tail_climbs_from_the_worst_points_found()
     from tubeplan.files import MODELS_DIR
 
     plain = TrainConfig(  # the shipped budget-0 model's networks: Q < 0 at the falsifier's points
-        init_from=str(MODELS_DIR / "pvtol_nnrccm_p_states.safetensors"),
+        init_from=str(MODELS_DIR / "pvtol_nnrccm_states_cegis.safetensors"),
         samples=256,
         batch_size=128,
         epochs=0,

@@ -227,7 +227,7 @@ def test_benchmark_commands_print_figures(capsys):
 
 
 def test_from_scratch_script_runs_the_quick_recipe_whose_stages_chain():
-    """scripts/train_pvtol_from_scratch.sh runs recipes/pvtol_nnrccm_p_quick.yaml: an NN-CCM start,
+    """scripts/train_pvtol_from_scratch.sh runs recipes/pvtol_nnrccm_position_input_short.yaml: an NN-CCM start,
     then stages that each start from the previous one, every one a valid TrainConfig (training
     itself is a benchmark, not a test)."""
     import re
@@ -239,14 +239,14 @@ def test_from_scratch_script_runs_the_quick_recipe_whose_stages_chain():
 
     root = Path(__file__).resolve().parents[1]
     script = (root / "scripts" / "train_pvtol_from_scratch.sh").read_text()
-    assert "train --recipe recipes/pvtol_nnrccm_p_quick.yaml" in script
-    recipe_file = root / "recipes" / "pvtol_nnrccm_p_quick.yaml"
+    assert "train --recipe recipes/pvtol_nnrccm_position_input_short.yaml" in script
+    recipe_file = root / "recipes" / "pvtol_nnrccm_position_input_short.yaml"
     recipe = parse_recipe(yaml.safe_load(recipe_file.read_text()), str(recipe_file))
     paths = [Path(f"stage{k}.safetensors") for k in range(len(recipe.stages))]
     configs = stage_configs(recipe, str(recipe_file), paths)
     assert len(configs) == 4 and configs[0].method == "nnccm" and configs[0].init_from is None
     assert [c.init_from for c in configs[1:]] == [str(p) for p in paths[:-1]]
-    assert re.search(r'out="\$\{1:-models/pvtol_nnrccm_p_quick.safetensors\}"', script)
+    assert re.search(r'out="\$\{1:-models/pvtol_nnrccm_position_input_short.safetensors\}"', script)
 
 
 def test_attack_command_reports_tightness_and_fails_loudly_above_the_tube(tmp_path, capsys):
@@ -258,7 +258,7 @@ def test_attack_command_reports_tightness_and_fails_loudly_above_the_tube(tmp_pa
     from tubeplan.files import MODELS_DIR
 
     short = ["--restarts", "2", "--iters", "2", "--horizon", "1"]
-    shipped = MODELS_DIR / "pvtol_nnrccm_p.safetensors"
+    shipped = MODELS_DIR / "pvtol_nnrccm_position_input.safetensors"
     assert main(["attack", str(shipped), *short, "--json"]) == 0
     result = json.loads(capsys.readouterr().out)
     worst = result["worst"]["position"]

@@ -32,7 +32,7 @@ from tubeplan.certify.rccm_problem import GridPoints, c1_data, symmetric_basis
 from tubeplan.systems import get_system
 
 PVTOL = get_system("pvtol")
-SHIPPED = str(Path(__file__).resolve().parents[1] / "models" / "pvtol_rccm_p.safetensors")
+SHIPPED = str(Path(__file__).resolve().parents[1] / "models" / "pvtol_rccm_position_input.safetensors")
 
 
 @pytest.fixture(scope="module")

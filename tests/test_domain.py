@@ -174,14 +174,14 @@ def test_envelope_rows_read_the_recorded_certificate():
     from tubeplan.evaluate.envelope import EnvelopeRow, envelope_row, envelope_table
 
     models = Path(__file__).resolve().parents[1] / "models"
-    budget0 = load_model(models / "pvtol_nnrccm_p_budget0.safetensors")
+    budget0 = load_model(models / "pvtol_nnrccm_position_input_cegis.safetensors")
     row = envelope_row("b0", budget0)
     recorded = budget0.record["verification"]
     assert row.certificate == "budget 0"
     assert row.gains["position"] == recorded["tubes"]["position"]["0.0"]["alpha"]
     assert row.sigma_c == recorded["consistent_sigma"]["sigma_c"]
     assert EnvelopeRow.from_json(row.to_json()) == row
-    rccm = envelope_row("sdp", load_model(models / "pvtol_rccm_p.safetensors"))
+    rccm = envelope_row("sdp", load_model(models / "pvtol_rccm_position_input.safetensors"))
     assert rccm.certificate == "proven" and rccm.gains["position"] == pytest.approx(0.576, abs=5e-4)
     # phidot binds: its proven tube against 75% of X's half-width pi/3
     assert rccm.sigma_c == pytest.approx(0.75 * (np.pi / 3) / rccm.gains["phidot"])

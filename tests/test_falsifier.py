@@ -191,7 +191,7 @@ SCENARIO = {
 
 def _verified_copy(path):
     """The shipped model re-saved: its record has a verification, so the file carries a digest."""
-    save_model(path, load_model(MODELS_DIR / "pvtol_nnrccm_p.safetensors", trust_unverified=True))
+    save_model(path, load_model(MODELS_DIR / "pvtol_nnrccm_position_input.safetensors", trust_unverified=True))
 
 
 def _rewrite(path, tensors=None, edit=None):
@@ -278,7 +278,7 @@ def test_the_shipped_budget0_model_claim_is_backed_at_budget_zero(tmp_path, monk
     monkeypatch.setenv("TUBEPLAN_CACHE_DIR", str(tmp_path / "cache"))
     from tubeplan.evaluate.claims import backed_claims
 
-    model = load_model(MODELS_DIR / "pvtol_nnrccm_p_budget0.safetensors")
+    model = load_model(MODELS_DIR / "pvtol_nnrccm_position_input_cegis.safetensors")
     assert model.record["tube_budget"] == 0.0 and model.record["verification"]["budget0"]["certified"]
     report = backed_claims(model, "budget0")
     assert report.backed and all(check.budget == 0.0 and check.allowed == 0.0 for check in report.checks)

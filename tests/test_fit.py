@@ -75,10 +75,10 @@ def test_distill_objective_fits_the_teacher_metric_and_gain():
     without a teacher it is a clear error."""
     from tubeplan.certify.trainer import train
 
-    teacher = load_model(Path(__file__).resolve().parents[1] / "models" / "pvtol_rccm_p.safetensors")
+    teacher = load_model(Path(__file__).resolve().parents[1] / "models" / "pvtol_rccm_position_input.safetensors")
     config = TrainConfig(
         objective="distill",
-        teacher="models/pvtol_rccm_p.safetensors",
+        teacher="models/pvtol_rccm_position_input.safetensors",
         metric_unactuated_only=True,
         samples=2048,
         batch_size=128,

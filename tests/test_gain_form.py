@@ -129,9 +129,9 @@ def test_round_trip_through_a_model_file(tmp_path):
 
 
 def test_old_model_files_still_load():
-    model = load_model(ROOT / "models" / "pvtol_rccm_p_states.safetensors")
+    model = load_model(ROOT / "models" / "pvtol_rccm_states.safetensors")
     assert model.gain is not None and not isinstance(model, GainFormModel)
-    learned = load_model(ROOT / "models" / "pvtol_nnrccm_p_states.safetensors")
+    learned = load_model(ROOT / "models" / "pvtol_nnrccm_states_cegis.safetensors")
     assert learned.gain is None
 
 

@@ -76,4 +76,4 @@ def test_the_start_satisfies_the_training_conditions_on_a_small_box():
 
 def test_linear_start_and_init_from_are_exclusive():
     with pytest.raises(ValueError, match="linear_start and init_from"):
-        _config(init_from="models/pvtol_nnccm.safetensors")
+        _config(init_from="models/pvtol_nnccm_position.safetensors")

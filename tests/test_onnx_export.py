@@ -18,8 +18,8 @@ from tubeplan.certify.model_file import load_model  # noqa: E402
 from tubeplan.certify.onnx_export import IR_VERSION, OPSET, controller_onnx, inference_session, onnx_parity  # noqa: E402
 from tubeplan.cli import main  # noqa: E402
 
-LEARNED = str(Path(__file__).resolve().parents[1] / "models" / "pvtol_nnrccm_p.safetensors")
-RCCM = str(Path(__file__).resolve().parents[1] / "models" / "pvtol_rccm_p.safetensors")
+LEARNED = str(Path(__file__).resolve().parents[1] / "models" / "pvtol_nnrccm_position_input.safetensors")
+RCCM = str(Path(__file__).resolve().parents[1] / "models" / "pvtol_rccm_position_input.safetensors")
 # float32 has a relative rounding of 6e-8 per operation; through three 128-wide layers, the
 # inputs rounded to float32 (|px| up to 35 m) and |u| up to 6.5 N here the difference from the
 # float64 numpy controller is 2.4e-6 N at these 10^4 states.  1e-4 N leaves 40x of margin and

@@ -20,7 +20,7 @@ from tubeplan.scenario import parse_scenario
 from tubeplan.systems import get_system
 
 PVTOL = get_system("pvtol")
-SHIPPED = Path(__file__).resolve().parent.parent / "models" / "pvtol_nnrccm_p.safetensors"
+SHIPPED = Path(__file__).resolve().parent.parent / "models" / "pvtol_nnrccm_position_input.safetensors"
 TUBES = PlanningTubes(position=0.2, input=0.2, states={"phi": 0.2, "vx": 0.3, "vz": 0.3, "phidot": 0.8})
 
 

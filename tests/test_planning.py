@@ -245,7 +245,7 @@ def test_shipped_model_plans_the_light_wind_scenario_and_stays_in_its_tubes(tmp_
     from tubeplan.evaluate.plan_run import tubes_from_model
     from tubeplan.planning.trajectory import tightened_bounds
 
-    statistical = ROOT / "models" / "pvtol_nnrccm_p.safetensors"
+    statistical = ROOT / "models" / "pvtol_nnrccm_position_input.safetensors"
     u_low, u_high, *_ = tightened_bounds(PVTOL, tubes_from_model(load_model(statistical), 1.0, str(statistical)))
     assert np.all(u_high - u_low > 0.5)
 

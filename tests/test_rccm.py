@@ -275,7 +275,7 @@ def test_controller_benchmark_compares_rccm_and_learned_side_by_side(small_model
                 "benchmark",
                 "controller",
                 "--model",
-                "models/pvtol_nnrccm_p.safetensors",
+                "models/pvtol_nnrccm_position_input.safetensors",
                 "--model",
                 str(path),
                 "--repeats",
@@ -290,7 +290,11 @@ def test_controller_benchmark_compares_rccm_and_learned_side_by_side(small_model
 
 
 def test_tube_table_lists_every_method_side_by_side(capsys):
-    shipped = ["models/pvtol_nnrccm_p.safetensors", "models/pvtol_nnccm.safetensors", "models/pvtol_rccm_p.safetensors"]
+    shipped = [
+        "models/pvtol_nnrccm_position_input.safetensors",
+        "models/pvtol_nnccm_position.safetensors",
+        "models/pvtol_rccm_position_input.safetensors",
+    ]
     assert main(["benchmark", "tubes", *[arg for path in shipped for arg in ("--model", path)]]) == 0
     text = capsys.readouterr().out
     rows = {line.split()[0]: line.split() for line in text.splitlines() if line.strip().startswith("models/")}
@@ -325,7 +329,7 @@ def test_geodesic_controller_keeps_the_shipped_rccm_tube_under_the_paper_protoco
     from tubeplan.sim.disturbances import make_disturbance
     from tubeplan.sim.reference import sample_references
 
-    model = load_model("models/pvtol_rccm_p.safetensors")
+    model = load_model("models/pvtol_rccm_position_input.safetensors")
     nominal = sample_references(PVTOL, 2, horizon=1.5, dt=0.01, seed=3)
     noise = make_disturbance("paper", 2, 1, 1.0, 1.5, seed=4)
     result = simulate(PVTOL, model.numpy_controller(), nominal, noise, 1.5, 0.01)

@@ -152,7 +152,7 @@ def test_the_quadrotor_recipes_sdp_gives_its_recorded_alpha():
     from tubeplan.files import read_data_file
     from tubeplan.recipes import parse_recipe
 
-    path = Path(__file__).resolve().parents[1] / "recipes" / "quadrotor_rccm_p.yaml"
+    path = Path(__file__).resolve().parents[1] / "recipes" / "quadrotor_rccm_position_input.yaml"
     recipe = parse_recipe(read_data_file(path, "recipe"), str(path))
     config = RCCMConfig(**recipe.stages[0].settings(), system="quadrotor").model_copy(
         update={"lambdas": [1.0], "cut_rounds": 1}

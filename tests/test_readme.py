@@ -44,14 +44,18 @@ def test_models_command_lists_from_the_records(capsys, tmp_path):
     rows = json.loads(capsys.readouterr().out)
     by_name = {row["name"]: row for row in rows}
     assert (
-        by_name["pvtol_nnrccm_p_xcert"]["recommended"] and by_name["pvtol_nnrccm_p_xcert"]["certificate"] == "budget 0"
+        by_name["pvtol_nnrccm_states_xcert"]["recommended"]
+        and by_name["pvtol_nnrccm_states_xcert"]["certificate"] == "budget 0"
     )
-    assert by_name["pvtol_rccm_p"]["certificate"] == "proven" and not by_name["pvtol_rccm_p"]["recommended"]
-    assert by_name["pvtol_nnrccm_p"]["certificate"] == "statistical 1%"
+    assert (
+        by_name["pvtol_rccm_position_input"]["certificate"] == "proven"
+        and not by_name["pvtol_rccm_position_input"]["recommended"]
+    )
+    assert by_name["pvtol_nnrccm_position_input"]["certificate"] == "statistical 1%"
     # read from the record, never from the file name: a copy under another name says the same
     import shutil
 
-    shutil.copy(ROOT / "models" / "pvtol_rccm_p.safetensors", tmp_path / "mystery.safetensors")
+    shutil.copy(ROOT / "models" / "pvtol_rccm_position_input.safetensors", tmp_path / "mystery.safetensors")
     assert main(["models", "--json", "--models", str(tmp_path), "--recipes", str(tmp_path)]) == 0
     (row,) = json.loads(capsys.readouterr().out)
     assert (row["name"], row["method"], row["certificate"]) == ("mystery", "rccm", "proven")

@@ -47,13 +47,13 @@ def test_a_stage_may_name_its_own_start_and_an_rccm_stage_needs_none():
     data = recipe_data(
         stages=[
             {"name": "sdp", "method": "rccm", "degree": 2, "grid": 3},
-            {"name": "from-shipped", **TINY, "init_from": "models/pvtol_nnrccm_p.safetensors"},
+            {"name": "from-shipped", **TINY, "init_from": "models/pvtol_nnrccm_position_input.safetensors"},
         ]
     )
     recipe = parse_recipe(data, "r.yaml")
     sdp, learned = stage_configs(recipe, "r.yaml", [Path("a"), Path("b")])
     assert isinstance(sdp, RCCMConfig)
-    assert learned.init_from == "models/pvtol_nnrccm_p.safetensors"
+    assert learned.init_from == "models/pvtol_nnrccm_position_input.safetensors"
 
 
 @pytest.mark.parametrize(
@@ -131,13 +131,15 @@ def test_from_scratch_prepends_the_chain_that_makes_the_starting_model():
     from tubeplan.recipes import from_scratch
 
     recipes, root = _shipped_recipes()
-    name = "recipes/pvtol_nnrccm_p_xcert.yaml"
+    name = "recipes/pvtol_nnrccm_states_xcert.yaml"
     own = recipes[name]
     chain = from_scratch(own, name, recipes, root)
-    lengths = [len(recipes[f"recipes/{r}.yaml"].stages) for r in ("pvtol_nnccm", "pvtol_nnrccm_p_budget0")]
-    lengths.append(len(recipes["recipes/pvtol_nnrccm_p_states.yaml"].stages))
+    lengths = [
+        len(recipes[f"recipes/{r}.yaml"].stages) for r in ("pvtol_nnccm_position", "pvtol_nnrccm_position_input_cegis")
+    ]
+    lengths.append(len(recipes["recipes/pvtol_nnrccm_states_cegis.yaml"].stages))
     assert len(chain.stages) == sum(lengths) + len(own.stages)
-    assert chain.stages[0].name == "pvtol_nnccm.nnccm" and "init_from" not in chain.stages[0].settings()
+    assert chain.stages[0].name == "pvtol_nnccm_position.nnccm" and "init_from" not in chain.stages[0].settings()
     assert [s.name for s in chain.stages[-len(own.stages) :]] == [s.name for s in own.stages]
     assert chain.model == own.model
     # every stage after the first chains from the one before it: no stage reads a shipped model
@@ -156,7 +158,7 @@ def test_from_scratch_leaves_a_recipe_that_starts_from_nothing_and_refuses_a_loo
     from tubeplan.recipes import from_scratch
 
     recipes, root = _shipped_recipes()
-    name = "recipes/pvtol_nnccm.yaml"
+    name = "recipes/pvtol_nnccm_position.yaml"
     assert from_scratch(recipes[name], name, recipes, root) is recipes[name]
     a = parse_recipe(
         recipe_data(model="models/a.safetensors", stages=[{"name": "s", **TINY, "init_from": "models/b.safetensors"}]),
@@ -173,8 +175,8 @@ def test_from_scratch_leaves_a_recipe_that_starts_from_nothing_and_refuses_a_loo
 def test_train_recipe_dry_run_lists_the_chain_without_training(capsys):
     from tubeplan.files import PROJECT_ROOT
 
-    recipe = str(PROJECT_ROOT / "recipes" / "pvtol_nnrccm_p_position_b0.yaml")
+    recipe = str(PROJECT_ROOT / "recipes" / "pvtol_nnrccm_position_cegis.yaml")
     assert main(["train", "--recipe", recipe, "--from-scratch", "--dry-run"]) == 0
     out = capsys.readouterr().out
-    assert "7 stages for pvtol" in out and "1. pvtol_nnccm.nnccm: from nothing" in out
-    assert "7. cegis-strong" in out and "models/pvtol_nnrccm_p_position_b0.safetensors" in out
+    assert "7 stages for pvtol" in out and "1. pvtol_nnccm_position.nnccm: from nothing" in out
+    assert "7. cegis-strong" in out and "models/pvtol_nnrccm_position_cegis.safetensors" in out

@@ -49,7 +49,7 @@ def test_every_shipped_model_has_a_recipe_except_the_ground_effect_network():
 
 
 def test_a_recipe_that_departs_from_the_record_is_a_mismatch():
-    source = "recipes/pvtol_nnrccm_p.yaml"
+    source = "recipes/pvtol_nnrccm_position_input.yaml"
     recipe = RECIPES[source].model_copy(deep=True)
     setattr(recipe.stages[-1], "epochs", 11)
     record = read_record(ROOT / recipe.model)
@@ -76,11 +76,11 @@ def test_models_readme_is_generated_from_the_records():
 
 def test_models_readme_tables_come_from_the_record():
     records = load_records(ROOT / "models")
-    record = records["pvtol_nnrccm_p_budget0"].to_data()
+    record = records["pvtol_nnrccm_position_input_cegis"].to_data()
     tubes = record["verification"]["tubes"]
     edited = {
         **records,
-        "pvtol_nnrccm_p_budget0": {
+        "pvtol_nnrccm_position_input_cegis": {
             **record,
             "verification": {
                 **record["verification"],
@@ -91,10 +91,14 @@ def test_models_readme_tables_come_from_the_record():
             },
         },
     }
-    template = "<!-- generated: budget-0 table -->\n\n<!-- generated: tubes pvtol_nnrccm_p_budget0 -->\n"
-    text = models_readme({"pvtol_nnrccm_p_budget0": edited["pvtol_nnrccm_p_budget0"]}, RECIPES, template)
+    template = "<!-- generated: budget-0 table -->\n\n<!-- generated: tubes pvtol_nnrccm_position_input_cegis -->\n"
+    text = models_readme(
+        {"pvtol_nnrccm_position_input_cegis": edited["pvtol_nnrccm_position_input_cegis"]}, RECIPES, template
+    )
     assert "| budget 0 (10^6 samples and the falsifier) | 9.87 | 1.19 |" in text
-    assert "| pvtol_nnrccm_p_budget0 | **9.87 / 1.19** (samples and falsifier points; no proof) | 0 |" in text
+    assert (
+        "| pvtol_nnrccm_position_input_cegis | **9.87 / 1.19** (samples and falsifier points; no proof) | 0 |" in text
+    )
     assert "sigma_c (from the budget-0 tubes): **0.131**" in text
     with pytest.raises(ValueError, match="no model record for missing_model"):
         models_readme(records, RECIPES, "<!-- generated: tubes missing_model -->\n")

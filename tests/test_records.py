@@ -24,7 +24,7 @@ OLD_PLAN = DATA / "plan_73f9b2d.json"
 """A plan.json written by commit 73f9b2d (2026-12-12, the first shipped model), its closed-loop
 trajectories thinned to keep the file small; every other entry as written."""
 OLD_MODEL_RECORD = DATA / "model_record_73f9b2d.json"
-"""The metadata of models/pvtol_nnrccm_p.safetensors at commit 73f9b2d (history shortened)."""
+"""The metadata of models/pvtol_nnrccm_position_input.safetensors at commit 73f9b2d (history shortened)."""
 
 
 def test_a_plan_file_from_the_first_release_loads_and_round_trips():

@@ -13,7 +13,7 @@ from tubeplan.evaluate import reproduce as rp
 from tubeplan.evaluate.model_table import load_recipes, read_record
 from tubeplan.files import MODELS_DIR, PROJECT_ROOT
 
-LANDER = MODELS_DIR / "neural_lander_nnrccm_p.safetensors"
+LANDER = MODELS_DIR / "neural_lander_nnrccm_position.safetensors"
 
 
 def _record(method: str, outputs: list[str], budget: float | None = 0.01, **extra) -> dict:
@@ -63,11 +63,11 @@ def test_table2_paper_column_and_missing_models_give_none_rows_with_reasons():
 
 
 def test_model_entries_from_records_and_the_paper_design_stands_in_table2():
-    both = rp.model_entry("pvtol_nnrccm_p", "a", _record("nnrccm", ["position", "input"]))
-    position = rp.model_entry("pvtol_nnrccm_p_position", "b", _record("nnrccm", ["position"]))
-    position_b0 = rp.model_entry("pvtol_nnrccm_p_position_b0", "c", _record("nnrccm", ["position"], budget=0.0))
+    both = rp.model_entry("pvtol_nnrccm_position_input", "a", _record("nnrccm", ["position", "input"]))
+    position = rp.model_entry("pvtol_nnrccm_position", "b", _record("nnrccm", ["position"]))
+    position_b0 = rp.model_entry("pvtol_nnrccm_position_cegis", "c", _record("nnrccm", ["position"], budget=0.0))
     rccm = rp.model_entry(
-        "pvtol_rccm_p",
+        "pvtol_rccm_position_input",
         "d",
         _record(
             "rccm",
@@ -78,8 +78,8 @@ def test_model_entries_from_records_and_the_paper_design_stands_in_table2():
     )
     assert rp.model_entry("ground_effect", "e", {"system": "neural_lander", "config": {}}) is None
     primary = rp.primary_models([both, position_b0, position, rccm])
-    assert primary[("pvtol", "nnrccm")].name == "pvtol_nnrccm_p_position"  # z = positions, the base recipe
-    assert primary[("pvtol", "rccm")].name == "pvtol_rccm_p"
+    assert primary[("pvtol", "nnrccm")].name == "pvtol_nnrccm_position"  # z = positions, the base recipe
+    assert primary[("pvtol", "rccm")].name == "pvtol_rccm_position_input"
     assert rccm.certificate.startswith("budget 0, proven over the continuum")
     assert both.certificate.startswith("statistical") and both.position_tube == 0.5 and both.input_tube == 0.6
     assert rp.budget_label(0.01) == "1% statistical"
@@ -124,7 +124,7 @@ def test_each_table2_cell_is_its_lowest_full_protocol_row_of_the_paper_design():
 
 
 def test_systems_outside_the_paper_are_reported_only_with_a_model():
-    rope = rp.model_entry("rope_nnrccm_p", "r", {**_record("nnrccm", ["position"]), "system": "rope"})
+    rope = rp.model_entry("rope_nnrccm_position_input", "r", {**_record("nnrccm", ["position"]), "system": "rope"})
     assert rope is not None
     names = ["pvtol", "two_link_arm", "rope_true", "rope"]
     assert rp.reported_systems(names, [rope]) == ["pvtol", "two_link_arm", "rope"]
@@ -137,9 +137,11 @@ def test_a_cell_without_any_measured_row_keeps_its_provisional_row():
 
 
 def test_every_section_names_the_model_the_table_chose():
-    base = rp.model_entry("neural_lander_nnrccm_p", "a", {**_record("nnrccm", ["position"]), "system": "neural_lander"})
+    base = rp.model_entry(
+        "neural_lander_nnrccm_position", "a", {**_record("nnrccm", ["position"]), "system": "neural_lander"}
+    )
     tight = rp.model_entry(
-        "neural_lander_nnrccm_p_tight", "b", {**_record("nnrccm", ["position"]), "system": "neural_lander"}
+        "neural_lander_nnrccm_position_tail", "b", {**_record("nnrccm", ["position"]), "system": "neural_lander"}
     )
     assert base is not None and tight is not None
     assert rp.cell_models([base, tight])[("neural_lander", "nnrccm")].name == base.name  # provisional
@@ -282,14 +284,14 @@ def test_claims_keep_what_is_not_reproduced_with_the_reason():
         paper_std=0.042,
     )
     table = rp.Table2(rows=[above, close], seed=0, horizon=10, dt=0.01, sigma=1)
-    entries = [rp.model_entry("pvtol_nnrccm_p_position", "p", _record("nnrccm", ["position"]))]
+    entries = [rp.model_entry("pvtol_nnrccm_position", "p", _record("nnrccm", ["position"]))]
     claims = rp.unreproduced_claims(table, None, [], [], entries)
     by_claim = {c.claim: c for c in claims}
     assert by_claim["Table 2, Quad. NN-RCCM-P"].verdict == "not reproduced"
     assert "Table 2, PVTOL NN-RCCM-P" not in by_claim  # within 10% of the paper
     checkpoint = by_claim["PVTOL NN-RCCM-P position tube 0.788 (the paper's public code checkpoint)"]
     assert checkpoint.verdict == "not reproduced" and "96%" in checkpoint.reason
-    assert checkpoint.tubeplan.startswith("0.5 (pvtol_nnrccm_p_position: 1% statistical")
+    assert checkpoint.tubeplan.startswith("0.5 (pvtol_nnrccm_position: 1% statistical")
     above.tube_radii, above.tube_exits = {"position": 0.9}, {"position": 1}
     planning = rp.PlanningFigure(
         scenario_file="s.yaml",
@@ -329,13 +331,13 @@ def test_claims_keep_what_is_not_reproduced_with_the_reason():
 def test_full_run_estimate_orders_recipes_and_uses_recorded_times():
     recipes = rp.recipes_by_name(load_recipes(PROJECT_ROOT / "recipes", PROJECT_ROOT))
     order = rp.recipe_order(recipes)
-    assert order.index("pvtol_nnccm") < order.index("pvtol_nnrccm_p")
-    assert order.index("quadrotor_nnccm") < order.index("quadrotor_nnrccm_p")
+    assert order.index("pvtol_nnccm_position") < order.index("pvtol_nnrccm_position_input")
+    assert order.index("quadrotor_nnccm_position") < order.index("quadrotor_nnrccm_position")
     records = {p.stem: read_record(p) for p in MODELS_DIR.glob("*.safetensors")}
     estimate = rp.full_run_estimate(recipes, records, geodesic_rows=2, geodesic_seconds_per_run=10.0)
     by_name = {r.recipe: r for r in estimate.recipes}
-    assert by_name["pvtol_rccm_p"].basis.startswith("recorded SDP solve seconds")
-    assert by_name["pvtol_nnccm"].training_s == 600.0 and by_name["pvtol_nnccm"].verification_s > 0
+    assert by_name["pvtol_rccm_position_input"].basis.startswith("recorded SDP solve seconds")
+    assert by_name["pvtol_nnccm_position"].training_s == 600.0 and by_name["pvtol_nnccm_position"].verification_s > 0
     assert estimate.evaluation_s == 2 * 100 * 10.0
     assert estimate.total_s > estimate.evaluation_s
 
@@ -343,7 +345,7 @@ def test_full_run_estimate_orders_recipes_and_uses_recorded_times():
 def test_nnccm_tube_makes_the_published_goal_unsafe():
     from tubeplan.files import load_scenario
 
-    path = MODELS_DIR / "pvtol_nnccm.safetensors"
+    path = MODELS_DIR / "pvtol_nnccm_position.safetensors"
     record = read_record(path)
     entry = rp.model_entry(path.stem, str(path), record)
     scenario = load_scenario(PROJECT_ROOT / "scenarios" / "zhao2022_nnrccm.yaml")
@@ -467,11 +469,11 @@ def test_full_run_rewrites_recipes_to_start_from_the_retrained_models(tmp_path):
 
     recipes = rp.recipes_by_name(load_recipes(PROJECT_ROOT / "recipes", PROJECT_ROOT))
     produced = {recipe.model.split("/")[-1] for recipe in recipes.values()}
-    data = yaml.safe_load((PROJECT_ROOT / "recipes" / "pvtol_nnrccm_p.yaml").read_text())
+    data = yaml.safe_load((PROJECT_ROOT / "recipes" / "pvtol_nnrccm_position_input.yaml").read_text())
     rewritten = retrain_recipe(data, tmp_path, produced)
-    assert rewritten["model"] == str(tmp_path.resolve() / "pvtol_nnrccm_p.safetensors")
-    assert rewritten["stages"][0]["init_from"] == str(tmp_path.resolve() / "pvtol_nnccm.safetensors")
-    assert data["stages"][0]["init_from"] == "models/pvtol_nnccm.safetensors"  # the input is not changed
+    assert rewritten["model"] == str(tmp_path.resolve() / "pvtol_nnrccm_position_input.safetensors")
+    assert rewritten["stages"][0]["init_from"] == str(tmp_path.resolve() / "pvtol_nnccm_position.safetensors")
+    assert data["stages"][0]["init_from"] == "models/pvtol_nnccm_position.safetensors"  # the input is not changed
     assert all(stage.get("init_from", "previous") == "previous" for stage in rewritten["stages"][1:])
 
 
@@ -493,12 +495,12 @@ def test_a_cell_matched_only_without_a_certificate_says_so():
 def test_the_planning_figure_uses_an_nnccm_model_that_has_a_ccm_tube():
     with_tube = _record("nnccm", ["position"], verification={"ccm": {"tubes": {"0.01": {"tube_all_states": 19.9}}}})
     without = _record("nnccm", ["position"], verification={"ccm": {"tubes": {"0.01": {"tube_all_states": None}}}})
-    records = {"pvtol_nnccm": with_tube, "pvtol_nnccm_fast": without}
+    records = {"pvtol_nnccm_position": with_tube, "pvtol_nnccm_position_rate2": without}
     entries = [
         rp.ModelEntry(name, name, "pvtol", "nnccm", ["position"], 0.5, 0.01, "-", None, None) for name in records
     ]
-    fast = next(e for e in entries if e.name == "pvtol_nnccm_fast")
-    assert rp.planning_ccm_entry(entries, records, fast).name == "pvtol_nnccm"  # the cell has no tube
-    base = next(e for e in entries if e.name == "pvtol_nnccm")
+    fast = next(e for e in entries if e.name == "pvtol_nnccm_position_rate2")
+    assert rp.planning_ccm_entry(entries, records, fast).name == "pvtol_nnccm_position"  # the cell has no tube
+    base = next(e for e in entries if e.name == "pvtol_nnccm_position")
     assert rp.planning_ccm_entry(entries, records, base) is base
     assert rp.ccm_tube(base, with_tube) == 19.9 and rp.ccm_tube(fast, without) is None

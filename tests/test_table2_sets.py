@@ -79,7 +79,9 @@ def test_with_sets_is_idempotent_and_the_certified_domain_narrows_the_variant():
     assert config.build_system(get_system("two_link_arm")).U.low[0] == -1.0
 
 
-@pytest.mark.parametrize("name", ["two_link_arm_nnrccm_p", "neural_lander_nnrccm_p", "quadrotor_nnccm"])
+@pytest.mark.parametrize(
+    "name", ["two_link_arm_nnrccm_position", "neural_lander_nnrccm_position", "quadrotor_nnccm_position"]
+)
 def test_shipped_paper_set_models_load_on_the_paper_sets(name):
     path = MODELS_DIR / f"{name}.safetensors"
     if not path.is_file():
@@ -93,7 +95,7 @@ def test_shipped_paper_set_models_load_on_the_paper_sets(name):
 
 
 def test_a_corrected_set_model_file_loads_on_its_recorded_sets():
-    path = MODELS_DIR / "neural_lander_nnrccm_p_corrected.safetensors"
+    path = MODELS_DIR / "neural_lander_nnrccm_position_corrected.safetensors"
     if not path.is_file():
         pytest.skip(f"{path} not shipped")
     model = load_model(path)

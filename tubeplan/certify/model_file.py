@@ -26,6 +26,7 @@ from tubeplan.certify.models import (
 )
 from tubeplan.certify.networks import DualMetric, TrackingController
 from tubeplan.certify.polynomial import PolynomialBasis, PolynomialMetric
+from tubeplan.model_names import resolve_model_path
 from tubeplan.storage import atomic_write_bytes, load_system
 from tubeplan.systems.base import ControlAffineSystem
 
@@ -82,8 +83,9 @@ def save_model(path: str | Path, model: LearnedModel | RCCMModel | GainFormModel
 def load_model(path: str | Path, trust_unverified: bool = False) -> LearnedModel | RCCMModel | GainFormModel:
     """Read a model file; a missing, truncated or foreign file raises :class:`ModelFileError`,
     and so do tensors that do not match the digest recorded when the file was verified
-    (edited or corrupted weights) unless ``trust_unverified``."""
-    path = Path(path)
+    (edited or corrupted weights) unless ``trust_unverified``. A model's earlier name
+    (:data:`tubeplan.model_names.ALIASES`) opens the file of its name now."""
+    path = resolve_model_path(path)
     if not path.is_file():
         raise ModelFileError(f"{path}: model file not found")
     data = path.read_bytes()

@@ -567,7 +567,7 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
                 ccm_row = rp.planning_row(scenario, PLANNING_SCENARIO, model, ccm)
                 ccm_row.label = "NN-CCM (tubeplan's RCCM verifier on its networks)"
                 rows_p.append(ccm_row)
-        planner_name = Path(scenario.model or "pvtol_nnrccm_p.safetensors").stem
+        planner_name = Path(scenario.model or "pvtol_nnrccm_position_input.safetensors").stem
         nn = next((e for e in entries if e.name == planner_name), None) or primary.get(("pvtol", "nnrccm"))
         if nn is not None:
             model = _load(nn, cache)
@@ -607,7 +607,8 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
             rp.FigureFile(
                 "motion planning: the published PVTOL scenario at sigma = 1",
                 ["motion_planning.png", "motion_planning.json", *plan_files],
-                f"{invocation} (as: tubeplan plan {PLANNING_SCENARIO} [--model models/pvtol_nnccm.safetensors])"
+                f"{invocation} (as: tubeplan plan {PLANNING_SCENARIO} "
+                "[--model models/pvtol_nnccm_position.safetensors])"
                 + (f"; {planning_runs} closed-loop runs per disturbance kind" if planning_runs is not None else ""),
                 "Fig. 7: NN-CCM's goal unsafe, NN-RCCM-P plans and flies",
             )
@@ -714,7 +715,7 @@ def register(commands: argparse._SubParsersAction) -> None:
         "--recipes",
         nargs="+",
         metavar="NAME",
-        help="full run: retrain only these recipes (names in recipes/, e.g. pvtol_rccm_p)",
+        help="full run: retrain only these recipes (names in recipes/, e.g. pvtol_rccm_position_input)",
     )
     parser.add_argument("--models-dir", help="evaluate the model files of this folder instead (no retraining)")
     parser.add_argument("--skip", nargs="+", choices=SECTIONS, help="leave these parts out")

@@ -67,15 +67,18 @@ def _read_train_config(args: argparse.Namespace):
 
 def _resolve_model_files(values: dict, config_folder: Path | None) -> dict:
     """The model files a config names (``init_from``, ``teacher``), made absolute where they exist
-    relative to the working folder, else to the config (or recipe) file, else to the repository;
-    ``values`` is updated in place and returned. ``previous`` (a recipe's stage chaining) stays."""
+    relative to the working folder, else to the config (or recipe) file, else to the repository
+    (an earlier name of a shipped model counts as the file of its name now: the path itself is
+    kept, and the loader opens the renamed file); ``values`` is updated in place and returned.
+    ``previous`` (a recipe's stage chaining) stays."""
     from tubeplan.files import PROJECT_ROOT
+    from tubeplan.model_names import resolve_model_path
 
     bases = [Path.cwd(), *([config_folder] if config_folder is not None else []), PROJECT_ROOT]
     for key in ("init_from", "teacher"):
         named = values.get(key)
         if named and named != "previous" and not Path(named).is_absolute():
-            found = next((base / named for base in bases if (base / named).exists()), None)
+            found = next((base / named for base in bases if resolve_model_path(base / named).exists()), None)
             if found is not None:
                 values[key] = str(found)
     return values
@@ -188,9 +191,10 @@ def _run_recipe(args: argparse.Namespace) -> int:
     from tubeplan.certify.model_file import ModelFileError, load_model
     from tubeplan.files import PROJECT_ROOT, read_data_file
     from tubeplan.fitting import VerificationSettings
+    from tubeplan.model_names import resolve_model_path
     from tubeplan.recipes import RecipeError, parse_recipe, stage_configs, stage_verification
 
-    path = Path(args.recipe)
+    path = resolve_model_path(args.recipe)  # a recipe is named as its model: earlier names still work
     try:
         recipe = parse_recipe(read_data_file(path, "recipe", CommandError), str(path))
     except RecipeError as error:

@@ -28,6 +28,7 @@ import numpy as np
 import shapely
 
 from tubeplan.files import MODELS_DIR, PROJECT_ROOT
+from tubeplan.model_names import resolve_model_path as resolve_renamed
 from tubeplan.planning.adapter import PlanningAdapterError, planning_adapter
 from tubeplan.planning.trajectory import PlanningTubes, PlanResult, dense_states, plan_trajectory
 from tubeplan.provenance import provenance
@@ -36,22 +37,23 @@ from tubeplan.scenario import Scenario, ScenarioError, check_geometry
 from tubeplan.sim.closed_loop import TabulatedNominal, simulate
 from tubeplan.sim.disturbances import ConstantDisturbance, PaperProtocolDisturbance, SinusoidalWind
 
-DEFAULT_MODEL = "pvtol_nnrccm_p_xcert.safetensors"
+DEFAULT_MODEL = "pvtol_nnrccm_states_xcert.safetensors"
 """The model a scenario without a `model:` plans with: the recommended PVTOL model, budget-0 tubes
 (sigma_c 0.524), so a plan at a wind up to sigma_c is certified end to end."""
 
 
 def resolve_model_path(scenario: Scenario, scenario_path: Path | None, override: str | None) -> Path:
-    """The model named by --model, the scenario, or the shipped default (in that order)."""
+    """The model named by --model, the scenario, or the shipped default (in that order); an
+    earlier name of a shipped model (:data:`tubeplan.model_names.ALIASES`) gives its file now."""
     name = override or scenario.model
     if name is None:
         return MODELS_DIR / DEFAULT_MODEL
     candidate = Path(name)
     if candidate.is_absolute():
-        return candidate
+        return resolve_renamed(candidate)
     for base in ([scenario_path.parent] if scenario_path else []) + [Path.cwd(), PROJECT_ROOT]:
-        if (base / candidate).exists():
-            return base / candidate
+        if resolve_renamed(base / candidate).exists():
+            return resolve_renamed(base / candidate)
     return candidate
 
 

@@ -70,7 +70,7 @@ SWEEP_BUDGET = 0.01
 
 KNOWN_GAPS: dict[tuple[str, str], str] = {
     ("quadrotor", "rccm"): "no RCCM-P model file: the dense gridded SDP for the quadrotor needs about 4 TB; "
-    "recipes/quadrotor_rccm_p.yaml makes one by cutting planes (issue 14 item 3)",
+    "recipes/quadrotor_rccm_position_input.yaml makes one by cutting planes (issue 14 item 3)",
     ("neural_lander", "rccm"): "NA in the paper too: RCCM-P needs polynomial dynamics (the ground-effect "
     "network is not)",
     ("two_link_arm", "rccm"): "NA in the paper too: RCCM-P needs polynomial dynamics",
@@ -85,21 +85,24 @@ KNOWN_REFUSALS: dict[str, str] = {
 """What the project knows about a system whose paper protocol refuses (appended to the reason)."""
 
 DOCUMENTED_TRAINING_S: dict[str, tuple[float, str]] = {
-    "pvtol_nnccm": (600.0, "models/README.md: about 10 minutes"),
-    "pvtol_nnrccm_p": ((8.4 + 7.5 + 4.0 + 4.0 + 4.5) * 60, "models/README.md: 8.4, 7.5, 4.0, 4.0, 4.5 min"),
-    "pvtol_nnrccm_p_position": ((6.1 + 5.6 + 4.0 + 4.0) * 60, "models/README.md: 6.1, 5.6, 4.0, 4.0 min"),
-    "pvtol_nnrccm_p_budget0": (
-        ((8.4 + 7.5 + 4.0 + 4.0 + 4.5) + (5.7 + 10.1 + 10 + 11.5)) * 60,
-        "README.md: the 5 pvtol_nnrccm_p stages, then 5.7, 10.1, 10, 11.5 min",
+    "pvtol_nnccm_position": (600.0, "models/README.md: about 10 minutes"),
+    "pvtol_nnrccm_position_input": (
+        (8.4 + 7.5 + 4.0 + 4.0 + 4.5) * 60,
+        "models/README.md: 8.4, 7.5, 4.0, 4.0, 4.5 min",
     ),
-    "pvtol_nnrccm_p_quick": (600.0, "models/README.md: about 10 minutes on both cores"),
-    "neural_lander_nnccm": (180.0, "models/README.md: under 3 minutes"),
-    "neural_lander_nnrccm_p": (360.0, "models/README.md: under 3 minutes per stage, 2 stages"),
-    "quadrotor_nnccm": (300.0, "models/README.md: about 5 minutes"),
-    "quadrotor_nnrccm_p": (240.0, "models/README.md: about 4 minutes"),
-    "two_link_arm_nnccm": (360.0, "models/README.md: about 6 minutes"),
-    "two_link_arm_nnrccm_p": (120.0, "models/README.md: about 2 minutes"),
-    "pvtol_nnrccm_p_xcert": (
+    "pvtol_nnrccm_position": ((6.1 + 5.6 + 4.0 + 4.0) * 60, "models/README.md: 6.1, 5.6, 4.0, 4.0 min"),
+    "pvtol_nnrccm_position_input_cegis": (
+        ((8.4 + 7.5 + 4.0 + 4.0 + 4.5) + (5.7 + 10.1 + 10 + 11.5)) * 60,
+        "README.md: the 5 pvtol_nnrccm_position_input stages, then 5.7, 10.1, 10, 11.5 min",
+    ),
+    "pvtol_nnrccm_position_input_short": (600.0, "models/README.md: about 10 minutes on both cores"),
+    "neural_lander_nnccm_position": (180.0, "models/README.md: under 3 minutes"),
+    "neural_lander_nnrccm_position": (360.0, "models/README.md: under 3 minutes per stage, 2 stages"),
+    "quadrotor_nnccm_position": (300.0, "models/README.md: about 5 minutes"),
+    "quadrotor_nnrccm_position": (240.0, "models/README.md: about 4 minutes"),
+    "two_link_arm_nnccm_position": (360.0, "models/README.md: about 6 minutes"),
+    "two_link_arm_nnrccm_position": (120.0, "models/README.md: about 2 minutes"),
+    "pvtol_nnrccm_states_xcert": (
         (21 + 25 + 29 + 2.7) * 60,
         "recipes/README.md: 21, 25, 29 min (shared machine), then 2.7 min for the certification stage",
     ),

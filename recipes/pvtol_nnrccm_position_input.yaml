@@ -1,10 +1,10 @@
 # PVTOL NN-RCCM-P, z = positions and inputs: the planner's default model.
-#   .venv/bin/tubeplan train --recipe recipes/pvtol_nnrccm_p.yaml
+#   .venv/bin/tubeplan train --recipe recipes/pvtol_nnrccm_position_input.yaml
 system: pvtol
-model: models/pvtol_nnrccm_p.safetensors
+model: models/pvtol_nnrccm_position_input.safetensors
 description: >-
   PVTOL NN-RCCM-P (positions and inputs): two eigen stages and three tail stages, the first
-  starting from models/pvtol_nnccm.safetensors (made by recipes/pvtol_nnccm.yaml; train that first).
+  starting from models/pvtol_nnccm_position.safetensors (made by recipes/pvtol_nnccm_position.yaml; train that first).
 stages:
   # Start from the NN-CCM model, whose metric already contracts robustly, and shape it with the
   # tube objective at a low learning rate and tube weight (Adam normalises the step, so the tube
@@ -12,7 +12,7 @@ stages:
   # keep the violation rate down). Half the training pairs are drawn state-anchored, for the
   # boundary of X.
   - name: eigen-1
-    init_from: models/pvtol_nnccm.safetensors
+    init_from: models/pvtol_nnccm_position.safetensors
     outputs: [position, input]
     epochs: 20
     tube_warmup_epochs: 3

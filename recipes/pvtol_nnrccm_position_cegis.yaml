@@ -1,15 +1,15 @@
 # The positions-only NN-RCCM-P design (the paper's z = positions) with a budget-0 tube:
-# models/pvtol_nnrccm_p_position.safetensors fine-tuned by counterexample-guided training (the
+# models/pvtol_nnrccm_position.safetensors fine-tuned by counterexample-guided training (the
 # falsifier's end points on lambda_max(Q), on mu and on the position b join a replay buffer every
 # epoch; half the training pairs on faces and corners; the Q hinge weighted 1000), then once more
 # with the falsifier at 4,096 starts x 30 steps, which the full verifier's 10,000 x 50 needed.
-#   .venv/bin/tubeplan train --recipe recipes/pvtol_nnrccm_p_position_b0.yaml
+#   .venv/bin/tubeplan train --recipe recipes/pvtol_nnrccm_position_cegis.yaml
 system: pvtol
-model: models/pvtol_nnrccm_p_position_b0.safetensors
-description: PVTOL NN-RCCM-P, positions only, with a budget-0 tube; starts from models/pvtol_nnrccm_p_position.safetensors (recipes/pvtol_nnrccm_p_position.yaml).
+model: models/pvtol_nnrccm_position_cegis.safetensors
+description: PVTOL NN-RCCM-P, positions only, with a budget-0 tube; starts from models/pvtol_nnrccm_position.safetensors (recipes/pvtol_nnrccm_position.yaml).
 stages:
   - name: cegis
-    init_from: models/pvtol_nnrccm_p_position.safetensors
+    init_from: models/pvtol_nnrccm_position.safetensors
     outputs: [position]
     objective: tail
     epochs: 20

@@ -1,11 +1,11 @@
-# PVTOL NN-RCCM-P, counterexample-guided (budget 0): the whole pvtol_nnrccm_p chain (stages 1-5,
-# as recipes/pvtol_nnrccm_p.yaml), then four stages of counterexample-guided fine-tuning (issue 12).
-#   .venv/bin/tubeplan train --recipe recipes/pvtol_nnrccm_p_budget0.yaml
+# PVTOL NN-RCCM-P, counterexample-guided (budget 0): the whole pvtol_nnrccm_position_input chain (stages 1-5,
+# as recipes/pvtol_nnrccm_position_input.yaml), then four stages of counterexample-guided fine-tuning (issue 12).
+#   .venv/bin/tubeplan train --recipe recipes/pvtol_nnrccm_position_input_cegis.yaml
 system: pvtol
-model: models/pvtol_nnrccm_p_budget0.safetensors
+model: models/pvtol_nnrccm_position_input_cegis.safetensors
 description: >-
-  PVTOL NN-RCCM-P with a budget-0 tube: the five stages of recipes/pvtol_nnrccm_p.yaml, the first
-  starting from models/pvtol_nnccm.safetensors (made by recipes/pvtol_nnccm.yaml; train that
+  PVTOL NN-RCCM-P with a budget-0 tube: the five stages of recipes/pvtol_nnrccm_position_input.yaml, the first
+  starting from models/pvtol_nnccm_position.safetensors (made by recipes/pvtol_nnccm_position.yaml; train that
   first), then four counterexample-guided tail stages (cegis-1 to cegis-4).
 stages:
   # Start from the NN-CCM model, whose metric already contracts robustly, and shape it with the
@@ -14,7 +14,7 @@ stages:
   # keep the violation rate down). Half the training pairs are drawn state-anchored, for the
   # boundary of X.
   - name: eigen-1
-    init_from: models/pvtol_nnccm.safetensors
+    init_from: models/pvtol_nnccm_position.safetensors
     outputs: [position, input]
     epochs: 20
     tube_warmup_epochs: 3
@@ -57,7 +57,7 @@ stages:
     lam_margin: 0.05
     tube_weight: 0.2
     verify: {samples: 100000, falsifier_starts: 0}
-  # The tail objective from stage 4 (the model shipped as models/pvtol_nnrccm_p.safetensors,
+  # The tail objective from stage 4 (the model shipped as models/pvtol_nnrccm_position_input.safetensors,
   # verified in full as the CEGIS stages' start), with half the training pairs state-anchored (x uniform in X,
   # x* around it) and tube weight 0.3.
   - name: tail-3

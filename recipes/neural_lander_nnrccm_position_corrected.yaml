@@ -1,16 +1,16 @@
 # Neural Lander NN-RCCM-P (z = positions) on the corrected sets (tubeplan/systems/sets.py: a_z in
 # [g - 3, g + 9], so that the hover input lies in U and the conditions are checked for the nominal
-# inputs the references use), fine-tuned from neural_lander_nnrccm_p_tight (the paper's sets).
-#   .venv/bin/tubeplan train --recipe recipes/neural_lander_nnrccm_p_corrected.yaml
+# inputs the references use), fine-tuned from neural_lander_nnrccm_position_tail (the paper's sets).
+#   .venv/bin/tubeplan train --recipe recipes/neural_lander_nnrccm_position_corrected.yaml
 system: neural_lander
-model: models/neural_lander_nnrccm_p_corrected.safetensors
+model: models/neural_lander_nnrccm_position_corrected.safetensors
 recommended: true
 description: >-
   Neural Lander NN-RCCM-P (positions) on the corrected sets, one tail stage starting from
-  models/neural_lander_nnrccm_p_tight.safetensors (made by recipes/neural_lander_nnrccm_p_tight.yaml; train that first).
+  models/neural_lander_nnrccm_position_tail.safetensors (made by recipes/neural_lander_nnrccm_position_tail.yaml; train that first).
 stages:
   - name: tail-corrected
-    init_from: models/neural_lander_nnrccm_p_tight.safetensors
+    init_from: models/neural_lander_nnrccm_position_tail.safetensors
     sets: corrected
     samples: 65536
     objective: tail

@@ -1,16 +1,16 @@
 # PVTOL NN-RCCM-P, z = positions alone (the paper's NN-RCCM-P): the chain of
-# recipes/pvtol_nnrccm_p.yaml with z = positions (outputs' default) and four stages.
-#   .venv/bin/tubeplan train --recipe recipes/pvtol_nnrccm_p_position.yaml
+# recipes/pvtol_nnrccm_position_input.yaml with z = positions (outputs' default) and four stages.
+#   .venv/bin/tubeplan train --recipe recipes/pvtol_nnrccm_position.yaml
 system: pvtol
-model: models/pvtol_nnrccm_p_position.safetensors
+model: models/pvtol_nnrccm_position.safetensors
 description: >-
   PVTOL NN-RCCM-P, positions alone: two eigen stages and two tail stages, the first starting from
-  models/pvtol_nnccm.safetensors (made by recipes/pvtol_nnccm.yaml; train that first).
+  models/pvtol_nnccm_position.safetensors (made by recipes/pvtol_nnccm_position.yaml; train that first).
 stages:
   # Start from the NN-CCM model and shape it with the tube objective at a low learning rate and
   # tube weight; half the training pairs drawn state-anchored, for the boundary of X.
   - name: eigen-1
-    init_from: models/pvtol_nnccm.safetensors
+    init_from: models/pvtol_nnccm_position.safetensors
     epochs: 20
     tube_warmup_epochs: 3
     lr_schedule: cosine

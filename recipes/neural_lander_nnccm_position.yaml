@@ -1,7 +1,7 @@
-# The Neural Lander NN-CCM baseline, also the starting point of recipes/neural_lander_nnrccm_p.yaml.
-#   .venv/bin/tubeplan train --recipe recipes/neural_lander_nnccm.yaml
+# The Neural Lander NN-CCM baseline, also the starting point of recipes/neural_lander_nnrccm_position.yaml.
+#   .venv/bin/tubeplan train --recipe recipes/neural_lander_nnccm_position.yaml
 system: neural_lander
-model: models/neural_lander_nnccm.safetensors
+model: models/neural_lander_nnccm_position.safetensors
 description: Neural Lander NN-CCM baseline (65,536 samples, 8 epochs); needs no other model.
 stages:
   - name: nnccm

@@ -4,9 +4,9 @@
 # 0.8..1.7 chose), z = [positions; inputs]). The margin and the fine C2 grid are what let the cell
 # certificate prove the conditions over the continuum (with margin 0 the SDP's metric fails
 # between grid points by up to +0.05).
-#   .venv/bin/tubeplan train --recipe recipes/pvtol_rccm_p.yaml
+#   .venv/bin/tubeplan train --recipe recipes/pvtol_rccm_position_input.yaml
 system: pvtol
-model: models/pvtol_rccm_p.safetensors
+model: models/pvtol_rccm_position_input.safetensors
 description: PVTOL RCCM-P (SDP metric, positions and inputs), certified over the continuum; needs no other model.
 stages:
   - name: sdp

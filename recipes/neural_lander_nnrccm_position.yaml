@@ -1,14 +1,14 @@
 # Neural Lander NN-RCCM-P (z = positions, outputs' default, as in the paper).
-#   .venv/bin/tubeplan train --recipe recipes/neural_lander_nnrccm_p.yaml
+#   .venv/bin/tubeplan train --recipe recipes/neural_lander_nnrccm_position.yaml
 system: neural_lander
-model: models/neural_lander_nnrccm_p.safetensors
+model: models/neural_lander_nnrccm_position.safetensors
 description: >-
   Neural Lander NN-RCCM-P (positions): an eigen stage and a tail stage, the first starting from
-  models/neural_lander_nnccm.safetensors (made by recipes/neural_lander_nnccm.yaml; train that first).
+  models/neural_lander_nnccm_position.safetensors (made by recipes/neural_lander_nnccm_position.yaml; train that first).
 stages:
   # Fine-tuned from the NN-CCM model at a low rate and tube weight, with mu trained.
   - name: eigen
-    init_from: models/neural_lander_nnccm.safetensors
+    init_from: models/neural_lander_nnccm_position.safetensors
     samples: 65536
     epochs: 10
     tube_warmup_epochs: 3

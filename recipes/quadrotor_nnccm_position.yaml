@@ -1,7 +1,7 @@
-# The Quadrotor NN-CCM baseline, also the starting point of recipes/quadrotor_nnrccm_p.yaml.
-#   .venv/bin/tubeplan train --recipe recipes/quadrotor_nnccm.yaml
+# The Quadrotor NN-CCM baseline, also the starting point of recipes/quadrotor_nnrccm_position.yaml.
+#   .venv/bin/tubeplan train --recipe recipes/quadrotor_nnccm_position.yaml
 system: quadrotor
-model: models/quadrotor_nnccm.safetensors
+model: models/quadrotor_nnccm_position.safetensors
 description: Quadrotor NN-CCM baseline (65,536 samples, 8 epochs); needs no other model.
 stages:
   - name: nnccm

@@ -1,17 +1,17 @@
-# PVTOL NN-RCCM-P with weighted state rows: models/pvtol_nnrccm_p_budget0.safetensors fine-tuned so
+# PVTOL NN-RCCM-P with weighted state rows: models/pvtol_nnrccm_position_input_cegis.safetensors fine-tuned so
 # that the tubes of the states the planner constrains (vx, vz, phidot) shrink beside the position and
 # input tubes: z = [positions; inputs; 0.5 vx; 0.67 vz; 0.64 phidot], counterexample-guided (the
 # falsifier's end points on lambda_max(Q), on mu and on each output's b join a replay buffer every
 # epoch), the tail objective over the top 1-2% of each batch, the Q hinge weighted 1000; the last
 # two stages raise the falsifier to 4,096 and 8,192 starts x 30 steps per epoch (and the Q margin
 # to 0.08), which the full verifier's 10,000 x 50 needed: after stage 4 it still found 3 points.
-#   .venv/bin/tubeplan train --recipe recipes/pvtol_nnrccm_p_states.yaml
+#   .venv/bin/tubeplan train --recipe recipes/pvtol_nnrccm_states_cegis.yaml
 system: pvtol
-model: models/pvtol_nnrccm_p_states.safetensors
-description: PVTOL NN-RCCM-P with weighted state rows; starts from models/pvtol_nnrccm_p_budget0.safetensors (recipes/pvtol_nnrccm_p_budget0.yaml).
+model: models/pvtol_nnrccm_states_cegis.safetensors
+description: PVTOL NN-RCCM-P with weighted state rows; starts from models/pvtol_nnrccm_position_input_cegis.safetensors (recipes/pvtol_nnrccm_position_input_cegis.yaml).
 stages:
   - name: state-rows
-    init_from: models/pvtol_nnrccm_p_budget0.safetensors
+    init_from: models/pvtol_nnrccm_position_input_cegis.safetensors
     outputs: [position, input, vz, phidot]
     objective: tail
     epochs: 20

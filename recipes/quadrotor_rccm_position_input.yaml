@@ -18,9 +18,9 @@
 #   100 Hz simulation cannot fly (it diverges); the weighted input row bounds the gains (|K| about 60).
 # - Cutting planes: C1d <= -0.03 I on a 3 x 3 attitude grid times the f vertices, then rounds that
 #   add the 30 worst of 2,000 fresh attitude samples (x 2 vertices) where lambda_max(C1d) > -0.015.
-#   .venv/bin/tubeplan train --recipe recipes/quadrotor_rccm_p.yaml
+#   .venv/bin/tubeplan train --recipe recipes/quadrotor_rccm_position_input.yaml
 system: quadrotor
-model: models/quadrotor_rccm_p.safetensors
+model: models/quadrotor_rccm_position_input.safetensors
 recommended: true
 description: Quadrotor RCCM-P (SDP by cutting planes, constant metric, z = [positions; 0.1 inputs]) on phi, theta +-pi/6, f in [0.75 g, 1.25 g]; needs no other model.
 stages:

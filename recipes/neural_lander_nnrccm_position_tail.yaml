@@ -1,17 +1,17 @@
-# Neural Lander NN-RCCM-P (z = positions), the shipped neural_lander_nnrccm_p fine-tuned further with
+# Neural Lander NN-RCCM-P (z = positions), the shipped neural_lander_nnrccm_position fine-tuned further with
 # the tail objective at a growing tube weight (issue 14, Table 2): higher gains, a smaller statistical
 # position tube (0.030 against 0.082 at 1%) and the paper's tracking error (0.0070 against 0.0184),
 # at the price of more face samples where Q is indefinite (no budget-0 tube, as before).
-#   .venv/bin/tubeplan train --recipe recipes/neural_lander_nnrccm_p_tight.yaml
+#   .venv/bin/tubeplan train --recipe recipes/neural_lander_nnrccm_position_tail.yaml
 system: neural_lander
-model: models/neural_lander_nnrccm_p_tight.safetensors
+model: models/neural_lander_nnrccm_position_tail.safetensors
 description: >-
   Neural Lander NN-RCCM-P (positions), two tail stages starting from
-  models/neural_lander_nnrccm_p.safetensors (made by recipes/neural_lander_nnrccm_p.yaml; train that first).
+  models/neural_lander_nnrccm_position.safetensors (made by recipes/neural_lander_nnrccm_position.yaml; train that first).
 stages:
-  # The tail objective as in neural_lander_nnrccm_p's stage 2, at five times the tube weight.
+  # The tail objective as in neural_lander_nnrccm_position's stage 2, at five times the tube weight.
   - name: tail-2
-    init_from: models/neural_lander_nnrccm_p.safetensors
+    init_from: models/neural_lander_nnrccm_position.safetensors
     samples: 65536
     objective: tail
     epochs: 10

@@ -2,9 +2,9 @@
 # (system rope: the dynamics fitted to the demonstrations, the model error lumped into its 18-D
 # disturbance, ||w|| <= 1; docs/rope.md). Small networks and budget so that it trains in minutes on
 # one shared core; the free end's tube follows from the position and angle tubes verify prints.
-#   .venv/bin/tubeplan train --recipe recipes/rope_nnrccm_p.yaml
+#   .venv/bin/tubeplan train --recipe recipes/rope_nnrccm_position_input.yaml
 system: rope
-model: models/rope_nnrccm_p.safetensors
+model: models/rope_nnrccm_position_input.safetensors
 description: Rope NN-RCCM-P on the learned rope model (hidden 32 x 32, 6,144 samples, 10 epochs, error box 0.2); needs models/rope_dynamics.safetensors.
 stages:
   - name: eigen

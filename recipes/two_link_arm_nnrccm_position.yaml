@@ -1,15 +1,15 @@
 # Two-link arm NN-RCCM-P (z = positions, the joint angles; outputs' default), fine-tuned from the
 # NN-CCM model at a low rate and tube weight, with mu trained.
-#   .venv/bin/tubeplan train --recipe recipes/two_link_arm_nnrccm_p.yaml
+#   .venv/bin/tubeplan train --recipe recipes/two_link_arm_nnrccm_position.yaml
 system: two_link_arm
-model: models/two_link_arm_nnrccm_p.safetensors
+model: models/two_link_arm_nnrccm_position.safetensors
 recommended: true
 description: >-
   Two-link arm NN-RCCM-P (joint angles), one eigen stage starting from
-  models/two_link_arm_nnccm.safetensors (made by recipes/two_link_arm_nnccm.yaml; train that first).
+  models/two_link_arm_nnccm_position.safetensors (made by recipes/two_link_arm_nnccm_position.yaml; train that first).
 stages:
   - name: eigen
-    init_from: models/two_link_arm_nnccm.safetensors
+    init_from: models/two_link_arm_nnccm_position.safetensors
     samples: 65536
     epochs: 10
     tube_warmup_epochs: 3

@@ -1,4 +1,4 @@
-# PVTOL NN-RCCM-P on a reshaped certified domain (issue 12): models/pvtol_nnrccm_p_states.safetensors
+# PVTOL NN-RCCM-P on a reshaped certified domain (issue 12): models/pvtol_nnrccm_states_cegis.safetensors
 # fine-tuned on X_cert with phidot in [-1.7, 1.7] (the paper's X: +-1.05) and per-state error sets
 # (phidot 1.45, vx 1.1, the others 1), so that the phidot tube the planner's envelope is bound by
 # fits; the state rows lighter (0.5 vx, 0.6 vz, 0.45 phidot), the position and input rows heavier
@@ -9,16 +9,16 @@
 # (docs/verification.md); training on the narrowed domain lost budget 0 (run c10 there). It is
 # verified with a falsifier four times the default (40,000 starts): the default one read its
 # budget-0 tubes 0.4% low.
-#   .venv/bin/tubeplan train --recipe recipes/pvtol_nnrccm_p_xcert.yaml
+#   .venv/bin/tubeplan train --recipe recipes/pvtol_nnrccm_states_xcert.yaml
 system: pvtol
-model: models/pvtol_nnrccm_p_xcert.safetensors
+model: models/pvtol_nnrccm_states_xcert.safetensors
 recommended: true
 description: >-
   PVTOL NN-RCCM-P on X_cert (vx +-1.8, vz +-0.9, phidot +-1.7), three tail stages and a certification stage starting from
-  models/pvtol_nnrccm_p_states.safetensors (made by recipes/pvtol_nnrccm_p_states.yaml; train that first).
+  models/pvtol_nnrccm_states_cegis.safetensors (made by recipes/pvtol_nnrccm_states_cegis.yaml; train that first).
 stages:
   - name: phidot-1.5
-    init_from: models/pvtol_nnrccm_p_states.safetensors
+    init_from: models/pvtol_nnrccm_states_cegis.safetensors
     outputs: [position, input, vx, vz, phidot]
     output_weights: {vx: 0.5, vz: 0.6, phidot: 0.45}
     certified_domain: {phidot: [-1.5, 1.5]}

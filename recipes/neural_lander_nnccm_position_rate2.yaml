@@ -2,16 +2,16 @@
 # from the shipped NN-CCM baseline (lambda 0.5) (issue 14, Table 2): a faster contraction is what
 # lowers the tracking error of an NN-CCM controller (0.0356 against 0.0857), at the price of the CCM
 # condition failing at 1.1% of its samples (so no finite CCM tube).
-#   .venv/bin/tubeplan train --recipe recipes/neural_lander_nnccm_fast.yaml
+#   .venv/bin/tubeplan train --recipe recipes/neural_lander_nnccm_position_rate2.yaml
 system: neural_lander
-model: models/neural_lander_nnccm_fast.safetensors
+model: models/neural_lander_nnccm_position_rate2.safetensors
 description: >-
-  Neural Lander NN-CCM at lambda 2, one stage starting from models/neural_lander_nnccm.safetensors
-  (made by recipes/neural_lander_nnccm.yaml; train that first).
+  Neural Lander NN-CCM at lambda 2, one stage starting from models/neural_lander_nnccm_position.safetensors
+  (made by recipes/neural_lander_nnccm_position.yaml; train that first).
 stages:
   - name: nnccm-fast
     method: nnccm
-    init_from: models/neural_lander_nnccm.safetensors
+    init_from: models/neural_lander_nnccm_position.safetensors
     lam: 2.0
     samples: 65536
     epochs: 8

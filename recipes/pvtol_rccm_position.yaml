@@ -3,9 +3,9 @@
 # margin 0, 1.2 is the one certified here). A 9 x 9 grid with margin 0.03 fails C1 between grid
 # points, and W >= 1e-3 I on the grid left W indefinite between them: grid 13 and W >= 0.02 I are
 # what the cell certificate proves.
-#   .venv/bin/tubeplan train --recipe recipes/pvtol_rccm_p_position.yaml
+#   .venv/bin/tubeplan train --recipe recipes/pvtol_rccm_position.yaml
 system: pvtol
-model: models/pvtol_rccm_p_position.safetensors
+model: models/pvtol_rccm_position.safetensors
 description: PVTOL RCCM-P, positions only (SDP metric), certified over the continuum; needs no other model.
 stages:
   - name: sdp

@@ -1,9 +1,9 @@
 # The rope's NN-CCM baseline, on the learned rope model (system rope: the dynamics fitted to the
 # demonstrations, the model error lumped into its 18-D disturbance; docs/rope.md). Small networks
 # and budget so that it trains in minutes on one shared core.
-#   .venv/bin/tubeplan train --recipe recipes/rope_nnccm.yaml
+#   .venv/bin/tubeplan train --recipe recipes/rope_nnccm_position_input.yaml
 system: rope
-model: models/rope_nnccm.safetensors
+model: models/rope_nnccm_position_input.safetensors
 description: Rope NN-CCM baseline on the learned rope model (hidden 32 x 32, 6,144 samples, 10 epochs, error box 0.2); needs models/rope_dynamics.safetensors.
 stages:
   - name: nnccm
