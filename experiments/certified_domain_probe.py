@@ -20,9 +20,9 @@ ROOT = Path(__file__).resolve().parents[1]
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
-from tubeplan.certify.falsifier import FalsifierSettings  # noqa: E402
-from tubeplan.certify.model_file import load_model  # noqa: E402
-from tubeplan.certify.verify import verify  # noqa: E402
+from tubeplan.certify.certification.falsifier import FalsifierSettings  # noqa: E402
+from tubeplan.certify.certification.verify import verify  # noqa: E402
+from tubeplan.certify.models.model_file import load_model  # noqa: E402
 
 
 def main(argv: list[str]) -> int:

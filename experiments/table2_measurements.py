@@ -28,7 +28,7 @@ ROOT = Path(__file__).resolve().parents[1]
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
-from tubeplan.certify.model_file import load_model  # noqa: E402
+from tubeplan.certify.models.model_file import load_model  # noqa: E402
 from tubeplan.evaluate.feedback import clipped_to, full_state_lqr  # noqa: E402
 from tubeplan.files import load_system  # noqa: E402
 from tubeplan.sim.closed_loop import LinearFeedback, simulate  # noqa: E402

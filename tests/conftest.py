@@ -7,8 +7,8 @@ from pathlib import Path
 import pytest
 import torch
 
-from tubeplan.certify.model_file import LearnedModel, save_model
-from tubeplan.certify.networks import DualMetric, TrackingController
+from tubeplan.certify.learning.networks import DualMetric, TrackingController
+from tubeplan.certify.models.model_file import LearnedModel, save_model
 from tubeplan.systems import get_system
 
 REPOSITORY = Path(__file__).resolve().parents[1]

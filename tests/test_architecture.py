@@ -1,7 +1,7 @@
 """The layering the docs promise (docs/architecture.md), checked on the source: the math core
 (systems, certify, planning, sim, fitting, the scenario schema) reads and writes no file, prints nothing, runs no git
 and draws nothing; it imports no edge module.  The edge is cli.py, commands/, evaluate/,
-plots/, files.py, storage.py, provenance.py and certify/model_file.py (the model-file format).
+plots/, files.py, storage.py, provenance.py and certify/models/model_file.py (the model-file format).
 The layers between the packages are import-linter's contracts ([tool.importlinter] in
 pyproject.toml), run by CI."""
 
@@ -14,10 +14,10 @@ import pytest
 
 PACKAGE = Path(__file__).resolve().parents[1] / "tubeplan"
 CORE = sorted(
-    [p for folder in ("systems", "certify", "planning", "sim") for p in (PACKAGE / folder).glob("*.py")]
+    [p for folder in ("systems", "certify", "planning", "sim") for p in (PACKAGE / folder).rglob("*.py")]
     + [PACKAGE / "fitting.py", PACKAGE / "scenario.py"]
 )
-EDGE_FILES = {PACKAGE / "certify" / "model_file.py"}
+EDGE_FILES = {PACKAGE / "certify" / "models" / "model_file.py"}
 EDGE_MODULES = (
     "tubeplan.files",
     "tubeplan.storage",
@@ -26,7 +26,7 @@ EDGE_MODULES = (
     "tubeplan.commands",
     "tubeplan.evaluate",
     "tubeplan.plots",
-    "tubeplan.certify.model_file",
+    "tubeplan.certify.models.model_file",
 )
 FOREIGN_IO = ("yaml", "matplotlib", "subprocess", "shutil", "tempfile")
 FILE_METHODS = {"read_text", "write_text", "read_bytes", "write_bytes", "mkdir", "unlink", "rename", "touch"}

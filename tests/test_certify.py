@@ -8,7 +8,7 @@ import pytest
 import torch
 from torch.autograd.functional import jacobian
 
-from tubeplan.certify.conditions import (
+from tubeplan.certify.certification.conditions import (
     annihilator,
     c1_matrix,
     c2_matrix,
@@ -17,9 +17,9 @@ from tubeplan.certify.conditions import (
     output_requirement,
     sample_terms,
 )
-from tubeplan.certify.model_file import LearnedModel, ModelFileError, load_model, save_model
-from tubeplan.certify.networks import DualMetric, TrackingController
-from tubeplan.certify.tubes import certified_tube, draw_samples, requirements
+from tubeplan.certify.certification.tubes import certified_tube, draw_samples, requirements
+from tubeplan.certify.learning.networks import DualMetric, TrackingController
+from tubeplan.certify.models.model_file import LearnedModel, ModelFileError, load_model, save_model
 from tubeplan.files import load_system
 from tubeplan.systems import get_system
 
@@ -162,7 +162,7 @@ def test_mu_requirement_is_the_schur_complement_threshold(setup):
     system, metric, controller, s = setup
     terms = sample_terms(system, metric, controller, s.x, s.x_ref, s.u_ref, s.w, LAM)
     # make Q negative definite by a large lambda so every sample has a finite mu_i
-    from tubeplan.certify.tubes import at_lambda
+    from tubeplan.certify.certification.tubes import at_lambda
 
     terms = at_lambda(terms, LAM, -200.0)
     negative, mu = mu_requirement(terms)
@@ -186,7 +186,7 @@ def test_output_requirement_is_the_c2_threshold(setup):
 def test_exact_tube_is_invariant_to_metric_scale_and_beats_a_brute_force_search(setup):
     system, metric, controller, s = setup
     terms = sample_terms(system, metric, controller, s.x, s.x_ref, s.u_ref, s.w, LAM)
-    from tubeplan.certify.tubes import at_lambda
+    from tubeplan.certify.certification.tubes import at_lambda
 
     terms = at_lambda(terms, LAM, -200.0)
     req = requirements(system, terms, ["position"], 1.0)
@@ -202,7 +202,7 @@ def test_exact_tube_is_invariant_to_metric_scale_and_beats_a_brute_force_search(
 
 
 def test_tube_budget_and_uncertifiable_samples():
-    from tubeplan.certify.tubes import Requirements
+    from tubeplan.certify.certification.tubes import Requirements
 
     mu = np.array([0.5, 1.0, 2.0, np.inf])
     b = np.array([1.0, 1.0, 4.0, 1.0])
@@ -275,7 +275,7 @@ def test_bad_model_files_are_clear_errors(tmp_path):
 
 @pytest.mark.parametrize("objective", ["eigen", "paper", "tail"])
 def test_training_reduces_the_loss_and_is_deterministic(objective):
-    from tubeplan.certify.trainer import TrainConfig, train
+    from tubeplan.certify.learning.trainer import TrainConfig, train
 
     config = TrainConfig(
         objective=objective,
@@ -298,8 +298,8 @@ def test_training_reduces_the_loss_and_is_deterministic(objective):
 
 
 def test_nnccm_baseline_trains_and_reports_the_ccm_tube():
-    from tubeplan.certify.trainer import TrainConfig, train
-    from tubeplan.certify.verify import verify
+    from tubeplan.certify.certification.verify import verify
+    from tubeplan.certify.learning.trainer import TrainConfig, train
 
     config = TrainConfig(
         method="nnccm", samples=512, batch_size=128, epochs=3, mining_samples=0, hidden=[16, 16], seed=1
@@ -327,7 +327,7 @@ def test_nnccm_baseline_trains_and_reports_the_ccm_tube():
 
 
 def test_lipschitz_grid_report_follows_proposition_one():
-    from tubeplan.certify.verify import lipschitz_report
+    from tubeplan.certify.certification.verify import lipschitz_report
 
     model = _tiny_model()
     report = lipschitz_report(model, samples=200)
@@ -354,8 +354,8 @@ def test_lipschitz_grid_at_the_certificates_mu_has_a_margin_and_a_grid():
     # At the largest mu of its own samples the binding sample has zero margin by construction; at
     # a mu above every sample's (the verifier passes its budget-0 mu) a model whose Q < 0 there has
     # room at every sample, so the grid argument gives a spacing.
-    from tubeplan.certify.model_file import load_model
-    from tubeplan.certify.verify import lipschitz_report
+    from tubeplan.certify.certification.verify import lipschitz_report
+    from tubeplan.certify.models.model_file import load_model
 
     model = load_model("models/pvtol_nnrccm_states_xcert.safetensors")
     own = lipschitz_report(model, samples=200)
@@ -371,7 +371,7 @@ def test_gradient_refinement_agrees_with_the_exact_tube(lam_c2, binding):
     exact closed form max(max mu_i, max b_i) (same metric, no rescaling) where C2 binds.  (Where
     C1 binds, alpha = mu = max mu_i, Adam on this loss stalls far above the optimum in a synthetic
     case: the exact computation is the one the product uses.)"""
-    from tubeplan.certify.tubes import at_lambda, exact_tube_fixed_metric, gradient_refinement
+    from tubeplan.certify.certification.tubes import at_lambda, exact_tube_fixed_metric, gradient_refinement
 
     system = get_system("pvtol")
     torch.manual_seed(0)
@@ -408,7 +408,7 @@ def test_conditions_evaluate_in_float32_as_in_float64(name):
 
 
 def test_cosine_schedule_runs_from_lr_to_lr_final():
-    from tubeplan.certify.trainer import TrainConfig, learning_rate
+    from tubeplan.certify.learning.trainer import TrainConfig, learning_rate
 
     config = TrainConfig(lr=1e-3, lr_final=1e-5, lr_schedule="cosine", epochs=5)
     rates = [learning_rate(config, epoch) for epoch in range(5)]
@@ -419,7 +419,7 @@ def test_cosine_schedule_runs_from_lr_to_lr_final():
 
 
 def test_power_mean_is_a_smooth_maximum_that_does_not_overflow():
-    from tubeplan.certify.objectives import power_mean
+    from tubeplan.certify.learning.objectives import power_mean
 
     values = torch.tensor([1.0, 2.0, 4.0])
     assert float(power_mean(values, 8.0).detach()) == pytest.approx(float(values.pow(8).mean().pow(1 / 8)), rel=1e-6)
@@ -433,7 +433,7 @@ def test_power_mean_is_a_smooth_maximum_that_does_not_overflow():
 def test_trained_mu_starts_at_the_starting_networks_requirement():
     from pathlib import Path
 
-    from tubeplan.certify.trainer import TrainConfig, train
+    from tubeplan.certify.learning.trainer import TrainConfig, train
 
     start = Path(__file__).resolve().parents[1] / "models" / "pvtol_nnrccm_position_input.safetensors"
     config = TrainConfig(
@@ -472,7 +472,7 @@ def test_trained_mu_starts_at_the_starting_networks_requirement():
 
 
 def test_state_anchored_samples_put_more_states_near_the_boundary_of_the_domain():
-    from tubeplan.certify.trainer import TrainConfig, draw_training_samples
+    from tubeplan.certify.learning.trainer import TrainConfig, draw_training_samples
 
     system = get_system("pvtol")
     vz = system.state_index("vz")
@@ -493,7 +493,7 @@ def test_state_anchored_samples_put_more_states_near_the_boundary_of_the_domain(
 
 
 def test_non_finite_condition_matrices_stop_training_with_a_clear_error():
-    from tubeplan.certify.objectives import largest_eigenvalues as _largest_eigenvalues
+    from tubeplan.certify.learning.objectives import largest_eigenvalues as _largest_eigenvalues
 
     good = torch.diag(torch.tensor([1.0, -2.0])).expand(3, 2, 2).to(torch.float32)
     assert _largest_eigenvalues(good).dtype == torch.float32
@@ -505,7 +505,7 @@ def test_non_finite_condition_matrices_stop_training_with_a_clear_error():
 
 
 def test_upper_tail_mean_is_the_mean_of_the_largest_share():
-    from tubeplan.certify.objectives import upper_tail_mean as _upper_tail_mean
+    from tubeplan.certify.learning.objectives import upper_tail_mean as _upper_tail_mean
 
     values = torch.arange(1.0, 101.0)  # 1..100
     assert float(_upper_tail_mean(values, 0.02)) == pytest.approx(99.5)
@@ -518,7 +518,7 @@ def test_schur_mu_equals_the_verifier_requirement_and_has_its_gradient(setup):
     finite differences (Q is affine in lambda: Q(lambda + s) = Q + s M)."""
     from dataclasses import replace
 
-    from tubeplan.certify.conditions import schur_mu
+    from tubeplan.certify.certification.conditions import schur_mu
 
     system, metric, controller, s = setup
     terms = sample_terms(system, metric, controller, s.x, s.x_ref, s.u_ref, s.w, LAM)
@@ -540,7 +540,7 @@ def test_schur_mu_equals_the_verifier_requirement_and_has_its_gradient(setup):
 
 
 def test_consistent_sigma_takes_the_tightest_of_domain_error_set_and_inputs():
-    from tubeplan.certify.tubes import consistent_sigma
+    from tubeplan.certify.certification.tubes import consistent_sigma
 
     pvtol = get_system("pvtol")
     alphas = {"phi": 0.1, "vx": 0.5, "vz": 0.5, "phidot": 4.0, "input": 0.5}
@@ -562,7 +562,7 @@ def test_consistent_sigma_takes_the_tightest_of_domain_error_set_and_inputs():
 def test_counterexample_guided_training_replays_bounded_falsifier_points(tmp_path):
     import torch
 
-    from tubeplan.certify.trainer import TrainConfig, counterexamples, train
+    from tubeplan.certify.learning.trainer import TrainConfig, counterexamples, train
     from tubeplan.files import load_checkpoint, save_checkpoint
 
     config = TrainConfig(
@@ -583,8 +583,8 @@ def test_counterexample_guided_training_replays_bounded_falsifier_points(tmp_pat
     again = train(config)
     assert all(torch.equal(a, b) for a, b in zip(state.metric.parameters(), again.metric.parameters()))
     # the falsifier's points are worse for the networks than the random draws it starts from
-    from tubeplan.certify.conditions import sample_terms
-    from tubeplan.certify.tubes import draw_samples
+    from tubeplan.certify.certification.conditions import sample_terms
+    from tubeplan.certify.certification.tubes import draw_samples
 
     system = get_system("pvtol")
     found = counterexamples(config, system, state, seed=5)
@@ -611,8 +611,8 @@ def test_counterexample_guided_training_replays_bounded_falsifier_points(tmp_pat
 
 
 def test_the_refine_round_restarts_the_tail_climbs_from_the_worst_points_found():
-    from tubeplan.certify.trainer import TrainConfig, counterexamples, train
-    from tubeplan.certify.verify import requirements_in_chunks
+    from tubeplan.certify.certification.verify import requirements_in_chunks
+    from tubeplan.certify.learning.trainer import TrainConfig, counterexamples, train
     from tubeplan.files import MODELS_DIR
 
     plain = TrainConfig(  # the shipped budget-0 model's networks: Q < 0 at the falsifier's points
@@ -651,8 +651,8 @@ def test_the_refine_round_restarts_the_tail_climbs_from_the_worst_points_found()
 
 
 def test_objectives_are_chosen_by_name_from_the_config():
-    from tubeplan.certify.objectives import OBJECTIVES, CCMObjective, objective_for
-    from tubeplan.certify.trainer import TrainConfig
+    from tubeplan.certify.learning.objectives import OBJECTIVES, CCMObjective, objective_for
+    from tubeplan.certify.learning.trainer import TrainConfig
 
     assert set(OBJECTIVES) == {"paper", "eigen", "tail", "distill"}
     for name in OBJECTIVES:

@@ -113,7 +113,7 @@ def test_train_verify_and_resume_tiny(tmp_path, capsys):
     position_row = next(line for line in text.splitlines() if line.strip().startswith("position "))
     assert len(position_row.split()) >= 4
     assert out.exists() and out.with_suffix(".ckpt").exists()
-    from tubeplan.certify.model_file import load_model
+    from tubeplan.certify.models.model_file import load_model
 
     model = load_model(out)
     assert model.record["config"]["outputs"] == ["position", "input"]
@@ -159,7 +159,7 @@ def test_train_config_errors_name_the_file_and_field(tmp_path, capsys):
 
 
 def test_refine_updates_tubes_at_another_rate(tmp_path, capsys):
-    from tubeplan.certify.model_file import load_model
+    from tubeplan.certify.models.model_file import load_model
 
     out = tmp_path / "model.safetensors"
     config = tmp_path / "train.yaml"

@@ -11,8 +11,8 @@ import pytest
 import torch
 from torch.func import hessian, jacrev
 
-from tubeplan.certify.conditions import sample_terms
-from tubeplan.certify.continuum import (
+from tubeplan.certify.certification.conditions import sample_terms
+from tubeplan.certify.certification.continuum import (
     ContinuumCertificate,
     ContinuumError,
     build_continuum_problem,
@@ -25,10 +25,10 @@ from tubeplan.certify.continuum import (
     continuum_problem,
     metric_points,
 )
-from tubeplan.certify.intervals import JET_OPS, Interval, Jet2, as_jet
-from tubeplan.certify.model_file import load_model
-from tubeplan.certify.polynomial import PolynomialBasis
-from tubeplan.certify.rccm_problem import GridPoints, c1_data, symmetric_basis
+from tubeplan.certify.certification.intervals import JET_OPS, Interval, Jet2, as_jet
+from tubeplan.certify.models.model_file import load_model
+from tubeplan.certify.rccm.polynomial import PolynomialBasis
+from tubeplan.certify.rccm.problem import GridPoints, c1_data, symmetric_basis
 from tubeplan.systems import get_system
 
 PVTOL = get_system("pvtol")

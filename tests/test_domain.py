@@ -11,10 +11,10 @@ import pytest
 import torch
 from pydantic import ValidationError
 
-from tubeplan.certify.model_file import LearnedModel, load_model, save_model
-from tubeplan.certify.networks import DualMetric, TrackingController
-from tubeplan.certify.trainer import TrainConfig
-from tubeplan.certify.tubes import consistent_sigma, draw_samples, error_half_widths
+from tubeplan.certify.certification.tubes import consistent_sigma, draw_samples, error_half_widths
+from tubeplan.certify.learning.networks import DualMetric, TrackingController
+from tubeplan.certify.learning.trainer import TrainConfig
+from tubeplan.certify.models.model_file import LearnedModel, load_model, save_model
 from tubeplan.evaluate.plan_run import plan_certification
 from tubeplan.records import ModelRecord
 from tubeplan.systems import get_system

@@ -14,9 +14,9 @@ import yaml
 from safetensors.torch import load as load_tensors
 from safetensors.torch import save as save_tensors
 
-from tubeplan.certify.falsifier import FalsifierSettings, SampleDomain, falsify
-from tubeplan.certify.model_file import ModelFileError, load_model, save_model, tensors_digest
-from tubeplan.certify.verify import draw_verification_samples, requirements_in_chunks, verify
+from tubeplan.certify.certification.falsifier import FalsifierSettings, SampleDomain, falsify
+from tubeplan.certify.certification.verify import draw_verification_samples, requirements_in_chunks, verify
+from tubeplan.certify.models.model_file import ModelFileError, load_model, save_model, tensors_digest
 from tubeplan.cli import main
 from tubeplan.files import MODELS_DIR
 from tubeplan.systems.base import Box, ControlAffineSystem, as_float_array
@@ -125,7 +125,7 @@ def test_falsifier_is_deterministic_and_stays_in_the_domain():
 def test_verify_samples_and_searches_the_error_set_it_is_given(monkeypatch):
     """An error set passed to verify() is the one its samples and falsifier use, not only the one
     sigma_c is checked against (the model's own is the default)."""
-    import tubeplan.certify.verify as verify_module
+    import tubeplan.certify.certification.verify as verify_module
 
     model = PlantedModel()  # trained on an error box of 2.0, clipped to X
     small = SampleDomain.of_box(model.system, 0.05, True, model.sigma)
@@ -140,7 +140,7 @@ def test_verify_samples_and_searches_the_error_set_it_is_given(monkeypatch):
         seen.append(kwargs["domain"])
         return real_falsify(*args, **kwargs)
 
-    import tubeplan.certify.falsifier as falsifier_module
+    import tubeplan.certify.certification.falsifier as falsifier_module
 
     monkeypatch.setattr(verify_module, "falsify", spy)  # the first round
     monkeypatch.setattr(falsifier_module, "falsify", spy)  # the restart round (restart_from_worst)
@@ -267,7 +267,7 @@ def test_requirements_subset_and_concatenate_round_trip():
     samples, _ = draw_verification_samples(model, 200, seed=2)
     req = requirements_in_chunks(model, samples, (model.lam,), ["x1"])[0][model.lam]
     mask = np.arange(200) < 120
-    from tubeplan.certify.tubes import Requirements
+    from tubeplan.certify.certification.tubes import Requirements
 
     joined = Requirements.concatenate([req.subset(mask), req.subset(~mask)])
     assert np.array_equal(joined.mu, req.mu) and np.array_equal(joined.b["x1"], req.b["x1"])

@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 
 import tubeplan
-from tubeplan.certify.model_file import LearnedModel, load_model, save_model
-from tubeplan.certify.trainer import TrainConfig
+from tubeplan.certify.learning.trainer import TrainConfig
+from tubeplan.certify.models.model_file import LearnedModel, load_model, save_model
 from tubeplan.fitting import STATISTICAL_BUDGET, VerificationSettings, fit, lambda_candidates
 
 TINY = dict(samples=256, batch_size=128, epochs=1, mining_samples=0, hidden=[16], outputs=["position", "input"])
@@ -73,7 +73,7 @@ def test_distill_objective_fits_the_teacher_metric_and_gain():
     """A hundred steps of the distill objective cut the error of W (in the teacher's metric) and
     the relative error of K against an RCCM-P teacher (measured 0.83 -> 0.45 and 0.56 -> 0.08);
     without a teacher it is a clear error."""
-    from tubeplan.certify.trainer import train
+    from tubeplan.certify.learning.trainer import train
 
     teacher = load_model(Path(__file__).resolve().parents[1] / "models" / "pvtol_rccm_position_input.safetensors")
     config = TrainConfig(

@@ -12,7 +12,8 @@ import numpy as np
 import pytest
 import torch
 
-from tubeplan.certify.conditions import sample_terms
+from tubeplan.certify.certification.conditions import sample_terms
+from tubeplan.certify.certification.tubes import draw_samples
 from tubeplan.certify.gain_form import (
     GainFeedback,
     GainFormConfig,
@@ -23,9 +24,8 @@ from tubeplan.certify.gain_form import (
     casadi_metric,
     distill,
 )
-from tubeplan.certify.model_file import GainFormModel, load_model, save_model
-from tubeplan.certify.networks import DualMetric
-from tubeplan.certify.tubes import draw_samples
+from tubeplan.certify.learning.networks import DualMetric
+from tubeplan.certify.models.model_file import GainFormModel, load_model, save_model
 from tubeplan.systems import get_system
 
 PVTOL = get_system("pvtol")
@@ -152,7 +152,7 @@ class _Fixed(torch.nn.Module):
 def test_verifier_conditions_equal_an_rccm_p_model_with_the_same_w_and_k():
     """The explicit-gain path of sample_terms gives the same Q for the gain-form model as for an
     RCCM-P-style model (DifferentialGainController on the same W and K), whatever x*."""
-    from tubeplan.certify.polynomial import DifferentialGainController
+    from tubeplan.certify.rccm.polynomial import DifferentialGainController
 
     model = _model(6)
     samples = draw_samples(PVTOL, 64, np.random.default_rng(0), 1.0, 1.0, clip_to_domain=True)

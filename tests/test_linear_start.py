@@ -1,4 +1,4 @@
-"""The networks' start from the linearisation (tubeplan.certify.linear_start): known answers at
+"""The networks' start from the linearisation (tubeplan.certify.learning.linear_start): known answers at
 the equilibrium and the training conditions holding on a small box before any training."""
 
 from __future__ import annotations
@@ -7,10 +7,10 @@ import numpy as np
 import pytest
 import torch
 
-from tubeplan.certify.conditions import c1_matrix, ccm_matrices, sample_terms
-from tubeplan.certify.linear_start import apply_linear_start, linear_start
-from tubeplan.certify.trainer import TrainConfig, build_state, train, training_rate
-from tubeplan.certify.tubes import draw_samples, error_half_widths
+from tubeplan.certify.certification.conditions import c1_matrix, ccm_matrices, sample_terms
+from tubeplan.certify.certification.tubes import draw_samples, error_half_widths
+from tubeplan.certify.learning.linear_start import apply_linear_start, linear_start
+from tubeplan.certify.learning.trainer import TrainConfig, build_state, train, training_rate
 from tubeplan.systems.linear import linearise
 
 SMALL_BOX = {"phi": [-0.05, 0.05], "vx": [-0.1, 0.1], "vz": [-0.1, 0.1], "phidot": [-0.1, 0.1]}

@@ -53,7 +53,7 @@ def test_every_earlier_name_opens_the_file_of_its_name_now():
 
 
 def test_an_old_name_loads_and_plans(tmp_path):
-    from tubeplan.certify.model_file import load_model
+    from tubeplan.certify.models.model_file import load_model
     from tubeplan.cli import main
 
     model = load_model(MODELS / "pvtol_nnrccm_p_xcert.safetensors")

@@ -14,8 +14,8 @@ import pytest
 onnx = pytest.importorskip("onnx")
 ort = pytest.importorskip("onnxruntime")
 
-from tubeplan.certify.model_file import load_model  # noqa: E402
-from tubeplan.certify.onnx_export import IR_VERSION, OPSET, controller_onnx, inference_session, onnx_parity  # noqa: E402
+from tubeplan.certify.models.model_file import load_model  # noqa: E402
+from tubeplan.certify.models.onnx_export import IR_VERSION, OPSET, controller_onnx, inference_session, onnx_parity  # noqa: E402
 from tubeplan.cli import main  # noqa: E402
 
 LEARNED = str(Path(__file__).resolve().parents[1] / "models" / "pvtol_nnrccm_position_input.safetensors")

@@ -84,7 +84,7 @@ def test_plan_command_refuses_a_huge_step_with_one_line(tmp_path, fixture_model,
 def test_a_closed_loop_that_stops_being_finite_is_a_failure_not_status_0(tmp_path, fixture_model, capsys, monkeypatch):
     """A controller gone wrong (here one that commands 1e300) must not give deviations of 1e146
     with exit status 0: the record says closed_loop_diverged and the command exits 1."""
-    from tubeplan.certify import model_file
+    from tubeplan.certify.models import model_file
 
     original = model_file.LearnedModel.numpy_controller
 

@@ -82,7 +82,7 @@ def test_warm_started_margin_re_solve_keeps_a_valid_plan(disc_scenario):
 
 @pytest.fixture(scope="module")
 def published():
-    from tubeplan.certify.model_file import load_model
+    from tubeplan.certify.models.model_file import load_model
     from tubeplan.evaluate.plan_run import resolve_model_path, tubes_from_model
 
     path = ROOT / "scenarios" / "zhao2022_nnrccm.yaml"

@@ -224,7 +224,7 @@ def test_plan_command_errors_are_one_line(tmp_path, fixture_model, capsys):
 def test_shipped_model_plans_the_light_wind_scenario_and_stays_in_its_tubes(tmp_path):
     """The README's main job: solved, certified, and every closed-loop run stays inside the
     verified position and input tubes without collision."""
-    from tubeplan.certify.model_file import load_model
+    from tubeplan.certify.models.model_file import load_model
     from tubeplan.evaluate.plan_run import DEFAULT_MODEL, run_plan
 
     model_path = ROOT / "models" / DEFAULT_MODEL
@@ -254,7 +254,7 @@ def test_shipped_model_plans_the_light_wind_scenario_and_stays_in_its_tubes(tmp_
 def test_published_scenario_at_sigma_one_plans_and_flies_with_the_learned_model():
     """scenarios/zhao2022_nnrccm.yaml: the learned model's verified tubes at sigma = 1 leave a plan,
     and one closed-loop run per disturbance kind stays inside both tubes without collision."""
-    from tubeplan.certify.model_file import load_model
+    from tubeplan.certify.models.model_file import load_model
     from tubeplan.evaluate.plan_run import resolve_model_path, run_plan
 
     path = ROOT / "scenarios" / "zhao2022_nnrccm.yaml"

@@ -8,10 +8,12 @@ import numpy as np
 import pytest
 import torch
 
-from tubeplan.certify.geodesic import GeodesicController, chebyshev_matrices, clenshaw_curtis
-from tubeplan.certify.model_file import ModelFileError, RCCMModel, load_model, save_model
-from tubeplan.certify.polynomial import PolynomialMetric
-from tubeplan.certify.rccm import (
+from tubeplan.certify.certification.verify import verify
+from tubeplan.certify.models.model_file import ModelFileError, RCCMModel, load_model, save_model
+from tubeplan.certify.rccm.geodesic import GeodesicController, chebyshev_matrices, clenshaw_curtis
+from tubeplan.certify.rccm.polynomial import PolynomialMetric
+from tubeplan.certify.rccm.problem import c1_data
+from tubeplan.certify.rccm.sdp import (
     GridPoints,
     RCCMConfig,
     build_problem,
@@ -21,8 +23,6 @@ from tubeplan.certify.rccm import (
     metric_states,
     search_metric,
 )
-from tubeplan.certify.rccm_problem import c1_data
-from tubeplan.certify.verify import verify
 from tubeplan.cli import main
 from tubeplan.sim.closed_loop import NominalInput, simulate
 from tubeplan.systems import get_system
@@ -340,7 +340,7 @@ def test_geodesic_controller_keeps_the_shipped_rccm_tube_under_the_paper_protoco
 
 
 def test_an_sdp_too_large_to_build_is_refused_before_it_is_allocated():
-    from tubeplan.certify.rccm import RCCMConfig, build_problem
+    from tubeplan.certify.rccm.sdp import RCCMConfig, build_problem
 
     with pytest.raises(ValueError, match=r"quadrotor: the gridded SDP would need about \d+ GiB.*lower --grid"):
         build_problem(get_system("quadrotor"), RCCMConfig(system="quadrotor"), 1.0)

@@ -7,10 +7,8 @@ import numpy as np
 import pytest
 import torch
 
-from tubeplan.certify.model_file import RCCMModel, load_model, save_model
-from tubeplan.certify.polynomial import PolynomialMetric
-from tubeplan.certify.rccm import GridPoints, RCCMConfig, build_problem, make_basis, search_metric
-from tubeplan.certify.rccm_cutting import (
+from tubeplan.certify.models.model_file import RCCMModel, load_model, save_model
+from tubeplan.certify.rccm.cutting import (
     ConicBlocks,
     c1_matrices,
     cutting_coordinates,
@@ -20,7 +18,9 @@ from tubeplan.certify.rccm_cutting import (
     triangle_vector,
     vertex_table,
 )
-from tubeplan.certify.rccm_problem import c1_data
+from tubeplan.certify.rccm.polynomial import PolynomialMetric
+from tubeplan.certify.rccm.problem import c1_data
+from tubeplan.certify.rccm.sdp import GridPoints, RCCMConfig, build_problem, make_basis, search_metric
 from tubeplan.systems import get_system
 
 PVTOL = get_system("pvtol")
@@ -139,7 +139,7 @@ def test_cutting_plane_rounds_add_the_violations_they_find():
 
 
 def test_the_dense_scheme_records_no_rounds():
-    from tubeplan.certify.rccm import SDPResult
+    from tubeplan.certify.rccm.sdp import SDPResult
 
     assert "rounds" not in SDPResult(1.0, "optimal", 0.5, 0.5, 1.0).summary()
 
@@ -165,7 +165,7 @@ def test_the_quadrotor_recipes_sdp_gives_its_recorded_alpha():
 
 
 def test_a_constant_metric_controller_is_the_geodesic_in_closed_form():
-    from tubeplan.certify.geodesic import GeodesicController
+    from tubeplan.certify.rccm.geodesic import GeodesicController
 
     basis = make_basis(QUADROTOR, 0)
     rng = np.random.default_rng(4)

@@ -7,8 +7,8 @@ from pathlib import Path
 import pytest
 import yaml
 
-from tubeplan.certify.rccm import RCCMConfig
-from tubeplan.certify.trainer import TrainConfig
+from tubeplan.certify.learning.trainer import TrainConfig
+from tubeplan.certify.rccm.sdp import RCCMConfig
 from tubeplan.cli import main
 from tubeplan.recipes import RecipeError, parse_recipe, stage_configs, stage_verification
 
@@ -99,7 +99,7 @@ def test_train_recipe_runs_every_stage_and_resumes(tmp_path, monkeypatch, capsys
     assert "stage 1/2 'start': training into runs/recipes/r/1-start.safetensors" in out
     assert "stage 2/2 'tail': done" in out
     assert (tmp_path / "out" / "model.safetensors").exists()
-    from tubeplan.certify.model_file import load_model
+    from tubeplan.certify.models.model_file import load_model
 
     final = load_model(tmp_path / "out" / "model.safetensors")
     assert final.record["config"]["init_from"] == str(Path("runs/recipes/r/1-start.safetensors"))

@@ -164,7 +164,7 @@ def test_shipped_records_are_discovered_with_system_and_method():
 
 
 def test_table2_row_is_the_tracking_experiment_and_deterministic_for_a_seed():
-    from tubeplan.certify.model_file import load_model
+    from tubeplan.certify.models.model_file import load_model
     from tubeplan.evaluate.tracking import run_tracking_experiment
 
     model = load_model(LANDER)

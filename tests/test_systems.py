@@ -295,7 +295,7 @@ def test_jacobians_agree_between_autograd_casadi_and_finite_differences(system):
 
 
 def test_batched_forward_jacobian_matches_casadi(system):
-    """vmap(jacfwd(f)) over a batch, as tubeplan.certify.conditions differentiates the dynamics."""
+    """vmap(jacfwd(f)) over a batch, as tubeplan.certify.certification.conditions differentiates the dynamics."""
     x, _, _ = random_point(system, SEEDS[system.name] + 4, 4)
     batched = torch.func.vmap(torch.func.jacfwd(system.f))(to_torch(x)).numpy()
     symbolic = casadi_jacobians(system.name)

@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 from pydantic import ValidationError
 
-from tubeplan.certify.model_file import load_model
-from tubeplan.certify.trainer import TrainConfig
+from tubeplan.certify.learning.trainer import TrainConfig
+from tubeplan.certify.models.model_file import load_model
 from tubeplan.files import MODELS_DIR, load_system
 from tubeplan.sim.reference import sample_references
 from tubeplan.systems import get_system

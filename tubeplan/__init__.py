@@ -4,8 +4,8 @@ from tubeplan.version import __version__ as __version__
 
 
 def load_model(path, trust_unverified: bool = False):
-    """Load a tubeplan model file (see :func:`tubeplan.certify.model_file.load_model`)."""
-    from tubeplan.certify.model_file import load_model as _load_model
+    """Load a tubeplan model file (see :func:`tubeplan.certify.models.model_file.load_model`)."""
+    from tubeplan.certify.models.model_file import load_model as _load_model
 
     return _load_model(path, trust_unverified=trust_unverified)
 
@@ -16,9 +16,9 @@ def fit(system: str, config=None, **options):
     ``config`` is a TrainConfig, an RCCMConfig or a mapping of their fields (default: the
     paper's NN-RCCM settings). The models the config names (``init_from``, ``teacher``) and a
     system's learned parameters are read from disk here, unless ``options`` pass them."""
-    from tubeplan.certify.model_file import load_fit_inputs
-    from tubeplan.certify.rccm import RCCMConfig
-    from tubeplan.certify.trainer import TrainConfig
+    from tubeplan.certify.learning.trainer import TrainConfig
+    from tubeplan.certify.models.model_file import load_fit_inputs
+    from tubeplan.certify.rccm.sdp import RCCMConfig
     from tubeplan.fitting import fit as _fit
 
     if config is None or isinstance(config, dict):

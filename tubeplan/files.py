@@ -123,15 +123,15 @@ def with_map_obstacles(data: dict[str, Any], path: Path) -> dict[str, Any]:
 
 
 def save_checkpoint(path: str | os.PathLike, config, state) -> None:
-    """Write a training checkpoint (``tubeplan.certify.checkpoint.checkpoint_bytes``) atomically."""
-    from tubeplan.certify.checkpoint import checkpoint_bytes
+    """Write a training checkpoint (``tubeplan.certify.learning.checkpoint.checkpoint_bytes``) atomically."""
+    from tubeplan.certify.learning.checkpoint import checkpoint_bytes
 
     atomic_write_bytes(path, checkpoint_bytes(config, state))
 
 
 def load_checkpoint(path: str | os.PathLike, config, system=None):
     """The training state in a checkpoint file; a missing, corrupt or foreign one raises ``ValueError``."""
-    from tubeplan.certify.checkpoint import state_from_checkpoint
+    from tubeplan.certify.learning.checkpoint import state_from_checkpoint
 
     path = Path(path)
     if not path.is_file():

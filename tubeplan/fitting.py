@@ -9,7 +9,7 @@ records the tubes; for RCCM-P it runs the SDP line search, verifies and, where t
 allows it, proves the conditions over the continuum. Nothing is written to disk and nothing is
 printed: ``on_epoch`` and ``log`` are the caller's hooks (the CLI writes checkpoints and prints
 there). Nothing is read either: the models a config names (``init_from``, ``teacher``) and the
-learned parameters of a system come in as values (``tubeplan.certify.model_file.load_fit_inputs`` reads them;
+learned parameters of a system come in as values (``tubeplan.certify.models.model_file.load_fit_inputs`` reads them;
 ``tubeplan.fit`` does that for you).
 """
 
@@ -19,15 +19,15 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
-from tubeplan.certify.falsifier import FalsifierSettings
+from tubeplan.certify.certification.falsifier import FalsifierSettings
 from tubeplan.certify.gain_form import GainFormConfig
-from tubeplan.certify.models import GainFormModel, LearnedModel, RCCMModel
-from tubeplan.certify.rccm import RCCMConfig
-from tubeplan.certify.trainer import TrainConfig, TrainingState, train, training_rate
+from tubeplan.certify.learning.trainer import TrainConfig, TrainingState, train, training_rate
+from tubeplan.certify.models.values import GainFormModel, LearnedModel, RCCMModel
+from tubeplan.certify.rccm.sdp import RCCMConfig
 from tubeplan.systems import ControlAffineSystem
 
 Model = LearnedModel | RCCMModel | GainFormModel
-"""What fit returns and load_model reads (see tubeplan.certify.model_file)."""
+"""What fit returns and load_model reads (see tubeplan.certify.models.model_file)."""
 
 STATISTICAL_BUDGET = 0.01
 """The budget of the recorded tubes of a learned model that has no budget-0 tube."""
@@ -65,7 +65,7 @@ def continuum_consistency(model: Model, report: dict[str, Any], continuum) -> No
     tubes lie below them): the report's ``consistent_sigma`` is replaced accordingly."""
     if continuum is None or not continuum.certified:
         return
-    from tubeplan.certify.tubes import consistent_sigma
+    from tubeplan.certify.certification.tubes import consistent_sigma
 
     alphas = {name: tube["alpha"] for name, tube in continuum.claimed_tubes().items()}
     report["consistent_sigma"] = consistent_sigma(
@@ -117,7 +117,7 @@ def fit(
         return _fit_rccm(config, verification, say, provenance, system)
     if isinstance(config, GainFormConfig):
         return _fit_gain_form(config, verification, say, provenance, system, teacher, init)
-    from tubeplan.certify.verify import select_lambda, verify
+    from tubeplan.certify.certification.verify import select_lambda, verify
 
     if init is None and config.init_from and state is None:
         raise ValueError(
@@ -163,10 +163,10 @@ def _fit_rccm(
 ) -> RCCMModel:
     import torch
 
-    from tubeplan.certify.continuum import certify_continuum
-    from tubeplan.certify.polynomial import PolynomialMetric
-    from tubeplan.certify.rccm import metric_states, search_metric
-    from tubeplan.certify.verify import verify
+    from tubeplan.certify.certification.continuum import certify_continuum
+    from tubeplan.certify.certification.verify import verify
+    from tubeplan.certify.rccm.polynomial import PolynomialMetric
+    from tubeplan.certify.rccm.sdp import metric_states, search_metric
 
     system = config.build_system(system)  # restricted to config.certified_domain
     sigma = system.sigma if config.sigma is None else config.sigma
@@ -230,8 +230,8 @@ def _fit_gain_form(
     ``init``), fine-tune, choose lambda among ``lam_candidates``, verify, record."""
     import time
 
+    from tubeplan.certify.certification.verify import select_lambda, verify
     from tubeplan.certify.gain_form import train_gain_form
-    from tubeplan.certify.verify import select_lambda, verify
 
     if config.init_from and init is None:
         raise ValueError(f"init_from names {config.init_from}: pass that model as init=")

@@ -30,8 +30,8 @@ from typing import Any
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
 
 from tubeplan.certify.gain_form import GainFormConfig
-from tubeplan.certify.rccm import RCCMConfig
-from tubeplan.certify.trainer import TrainConfig
+from tubeplan.certify.learning.trainer import TrainConfig
+from tubeplan.certify.rccm.sdp import RCCMConfig
 from tubeplan.files import load_system
 
 PREVIOUS = "previous"

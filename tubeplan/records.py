@@ -214,7 +214,7 @@ class VerificationReport(Record):
 
 
 class ModelRecord(Record):
-    """The metadata a model file carries beside its tensors (see tubeplan.certify.model_file)."""
+    """The metadata a model file carries beside its tensors (see tubeplan.certify.models.model_file)."""
 
     format: str | None = None
     system: str

@@ -1,6 +1,6 @@
 """Where the shipped files are, and the lowest file operations every layer may use: atomic writes,
 safetensors arrays, and a system with its learned parameters read from the models folder. No
-YAML and nothing above the systems: the model-file format (:mod:`tubeplan.certify.model_file`)
+YAML and nothing above the systems: the model-file format (:mod:`tubeplan.certify.models.model_file`)
 writes through here, and :mod:`tubeplan.files` re-exports all of it for the edge."""
 
 from __future__ import annotations

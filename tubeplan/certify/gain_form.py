@@ -3,7 +3,7 @@ gain network K(x), both networks of x alone, with the online controller
 
     u = u* + integral_0^1 K(gamma(s)) dgamma/ds ds,   gamma the geodesic of M = W^-1 from x* to x,
 
-the structure of RCCM-P (Manchester and Slotine 2017; :mod:`tubeplan.certify.geodesic`) with
+the structure of RCCM-P (Manchester and Slotine 2017; :mod:`tubeplan.certify.rccm.geodesic`) with
 networks in place of polynomials. The verifier checks C1 and C2 with the explicit gain
 (A + B K(x)), as it does for an RCCM-P model: C3/C4 are not needed for an explicit gain. The
 metric reads only the unactuated states (``metric_unactuated_only``) so that Wdot never involves
@@ -37,17 +37,17 @@ import torch
 from pydantic import BaseModel, ConfigDict, Field, field_validator
 from torch import nn
 
-from tubeplan.certify.conditions import output_requirement, sample_terms, schur_mu
-from tubeplan.certify.geodesic import (
+from tubeplan.certify.certification.conditions import output_requirement, sample_terms, schur_mu
+from tubeplan.certify.certification.tubes import Samples, draw_samples
+from tubeplan.certify.learning.networks import DualMetric, mlp
+from tubeplan.certify.learning.objectives import largest_eigenvalues, upper_tail_mean
+from tubeplan.certify.rccm.geodesic import (
     GeodesicController,
     GeodesicStatistics,
     chebyshev_matrices,
     clenshaw_curtis,
     geodesic_ipopt_options,
 )
-from tubeplan.certify.networks import DualMetric, mlp
-from tubeplan.certify.objectives import largest_eigenvalues, upper_tail_mean
-from tubeplan.certify.tubes import Samples, draw_samples
 from tubeplan.systems import get_system
 from tubeplan.systems.base import ControlAffineSystem
 from tubeplan.systems.sets import set_names, with_sets
@@ -245,7 +245,7 @@ def casadi_gain(gain: GainNetwork, x):
 
 
 class NetworkGeodesicController(GeodesicController):
-    """The geodesic controller of :mod:`tubeplan.certify.geodesic` for network W(x) and K(x):
+    """The geodesic controller of :mod:`tubeplan.certify.rccm.geodesic` for network W(x) and K(x):
     the same Chebyshev pseudospectral NLP (v_j = M(gamma_j) dgamma_j tied by W(gamma_j) v_j =
     dgamma_j, so no symbolic inverse), with the feedback sum_j w_j K(gamma_j) dgamma_j. The
     curve's dynamics states are kept inside X_cert, where W and K are certified. Ipopt failures
@@ -326,7 +326,7 @@ class TorchGeodesicController:
     curve gamma(s) = sum_k c_k T_k(2 s - 1) of degree ``degree`` with its end points fixed (the
     free coefficients are a null-space parametrisation of the two end conditions), the energy
     sum_j w_j dgamma_j^T W(gamma_j)^-1 dgamma_j on Clenshaw-Curtis nodes (as
-    :class:`~tubeplan.certify.geodesic.GeodesicController`), minimised by damped Newton steps
+    :class:`~tubeplan.certify.rccm.geodesic.GeodesicController`), minimised by damped Newton steps
     (exact Hessian by torch.func, backtracking) warm-started per batch row; then
     u = u* + sum_j w_j K(gamma_j) dgamma_j. Unlike the Ipopt form it has no constraint keeping
     the curve in X_cert: a solved curve whose dynamics states leave X_cert (or a solve that does
@@ -706,7 +706,7 @@ def fine_tune(
 ) -> GainFormState:
     """The tail objective with the explicit gain, Q hinged relative to M, counterexample-guided
     when ``falsifier_starts`` > 0; float64 throughout (the networks are small)."""
-    from tubeplan.certify.falsifier import FalsifierSettings, SampleDomain, falsify
+    from tubeplan.certify.certification.falsifier import FalsifierSettings, SampleDomain, falsify
 
     say = log or (lambda message: None)
     if config.epochs == 0:

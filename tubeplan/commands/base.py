@@ -34,7 +34,7 @@ def add_falsifier_options(parser: argparse.ArgumentParser, default_starts: int |
 def falsifier_settings(args: argparse.Namespace):
     """The falsifier of ``verify``, ``train`` and ``refine``: --quick, or --falsifier-starts S
     (0: none) and --falsifier-iters I."""
-    from tubeplan.certify.falsifier import FalsifierSettings
+    from tubeplan.certify.certification.falsifier import FalsifierSettings
 
     if getattr(args, "quick", False):
         return FalsifierSettings.quick(seed=args.seed if getattr(args, "seed", None) is not None else 0)

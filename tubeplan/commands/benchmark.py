@@ -16,7 +16,7 @@ from tubeplan.files import MODELS_DIR, atomic_write_json
 
 
 def cmd_benchmark(args: argparse.Namespace) -> int:
-    from tubeplan.certify.model_file import load_model
+    from tubeplan.certify.models.model_file import load_model
     from tubeplan.evaluate import benchmarks
     from tubeplan.evaluate.plan_run import DEFAULT_MODEL
 

@@ -16,7 +16,7 @@ from tubeplan.records import ClosedLoopKind, PlanRecord
 
 
 def cmd_plan(args: argparse.Namespace) -> int:
-    from tubeplan.certify.model_file import load_model
+    from tubeplan.certify.models.model_file import load_model
     from tubeplan.evaluate.plan_run import resolve_model_path, run_plan
     from tubeplan.files import load_scenario
     from tubeplan.plots.plan_figures import save_plan_figures

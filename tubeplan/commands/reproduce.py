@@ -103,7 +103,7 @@ def _discover(models_dir: Path, systems: list[str]):
 
 def _load(entry, cache: dict[str, Any]):
     """The model of ``entry`` (loaded once), or the reason it cannot be."""
-    from tubeplan.certify.model_file import load_model
+    from tubeplan.certify.models.model_file import load_model
 
     if entry.name not in cache:
         try:

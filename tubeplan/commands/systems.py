@@ -63,7 +63,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
 
     model = None
     if args.model:
-        from tubeplan.certify.model_file import load_model
+        from tubeplan.certify.models.model_file import load_model
 
         model = load_model(args.model)
         if model.system.name != args.system:

@@ -16,7 +16,7 @@ from tubeplan.commands.verify import print_continuum, print_report
 def _read_train_config(args: argparse.Namespace):
     from pydantic import ValidationError
 
-    from tubeplan.certify.trainer import TrainConfig
+    from tubeplan.certify.learning.trainer import TrainConfig
     from tubeplan.files import read_data_file
 
     values: dict = {}
@@ -30,7 +30,7 @@ def _read_train_config(args: argparse.Namespace):
     for key in ("method", "seed", "epochs", "samples", "objective", "degree", "grid", "lambdas"):
         if getattr(args, key, None) is not None:
             values[key] = getattr(args, key)
-    from tubeplan.certify.rccm import RCCMConfig
+    from tubeplan.certify.rccm.sdp import RCCMConfig
 
     schema: type[TrainConfig] | type[RCCMConfig]
     if values.get("method") == "rccm":
@@ -110,7 +110,7 @@ def _train_stage(config, settings, out: Path, checkpoint: Path, resume: bool):
     import torch
     from tqdm import tqdm
 
-    from tubeplan.certify.model_file import load_fit_inputs, save_model
+    from tubeplan.certify.models.model_file import load_fit_inputs, save_model
     from tubeplan.files import load_checkpoint, load_system, save_checkpoint
     from tubeplan.fitting import fit
     from tubeplan.provenance import provenance
@@ -125,7 +125,7 @@ def _train_stage(config, settings, out: Path, checkpoint: Path, resume: bool):
             system=load_system(config.system),
         )
     elif config.method == "nnrccm_gain":  # the gain form: its teacher or its starting model, no checkpoints
-        from tubeplan.certify.model_file import GainFormModel, load_model
+        from tubeplan.certify.models.model_file import GainFormModel, load_model
 
         init = load_model(config.init_from) if config.init_from else None
         teacher = load_model(config.teacher) if config.teacher and not config.init_from else None
@@ -176,7 +176,7 @@ def _train_stage(config, settings, out: Path, checkpoint: Path, resume: bool):
     if report is not None:
         print_report(report, model.metadata.tube_budget or 0.0)
         if report.continuum is not None:
-            from tubeplan.certify.continuum import ContinuumCertificate
+            from tubeplan.certify.certification.continuum import ContinuumCertificate
 
             print_continuum(ContinuumCertificate.from_dict(report.continuum))
     return model
@@ -187,8 +187,8 @@ def _run_recipe(args: argparse.Namespace) -> int:
     model file exists with the same config, and continues a stage from its checkpoint."""
     import time
 
-    from tubeplan.certify.falsifier import FalsifierSettings
-    from tubeplan.certify.model_file import ModelFileError, load_model
+    from tubeplan.certify.certification.falsifier import FalsifierSettings
+    from tubeplan.certify.models.model_file import ModelFileError, load_model
     from tubeplan.files import PROJECT_ROOT, read_data_file
     from tubeplan.fitting import VerificationSettings
     from tubeplan.model_names import resolve_model_path

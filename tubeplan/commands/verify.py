@@ -153,7 +153,7 @@ def _continuum_certificate(model, report: dict, args: argparse.Namespace):
     networks, or --no-continuum)."""
     if model.gain is None or getattr(model.metric, "basis", None) is None or getattr(args, "no_continuum", False):
         return None
-    from tubeplan.certify.continuum import certify_continuum
+    from tubeplan.certify.certification.continuum import certify_continuum
 
     continuum = certify_continuum(model, outputs=list(report["tubes"]), max_depth=getattr(args, "max_depth", 6))
     report["continuum"] = continuum.as_dict()
@@ -161,8 +161,8 @@ def _continuum_certificate(model, report: dict, args: argparse.Namespace):
 
 
 def cmd_verify(args: argparse.Namespace) -> int:
-    from tubeplan.certify.model_file import load_model, save_model
-    from tubeplan.certify.verify import DEFAULT_BUDGETS, verify
+    from tubeplan.certify.certification.verify import DEFAULT_BUDGETS, verify
+    from tubeplan.certify.models.model_file import load_model, save_model
 
     single_threaded_torch()
     model = load_model(args.model, trust_unverified=args.trust_unverified)
@@ -202,8 +202,8 @@ def cmd_verify(args: argparse.Namespace) -> int:
 
 
 def cmd_refine(args: argparse.Namespace) -> int:
-    from tubeplan.certify.model_file import load_model, save_model
-    from tubeplan.certify.verify import verify
+    from tubeplan.certify.certification.verify import verify
+    from tubeplan.certify.models.model_file import load_model, save_model
 
     model = load_model(args.model, trust_unverified=args.trust_unverified)
     if args.lam is not None:
@@ -239,8 +239,8 @@ def cmd_refine(args: argparse.Namespace) -> int:
 
 def cmd_export(args: argparse.Namespace) -> int:
     """The learned controller as an ONNX graph, checked against the numpy controller before it is written."""
-    from tubeplan.certify.model_file import load_model
-    from tubeplan.certify.onnx_export import OPSET, controller_onnx, onnx_parity
+    from tubeplan.certify.models.model_file import load_model
+    from tubeplan.certify.models.onnx_export import OPSET, controller_onnx, onnx_parity
     from tubeplan.files import atomic_write_bytes
 
     single_threaded_torch()
@@ -253,7 +253,7 @@ def cmd_export(args: argparse.Namespace) -> int:
     if out.is_dir():
         raise CommandError(f"{out}: a folder; --onnx names the file to write")
     parity = onnx_parity(model, data, count=10_000, seed=args.seed)
-    # float32 rounding gives about 1e-6 of |u| (docs in tubeplan.certify.onnx_export); 1000x that is a broken graph
+    # float32 rounding gives about 1e-6 of |u| (certify.models.onnx_export); 1000x that is a broken graph
     limit = 1e-3 * max(1.0, parity["max_abs_u"])
     if not parity["max_abs_difference"] <= limit:
         raise CommandError(
@@ -280,7 +280,7 @@ def cmd_export(args: argparse.Namespace) -> int:
 
 
 def cmd_attack(args: argparse.Namespace) -> int:
-    from tubeplan.certify.model_file import load_model
+    from tubeplan.certify.models.model_file import load_model
     from tubeplan.files import read_data_file
     from tubeplan.sim.attack import attack
 

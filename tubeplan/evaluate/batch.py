@@ -93,7 +93,7 @@ def _alarm(signum, frame):  # pragma: no cover - runs in workers
 def cached_model(path: str, trust_unverified: bool = False):
     """The model, its tube claim re-checked against its networks (cached per digest on disk)
     unless ``trust_unverified``."""
-    from tubeplan.certify.model_file import load_model
+    from tubeplan.certify.models.model_file import load_model
     from tubeplan.evaluate.claims import backed_claims
 
     model = load_model(path, trust_unverified=trust_unverified)
@@ -121,7 +121,7 @@ def run_pair(
     do not back gives the row status ``claim_not_backed``."""
     import torch
 
-    from tubeplan.certify.model_file import ModelFileError
+    from tubeplan.certify.models.model_file import ModelFileError
     from tubeplan.evaluate.claims import ClaimNotBacked
     from tubeplan.evaluate.plan_run import run_plan
     from tubeplan.files import load_scenario

@@ -108,7 +108,7 @@ def controller_cost(models: dict[str, Any], repeats: int = 2000, seed: int = 0, 
 
 def _onnx_sessions(models: dict[str, Any]) -> tuple[dict[str, Any], str]:
     """onnxruntime sessions on the learned models' exported graphs, or none and the reason."""
-    from tubeplan.certify.onnx_export import OnnxUnavailable, controller_onnx, inference_session
+    from tubeplan.certify.models.onnx_export import OnnxUnavailable, controller_onnx, inference_session
 
     try:
         return {name: inference_session(controller_onnx(model)) for name, model in models.items()}, ""

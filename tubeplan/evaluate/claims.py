@@ -1,5 +1,5 @@
 """The planner's gate: a model's tube claim is re-checked against its networks before it is
-planned with (:func:`tubeplan.certify.claims.check_claims`), and the result is cached per tensor
+planned with (:func:`tubeplan.certify.certification.claims.check_claims`), and the result is cached per tensor
 digest and claim in the user's cache directory (``$TUBEPLAN_CACHE_DIR``, else
 ``$XDG_CACHE_HOME/tubeplan``, else ``~/.cache/tubeplan``)."""
 
@@ -11,7 +11,7 @@ import os
 from pathlib import Path
 
 import tubeplan
-from tubeplan.certify.claims import QUICK_FALSIFIER, QUICK_SAMPLES, ClaimReport, check_claims
+from tubeplan.certify.certification.claims import QUICK_FALSIFIER, QUICK_SAMPLES, ClaimReport, check_claims
 from tubeplan.files import atomic_write_json
 
 PLANNING_OUTPUTS = ("position", "input")

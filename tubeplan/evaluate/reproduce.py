@@ -11,7 +11,7 @@ read or written, nothing is printed) and returns a dataclass of plain data with 
   with the mean +- one std error curve kept for the tracking-error figure);
 - :func:`tube_sweep`: tube radii over lambda in [0.5, 2.0] from the verifier's per-sample
   requirements (Q is affine in lambda, as ``tubeplan refine --lambdas`` computes them) and, for
-  NN-CCM, its CCM tube for all states (:func:`tubeplan.certify.verify.ccm_report`);
+  NN-CCM, its CCM tube for all states (:func:`tubeplan.certify.certification.verify.ccm_report`);
 - :func:`controller_timing`: :func:`tubeplan.evaluate.benchmarks.controller_cost` of an NN model
   and an RCCM-P geodesic model side by side;
 - :func:`violation_record`: C1..C4 violation fractions during training (the recorded history)
@@ -598,15 +598,15 @@ def tube_sweep(
     budget: float = SWEEP_BUDGET,
 ) -> list[TubeSweep]:
     """The tubes of ``model`` at each rate of ``lambdas`` from the verifier's functions: fresh
-    samples (:func:`~tubeplan.certify.verify.draw_verification_samples`), per-sample requirements
-    at each rate (:func:`~tubeplan.certify.verify.requirements_in_chunks`, Q being affine in
+    samples (:func:`~tubeplan.certify.certification.verify.draw_verification_samples`), per-sample requirements
+    at each rate (:func:`~tubeplan.certify.certification.verify.requirements_in_chunks`, Q being affine in
     lambda, as ``tubeplan refine --lambdas``) and the smallest tube at ``budget`` of the uniform
-    ones (:func:`~tubeplan.certify.tubes.certified_tube`); for NN-CCM, its CCM tube for all states
-    (:func:`~tubeplan.certify.verify.ccm_report`, the CCM condition checked at each rate)."""
+    ones (:func:`~tubeplan.certify.certification.tubes.certified_tube`); for NN-CCM, its CCM tube for all states
+    (:func:`~tubeplan.certify.certification.verify.ccm_report`, the CCM condition checked at each rate)."""
     import torch
 
-    from tubeplan.certify.tubes import certified_tube
-    from tubeplan.certify.verify import ccm_report, draw_verification_samples, requirements_in_chunks
+    from tubeplan.certify.certification.tubes import certified_tube
+    from tubeplan.certify.certification.verify import ccm_report, draw_verification_samples, requirements_in_chunks
 
     sigma = float(model.sigma)
     lams = tuple(float(lam) for lam in lambdas)
@@ -1387,7 +1387,7 @@ def recipe_order(recipes: dict[str, Any]) -> list[str]:
 def _sample_epochs(recipe: Any) -> int:
     """Training samples times epochs over a recipe's learned stages (TrainConfig's defaults where a
     stage names neither)."""
-    from tubeplan.certify.trainer import TrainConfig
+    from tubeplan.certify.learning.trainer import TrainConfig
 
     fields = TrainConfig.model_fields
     default_samples, default_epochs = int(fields["samples"].default), int(fields["epochs"].default)

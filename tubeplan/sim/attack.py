@@ -45,7 +45,7 @@ from tubeplan.systems.base import ControlAffineSystem, OutputMap, SystemInputErr
 from tubeplan.systems.linear import hover_peaks
 
 if TYPE_CHECKING:
-    from tubeplan.certify.networks import TrackingController
+    from tubeplan.certify.learning.networks import TrackingController
 
 TorchController = Callable[[torch.Tensor, torch.Tensor, torch.Tensor], torch.Tensor]
 """u(x (B, n), x_ref (B, n), u_ref (B, m)) -> (B, m), differentiable, float64."""
@@ -85,14 +85,14 @@ def hover_linear_peaks(target: AttackTarget, maps: Sequence[OutputMap]) -> dict[
 
 def fused_tracking_controller(module: TrackingController) -> TorchController:
     """The TrackingController's law in torch on its fused layers
-    (:func:`tubeplan.certify.models.fused_torch_controller`)."""
-    from tubeplan.certify.models import fused_torch_controller
+    (:func:`tubeplan.certify.models.values.fused_torch_controller`)."""
+    from tubeplan.certify.models.values import fused_torch_controller
 
     return fused_torch_controller(module)
 
 
 def _is_tracking_controller(module: Any) -> bool:
-    from tubeplan.certify.networks import TrackingController
+    from tubeplan.certify.learning.networks import TrackingController
 
     return isinstance(module, TrackingController)
 
@@ -1210,7 +1210,7 @@ def attack(
             sinusoid=row.sinusoid,
             diverged=diverged,
             left_domain_at=row.left_domain_at if diverged else None,
-            linear_peak=None if linear_peaks[name] is None else float(linear_peaks[name]) * sigma,
+            linear_peak=None if (peak := linear_peaks[name]) is None else peak * sigma,
         )
     checked = [
         row

@@ -38,7 +38,7 @@ class Backend(Protocol):
 
 
 # The numpy, torch and CasADi backends also provide, outside the protocol (the interval backend of
-# tubeplan.certify.continuum does not, so a system using them has no continuum certificate):
+# tubeplan.certify.certification.continuum does not, so a system using them has no continuum certificate):
 #   tanh_mlp(inputs, layers): a tanh multilayer perceptron (no activation after the last layer);
 #   solve(rows, rhs, like): the components of x with A x = b, A given as rows of components.
 

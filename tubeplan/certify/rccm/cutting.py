@@ -1,6 +1,6 @@
 """The RCCM-P SDP by sampled cutting planes (``RCCMConfig.scheme = "cutting_plane"``).
 
-The dense scheme of :mod:`tubeplan.certify.rccm` imposes C1d on a full grid of the gridded
+The dense scheme of :mod:`tubeplan.certify.rccm.sdp` imposes C1d on a full grid of the gridded
 coordinates times every vertex, and stores each inequality's affine map densely: for the
 Quadrotor (W, Y of degree 4 in vx, vy, vz; C1d gridded in vx, vy, vz, phi, theta at 9 points and
 taken at the 16 vertices of (f, w)) that is 944,784 inequalities of size 13 over 3,327 unknowns,
@@ -11,7 +11,7 @@ about 4 TB.  This scheme makes it tractable in three ways:
   dW/dv constant, vdot free of v), and W and C2d are affine in it too, so those metric states are
   taken at their vertices instead of gridded: the largest eigenvalue of a multi-affine matrix
   over a box is attained at a vertex, and the smallest one at a vertex too.  Which coordinates are
-  affine is found numerically as in :func:`~tubeplan.certify.rccm.classify_coordinates`.
+  affine is found numerically as in :func:`~tubeplan.certify.rccm.sdp.classify_coordinates`.
 - Sampled cutting planes.  The SDP is solved on a coarse grid (``grid`` points per gridded
   coordinate times every vertex); then C1d is evaluated directly (not through the SDP's maps) at
   ``cut_samples`` fresh random points of the gridded box (a quarter of their coordinates on a
@@ -26,7 +26,7 @@ about 4 TB.  This scheme makes it tractable in three ways:
   canonicalisation.
 
 The data of every inequality come from the same builders as the dense scheme
-(:func:`~tubeplan.certify.rccm.c1_data`, :func:`~tubeplan.certify.rccm.c2_data`), so on the same
+(:func:`~tubeplan.certify.rccm.sdp.c1_data`, :func:`~tubeplan.certify.rccm.sdp.c2_data`), so on the same
 points the two schemes solve the same problem (tests/test_rccm_cutting.py checks the alpha).
 Nothing here prints: progress goes to the ``on_round`` callback as plain data.
 """
@@ -41,11 +41,11 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from tubeplan.certify.polynomial import PolynomialBasis
+from tubeplan.certify.rccm.polynomial import PolynomialBasis
 from tubeplan.systems.base import ControlAffineSystem
 
 if TYPE_CHECKING:
-    from tubeplan.certify.rccm_problem import Coordinates, RCCMConfig, SDPResult
+    from tubeplan.certify.rccm.problem import Coordinates, RCCMConfig, SDPResult
 
 SQRT2 = float(np.sqrt(2.0))
 
@@ -54,10 +54,10 @@ SQRT2 = float(np.sqrt(2.0))
 def cutting_coordinates(
     system: ControlAffineSystem, basis: PolynomialBasis, sigma: float, lam: float, tol: float = 1e-9
 ) -> Coordinates:
-    """As :func:`~tubeplan.certify.rccm.classify_coordinates`, except that with a basis of degree
+    """As :func:`~tubeplan.certify.rccm.sdp.classify_coordinates`, except that with a basis of degree
     <= 1 a metric state along which C1d is affine is a vertex coordinate (W and C2d are affine in
     it as well), not a gridded one."""
-    from tubeplan.certify.rccm_problem import Coordinates, classify_coordinates, coordinate_defects
+    from tubeplan.certify.rccm.problem import Coordinates, classify_coordinates, coordinate_defects
 
     coordinates = classify_coordinates(system, basis, sigma, lam, tol)
     if basis.degree > 1:
@@ -243,7 +243,7 @@ def c1_blocks(
     system, basis, x: np.ndarray, w: np.ndarray, lam: float, margin: float, into: ConicBlocks, chunk: int = 64
 ) -> None:
     """C1d + margin I <= 0 at the points: A = tri(L), b = -tri(c) - margin tri(I)."""
-    from tubeplan.certify.rccm_problem import GridPoints, c1_data
+    from tubeplan.certify.rccm.problem import GridPoints, c1_data
 
     size = system.n + system.p
     eye = triangle_vector(np.eye(size).reshape(1, -1), size)
@@ -259,7 +259,7 @@ def metric_blocks(
     system, basis, output, x: np.ndarray, lam: float, dim: int, w_min: float, into: ConicBlocks, chunk: int = 256
 ) -> None:
     """C2d >= 0 and W >= w_min I at the points: A = -tri(L), b = 0 and -w_min tri(I)."""
-    from tubeplan.certify.rccm_problem import c2_data
+    from tubeplan.certify.rccm.problem import c2_data
 
     n = system.n
     k = output.C.shape[0]
@@ -312,7 +312,7 @@ class CutSet:
 def initial_cuts(
     system: ControlAffineSystem, config: RCCMConfig, basis: PolynomialBasis, sigma: float, coordinates: Coordinates
 ) -> CutSet:
-    from tubeplan.certify.rccm_problem import grid_points
+    from tubeplan.certify.rccm.problem import grid_points
 
     points = grid_points(system, config.grid, sigma, coordinates)
     metric = metric_points(system, basis, coordinates, config.c2_grid or config.grid)
@@ -353,7 +353,7 @@ def solve_cutting_plane(
 ) -> tuple[SDPResult, CutSet]:
     """Rounds of solve, check and add at one lambda, from ``cuts``; returns the last solve (with
     its rounds in ``SDPResult.rounds``) and the grown cut set."""
-    from tubeplan.certify.rccm_problem import SDPResult, symmetric_basis
+    from tubeplan.certify.rccm.problem import SDPResult, symmetric_basis
 
     start = time.perf_counter()
     n, m = system.n, system.m
@@ -384,7 +384,7 @@ def solve_cutting_plane(
                 on_round(entry)
             result = SDPResult(lam, status, float("inf"), float("inf"), time.perf_counter() - start)
             break
-        from tubeplan.certify.rccm_problem import DualProblemData
+        from tubeplan.certify.rccm.problem import DualProblemData
 
         unpack = DualProblemData(basis, n, m, system.p, 0, np.zeros(0), np.zeros(0), np.zeros(0), np.zeros(0), dim)
         W, Y, mu, alpha = unpack.unpack(theta)

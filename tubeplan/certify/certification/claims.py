@@ -20,8 +20,8 @@ from typing import Any
 
 import numpy as np
 
-from tubeplan.certify.falsifier import FalsifierSettings, falsify
-from tubeplan.certify.tubes import Requirements, certified_tube
+from tubeplan.certify.certification.falsifier import FalsifierSettings, falsify
+from tubeplan.certify.certification.tubes import Requirements, certified_tube
 
 QUICK_SAMPLES = 20_000
 QUICK_FALSIFIER = FalsifierSettings(starts=256, mu_starts=128, output_starts=32, iters=20, seed=4099)
@@ -121,7 +121,7 @@ def check_claims(
 ) -> ClaimReport:
     """Check the model's recorded tubes for ``outputs`` against its networks (see the module
     docstring).  Outputs without a recorded tube are not checked (the planner refuses them)."""
-    from tubeplan.certify.verify import draw_verification_samples, requirements_in_chunks
+    from tubeplan.certify.certification.verify import draw_verification_samples, requirements_in_chunks
 
     began = time.perf_counter()
     budget = float(model.record.get("tube_budget", 0.0))

@@ -1,6 +1,6 @@
 """Continuum certificate of an RCCM-P model: the dual inequalities on whole cells, not on grid points.
 
-The SDP of :mod:`tubeplan.certify.rccm` imposes, for the fixed contraction rate lambda,
+The SDP of :mod:`tubeplan.certify.rccm.sdp` imposes, for the fixed contraction rate lambda,
 
     C1d(x, w) = [[S, Bw], [Bw^T, -mu I]] <= 0,  S = A W + B Y + (A W + B Y)^T - Wdot + lambda W,
     C2d(x)    = [[lambda W, G^T], [G, alpha I]] >= 0,  G = C W + D Y,     W > 0,
@@ -13,7 +13,7 @@ the gridded coordinates the bound is the centred (mean-value) form
     C(x) = C(x_c) + sum_k dC/dg_k(x_c) d_k + R,   R_ij in sum_k ([dC_ij/dg_k](cell) - dC_ij/dg_k(x_c)) [-h_k, h_k]
 
 with [dC/dg_k](cell) an interval enclosure of the derivative over the cell (second derivatives of
-the dynamics and of the polynomials, by :class:`~tubeplan.certify.intervals.Jet2`).  The affine
+the dynamics and of the polynomials, by :class:`~tubeplan.certify.certification.intervals.Jet2`).  The affine
 part's largest eigenvalue is convex in d, so its maximum is at a corner of the cell, and
 ||R||_2 <= ||E||_2 with E >= 0 the entrywise radius.  Cells that are not certified are split
 into 2^G, up to a depth; cells whose centre already violates the inequality are counterexamples
@@ -33,7 +33,7 @@ from typing import Any, cast
 
 import numpy as np
 
-from tubeplan.certify.intervals import (
+from tubeplan.certify.certification.intervals import (
     JET_OPS,
     Interval,
     Jet2,
@@ -45,8 +45,8 @@ from tubeplan.certify.intervals import (
     stack_jets,
     swap_last,
 )
-from tubeplan.certify.polynomial import PolynomialBasis
-from tubeplan.certify.rccm import classify_coordinates
+from tubeplan.certify.rccm.polynomial import PolynomialBasis
+from tubeplan.certify.rccm.sdp import classify_coordinates
 from tubeplan.systems.base import ControlAffineSystem, OutputMap
 
 ROUNDING_SLACK = 1e-10
@@ -153,7 +153,7 @@ def build_continuum_problem(
 
 
 def continuum_problem(model: Any) -> ContinuumProblem:
-    """The problem of an RCCM-P model (:class:`tubeplan.certify.model_file.RCCMModel`)."""
+    """The problem of an RCCM-P model (:class:`tubeplan.certify.models.model_file.RCCMModel`)."""
     metric = getattr(model, "metric", None)
     basis = getattr(metric, "basis", None)
     if (

@@ -1,7 +1,7 @@
 """RCCM-P's problem data: the configuration, the polynomial basis of W and Y, the grid and the
 vertices the inequalities are enforced on, and the coefficient arrays of C1d and C2d that the SDP
-(:mod:`tubeplan.certify.rccm`) and the cutting-plane scheme (:mod:`tubeplan.certify.rccm_cutting`)
-both build on. The method is described in :mod:`tubeplan.certify.rccm`.
+(:mod:`tubeplan.certify.rccm.sdp`) and the cutting-plane scheme (:mod:`tubeplan.certify.rccm.cutting`)
+both build on. The method is described in :mod:`tubeplan.certify.rccm.sdp`.
 """
 
 from __future__ import annotations
@@ -13,7 +13,7 @@ from typing import Literal
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
-from tubeplan.certify.polynomial import PolynomialBasis
+from tubeplan.certify.rccm.polynomial import PolynomialBasis
 from tubeplan.systems import get_system
 from tubeplan.systems.base import ControlAffineSystem
 
@@ -53,7 +53,7 @@ class RCCMConfig(BaseModel):
     check samples with it. Recorded for the model file's provenance."""
     scheme: Literal["grid", "cutting_plane"] = "grid"
     """``grid``: C1d on the full grid times every vertex, dense maps, cvxpy (the PVTOL models).
-    ``cutting_plane``: :mod:`tubeplan.certify.rccm_cutting` (metric states of a degree-1 basis at
+    ``cutting_plane``: :mod:`tubeplan.certify.rccm.cutting` (metric states of a degree-1 basis at
     their vertices, a coarse grid of ``grid`` points, then rounds that add the worst off-grid
     violations found by dense sampling; sparse data, Clarabel directly; ``solver`` is ignored)."""
     cut_rounds: int = Field(10, ge=0, le=200)

@@ -4,7 +4,7 @@ The graph is built node by node from the controller's weights with ``onnx.helper
 traced by ``torch.onnx.export``: the tracer's default (torch >= 2.9) is the torch.export-based
 exporter, which needs ``onnxscript`` and prints its progress, and the TorchScript exporter
 (``dynamo=False``) is deprecated and slated for removal, while the project supports torch from
-2.2 on.  The graph mirrors :class:`tubeplan.certify.networks.TrackingController` op for op:
+2.2 on.  The graph mirrors :class:`tubeplan.certify.learning.networks.TrackingController` op for op:
 
     e = x - x_ref
     f = [x[:, state_index], e]
@@ -48,8 +48,8 @@ def _require(module: str):
 
 
 def _check_exportable(model) -> None:
-    from tubeplan.certify.models import RCCMModel
-    from tubeplan.certify.networks import TrackingController
+    from tubeplan.certify.learning.networks import TrackingController
+    from tubeplan.certify.models.values import RCCMModel
 
     if not isinstance(model, RCCMModel) and not isinstance(getattr(model, "controller", None), TrackingController):
         raise ValueError(
@@ -189,7 +189,7 @@ def onnx_parity(model, onnx_bytes: bytes, count: int = 10_000, seed: int = 0) ->
     x* uniform in the model's (certified) X, u* in U, x = x* + e with e in the model's error
     set (x inside X on the dynamics states where the model was trained so), as the verifier
     draws them."""
-    from tubeplan.certify.tubes import draw_samples
+    from tubeplan.certify.certification.tubes import draw_samples
 
     if count < 1:
         raise ValueError(f"parity needs at least one state, got count {count}")

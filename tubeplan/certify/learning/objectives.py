@@ -20,12 +20,19 @@ from typing import TYPE_CHECKING, Protocol
 
 import torch
 
-from tubeplan.certify.conditions import SampleTerms, c1_matrix, c2_matrix, output_requirement, sample_terms, schur_mu
-from tubeplan.certify.tubes import Samples
+from tubeplan.certify.certification.conditions import (
+    SampleTerms,
+    c1_matrix,
+    c2_matrix,
+    output_requirement,
+    sample_terms,
+    schur_mu,
+)
+from tubeplan.certify.certification.tubes import Samples
 from tubeplan.systems.base import ControlAffineSystem, OutputMap
 
 if TYPE_CHECKING:
-    from tubeplan.certify.trainer import TrainConfig, TrainingState
+    from tubeplan.certify.learning.trainer import TrainConfig, TrainingState
 
 
 @dataclass(frozen=True)

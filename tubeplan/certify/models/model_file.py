@@ -1,6 +1,6 @@
 """Model files: safetensors (no code runs on load) with a JSON metadata record.  This module
-is the edge where models meet files; the models themselves are :mod:`tubeplan.certify.models`
-(re-exported here, so ``from tubeplan.certify.model_file import LearnedModel`` keeps working).
+is the edge where models meet files; the models themselves are :mod:`tubeplan.certify.models.values`
+(re-exported here, so ``from tubeplan.certify.models.model_file import LearnedModel`` keeps working).
 
 The record ("tubeplan" key) holds: format, system, sets, lam, sigma, w_lb, network sizes, the
 tubes per output, the verification report, the training config, seed, history and provenance.
@@ -16,7 +16,8 @@ from safetensors import SafetensorError
 from safetensors.torch import load as load_tensors
 from safetensors.torch import save as save_tensors
 
-from tubeplan.certify.models import (
+from tubeplan.certify.learning.networks import DualMetric, TrackingController
+from tubeplan.certify.models.values import (
     GainFormModel,
     LearnedModel,
     Model,
@@ -24,8 +25,7 @@ from tubeplan.certify.models import (
     RCCMModel,
     tensors_digest,
 )
-from tubeplan.certify.networks import DualMetric, TrackingController
-from tubeplan.certify.polynomial import PolynomialBasis, PolynomialMetric
+from tubeplan.certify.rccm.polynomial import PolynomialBasis, PolynomialMetric
 from tubeplan.model_names import resolve_model_path
 from tubeplan.storage import atomic_write_bytes, load_system
 from tubeplan.systems.base import ControlAffineSystem

@@ -8,8 +8,8 @@ import io
 
 import torch
 
-from tubeplan.certify.trainer import TrainConfig, TrainingState, build_state
-from tubeplan.certify.tubes import Samples
+from tubeplan.certify.certification.tubes import Samples
+from tubeplan.certify.learning.trainer import TrainConfig, TrainingState, build_state
 
 
 def checkpoint_bytes(config: TrainConfig, state: TrainingState) -> bytes:

@@ -30,7 +30,7 @@ import numpy as np
 import scipy.linalg
 import torch
 
-from tubeplan.certify.networks import DualMetric, TrackingController
+from tubeplan.certify.learning.networks import DualMetric, TrackingController
 from tubeplan.systems.base import ControlAffineSystem
 from tubeplan.systems.linear import linearise, lqr
 

@@ -16,7 +16,7 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
-from tubeplan.certify.polynomial import PolynomialBasis
+from tubeplan.certify.rccm.polynomial import PolynomialBasis
 from tubeplan.systems.base import ControlAffineSystem
 
 

@@ -9,7 +9,7 @@ plain float arrays (a point), so one definition of the dynamics, written on comp
 
 The bounds are those of exact arithmetic on the floating-point inputs: rounding is not directed,
 so callers that need a certificate add a relative slack far above the rounding error (see
-:mod:`tubeplan.certify.continuum`).
+:mod:`tubeplan.certify.certification.continuum`).
 """
 
 from __future__ import annotations

@@ -8,7 +8,7 @@ region the per-state tubes allow (docs/design.md section 5: otherwise the check 
 
 The budget-0 row is the certificate: it must hold at every fresh sample (a share of them on
 the faces and corners of the domain, where the failures live) AND at every point the gradient
-falsifier (:mod:`tubeplan.certify.falsifier`) ends at.  A point where Q is not negative
+falsifier (:mod:`tubeplan.certify.certification.falsifier`) ends at.  A point where Q is not negative
 definite, found by either, means there is no tube at budget 0.  Rows at a positive budget are
 statistical statements about random samples only, and are labelled so.
 """
@@ -21,9 +21,9 @@ from typing import Any
 import numpy as np
 import torch
 
-from tubeplan.certify.conditions import SampleTerms, ccm_matrices, mu_requirement, sample_terms
-from tubeplan.certify.falsifier import FalsifierSettings, SampleDomain, falsify, restart_from_worst
-from tubeplan.certify.tubes import (
+from tubeplan.certify.certification.conditions import SampleTerms, ccm_matrices, mu_requirement, sample_terms
+from tubeplan.certify.certification.falsifier import FalsifierSettings, SampleDomain, falsify, restart_from_worst
+from tubeplan.certify.certification.tubes import (
     ErrorSet,
     Requirements,
     Samples,
@@ -442,7 +442,7 @@ def lipschitz_report(
         + model.lam / 2 * L["M"]
         + S["M"] * L["M"] * S["Bw"] ** 2 / mu
     )
-    from tubeplan.certify.conditions import c1_matrix
+    from tubeplan.certify.certification.conditions import c1_matrix
 
     if np.isfinite(mu):
         with torch.no_grad():

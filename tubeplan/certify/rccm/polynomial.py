@@ -143,7 +143,7 @@ class PolynomialMetric(nn.Module):
 class DifferentialGainController(nn.Module):
     """u = u* + K(x) (x - x*) with K(x) = Y(x) W(x)^-1: the first-order form of the geodesic
     controller, whose Jacobian du/dx at x* = x is the RCCM gain.  The verifier uses it only
-    through that gain (``gain`` argument of :func:`tubeplan.certify.conditions.sample_terms`)."""
+    through that gain (``gain`` argument of :func:`tubeplan.certify.certification.conditions.sample_terms`)."""
 
     def __init__(self, metric: PolynomialMetric) -> None:
         super().__init__()

@@ -13,7 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
-from tubeplan.certify.conditions import SampleTerms, mu_requirement, output_requirement
+from tubeplan.certify.certification.conditions import SampleTerms, mu_requirement, output_requirement
 from tubeplan.systems.base import ControlAffineSystem
 
 
@@ -280,7 +280,7 @@ def gradient_refinement(
     L_PD(C2)) over positive alpha and mu by Adam (random-projection penalties as in eq. 16,
     plus the exact eigenvalue hinges so that the optimum is the feasible one).  Returns the
     final alpha and mu; compare with :func:`exact_tube_fixed_metric`."""
-    from tubeplan.certify.conditions import c1_matrix, c2_matrix
+    from tubeplan.certify.certification.conditions import c1_matrix, c2_matrix
 
     generator = torch.Generator().manual_seed(seed)
     log_alpha = torch.nn.Parameter(torch.tensor(0.0, dtype=terms.M.dtype))

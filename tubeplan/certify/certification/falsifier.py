@@ -27,8 +27,8 @@ import numpy as np
 import torch
 from torch.func import jacrev, vmap
 
-from tubeplan.certify.conditions import mu_requirement, sample_terms
-from tubeplan.certify.tubes import ErrorSet, Requirements, Samples, draw_samples, error_half_widths
+from tubeplan.certify.certification.conditions import mu_requirement, sample_terms
+from tubeplan.certify.certification.tubes import ErrorSet, Requirements, Samples, draw_samples, error_half_widths
 from tubeplan.systems.base import ControlAffineSystem
 
 
@@ -191,7 +191,7 @@ class FalsifierSettings:
     read. mu_i grows without bound as lambda_max(Q) approaches 0 from below, and the Q climb
     ends nearer that edge than the mu climb's own starts, so one round of restarts from there
     finds larger mu_i (measured on a PVTOL model: 0.130 -> 0.149, the tube up by 7%); 0 turns it
-    off (:func:`tubeplan.certify.verify.verify` reads it)."""
+    off (:func:`tubeplan.certify.certification.verify.verify` reads it)."""
 
     def __post_init__(self) -> None:
         if self.method not in ("sign", "adam"):

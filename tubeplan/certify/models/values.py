@@ -1,6 +1,6 @@
 """The two kinds of certified model (learned NN-RCCM/NN-CCM, SDP-searched RCCM-P) as values:
 their networks or polynomial metric, rate, disturbance bound and record. Reading and writing
-model files is :mod:`tubeplan.certify.model_file`'s job (the edge); nothing here touches a file."""
+model files is :mod:`tubeplan.certify.models.model_file`'s job (the edge); nothing here touches a file."""
 
 from __future__ import annotations
 
@@ -20,9 +20,9 @@ from tubeplan.certify.gain_form import (
     StraightLineController,
     TorchGeodesicController,
 )
-from tubeplan.certify.geodesic import GeodesicController
-from tubeplan.certify.networks import DualMetric, TrackingController
-from tubeplan.certify.polynomial import DifferentialGainController, PolynomialMetric
+from tubeplan.certify.learning.networks import DualMetric, TrackingController
+from tubeplan.certify.rccm.geodesic import GeodesicController
+from tubeplan.certify.rccm.polynomial import DifferentialGainController, PolynomialMetric
 from tubeplan.records import ModelRecord, VerificationReport
 from tubeplan.systems.base import ControlAffineSystem
 
@@ -261,7 +261,9 @@ def fused_torch_controller(
     detached weights of the module's dtype: the same u to rounding, at about 3/4 of the module's
     cost per call (the attack's ascent calls it 4 times per RK4 step)."""
     fused = FusedLayers.from_module(module)
-    dtype = module.phi1[0].weight.dtype
+    first = module.phi1[0]
+    assert isinstance(first, torch.nn.Linear)
+    dtype = first.weight.dtype
 
     def tensor(a: np.ndarray) -> torch.Tensor:
         return torch.from_numpy(np.ascontiguousarray(a)).to(dtype)
@@ -290,7 +292,7 @@ def fused_torch_controller(
 @dataclass
 class RCCMModel(RecordViews):
     """An RCCM-P model: polynomial dual metric W(x) and gain K(x) = Y(x) W(x)^-1 found by the SDP
-    of :mod:`tubeplan.certify.rccm`, and the online geodesic controller.
+    of :mod:`tubeplan.certify.rccm.sdp`, and the online geodesic controller.
 
     ``u(x, x_ref, u_ref)`` and :meth:`numpy_controller` solve the geodesic problem (CasADi/Ipopt)
     at every call; ``controller`` is the first-order form u* + K(x)(x - x*) that the verifier

@@ -27,8 +27,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from tubeplan.certify.polynomial import PolynomialBasis
-from tubeplan.certify.rccm_problem import (
+from tubeplan.certify.rccm.polynomial import PolynomialBasis
+from tubeplan.certify.rccm.problem import (
     Coordinates,
     DualProblemData,
     GridPoints,
@@ -138,7 +138,7 @@ def _search_cutting_plane(
     system: ControlAffineSystem, config: RCCMConfig, sigma: float, on_solve, on_round
 ) -> SearchResult:
     """The line search with the cutting-plane scheme: the cut set found at one lambda starts the next."""
-    from tubeplan.certify.rccm_cutting import cutting_coordinates, initial_cuts, solve_cutting_plane
+    from tubeplan.certify.rccm.cutting import cutting_coordinates, initial_cuts, solve_cutting_plane
 
     basis = make_basis(system, config.degree)
     coordinates = cutting_coordinates(system, basis, sigma, config.lambdas[0])

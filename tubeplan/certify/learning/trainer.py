@@ -14,7 +14,7 @@ Two objectives:
   and minimises sqrt(CVaR(mu_i) CVaR(b_i)) over the top ``tail_fraction`` of each batch: the
   samples that set the tube, rather than the single worst one that the budget drops anyway.
   It is meant to refine a model that already satisfies the conditions (an ``eigen`` model).
-The training loss is not the goal: :mod:`tubeplan.certify.verify` is.
+The training loss is not the goal: :mod:`tubeplan.certify.certification.verify` is.
 """
 
 from __future__ import annotations
@@ -29,22 +29,22 @@ import numpy as np
 import torch
 from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
-from tubeplan.certify.conditions import (
+from tubeplan.certify.certification.conditions import (
     SampleTerms,
     ccm_matrices,
     mu_requirement,
     sample_terms,
 )
-from tubeplan.certify.linear_start import apply_linear_start, linear_start
-from tubeplan.certify.networks import DualMetric, TrackingController
-from tubeplan.certify.objectives import BatchTerms, largest_eigenvalues, objective_for
-from tubeplan.certify.tubes import Samples, draw_samples, error_half_widths
+from tubeplan.certify.certification.tubes import Samples, draw_samples, error_half_widths
+from tubeplan.certify.learning.linear_start import apply_linear_start, linear_start
+from tubeplan.certify.learning.networks import DualMetric, TrackingController
+from tubeplan.certify.learning.objectives import BatchTerms, largest_eigenvalues, objective_for
 from tubeplan.systems import get_system
 from tubeplan.systems.base import ControlAffineSystem
 from tubeplan.systems.sets import set_names, with_sets
 
 if TYPE_CHECKING:
-    from tubeplan.certify.models import RCCMModel
+    from tubeplan.certify.models.values import RCCMModel
 
 
 class TrainConfig(BaseModel):
@@ -161,7 +161,7 @@ class TrainConfig(BaseModel):
     metric that already contracts robustly, which the tube objective then shapes."""
     linear_start: bool = False
     """Start the networks from the linearisation at the equilibrium (an LQR gain and the constant
-    metric of its closed loop, :mod:`tubeplan.certify.linear_start`), which certify the training
+    metric of its closed loop, :mod:`tubeplan.certify.learning.linear_start`), which certify the training
     rate near the equilibrium before training; random networks start far from any certificate,
     and on the rope training never found one from there. Not with ``init_from``."""
     seed: int = 0
@@ -249,7 +249,7 @@ def batch_loss(
     tube_weight: float | None = None,
 ) -> tuple[torch.Tensor, dict[str, float]]:
     """Loss of one batch and live statistics (violation fractions of this batch), from the
-    objective the config names (tubeplan.certify.objectives)."""
+    objective the config names (tubeplan.certify.learning.objectives)."""
     lam_train = training_rate(config)
     terms = sample_terms(system, state.metric, state.controller, batch.x, batch.x_ref, batch.u_ref, batch.w, lam_train)
     c3, c4 = ccm_matrices(system, state.metric, batch.x, lam_train)
@@ -362,14 +362,14 @@ class _NetworksUnderTraining:
 
 
 def _training_domain(config: TrainConfig, system: ControlAffineSystem):
-    from tubeplan.certify.falsifier import SampleDomain
+    from tubeplan.certify.certification.falsifier import SampleDomain
 
     return SampleDomain.of_box(system, config.error_box, config.clip_to_domain, config.sigma)
 
 
 def counterexamples(config: TrainConfig, system: ControlAffineSystem, state: TrainingState, seed: int) -> Samples:
     """The falsifier's end points on lambda_max(Q) for the current networks, float32."""
-    from tubeplan.certify.falsifier import FalsifierSettings, falsify, restart_from_worst
+    from tubeplan.certify.certification.falsifier import FalsifierSettings, falsify, restart_from_worst
 
     # The falsifier searches in float32 and reports in float64: it gets float64 copies.
     view = _NetworksUnderTraining(
@@ -392,7 +392,7 @@ def counterexamples(config: TrainConfig, system: ControlAffineSystem, state: Tra
     domain = _training_domain(config, system)
     points = falsify(view, objectives, settings, domain=domain).points()
     if tail and config.falsifier_refine:
-        from tubeplan.certify.verify import requirements_in_chunks
+        from tubeplan.certify.certification.verify import requirements_in_chunks
 
         found = requirements_in_chunks(view, points, (view.lam,), list(config.outputs))[0][view.lam]
         again = restart_from_worst(view, objectives, settings, points, found, seed + 1, domain)
