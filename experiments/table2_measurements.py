@@ -29,8 +29,8 @@ if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
 from tubeplan.certify.models.model_file import load_model  # noqa: E402
-from tubeplan.evaluate.feedback import clipped_to, full_state_lqr  # noqa: E402
 from tubeplan.files import load_system  # noqa: E402
+from tubeplan.paper.feedback import clipped_to, full_state_lqr  # noqa: E402
 from tubeplan.sim.closed_loop import LinearFeedback, simulate  # noqa: E402
 from tubeplan.sim.disturbances import make_disturbance  # noqa: E402
 from tubeplan.sim.reference import sample_references  # noqa: E402

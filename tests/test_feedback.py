@@ -1,4 +1,4 @@
-"""The linear-feedback frontier of Table 2's protocol (tubeplan.evaluate.feedback)."""
+"""The linear-feedback frontier of Table 2's protocol (tubeplan.paper.feedback)."""
 
 from __future__ import annotations
 
@@ -7,8 +7,9 @@ import json
 import numpy as np
 import scipy.linalg
 
-from tubeplan.evaluate import reproduce as rp
-from tubeplan.evaluate.feedback import (
+from tubeplan import paper as rp
+from tubeplan.files import load_system
+from tubeplan.paper.feedback import (
     FeedbackFrontier,
     FeedbackRow,
     clipped_to,
@@ -16,7 +17,6 @@ from tubeplan.evaluate.feedback import (
     frontier_sets,
     full_state_lqr,
 )
-from tubeplan.files import load_system
 from tubeplan.sim.reference import sample_references
 
 

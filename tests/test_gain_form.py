@@ -14,9 +14,12 @@ import torch
 
 from tubeplan.certify.certification.conditions import sample_terms
 from tubeplan.certify.certification.tubes import draw_samples
-from tubeplan.certify.gain_form import (
+from tubeplan.certify.learning.networks import DualMetric
+from tubeplan.certify.models.model_file import load_model, save_model
+from tubeplan.experimental.gain_form import (
     GainFeedback,
     GainFormConfig,
+    GainFormModel,
     GainNetwork,
     StraightLineController,
     TorchGeodesicController,
@@ -24,8 +27,6 @@ from tubeplan.certify.gain_form import (
     casadi_metric,
     distill,
 )
-from tubeplan.certify.learning.networks import DualMetric
-from tubeplan.certify.models.model_file import GainFormModel, load_model, save_model
 from tubeplan.systems import get_system
 
 PVTOL = get_system("pvtol")

@@ -1,4 +1,4 @@
-"""`tubeplan reproduce` (tubeplan/evaluate/reproduce.py, tubeplan/plots/reproduce_figures.py,
+"""`tubeplan reproduce` (tubeplan/paper/, tubeplan/plots/reproduce_figures.py,
 tubeplan/commands/reproduce.py): known answers with tiny run counts."""
 
 from __future__ import annotations
@@ -9,7 +9,7 @@ import shutil
 import numpy as np
 import pytest
 
-from tubeplan.evaluate import reproduce as rp
+from tubeplan import paper as rp
 from tubeplan.evaluate.model_table import load_recipes, read_record
 from tubeplan.files import MODELS_DIR, PROJECT_ROOT
 

@@ -16,14 +16,12 @@ def fit(system: str, config=None, **options):
     ``config`` is a TrainConfig, an RCCMConfig or a mapping of their fields (default: the
     paper's NN-RCCM settings). The models the config names (``init_from``, ``teacher``) and a
     system's learned parameters are read from disk here, unless ``options`` pass them."""
-    from tubeplan.certify.learning.trainer import TrainConfig
+    from tubeplan.certify.methods import make_config
     from tubeplan.certify.models.model_file import load_fit_inputs
-    from tubeplan.certify.rccm.sdp import RCCMConfig
     from tubeplan.fitting import fit as _fit
 
     if config is None or isinstance(config, dict):
-        values = dict(config or {}) | {"system": system}
-        config = RCCMConfig(**values) if values.get("method") == "rccm" else TrainConfig(**values)
+        config = make_config(dict(config or {}) | {"system": system})
     elif config.system != system:
         raise ValueError(f"fit({system!r}, ...): the config is for {config.system!r}")
     inputs = load_fit_inputs(config, need_init=options.get("state") is None)

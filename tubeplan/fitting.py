@@ -9,7 +9,7 @@ records the tubes; for RCCM-P it runs the SDP line search, verifies and, where t
 allows it, proves the conditions over the continuum. Nothing is written to disk and nothing is
 printed: ``on_epoch`` and ``log`` are the caller's hooks (the CLI writes checkpoints and prints
 there). Nothing is read either: the models a config names (``init_from``, ``teacher``) and the
-learned parameters of a system come in as values (``tubeplan.certify.models.model_file.load_fit_inputs`` reads them;
+learned parameters of a system come in as values (``certify.models.model_file.load_fit_inputs`` reads them;
 ``tubeplan.fit`` does that for you).
 """
 
@@ -17,17 +17,22 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from tubeplan.certify.certification.falsifier import FalsifierSettings
-from tubeplan.certify.gain_form import GainFormConfig
 from tubeplan.certify.learning.trainer import TrainConfig, TrainingState, train, training_rate
-from tubeplan.certify.models.values import GainFormModel, LearnedModel, RCCMModel
+from tubeplan.certify.methods import get_method
+from tubeplan.certify.models.values import LearnedModel, RCCMModel
 from tubeplan.certify.rccm.sdp import RCCMConfig
 from tubeplan.systems import ControlAffineSystem
 
-Model = LearnedModel | RCCMModel | GainFormModel
-"""What fit returns and load_model reads (see tubeplan.certify.models.model_file)."""
+if TYPE_CHECKING:
+    from typing import TypeAlias
+
+    from tubeplan.experimental.gain_form import GainFormConfig, GainFormModel
+
+    FittedModel: TypeAlias = LearnedModel | RCCMModel | GainFormModel
+    """What fit returns and load_model reads (the methods of tubeplan.certify.methods)."""
 
 STATISTICAL_BUDGET = 0.01
 """The budget of the recorded tubes of a learned model that has no budget-0 tube."""
@@ -60,7 +65,7 @@ def lambda_candidates(config: TrainConfig) -> tuple[float, ...]:
     )
 
 
-def continuum_consistency(model: Model, report: dict[str, Any], continuum) -> None:
+def continuum_consistency(model: FittedModel, report: dict[str, Any], continuum) -> None:
     """With a continuum certificate, sigma_c is that of its proven tubes (the sampled budget-0
     tubes lie below them): the report's ``consistent_sigma`` is replaced accordingly."""
     if continuum is None or not continuum.certified:
@@ -74,7 +79,7 @@ def continuum_consistency(model: Model, report: dict[str, Any], continuum) -> No
     report["consistent_sigma"].update(budget=0.0, basis="the continuum certificate's tubes")
 
 
-def record_verification(model: Model, report: dict[str, Any], budget: float | None, continuum=None) -> None:
+def record_verification(model: FittedModel, report: dict[str, Any], budget: float | None, continuum=None) -> None:
     """The verification, and the tubes the planner will use, into the model's record. With a
     continuum certificate the claim is its tubes at budget 0 (the sampled budget-0 row is only a
     lower bound of the true requirement), or none where it is not certified."""
@@ -95,13 +100,13 @@ def fit(
     *,
     verification: VerificationSettings | None = None,
     system: ControlAffineSystem | None = None,
-    init: LearnedModel | GainFormModel | None = None,
-    teacher: Model | None = None,
+    init: FittedModel | None = None,
+    teacher: FittedModel | None = None,
     state: TrainingState | None = None,
     on_epoch: Callable[[TrainingState], None] | None = None,
     log: Callable[[str], None] | None = None,
     provenance: dict[str, Any] | None = None,
-) -> Model:
+) -> FittedModel:
     """Train (or search) the model ``config`` describes, verify it and record its tubes.
 
     ``system``: the system instance (required for one built from learned parameters; default
@@ -111,12 +116,33 @@ def fit(
     ``on_epoch``: called after each epoch with the state;
     ``log``: receives one-line progress messages; ``provenance``: stored in the record as is.
     """
-    verification = verification or VerificationSettings()
-    say = log or (lambda message: None)
-    if isinstance(config, RCCMConfig):
-        return _fit_rccm(config, verification, say, provenance, system)
-    if isinstance(config, GainFormConfig):
-        return _fit_gain_form(config, verification, say, provenance, system, teacher, init)
+    fit_method = get_method(config.method).part("fit")
+    return fit_method(
+        config,
+        verification=verification or VerificationSettings(),
+        say=log or (lambda message: None),
+        provenance=provenance,
+        system=system,
+        init=init,
+        teacher=teacher,
+        state=state,
+        on_epoch=on_epoch,
+    )
+
+
+def fit_learned(
+    config: TrainConfig,
+    *,
+    verification: VerificationSettings,
+    say: Callable[[str], None],
+    provenance: dict[str, Any] | None,
+    system: ControlAffineSystem | None,
+    init: FittedModel | None = None,
+    teacher: FittedModel | None = None,
+    state: TrainingState | None = None,
+    on_epoch: Callable[[TrainingState], None] | None = None,
+) -> LearnedModel:
+    """The learned methods' fit (NN-RCCM-P, NN-CCM): train, choose lambda (NN-RCCM-P), verify, record."""
     from tubeplan.certify.certification.verify import select_lambda, verify
 
     if init is None and config.init_from and state is None:
@@ -154,13 +180,19 @@ def fit(
     return model
 
 
-def _fit_rccm(
+def fit_rccm(
     config: RCCMConfig,
+    *,
     verification: VerificationSettings,
     say: Callable[[str], None],
     provenance: dict[str, Any] | None,
     system: ControlAffineSystem | None,
+    init: FittedModel | None = None,
+    teacher: FittedModel | None = None,
+    state: TrainingState | None = None,
+    on_epoch: Callable[[TrainingState], None] | None = None,
 ) -> RCCMModel:
+    """RCCM-P's fit: the SDP line search, verified (and proven over the continuum where it can be)."""
     import torch
 
     from tubeplan.certify.certification.continuum import certify_continuum
@@ -214,56 +246,4 @@ def _fit_rccm(
         report["continuum"] = continuum.as_dict()
         continuum_consistency(model, report, continuum)
     record_verification(model, report, 0.0 if verification.budget is None else verification.budget, continuum)
-    return model
-
-
-def _fit_gain_form(
-    config: GainFormConfig,
-    verification: VerificationSettings,
-    say: Callable[[str], None],
-    provenance: dict[str, Any] | None,
-    system: ControlAffineSystem | None,
-    teacher,
-    init,
-) -> GainFormModel:
-    """The gain form (tubeplan.certify.gain_form): distil from the RCCM-P teacher (or start from
-    ``init``), fine-tune, choose lambda among ``lam_candidates``, verify, record."""
-    import time
-
-    from tubeplan.certify.certification.verify import select_lambda, verify
-    from tubeplan.certify.gain_form import train_gain_form
-
-    if config.init_from and init is None:
-        raise ValueError(f"init_from names {config.init_from}: pass that model as init=")
-    if not config.init_from and config.teacher and teacher is None:
-        raise ValueError(f"teacher names {config.teacher}: pass that model as teacher=")
-    system = config.build_system(system)
-    began = time.perf_counter()
-    state = train_gain_form(config, system, teacher=teacher, init=init, log=say)
-    seconds = time.perf_counter() - began
-    record: dict[str, Any] = {
-        "config": config.model_dump(),
-        "history": state.history,
-        "distillation": state.distillation,
-        "training_seconds": seconds,
-        "initialisation": (
-            f"distilled from the RCCM-P (SDP) teacher {config.teacher}"
-            if not config.init_from
-            else f"the networks of {config.init_from}"
-        ),
-    }
-    if provenance is not None:
-        record["provenance"] = provenance
-    model = GainFormModel(system, state.metric, state.gain, state.lam, config.sigma, config.w_lb, record)
-    if config.lam_candidates:
-        candidates = tuple(dict.fromkeys((state.lam, *config.lam_candidates)))
-        best, scores = select_lambda(
-            model, candidates, config.outputs, budget=0.0, samples=verification.lambda_selection_samples
-        )
-        model.record["lambda_selection"] = {"trained_at": state.lam, "scores": scores, "chosen": best}
-        model.lam = best
-        say(f"contraction rate for the certificate: {best:g} (selection set)")
-    say(f"trained in {seconds:.0f} s; verifying on {verification.samples:,} samples")
-    report = verify(model, samples=verification.samples, falsifier=verification.falsifier)
-    record_verification(model, report, verification.budget)
     return model

@@ -25,14 +25,17 @@ file never holds a half-trained model. This module parses and validates; the CLI
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
 
-from tubeplan.certify.gain_form import GainFormConfig
 from tubeplan.certify.learning.trainer import TrainConfig
+from tubeplan.certify.methods import get_method
 from tubeplan.certify.rccm.sdp import RCCMConfig
 from tubeplan.files import load_system
+
+if TYPE_CHECKING:
+    from tubeplan.experimental.gain_form import GainFormConfig
 
 PREVIOUS = "previous"
 
@@ -101,17 +104,17 @@ def stage_configs(
         where = f"{source}: stage {index + 1} ({stage.name!r})"
         if "system" in stage.settings() and stage.settings()["system"] != recipe.system:
             raise RecipeError(f"{where}: field 'system': the recipe is for {recipe.system!r}")
-        is_rccm = values.get("method") == "rccm"
-        is_gain = values.get("method") == "nnrccm_gain"  # the gain form (tubeplan.certify.gain_form)
-        if not is_rccm and values.get("init_from", PREVIOUS if index else None) == PREVIOUS:
+        try:
+            method = get_method(values.get("method"))
+        except ValueError as error:
+            raise RecipeError(f"{where}: field 'method': {error}") from None
+        if method.learned and values.get("init_from", PREVIOUS if index else None) == PREVIOUS:
             if index == 0:
                 raise RecipeError(f"{where}: field 'init_from': the first stage has no previous stage")
             values["init_from"] = str(stage_paths[index - 1])
         try:
-            config: TrainConfig | RCCMConfig | GainFormConfig = (
-                RCCMConfig(**values) if is_rccm else GainFormConfig(**values) if is_gain else TrainConfig(**values)
-            )
-            if isinstance(config, TrainConfig | GainFormConfig):
+            config = method.config_class()(**values)
+            if method.learned:
                 config.build_system(load_system(config.system))
         except ValidationError as error:
             first = error.errors()[0]

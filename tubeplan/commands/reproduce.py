@@ -7,7 +7,7 @@ reproduced) with the paper's figures beside ours, into DIR with ``REPORT.md``.
 without it every recipe in ``recipes/`` is retrained into ``DIR/models`` first (subprocesses of
 ``tubeplan train --recipe``, chained so that a recipe that starts from another's model starts
 from the retrained one) and those are evaluated.  The experiments are
-:mod:`tubeplan.evaluate.reproduce`; the figures :mod:`tubeplan.plots.reproduce_figures`; this
+:mod:`tubeplan.paper`; the figures :mod:`tubeplan.plots.reproduce_figures`; this
 module reads and writes the files and prints.  File schemas: ``docs/reproduce.md``.
 """
 
@@ -82,7 +82,7 @@ def _say(message: str) -> None:
 def _discover(models_dir: Path, systems: list[str]):
     """The model entries of ``models_dir`` (each file's record: system and method) and the records."""
     from tubeplan.evaluate.model_table import read_record
-    from tubeplan.evaluate.reproduce import model_entry
+    from tubeplan.paper import model_entry
 
     entries, records = [], {}
     for path in sorted(models_dir.glob("*.safetensors")):
@@ -137,8 +137,8 @@ def _retrain(
     recipe its return code, seconds and log."""
     import yaml
 
-    from tubeplan.evaluate.reproduce import recipe_order
     from tubeplan.files import atomic_write_text
+    from tubeplan.paper import recipe_order
 
     models_dir, recipe_dir, logs = out / "models", out / "recipes", out / "logs"
     for folder in (models_dir, recipe_dir, logs):
@@ -183,7 +183,7 @@ def _retrain(
 
 
 def cmd_reproduce(args: argparse.Namespace) -> int:
-    from tubeplan.evaluate import reproduce as rp
+    from tubeplan import paper as rp
     from tubeplan.evaluate.model_table import load_recipes
     from tubeplan.files import PROJECT_ROOT, atomic_write_json, atomic_write_text, load_scenario
     from tubeplan.plots import reproduce_figures as figures
@@ -377,8 +377,8 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
     # Linear feedback on the same protocol: can a feedback inside U reach the paper's figures?
     feedback = None
     if "feedback" not in skip:
-        from tubeplan.evaluate import feedback as fb
         from tubeplan.files import load_system
+        from tubeplan.paper import feedback as fb
 
         started = time.perf_counter()
         feedback_rows, feedback_failures = [], []

@@ -16,7 +16,6 @@ from tubeplan.commands.verify import print_continuum, print_report
 def _read_train_config(args: argparse.Namespace):
     from pydantic import ValidationError
 
-    from tubeplan.certify.learning.trainer import TrainConfig
     from tubeplan.files import read_data_file
 
     values: dict = {}
@@ -30,16 +29,18 @@ def _read_train_config(args: argparse.Namespace):
     for key in ("method", "seed", "epochs", "samples", "objective", "degree", "grid", "lambdas"):
         if getattr(args, key, None) is not None:
             values[key] = getattr(args, key)
-    from tubeplan.certify.rccm.sdp import RCCMConfig
+    from tubeplan.certify.methods import get_method
 
-    schema: type[TrainConfig] | type[RCCMConfig]
-    if values.get("method") == "rccm":
-        schema = RCCMConfig
+    try:
+        method = get_method(values.get("method"))
+    except ValueError as error:
+        raise CommandError(f"field 'method': {error}") from None
+    schema = method.config_class()
+    if not method.learned:
         for key in ("epochs", "samples", "objective"):  # options of the learned methods only
             if getattr(args, key, None) is not None:
-                raise CommandError(f"--{key} applies to the learned methods, not to --method rccm")
+                raise CommandError(f"--{key} applies to the learned methods, not to --method {method.name}")
     else:
-        schema = TrainConfig
         for key in ("degree", "grid", "lambdas"):
             if getattr(args, key, None) is not None:
                 raise CommandError(f"--{key} applies to --method rccm only")
@@ -110,13 +111,15 @@ def _train_stage(config, settings, out: Path, checkpoint: Path, resume: bool):
     import torch
     from tqdm import tqdm
 
+    from tubeplan.certify.methods import get_method
     from tubeplan.certify.models.model_file import load_fit_inputs, save_model
     from tubeplan.files import load_checkpoint, load_system, save_checkpoint
     from tubeplan.fitting import fit
     from tubeplan.provenance import provenance
 
     record_provenance = provenance(config.model_dump(), config.seed)
-    if config.method == "rccm":
+    method = get_method(config.method)
+    if not method.learned:
         model = fit(
             config,
             verification=settings,
@@ -124,13 +127,14 @@ def _train_stage(config, settings, out: Path, checkpoint: Path, resume: bool):
             provenance=record_provenance,
             system=load_system(config.system),
         )
-    elif config.method == "nnrccm_gain":  # the gain form: its teacher or its starting model, no checkpoints
-        from tubeplan.certify.models.model_file import GainFormModel, load_model
+    elif not method.checkpoints:  # the gain form: its teacher or its starting model, no checkpoints
+        from tubeplan.certify.methods import method_of_record
+        from tubeplan.certify.models.model_file import load_model
 
         init = load_model(config.init_from) if config.init_from else None
         teacher = load_model(config.teacher) if config.teacher and not config.init_from else None
-        if init is not None and not isinstance(init, GainFormModel):
-            raise CommandError(f"{config.init_from}: not a gain-form model (method nnrccm_gain)")
+        if init is not None and method_of_record(init.record) is not method:
+            raise CommandError(f"{config.init_from}: not a model of method {method.name}")
         model = fit(
             config,
             verification=settings,

@@ -1,4 +1,4 @@
-"""Figures of ``tubeplan reproduce`` (:mod:`tubeplan.evaluate.reproduce`): drawing only.
+"""Figures of ``tubeplan reproduce`` (:mod:`tubeplan.paper`): drawing only.
 
 Each function takes the records an experiment returned and returns a
 :class:`matplotlib.figure.Figure` made without pyplot (Agg canvas), so no global figure state
@@ -13,8 +13,7 @@ from typing import Any
 import numpy as np
 from matplotlib.figure import Figure
 
-from tubeplan.evaluate.feedback import FeedbackFrontier
-from tubeplan.evaluate.reproduce import (
+from tubeplan.paper import (
     METHOD_LABELS,
     METHODS,
     PAPER_SYSTEMS,
@@ -25,6 +24,7 @@ from tubeplan.evaluate.reproduce import (
     ViolationRecord,
     paper_figure,
 )
+from tubeplan.paper.feedback import FeedbackFrontier
 
 COLOURS = {"nnccm": "tab:orange", "nnrccm": "tab:blue", "rccm": "tab:gray"}
 """The paper's colours: NN-RCCM-P blue, NN-CCM orange, RCCM-P gray."""

@@ -426,7 +426,7 @@ def _in_precision(model, dtype: torch.dtype):
     """A shallow copy of the model whose networks compute in ``dtype`` (the file's are float64)."""
     # An explicit gain (RCCM-P, polynomials) is cheap already and its basis mixes precisions
     # under jvp: it is searched in float64. A model that says how to change its precision
-    # (the gain form's networks, tubeplan.certify.gain_form) is asked.
+    # (the gain form's networks, tubeplan.experimental.gain_form) is asked.
     if dtype != torch.float64 and hasattr(model, "in_precision"):
         return model.in_precision(dtype)
     if dtype == torch.float64 or model.gain is not None:

@@ -10,15 +10,15 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from safetensors import SafetensorError
 from safetensors.torch import load as load_tensors
 from safetensors.torch import save as save_tensors
 
 from tubeplan.certify.learning.networks import DualMetric, TrackingController
+from tubeplan.certify.methods import method_of_record
 from tubeplan.certify.models.values import (
-    GainFormModel,
     LearnedModel,
     Model,
     NumpyController,
@@ -30,11 +30,13 @@ from tubeplan.model_names import resolve_model_path
 from tubeplan.storage import atomic_write_bytes, load_system
 from tubeplan.systems.base import ControlAffineSystem
 
+if TYPE_CHECKING:  # the experimental method's model: its row of certify.methods reads and writes it
+    from tubeplan.experimental.gain_form import GainFormModel
+
 FORMAT = "tubeplan-model/1"
 
 __all__ = [
     "FORMAT",
-    "GainFormModel",
     "LearnedModel",
     "Model",
     "ModelFileError",
@@ -50,21 +52,27 @@ class ModelFileError(ValueError):
     """A model file that is missing, truncated, foreign or inconsistent."""
 
 
+def learned_tensors(model: LearnedModel) -> tuple[dict[str, Any], dict[str, Any]]:
+    """The tensors of a learned model (its metric and controller networks), no extra record fields."""
+    tensors = {f"metric.{k}": v.detach().contiguous() for k, v in model.metric.state_dict().items()}
+    tensors.update({f"controller.{k}": v.detach().contiguous() for k, v in model.controller.state_dict().items()})
+    return tensors, {}
+
+
+def rccm_tensors(model: RCCMModel) -> tuple[dict[str, Any], dict[str, Any]]:
+    """The coefficient arrays of an RCCM-P model, and its polynomial basis for the record."""
+    tensors = {
+        "metric.W_coefficients": model.metric.W_coefficients.contiguous(),
+        "metric.Y_coefficients": model.metric.Y_coefficients.contiguous(),
+    }
+    return tensors, {"basis": model.metric.basis.as_dict()}
+
+
 def save_model(path: str | Path, model: LearnedModel | RCCMModel | GainFormModel) -> None:
-    """Write the model atomically."""
+    """Write the model atomically (its tensors as its method's row says, :mod:`tubeplan.certify.methods`)."""
     record = dict(model.record)
-    if isinstance(model, RCCMModel):
-        tensors = {
-            "metric.W_coefficients": model.metric.W_coefficients.contiguous(),
-            "metric.Y_coefficients": model.metric.Y_coefficients.contiguous(),
-        }
-        record["basis"] = model.metric.basis.as_dict()
-    elif isinstance(model, GainFormModel):
-        tensors = {f"metric.{k}": v.detach().contiguous() for k, v in model.metric.state_dict().items()}
-        tensors.update({f"gain.{k}": v.detach().contiguous() for k, v in model.gain_network.state_dict().items()})
-    else:
-        tensors = {f"metric.{k}": v.detach().contiguous() for k, v in model.metric.state_dict().items()}
-        tensors.update({f"controller.{k}": v.detach().contiguous() for k, v in model.controller.state_dict().items()})
+    tensors, extra = method_of_record(record).part("tensors")(model)
+    record.update(extra)
     record.update(
         format=FORMAT,
         system=model.system.name,
@@ -112,12 +120,15 @@ def load_model(path: str | Path, trust_unverified: bool = False) -> LearnedModel
         system = load_system(record["system"], config.get("certified_domain"), sets=config.get("sets"))
     except ValueError as error:
         raise ModelFileError(f"{path}: {error}") from None
-    if record.get("config", {}).get("method") == "rccm":
-        model = _load_rccm(path, system, tensors, record)
-        model.tensors_sha256 = digest
-        return model
-    if record.get("config", {}).get("method") == "nnrccm_gain":
-        return _load_gain_form(path, system, tensors, record, digest)
+    try:
+        method = method_of_record(record)
+    except ValueError as error:
+        raise ModelFileError(f"{path}: field 'config.method': {error}") from None
+    return method.part("load")(path, system, tensors, record, digest)
+
+
+def load_learned(path: Path, system: ControlAffineSystem, tensors: dict, record: dict, digest: str) -> LearnedModel:
+    """A learned model (NN-RCCM-P or NN-CCM) from a model file's parts."""
     hidden = tuple(record["config"]["hidden"])
     metric = DualMetric(
         system, record["w_lb"], hidden, bool(record["config"].get("metric_unactuated_only", False))
@@ -133,7 +144,8 @@ def load_model(path: str | Path, trust_unverified: bool = False) -> LearnedModel
     return LearnedModel(system, metric, controller, record["lam"], record["sigma"], record["w_lb"], record, digest)
 
 
-def _load_rccm(path: Path, system: ControlAffineSystem, tensors: dict, record: dict) -> RCCMModel:
+def load_rccm(path: Path, system: ControlAffineSystem, tensors: dict, record: dict, digest: str) -> RCCMModel:
+    """An RCCM-P model from a model file's parts."""
     try:
         b = record["basis"]
         basis = PolynomialBasis(tuple(b["states"]), tuple(b["centre"]), tuple(b["half_width"]), int(b["degree"]))
@@ -146,25 +158,11 @@ def _load_rccm(path: Path, system: ControlAffineSystem, tensors: dict, record: d
             f"{path}: coefficient shapes {tuple(W.shape)}, {tuple(Y.shape)} do not match a degree "
             f"{basis.degree} basis for {system.name}"
         )
-    return RCCMModel(
+    model = RCCMModel(
         system, PolynomialMetric(basis, W.double(), Y.double()), record["lam"], record["sigma"], record["w_lb"], record
     )
-
-
-def _load_gain_form(path: Path, system: ControlAffineSystem, tensors: dict, record: dict, digest: str) -> GainFormModel:
-    from tubeplan.certify.gain_form import GainNetwork
-
-    config = record["config"]
-    metric = DualMetric(system, record["w_lb"], tuple(config["hidden"]), unactuated_only=True).double()
-    gain = GainNetwork(system, tuple(config["gain_hidden"]), config.get("gain_parametrisation", "K"), metric).double()
-    try:
-        metric.load_state_dict({k[7:]: v.double() for k, v in tensors.items() if k.startswith("metric.")})
-        gain.load_state_dict({k[5:]: v.double() for k, v in tensors.items() if k.startswith("gain.")})
-    except RuntimeError as error:
-        raise ModelFileError(f"{path}: weights do not match the recorded networks ({error})") from None
-    metric.eval()
-    gain.eval()
-    return GainFormModel(system, metric, gain, record["lam"], record["sigma"], record["w_lb"], record, digest)
+    model.tensors_sha256 = digest
+    return model
 
 
 def load_fit_inputs(config, need_init: bool = True) -> dict[str, Any]:

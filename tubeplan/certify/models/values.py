@@ -4,7 +4,6 @@ model files is :mod:`tubeplan.certify.models.model_file`'s job (the edge); nothi
 
 from __future__ import annotations
 
-import copy
 import hashlib
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -13,13 +12,6 @@ from typing import Any, ClassVar, Protocol, runtime_checkable
 import numpy as np
 import torch
 
-from tubeplan.certify.gain_form import (
-    GainFeedback,
-    GainNetwork,
-    NetworkGeodesicController,
-    StraightLineController,
-    TorchGeodesicController,
-)
 from tubeplan.certify.learning.networks import DualMetric, TrackingController
 from tubeplan.certify.rccm.geodesic import GeodesicController
 from tubeplan.certify.rccm.polynomial import DifferentialGainController, PolynomialMetric
@@ -326,62 +318,6 @@ class RCCMModel(RecordViews):
             self.metric.Y_coefficients.numpy(),
             **options,
         )
-
-    def u(self, x: torch.Tensor, x_ref: torch.Tensor, u_ref: torch.Tensor) -> torch.Tensor:
-        law = self.numpy_controller()
-        return torch.as_tensor(
-            law(x.detach().double().numpy(), x_ref.detach().double().numpy(), u_ref.detach().double().numpy())
-        )
-
-
-@dataclass
-class GainFormModel(RecordViews):
-    """A learned model with an explicit differential gain (NN-RCCM-P, gain form): a dual metric
-    network W(x) and a gain network K(x), certified by C1/C2 with A + B K(x) (as RCCM-P), and the
-    online geodesic controller u = u* + integral K(gamma) dgamma (:mod:`tubeplan.certify.gain_form`).
-    ``controller`` is the first-order form u* + K(x)(x - x*) that the verifier uses only through
-    ``gain``."""
-
-    system: ControlAffineSystem
-    metric: DualMetric
-    gain_network: GainNetwork
-    lam: float
-    sigma: float
-    w_lb: float
-    record: dict[str, Any] = field(default_factory=dict)
-    tensors_sha256: str | None = None
-
-    def __post_init__(self) -> None:
-        self.controller = GainFeedback(self.gain_network)
-
-    def gain(self, x: torch.Tensor) -> torch.Tensor:
-        """K(x), (..., n) -> (..., m, n): the gain network's output."""
-        return self.gain_network(x)
-
-    def W(self, x: torch.Tensor) -> torch.Tensor:
-        return self.metric(x)
-
-    def in_precision(self, dtype: torch.dtype) -> GainFormModel:
-        """A shallow copy whose networks compute in ``dtype`` (the falsifier's search)."""
-        search = copy.copy(self)
-        search.metric = copy.deepcopy(self.metric).to(dtype)
-        search.gain_network = copy.deepcopy(self.gain_network).to(dtype).bind(search.metric)
-        search.controller = GainFeedback(search.gain_network)
-        return search
-
-    def numpy_controller(self, path: str = "geodesic", **options):
-        """``geodesic`` (default; what the certificate covers): a fresh geodesic controller solved
-        in torch (batched Newton-type steps, warm starts per batch row); ``geodesic-ipopt``: the
-        same NLP in CasADi/Ipopt with the curve constrained to X_cert (exact, about ten times
-        slower); ``line``: K integrated along the straight line from x* to x (numpy, fast, NOT
-        covered by the certificate)."""
-        if path == "line":
-            return StraightLineController(self.gain_network, **options)
-        if path == "geodesic-ipopt":
-            return NetworkGeodesicController(self.system, self.metric, self.gain_network, **options)
-        if path != "geodesic":
-            raise ValueError(f"unknown controller path {path!r}: use geodesic, geodesic-ipopt or line")
-        return TorchGeodesicController(self.system, self.metric, self.gain_network, **options)
 
     def u(self, x: torch.Tensor, x_ref: torch.Tensor, u_ref: torch.Tensor) -> torch.Tensor:
         law = self.numpy_controller()

@@ -29,7 +29,8 @@ import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Any, Literal
+from pathlib import Path
+from typing import TYPE_CHECKING, Any, Literal
 
 import casadi as ca
 import numpy as np
@@ -41,6 +42,7 @@ from tubeplan.certify.certification.conditions import output_requirement, sample
 from tubeplan.certify.certification.tubes import Samples, draw_samples
 from tubeplan.certify.learning.networks import DualMetric, mlp
 from tubeplan.certify.learning.objectives import largest_eigenvalues, upper_tail_mean
+from tubeplan.certify.models.values import RecordViews
 from tubeplan.certify.rccm.geodesic import (
     GeodesicController,
     GeodesicStatistics,
@@ -51,6 +53,9 @@ from tubeplan.certify.rccm.geodesic import (
 from tubeplan.systems import get_system
 from tubeplan.systems.base import ControlAffineSystem
 from tubeplan.systems.sets import set_names, with_sets
+
+if TYPE_CHECKING:
+    from tubeplan.fitting import VerificationSettings
 
 METHOD: Literal["nnrccm_gain"] = "nnrccm_gain"
 """``config.method`` of a gain-form model file."""
@@ -825,3 +830,138 @@ def train_gain_form(
     state.metric.eval()
     state.gain.eval()
     return state
+
+
+@dataclass
+class GainFormModel(RecordViews):
+    """A learned model with an explicit differential gain (NN-RCCM-P, gain form): a dual metric
+    network W(x) and a gain network K(x), certified by C1/C2 with A + B K(x) (as RCCM-P), and the
+    online geodesic controller u = u* + integral K(gamma) dgamma (:mod:`tubeplan.experimental.gain_form`).
+    ``controller`` is the first-order form u* + K(x)(x - x*) that the verifier uses only through
+    ``gain``."""
+
+    system: ControlAffineSystem
+    metric: DualMetric
+    gain_network: GainNetwork
+    lam: float
+    sigma: float
+    w_lb: float
+    record: dict[str, Any] = field(default_factory=dict)
+    tensors_sha256: str | None = None
+
+    def __post_init__(self) -> None:
+        self.controller = GainFeedback(self.gain_network)
+
+    def gain(self, x: torch.Tensor) -> torch.Tensor:
+        """K(x), (..., n) -> (..., m, n): the gain network's output."""
+        return self.gain_network(x)
+
+    def W(self, x: torch.Tensor) -> torch.Tensor:
+        return self.metric(x)
+
+    def in_precision(self, dtype: torch.dtype) -> GainFormModel:
+        """A shallow copy whose networks compute in ``dtype`` (the falsifier's search)."""
+        search = copy.copy(self)
+        search.metric = copy.deepcopy(self.metric).to(dtype)
+        search.gain_network = copy.deepcopy(self.gain_network).to(dtype).bind(search.metric)
+        search.controller = GainFeedback(search.gain_network)
+        return search
+
+    def numpy_controller(self, path: str = "geodesic", **options):
+        """``geodesic`` (default; what the certificate covers): a fresh geodesic controller solved
+        in torch (batched Newton-type steps, warm starts per batch row); ``geodesic-ipopt``: the
+        same NLP in CasADi/Ipopt with the curve constrained to X_cert (exact, about ten times
+        slower); ``line``: K integrated along the straight line from x* to x (numpy, fast, NOT
+        covered by the certificate)."""
+        if path == "line":
+            return StraightLineController(self.gain_network, **options)
+        if path == "geodesic-ipopt":
+            return NetworkGeodesicController(self.system, self.metric, self.gain_network, **options)
+        if path != "geodesic":
+            raise ValueError(f"unknown controller path {path!r}: use geodesic, geodesic-ipopt or line")
+        return TorchGeodesicController(self.system, self.metric, self.gain_network, **options)
+
+    def u(self, x: torch.Tensor, x_ref: torch.Tensor, u_ref: torch.Tensor) -> torch.Tensor:
+        law = self.numpy_controller()
+        return torch.as_tensor(
+            law(x.detach().double().numpy(), x_ref.detach().double().numpy(), u_ref.detach().double().numpy())
+        )
+
+
+def load_gain_form(path: Path, system: ControlAffineSystem, tensors: dict, record: dict, digest: str) -> GainFormModel:
+    """A gain-form model from a model file's parts."""
+    from tubeplan.certify.models.model_file import ModelFileError
+
+    config = record["config"]
+    metric = DualMetric(system, record["w_lb"], tuple(config["hidden"]), unactuated_only=True).double()
+    gain = GainNetwork(system, tuple(config["gain_hidden"]), config.get("gain_parametrisation", "K"), metric).double()
+    try:
+        metric.load_state_dict({k[7:]: v.double() for k, v in tensors.items() if k.startswith("metric.")})
+        gain.load_state_dict({k[5:]: v.double() for k, v in tensors.items() if k.startswith("gain.")})
+    except RuntimeError as error:
+        raise ModelFileError(f"{path}: weights do not match the recorded networks ({error})") from None
+    metric.eval()
+    gain.eval()
+    return GainFormModel(system, metric, gain, record["lam"], record["sigma"], record["w_lb"], record, digest)
+
+
+def gain_form_tensors(model: GainFormModel) -> tuple[dict[str, Any], dict[str, Any]]:
+    """The tensors of a gain-form model (its metric and gain networks), no extra record fields."""
+    tensors = {f"metric.{k}": v.detach().contiguous() for k, v in model.metric.state_dict().items()}
+    tensors.update({f"gain.{k}": v.detach().contiguous() for k, v in model.gain_network.state_dict().items()})
+    return tensors, {}
+
+
+def fit_gain_form(
+    config: GainFormConfig,
+    *,
+    verification: VerificationSettings,
+    say: Callable[[str], None],
+    provenance: dict[str, Any] | None,
+    system: ControlAffineSystem | None,
+    init=None,
+    teacher=None,
+    state=None,
+    on_epoch=None,
+) -> GainFormModel:
+    """The gain form's fit (its row of :mod:`tubeplan.certify.methods`): distil from the RCCM-P teacher (or start from
+    ``init``), fine-tune, choose lambda among ``lam_candidates``, verify, record."""
+    import time
+
+    from tubeplan.certify.certification.verify import select_lambda, verify
+    from tubeplan.fitting import record_verification
+
+    if config.init_from and init is None:
+        raise ValueError(f"init_from names {config.init_from}: pass that model as init=")
+    if not config.init_from and config.teacher and teacher is None:
+        raise ValueError(f"teacher names {config.teacher}: pass that model as teacher=")
+    system = config.build_system(system)
+    began = time.perf_counter()
+    state = train_gain_form(config, system, teacher=teacher, init=init, log=say)
+    seconds = time.perf_counter() - began
+    record: dict[str, Any] = {
+        "config": config.model_dump(),
+        "history": state.history,
+        "distillation": state.distillation,
+        "training_seconds": seconds,
+        "initialisation": (
+            f"distilled from the RCCM-P (SDP) teacher {config.teacher}"
+            if not config.init_from
+            else f"the networks of {config.init_from}"
+        ),
+    }
+    if provenance is not None:
+        record["provenance"] = provenance
+    model = GainFormModel(system, state.metric, state.gain, state.lam, config.sigma, config.w_lb, record)
+    if config.lam_candidates:
+        candidates = tuple(dict.fromkeys((state.lam, *config.lam_candidates)))
+        best, scores = select_lambda(
+            model, candidates, config.outputs, budget=0.0, samples=verification.lambda_selection_samples
+        )
+        model.record["lambda_selection"] = {"trained_at": state.lam, "scores": scores, "chosen": best}
+        model.lam = best
+        say(f"contraction rate for the certificate: {best:g} (selection set)")
+    say(f"trained in {seconds:.0f} s; verifying on {verification.samples:,} samples")
+    report = verify(model, samples=verification.samples, falsifier=verification.falsifier)
+    record_verification(model, report, verification.budget)
+    return model
