@@ -169,6 +169,26 @@ class LipschitzGrid(Record):
     verdict: str
 
 
+class ContinuumReport(Record):
+    """RCCM-P's certificate over the continuum (``tubeplan.certify.certification.continuum``):
+    whether every cell bound holds, the mu it certifies, and per condition (C1, W, each output's
+    C2) the refinement's report, kept as the plain data the certificate writes."""
+
+    certified: bool
+    mu: float | None = None
+    mu_sampled: float | None = None
+    lam: float | None = None
+    sigma: float | None = None
+    c1: dict[str, Any] = Field(default_factory=dict)
+    w: dict[str, Any] = Field(default_factory=dict)
+    tubes: dict[str, dict[str, Any]] = Field(default_factory=dict)
+    """Per output: the C2 refinement's report, with ``alpha`` the certified gain."""
+    c1_bound: float | None = None
+    w_bound: float | None = None
+    coordinates: dict[str, list[str]] = Field(default_factory=dict)
+    seconds: float | dict[str, float] | None = None
+
+
 class VerificationReport(Record):
     """What ``tubeplan verify`` found (the ``verification`` entry of a model file)."""
 
@@ -183,7 +203,7 @@ class VerificationReport(Record):
     budget0: Budget0 | None = None
     falsifier: FalsifierReport | None = None
     consistent_sigma: ConsistentSigma | None = None
-    continuum: dict[str, Any] | None = None
+    continuum: ContinuumReport | None = None
     ccm: CCMReport | None = None
     lipschitz_grid: LipschitzGrid | None = None
     q_not_negative_fraction: float | None = None

@@ -182,7 +182,7 @@ def _train_stage(config, settings, out: Path, checkpoint: Path, resume: bool):
         if report.continuum is not None:
             from tubeplan.certify.certification.continuum import ContinuumCertificate
 
-            print_continuum(ContinuumCertificate.from_dict(report.continuum))
+            print_continuum(ContinuumCertificate.from_dict(report.continuum.to_data()))
     return model
 
 

@@ -49,7 +49,7 @@ def envelope_row(name: str, model) -> EnvelopeRow:
     if verification is None:
         kind = "none"
     elif verification.continuum is not None:
-        kind = "proven" if verification.continuum.get("certified") else "none"
+        kind = "proven" if verification.continuum.certified else "none"
         source = {k: row.alpha for k, row in record.tubes.items()}
     else:
         budget = (

@@ -184,18 +184,18 @@ def render_tubes(name: str, record: ModelRecord) -> list[str]:
     lines = []
     if continuum is not None:
         lines += [_row("output", outputs), "|---|" + "---:|" * len(outputs)]
-        bounds = continuum.get("tubes", {})
+        bounds = continuum.tubes
 
         def certified(output: str) -> str:
             tube = bounds.get(output)
-            if not continuum.get("certified") or tube is None or not tube.get("certified"):
+            if not continuum.certified or tube is None or not tube.get("certified"):
                 return "none"
             value = _number(tube["alpha"])
             return f"**{value}**" if output in trained else value
 
         label = (
             "continuum certificate (sigma = 1)"
-            if continuum.get("certified")
+            if continuum.certified
             else "continuum certificate (sigma = 1): not certified"
         )
         lines.append(_row(label, [certified(output) for output in outputs]))
@@ -235,8 +235,8 @@ def _budget0_cell(name: str, record: ModelRecord) -> str:
     verification = _verification(name, record)
     continuum = verification.continuum
     pair = ("position", "input")
-    if continuum is not None and continuum.get("certified"):
-        values = [continuum["tubes"].get(o, {}).get("alpha") for o in pair if o in continuum["tubes"]]
+    if continuum is not None and continuum.certified:
+        values = [continuum.tubes.get(o, {}).get("alpha") for o in pair if o in continuum.tubes]
         return "**" + " / ".join(_number(v, keep_zeros=True) for v in values) + ", certified over the continuum**"
     values = [_alpha(verification, o, 0.0) for o in pair if o in verification.tubes]
     if not values or not all(v is not None and math.isfinite(v) for v in values):

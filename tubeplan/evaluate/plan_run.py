@@ -88,7 +88,7 @@ def certificate_kind(model_or_record: Any) -> str:
     if budget == 0:
         continuum = None if verification is None else verification.continuum
         if continuum is not None:
-            if continuum.get("certified"):
+            if continuum.certified:
                 return "budget 0, proven over the continuum by the cell certificate"
             return "none: the cell certificate does not prove the conditions over the continuum"
         if budget0 is not None and not budget0.certified:
