@@ -73,12 +73,25 @@ def model_entry(name: str, path: str, record: dict[str, Any]) -> ModelEntry | No
     )
 
 
+PAPER_DESIGNS: dict[str, list[str]] = {"nnrccm": ["position"], "nnccm": ["position"], "rccm": ["position", "input"]}
+"""The output z each method's row of Table 2 is designed for in the paper: NN-RCCM-P and NN-CCM
+track positions; RCCM-P (Zhao et al. 2022) bounds positions and inputs together."""
+
+
+def paper_design(method: str, outputs: list[str]) -> bool:
+    """Whether a model of ``method`` trained for ``outputs`` is the paper's design of its row."""
+    return outputs == PAPER_DESIGNS.get(method, outputs)
+
+
 def _preference(entry: ModelEntry) -> tuple:
     """Which model is flown first for a Table 2 cell (the provisional cell, before
-    :func:`choose_cells` picks among the measured rows): for NN-RCCM-P the paper's design
-    (z = positions alone) first; then the shortest file name (the base recipe), then by name."""
-    paper_design = entry.outputs == ["position"] if entry.method == "nnrccm" else True
-    return (not paper_design, len(entry.name), entry.name)
+    :func:`choose_cells` picks among the measured rows), from its record: the paper's design of
+    the method (:data:`PAPER_DESIGNS`) first, then a model on the paper's sets, then the shortest
+    name (in the scheme of tubeplan.model_names a variant's name is its base's plus a suffix).
+    Before the models were renamed, RCCM-P's base was the shortest name by accident; the record's
+    outputs say it now."""
+    variant = entry.sets != "paper"
+    return (not paper_design(entry.method, entry.outputs), variant, len(entry.name), entry.name)
 
 
 def primary_models(entries: list[ModelEntry]) -> dict[tuple[str, str], ModelEntry]:

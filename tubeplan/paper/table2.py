@@ -11,12 +11,12 @@ from typing import Any
 import numpy as np
 
 from tubeplan.paper.data import KNOWN_REFUSALS, METHOD_LABELS, paper_figure
-from tubeplan.paper.models import ModelEntry, primary_models
+from tubeplan.paper.models import ModelEntry, paper_design, primary_models
 from tubeplan.records import TableRecord, table_record_from_data
 
 
 def _paper_design(row: TrackingRow) -> bool:
-    return row.outputs == ["position"] if row.method == "nnrccm" else True
+    return paper_design(row.method, row.outputs)
 
 
 def choose_cells(rows: list[TrackingRow]) -> list[TrackingRow]:
