@@ -8,6 +8,7 @@ before the models were renamed compares with one taken after.
 from __future__ import annotations
 
 import difflib
+import json
 import re
 import sys
 from pathlib import Path
@@ -27,9 +28,39 @@ def current(text: str) -> str:
     return NAMES.sub(lambda match: ALIASES[match.group(1)], text)
 
 
+VOLATILE_KEYS = {"provenance", "timings", "conversion_s"}
+"""What two runs of the same code differ in: when, where and from which commit they ran, and how
+long each part took."""
+PHASE_TIMES = re.compile(r"\((OMPL|seed)[^)]*\)")
+OUT_PATHS = re.compile(r"/\S+/runs/identity/(before|after)/")
+
+
+def comparable(name: str, text: str) -> str:
+    """``text`` with its volatile parts removed: wall-clock phase times and output paths in a
+    printout, the provenance and timing fields of a plan.json."""
+    if name.endswith(".json"):
+        return json.dumps(_without(json.loads(text)), indent=1, sort_keys=True)
+    return OUT_PATHS.sub("<out>/", PHASE_TIMES.sub("(<times>)", text))
+
+
+def _without(value):
+    if isinstance(value, dict):
+        return {k: _without(v) for k, v in value.items() if k not in VOLATILE_KEYS}
+    if isinstance(value, list):
+        return [_without(v) for v in value]
+    return value
+
+
+def current_file_name(name: str) -> str:
+    """``verify_<model>.txt`` / ``plan_<scenario>.json`` with the model's name now."""
+    kind, _, rest = name.partition("_")
+    stem, dot, suffix = rest.rpartition(".")
+    return f"{kind}_{ALIASES.get(stem, stem)}{dot}{suffix}"
+
+
 def main() -> int:
     before, after = Path(sys.argv[1]), Path(sys.argv[2])
-    left = {current(p.name): p for p in before.iterdir() if p.is_file()}
+    left = {current_file_name(p.name): p for p in before.iterdir() if p.is_file()}
     right = {p.name: p for p in after.iterdir() if p.is_file()}
     differ = 0
     for name in sorted(set(left) | set(right)):
@@ -37,7 +68,7 @@ def main() -> int:
             print(f"{name}: only in {'the before' if name in left else 'the after'} snapshot")
             differ += 1
             continue
-        old, new = current(left[name].read_text()), right[name].read_text()
+        old, new = comparable(name, current(left[name].read_text())), comparable(name, right[name].read_text())
         if old == new:
             print(f"{name}: identical")
             continue
