@@ -1,5 +1,5 @@
 # The RCCM-P baseline of Zhao et al. (2022) for the Quadrotor, by the cutting-plane scheme of
-# tubeplan/certify/rccm_cutting.py (the dense gridded SDP of the PVTOL recipes would need about
+# tubeplan/certify/rccm/cutting.py (the dense gridded SDP of the PVTOL recipes would need about
 # 4 TB here and is refused). RCCMConfig fields; the rest default.
 #
 # - Degree 0: W and Y constant (the geodesic is the straight line, u = u* + Y W^-1 (x - x*)).

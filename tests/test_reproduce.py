@@ -504,3 +504,20 @@ def test_the_planning_figure_uses_an_nnccm_model_that_has_a_ccm_tube():
     base = next(e for e in entries if e.name == "pvtol_nnccm_position")
     assert rp.planning_ccm_entry(entries, records, base) is base
     assert rp.ccm_tube(base, with_tube) == 19.9 and rp.ccm_tube(fast, without) is None
+
+
+def test_the_reproduction_runs_numpy_blas_on_one_thread(monkeypatch):
+    # OpenBLAS moves results in the last bit with its thread count: the report must not depend on
+    # the machine's cores, so the command runs its sections with BLAS limited to one thread
+    from threadpoolctl import threadpool_info
+
+    from tubeplan.commands import reproduce as command
+
+    seen = []
+    monkeypatch.setattr(
+        command,
+        "_reproduce",
+        lambda args: seen.extend(i["num_threads"] for i in threadpool_info() if i["user_api"] == "blas") or 0,
+    )
+    assert command.cmd_reproduce(None) == 0
+    assert seen and set(seen) == {1}

@@ -183,6 +183,16 @@ def _retrain(
 
 
 def cmd_reproduce(args: argparse.Namespace) -> int:
+    """The reproduction with numpy's BLAS on one thread: its tables must not depend on the machine,
+    and OpenBLAS's results move in the last bit with its thread count (a tracking curve's std was
+    0.003134610143928729 with two threads and 0.0031346101439287295 with one)."""
+    from threadpoolctl import threadpool_limits
+
+    with threadpool_limits(limits=1, user_api="blas"):
+        return _reproduce(args)
+
+
+def _reproduce(args: argparse.Namespace) -> int:
     from tubeplan import paper as rp
     from tubeplan.evaluate.model_table import load_recipes
     from tubeplan.files import PROJECT_ROOT, atomic_write_json, atomic_write_text, load_scenario
