@@ -19,6 +19,7 @@ import io
 import subprocess
 import sys
 import time
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -182,6 +183,443 @@ def _retrain(
     return results
 
 
+@dataclass
+class ReproduceRun:
+    """What the sections of one reproduction share: its settings, the models, and what each
+    section has produced (the later sections and the claims read the earlier ones)."""
+
+    args: argparse.Namespace
+    out: Path
+    systems: list[str]
+    models_dir: Path
+    entries: list[Any]
+    records: dict[str, Any]
+    primary: dict[tuple[str, str], Any]
+    invocation: str
+    geodesic_runs: int
+    sweep_samples: int
+    timing_calls: int
+    planning_runs: int | None
+    cache: dict[str, Any] = field(default_factory=dict)
+    figure_files: list[Any] = field(default_factory=list)
+    notes: list[str] = field(default_factory=list)
+    seconds: dict[str, float] = field(default_factory=dict)
+    table: Any = None
+    feedback: Any = None
+    tubes: Any = None
+    timings: list[Any] = field(default_factory=list)
+    violations: list[Any] = field(default_factory=list)
+    planning: Any = None
+    geodesic_per_run: list[float] = field(default_factory=list)
+    slow_geodesic: list[str] = field(default_factory=list)
+    """RCCM-P models whose 100 runs do not fit --quick."""
+
+
+def _table2(run: ReproduceRun) -> None:
+    """Table 2 and the tracking-error curves."""
+    from tubeplan import paper as rp
+    from tubeplan.plots import reproduce_figures as figures
+
+    args, out, systems, entries, primary = run.args, run.out, run.systems, run.entries, run.primary
+    cache, figure_files, notes, seconds, invocation = (
+        run.cache,
+        run.figure_files,
+        run.notes,
+        run.seconds,
+        run.invocation,
+    )
+    geodesic_runs, geodesic_per_run, slow_geodesic = run.geodesic_runs, run.geodesic_per_run, run.slow_geodesic
+    models_dir = run.models_dir
+    started = time.perf_counter()
+    rows = []
+    references: dict[tuple, Any] = {}  # drawn once per system, domain, runs and seed
+    for system in systems:
+        for method in rp.METHODS:
+            entry = primary.get((system, method))
+            if entry is None:
+                rows.append(
+                    rp.table2_row(
+                        system, method, reason=rp.missing_reason(system, method, str(models_dir)), seed=args.seed
+                    )
+                )
+                continue
+            others = [e for e in entries if e.system == system and e.method == method and e is not entry]
+            for candidate in [entry, *others]:
+                model = _load(candidate, cache)
+                is_primary = candidate is entry
+                runs, note = args.runs, None
+                if candidate.method == "rccm" and not isinstance(model, str):
+                    # decided by the controller's kind, never by a measured time, so that the
+                    # report is the same on a busy machine: a geodesic that solves an NLP at every
+                    # control step flies --geodesic-runs; a closed-form one (a constant metric) all
+                    closed_form = bool(getattr(model.numpy_controller(), "closed_form", False))
+                    fits = args.quick and args.geodesic_runs is None and closed_form
+                    if not fits:
+                        slow_geodesic.append(candidate.name)
+                        runs = geodesic_runs
+                        how = "its controller solves a geodesic NLP at every control step"
+                        if args.quick and not is_primary:
+                            rows.append(
+                                rp.table2_row(
+                                    system,
+                                    method,
+                                    entry=candidate,
+                                    primary=False,
+                                    seed=args.seed,
+                                    reason=f"not run in --quick ({how}; the full run runs it)",
+                                )
+                            )
+                            continue
+                        if runs < args.runs:
+                            why = "--quick; the full run uses" if args.quick else "--geodesic-runs; the default is"
+                            note = f"{runs} runs, not {args.runs}: {how} ({why} {args.runs})"
+                if isinstance(model, str):
+                    rows.append(
+                        rp.table2_row(system, method, entry=candidate, primary=is_primary, reason=model, seed=args.seed)
+                    )
+                    continue
+                key = rp.references_key(model.system, runs, args.seed)
+                if key not in references:
+                    references[key] = rp.paper_references(model.system, runs, seed=args.seed)
+                row = rp.table2_row(
+                    system,
+                    method,
+                    model,
+                    candidate,
+                    runs=runs,
+                    seed=args.seed,
+                    primary=is_primary,
+                    note=note,
+                    references=references[key],
+                )
+                rows.append(row)
+                if candidate.name in slow_geodesic and row.seconds and row.runs:
+                    geodesic_per_run.append(row.seconds / row.runs)
+                shown = (
+                    "none (" + str(row.reason) + ")"
+                    if row.mean is None
+                    else f"{row.mean:.4f} +- {row.std:.4f} ({row.runs} runs, {row.seconds:.0f} s)"
+                )
+                _say(f"  table 2: {system} {row.label} {candidate.name}: {shown}")
+    table = rp.Table2(rows=rp.choose_cells(rows), seed=args.seed, horizon=10.0, dt=0.01, sigma=1.0)
+    primary = rp.cell_models(entries, table)  # the later sections name the cell's chosen model
+    _write_table(out, "table2", table)
+    _write_csv(
+        out / "tracking_error.csv",
+        ("system", "method", "model", "t", "mean", "std"),
+        [
+            [r.system, r.method, r.model, t, m, s]
+            for r in rows
+            if r.primary and r.curve
+            for t, m, s in zip(r.curve.t, r.curve.mean, r.curve.std)
+        ],
+    )
+    _write_figure(out / "tracking_error.png", figures.tracking_error_figure, table, notes=notes)
+    figure_files += [
+        rp.FigureFile(
+            "Table 2: total position tracking error",
+            ["table2.json", "table2.csv"],
+            f"{invocation} (one cell: tubeplan simulate SYSTEM --model MODEL --runs {args.runs} --seed {args.seed})",
+            "Table 2 (all cells, beside ours)",
+        ),
+        rp.FigureFile(
+            "tracking-error curves (log scale, mean +- one std)",
+            ["tracking_error.png", "tracking_error.csv", "table2.json"],
+            invocation,
+            "Fig. 2 (curves, no published numbers; Table 2 in the legend)",
+        ),
+    ]
+    seconds["table2"] = time.perf_counter() - started
+    _say(rp.table2_text(table))
+    run.table, run.primary = table, primary
+
+
+def _feedback(run: ReproduceRun) -> None:
+    """Linear feedback on the same protocol: can a feedback inside U reach the paper's figures?"""
+    from tubeplan import paper as rp
+    from tubeplan.plots import reproduce_figures as figures
+
+    args, out, systems, figure_files = run.args, run.out, run.systems, run.figure_files
+    notes, seconds, invocation = run.notes, run.seconds, run.invocation
+    table = run.table
+    from tubeplan.files import load_system
+    from tubeplan.paper import feedback as fb
+
+    started = time.perf_counter()
+    feedback_rows, feedback_failures = [], []
+    for system in systems:
+        if system not in rp.PAPER_TABLE2:
+            continue
+        sets = fb.frontier_sets(system)
+        try:
+            plant = load_system(system, sets=sets)
+            references = rp.paper_references(plant, args.runs, seed=args.seed)
+            if isinstance(references, Exception):
+                raise references
+            system_rows = fb.feedback_rows(plant, references, seed=args.seed)
+        except Exception as error:  # noqa: BLE001 - a system without rows is a failure with its reason
+            feedback_failures.append({"system": system, "reason": f"{type(error).__name__}: {error}"})
+            continue
+        feedback_rows += system_rows
+        best = fb.FeedbackFrontier(system_rows, args.seed).best_inside_u(system)
+        _say(
+            f"  feedback: {system} ({sets} sets): {len(system_rows)} LQR rows; best inside U "
+            + (f"{best.mean:.4f} (|K| {best.gain:.3g})" if best is not None and best.mean is not None else "none")
+        )
+    feedback = fb.FeedbackFrontier(feedback_rows, args.seed, feedback_failures)
+    _write_table(out, "feedback", feedback)
+    _write_figure(out / "feedback.png", figures.feedback_figure, feedback, table, notes=notes)
+    figure_files.append(
+        rp.FigureFile(
+            "linear feedback on the same protocol: tracking error against inputs outside U",
+            ["feedback.png", "feedback.json", "feedback.csv"],
+            f"{invocation} (LQR gains of the equilibrium, unclipped and clipped to U, {args.runs} runs)",
+            "Table 2 (is the paper's figure reachable inside U?)",
+        )
+    )
+    seconds["feedback"] = time.perf_counter() - started
+    run.feedback = feedback
+
+
+def _tubes(run: ReproduceRun) -> None:
+    """Tube sizes over lambda."""
+    from tubeplan import paper as rp
+    from tubeplan.plots import reproduce_figures as figures
+
+    args, out, systems, primary, cache = run.args, run.out, run.systems, run.primary, run.cache
+    figure_files, notes, seconds, invocation = run.figure_files, run.notes, run.seconds, run.invocation
+    sweep_samples = run.sweep_samples
+    started = time.perf_counter()
+    sweeps, failures = [], []
+    for (system, method), entry in sorted(
+        primary.items(), key=lambda item: (systems.index(item[0][0]), rp.METHODS.index(item[0][1]))
+    ):
+        model = _load(entry, cache)
+        if isinstance(model, str):
+            failures.append({"system": system, "method": method, "model": entry.name, "reason": model})
+            continue
+        try:
+            found = rp.tube_sweep(model, entry, samples=sweep_samples, seed=args.seed + 2024)
+        except Exception as error:  # noqa: BLE001 - a row with its reason
+            failures.append(
+                {
+                    "system": system,
+                    "method": method,
+                    "model": entry.name,
+                    "reason": f"{type(error).__name__}: {error}",
+                }
+            )
+            continue
+        sweeps += found
+        for s in found:
+            _say(
+                f"  tubes: {entry.name} {s.quantity}: recorded {rp.fmt(s.recorded_radius)} ({s.recorded_basis}); "
+                f"over lambda {rp.plus_minus(s.mean, s.std)} at {len(s.available)} of {len(s.lambdas)} rates"
+            )
+    tubes = rp.TubeFigure(sweeps=sweeps, failures=failures)
+    _write_table(out, "tubes", tubes)
+    _write_figure(out / "tube_position.png", figures.tube_figure, tubes, "position", notes=notes)
+    _write_figure(out / "tube_input.png", figures.tube_figure, tubes, "input", notes=notes)
+    refine = f"tubeplan refine MODEL --outputs position,input --lambdas {' '.join(map(str, rp.DEFAULT_LAMBDAS))}"
+    figure_files += [
+        rp.FigureFile(
+            "tube sizes over lambda in [0.5, 2.0] (position; NN-CCM: all states)",
+            ["tube_position.png", "tubes.json", "tubes.csv"],
+            f"{invocation} (per model, as: {refine})",
+            "Fig. 3 (bars, no published numbers)",
+        ),
+        rp.FigureFile(
+            "input tubes over lambda in [0.5, 2.0]",
+            ["tube_input.png", "tubes.json", "tubes.csv"],
+            f"{invocation} (per model, as: {refine})",
+            "Fig. 4 (bars, no published numbers)",
+        ),
+    ]
+    seconds["tubes"] = time.perf_counter() - started
+    run.tubes = tubes
+
+
+def _timing(run: ReproduceRun) -> None:
+    """Controller execution time."""
+    from tubeplan import paper as rp
+    from tubeplan.files import atomic_write_json
+    from tubeplan.plots import reproduce_figures as figures
+
+    out, systems, primary, cache = run.out, run.systems, run.primary, run.cache
+    figure_files, notes, seconds, invocation = run.figure_files, run.notes, run.seconds, run.invocation
+    timings, timing_calls = run.timings, run.timing_calls
+    started = time.perf_counter()
+    for system in systems:
+        nn, geodesic = primary.get((system, "nnrccm")), primary.get((system, "rccm"))
+        if nn is None or geodesic is None:
+            continue
+        nn_model, rccm_model = _load(nn, cache), _load(geodesic, cache)
+        if isinstance(nn_model, str) or isinstance(rccm_model, str):
+            timings.append(
+                rp.ControllerTiming(
+                    system=system,
+                    calls=0,
+                    rows=[],
+                    ratio_numpy=None,
+                    ratio_torch=None,
+                    reason=nn_model if isinstance(nn_model, str) else str(rccm_model),
+                )
+            )
+            continue
+        try:
+            timing = rp.controller_timing(nn_model, nn, rccm_model, geodesic, repeats=timing_calls)
+        except Exception as error:  # noqa: BLE001 - a row with its reason
+            timings.append(
+                rp.ControllerTiming(
+                    system=system,
+                    calls=0,
+                    rows=[],
+                    ratio_numpy=None,
+                    ratio_torch=None,
+                    reason=f"{type(error).__name__}: {error}",
+                )
+            )
+            _say(f"  controller time, {system}: failed ({type(error).__name__}: {error})")
+            continue
+        timings.append(timing)
+        _say(
+            f"  controller time, {system}: "
+            + ", ".join(f"{r.label} {1e3 * r.median_s:.3g} ms" for r in timing.rows if r.median_s is not None)
+            + f"; ratio {rp.fmt(timing.ratio_torch)}x (torch), {rp.fmt(timing.ratio_numpy)}x (numpy); paper 50x"
+        )
+    atomic_write_json(out / "controller_time.json", [t.to_json() for t in timings])
+    _write_csv(
+        out / "controller_time.csv", rp.ControllerTiming.CSV_COLUMNS, [row for t in timings for row in t.csv_rows()]
+    )
+    _write_figure(out / "controller_time.png", figures.controller_time_figure, timings, notes=notes)
+    models = " ".join(
+        f"--model {e.path}" for s in systems for e in (primary.get((s, "nnrccm")), primary.get((s, "rccm"))) if e
+    )
+    figure_files.append(
+        rp.FigureFile(
+            "controller execution time (side by side, one run)",
+            ["controller_time.png", "controller_time.json", "controller_time.csv"],
+            f"{invocation} (as: tubeplan benchmark controller {models} --repeats {timing_calls})",
+            "Fig. 5: about 50x",
+        )
+    )
+    seconds["timing"] = time.perf_counter() - started
+
+
+def _violations(run: ReproduceRun) -> None:
+    """Violations and the budget-0 status (recorded: no computing)."""
+    from tubeplan import paper as rp
+    from tubeplan.files import atomic_write_json
+    from tubeplan.plots import reproduce_figures as figures
+
+    out, systems, entries, records = run.out, run.systems, run.entries, run.records
+    primary, figure_files, notes, invocation = run.primary, run.figure_files, run.notes, run.invocation
+    violations = [rp.violation_record(e, records[e.name]) for e in entries]
+    atomic_write_json(out / "violations.json", [v.to_json() for v in violations])
+    _write_csv(out / "violations.csv", rp.ViolationRecord.CSV_COLUMNS, [v.csv_row() for v in violations])
+    drawn = sorted(
+        (v for v in violations if primary.get((v.system, v.method)) and primary[(v.system, v.method)].name == v.model),
+        key=lambda v: (systems.index(v.system), rp.METHODS.index(v.method)),
+    )
+    _write_figure(out / "violations.png", figures.violation_figure, drawn, notes=notes)
+    figure_files.append(
+        rp.FigureFile(
+            "violation fractions of C1..C4 (training history, test verification) and budget-0 status",
+            ["violations.png", "violations.json", "violations.csv"],
+            f"{invocation} (from each model's record, as: tubeplan verify MODEL --record)",
+            "Fig. 6 (bars, no published numbers)",
+        )
+    )
+    run.violations = violations
+
+
+def _planning(run: ReproduceRun) -> None:
+    """Motion planning: the published PVTOL scenario at sigma = 1."""
+    from tubeplan import paper as rp
+    from tubeplan.files import PROJECT_ROOT, atomic_write_json, load_scenario
+    from tubeplan.plots import reproduce_figures as figures
+
+    out, entries, records, primary, cache = run.out, run.entries, run.records, run.primary, run.cache
+    figure_files, notes, seconds, invocation = run.figure_files, run.notes, run.seconds, run.invocation
+    planning_runs = run.planning_runs
+    started = time.perf_counter()
+    scenario_path = PROJECT_ROOT / PLANNING_SCENARIO
+    scenario = load_scenario(scenario_path)
+    if planning_runs is not None:
+        scenario = scenario.model_copy(
+            update={"closed_loop": scenario.closed_loop.model_copy(update={"runs": planning_runs})}
+        )
+    rows_p = []
+    ccm = rp.planning_ccm_entry(entries, records, primary.get(("pvtol", "nnccm")))
+    if ccm is not None:
+        rows_p.append(rp.ccm_planning_row(scenario, PLANNING_SCENARIO, ccm, records[ccm.name]))
+        model = _load(ccm, cache)
+        if not isinstance(model, str):
+            ccm_row = rp.planning_row(scenario, PLANNING_SCENARIO, model, ccm)
+            ccm_row.label = "NN-CCM (tubeplan's RCCM verifier on its networks)"
+            rows_p.append(ccm_row)
+    planner_name = Path(scenario.model or "pvtol_nnrccm_position_input.safetensors").stem
+    nn = next((e for e in entries if e.name == planner_name), None) or primary.get(("pvtol", "nnrccm"))
+    if nn is not None:
+        model = _load(nn, cache)
+        if isinstance(model, str):
+            rows_p.append(
+                rp.PlanningRow(
+                    label=nn.label,
+                    model=nn.name,
+                    tube_kind="-",
+                    position_tube=None,
+                    status="failed",
+                    reason=model,
+                    certificate=nn.certificate,
+                )
+            )
+        else:
+            rows_p.append(rp.planning_row(scenario, PLANNING_SCENARIO, model, nn))
+    planning = rp.PlanningFigure(
+        scenario_file=PLANNING_SCENARIO,
+        scenario=scenario.model_dump(mode="json"),
+        sigma=float(scenario.sigma),
+        rows=rows_p,
+    )
+    plan_files = []
+    for prow in rows_p:
+        if prow.plan is not None:
+            name = f"plan_{prow.model}.json"
+            atomic_write_json(out / name, json_safe(prow.plan))
+            plan_files.append(name)
+        _say(f"  planning: {prow.label}: {prow.status}" + (f" ({prow.reason})" if prow.reason else ""))
+    data = planning.to_json()
+    for item in data["rows"]:
+        item["plan"] = f"plan_{item['model']}.json" if item["plan"] is not None else None
+    atomic_write_json(out / "motion_planning.json", data)
+    _write_figure(out / "motion_planning.png", figures.motion_planning_figure, planning, notes=notes)
+    figure_files.append(
+        rp.FigureFile(
+            "motion planning: the published PVTOL scenario at sigma = 1",
+            ["motion_planning.png", "motion_planning.json", *plan_files],
+            f"{invocation} (as: tubeplan plan {PLANNING_SCENARIO} "
+            "[--model models/pvtol_nnccm_position.safetensors])"
+            + (f"; {planning_runs} closed-loop runs per disturbance kind" if planning_runs is not None else ""),
+            "Fig. 7: NN-CCM's goal unsafe, NN-RCCM-P plans and flies",
+        )
+    )
+    seconds["planning"] = time.perf_counter() - started
+    run.planning = planning
+
+
+SECTION_STEPS = (
+    ("table2", _table2),
+    ("feedback", _feedback),
+    ("tubes", _tubes),
+    ("timing", _timing),
+    ("violations", _violations),
+    ("planning", _planning),
+)
+"""The report's sections in order (``--skip`` names them); each reads what the earlier ones left in
+the :class:`ReproduceRun` and adds its own."""
+
+
 def cmd_reproduce(args: argparse.Namespace) -> int:
     """The reproduction with numpy's BLAS on one thread: its tables must not depend on the machine,
     and OpenBLAS's results move in the last bit with its thread count (a tracking curve's std was
@@ -195,8 +633,7 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
 def _reproduce(args: argparse.Namespace) -> int:
     from tubeplan import paper as rp
     from tubeplan.evaluate.model_table import load_recipes
-    from tubeplan.files import PROJECT_ROOT, atomic_write_json, atomic_write_text, load_scenario
-    from tubeplan.plots import reproduce_figures as figures
+    from tubeplan.files import PROJECT_ROOT, atomic_write_json, atomic_write_text
     from tubeplan.provenance import provenance
     from tubeplan.systems import SYSTEM_NAMES
 
@@ -274,356 +711,30 @@ def _reproduce(args: argparse.Namespace) -> int:
     for entry in entries:
         _say(f"  {entry.name}: {entry.system} {entry.label} (z = {', '.join(entry.outputs)}; {entry.certificate})")
 
-    # Table 2 and the tracking-error curves
-    table = None
-    geodesic_per_run: list[float] = []
-    slow_geodesic: list[str] = []  # RCCM-P models whose 100 runs do not fit --quick
-    if "table2" not in skip:
-        started = time.perf_counter()
-        rows = []
-        references: dict[tuple, Any] = {}  # drawn once per system, domain, runs and seed
-        for system in systems:
-            for method in rp.METHODS:
-                entry = primary.get((system, method))
-                if entry is None:
-                    rows.append(
-                        rp.table2_row(
-                            system, method, reason=rp.missing_reason(system, method, str(models_dir)), seed=args.seed
-                        )
-                    )
-                    continue
-                others = [e for e in entries if e.system == system and e.method == method and e is not entry]
-                for candidate in [entry, *others]:
-                    model = _load(candidate, cache)
-                    is_primary = candidate is entry
-                    runs, note = args.runs, None
-                    if candidate.method == "rccm" and not isinstance(model, str):
-                        # decided by the controller's kind, never by a measured time, so that the
-                        # report is the same on a busy machine: a geodesic that solves an NLP at every
-                        # control step flies --geodesic-runs; a closed-form one (a constant metric) all
-                        closed_form = bool(getattr(model.numpy_controller(), "closed_form", False))
-                        fits = args.quick and args.geodesic_runs is None and closed_form
-                        if not fits:
-                            slow_geodesic.append(candidate.name)
-                            runs = geodesic_runs
-                            how = "its controller solves a geodesic NLP at every control step"
-                            if args.quick and not is_primary:
-                                rows.append(
-                                    rp.table2_row(
-                                        system,
-                                        method,
-                                        entry=candidate,
-                                        primary=False,
-                                        seed=args.seed,
-                                        reason=f"not run in --quick ({how}; the full run runs it)",
-                                    )
-                                )
-                                continue
-                            if runs < args.runs:
-                                why = "--quick; the full run uses" if args.quick else "--geodesic-runs; the default is"
-                                note = f"{runs} runs, not {args.runs}: {how} ({why} {args.runs})"
-                    if isinstance(model, str):
-                        rows.append(
-                            rp.table2_row(
-                                system, method, entry=candidate, primary=is_primary, reason=model, seed=args.seed
-                            )
-                        )
-                        continue
-                    key = rp.references_key(model.system, runs, args.seed)
-                    if key not in references:
-                        references[key] = rp.paper_references(model.system, runs, seed=args.seed)
-                    row = rp.table2_row(
-                        system,
-                        method,
-                        model,
-                        candidate,
-                        runs=runs,
-                        seed=args.seed,
-                        primary=is_primary,
-                        note=note,
-                        references=references[key],
-                    )
-                    rows.append(row)
-                    if candidate.name in slow_geodesic and row.seconds and row.runs:
-                        geodesic_per_run.append(row.seconds / row.runs)
-                    shown = (
-                        "none (" + str(row.reason) + ")"
-                        if row.mean is None
-                        else f"{row.mean:.4f} +- {row.std:.4f} ({row.runs} runs, {row.seconds:.0f} s)"
-                    )
-                    _say(f"  table 2: {system} {row.label} {candidate.name}: {shown}")
-        table = rp.Table2(rows=rp.choose_cells(rows), seed=args.seed, horizon=10.0, dt=0.01, sigma=1.0)
-        primary = rp.cell_models(entries, table)  # the later sections name the cell's chosen model
-        _write_table(out, "table2", table)
-        _write_csv(
-            out / "tracking_error.csv",
-            ("system", "method", "model", "t", "mean", "std"),
-            [
-                [r.system, r.method, r.model, t, m, s]
-                for r in rows
-                if r.primary and r.curve
-                for t, m, s in zip(r.curve.t, r.curve.mean, r.curve.std)
-            ],
-        )
-        _write_figure(out / "tracking_error.png", figures.tracking_error_figure, table, notes=notes)
-        figure_files += [
-            rp.FigureFile(
-                "Table 2: total position tracking error",
-                ["table2.json", "table2.csv"],
-                f"{invocation} (one cell: tubeplan simulate SYSTEM --model MODEL --runs {args.runs} "
-                f"--seed {args.seed})",
-                "Table 2 (all cells, beside ours)",
-            ),
-            rp.FigureFile(
-                "tracking-error curves (log scale, mean +- one std)",
-                ["tracking_error.png", "tracking_error.csv", "table2.json"],
-                invocation,
-                "Fig. 2 (curves, no published numbers; Table 2 in the legend)",
-            ),
-        ]
-        seconds["table2"] = time.perf_counter() - started
-        _say(rp.table2_text(table))
-
-    # Linear feedback on the same protocol: can a feedback inside U reach the paper's figures?
-    feedback = None
-    if "feedback" not in skip:
-        from tubeplan.files import load_system
-        from tubeplan.paper import feedback as fb
-
-        started = time.perf_counter()
-        feedback_rows, feedback_failures = [], []
-        for system in systems:
-            if system not in rp.PAPER_TABLE2:
-                continue
-            sets = fb.frontier_sets(system)
-            try:
-                plant = load_system(system, sets=sets)
-                references = rp.paper_references(plant, args.runs, seed=args.seed)
-                if isinstance(references, Exception):
-                    raise references
-                system_rows = fb.feedback_rows(plant, references, seed=args.seed)
-            except Exception as error:  # noqa: BLE001 - a system without rows is a failure with its reason
-                feedback_failures.append({"system": system, "reason": f"{type(error).__name__}: {error}"})
-                continue
-            feedback_rows += system_rows
-            best = fb.FeedbackFrontier(system_rows, args.seed).best_inside_u(system)
-            _say(
-                f"  feedback: {system} ({sets} sets): {len(system_rows)} LQR rows; best inside U "
-                + (f"{best.mean:.4f} (|K| {best.gain:.3g})" if best is not None and best.mean is not None else "none")
-            )
-        feedback = fb.FeedbackFrontier(feedback_rows, args.seed, feedback_failures)
-        _write_table(out, "feedback", feedback)
-        _write_figure(out / "feedback.png", figures.feedback_figure, feedback, table, notes=notes)
-        figure_files.append(
-            rp.FigureFile(
-                "linear feedback on the same protocol: tracking error against inputs outside U",
-                ["feedback.png", "feedback.json", "feedback.csv"],
-                f"{invocation} (LQR gains of the equilibrium, unclipped and clipped to U, {args.runs} runs)",
-                "Table 2 (is the paper's figure reachable inside U?)",
-            )
-        )
-        seconds["feedback"] = time.perf_counter() - started
-
-    # Tube sizes over lambda
-    tubes = None
-    if "tubes" not in skip:
-        started = time.perf_counter()
-        sweeps, failures = [], []
-        for (system, method), entry in sorted(
-            primary.items(), key=lambda item: (systems.index(item[0][0]), rp.METHODS.index(item[0][1]))
-        ):
-            model = _load(entry, cache)
-            if isinstance(model, str):
-                failures.append({"system": system, "method": method, "model": entry.name, "reason": model})
-                continue
-            try:
-                found = rp.tube_sweep(model, entry, samples=sweep_samples, seed=args.seed + 2024)
-            except Exception as error:  # noqa: BLE001 - a row with its reason
-                failures.append(
-                    {
-                        "system": system,
-                        "method": method,
-                        "model": entry.name,
-                        "reason": f"{type(error).__name__}: {error}",
-                    }
-                )
-                continue
-            sweeps += found
-            for s in found:
-                _say(
-                    f"  tubes: {entry.name} {s.quantity}: recorded {rp.fmt(s.recorded_radius)} ({s.recorded_basis}); "
-                    f"over lambda {rp.plus_minus(s.mean, s.std)} at {len(s.available)} of {len(s.lambdas)} rates"
-                )
-        tubes = rp.TubeFigure(sweeps=sweeps, failures=failures)
-        _write_table(out, "tubes", tubes)
-        _write_figure(out / "tube_position.png", figures.tube_figure, tubes, "position", notes=notes)
-        _write_figure(out / "tube_input.png", figures.tube_figure, tubes, "input", notes=notes)
-        refine = f"tubeplan refine MODEL --outputs position,input --lambdas {' '.join(map(str, rp.DEFAULT_LAMBDAS))}"
-        figure_files += [
-            rp.FigureFile(
-                "tube sizes over lambda in [0.5, 2.0] (position; NN-CCM: all states)",
-                ["tube_position.png", "tubes.json", "tubes.csv"],
-                f"{invocation} (per model, as: {refine})",
-                "Fig. 3 (bars, no published numbers)",
-            ),
-            rp.FigureFile(
-                "input tubes over lambda in [0.5, 2.0]",
-                ["tube_input.png", "tubes.json", "tubes.csv"],
-                f"{invocation} (per model, as: {refine})",
-                "Fig. 4 (bars, no published numbers)",
-            ),
-        ]
-        seconds["tubes"] = time.perf_counter() - started
-
-    # Controller execution time
-    timings = []
-    if "timing" not in skip:
-        started = time.perf_counter()
-        for system in systems:
-            nn, geodesic = primary.get((system, "nnrccm")), primary.get((system, "rccm"))
-            if nn is None or geodesic is None:
-                continue
-            nn_model, rccm_model = _load(nn, cache), _load(geodesic, cache)
-            if isinstance(nn_model, str) or isinstance(rccm_model, str):
-                timings.append(
-                    rp.ControllerTiming(
-                        system=system,
-                        calls=0,
-                        rows=[],
-                        ratio_numpy=None,
-                        ratio_torch=None,
-                        reason=nn_model if isinstance(nn_model, str) else str(rccm_model),
-                    )
-                )
-                continue
-            try:
-                timing = rp.controller_timing(nn_model, nn, rccm_model, geodesic, repeats=timing_calls)
-            except Exception as error:  # noqa: BLE001 - a row with its reason
-                timings.append(
-                    rp.ControllerTiming(
-                        system=system,
-                        calls=0,
-                        rows=[],
-                        ratio_numpy=None,
-                        ratio_torch=None,
-                        reason=f"{type(error).__name__}: {error}",
-                    )
-                )
-                _say(f"  controller time, {system}: failed ({type(error).__name__}: {error})")
-                continue
-            timings.append(timing)
-            _say(
-                f"  controller time, {system}: "
-                + ", ".join(f"{r.label} {1e3 * r.median_s:.3g} ms" for r in timing.rows if r.median_s is not None)
-                + f"; ratio {rp.fmt(timing.ratio_torch)}x (torch), {rp.fmt(timing.ratio_numpy)}x (numpy); paper 50x"
-            )
-        atomic_write_json(out / "controller_time.json", [t.to_json() for t in timings])
-        _write_csv(
-            out / "controller_time.csv", rp.ControllerTiming.CSV_COLUMNS, [row for t in timings for row in t.csv_rows()]
-        )
-        _write_figure(out / "controller_time.png", figures.controller_time_figure, timings, notes=notes)
-        models = " ".join(
-            f"--model {e.path}" for s in systems for e in (primary.get((s, "nnrccm")), primary.get((s, "rccm"))) if e
-        )
-        figure_files.append(
-            rp.FigureFile(
-                "controller execution time (side by side, one run)",
-                ["controller_time.png", "controller_time.json", "controller_time.csv"],
-                f"{invocation} (as: tubeplan benchmark controller {models} --repeats {timing_calls})",
-                "Fig. 5: about 50x",
-            )
-        )
-        seconds["timing"] = time.perf_counter() - started
-
-    # Violations and the budget-0 status (recorded: no computing)
-    violations = [rp.violation_record(e, records[e.name]) for e in entries] if "violations" not in skip else []
-    if "violations" not in skip:
-        atomic_write_json(out / "violations.json", [v.to_json() for v in violations])
-        _write_csv(out / "violations.csv", rp.ViolationRecord.CSV_COLUMNS, [v.csv_row() for v in violations])
-        drawn = sorted(
-            (
-                v
-                for v in violations
-                if primary.get((v.system, v.method)) and primary[(v.system, v.method)].name == v.model
-            ),
-            key=lambda v: (systems.index(v.system), rp.METHODS.index(v.method)),
-        )
-        _write_figure(out / "violations.png", figures.violation_figure, drawn, notes=notes)
-        figure_files.append(
-            rp.FigureFile(
-                "violation fractions of C1..C4 (training history, test verification) and budget-0 status",
-                ["violations.png", "violations.json", "violations.csv"],
-                f"{invocation} (from each model's record, as: tubeplan verify MODEL --record)",
-                "Fig. 6 (bars, no published numbers)",
-            )
-        )
-
-    # Motion planning
-    planning = None
-    if "planning" not in skip and "pvtol" in systems:
-        started = time.perf_counter()
-        scenario_path = PROJECT_ROOT / PLANNING_SCENARIO
-        scenario = load_scenario(scenario_path)
-        if planning_runs is not None:
-            scenario = scenario.model_copy(
-                update={"closed_loop": scenario.closed_loop.model_copy(update={"runs": planning_runs})}
-            )
-        rows_p = []
-        ccm = rp.planning_ccm_entry(entries, records, primary.get(("pvtol", "nnccm")))
-        if ccm is not None:
-            rows_p.append(rp.ccm_planning_row(scenario, PLANNING_SCENARIO, ccm, records[ccm.name]))
-            model = _load(ccm, cache)
-            if not isinstance(model, str):
-                ccm_row = rp.planning_row(scenario, PLANNING_SCENARIO, model, ccm)
-                ccm_row.label = "NN-CCM (tubeplan's RCCM verifier on its networks)"
-                rows_p.append(ccm_row)
-        planner_name = Path(scenario.model or "pvtol_nnrccm_position_input.safetensors").stem
-        nn = next((e for e in entries if e.name == planner_name), None) or primary.get(("pvtol", "nnrccm"))
-        if nn is not None:
-            model = _load(nn, cache)
-            if isinstance(model, str):
-                rows_p.append(
-                    rp.PlanningRow(
-                        label=nn.label,
-                        model=nn.name,
-                        tube_kind="-",
-                        position_tube=None,
-                        status="failed",
-                        reason=model,
-                        certificate=nn.certificate,
-                    )
-                )
-            else:
-                rows_p.append(rp.planning_row(scenario, PLANNING_SCENARIO, model, nn))
-        planning = rp.PlanningFigure(
-            scenario_file=PLANNING_SCENARIO,
-            scenario=scenario.model_dump(mode="json"),
-            sigma=float(scenario.sigma),
-            rows=rows_p,
-        )
-        plan_files = []
-        for prow in rows_p:
-            if prow.plan is not None:
-                name = f"plan_{prow.model}.json"
-                atomic_write_json(out / name, json_safe(prow.plan))
-                plan_files.append(name)
-            _say(f"  planning: {prow.label}: {prow.status}" + (f" ({prow.reason})" if prow.reason else ""))
-        data = planning.to_json()
-        for item in data["rows"]:
-            item["plan"] = f"plan_{item['model']}.json" if item["plan"] is not None else None
-        atomic_write_json(out / "motion_planning.json", data)
-        _write_figure(out / "motion_planning.png", figures.motion_planning_figure, planning, notes=notes)
-        figure_files.append(
-            rp.FigureFile(
-                "motion planning: the published PVTOL scenario at sigma = 1",
-                ["motion_planning.png", "motion_planning.json", *plan_files],
-                f"{invocation} (as: tubeplan plan {PLANNING_SCENARIO} "
-                "[--model models/pvtol_nnccm_position.safetensors])"
-                + (f"; {planning_runs} closed-loop runs per disturbance kind" if planning_runs is not None else ""),
-                "Fig. 7: NN-CCM's goal unsafe, NN-RCCM-P plans and flies",
-            )
-        )
-        seconds["planning"] = time.perf_counter() - started
+    run = ReproduceRun(
+        args=args,
+        out=out,
+        systems=systems,
+        models_dir=models_dir,
+        entries=entries,
+        records=records,
+        primary=primary,
+        invocation=invocation,
+        geodesic_runs=geodesic_runs,
+        sweep_samples=sweep_samples,
+        timing_calls=timing_calls,
+        planning_runs=planning_runs,
+        cache=cache,
+        figure_files=figure_files,
+        notes=notes,
+        seconds=seconds,
+    )
+    for name, step in SECTION_STEPS:
+        if name not in skip and (name != "planning" or "pvtol" in systems):
+            step(run)
+    table, feedback, tubes, timings = run.table, run.feedback, run.tubes, run.timings
+    violations, planning = run.violations, run.planning
+    geodesic_per_run, slow_geodesic = run.geodesic_per_run, run.slow_geodesic
 
     claims = rp.unreproduced_claims(
         table, tubes, timings, violations, entries, planning=planning, records=records, feedback=feedback

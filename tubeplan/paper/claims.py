@@ -5,7 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
-from tubeplan.paper.data import METHOD_LABELS, PAPER_SYSTEMS, budget_label, finite, fmt
+from tubeplan.paper.data import METHOD_LABELS, PAPER_SYSTEMS, budget_label, finite, fmt, paper_claim
 from tubeplan.paper.models import ModelEntry
 from tubeplan.paper.planning import PlanningFigure
 from tubeplan.paper.table2 import Table2, TrackingRow, cell_models
@@ -76,8 +76,7 @@ def unreproduced_claims(
     if pvtol_nn is not None:
         claims.append(
             Claim(
-                claim="PVTOL NN-RCCM-P position tube 0.788 (the paper's public code checkpoint)",
-                paper="0.788",
+                **paper_claim("public_checkpoint_tube"),
                 tubeplan=f"{fmt(pvtol_nn.position_tube)} ({pvtol_nn.name}: {budget_label(pvtol_nn.tube_budget)}; "
                 f"certificate: {pvtol_nn.certificate})",
                 verdict="not reproduced",
@@ -91,8 +90,7 @@ def unreproduced_claims(
     budget0 = [e.name for e in learned if e.tube_budget == 0 and "none" not in e.certificate]
     claims.append(
         Claim(
-            claim="learned tubes hold for all states (the paper's certificate from pointwise training)",
-            paper="a tube for every learned model",
+            **paper_claim("tubes_for_all_states"),
             tubeplan=f"{len(budget0)} of {len(learned)} learned models have a budget-0 tube "
             f"({', '.join(budget0) or 'none'}); the others are statistical (1%)",
             verdict="not reproduced" if len(budget0) < len(learned) else "reproduced",
@@ -124,8 +122,13 @@ def unreproduced_claims(
                     "none" if row.mean is None else f"{row.mean:.3g} +- {row.std:.2g} ({row.runs} runs, {row.model})"
                 )
                 return Claim(
-                    claim=f"Table 2, {PAPER_SYSTEMS.get(row.system, row.system)} {row.label}",
-                    paper=f"{row.paper_mean:g} +- {row.paper_std:g}",
+                    **paper_claim(
+                        "table2_cell",
+                        system=PAPER_SYSTEMS.get(row.system, row.system),
+                        label=row.label,
+                        paper_mean=row.paper_mean,
+                        paper_std=row.paper_std,
+                    ),
                     tubeplan=measured,
                     verdict=verdict,
                     reason=reason,
@@ -150,8 +153,7 @@ def unreproduced_claims(
             if cell is not None and cell.mean is not None and cell.inputs_inside_fraction is not None:
                 claims.append(
                     Claim(
-                        claim=f"Neural Lander {METHOD_LABELS[method]} tracking inside the paper's sets",
-                        paper="X and U of the paper's appendix",
+                        **paper_claim("lander_inside_sets", method=METHOD_LABELS[method]),
                         tubeplan=f"inputs inside U in {cell.inputs_inside_fraction:.0%} of the runs",
                         verdict="not reproduced" if cell.inputs_inside_fraction < 1 else "reproduced",
                         reason="hovering needs a_z = 9.8 and the paper's U caps a_z at 9: the paper's sets are "
@@ -167,8 +169,7 @@ def unreproduced_claims(
             if missing:
                 claims.append(
                     Claim(
-                        claim=f"{sweep.system} NN-RCCM-P position tubes over lambda in [0.5, 2.0]",
-                        paper="a tube at every lambda (error bars over the range)",
+                        **paper_claim("tubes_over_lambda", system=sweep.system),
                         tubeplan=f"{sweep.model}: a tube at {len(sweep.available)} of {len(sweep.lambdas)} rates "
                         f"(none at {', '.join(f'{lam:g}' for lam in missing)}; {100 * sweep.budget:g}% "
                         f"statistical, {sweep.samples} samples)",
@@ -184,8 +185,7 @@ def unreproduced_claims(
         within = t.ratio_torch is not None and 0.5 * t.paper_ratio <= t.ratio_torch <= 2 * t.paper_ratio
         claims.append(
             Claim(
-                claim=f"{t.system}: NN-RCCM controller about 50 times cheaper than RCCM-P's geodesic controller",
-                paper="about 50x (i7-1065G7)",
+                **paper_claim("controller_cost", system=t.system),
                 tubeplan=f"{fmt(t.ratio_torch)}x against the torch NN controller, {fmt(t.ratio_numpy)}x against "
                 f"numpy ({t.calls} calls)",
                 verdict="reproduced" if within else "not reproduced",
@@ -213,8 +213,7 @@ def unreproduced_claims(
         if nn.position_tube is not None and ccm_tube is not None:
             claims.append(
                 Claim(
-                    claim=f"{system}: NN-RCCM-P's position tube much smaller than NN-CCM's tube",
-                    paper="much smaller (its Fig. 3)",
+                    **paper_claim("tube_smaller_than_ccm", system=system),
                     tubeplan=f"{fmt(nn.position_tube)} ({nn.name}, {budget_label(nn.tube_budget)}) against "
                     f"NN-CCM's CCM tube for all states {fmt(ccm_tube)} ({ccm.name}, {budget_label(ccm.tube_budget)})",
                     verdict="reproduced" if nn.position_tube < ccm_tube else "not reproduced",
@@ -225,8 +224,7 @@ def unreproduced_claims(
         if ccm.input_tube is not None:
             claims.append(
                 Claim(
-                    claim=f"{system}: NN-CCM cannot provide control (input) tubes",
-                    paper="no input tube for NN-CCM",
+                    **paper_claim("ccm_no_input_tube", system=system),
                     tubeplan=f"tubeplan's RCCM verifier on NN-CCM's networks: input tube {fmt(ccm.input_tube)}, "
                     f"position {fmt(ccm.position_tube)} ({budget_label(ccm.tube_budget)})",
                     verdict="not reproduced",
@@ -247,8 +245,7 @@ def unreproduced_claims(
             same = high <= 3 * low or high < 1e-4
             claims.append(
                 Claim(
-                    claim=f"{system}: NN-RCCM-P breaches its inequalities about as often as NN-CCM",
-                    paper="almost the same frequency of certificate breaches (its Fig. 6)",
+                    **paper_claim("breach_frequency", system=system),
                     tubeplan=f"Q not negative definite at {100 * v_nn.test_q_indefinite:.3g}% ({nn.name}) and "
                     f"{100 * v_ccm.test_q_indefinite:.3g}% ({ccm.name}) of the fresh uniform samples",
                     verdict="reproduced" if same else "not reproduced",
@@ -262,8 +259,7 @@ def unreproduced_claims(
         if inside:
             claims.append(
                 Claim(
-                    claim="the tracking error stays inside the tubes",
-                    paper="within the pre-computed bounds",
+                    **paper_claim("inside_tubes"),
                     tubeplan=f"{exits} tube exits over {sum(r.runs for r in inside)} runs of {len(inside)} models",
                     verdict="reproduced" if exits == 0 else "not reproduced",
                     reason="the recorded position and input tubes (with their budgets) against every run's largest "
@@ -278,8 +274,7 @@ def unreproduced_claims(
             ok = ccm_rows[0].status == "goal_unsafe" and nn_rows[0].status == "solved" and not nn_rows[0].tube_exits
             claims.append(
                 Claim(
-                    claim="PVTOL planning: NN-CCM's tube makes the goal unsafe, NN-RCCM-P plans and flies",
-                    paper="its Fig. 7",
+                    **paper_claim("planning_fig7"),
                     tubeplan=f"NN-CCM ({fmt(ccm_rows[0].position_tube)}): {ccm_rows[0].status}; NN-RCCM-P "
                     f"({fmt(nn_rows[0].position_tube)}, {nn_rows[0].model}): {nn_rows[0].status}, "
                     f"{nn_rows[0].closed_loop_runs} closed-loop runs, {nn_rows[0].tube_exits} tube exits",
@@ -293,8 +288,7 @@ def unreproduced_claims(
     if rccm is not None:
         claims.append(
             Claim(
-                claim="PVTOL RCCM-P tubes (Zhao et al. 2022, SOS on polynomial-approximated dynamics)",
-                paper="0.571 / 0.569 (position / input)",
+                **paper_claim("zhao_tubes"),
                 tubeplan=f"{fmt(rccm.position_tube)} / {fmt(rccm.input_tube)} ({rccm.name}: {rccm.certificate})",
                 verdict="reproduced"
                 if rccm.position_tube is not None and abs(rccm.position_tube - 0.571) < 0.03

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 from typing import Any, TypeVar
 
 METHOD_LABELS: dict[str, str] = {"nnccm": "NN-CCM", "nnrccm": "NN-RCCM-P", "rccm": "RCCM-P"}
@@ -147,3 +148,72 @@ def plus_minus(mean: float | None, std: float | None) -> str:
 
 def minutes_text(seconds: float | None) -> str:
     return "unknown" if seconds is None else f"{seconds / 60:.1f} min"
+
+
+@dataclass(frozen=True)
+class PaperClaim:
+    """One claim of the paper as the report words it: ``claim`` (what is claimed) and ``paper``
+    (what the paper reports), templates whose fields (``{system}``, ...) a section fills in."""
+
+    claim: str
+    paper: str
+
+
+PAPER_CLAIMS: dict[str, PaperClaim] = {
+    "public_checkpoint_tube": PaperClaim(
+        "PVTOL NN-RCCM-P position tube 0.788 (the paper's public code checkpoint)",
+        "0.788",
+    ),
+    "tubes_for_all_states": PaperClaim(
+        "learned tubes hold for all states (the paper's certificate from pointwise training)",
+        "a tube for every learned model",
+    ),
+    "table2_cell": PaperClaim(
+        "Table 2, {system} {label}",
+        "{paper_mean:g} +- {paper_std:g}",
+    ),
+    "lander_inside_sets": PaperClaim(
+        "Neural Lander {method} tracking inside the paper's sets",
+        "X and U of the paper's appendix",
+    ),
+    "tubes_over_lambda": PaperClaim(
+        "{system} NN-RCCM-P position tubes over lambda in [0.5, 2.0]",
+        "a tube at every lambda (error bars over the range)",
+    ),
+    "controller_cost": PaperClaim(
+        "{system}: NN-RCCM controller about 50 times cheaper than RCCM-P's geodesic controller",
+        "about 50x (i7-1065G7)",
+    ),
+    "tube_smaller_than_ccm": PaperClaim(
+        "{system}: NN-RCCM-P's position tube much smaller than NN-CCM's tube",
+        "much smaller (its Fig. 3)",
+    ),
+    "ccm_no_input_tube": PaperClaim(
+        "{system}: NN-CCM cannot provide control (input) tubes",
+        "no input tube for NN-CCM",
+    ),
+    "breach_frequency": PaperClaim(
+        "{system}: NN-RCCM-P breaches its inequalities about as often as NN-CCM",
+        "almost the same frequency of certificate breaches (its Fig. 6)",
+    ),
+    "inside_tubes": PaperClaim(
+        "the tracking error stays inside the tubes",
+        "within the pre-computed bounds",
+    ),
+    "planning_fig7": PaperClaim(
+        "PVTOL planning: NN-CCM's tube makes the goal unsafe, NN-RCCM-P plans and flies",
+        "its Fig. 7",
+    ),
+    "zhao_tubes": PaperClaim(
+        "PVTOL RCCM-P tubes (Zhao et al. 2022, SOS on polynomial-approximated dynamics)",
+        "0.571 / 0.569 (position / input)",
+    ),
+}
+"""The claims of the paper that the report measures, by key; :mod:`tubeplan.paper.claims` measures
+each and gives it a verdict."""
+
+
+def paper_claim(key: str, **fields: Any) -> dict[str, str]:
+    """The ``claim`` and ``paper`` texts of claim ``key`` with ``fields`` filled in."""
+    entry = PAPER_CLAIMS[key]
+    return {"claim": entry.claim.format(**fields), "paper": entry.paper.format(**fields)}
