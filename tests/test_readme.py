@@ -61,3 +61,12 @@ def test_models_command_lists_from_the_records(capsys, tmp_path):
     assert (row["name"], row["method"], row["certificate"]) == ("mystery", "rccm", "proven")
     assert main(["models", "--models", str(tmp_path / "none")]) == 2
     assert "no model files" in capsys.readouterr().err
+
+
+def test_the_results_status_table_is_the_records():
+    from tubeplan.commands.models import RESULTS_BEGIN, RESULTS_END, render_model_rows
+
+    text = (ROOT / "docs" / "results.md").read_text()
+    block = text.split(RESULTS_BEGIN)[1].split(RESULTS_END)[0].strip()
+    rows = model_rows(load_records(ROOT / "models"), load_recipes(ROOT / "recipes"))
+    assert block == render_model_rows(rows).strip(), "docs/results.md is stale: run `tubeplan models-readme`"

@@ -17,7 +17,7 @@ def cmd_models_readme(args: argparse.Namespace) -> int:
     and the recipes; --check: exit 1 when the file on disk differs from what would be written."""
     import difflib
 
-    from tubeplan.evaluate.model_table import TEMPLATE_NAME, load_recipes, load_records, models_readme
+    from tubeplan.evaluate.model_table import TEMPLATE_NAME, load_recipes, load_records, model_rows, models_readme
     from tubeplan.files import PROJECT_ROOT, atomic_write_text
 
     models = Path(args.models) if args.models else MODELS_DIR
@@ -29,6 +29,12 @@ def cmd_models_readme(args: argparse.Namespace) -> int:
     readme = models / "README.md"
     current = readme.read_text() if readme.is_file() else ""
     if args.check:
+        if args.models is None:
+            results = PROJECT_ROOT / "docs" / "results.md"
+            table = render_model_rows(model_rows(load_records(models), load_recipes(recipes)))
+            if with_generated_table(results.read_text(), table, str(results)) != results.read_text():
+                print(f"{results}: its status table differs from the records; run `tubeplan models-readme`")
+                return 1
         if current == text:
             print(f"{readme}: up to date")
             return 0
@@ -41,7 +47,26 @@ def cmd_models_readme(args: argparse.Namespace) -> int:
         return 1
     atomic_write_text(readme, text)
     print(f"wrote {readme}" + ("" if current != text else " (unchanged)"))
+    if args.models is None:  # the shipped models: docs/results.md's status table is theirs too
+        results = PROJECT_ROOT / "docs" / "results.md"
+        rows = model_rows(load_records(models), load_recipes(recipes))
+        written = with_generated_table(results.read_text(), render_model_rows(rows), str(results))
+        if written != results.read_text():
+            atomic_write_text(results, written)
+            print(f"wrote {results} (the status table)")
     return 0
+
+
+RESULTS_BEGIN, RESULTS_END = "<!-- status:begin -->", "<!-- status:end -->"
+
+
+def with_generated_table(text: str, table: str, source: str) -> str:
+    """``text`` with the block between RESULTS_BEGIN and RESULTS_END replaced by ``table``."""
+    if RESULTS_BEGIN not in text or RESULTS_END not in text:
+        raise CommandError(f"{source}: no {RESULTS_BEGIN} ... {RESULTS_END} block for the status table")
+    head, rest = text.split(RESULTS_BEGIN, 1)
+    _, tail = rest.split(RESULTS_END, 1)
+    return f"{head}{RESULTS_BEGIN}\n{table}\n{RESULTS_END}{tail}"
 
 
 def cmd_models(args: argparse.Namespace) -> int:
