@@ -102,7 +102,7 @@ def _linear_target(
 
 
 def _without_seconds(result: AttackResult) -> dict:
-    data = result.as_dict()
+    data = result.to_data()
     data.pop("seconds")
     return data
 
@@ -214,9 +214,9 @@ def test_attack_is_deterministic_under_a_seed_and_round_trips_through_json():
     first = attack(target, "hover", horizon=1.0, dt=0.05, segment=0.1, restarts=3, iters=6, seed=5)
     second = attack(target, "hover", horizon=1.0, dt=0.05, segment=0.1, restarts=3, iters=6, seed=5)
     assert _without_seconds(first) == _without_seconds(second)
-    text = json.dumps(first.as_dict())
-    again = AttackResult.from_dict(json.loads(text))
-    assert again.as_dict() == first.as_dict()
+    text = first.to_json()
+    again = AttackResult.from_json(text)
+    assert again.to_data() == first.to_data()
     assert first.counts["torch_iterations"] == 6 and first.counts["simulations"] == 1
 
 
@@ -242,7 +242,7 @@ def test_an_output_without_a_tube_has_no_radius_and_writes_strict_json():
     )
     worst = result.worst["position"]
     assert worst.tube_radius is None and worst.tightness is None and worst.exceeded is None
-    json.dumps(result.as_dict(), allow_nan=False)
+    json.dumps(result.to_data(), allow_nan=False)
 
 
 def test_a_step_rk4_cannot_take_is_refused_with_the_step_it_needs():
@@ -295,9 +295,9 @@ def test_a_diverging_closed_loop_is_an_unbounded_worst_case_not_a_crash():
     assert 0 < worst.time < T  # the longest horizon over which the loop stayed finite
     assert worst.left_domain_at is not None and worst.left_domain_at <= worst.time  # it left X first
     assert result.counts["diverged"] == result.counts["simulated_runs"]
-    data = json.loads(json.dumps(result.as_dict(), allow_nan=False))  # strict JSON: null for unbounded
+    data = json.loads(json.dumps(result.to_data(), allow_nan=False))  # strict JSON: null for unbounded
     assert data["worst"]["position"]["deviation"] is None
-    assert AttackResult.from_dict(data).worst["position"].deviation == math.inf
+    assert AttackResult.from_data(data).worst["position"].deviation == math.inf
 
 
 @pytest.fixture(scope="module")

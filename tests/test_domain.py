@@ -180,7 +180,7 @@ def test_envelope_rows_read_the_recorded_certificate():
     assert row.certificate == "budget 0"
     assert row.gains["position"] == recorded["tubes"]["position"]["0.0"]["alpha"]
     assert row.sigma_c == recorded["consistent_sigma"]["sigma_c"]
-    assert EnvelopeRow.from_json(row.to_json()) == row
+    assert EnvelopeRow.from_data(row.to_data()) == row == EnvelopeRow.from_json(row.to_json())
     rccm = envelope_row("sdp", load_model(models / "pvtol_rccm_position_input.safetensors"))
     assert rccm.certificate == "proven" and rccm.gains["position"] == pytest.approx(0.576, abs=5e-4)
     # phidot binds: its proven tube against 75% of X's half-width pi/3

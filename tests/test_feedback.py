@@ -68,7 +68,7 @@ def test_frontier_flies_each_gain_unclipped_and_clipped_on_the_same_references()
     if low.steps_outside == 0.0:  # a gain that never leaves U is unchanged by the clipping
         assert low.mean == low_clipped.mean
     again = feedback_rows(pvtol, references, seed=0, weights=((1.0, 1.0), (1000.0, 0.01)), horizon=1.0)
-    assert [r.to_json() for r in again] == [r.to_json() for r in rows]  # deterministic for a seed
+    assert [r.to_data() for r in again] == [r.to_data() for r in rows]  # deterministic for a seed
 
 
 def _row(gain: float, clipped: bool, mean: float | None, outside: float = 0.0) -> FeedbackRow:
@@ -98,7 +98,7 @@ def test_explanation_says_whether_a_feedback_inside_u_reaches_the_paper():
     assert "reaches 0.032 at |K| 100" in text and "35% of the steps" in text and "above the paper's figure" in text
     assert frontier.explain("pvtol", 0.064) is None  # no rows for that system
     assert "no LQR gain tried reaches 0.001" in frontier.explain("quadrotor", 0.001)
-    back = FeedbackFrontier.from_json(json.loads(json.dumps(frontier.to_json())))
+    back = FeedbackFrontier.from_data(json.loads(json.dumps(frontier.to_data())))
     assert back == frontier and len(back.csv_rows()) == 4
 
 

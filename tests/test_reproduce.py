@@ -174,7 +174,7 @@ def test_table2_row_is_the_tracking_experiment_and_deterministic_for_a_seed():
     reference = run_tracking_experiment("neural_lander", model=model, runs=3, seed=5, horizon=2.0)
     assert row.mean == pytest.approx(reference["summary"]["tracking_error_mean"], rel=1e-12)
     assert row.std == pytest.approx(reference["summary"]["tracking_error_std"], rel=1e-12)
-    first, second = row.to_json(), again.to_json()
+    first, second = row.to_data(), again.to_data()
     first.pop("seconds"), second.pop("seconds")
     assert first == second
     assert row.curve is not None and row.curve.t[0] == 0.0 and row.curve.mean[0] == 0.0  # x(0) = x*(0)
@@ -207,11 +207,11 @@ def test_records_round_trip_through_json():
     table = rp.Table2(
         rows=[row, rp.table2_row("pvtol", "rccm", reason="none here")], seed=3, horizon=10, dt=0.01, sigma=1.0
     )
-    data = json.loads(json.dumps(table.to_json(), allow_nan=False))
-    assert rp.Table2.from_json(data) == table
+    data = json.loads(json.dumps(table.to_data(), allow_nan=False))
+    assert rp.Table2.from_data(data) == table
     sweep = _tube_sweep()
     tubes = rp.TubeFigure(sweeps=[sweep])
-    assert rp.TubeFigure.from_json(json.loads(json.dumps(tubes.to_json()))) == tubes
+    assert rp.TubeFigure.from_data(json.loads(json.dumps(tubes.to_data()))) == tubes
     assert sweep.mean == 0.4 and sweep.std == 0.0 and sweep.available == [0.4]
     # no tube (an infinite radius) or a diverged run is null in the files, which stay strict JSON
     diverged = rp.TrackingRow(
@@ -226,7 +226,7 @@ def test_records_round_trip_through_json():
         paper_mean=None,
         paper_std=None,
     )
-    assert json.loads(json.dumps(diverged.to_json(), allow_nan=False))["mean"] is None
+    assert json.loads(json.dumps(diverged.to_data(), allow_nan=False))["mean"] is None
     timing = rp.ControllerTiming(
         system="pvtol",
         calls=5,
@@ -234,7 +234,7 @@ def test_records_round_trip_through_json():
         ratio_numpy=200.0,
         ratio_torch=None,
     )
-    assert rp.ControllerTiming.from_json(json.loads(json.dumps(timing.to_json()))) == timing
+    assert rp.ControllerTiming.from_data(json.loads(json.dumps(timing.to_data()))) == timing
     report = rp.ReproduceReport(
         mode="quick",
         systems=["pvtol"],
@@ -251,7 +251,7 @@ def test_records_round_trip_through_json():
         figures=[rp.FigureFile("t", ["a.png"], "cmd", "Fig. 1")],
         seconds={"total": 1.0},
     )
-    loaded = rp.ReproduceReport.from_json(json.loads(json.dumps(report.to_json(), allow_nan=False)))
+    loaded = rp.ReproduceReport.from_data(json.loads(json.dumps(report.to_data(), allow_nan=False)))
     assert loaded == report
     text = rp.render_report(report)
     assert "| PVTOL | - | - | 0.064 +- 0.042 | 0.1 +- 0.01 (2 runs) | 0.1 +- 0.05 | none |" in text
@@ -446,7 +446,7 @@ def test_reproduce_command_writes_every_file_and_a_none_row_for_a_missing_model(
         "feedback.png",
     ):
         assert (out / name).is_file(), name
-    table = rp.Table2.from_json(json.loads((out / "table2.json").read_text()))
+    table = rp.Table2.from_data(json.loads((out / "table2.json").read_text()))
     nnccm = table.cell("neural_lander", "nnccm")
     assert nnccm.mean is None and nnccm.reason == f"no NN-CCM model of neural_lander in {models}"
     assert nnccm.paper_mean == 0.008
@@ -458,7 +458,7 @@ def test_reproduce_command_writes_every_file_and_a_none_row_for_a_missing_model(
     assert "## Linear feedback on the same protocol" in report and "| neural_lander | corrected |" in report
     printed = capsys.readouterr().out
     assert "Table 2: total position tracking error" in printed
-    sweeps = rp.TubeFigure.from_json(json.loads((out / "tubes.json").read_text())).sweeps
+    sweeps = rp.TubeFigure.from_data(json.loads((out / "tubes.json").read_text())).sweeps
     assert [s.quantity for s in sweeps] == ["position", "input"] and sweeps[0].samples == 300
 
 

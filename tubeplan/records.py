@@ -85,12 +85,24 @@ def json_safe(value: Any) -> Any:
 
 
 class TableRecord:
-    """A dataclass row of the paper's tables and of the feedback frontier. ``to_json``: the
-    dataclass as plain data (lists, dicts, floats, strings, None; an infinite or NaN figure is
-    None, so the files are strict JSON)."""
+    """A dataclass row of the paper's tables and of the feedback frontier, with the interface of
+    :class:`Record`: ``to_data`` / ``from_data`` (plain data: lists, dicts, floats, strings, None;
+    an infinite or NaN figure is None, so the files are strict JSON) and ``to_json`` /
+    ``from_json`` (the text). Subclasses with nested rows override ``from_data``."""
 
-    def to_json(self) -> dict[str, Any]:
+    def to_data(self) -> dict[str, Any]:
         return json_safe(dataclasses.asdict(self))  # type: ignore[call-overload]
+
+    def to_json(self, indent: int | None = 2) -> str:
+        return json.dumps(self.to_data(), indent=indent, allow_nan=False)
+
+    @classmethod
+    def from_data(cls, data: dict[str, Any]) -> Any:
+        return table_record_from_data(cls, data)
+
+    @classmethod
+    def from_json(cls, text: str | bytes) -> Any:
+        return cls.from_data(json.loads(text))
 
 
 # ----------------------------------------------------------------------------------- tubes

@@ -54,7 +54,7 @@ def cmd_benchmark(args: argparse.Namespace) -> int:
         first = next(iter(models.values())).system
         states = tuple(first.state_names[i] for i in first.dynamics_states)
         if args.json:
-            print(json.dumps([row.to_json() for row in envelope_rows], indent=2))
+            print(json.dumps([row.to_data() for row in envelope_rows], indent=2))
         else:
             print(
                 "tube gains per unit sigma (budget 0 where certified), consistent sigma and the nominal's "

@@ -54,7 +54,7 @@ def _write_table(out: Path, stem: str, record) -> None:
     """``stem``.json and ``stem``.csv of a record with ``to_json``, ``CSV_COLUMNS`` and ``csv_rows``."""
     from tubeplan.files import atomic_write_json
 
-    atomic_write_json(out / f"{stem}.json", record.to_json())
+    atomic_write_json(out / f"{stem}.json", record.to_data())
     _write_csv(out / f"{stem}.csv", type(record).CSV_COLUMNS, record.csv_rows())
 
 
@@ -487,7 +487,7 @@ def _timing(run: ReproduceRun) -> None:
             + ", ".join(f"{r.label} {1e3 * r.median_s:.3g} ms" for r in timing.rows if r.median_s is not None)
             + f"; ratio {rp.fmt(timing.ratio_torch)}x (torch), {rp.fmt(timing.ratio_numpy)}x (numpy); paper 50x"
         )
-    atomic_write_json(out / "controller_time.json", [t.to_json() for t in timings])
+    atomic_write_json(out / "controller_time.json", [t.to_data() for t in timings])
     _write_csv(
         out / "controller_time.csv", rp.ControllerTiming.CSV_COLUMNS, [row for t in timings for row in t.csv_rows()]
     )
@@ -515,7 +515,7 @@ def _violations(run: ReproduceRun) -> None:
     out, systems, entries, records = run.out, run.systems, run.entries, run.records
     primary, figure_files, notes, invocation = run.primary, run.figure_files, run.notes, run.invocation
     violations = [rp.violation_record(e, records[e.name]) for e in entries]
-    atomic_write_json(out / "violations.json", [v.to_json() for v in violations])
+    atomic_write_json(out / "violations.json", [v.to_data() for v in violations])
     _write_csv(out / "violations.csv", rp.ViolationRecord.CSV_COLUMNS, [v.csv_row() for v in violations])
     drawn = sorted(
         (v for v in violations if primary.get((v.system, v.method)) and primary[(v.system, v.method)].name == v.model),
@@ -589,7 +589,7 @@ def _planning(run: ReproduceRun) -> None:
             atomic_write_json(out / name, json_safe(prow.plan))
             plan_files.append(name)
         _say(f"  planning: {prow.label}: {prow.status}" + (f" ({prow.reason})" if prow.reason else ""))
-    data = planning.to_json()
+    data = planning.to_data()
     for item in data["rows"]:
         item["plan"] = f"plan_{item['model']}.json" if item["plan"] is not None else None
     atomic_write_json(out / "motion_planning.json", data)
@@ -677,7 +677,7 @@ def _reproduce(args: argparse.Namespace) -> int:
             f"times, verification from the recorded seconds; unknown for {', '.join(estimate.unknown) or 'none'})"
         )
         if args.estimate:
-            atomic_write_json(out / "full_run_estimate.json", estimate.to_json())
+            atomic_write_json(out / "full_run_estimate.json", estimate.to_data())
             for r in estimate.recipes:
                 _say(
                     f"  {r.recipe:<28} training {rp.minutes_text(r.training_s):>10}  verification "
@@ -739,7 +739,7 @@ def _reproduce(args: argparse.Namespace) -> int:
     claims = rp.unreproduced_claims(
         table, tubes, timings, violations, entries, planning=planning, records=records, feedback=feedback
     )
-    atomic_write_json(out / "claims.json", [c.to_json() for c in claims])
+    atomic_write_json(out / "claims.json", [c.to_data() for c in claims])
     estimate = rp.full_run_estimate(
         {n: r for n, r in recipes.items() if r.system in systems},
         shipped_records,
@@ -749,7 +749,7 @@ def _reproduce(args: argparse.Namespace) -> int:
         geodesic_seconds_per_run=(sum(geodesic_per_run) / len(geodesic_per_run) if geodesic_per_run else None),
         measured={name: float(t["seconds"]) for name, t in training.items()},
     )
-    atomic_write_json(out / "full_run_estimate.json", estimate.to_json())
+    atomic_write_json(out / "full_run_estimate.json", estimate.to_data())
     figure_files += [
         rp.FigureFile(
             "claims of the paper, measured", ["claims.json"], invocation, "the paper's text and its public code"
@@ -797,7 +797,7 @@ def _reproduce(args: argparse.Namespace) -> int:
             args.seed,
         ),
     )
-    atomic_write_json(out / "report.json", report.to_json())
+    atomic_write_json(out / "report.json", report.to_data())
     atomic_write_text(out / "REPORT.md", rp.render_report(report))
     not_reproduced = [c for c in claims if c.verdict == "not reproduced"]
     _say(f"claims not reproduced: {len(not_reproduced)} of {len(claims)} (REPORT.md lists each with its reason)")

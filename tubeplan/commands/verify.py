@@ -312,7 +312,7 @@ def cmd_attack(args: argparse.Namespace) -> int:
         iters=args.iters,
         seed=args.seed,
     )
-    data = result.as_dict()
+    data = result.to_data()
     if args.out:
         atomic_write_json(args.out, data)
     exceeded = [w for w in result.worst.values() if w.exceeded]

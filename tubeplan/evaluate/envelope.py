@@ -8,6 +8,7 @@ statistical row the record's tubes were taken at, labelled so.
 
 from __future__ import annotations
 
+import json
 import math
 from dataclasses import asdict, dataclass, field
 from typing import Any
@@ -31,12 +32,19 @@ class EnvelopeRow:
     x_cert: dict[str, list[float]] = field(default_factory=dict)
     """The states whose interval differs from the paper's X."""
 
-    def to_json(self) -> dict[str, Any]:
+    def to_data(self) -> dict[str, Any]:
         return asdict(self)
 
     @classmethod
-    def from_json(cls, data: dict[str, Any]) -> EnvelopeRow:
+    def from_data(cls, data: dict[str, Any]) -> EnvelopeRow:
         return cls(**data)
+
+    def to_json(self, indent: int | None = 2) -> str:
+        return json.dumps(self.to_data(), indent=indent)
+
+    @classmethod
+    def from_json(cls, text: str | bytes) -> EnvelopeRow:
+        return cls.from_data(json.loads(text))
 
 
 def envelope_row(name: str, model) -> EnvelopeRow:

@@ -31,7 +31,7 @@ class Claim(TableRecord):
     source: str
 
     @classmethod
-    def from_json(cls, data: dict[str, Any]) -> Claim:
+    def from_data(cls, data: dict[str, Any]) -> Claim:
         return table_record_from_data(cls, data)
 
 

@@ -25,7 +25,7 @@ class RecipeEstimate(TableRecord):
     """The wall time this run's retraining took (training and final verification), where it ran."""
 
     @classmethod
-    def from_json(cls, data: dict[str, Any]) -> RecipeEstimate:
+    def from_data(cls, data: dict[str, Any]) -> RecipeEstimate:
         return table_record_from_data(cls, data)
 
 
@@ -43,9 +43,9 @@ class FullRunEstimate(TableRecord):
     unknown: list[str]
 
     @classmethod
-    def from_json(cls, data: dict[str, Any]) -> FullRunEstimate:
+    def from_data(cls, data: dict[str, Any]) -> FullRunEstimate:
         estimate = table_record_from_data(cls, data)
-        estimate.recipes = [RecipeEstimate.from_json(r) if isinstance(r, dict) else r for r in estimate.recipes]
+        estimate.recipes = [RecipeEstimate.from_data(r) if isinstance(r, dict) else r for r in estimate.recipes]
         return estimate
 
 

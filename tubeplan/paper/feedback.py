@@ -87,7 +87,7 @@ class FeedbackRow(TableRecord):
     """Why there is no figure (the closed loop diverged), or None."""
 
     @classmethod
-    def from_json(cls, data: dict[str, Any]) -> FeedbackRow:
+    def from_data(cls, data: dict[str, Any]) -> FeedbackRow:
         return table_record_from_data(cls, data)
 
 
@@ -116,9 +116,9 @@ class FeedbackFrontier(TableRecord):
     )
 
     @classmethod
-    def from_json(cls, data: dict[str, Any]) -> FeedbackFrontier:
+    def from_data(cls, data: dict[str, Any]) -> FeedbackFrontier:
         return cls(
-            rows=[FeedbackRow.from_json(r) for r in data.get("rows", [])],
+            rows=[FeedbackRow.from_data(r) for r in data.get("rows", [])],
             seed=int(data.get("seed", 0)),
             failures=list(data.get("failures", [])),
         )

@@ -28,7 +28,7 @@ class ModelEntry(TableRecord):
     """The set variant the model was trained and verified on (:mod:`tubeplan.systems.sets`)."""
 
     @classmethod
-    def from_json(cls, data: dict[str, Any]) -> ModelEntry:
+    def from_data(cls, data: dict[str, Any]) -> ModelEntry:
         return table_record_from_data(cls, data)
 
     @property

@@ -35,7 +35,7 @@ class PlanningRow(TableRecord):
     plan: dict[str, Any] | None = None
 
     @classmethod
-    def from_json(cls, data: dict[str, Any]) -> PlanningRow:
+    def from_data(cls, data: dict[str, Any]) -> PlanningRow:
         return table_record_from_data(cls, data)
 
 
@@ -47,9 +47,9 @@ class PlanningFigure(TableRecord):
     rows: list[PlanningRow]
 
     @classmethod
-    def from_json(cls, data: dict[str, Any]) -> PlanningFigure:
+    def from_data(cls, data: dict[str, Any]) -> PlanningFigure:
         figure = table_record_from_data(cls, data)
-        figure.rows = [PlanningRow.from_json(r) if isinstance(r, dict) else r for r in figure.rows]
+        figure.rows = [PlanningRow.from_data(r) if isinstance(r, dict) else r for r in figure.rows]
         return figure
 
 

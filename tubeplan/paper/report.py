@@ -31,7 +31,7 @@ class FigureFile(TableRecord):
     paper: str
 
     @classmethod
-    def from_json(cls, data: dict[str, Any]) -> FigureFile:
+    def from_data(cls, data: dict[str, Any]) -> FigureFile:
         return table_record_from_data(cls, data)
 
 
@@ -110,7 +110,7 @@ class ReproduceReport(TableRecord):
     feedback: FeedbackFrontier | None = None
     """The linear-feedback frontier of Table 2's protocol (:mod:`tubeplan.paper.feedback`)."""
 
-    def to_json(self) -> dict[str, Any]:
+    def to_data(self) -> dict[str, Any]:
         data = json_safe(dataclasses.asdict(self))
         if self.planning is not None:  # the plan records live in their own files
             for row in data["planning"]["rows"]:
@@ -118,21 +118,21 @@ class ReproduceReport(TableRecord):
         return data
 
     @classmethod
-    def from_json(cls, data: dict[str, Any]) -> ReproduceReport:
+    def from_data(cls, data: dict[str, Any]) -> ReproduceReport:
         report = table_record_from_data(cls, data)
-        report.entries = [ModelEntry.from_json(e) for e in data.get("entries", [])]
-        report.table2 = Table2.from_json(data["table2"]) if data.get("table2") else None
-        report.tubes = TubeFigure.from_json(data["tubes"]) if data.get("tubes") else None
-        report.timing = [ControllerTiming.from_json(t) for t in data.get("timing", [])]
-        report.violations = [ViolationRecord.from_json(v) for v in data.get("violations", [])]
-        report.planning = PlanningFigure.from_json(data["planning"]) if data.get("planning") else None
-        report.claims = [Claim.from_json(c) for c in data.get("claims", [])]
-        report.estimate = FullRunEstimate.from_json(data["estimate"]) if data.get("estimate") else None
-        report.figures = [FigureFile.from_json(f) for f in data.get("figures", [])]
+        report.entries = [ModelEntry.from_data(e) for e in data.get("entries", [])]
+        report.table2 = Table2.from_data(data["table2"]) if data.get("table2") else None
+        report.tubes = TubeFigure.from_data(data["tubes"]) if data.get("tubes") else None
+        report.timing = [ControllerTiming.from_data(t) for t in data.get("timing", [])]
+        report.violations = [ViolationRecord.from_data(v) for v in data.get("violations", [])]
+        report.planning = PlanningFigure.from_data(data["planning"]) if data.get("planning") else None
+        report.claims = [Claim.from_data(c) for c in data.get("claims", [])]
+        report.estimate = FullRunEstimate.from_data(data["estimate"]) if data.get("estimate") else None
+        report.figures = [FigureFile.from_data(f) for f in data.get("figures", [])]
         if data.get("feedback"):
             from tubeplan.paper.feedback import FeedbackFrontier
 
-            report.feedback = FeedbackFrontier.from_json(data["feedback"])
+            report.feedback = FeedbackFrontier.from_data(data["feedback"])
         return report
 
 

@@ -76,7 +76,7 @@ class Curve(TableRecord):
     std: list[float]
 
     @classmethod
-    def from_json(cls, data: dict[str, Any]) -> Curve:
+    def from_data(cls, data: dict[str, Any]) -> Curve:
         return table_record_from_data(cls, data)
 
 
@@ -112,10 +112,10 @@ class TrackingRow(TableRecord):
     """The set variant of the model's system (its X, U and references; :mod:`tubeplan.systems.sets`)."""
 
     @classmethod
-    def from_json(cls, data: dict[str, Any]) -> TrackingRow:
+    def from_data(cls, data: dict[str, Any]) -> TrackingRow:
         row = table_record_from_data(cls, data)
         if isinstance(row.curve, dict):
-            row.curve = Curve.from_json(row.curve)
+            row.curve = Curve.from_data(row.curve)
         return row
 
 
@@ -131,9 +131,9 @@ class Table2(TableRecord):
     disturbance: str = "paper"
 
     @classmethod
-    def from_json(cls, data: dict[str, Any]) -> Table2:
+    def from_data(cls, data: dict[str, Any]) -> Table2:
         table = table_record_from_data(cls, data)
-        table.rows = [TrackingRow.from_json(r) if isinstance(r, dict) else r for r in table.rows]
+        table.rows = [TrackingRow.from_data(r) if isinstance(r, dict) else r for r in table.rows]
         return table
 
     CSV_COLUMNS = (

@@ -21,7 +21,7 @@ class TimingRow(TableRecord):
     note: str | None = None
 
     @classmethod
-    def from_json(cls, data: dict[str, Any]) -> TimingRow:
+    def from_data(cls, data: dict[str, Any]) -> TimingRow:
         return table_record_from_data(cls, data)
 
 
@@ -40,9 +40,9 @@ class ControllerTiming(TableRecord):
     reason: str | None = None
 
     @classmethod
-    def from_json(cls, data: dict[str, Any]) -> ControllerTiming:
+    def from_data(cls, data: dict[str, Any]) -> ControllerTiming:
         timing = table_record_from_data(cls, data)
-        timing.rows = [TimingRow.from_json(r) if isinstance(r, dict) else r for r in timing.rows]
+        timing.rows = [TimingRow.from_data(r) if isinstance(r, dict) else r for r in timing.rows]
         return timing
 
     CSV_COLUMNS = ("system", "label", "model", "kind", "median_s", "p10_s", "p90_s", "note")

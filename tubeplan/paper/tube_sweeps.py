@@ -38,7 +38,7 @@ class TubeSweep(TableRecord):
     note: str | None = None
 
     @classmethod
-    def from_json(cls, data: dict[str, Any]) -> TubeSweep:
+    def from_data(cls, data: dict[str, Any]) -> TubeSweep:
         return table_record_from_data(cls, data)
 
     @property
@@ -62,9 +62,9 @@ class TubeFigure(TableRecord):
     failures: list[dict[str, str]] = field(default_factory=list)
 
     @classmethod
-    def from_json(cls, data: dict[str, Any]) -> TubeFigure:
+    def from_data(cls, data: dict[str, Any]) -> TubeFigure:
         figure = table_record_from_data(cls, data)
-        figure.sweeps = [TubeSweep.from_json(s) if isinstance(s, dict) else s for s in figure.sweeps]
+        figure.sweeps = [TubeSweep.from_data(s) if isinstance(s, dict) else s for s in figure.sweeps]
         return figure
 
     CSV_COLUMNS = ("system", "method", "model", "quantity", "lambda", "radius", "budget", "samples")

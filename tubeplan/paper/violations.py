@@ -43,7 +43,7 @@ class ViolationRecord(TableRecord):
     certificate: str
 
     @classmethod
-    def from_json(cls, data: dict[str, Any]) -> ViolationRecord:
+    def from_data(cls, data: dict[str, Any]) -> ViolationRecord:
         return table_record_from_data(cls, data)
 
     CSV_COLUMNS = (

@@ -22,6 +22,7 @@ under ``seed``; only the measured seconds vary.
 
 from __future__ import annotations
 
+import json
 import math
 import time
 from collections.abc import Callable, Mapping, Sequence
@@ -549,7 +550,7 @@ class WorstCase:
     what the controller allows near hover, beside what the certificate claims (tube_radius) and
     what the attack found (deviation). None for an output of more than three rows."""
 
-    def as_dict(self) -> dict[str, Any]:
+    def to_data(self) -> dict[str, Any]:
         return {
             "output": self.output,
             "deviation": _finite_or_none(self.deviation),  # null: unbounded (diverged)
@@ -570,7 +571,7 @@ class WorstCase:
         }
 
     @classmethod
-    def from_dict(cls, data: Mapping[str, Any]) -> WorstCase:
+    def from_data(cls, data: Mapping[str, Any]) -> WorstCase:
         return cls(
             data["output"],
             _inf_if_none(data["deviation"]),
@@ -616,13 +617,13 @@ class AttackSettings:
     random_sequences: int
     budget: int | None
 
-    def as_dict(self) -> dict[str, Any]:
+    def to_data(self) -> dict[str, Any]:
         data = dict(self.__dict__)
         data.update(outputs=list(self.outputs), periods=list(self.periods), phases=list(self.phases))
         return data
 
     @classmethod
-    def from_dict(cls, data: Mapping[str, Any]) -> AttackSettings:
+    def from_data(cls, data: Mapping[str, Any]) -> AttackSettings:
         data = dict(data)
         data.update(outputs=tuple(data["outputs"]), periods=tuple(data["periods"]), phases=tuple(data["phases"]))
         return cls(**data)
@@ -645,22 +646,30 @@ class AttackResult:
     seconds: Mapping[str, float]
     torch_numpy_gap: float | None
 
-    def as_dict(self) -> dict[str, Any]:
+    def to_data(self) -> dict[str, Any]:
         return {
             "system": self.system,
-            "settings": self.settings.as_dict(),
-            "worst": {name: case.as_dict() for name, case in self.worst.items()},
+            "settings": self.settings.to_data(),
+            "worst": {name: case.to_data() for name, case in self.worst.items()},
             "counts": {k: (dict(v) if isinstance(v, Mapping) else v) for k, v in self.counts.items()},
             "seconds": dict(self.seconds),
             "torch_numpy_gap": self.torch_numpy_gap,
         }
 
+    def to_json(self, indent: int | None = 2) -> str:
+        """Strict JSON: an unbounded (diverged) deviation is null."""
+        return json.dumps(self.to_data(), indent=indent, allow_nan=False)
+
     @classmethod
-    def from_dict(cls, data: Mapping[str, Any]) -> AttackResult:
+    def from_json(cls, text: str | bytes) -> AttackResult:
+        return cls.from_data(json.loads(text))
+
+    @classmethod
+    def from_data(cls, data: Mapping[str, Any]) -> AttackResult:
         return cls(
             data["system"],
-            AttackSettings.from_dict(data["settings"]),
-            {name: WorstCase.from_dict(case) for name, case in data["worst"].items()},
+            AttackSettings.from_data(data["settings"]),
+            {name: WorstCase.from_data(case) for name, case in data["worst"].items()},
             dict(data["counts"]),
             dict(data["seconds"]),
             data.get("torch_numpy_gap"),
