@@ -439,6 +439,13 @@ def _tubes(run: ReproduceRun) -> None:
     run.tubes = tubes
 
 
+def _no_timing(system: str, reason: str):
+    """The timing row of a system whose two controllers could not be timed, with the reason."""
+    from tubeplan import paper as rp
+
+    return rp.ControllerTiming(system=system, calls=0, rows=[], ratio_numpy=None, ratio_torch=None, reason=reason)
+
+
 def _timing(run: ReproduceRun) -> None:
     """Controller execution time."""
     from tubeplan import paper as rp
@@ -455,30 +462,12 @@ def _timing(run: ReproduceRun) -> None:
             continue
         nn_model, rccm_model = _load(nn, cache), _load(geodesic, cache)
         if isinstance(nn_model, str) or isinstance(rccm_model, str):
-            timings.append(
-                rp.ControllerTiming(
-                    system=system,
-                    calls=0,
-                    rows=[],
-                    ratio_numpy=None,
-                    ratio_torch=None,
-                    reason=nn_model if isinstance(nn_model, str) else str(rccm_model),
-                )
-            )
+            timings.append(_no_timing(system, nn_model if isinstance(nn_model, str) else str(rccm_model)))
             continue
         try:
             timing = rp.controller_timing(nn_model, nn, rccm_model, geodesic, repeats=timing_calls)
         except Exception as error:  # noqa: BLE001 - a row with its reason
-            timings.append(
-                rp.ControllerTiming(
-                    system=system,
-                    calls=0,
-                    rows=[],
-                    ratio_numpy=None,
-                    ratio_torch=None,
-                    reason=f"{type(error).__name__}: {error}",
-                )
-            )
+            timings.append(_no_timing(system, f"{type(error).__name__}: {error}"))
             _say(f"  controller time, {system}: failed ({type(error).__name__}: {error})")
             continue
         timings.append(timing)

@@ -46,7 +46,7 @@ from tubeplan.systems.base import ControlAffineSystem, OutputMap, SystemInputErr
 from tubeplan.systems.linear import hover_peaks
 
 if TYPE_CHECKING:
-    from tubeplan.certify.learning.networks import TrackingController
+    pass
 
 TorchController = Callable[[torch.Tensor, torch.Tensor, torch.Tensor], torch.Tensor]
 """u(x (B, n), x_ref (B, n), u_ref (B, m)) -> (B, m), differentiable, float64."""
@@ -84,14 +84,6 @@ def hover_linear_peaks(target: AttackTarget, maps: Sequence[OutputMap]) -> dict[
     return hover_peaks(target.system, gain, {output.name: (output.C, output.D) for output in maps})
 
 
-def fused_tracking_controller(module: TrackingController) -> TorchController:
-    """The TrackingController's law in torch on its fused layers
-    (:func:`tubeplan.certify.models.values.fused_torch_controller`)."""
-    from tubeplan.certify.models.values import fused_torch_controller
-
-    return fused_torch_controller(module)
-
-
 def _is_tracking_controller(module: Any) -> bool:
     from tubeplan.certify.learning.networks import TrackingController
 
@@ -121,8 +113,10 @@ class AttackTarget:
         alphas = {name: float(tube["alpha"]) for name, tube in model.tubes.items() if "alpha" in tube}
         # Other modules are used as they are: the ascent asks autograd.grad for d/dw only, which
         # writes no .grad to the model's weights.
+        from tubeplan.certify.models.values import fused_torch_controller
+
         controller = model.controller
-        torch_law = fused_tracking_controller(controller) if _is_tracking_controller(controller) else controller
+        torch_law = fused_torch_controller(controller) if _is_tracking_controller(controller) else controller
         return cls(model.system, float(model.sigma), model.numpy_controller, torch_law, model.gain is None, alphas)
 
 

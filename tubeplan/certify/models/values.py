@@ -122,6 +122,18 @@ def _mlp_layers(sequential: torch.nn.Sequential) -> list[tuple[np.ndarray, np.nd
     ]
 
 
+def _module_layers(module: TrackingController) -> tuple:
+    """(state_index, phi1 layers, phi2 layers, n, m, width) of a TrackingController, float64 numpy."""
+    return (
+        module.state_index.numpy().copy(),
+        _mlp_layers(module.phi1),
+        _mlp_layers(module.phi2),
+        module.n,
+        module.m,
+        module.width,
+    )
+
+
 def fast_tanh(a: np.ndarray) -> np.ndarray:
     """tanh through numpy's vectorised exp: (1 - e) / (1 + e) with e = exp(-2|a|), signed.
     Within 2 ulp of np.tanh and about twice as fast on the batches of a closed-loop simulation,
@@ -177,14 +189,7 @@ class FusedLayers:
 
     @classmethod
     def from_module(cls, module: TrackingController) -> FusedLayers:
-        return cls.from_layers(
-            module.state_index.numpy().copy(),
-            _mlp_layers(module.phi1),
-            _mlp_layers(module.phi2),
-            module.n,
-            module.m,
-            module.width,
-        )
+        return cls.from_layers(*_module_layers(module))
 
 
 @dataclass
@@ -200,14 +205,7 @@ class NumpyController:
 
     @classmethod
     def from_module(cls, module: TrackingController) -> NumpyController:
-        return cls(
-            module.state_index.numpy().copy(),
-            _mlp_layers(module.phi1),
-            _mlp_layers(module.phi2),
-            module.n,
-            module.m,
-            module.width,
-        )
+        return cls(*_module_layers(module))
 
     def __post_init__(self) -> None:
         fused = FusedLayers.from_layers(self.state_index, self.phi1, self.phi2, self.n, self.m, self.width)
