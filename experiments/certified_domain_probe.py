@@ -32,7 +32,7 @@ def main(argv: list[str]) -> int:
     path, domains = argv[0], argv[1:]
     for spec in domains:
         model = load_model(path)
-        domain = dict(model.record["config"].get("certified_domain") or {})
+        domain = dict(model.record.config.get("certified_domain") or {})
         domain.update(json.loads(spec))
         model.system = model.system.with_domain(domain)
         began = time.perf_counter()

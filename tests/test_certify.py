@@ -236,7 +236,7 @@ def test_model_round_trip_and_numpy_controller(tmp_path):
     path = tmp_path / "m.safetensors"
     save_model(path, model)
     loaded = load_model(path)
-    assert loaded.system.name == "pvtol" and loaded.lam == 0.5 and loaded.tubes["position"]["alpha"] == 1.0
+    assert loaded.system.name == "pvtol" and loaded.lam == 0.5 and loaded.tubes["position"].alpha == 1.0
     samples = draw_samples(model.system, 20, np.random.default_rng(0))
     torch.testing.assert_close(loaded.W(samples.x), model.W(samples.x))
     torch.testing.assert_close(

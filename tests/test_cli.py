@@ -116,9 +116,9 @@ def test_train_verify_and_resume_tiny(tmp_path, capsys):
     from tubeplan.certify.models.model_file import load_model
 
     model = load_model(out)
-    assert model.record["config"]["outputs"] == ["position", "input"]
+    assert model.record.config["outputs"] == ["position", "input"]
     assert set(model.tubes) >= {"position", "input", "phi"}
-    assert model.record["verification"]["samples"] == 2000
+    assert model.record.verification.samples == 2000
     # the verifier's JSON is data, and the same seed gives the same report
     quick = ["--falsifier-starts", "32", "--falsifier-iters", "5"]
     assert main(["verify", str(out), "--samples", "1000", "--json", *quick]) == 0
@@ -210,9 +210,9 @@ def test_refine_updates_tubes_at_another_rate(tmp_path, capsys):
     printed = capsys.readouterr().out
     assert "lambda sweep" in printed and "lambda 0.1:" in printed
     model = load_model(refined)
-    assert model.lam == 0.2 and model.tubes["position"]["lam"] == 0.2 and model.tubes["phi"]["lam"] == 0.2
-    assert model.tubes["input"]["lam"] != 0.2  # outputs not refined keep their certificate
-    assert len(model.record["refinements"]) == 1
+    assert model.lam == 0.2 and model.tubes["position"].lam == 0.2 and model.tubes["phi"].lam == 0.2
+    assert model.tubes["input"].lam != 0.2  # outputs not refined keep their certificate
+    assert len(model.record.refinements) == 1
     assert main(["refine", str(out), "--outputs", "altitude"]) == 2
     assert "unknown output 'altitude'" in capsys.readouterr().err
 

@@ -240,7 +240,7 @@ def test_cell_bound_rejects_a_violating_cell(shipped):
         model.lam,
         model.sigma,
     )
-    mu = model.record["sdp"]["grid_mu"]
+    mu = model.record.sdp["grid_mu"]
     vertex = np.array([1.0, math.pi / 3, -1.0])  # vz, phidot, w
     phi, vx = np.meshgrid(np.linspace(-0.9, 0.9, 13), np.linspace(-1.8, 1.8, 13), indexing="ij")
     grid = np.stack([phi.ravel(), vx.ravel()], axis=1)
@@ -258,7 +258,7 @@ def test_cell_bound_rejects_a_violating_cell(shipped):
 
 def test_cell_bound_accepts_a_cell_with_margin(shipped):
     model, problem = shipped
-    mu = model.record["sdp"]["grid_mu"]
+    mu = model.record.sdp["grid_mu"]
     vertex = np.array([1.0, -math.pi / 3, -1.0])
     centre, half = np.array([0.83775804, -1.7]), np.array([0.005, 0.01])
     xs, ws = _points_in_cell(problem, centre - half, centre + half, vertex, 300)
@@ -270,7 +270,7 @@ def test_cell_bound_accepts_a_cell_with_margin(shipped):
 
 def test_cell_bounds_enclose_dense_samples(shipped):
     model, problem = shipped
-    mu = model.record["sdp"]["grid_mu"]
+    mu = model.record.sdp["grid_mu"]
     rng = np.random.default_rng(5)
     count = 12
     size = np.array([0.02, 0.04])
@@ -295,7 +295,7 @@ def test_cell_bounds_enclose_dense_samples(shipped):
 
 def test_overestimate_shrinks_quadratically(shipped):
     model, problem = shipped
-    mu = model.record["sdp"]["grid_mu"]
+    mu = model.record.sdp["grid_mu"]
     vertex = problem.vertices[1]
     centre, shape = np.array([0.3, 0.7]), np.array([1.0, 2.0])
     overestimates, plain = [], []

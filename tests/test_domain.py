@@ -136,7 +136,7 @@ def test_model_file_keeps_its_certified_domain(tmp_path):
     loaded = load_model(path)
     np.testing.assert_array_equal(loaded.system.X.low, system.X.low)
     np.testing.assert_array_equal(loaded.system.X.high, system.X.high)
-    assert loaded.record["system_description"]["X_overrides"]["phidot"] == [-1.85, 1.85]
+    assert loaded.record.system_description["X_overrides"]["phidot"] == [-1.85, 1.85]
 
 
 def _model_with(sigma_c: float | None, certified: bool = True, budget: float = 0.0):
@@ -176,10 +176,10 @@ def test_envelope_rows_read_the_recorded_certificate():
     models = Path(__file__).resolve().parents[1] / "models"
     budget0 = load_model(models / "pvtol_nnrccm_position_input_cegis.safetensors")
     row = envelope_row("b0", budget0)
-    recorded = budget0.record["verification"]
+    recorded = budget0.record.verification
     assert row.certificate == "budget 0"
-    assert row.gains["position"] == recorded["tubes"]["position"]["0.0"]["alpha"]
-    assert row.sigma_c == recorded["consistent_sigma"]["sigma_c"]
+    assert row.gains["position"] == recorded.tube("position", 0.0).alpha
+    assert row.sigma_c == recorded.consistent_sigma.sigma_c
     assert EnvelopeRow.from_data(row.to_data()) == row == EnvelopeRow.from_json(row.to_json())
     rccm = envelope_row("sdp", load_model(models / "pvtol_rccm_position_input.safetensors"))
     assert rccm.certificate == "proven" and rccm.gains["position"] == pytest.approx(0.576, abs=5e-4)

@@ -5,7 +5,6 @@ from __future__ import annotations
 import json
 import shutil
 from dataclasses import dataclass, field
-from typing import Any
 
 import numpy as np
 import pytest
@@ -19,6 +18,7 @@ from tubeplan.certify.certification.verify import draw_verification_samples, req
 from tubeplan.certify.models.model_file import ModelFileError, load_model, save_model, tensors_digest
 from tubeplan.cli import main
 from tubeplan.files import MODELS_DIR
+from tubeplan.records import ModelRecord
 from tubeplan.systems.base import Box, ControlAffineSystem, as_float_array
 
 
@@ -76,7 +76,9 @@ class PlantedModel:
     lam: float = 0.5
     sigma: float = 1.0
     w_lb: float = 1.0
-    record: dict[str, Any] = field(default_factory=lambda: {"config": {"error_box": 2.0, "clip_to_domain": True}})
+    record: ModelRecord = field(
+        default_factory=lambda: ModelRecord(system="planted", config={"error_box": 2.0, "clip_to_domain": True})
+    )
 
     def gain(self, x: torch.Tensor) -> torch.Tensor:
         return planted_gain(x)
@@ -208,7 +210,7 @@ def test_tampered_tensors_are_refused(tmp_path, capsys):
     path = tmp_path / "model.safetensors"
     _verified_copy(path)
     model = load_model(path)
-    assert model.tensors_sha256 == model.record["integrity"]["tensors_sha256"]
+    assert model.tensors_sha256 == model.record.integrity["tensors_sha256"]
 
     def nudge(stored):
         name = sorted(stored)[0]
@@ -279,7 +281,7 @@ def test_the_shipped_budget0_model_claim_is_backed_at_budget_zero(tmp_path, monk
     from tubeplan.evaluate.claims import backed_claims
 
     model = load_model(MODELS_DIR / "pvtol_nnrccm_position_input_cegis.safetensors")
-    assert model.record["tube_budget"] == 0.0 and model.record["verification"]["budget0"]["certified"]
+    assert model.record.tube_budget == 0.0 and model.record.verification.budget0.certified
     report = backed_claims(model, "budget0")
     assert report.backed and all(check.budget == 0.0 and check.allowed == 0.0 for check in report.checks)
     assert report.falsifier_q_failures == 0

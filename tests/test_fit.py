@@ -21,6 +21,11 @@ def same(a, b) -> bool:
     return json.dumps(a, sort_keys=True) == json.dumps(b, sort_keys=True)
 
 
+def tubes_data(model) -> dict:
+    """A model's recorded tubes as the plain data its file holds."""
+    return {name: row.to_data() for name, row in model.tubes.items()}
+
+
 QUICK = VerificationSettings(samples=2000, falsifier=None, lambda_selection_samples=500)
 
 
@@ -37,21 +42,21 @@ def test_fit_returns_a_verified_recorded_model(tmp_path):
     assert epochs == [1]
     assert any("contraction rate" in m for m in messages)
     assert model.lam in lambda_candidates(TrainConfig(**TINY))
-    report = model.record["verification"]
-    assert report["samples"] == 2000 and report["falsifier"] is None
+    report = model.record.verification
+    assert report.samples == 2000 and report.falsifier is None
     # a 1-epoch model has no budget-0 tube, so the recorded tubes are the statistical 1% row
-    expected_budget = 0.0 if report["budget0"]["certified"] else STATISTICAL_BUDGET
-    assert model.record["tube_budget"] == expected_budget
-    assert same(model.tubes["position"], report["tubes"]["position"][str(expected_budget)])
+    expected_budget = 0.0 if report.budget0.certified else STATISTICAL_BUDGET
+    assert model.record.tube_budget == expected_budget
+    assert same(model.tubes["position"].to_data(), report.tube("position", expected_budget).to_data())
     path = tmp_path / "m.safetensors"
     save_model(path, model)
-    assert same(load_model(path).record["tubes"], model.record["tubes"])
+    assert same(tubes_data(load_model(path)), tubes_data(model))
 
 
 def test_fit_is_deterministic_and_takes_its_start_from_init():
     config = TrainConfig(**TINY, seed=2)
     first, again = fit(config, verification=QUICK), fit(config, verification=QUICK)
-    assert same(first.record["tubes"], again.record["tubes"])
+    assert same(tubes_data(first), tubes_data(again))
     start = first
     refined = fit(config.model_copy(update={"epochs": 0}), verification=QUICK, init=start)
     for name, value in start.metric.state_dict().items():  # zero epochs: the starting networks
@@ -61,7 +66,7 @@ def test_fit_is_deterministic_and_takes_its_start_from_init():
 def test_the_package_entry_builds_the_config_from_a_system_name():
     direct = fit(TrainConfig(**TINY, seed=4), verification=QUICK)
     entry = tubeplan.fit("pvtol", dict(TINY, seed=4), verification=QUICK)
-    assert same(entry.record["tubes"], direct.record["tubes"])
+    assert same(tubes_data(entry), tubes_data(direct))
     with pytest.raises(ValueError, match="the config is for 'pvtol'"):
         tubeplan.fit("quadrotor", TrainConfig(**TINY), verification=QUICK)
     with pytest.raises(ValueError, match="not among the outputs"):

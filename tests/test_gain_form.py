@@ -126,7 +126,7 @@ def test_round_trip_through_a_model_file(tmp_path):
     assert torch.equal(loaded.gain(x), model.gain(x))
     assert loaded.gain_network.metric is loaded.metric
     assert torch.equal(loaded.W(x), model.W(x))
-    assert loaded.record["config"]["method"] == "nnrccm_gain"
+    assert loaded.record.config["method"] == "nnrccm_gain"
 
 
 def test_old_model_files_still_load():

@@ -83,7 +83,7 @@ def test_metadata_names_the_system_rate_sigma_and_tensor_digest(learned):
     assert float(props["tubeplan.lam"]) == model.lam == 0.55
     assert float(props["tubeplan.sigma"]) == model.sigma == 1.0
     assert props["tubeplan.dtype"] == "float32" and props["tubeplan.method"] == "nnrccm"
-    assert props["tubeplan.tensors_sha256"] == model.record["integrity"]["tensors_sha256"] == model.tensors_sha256
+    assert props["tubeplan.tensors_sha256"] == model.record.integrity["tensors_sha256"] == model.tensors_sha256
     # loaded with --trust-unverified: the recorded digest is not claimed for these weights
     model.tensors_sha256, loaded = "0" * 64, model.tensors_sha256
     try:

@@ -262,7 +262,7 @@ def test_published_scenario_at_sigma_one_plans_and_flies_with_the_learned_model(
     scenario = scenario.model_copy(update={"closed_loop": scenario.closed_loop.model_copy(update={"runs": 1})})
     model_path = resolve_model_path(scenario, path, None)
     model = load_model(model_path)
-    assert scenario.sigma == 1.0 and model.record["config"]["objective"] == "tail"
+    assert scenario.sigma == 1.0 and model.record.config["objective"] == "tail"
     record = run_plan(scenario, model, model_path, str(path))
     assert record.solved and record.nominal is not None, record.reason
     u = np.array(record.nominal.u)

@@ -237,16 +237,16 @@ def test_cli_train_rccm_writes_a_verified_model(tmp_path, capsys):
     text = capsys.readouterr().out
     assert "lambda 1: " in text and "lambda 1.2: " in text and "explicit gain" in text
     model = load_model(out)
-    assert model.record["sdp"]["chosen_lam"] in (1.0, 1.2)
-    assert model.record["tube_budget"] == 0.0
+    assert model.record.sdp["chosen_lam"] in (1.0, 1.2)
+    assert model.record.tube_budget == 0.0
     # the recorded claim is the cell certificate's over the continuum: finite only where it proves
     # the conditions (a 4 x 4 grid of degree 2 without margin is coarse; then the tube is infinite)
-    continuum = model.record["verification"]["continuum"]
+    continuum = model.record.verification.continuum
     position = model.tubes["position"]
-    assert position["basis"].startswith("continuum") and not position["statistical"]
-    assert np.isfinite(position["alpha"]) == (continuum["certified"] and continuum["tubes"]["position"]["certified"])
-    if np.isfinite(position["alpha"]):
-        assert position["alpha"] == pytest.approx(continuum["tubes"]["position"]["alpha"])
+    assert position.model_extra["basis"].startswith("continuum") and not position.statistical
+    assert np.isfinite(position.alpha) == (continuum.certified and continuum.tubes["position"]["certified"])
+    if np.isfinite(position.alpha):
+        assert position.alpha == pytest.approx(continuum.tubes["position"]["alpha"])
     assert "cell certificate" in text
 
 
@@ -299,7 +299,7 @@ def test_tube_table_lists_every_method_side_by_side(capsys):
     text = capsys.readouterr().out
     rows = {line.split()[0]: line.split() for line in text.splitlines() if line.strip().startswith("models/")}
     assert [rows[path][1] for path in shipped] == ["nnrccm", "nnccm", "rccm"]
-    recorded = load_model(shipped[2]).tubes["position"]["alpha"]
+    recorded = load_model(shipped[2]).tubes["position"].alpha
     assert float(rows[shipped[2]][5]) == pytest.approx(recorded, rel=1e-3)  # the position column
     assert "its own CCM tube for all states" in text
 
@@ -334,9 +334,9 @@ def test_geodesic_controller_keeps_the_shipped_rccm_tube_under_the_paper_protoco
     noise = make_disturbance("paper", 2, 1, 1.0, 1.5, seed=4)
     result = simulate(PVTOL, model.numpy_controller(), nominal, noise, 1.5, 0.01)
     deviation = result.max_deviation(PVTOL.output("position"))
-    assert np.all(deviation > 0) and np.all(deviation <= model.tubes["position"]["alpha"] * model.sigma)
+    assert np.all(deviation > 0) and np.all(deviation <= model.tubes["position"].alpha * model.sigma)
     inputs = result.max_deviation(PVTOL.output("input"))
-    assert np.all(inputs <= model.tubes["input"]["alpha"] * model.sigma)
+    assert np.all(inputs <= model.tubes["input"].alpha * model.sigma)
 
 
 def test_an_sdp_too_large_to_build_is_refused_before_it_is_allocated():

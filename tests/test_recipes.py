@@ -102,8 +102,8 @@ def test_train_recipe_runs_every_stage_and_resumes(tmp_path, monkeypatch, capsys
     from tubeplan.certify.models.model_file import load_model
 
     final = load_model(tmp_path / "out" / "model.safetensors")
-    assert final.record["config"]["init_from"] == str(Path("runs/recipes/r/1-start.safetensors"))
-    assert final.record["verification"]["falsifier"]["settings"]["starts"] == 8
+    assert final.record.config["init_from"] == str(Path("runs/recipes/r/1-start.safetensors"))
+    assert final.record.verification.falsifier.settings["starts"] == 8
     assert main(["train", "--recipe", "r.yaml", "--resume"]) == 0
     again = capsys.readouterr().out
     assert "stage 1/2 'start': reusing" in again and "stage 2/2 'tail': reusing" in again

@@ -17,6 +17,7 @@ from tubeplan.records import (
     PlanStatus,
     RowStatus,
     VerificationReport,
+    json_safe,
 )
 
 DATA = Path(__file__).parent / "data"
@@ -60,7 +61,19 @@ def test_a_model_record_from_the_first_release_loads_and_round_trips():
     row = verification.tube("position", 0.01)
     assert row is not None and row.alpha == pytest.approx(data["verification"]["tubes"]["position"]["0.01"]["alpha"])
     assert record.tubes["position"].alpha == pytest.approx(1.6302100519032527)
-    assert record.to_data() == data  # keys the record does not type (refinements, w_lb, ...) are kept
+    # keys the record does not type are kept; the one change is the rule for a figure that does not
+    # exist: this file wrote JSON's Infinity, today's files write null (and both read back as inf)
+    assert record.to_data() == json_safe(data)
+    assert "Infinity" in OLD_MODEL_RECORD.read_text() and "Infinity" not in record.to_json()
+    assert ModelRecord.from_json(record.to_json()).tubes.keys() == record.tubes.keys()
+    uncertified = [row for rows in verification.tubes.values() for row in rows.values() if not row.certified]
+    again = ModelRecord.from_json(record.to_json()).verification
+    assert uncertified and all(
+        not again.tube(row.output or name, budget).certified
+        for name, rows in verification.tubes.items()
+        for budget, row in rows.items()
+        if not row.certified
+    )
 
 
 def test_budgets_are_floats_and_uncertified_tubes_say_so():

@@ -12,11 +12,16 @@ import pytest
 from tubeplan import paper as rp
 from tubeplan.evaluate.model_table import load_recipes, read_record
 from tubeplan.files import MODELS_DIR, PROJECT_ROOT
+from tubeplan.records import ModelRecord
 
 LANDER = MODELS_DIR / "neural_lander_nnrccm_position.safetensors"
 
 
-def _record(method: str, outputs: list[str], budget: float | None = 0.01, **extra) -> dict:
+def _record(method: str, outputs: list[str], budget: float | None = 0.01, **extra) -> ModelRecord:
+    return ModelRecord.from_data(_record_data(method, outputs, budget, **extra))
+
+
+def _record_data(method: str, outputs: list[str], budget: float | None = 0.01, **extra) -> dict:
     return {
         "system": "pvtol",
         "lam": 0.5,
@@ -76,7 +81,7 @@ def test_model_entries_from_records_and_the_paper_design_stands_in_table2():
             verification={"samples": 10, "tubes": {}, "continuum": {"certified": True}},
         ),
     )
-    assert rp.model_entry("ground_effect", "e", {"system": "neural_lander", "config": {}}) is None
+    assert rp.model_entry("ground_effect", "e", ModelRecord(system="neural_lander", config={})) is None
     primary = rp.primary_models([both, position_b0, position, rccm])
     assert primary[("pvtol", "nnrccm")].name == "pvtol_nnrccm_position"  # z = positions, the base recipe
     assert primary[("pvtol", "rccm")].name == "pvtol_rccm_position_input"
@@ -84,7 +89,10 @@ def test_model_entries_from_records_and_the_paper_design_stands_in_table2():
     assert both.certificate.startswith("statistical") and both.position_tube == 0.5 and both.input_tube == 0.6
     assert rp.budget_label(0.01) == "1% statistical"
     assert (
-        rp.budget_label(0.0, {"verification": {"continuum": {"certified": True}}})
+        rp.budget_label(
+            0.0,
+            _record("rccm", ["position"], verification={"samples": 1, "tubes": {}, "continuum": {"certified": True}}),
+        )
         == "budget 0, proven over the continuum"
     )
 
@@ -124,7 +132,7 @@ def test_each_table2_cell_is_its_lowest_full_protocol_row_of_the_paper_design():
 
 
 def test_systems_outside_the_paper_are_reported_only_with_a_model():
-    rope = rp.model_entry("rope_nnrccm_position_input", "r", {**_record("nnrccm", ["position"]), "system": "rope"})
+    rope = rp.model_entry("rope_nnrccm_position_input", "r", _record("nnrccm", ["position"], system="rope"))
     assert rope is not None
     names = ["pvtol", "two_link_arm", "rope_true", "rope"]
     assert rp.reported_systems(names, [rope]) == ["pvtol", "two_link_arm", "rope"]
@@ -137,11 +145,9 @@ def test_a_cell_without_any_measured_row_keeps_its_provisional_row():
 
 
 def test_every_section_names_the_model_the_table_chose():
-    base = rp.model_entry(
-        "neural_lander_nnrccm_position", "a", {**_record("nnrccm", ["position"]), "system": "neural_lander"}
-    )
+    base = rp.model_entry("neural_lander_nnrccm_position", "a", _record("nnrccm", ["position"], system="neural_lander"))
     tight = rp.model_entry(
-        "neural_lander_nnrccm_position_tail", "b", {**_record("nnrccm", ["position"]), "system": "neural_lander"}
+        "neural_lander_nnrccm_position_tail", "b", _record("nnrccm", ["position"], system="neural_lander")
     )
     assert base is not None and tight is not None
     assert rp.cell_models([base, tight])[("neural_lander", "nnrccm")].name == base.name  # provisional
@@ -153,11 +159,11 @@ def test_every_section_names_the_model_the_table_chose():
 
 
 def test_shipped_records_are_discovered_with_system_and_method():
-    entry = rp.model_entry(LANDER.stem, str(LANDER), read_record(LANDER))
+    entry = rp.model_entry(LANDER.stem, str(LANDER), ModelRecord.from_data(read_record(LANDER)))
     assert entry is not None
     assert (entry.system, entry.method, entry.outputs) == ("neural_lander", "nnrccm", ["position"])
     assert entry.tube_budget == 0.01 and "statistical" in entry.certificate
-    violations = rp.violation_record(entry, read_record(LANDER))
+    violations = rp.violation_record(entry, ModelRecord.from_data(read_record(LANDER)))
     assert len(violations.epochs) == len(violations.train_c1) > 0
     assert violations.budget0_certified is False and violations.q_failures_falsifier > 0
     assert violations.test_c1 == pytest.approx(0.01, abs=1e-3)  # the 1% statistical row: C1 at its budget
@@ -333,7 +339,7 @@ def test_full_run_estimate_orders_recipes_and_uses_recorded_times():
     order = rp.recipe_order(recipes)
     assert order.index("pvtol_nnccm_position") < order.index("pvtol_nnrccm_position_input")
     assert order.index("quadrotor_nnccm_position") < order.index("quadrotor_nnrccm_position")
-    records = {p.stem: read_record(p) for p in MODELS_DIR.glob("*.safetensors")}
+    records = {p.stem: ModelRecord.from_data(r) for p in MODELS_DIR.glob("*.safetensors") if (r := read_record(p))}
     estimate = rp.full_run_estimate(recipes, records, geodesic_rows=2, geodesic_seconds_per_run=10.0)
     by_name = {r.recipe: r for r in estimate.recipes}
     assert by_name["pvtol_rccm_position_input"].basis.startswith("recorded SDP solve seconds")
@@ -346,7 +352,7 @@ def test_nnccm_tube_makes_the_published_goal_unsafe():
     from tubeplan.files import load_scenario
 
     path = MODELS_DIR / "pvtol_nnccm_position.safetensors"
-    record = read_record(path)
+    record = ModelRecord.from_data(read_record(path))
     entry = rp.model_entry(path.stem, str(path), record)
     scenario = load_scenario(PROJECT_ROOT / "scenarios" / "zhao2022_nnrccm.yaml")
     row = rp.ccm_planning_row(scenario, "zhao2022_nnrccm.yaml", entry, record)
@@ -493,8 +499,12 @@ def test_a_cell_matched_only_without_a_certificate_says_so():
 
 
 def test_the_planning_figure_uses_an_nnccm_model_that_has_a_ccm_tube():
-    with_tube = _record("nnccm", ["position"], verification={"ccm": {"tubes": {"0.01": {"tube_all_states": 19.9}}}})
-    without = _record("nnccm", ["position"], verification={"ccm": {"tubes": {"0.01": {"tube_all_states": None}}}})
+    def ccm(tube: float | None) -> dict:
+        tubes = {"0.01": {"w_bar": 1.0, "tube_all_states": tube}}
+        return {"samples": 10, "tubes": {}, "ccm": {"ccm_violation_fraction": 0.0, "tubes": tubes}}
+
+    with_tube = _record("nnccm", ["position"], verification=ccm(19.9))
+    without = _record("nnccm", ["position"], verification=ccm(None))
     records = {"pvtol_nnccm_position": with_tube, "pvtol_nnccm_position_rate2": without}
     entries = [
         rp.ModelEntry(name, name, "pvtol", "nnccm", ["position"], 0.5, 0.01, "-", None, None) for name in records

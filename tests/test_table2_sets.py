@@ -87,7 +87,7 @@ def test_shipped_paper_set_models_load_on_the_paper_sets(name):
     if not path.is_file():
         pytest.skip(f"{path} not shipped")
     model = load_model(path)
-    assert model.record["config"].get("sets", "paper") == "paper"
+    assert model.record.config.get("sets", "paper") == "paper"
     assert getattr(model.system, "sets", "paper") == "paper"
     paper = load_system(model.system.name)
     np.testing.assert_array_equal(model.system.U.low, paper.U.low)
@@ -99,7 +99,7 @@ def test_a_corrected_set_model_file_loads_on_its_recorded_sets():
     if not path.is_file():
         pytest.skip(f"{path} not shipped")
     model = load_model(path)
-    assert model.record["config"]["sets"] == "corrected"
+    assert model.record.config["sets"] == "corrected"
     assert model.system.sets == "corrected"
     np.testing.assert_array_equal(model.system.U.low, load_system("neural_lander", sets="corrected").U.low)
     assert model.system.U.contains(model.system.equilibrium_input())

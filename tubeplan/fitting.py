@@ -1,7 +1,7 @@
 """The library call that produces a certified model: ``tubeplan.fit(system, config) -> Model``.
 
     model = tubeplan.fit("pvtol", TrainConfig(outputs=["position", "input"], epochs=20))
-    model.tubes["position"]["alpha"], model.record["verification"]["budget0"]["certified"]
+    model.tubes["position"].alpha, model.verification.certified
 
 For the learned methods (NN-RCCM, NN-CCM) it trains, chooses the contraction rate on a
 selection set of its own, verifies (budget 0: fresh samples and the gradient falsifier) and
@@ -22,8 +22,9 @@ from typing import TYPE_CHECKING, Any
 from tubeplan.certify.certification.falsifier import FalsifierSettings
 from tubeplan.certify.learning.trainer import TrainConfig, TrainingState, train, training_rate
 from tubeplan.certify.methods import get_method
-from tubeplan.certify.models.values import LearnedModel, RCCMModel
+from tubeplan.certify.models.values import LearnedModel, RCCMModel, model_record
 from tubeplan.certify.rccm.sdp import RCCMConfig
+from tubeplan.records import TubeRow, VerificationReport
 from tubeplan.systems import ControlAffineSystem
 
 if TYPE_CHECKING:
@@ -83,16 +84,16 @@ def record_verification(model: FittedModel, report: dict[str, Any], budget: floa
     """The verification, and the tubes the planner will use, into the model's record. With a
     continuum certificate the claim is its tubes at budget 0 (the sampled budget-0 row is only a
     lower bound of the true requirement), or none where it is not certified."""
-    model.record["verification"] = report
     if continuum is not None:
-        model.record["tubes"] = continuum.claimed_tubes(report["q_not_negative_fraction"])
-        model.record["tube_budget"] = 0.0
+        claimed = continuum.claimed_tubes(report["q_not_negative_fraction"])
+        tube_budget = 0.0
         continuum_consistency(model, report, continuum)
-        return
-    if budget is None:
-        budget = 0.0 if report["budget0"]["certified"] else STATISTICAL_BUDGET
-    model.record["tubes"] = {name: by_budget[str(budget)] for name, by_budget in report["tubes"].items()}
-    model.record["tube_budget"] = budget
+    else:
+        tube_budget = (0.0 if report["budget0"]["certified"] else STATISTICAL_BUDGET) if budget is None else budget
+        claimed = {name: by_budget[str(tube_budget)] for name, by_budget in report["tubes"].items()}
+    model.record.verification = VerificationReport.from_data(report)
+    model.record.tubes = {name: TubeRow.from_data(row) for name, row in claimed.items()}
+    model.record.tube_budget = tube_budget
 
 
 def fit(
@@ -161,7 +162,13 @@ def fit_learned(
     if provenance is not None:
         record["provenance"] = provenance
     model = LearnedModel(
-        system, state.metric.double(), state.controller.double(), config.lam, config.sigma, config.w_lb, record
+        system,
+        state.metric.double(),
+        state.controller.double(),
+        config.lam,
+        config.sigma,
+        config.w_lb,
+        model_record(system, record),
     )
     if config.method == "nnrccm":
         selection_budget = STATISTICAL_BUDGET if verification.budget is None else verification.budget
@@ -172,7 +179,7 @@ def fit_learned(
             budget=selection_budget,
             samples=verification.lambda_selection_samples,
         )
-        model.record["lambda_selection"] = {"trained_at": config.lam, "scores": scores, "chosen": best}
+        model.record.lambda_selection = {"trained_at": config.lam, "scores": scores, "chosen": best}
         model.lam = best
         say(f"contraction rate for the certificate: {best:g} (selection set; trained at {config.lam:g})")
     report = verify(model, samples=verification.samples, falsifier=verification.falsifier)
@@ -238,7 +245,7 @@ def fit_rccm(
     }
     if provenance is not None:
         record["provenance"] = provenance
-    model = RCCMModel(system, metric, best.lam, sigma, config.w_min, record)
+    model = RCCMModel(system, metric, best.lam, sigma, config.w_min, model_record(system, record))
     report = verify(model, samples=verification.samples, falsifier=verification.falsifier)
     continuum = None
     if verification.continuum and config.continuum:

@@ -16,10 +16,10 @@ import dataclasses
 import json
 import math
 from enum import StrEnum
-from typing import Any, Self, TypeVar
+from typing import Annotated, Any, Self, TypeVar
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field, field_validator
+from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, field_validator
 
 from tubeplan.scenario import Scenario
 
@@ -39,13 +39,13 @@ class Record(BaseModel):
         return cls.from_data(json.loads(text))
 
     def to_data(self) -> dict[str, Any]:
-        """Plain data (dicts, lists, numbers, strings) in the file's layout."""
-        return _plain(self.model_dump(mode="python", by_alias=True, exclude_unset=True))
+        """Plain data (dicts, lists, numbers, strings, None) in the file's layout; a figure that
+        does not exist (an infinite or NaN number: an uncertified tube) is None."""
+        return json_safe(_plain(self.model_dump(mode="python", by_alias=True, exclude_unset=True)))
 
     def to_json(self, indent: int | None = 2) -> str:
-        """JSON text; infinite or NaN numbers (an uncertified tube) are written as JSON's
-        ``Infinity`` / ``NaN`` extensions, which Python's json module reads back."""
-        return json.dumps(self.to_data(), indent=indent, allow_nan=True)
+        """Strict JSON text (``null`` where a figure does not exist)."""
+        return json.dumps(self.to_data(), indent=indent, allow_nan=False)
 
 
 def _plain(value: Any) -> Any:
@@ -57,6 +57,31 @@ def _plain(value: Any) -> Any:
     if isinstance(value, StrEnum):
         return value.value
     return value
+
+
+def figure(value: Any, absent: float = math.inf) -> float:
+    """A float read from a file where ``null`` means "no figure": ``absent`` (``inf`` for a tube or
+    bound that does not exist, ``-inf`` for a maximum over nothing)."""
+    return absent if value is None else float(value)
+
+
+def _none_is_infinite(value: Any) -> Any:
+    return math.inf if value is None else value
+
+
+NoTubeIsInf = Annotated[float, BeforeValidator(_none_is_infinite)]
+"""A tube gain, radius or bound in memory: ``inf`` where there is none, so that comparisons and
+``math.isfinite`` say "uncertified". Files hold ``null`` there (strict JSON); files written
+before that rule hold JSON's ``Infinity``, and both read back as ``inf``."""
+
+
+def _none_is_minus_infinite(value: Any) -> Any:
+    return -math.inf if value is None else value
+
+
+NoRoomIsMinusInf = Annotated[float, BeforeValidator(_none_is_minus_infinite)]
+"""The room a nominal keeps inside X: ``-inf`` in memory where a state has no tube (so no room is
+certified), ``null`` in the files."""
 
 
 # ------------------------------------------------------------------------ table rows
@@ -113,9 +138,9 @@ class TubeRow(Record):
 
     output: str | None = None
     lam: float | None = None
-    alpha: float
-    mu: float | None = None
-    scale: float | None = None
+    alpha: NoTubeIsInf
+    mu: NoTubeIsInf | None = None
+    scale: NoTubeIsInf | None = None
     c1_violation: float | None = None
     c2_violation: float | None = None
     q_not_negative: float | None = None
@@ -140,17 +165,17 @@ class Budget0(Record):
 class ConsistentSigma(Record):
     """sigma_c: the largest disturbance bound at which the tubes fit their own certified domain."""
 
-    sigma_c: float
+    sigma_c: NoTubeIsInf
     binding: str | None = None
-    limits: dict[str, float] = Field(default_factory=dict)
-    envelope_at_sigma_c: dict[str, float] = Field(default_factory=dict)
-    envelope_at_sigma: dict[str, float] = Field(default_factory=dict)
+    limits: dict[str, NoTubeIsInf] = Field(default_factory=dict)
+    envelope_at_sigma_c: dict[str, NoRoomIsMinusInf] = Field(default_factory=dict)
+    envelope_at_sigma: dict[str, NoRoomIsMinusInf] = Field(default_factory=dict)
     budget: float | None = None
 
 
 class CCMTube(Record):
-    w_bar: float
-    tube_all_states: float
+    w_bar: NoTubeIsInf
+    tube_all_states: NoTubeIsInf
     w_violation: float | None = None
 
 
@@ -162,6 +187,11 @@ class CCMReport(Record):
     eps: float | None = None
     tube_with_w_ub: float | None = None
     tubes: dict[float, CCMTube] = Field(default_factory=dict)
+
+    def tube_all_states(self, budget: float | None) -> float | None:
+        """The CCM tube for all states at ``budget`` (0.01 where None), or None where there is none."""
+        row = self.tubes.get(0.01 if budget is None else float(budget))
+        return None if row is None or not math.isfinite(row.tube_all_states) else row.tube_all_states
 
 
 class FalsifierReport(Record):
@@ -176,8 +206,8 @@ class LipschitzGrid(Record):
     """The grid argument of the paper's Proposition 1, with sample-estimated constants."""
 
     samples: int
-    lipschitz_c1: float
-    worst_margin: float
+    lipschitz_c1: NoTubeIsInf
+    worst_margin: NoTubeIsInf
     verdict: str
 
 
@@ -250,6 +280,11 @@ class ModelRecord(Record):
 
     format: str | None = None
     system: str
+    lam: float | None = None
+    """The certified contraction rate lambda."""
+    sigma: float | None = None
+    """The disturbance bound the tubes are certified for (radius = alpha sigma)."""
+    w_lb: float | None = None
     config: dict[str, Any] = Field(default_factory=dict)
     history: list[dict[str, Any]] = Field(default_factory=list)
     tubes: dict[str, TubeRow] = Field(default_factory=dict)
@@ -258,6 +293,14 @@ class ModelRecord(Record):
     provenance: dict[str, Any] | None = None
     integrity: dict[str, Any] | None = None
     lambda_selection: dict[str, Any] | None = None
+    system_description: dict[str, Any] | None = None
+    basis: dict[str, Any] | None = None
+    """RCCM-P: the polynomial basis of W(x) and Y(x)."""
+    sdp: dict[str, Any] | None = None
+    """RCCM-P: the SDP line search (solves, chosen lambda, grid alpha and mu)."""
+    distillation: dict[str, Any] | None = None
+    refinements: list[dict[str, Any]] = Field(default_factory=list)
+    """``tubeplan verify --record`` of tubes for further outputs, one report per run."""
 
     @property
     def method(self) -> str:

@@ -15,6 +15,8 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
 
+from tubeplan.records import ModelRecord
+
 _MODEL_FILE = "tubeplan.certify.models.model_file"
 _FITTING = "tubeplan.fitting"
 _GAIN_FORM = "tubeplan.experimental.gain_form"
@@ -117,6 +119,7 @@ def make_config(values: Mapping[str, Any]) -> Any:
     return get_method(values.get("method")).config_class()(**values)
 
 
-def method_of_record(record: Mapping[str, Any]) -> Method:
+def method_of_record(record: ModelRecord | Mapping[str, Any]) -> Method:
     """The row of a model record (its ``config.method``; records before the field are NN-RCCM-P)."""
-    return get_method(record.get("config", {}).get("method"))
+    config = record.config if isinstance(record, ModelRecord) else record.get("config", {})
+    return get_method(config.get("method"))

@@ -84,6 +84,7 @@ def _discover(models_dir: Path, systems: list[str]):
     """The model entries of ``models_dir`` (each file's record: system and method) and the records."""
     from tubeplan.evaluate.model_table import read_record
     from tubeplan.paper import model_entry
+    from tubeplan.records import ModelRecord
 
     entries, records = [], {}
     for path in sorted(models_dir.glob("*.safetensors")):
@@ -92,13 +93,14 @@ def _discover(models_dir: Path, systems: list[str]):
         except Exception as error:  # noqa: BLE001 - an unreadable file is skipped and reported
             _say(f"  skipped {path}: {error}")
             continue
-        if not record:
+        if not record or not record.get("system"):
             continue
-        entry = model_entry(path.stem, str(path), record)
+        typed = ModelRecord.from_data(record)
+        entry = model_entry(path.stem, str(path), typed)
         if entry is None or entry.system not in systems:
             continue
         entries.append(entry)
-        records[path.stem] = record
+        records[path.stem] = typed
     return entries, records
 
 

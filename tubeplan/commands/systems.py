@@ -12,6 +12,7 @@ from tubeplan.commands.base import (
     CommandError,
 )
 from tubeplan.files import MODELS_DIR, atomic_write_json
+from tubeplan.records import json_safe
 
 
 def _format_box(box) -> str:
@@ -82,7 +83,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     if args.out:
         atomic_write_json(args.out, report)
     if args.json:
-        print(json.dumps(report, indent=2))
+        print(json.dumps(json_safe(report), indent=2, allow_nan=False))
     else:
         summary = report["summary"]
         print(

@@ -249,7 +249,7 @@ def _run_recipe(args: argparse.Namespace) -> int:
                 done = load_model(out)
             except ModelFileError:
                 done = None
-            recorded = done.record.get("config", {}) if done is not None else {}
+            recorded = done.record.config if done is not None else {}
             if done is not None and all(recorded.get(k) == v for k, v in config.model_dump(mode="json").items()):
                 print(f"{label}: reusing {out}")
                 continue

@@ -33,7 +33,7 @@ from typing import Any
 import numpy as np
 
 from tubeplan.files import atomic_write_json, atomic_write_text
-from tubeplan.records import BatchResult
+from tubeplan.records import BatchResult, json_safe
 
 COLUMNS = [
     "scenario",
@@ -279,7 +279,7 @@ def run_batch(
     def record(row: dict[str, Any]) -> None:
         done[(row["scenario_file"], row["model_file"])] = row
         with journal.open("a") as stream:
-            stream.write(json.dumps(row) + "\n")
+            stream.write(json.dumps(json_safe(row), allow_nan=False) + "\n")
             stream.flush()
         counts["solved" if row["status"] == "solved" else "failed"] += 1
         if progress:

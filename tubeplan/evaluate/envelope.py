@@ -13,6 +13,8 @@ import math
 from dataclasses import asdict, dataclass, field
 from typing import Any
 
+from tubeplan.records import figure, json_safe
+
 
 @dataclass(frozen=True)
 class EnvelopeRow:
@@ -33,14 +35,20 @@ class EnvelopeRow:
     """The states whose interval differs from the paper's X."""
 
     def to_data(self) -> dict[str, Any]:
-        return asdict(self)
+        """Plain data; a gain or envelope that does not exist is None (strict JSON)."""
+        return json_safe(asdict(self))
 
     @classmethod
     def from_data(cls, data: dict[str, Any]) -> EnvelopeRow:
-        return cls(**data)
+        """The row of :meth:`to_data`'s data: a None gain is inf (no tube), a None envelope -inf (no room)."""
+        values = dict(data)
+        values["gains"] = {k: figure(v) for k, v in data.get("gains", {}).items()}
+        for key in ("envelope_at_sigma_c", "envelope_at_sigma"):
+            values[key] = {k: figure(v, -math.inf) for k, v in data.get(key, {}).items()}
+        return cls(**values)
 
     def to_json(self, indent: int | None = 2) -> str:
-        return json.dumps(self.to_data(), indent=indent)
+        return json.dumps(self.to_data(), indent=indent, allow_nan=False)
 
     @classmethod
     def from_json(cls, text: str | bytes) -> EnvelopeRow:

@@ -71,8 +71,8 @@ def tubes_from_model(model, sigma: float, source: str) -> PlanningTubes:
             f"{source}: the model has no verified {' or '.join(missing)} tube; "
             "refine it with `tubeplan refine MODEL --outputs position,input,...`"
         )
-    states = {name: float(tubes[name]["alpha"]) * sigma for name in model.system.state_names if name in tubes}
-    return PlanningTubes(float(tubes["position"]["alpha"]) * sigma, float(tubes["input"]["alpha"]) * sigma, states)
+    states = {name: tubes[name].alpha * sigma for name in model.system.state_names if name in tubes}
+    return PlanningTubes(tubes["position"].alpha * sigma, tubes["input"].alpha * sigma, states)
 
 
 def certificate_kind(model_or_record: Any) -> str:

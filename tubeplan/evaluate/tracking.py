@@ -49,9 +49,9 @@ def run_tracking_experiment(
         controller = "model"
         # an output without a verified tube (alpha inf) has no radius to check against
         tube_radii = {
-            name: float(model.tubes[name]["alpha"]) * sigma
+            name: model.tubes[name].alpha * sigma
             for name in ("position", "input")
-            if name in model.tubes and np.isfinite(float(model.tubes[name]["alpha"]))
+            if name in model.tubes and np.isfinite(model.tubes[name].alpha)
         }
     elif controller == "lqr":
         law = LinearFeedback(lqr_gain(system))

@@ -42,7 +42,7 @@ from tubeplan.certify.certification.conditions import output_requirement, sample
 from tubeplan.certify.certification.tubes import Samples, draw_samples
 from tubeplan.certify.learning.networks import DualMetric, mlp
 from tubeplan.certify.learning.objectives import largest_eigenvalues, upper_tail_mean
-from tubeplan.certify.models.values import RecordViews
+from tubeplan.certify.models.values import RecordViews, model_record
 from tubeplan.certify.rccm.geodesic import (
     GeodesicController,
     GeodesicStatistics,
@@ -50,6 +50,7 @@ from tubeplan.certify.rccm.geodesic import (
     clenshaw_curtis,
     geodesic_ipopt_options,
 )
+from tubeplan.records import ModelRecord
 from tubeplan.systems import get_system
 from tubeplan.systems.base import ControlAffineSystem
 from tubeplan.systems.sets import set_names, with_sets
@@ -512,7 +513,7 @@ class _View:
     controller: GainFeedback
     lam: float
     sigma: float
-    record: dict[str, Any]
+    record: ModelRecord
 
     def gain(self, x: torch.Tensor) -> torch.Tensor:
         return self.controller.gain(x)
@@ -742,7 +743,7 @@ def fine_tune(
                 GainFeedback(state.gain),
                 state.lam + config.lam_margin,
                 config.sigma,
-                {"config": {"error_box": config.error_box, "clip_to_domain": True}},
+                ModelRecord(system=system.name, config={"error_box": config.error_box, "clip_to_domain": True}),
             )
             tail = config.falsifier_tail_starts
             settings = FalsifierSettings(
@@ -813,8 +814,8 @@ def train_gain_form(
             copy.deepcopy(init.gain_network).double().bind(metric),
             config.lam if config.lam is not None else float(init.lam),
         )
-        state.distillation = dict(init.record.get("distillation", {}))
-        state.history = list(init.record.get("history", []))
+        state.distillation = dict(init.record.distillation or {})
+        state.history = list(init.record.history)
     else:
         if teacher is None or getattr(teacher, "gain", None) is None:
             raise ValueError(
@@ -846,10 +847,11 @@ class GainFormModel(RecordViews):
     lam: float
     sigma: float
     w_lb: float
-    record: dict[str, Any] = field(default_factory=dict)
+    record: ModelRecord = None  # type: ignore[assignment]  # plain data or None is parsed by __post_init__
     tensors_sha256: str | None = None
 
     def __post_init__(self) -> None:
+        super().__post_init__()
         self.controller = GainFeedback(self.gain_network)
 
     def gain(self, x: torch.Tensor) -> torch.Tensor:
@@ -902,7 +904,9 @@ def load_gain_form(path: Path, system: ControlAffineSystem, tensors: dict, recor
         raise ModelFileError(f"{path}: weights do not match the recorded networks ({error})") from None
     metric.eval()
     gain.eval()
-    return GainFormModel(system, metric, gain, record["lam"], record["sigma"], record["w_lb"], record, digest)
+    return GainFormModel(
+        system, metric, gain, record["lam"], record["sigma"], record["w_lb"], model_record(system, record), digest
+    )
 
 
 def gain_form_tensors(model: GainFormModel) -> tuple[dict[str, Any], dict[str, Any]]:
@@ -952,13 +956,15 @@ def fit_gain_form(
     }
     if provenance is not None:
         record["provenance"] = provenance
-    model = GainFormModel(system, state.metric, state.gain, state.lam, config.sigma, config.w_lb, record)
+    model = GainFormModel(
+        system, state.metric, state.gain, state.lam, config.sigma, config.w_lb, model_record(system, record)
+    )
     if config.lam_candidates:
         candidates = tuple(dict.fromkeys((state.lam, *config.lam_candidates)))
         best, scores = select_lambda(
             model, candidates, config.outputs, budget=0.0, samples=verification.lambda_selection_samples
         )
-        model.record["lambda_selection"] = {"trained_at": state.lam, "scores": scores, "chosen": best}
+        model.record.lambda_selection = {"trained_at": state.lam, "scores": scores, "chosen": best}
         model.lam = best
         say(f"contraction rate for the certificate: {best:g} (selection set)")
     say(f"trained in {seconds:.0f} s; verifying on {verification.samples:,} samples")

@@ -5,14 +5,14 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
-from tubeplan.paper.data import METHOD_LABELS, PAPER_SYSTEMS, budget_label, finite, fmt, paper_claim
+from tubeplan.paper.data import METHOD_LABELS, PAPER_SYSTEMS, budget_label, fmt, paper_claim
 from tubeplan.paper.models import ModelEntry
 from tubeplan.paper.planning import PlanningFigure
 from tubeplan.paper.table2 import Table2, TrackingRow, cell_models
 from tubeplan.paper.timing import ControllerTiming
 from tubeplan.paper.tube_sweeps import TubeFigure
 from tubeplan.paper.violations import ViolationRecord
-from tubeplan.records import TableRecord, table_record_from_data
+from tubeplan.records import ModelRecord, TableRecord, table_record_from_data
 
 if TYPE_CHECKING:
     from tubeplan.paper.feedback import FeedbackFrontier
@@ -64,7 +64,7 @@ def unreproduced_claims(
     entries: list[ModelEntry],
     tolerance: float = 0.10,
     planning: PlanningFigure | None = None,
-    records: dict[str, dict[str, Any]] | None = None,
+    records: dict[str, ModelRecord] | None = None,
     feedback: FeedbackFrontier | None = None,
 ) -> list[Claim]:
     """The paper's claims beside tubeplan's measurements (from the records made in this run and
@@ -205,11 +205,9 @@ def unreproduced_claims(
         nn, ccm = primary.get((system, "nnrccm")), primary.get((system, "nnccm"))
         if nn is None or ccm is None:
             continue
-        ccm_tube = finite(
-            ((((records.get(ccm.name) or {}).get("verification") or {}).get("ccm") or {}).get("tubes") or {})
-            .get(str(float(ccm.tube_budget or 0.01)), {})
-            .get("tube_all_states")
-        )
+        ccm_record = records.get(ccm.name)
+        ccm_report = None if ccm_record is None or ccm_record.verification is None else ccm_record.verification.ccm
+        ccm_tube = None if ccm_report is None else ccm_report.tube_all_states(ccm.tube_budget or 0.01)
         if nn.position_tube is not None and ccm_tube is not None:
             claims.append(
                 Claim(

@@ -4,7 +4,10 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Any, TypeVar
+from typing import TYPE_CHECKING, Any, TypeVar
+
+if TYPE_CHECKING:
+    from tubeplan.records import ModelRecord
 
 METHOD_LABELS: dict[str, str] = {"nnccm": "NN-CCM", "nnrccm": "NN-RCCM-P", "rccm": "RCCM-P"}
 
@@ -113,14 +116,15 @@ def finite(value: Any) -> float | None:
     return value if math.isfinite(value) else None
 
 
-def budget_label(budget: float | None, record: dict[str, Any] | None = None) -> str:
+def budget_label(budget: float | None, record: ModelRecord | None = None) -> str:
     """A tube's basis in words: budget 0 is the certificate (proven over the continuum where the
     record's cell certificate says so), a positive budget is statistical."""
     if budget is None:
         return "unverified"
     if float(budget) == 0:
-        continuum = ((record or {}).get("verification") or {}).get("continuum")
-        if continuum is not None and continuum.get("certified"):
+        verification = None if record is None else record.verification
+        continuum = None if verification is None else verification.continuum
+        if continuum is not None and continuum.certified:
             return "budget 0, proven over the continuum"
         return "budget 0 (every sample and falsifier point; no proof)"
     return f"{100 * float(budget):g}% statistical"

@@ -9,7 +9,7 @@ from typing import Any
 import numpy as np
 
 from tubeplan.paper.data import DOCUMENTED_TRAINING_S, finite
-from tubeplan.records import TableRecord, table_record_from_data
+from tubeplan.records import ModelRecord, TableRecord, table_record_from_data
 
 
 @dataclass
@@ -104,7 +104,7 @@ def _sample_epochs(recipe: Any) -> int:
 
 def full_run_estimate(
     recipes: dict[str, Any],
-    records: dict[str, dict[str, Any]],
+    records: dict[str, ModelRecord],
     geodesic_rows: int = 0,
     geodesic_seconds_per_run: float | None = None,
     runs: int = 100,
@@ -124,21 +124,21 @@ def full_run_estimate(
     for name in recipe_order(recipes):
         recipe = recipes[name]
         model_name = Path(recipe.model).stem
-        record = records.get(model_name) or {}
+        record = records.get(model_name)
         sample_epochs = _sample_epochs(recipe)
         training: float | None = None
         basis = ""
-        sdp = record.get("sdp") or {}
+        sdp = (None if record is None else record.sdp) or {}
         if sdp.get("solves"):
             training = float(sum(float(s.get("seconds", 0.0)) for s in sdp["solves"]))
             basis = "recorded SDP solve seconds"
         elif name in DOCUMENTED_TRAINING_S:
             training, basis = DOCUMENTED_TRAINING_S[name]
-        verification = record.get("verification") or {}
-        verify_s = finite((verification.get("seconds") or {}).get("total"))
-        continuum = verification.get("continuum") or {}
-        if continuum.get("seconds") is not None and verify_s is not None:
-            verify_s += float(continuum["seconds"])
+        verification = None if record is None else record.verification
+        verify_s = None if verification is None else finite(verification.seconds.get("total"))
+        continuum = None if verification is None else verification.continuum
+        if continuum is not None and isinstance(continuum.seconds, float | int) and verify_s is not None:
+            verify_s += float(continuum.seconds)
         if training is None and sample_epochs > 0 and (rates.get(recipe.system) or every_rate):
             rate = float(np.median(rates.get(recipe.system) or every_rate))
             training = rate * sample_epochs

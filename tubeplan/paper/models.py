@@ -36,36 +36,35 @@ class ModelEntry(TableRecord):
         return METHOD_LABELS.get(self.method, self.method)
 
 
-def certificate_of(record: dict[str, Any]) -> str:
+def certificate_of(record: ModelRecord) -> str:
     """What a model record's tubes rest on, in words (:func:`tubeplan.evaluate.plan_run.certificate_kind`
     of the record, so it needs no loaded model)."""
     from tubeplan.evaluate.plan_run import certificate_kind
 
-    return certificate_kind(ModelRecord.from_data(record))
+    return certificate_kind(record)
 
 
-def model_entry(name: str, path: str, record: dict[str, Any]) -> ModelEntry | None:
+def model_entry(name: str, path: str, record: ModelRecord) -> ModelEntry | None:
     """The entry of one model record, or None for a file that is not a certified model (the
     Neural Lander's ground-effect network, a record without a method)."""
-    config = record.get("config") or {}
+    config = record.config
     method = config.get("method")
-    if method not in METHOD_LABELS or not record.get("system"):
+    if method not in METHOD_LABELS or not record.system:
         return None
-    tubes = record.get("tubes") or {}
-    sigma = float(record.get("sigma") or 1.0)
+    sigma = 1.0 if record.sigma is None else float(record.sigma)
 
     def radius(output: str) -> float | None:
-        row = tubes.get(output)
-        return None if row is None else finite(float(row["alpha"]) * sigma)
+        row = record.tubes.get(output)
+        return None if row is None else finite(row.alpha * sigma)
 
     return ModelEntry(
         name=name,
         path=path,
-        system=str(record["system"]),
+        system=record.system,
         method=str(method),
         outputs=list(config.get("outputs") or []),
-        lam=finite(record.get("lam")),
-        tube_budget=finite(record.get("tube_budget")),
+        lam=finite(record.lam),
+        tube_budget=finite(record.tube_budget),
         certificate=certificate_of(record),
         position_tube=radius("position"),
         input_tube=radius("input"),

@@ -9,7 +9,7 @@ from typing import Any
 
 from tubeplan.paper.data import budget_label, finite
 from tubeplan.paper.models import ModelEntry
-from tubeplan.records import TableRecord, table_record_from_data
+from tubeplan.records import ModelRecord, TableRecord, table_record_from_data
 
 
 @dataclass
@@ -53,15 +53,14 @@ class PlanningFigure(TableRecord):
         return figure
 
 
-def ccm_tube(entry: ModelEntry, record: dict[str, Any]) -> float | None:
+def ccm_tube(entry: ModelEntry, record: ModelRecord) -> float | None:
     """An NN-CCM record's CCM tube for all states at its budget (None where it has none)."""
-    ccm = (record.get("verification") or {}).get("ccm") or {}
-    key = str(float(entry.tube_budget if entry.tube_budget is not None else 0.01))
-    return finite(((ccm.get("tubes") or {}).get(key) or {}).get("tube_all_states"))
+    ccm = None if record.verification is None else record.verification.ccm
+    return None if ccm is None else ccm.tube_all_states(entry.tube_budget)
 
 
 def planning_ccm_entry(
-    entries: list[ModelEntry], records: dict[str, dict[str, Any]], cell: ModelEntry | None
+    entries: list[ModelEntry], records: dict[str, ModelRecord], cell: ModelEntry | None
 ) -> ModelEntry | None:
     """The PVTOL NN-CCM model of the planning figure: the Table 2 cell's where it has a CCM tube,
     else the PVTOL NN-CCM model with the smallest finite CCM tube (the paper's figure compares
@@ -76,7 +75,7 @@ def planning_ccm_entry(
     return min(tubed)[2] if tubed else cell
 
 
-def ccm_planning_row(scenario, source: str, entry: ModelEntry, record: dict[str, Any]) -> PlanningRow:
+def ccm_planning_row(scenario, source: str, entry: ModelEntry, record: ModelRecord) -> PlanningRow:
     """NN-CCM with its own tube (the CCM tube for all states, the paper's NN-CCM tube): whether
     the start and goal lie clear of the obstacles inflated by it (:func:`check_geometry`)."""
     from tubeplan.scenario import ScenarioError, check_geometry

@@ -249,9 +249,7 @@ def table2_row(
             raise references
         nominal = references
         law = model.numpy_controller()
-        tube_radii = {
-            name: float(model.tubes[name]["alpha"]) * sigma for name in ("position", "input") if name in model.tubes
-        }
+        tube_radii = {name: model.tubes[name].alpha * sigma for name in ("position", "input") if name in model.tubes}
         plant_name = getattr(system_model, "plant_system", None)  # a learned model of a true system (the rope)
         if plant_name:
             from tubeplan.files import load_system

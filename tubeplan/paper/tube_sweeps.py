@@ -121,8 +121,8 @@ def tube_sweep(
             at_rate.lam = lam
             report = ccm_report(at_rate, subset, (budget,))
             radii.append(finite(report["tubes"][str(budget)]["tube_all_states"]))
-        ccm = (record.get("verification") or {}).get("ccm") or {}
-        recorded = ((ccm.get("tubes") or {}).get(str(float(entry.tube_budget or 0.01))) or {}).get("tube_all_states")
+        ccm = None if record.verification is None else record.verification.ccm
+        recorded = None if ccm is None else ccm.tube_all_states(entry.tube_budget or 0.01)
         return [
             TubeSweep(
                 quantity="all_states_ccm",

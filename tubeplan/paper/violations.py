@@ -7,7 +7,7 @@ from typing import Any
 
 from tubeplan.paper.data import finite
 from tubeplan.paper.models import ModelEntry
-from tubeplan.records import TableRecord, table_record_from_data
+from tubeplan.records import ModelRecord, TableRecord, VerificationReport, table_record_from_data
 
 
 @dataclass
@@ -89,20 +89,17 @@ class ViolationRecord(TableRecord):
         ]
 
 
-def violation_record(entry: ModelEntry, record: dict[str, Any]) -> ViolationRecord:
+def violation_record(entry: ModelEntry, record: ModelRecord) -> ViolationRecord:
     """The violation fractions a model file records (no computing: its history and verification)."""
-    history = record.get("history") or []
-    verification = record.get("verification") or {}
+    history = record.history
+    verification = record.verification or VerificationReport(samples=0, tubes={})
     budget = entry.tube_budget
-    position = (verification.get("tubes") or {}).get("position") or {}
-    at_budget = position.get(str(float(budget))) if budget is not None else None
-    budget0 = verification.get("budget0") or {}
-    continuum = verification.get("continuum")
+    at_budget = verification.tube("position", budget) if budget is not None else None
+    budget0 = verification.budget0
 
     def series(*keys: str) -> list[float | None]:
         return [finite(next((e[k] for k in keys if e.get(k) is not None), None)) for e in history]
 
-    falsifier = verification.get("falsifier") or {}
     return ViolationRecord(
         system=entry.system,
         method=entry.method,
@@ -112,18 +109,18 @@ def violation_record(entry: ModelEntry, record: dict[str, Any]) -> ViolationReco
         train_c1=series("c1_viol", "q_viol"),
         train_c3=series("c3_viol"),
         train_ccm=series("ccm_viol"),
-        test_c1=finite((at_budget or {}).get("c1_violation")),
-        test_c2=finite((at_budget or {}).get("c2_violation")),
-        test_q_indefinite=finite(verification.get("q_not_negative_fraction")),
-        test_q_indefinite_boundary=finite(verification.get("q_not_negative_fraction_boundary")),
-        test_c3=finite(verification.get("c3_violation_fraction")),
-        test_c4_max_abs=finite(verification.get("c4_max_abs")),
-        test_samples=verification.get("samples"),
+        test_c1=None if at_budget is None else finite(at_budget.c1_violation),
+        test_c2=None if at_budget is None else finite(at_budget.c2_violation),
+        test_q_indefinite=finite(verification.q_not_negative_fraction),
+        test_q_indefinite_boundary=finite(verification.q_not_negative_fraction_boundary),
+        test_c3=finite(verification.c3_violation_fraction),
+        test_c4_max_abs=finite(verification.c4_max_abs),
+        test_samples=verification.samples if record.verification is not None else None,
         tube_budget=budget,
-        budget0_certified=budget0.get("certified"),
-        q_failures_random=budget0.get("q_failures_random"),
-        q_failures_falsifier=budget0.get("q_failures_falsifier"),
-        falsifier_points=falsifier.get("points"),
-        continuum_certified=None if continuum is None else bool(continuum.get("certified")),
+        budget0_certified=None if budget0 is None else budget0.certified,
+        q_failures_random=None if budget0 is None else budget0.q_failures_random,
+        q_failures_falsifier=None if budget0 is None else budget0.q_failures_falsifier,
+        falsifier_points=None if verification.falsifier is None else verification.falsifier.points,
+        continuum_certified=None if verification.continuum is None else verification.continuum.certified,
         certificate=entry.certificate,
     )

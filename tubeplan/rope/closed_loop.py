@@ -4,21 +4,23 @@ model error in the disturbance) checked on the true trajectories, the free end's
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from typing import Any
 
 import numpy as np
 
+from tubeplan.records import TubeRow
 from tubeplan.sim.closed_loop import SimulationResult, simulate
 from tubeplan.sim.disturbances import make_disturbance
 from tubeplan.sim.reference import sample_references
 from tubeplan.systems.rope import ANGLES, FORCE_BOUND, LENGTH, Rope, free_end
 
 
-def free_end_radius(tubes: dict[str, dict[str, Any]], sigma: float) -> float:
+def free_end_radius(tubes: Mapping[str, TubeRow], sigma: float) -> float:
     """||free end - free end*|| <= ||p - p*|| + LENGTH sum_k |th_k - th_k*|, so the gripper's position
     tube plus LENGTH times the nine angle tubes bound the free end's deviation (inf if one is missing)."""
     try:
-        alphas = [float(tubes["position"]["alpha"])] + [LENGTH * float(tubes[name]["alpha"]) for name in ANGLES]
+        alphas = [tubes["position"].alpha] + [LENGTH * tubes[name].alpha for name in ANGLES]
     except KeyError:
         return float("inf")
     return float(sum(alphas) * sigma)
@@ -58,7 +60,7 @@ def run_rope_experiment(
         "input": result.max_deviation(inputs),
         "free_end": end_deviation.max(axis=1),
     }
-    radii = {name: float(model.tubes[name]["alpha"]) * sigma for name in ("position", "input") if name in model.tubes}
+    radii = {name: model.tubes[name].alpha * sigma for name in ("position", "input") if name in model.tubes}
     radii["free_end"] = free_end_radius(model.tubes, sigma)
     tubes = {}
     for name, radius in radii.items():
@@ -82,7 +84,7 @@ def run_rope_experiment(
         disturbance=disturbance,
         sigma=sigma,
         seed=seed,
-        tube_budget=model.record.get("tube_budget"),
+        tube_budget=model.record.tube_budget,
     )
     report = {
         "config": config,

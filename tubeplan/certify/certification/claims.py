@@ -124,7 +124,7 @@ def check_claims(
     from tubeplan.certify.certification.verify import draw_verification_samples, requirements_in_chunks
 
     began = time.perf_counter()
-    budget = float(model.record.get("tube_budget", 0.0))
+    budget = float(model.record.tube_budget or 0.0)
     claimed = {name: model.tubes[name] for name in outputs if name in model.tubes}
     names = list(claimed)
     fresh, uniform = draw_verification_samples(model, samples, seed)
@@ -138,9 +138,9 @@ def check_claims(
     judged = req.subset(uniform) if budget > 0 else Requirements.concatenate([req, point_req[model.lam]])
     checks = []
     for name in names:
-        alpha = float(claimed[name]["alpha"])
+        alpha = float(claimed[name].alpha)
         backed = certified_tube(judged, name, budget)
-        scale = claimed[name].get("scale")
+        scale = claimed[name].scale
         if scale is None or not np.isfinite(scale) or scale <= 0:
             scale = backed.scale if np.isfinite(backed.scale) else 1.0
         c1, c2 = _violations(judged, name, alpha, float(scale))

@@ -26,6 +26,7 @@ alpha_z = sqrt(mu b) for output z (tubes.py: W -> W / c multiplies mu by c and b
 from __future__ import annotations
 
 import itertools
+import math
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
@@ -47,6 +48,7 @@ from tubeplan.certify.certification.intervals import (
 )
 from tubeplan.certify.rccm.polynomial import PolynomialBasis
 from tubeplan.certify.rccm.sdp import classify_coordinates
+from tubeplan.records import figure
 from tubeplan.systems.base import ControlAffineSystem, OutputMap
 
 ROUNDING_SLACK = 1e-10
@@ -156,11 +158,7 @@ def continuum_problem(model: Any) -> ContinuumProblem:
     """The problem of an RCCM-P model (:class:`tubeplan.certify.models.model_file.RCCMModel`)."""
     metric = getattr(model, "metric", None)
     basis = getattr(metric, "basis", None)
-    if (
-        metric is None
-        or not isinstance(basis, PolynomialBasis)
-        or model.record.get("config", {}).get("method", "rccm") != "rccm"
-    ):
+    if metric is None or not isinstance(basis, PolynomialBasis) or model.record.config.get("method", "rccm") != "rccm":
         raise ContinuumError(
             f"the continuum certificate applies to RCCM-P models (polynomial W and Y); got {type(model).__name__}"
         )
@@ -570,8 +568,8 @@ class CellRecord:
             list(data["low"]),
             list(data["high"]),
             list(data["vertex"]),
-            float(data["bound"]),
-            float(data["centre_value"]),
+            figure(data["bound"]),
+            figure(data["centre_value"]),
             int(data["depth"]),
             bool(data["violated"]),
         )
@@ -624,9 +622,9 @@ class ConditionReport:
     def from_dict(cls, data: dict[str, Any]) -> ConditionReport:
         return cls(
             data["name"],
-            float(data["parameter"]),
+            figure(data["parameter"]),
             bool(data["certified"]),
-            float(data["bound"]),
+            figure(data["bound"]),
             [dict(d) for d in data["by_depth"]],
             int(data["evaluated"]),
             int(data["uncertified"]),
@@ -634,7 +632,7 @@ class ConditionReport:
             [CellRecord.from_dict(c) for c in data["worst"]],
             float(data["seconds"]),
             bool(data.get("truncated", False)),
-            float(data.get("worst_centre", float("nan"))),
+            figure(data.get("worst_centre", float("nan")), -math.inf if data["name"] == "C1" else math.inf),
         )
 
 
@@ -667,10 +665,10 @@ class OutputTube:
     def from_dict(cls, data: dict[str, Any]) -> OutputTube:
         return cls(
             data["output"],
-            float(data["b"]),
-            float(data["b_sampled"]),
-            float(data["alpha"]),
-            float(data["radius"]),
+            figure(data["b"]),
+            figure(data["b_sampled"]),
+            figure(data["alpha"]),
+            figure(data["radius"]),
             bool(data["certified"]),
             ConditionReport.from_dict(data["report"]),
         )
@@ -746,15 +744,15 @@ class ContinuumCertificate:
     def from_dict(cls, data: dict[str, Any]) -> ContinuumCertificate:
         return cls(
             bool(data["certified"]),
-            float(data["mu"]),
-            float(data["mu_sampled"]),
+            figure(data["mu"]),
+            figure(data["mu_sampled"]),
             float(data["lam"]),
             float(data["sigma"]),
             ConditionReport.from_dict(data["c1"]),
             ConditionReport.from_dict(data["w"]),
             {k: OutputTube.from_dict(v) for k, v in data["tubes"].items()},
-            float(data["c1_bound"]),
-            float(data["w_bound"]),
+            figure(data["c1_bound"]),
+            figure(data["w_bound"]),
             {k: list(v) for k, v in data["coordinates"].items()},
             float(data["seconds"]),
             dict(data.get("settings", {})),
@@ -1018,7 +1016,7 @@ def certify_continuum(
     elif np.isfinite(mu_sampled):
         candidates = [mu_sampled * (1.0 + e) for e in eps]
     else:
-        recorded = model.record.get("sdp", {}).get("grid_mu")
+        recorded = (model.record.sdp or {}).get("grid_mu")
         candidates = [float(recorded) if recorded is not None else 1.0]
     c1 = None
     # A sample where S is not negative definite already refutes C1d for every mu: the run then

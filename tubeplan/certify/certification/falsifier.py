@@ -68,7 +68,7 @@ class SampleDomain:
     @classmethod
     def of_model(cls, model) -> SampleDomain:
         """The domain a model was trained and verified on (its config's error box and clipping)."""
-        config = model.record.get("config", {})
+        config = model.record.config
         return cls.of_box(
             model.system, config.get("error_box", 1.0), bool(config.get("clip_to_domain", False)), model.sigma
         )

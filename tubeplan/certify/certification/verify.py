@@ -155,7 +155,7 @@ def verify(
     ``falsifier`` is None, at the end points of the gradient falsifier; see the module docstring."""
     system = model.system
     outputs = outputs or ["position", "input", *system.state_names]
-    config = model.record.get("config", {})
+    config = model.record.config
     error_box = config.get("error_box", 1.0) if error_box is None else error_box
     error = error_half_widths(system, error_box)
     clip = bool(config.get("clip_to_domain", False))
@@ -321,7 +321,7 @@ def select_lambda(
     judged on a selection set of its own (seed distinct from training and verification), so the
     verification that follows stays on samples that played no part in the choice."""
     system = model.system
-    config = model.record.get("config", {})
+    config = model.record.config
     rng = np.random.default_rng([seed, 104729])
     selection = draw_samples(
         system,
@@ -350,7 +350,7 @@ def ccm_report(model, samples: Samples, budgets: tuple[float, ...]) -> dict[str,
         w_max = torch.linalg.eigvalsh(terms.W)[..., -1].numpy()
         bw_norm = torch.linalg.matrix_norm(terms.Bw, ord=2).numpy()
     eps = model.sigma * float(np.max(bw_norm))
-    w_ub = float(model.record.get("config", {}).get("w_ub", np.nan))
+    w_ub = float(model.record.config.get("w_ub", np.nan))
     violation = float(np.mean(ccm_max >= 0))
     tubes = {}
     for budget in budgets:
@@ -388,7 +388,7 @@ def lipschitz_report(
     and the number of grid points it would take.
     """
     system = model.system
-    config = model.record.get("config", {})
+    config = model.record.config
     rng = np.random.default_rng([seed, 15485863])
     base = draw_samples(
         system,

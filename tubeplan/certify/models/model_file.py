@@ -23,10 +23,12 @@ from tubeplan.certify.models.values import (
     Model,
     NumpyController,
     RCCMModel,
+    model_record,
     tensors_digest,
 )
 from tubeplan.certify.rccm.polynomial import PolynomialBasis, PolynomialMetric
 from tubeplan.model_names import resolve_model_path
+from tubeplan.records import json_safe
 from tubeplan.storage import atomic_write_bytes, load_system
 from tubeplan.systems.base import ControlAffineSystem
 
@@ -70,7 +72,7 @@ def rccm_tensors(model: RCCMModel) -> tuple[dict[str, Any], dict[str, Any]]:
 
 def save_model(path: str | Path, model: LearnedModel | RCCMModel | GainFormModel) -> None:
     """Write the model atomically (its tensors as its method's row says, :mod:`tubeplan.certify.methods`)."""
-    record = dict(model.record)
+    record = model.record.to_data()
     tensors, extra = method_of_record(record).part("tensors")(model)
     record.update(extra)
     record.update(
@@ -85,7 +87,9 @@ def save_model(path: str | Path, model: LearnedModel | RCCMModel | GainFormModel
         record["integrity"] = {"algorithm": "sha256", "tensors_sha256": tensors_digest(tensors)}
     else:
         record.pop("integrity", None)
-    atomic_write_bytes(path, save_tensors(tensors, metadata={"tubeplan": json.dumps(record, allow_nan=True)}))
+    # strict JSON: a tube that does not exist is null (tubeplan.records.NoTubeIsInf reads it as inf)
+    metadata = json.dumps(json_safe(record), allow_nan=False)
+    atomic_write_bytes(path, save_tensors(tensors, metadata={"tubeplan": metadata}))
 
 
 def load_model(path: str | Path, trust_unverified: bool = False) -> LearnedModel | RCCMModel | GainFormModel:
@@ -141,7 +145,9 @@ def load_learned(path: Path, system: ControlAffineSystem, tensors: dict, record:
         raise ModelFileError(f"{path}: weights do not match the recorded networks ({error})") from None
     metric.eval()
     controller.eval()
-    return LearnedModel(system, metric, controller, record["lam"], record["sigma"], record["w_lb"], record, digest)
+    return LearnedModel(
+        system, metric, controller, record["lam"], record["sigma"], record["w_lb"], model_record(system, record), digest
+    )
 
 
 def load_rccm(path: Path, system: ControlAffineSystem, tensors: dict, record: dict, digest: str) -> RCCMModel:
@@ -159,7 +165,12 @@ def load_rccm(path: Path, system: ControlAffineSystem, tensors: dict, record: di
             f"{basis.degree} basis for {system.name}"
         )
     model = RCCMModel(
-        system, PolynomialMetric(basis, W.double(), Y.double()), record["lam"], record["sigma"], record["w_lb"], record
+        system,
+        PolynomialMetric(basis, W.double(), Y.double()),
+        record["lam"],
+        record["sigma"],
+        record["w_lb"],
+        model_record(system, record),
     )
     model.tensors_sha256 = digest
     return model

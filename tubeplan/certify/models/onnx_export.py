@@ -72,10 +72,10 @@ def _metadata(model) -> dict[str, str]:
         "tubeplan.sigma": repr(float(model.sigma)),
         "tubeplan.dtype": "float32",
     }
-    method = record.get("config", {}).get("method")
+    method = record.config.get("method")
     if method:
         props["tubeplan.method"] = str(method)
-    recorded = record.get("integrity", {}).get("tensors_sha256")
+    recorded = (record.integrity or {}).get("tensors_sha256")
     if recorded is not None:
         loaded = getattr(model, "tensors_sha256", None)
         if loaded is None or loaded == recorded:
@@ -193,7 +193,7 @@ def onnx_parity(model, onnx_bytes: bytes, count: int = 10_000, seed: int = 0) ->
 
     if count < 1:
         raise ValueError(f"parity needs at least one state, got count {count}")
-    config = model.record.get("config", {})
+    config = model.record.config
     samples = draw_samples(
         model.system,
         count,

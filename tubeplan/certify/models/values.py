@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import hashlib
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any, ClassVar, Protocol, runtime_checkable
 
 import numpy as np
@@ -15,7 +15,7 @@ import torch
 from tubeplan.certify.learning.networks import DualMetric, TrackingController
 from tubeplan.certify.rccm.geodesic import GeodesicController
 from tubeplan.certify.rccm.polynomial import DifferentialGainController, PolynomialMetric
-from tubeplan.records import ModelRecord, VerificationReport
+from tubeplan.records import ModelRecord, TubeRow, VerificationReport
 from tubeplan.systems.base import ControlAffineSystem
 
 
@@ -41,12 +41,12 @@ class Model(Protocol):
     system: ControlAffineSystem
     lam: float
     sigma: float
-    record: dict[str, Any]
+    record: ModelRecord
     tensors_sha256: str | None
     gain: Callable[[torch.Tensor], torch.Tensor] | None
 
     @property
-    def tubes(self) -> dict[str, dict[str, Any]]: ...
+    def tubes(self) -> dict[str, TubeRow]: ...
 
     @property
     def metadata(self) -> ModelRecord: ...
@@ -61,27 +61,37 @@ class Model(Protocol):
     def numpy_controller(self) -> Callable[[np.ndarray, np.ndarray, np.ndarray], np.ndarray]: ...
 
 
+def model_record(system: ControlAffineSystem, record: ModelRecord | dict[str, Any] | None) -> ModelRecord:
+    """``record`` as a :class:`ModelRecord` of ``system`` (plain data is parsed; None is empty)."""
+    if isinstance(record, ModelRecord):
+        return record
+    return ModelRecord.from_data({"system": system.name} | dict(record or {}))
+
+
 class RecordViews:
-    """What every kind of model derives from its ``record`` (the stored form): the tubes, and the
-    record and its verification as typed values."""
+    """What every kind of model derives from its ``record`` (a :class:`ModelRecord`, given as one
+    or as the plain data of one): the tubes and the verification."""
 
     system: ControlAffineSystem
-    record: dict[str, Any]
+    record: ModelRecord
+
+    def __post_init__(self) -> None:
+        self.record = model_record(self.system, self.record)
 
     @property
-    def tubes(self) -> dict[str, dict[str, Any]]:
+    def tubes(self) -> dict[str, TubeRow]:
         """Verified tubes per output name (alpha, radius = alpha sigma, violation fractions)."""
-        return self.record.get("tubes", {})
+        return self.record.tubes
 
     @property
     def metadata(self) -> ModelRecord:
-        """The record as a typed value (a parse of ``record``, which stays the stored form)."""
-        return ModelRecord.from_data({"system": self.system.name} | self.record)
+        """The record (the same value as ``record``; kept for code written before models held one)."""
+        return self.record
 
     @property
     def verification(self) -> VerificationReport | None:
-        """The recorded verification, typed (None for a model never verified)."""
-        return self.metadata.verification
+        """The recorded verification (None for a model never verified)."""
+        return self.record.verification
 
 
 @dataclass
@@ -98,7 +108,7 @@ class LearnedModel(RecordViews):
     lam: float
     sigma: float
     w_lb: float
-    record: dict[str, Any] = field(default_factory=dict)
+    record: ModelRecord = None  # type: ignore[assignment]  # plain data or None is parsed by __post_init__
     tensors_sha256: str | None = None
     """The digest of the tensors as loaded (None for a model built in memory)."""
     gain: ClassVar[None] = None
@@ -294,10 +304,11 @@ class RCCMModel(RecordViews):
     lam: float
     sigma: float
     w_lb: float
-    record: dict[str, Any] = field(default_factory=dict)
+    record: ModelRecord = None  # type: ignore[assignment]  # plain data or None is parsed by __post_init__
     tensors_sha256: str | None = None
 
     def __post_init__(self) -> None:
+        super().__post_init__()
         self.controller = DifferentialGainController(self.metric)
 
     def gain(self, x: torch.Tensor) -> torch.Tensor:
