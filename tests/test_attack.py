@@ -124,6 +124,9 @@ def test_constant_push_is_the_worst_case_of_a_first_order_loop():
     # the exact worst case of the hover linearisation (here the loop itself) over all time
     assert worst.linear_peak == pytest.approx(sigma / c, rel=1e-6)
     assert result.worst["input"].linear_peak == pytest.approx(sigma * k / c, rel=1e-6)
+    # and, for a first-order loop, the invariant-ellipsoid argument at hover is exact too
+    assert worst.hover_bound == pytest.approx(sigma / c, rel=1e-4)
+    assert result.worst["input"].hover_bound == pytest.approx(sigma * k / c, rel=1e-4)
     assert worst.tightness == pytest.approx(1 / (1 - math.exp(-c * T)), rel=1e-8)
     assert worst.exceeded is False
     # the input tube was set at half the true gain: the attack shows it is exceeded

@@ -15,7 +15,7 @@ from tubeplan.commands.base import (
     single_threaded_torch,
 )
 from tubeplan.files import atomic_write_json
-from tubeplan.records import VerificationReport
+from tubeplan.records import TubeRow, VerificationReport, json_safe
 
 
 def _vector(values) -> str:
@@ -167,7 +167,7 @@ def cmd_verify(args: argparse.Namespace) -> int:
     single_threaded_torch()
     model = load_model(args.model, trust_unverified=args.trust_unverified)
     if args.budget is None:  # the budget the model's tubes were recorded at
-        args.budget = float(model.record.get("tube_budget", 0.01))
+        args.budget = 0.01 if model.record.tube_budget is None else model.record.tube_budget
     budgets = tuple(sorted(set(DEFAULT_BUDGETS) | {args.budget}))
     samples = args.samples if args.samples is not None else (100_000 if args.quick else 1_000_000)
     if samples < 1:
@@ -190,7 +190,7 @@ def cmd_verify(args: argparse.Namespace) -> int:
         record_verification(model, report, args.budget, continuum)
         save_model(args.model, model)
     if args.json:
-        print(json.dumps(report, indent=2))
+        print(json.dumps(json_safe(report), indent=2, allow_nan=False))
     else:
         print_report(report, args.budget)
         if continuum is not None:
@@ -213,7 +213,8 @@ def cmd_refine(args: argparse.Namespace) -> int:
     outputs = [part.strip() for part in args.outputs.split(",") if part.strip()]
     for name in outputs:
         model.system.output(name)  # unknown names fail before any work
-    budget = float(model.record.get("tube_budget", 0.01)) if args.budget is None else args.budget
+    recorded_budget = 0.01 if model.record.tube_budget is None else model.record.tube_budget
+    budget = recorded_budget if args.budget is None else args.budget
     report = verify(
         model,
         samples=args.samples,
@@ -223,10 +224,10 @@ def cmd_refine(args: argparse.Namespace) -> int:
         lambdas=tuple(args.lambdas or ()),
         falsifier=falsifier_settings(args),
     )
-    tubes = dict(model.record.get("tubes", {}))
-    tubes.update({name: report["tubes"][name][str(budget)] for name in outputs})
-    model.record["tubes"] = tubes
-    model.record.setdefault("refinements", []).append(report)
+    model.record.tubes = model.record.tubes | {
+        name: TubeRow.from_data(report["tubes"][name][str(budget)]) for name in outputs
+    }
+    model.record.refinements = [*model.record.refinements, json_safe(report)]
     save_model(args.out or args.model, model)
     print_report(report, budget)
     if report["lambda_sweep"]:
@@ -334,24 +335,27 @@ def cmd_attack(args: argparse.Namespace) -> int:
         )
         print(
             "  tightness three ways: the certified tube, the exact worst case of the controller's hover "
-            "linearisation (L1 norm of its impulse response from w) and the worst the attack found"
+            "linearisation (L1 norm of its impulse response from w) and the worst the attack found; "
+            "beside them the hover bound, the smallest tube any metric can certify for this controller "
+            "(C1 and C2 at hover alone)"
         )
         print(
-            f"  {'output':<10} {'tube':>9} {'hover linear':>13} {'worst found':>12} {'by':>10} {'at t':>6} "
-            f"{'tube/worst':>11} {'worst/linear':>13}"
+            f"  {'output':<10} {'tube':>9} {'hover bound':>12} {'hover linear':>13} {'worst found':>12} {'by':>10} "
+            f"{'at t':>6} {'tube/worst':>11} {'worst/linear':>13}"
         )
         for name, worst in result.worst.items():
             tube = "none" if worst.tube_radius is None else f"{worst.tube_radius:.4g}"
             ratio = "-" if worst.tightness is None else f"{worst.tightness:.2f}"
             linear = "-" if worst.linear_peak is None else f"{worst.linear_peak:.4g}"
+            bound = "-" if worst.hover_bound is None else f"{worst.hover_bound:.4g}"
             beyond = (
                 "-"
                 if worst.linear_peak is None or worst.linear_peak == 0 or not math.isfinite(worst.deviation)
                 else f"{worst.deviation / worst.linear_peak:.2f}"
             )
             print(
-                f"  {name:<10} {tube:>9} {linear:>13} {worst.deviation:>12.4g} {worst.kind:>10} {worst.time:>6.2f} "
-                f"{ratio:>11} {beyond:>13}"
+                f"  {name:<10} {tube:>9} {bound:>12} {linear:>13} {worst.deviation:>12.4g} {worst.kind:>10} "
+                f"{worst.time:>6.2f} {ratio:>11} {beyond:>13}"
             )
         if args.out:
             print(f"  wrote {args.out}")

@@ -75,6 +75,20 @@ def hover_gain(target: AttackTarget) -> np.ndarray:
     return jacobian.detach().numpy().astype(float)
 
 
+def hover_bounds(target: AttackTarget, maps: Sequence[OutputMap]) -> dict[str, float | None]:
+    """Per unit sigma, the smallest tube gain any metric can certify for each output of the
+    target's controller (:func:`tubeplan.certify.certification.hover.hover_certificate_bounds`;
+    None without a torch controller or where the hover loop is unstable)."""
+    from tubeplan.certify.certification.hover import hover_certificate_bounds
+
+    if target.torch_controller is None:
+        return {output.name: None for output in maps}
+    bounds = hover_certificate_bounds(
+        target.system, hover_gain(target), {output.name: (output.C, output.D) for output in maps}
+    )
+    return {name: None if bound is None else bound.alpha for name, bound in bounds.items()}
+
+
 def hover_linear_peaks(target: AttackTarget, maps: Sequence[OutputMap]) -> dict[str, float | None]:
     """Per unit sigma, the exact worst case of each output of the target's hover linearisation
     (None for every output where the target has no torch controller or the loop is unstable)."""
@@ -110,7 +124,7 @@ class AttackTarget:
     @classmethod
     def from_model(cls, model: Any) -> AttackTarget:
         """From a LearnedModel or an RCCMModel (``model.gain`` marks RCCM-P)."""
-        alphas = {name: float(tube["alpha"]) for name, tube in model.tubes.items() if "alpha" in tube}
+        alphas = {name: float(tube.alpha) for name, tube in model.tubes.items()}
         # Other modules are used as they are: the ascent asks autograd.grad for d/dw only, which
         # writes no .grad to the model's weights.
         from tubeplan.certify.models.values import fused_torch_controller
@@ -543,6 +557,10 @@ class WorstCase:
     (the L1 norm of its impulse response from w, :func:`tubeplan.systems.linear.hover_peaks`):
     what the controller allows near hover, beside what the certificate claims (tube_radius) and
     what the attack found (deviation). None for an output of more than three rows."""
+    hover_bound: float | None = None
+    """The smallest tube, at the attack's sigma, that any metric can certify for this controller
+    and output (the conditions at hover alone, :mod:`tubeplan.certify.certification.hover`): a
+    certified tube above it is the rest of the domain, a worst case below it the ellipsoid argument."""
 
     def to_data(self) -> dict[str, Any]:
         return {
@@ -562,6 +580,7 @@ class WorstCase:
             "diverged": self.diverged,
             "left_domain_at": self.left_domain_at,
             "linear_peak": self.linear_peak,
+            "hover_bound": self.hover_bound,
         }
 
     @classmethod
@@ -583,6 +602,7 @@ class WorstCase:
             bool(data.get("diverged", False)),
             data.get("left_domain_at"),
             data.get("linear_peak"),
+            data.get("hover_bound"),
         )
 
 
@@ -1184,6 +1204,7 @@ def attack(
         _flip_search(ledger, budget - spent, flips_per_round)
 
     linear_peaks = hover_linear_peaks(target, maps)
+    certificate_floor = hover_bounds(target, maps)
     worst: dict[str, WorstCase] = {}
     for o, name in enumerate(names):
         row = ledger.best(o)
@@ -1214,6 +1235,7 @@ def attack(
             diverged=diverged,
             left_domain_at=row.left_domain_at if diverged else None,
             linear_peak=None if (peak := linear_peaks[name]) is None else peak * sigma,
+            hover_bound=None if (bound := certificate_floor[name]) is None else bound * sigma,
         )
     checked = [
         row
