@@ -7,6 +7,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import torch
 
 import tubeplan
 from tubeplan.certify.learning.trainer import TrainConfig
@@ -98,3 +99,16 @@ def test_distill_objective_fits_the_teacher_metric_and_gain():
     assert last["w_fit"] < 0.7 * first["w_fit"] and last["k_fit"] < 0.3 * first["k_fit"]
     with pytest.raises(ValueError, match="needs a teacher with an explicit gain"):
         train(config.model_copy(update={"epochs": 1}), teacher=None)
+
+
+def test_a_certificate_of_its_own_holds_the_controller_and_trains_the_metric():
+    start = fit(TrainConfig(**TINY, seed=3), verification=QUICK)
+    config = TrainConfig(**(TINY | {"outputs": ["position"], "epochs": 2}), seed=3, train_controller=False)
+    own = fit(config, verification=QUICK, init=start)
+    for name, value in start.controller.state_dict().items():  # the controller as it started
+        assert torch.equal(own.controller.state_dict()[name], value)
+    moved = [not torch.equal(own.metric.state_dict()[k], v) for k, v in start.metric.state_dict().items()]
+    assert any(moved)  # the metric was trained
+    assert set(own.tubes) >= {"position"}
+    with pytest.raises(ValueError, match="train_controller false holds the controller"):
+        fit(config, verification=QUICK)

@@ -156,6 +156,10 @@ class TrainConfig(BaseModel):
     conditions (the caller passes the loaded model to ``train``). Measured on PVTOL, it does not
     give one: the Jacobian of u* + phi2 tanh(phi1 (x - x*)) depends on x - x* and cannot equal
     K(x) over the error box (docs/verification.md)."""
+    train_controller: bool = True
+    """False: the controller is held as it starts (``init_from``'s) and only the metric (and the
+    multipliers) are trained: a certificate of its own for the chosen ``outputs`` of a controller
+    that is already certified (issue 27's several certificates for one controller)."""
     init_from: str | None = None
     """A model file whose networks start the training (same sizes), e.g. an NN-CCM model: a
     metric that already contracts robustly, which the tube objective then shapes."""
@@ -229,7 +233,8 @@ def build_state(config: TrainConfig, system: ControlAffineSystem) -> TrainingSta
     controller = TrackingController(system, tuple(config.hidden))
     log_alpha = torch.nn.Parameter(torch.tensor(0.0))
     log_mu = torch.nn.Parameter(torch.tensor(0.0))
-    params = list(metric.parameters()) + list(controller.parameters()) + [log_alpha, log_mu]
+    trained = list(controller.parameters()) if config.train_controller else []
+    params = list(metric.parameters()) + trained + [log_alpha, log_mu]
     optimiser = torch.optim.Adam(params, lr=config.lr)
     return TrainingState(metric, controller, log_alpha, log_mu, optimiser)
 
@@ -453,6 +458,11 @@ def train(
             raise ValueError(
                 f"init_from {config.init_from!r}: pass the model it names as init "
                 "(certify.model_file.load_fit_inputs reads it)"
+            )
+        if not config.train_controller and init is None and not config.linear_start:
+            raise ValueError(
+                "train_controller false holds the controller training starts from: name it with "
+                "init_from (or linear_start); a random controller would be certified as it is"
             )
         state = build_state(config, system)
         if config.linear_start:
