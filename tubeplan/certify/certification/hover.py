@@ -20,6 +20,7 @@ Core module: no files, no printing.
 from __future__ import annotations
 
 import math
+import warnings
 from dataclasses import dataclass
 
 import numpy as np
@@ -56,7 +57,9 @@ def _alpha_at_rate(closed: np.ndarray, channel: np.ndarray, output: np.ndarray, 
     constraints = [M >> 1e-9 * np.eye(n), 0.5 * (c1 + c1.T) << 0, 0.5 * (c2 + c2.T) >> 0]
     problem = cp.Problem(cp.Minimize(alpha), constraints)
     try:
-        problem.solve(solver=cp.CLARABEL)
+        with warnings.catch_warnings():  # "optimal_inaccurate" is kept: a bound to the solver's accuracy
+            warnings.simplefilter("ignore", UserWarning)
+            problem.solve(solver=cp.CLARABEL)
     except cp.SolverError:
         return math.inf
     if problem.status not in ("optimal", "optimal_inaccurate") or alpha.value is None:
