@@ -9,6 +9,7 @@ import torch
 
 from tubeplan.certify.learning.networks import DualMetric, TrackingController
 from tubeplan.certify.models.model_file import LearnedModel, save_model
+from tubeplan.certify.models.values import model_record
 from tubeplan.systems import get_system
 
 REPOSITORY = Path(__file__).resolve().parents[1]
@@ -34,17 +35,20 @@ def fixture_model(tmp_path_factory):
         0.5,
         1.0,
         0.1,
-        {
-            "config": {"hidden": [8], "method": "nnrccm"},
-            "tubes": {
-                "position": {"alpha": 0.3},
-                "input": {"alpha": 0.3},
-                "phi": {"alpha": 0.2},
-                "vx": {"alpha": 0.5},
-                "vz": {"alpha": 0.4},
-                "phidot": {"alpha": 2.0},
+        model_record(
+            pvtol,
+            {
+                "config": {"hidden": [8], "method": "nnrccm"},
+                "tubes": {
+                    "position": {"alpha": 0.3},
+                    "input": {"alpha": 0.3},
+                    "phi": {"alpha": 0.2},
+                    "vx": {"alpha": 0.5},
+                    "vz": {"alpha": 0.4},
+                    "phidot": {"alpha": 2.0},
+                },
             },
-        },
+        ),
     )
     path = tmp_path_factory.mktemp("model") / "fixture.safetensors"
     save_model(path, model)

@@ -20,6 +20,7 @@ from tubeplan.certify.certification.conditions import (
 from tubeplan.certify.certification.tubes import certified_tube, draw_samples, requirements
 from tubeplan.certify.learning.networks import DualMetric, TrackingController
 from tubeplan.certify.models.model_file import LearnedModel, ModelFileError, load_model, save_model
+from tubeplan.certify.models.values import model_record
 from tubeplan.files import load_system
 from tubeplan.systems import get_system
 
@@ -139,7 +140,7 @@ def test_metric_of_the_unactuated_states_only_ignores_vz_and_phidot(tmp_path):
         0.5,
         1.0,
         0.1,
-        {"config": {"hidden": [16], "metric_unactuated_only": True}},
+        model_record(system, {"config": {"hidden": [16], "metric_unactuated_only": True}}),
     )
     save_model(tmp_path / "m.safetensors", model)
     torch.testing.assert_close(load_model(tmp_path / "m.safetensors").W(samples.x), metric(samples.x))
@@ -227,7 +228,7 @@ def _tiny_model():
         0.5,
         1.0,
         0.1,
-        {"config": {"hidden": [8], "error_box": 1.0}, "tubes": {"position": {"alpha": 1.0}}},
+        model_record(system, {"config": {"hidden": [8], "error_box": 1.0}, "tubes": {"position": {"alpha": 1.0}}}),
     )
 
 
@@ -314,7 +315,7 @@ def test_nnccm_baseline_trains_and_reports_the_ccm_tube():
         config.lam,
         config.sigma,
         config.w_lb,
-        {"config": config.model_dump()},
+        model_record(get_system("pvtol"), {"config": config.model_dump()}),
     )
     report = verify(model, samples=500, outputs=["position"], falsifier=None)
     ccm = report["ccm"]

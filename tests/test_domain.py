@@ -15,6 +15,7 @@ from tubeplan.certify.certification.tubes import consistent_sigma, draw_samples,
 from tubeplan.certify.learning.networks import DualMetric, TrackingController
 from tubeplan.certify.learning.trainer import TrainConfig
 from tubeplan.certify.models.model_file import LearnedModel, load_model, save_model
+from tubeplan.certify.models.values import model_record
 from tubeplan.evaluate.plan_run import plan_certification
 from tubeplan.records import ModelRecord
 from tubeplan.systems import get_system
@@ -129,7 +130,7 @@ def test_model_file_keeps_its_certified_domain(tmp_path):
         0.5,
         1.0,
         0.1,
-        {"config": config.model_dump()},
+        model_record(system, {"config": config.model_dump()}),
     )
     path = tmp_path / "m.safetensors"
     save_model(path, model)

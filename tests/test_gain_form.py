@@ -16,6 +16,7 @@ from tubeplan.certify.certification.conditions import sample_terms
 from tubeplan.certify.certification.tubes import draw_samples
 from tubeplan.certify.learning.networks import DualMetric
 from tubeplan.certify.models.model_file import load_model, save_model
+from tubeplan.certify.models.values import model_record
 from tubeplan.experimental.gain_form import (
     GainFeedback,
     GainFormConfig,
@@ -44,7 +45,7 @@ def _model(seed: int = 0, parametrisation: str = "Y") -> GainFormModel:
     config = GainFormConfig(
         hidden=[16, 16], gain_hidden=[16, 16], teacher="t.safetensors", gain_parametrisation=parametrisation
     )  # type: ignore[arg-type]
-    return GainFormModel(PVTOL, metric, gain, 1.0, 1.0, 0.01, {"config": config.model_dump()})
+    return GainFormModel(PVTOL, metric, gain, 1.0, 1.0, 0.01, model_record(PVTOL, {"config": config.model_dump()}))
 
 
 X = np.array([-3.0, 0.5, 0.3, -0.7, 0.2, 0.4])

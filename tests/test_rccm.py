@@ -10,6 +10,7 @@ import torch
 
 from tubeplan.certify.certification.verify import verify
 from tubeplan.certify.models.model_file import ModelFileError, RCCMModel, load_model, save_model
+from tubeplan.certify.models.values import model_record
 from tubeplan.certify.rccm.geodesic import GeodesicController, chebyshev_matrices, clenshaw_curtis
 from tubeplan.certify.rccm.polynomial import PolynomialMetric
 from tubeplan.certify.rccm.problem import c1_data
@@ -38,7 +39,7 @@ def small_model():
         search.basis, torch.as_tensor(search.best.W_coefficients), torch.as_tensor(search.best.Y_coefficients)
     )
     record = {"config": SMALL.model_dump() | {"error_box": 1.0, "clip_to_domain": True}}
-    return search, RCCMModel(PVTOL, metric, search.best.lam, 1.0, SMALL.w_min, record)
+    return search, RCCMModel(PVTOL, metric, search.best.lam, 1.0, SMALL.w_min, model_record(PVTOL, record))
 
 
 def test_metric_states_of_pvtol_are_phi_and_vx():
@@ -197,7 +198,7 @@ def test_rccm_model_round_trip_and_clear_errors(small_model, tmp_path):
     assert isinstance(back, RCCMModel)
     x = torch.as_tensor(PVTOL.X.sample(np.random.default_rng(3), 4))
     assert torch.allclose(back.W(x), model.W(x)) and torch.allclose(back.gain(x), model.gain(x))
-    broken = RCCMModel(PVTOL, model.metric, model.lam, 1.0, 1e-3, {"config": {"method": "rccm"}})
+    broken = RCCMModel(PVTOL, model.metric, model.lam, 1.0, 1e-3, model_record(PVTOL, {"config": {"method": "rccm"}}))
     save_model(path, broken)
     record_path = tmp_path / "no_basis.safetensors"
     data = path.read_bytes().replace(b'\\"basis\\"', b'\\"bases\\"')  # same length: the header stays valid

@@ -8,6 +8,7 @@ import pytest
 import torch
 
 from tubeplan.certify.models.model_file import RCCMModel, load_model, save_model
+from tubeplan.certify.models.values import model_record
 from tubeplan.certify.rccm.cutting import (
     ConicBlocks,
     c1_matrices,
@@ -115,7 +116,7 @@ def test_certified_domain_restricts_the_system_and_survives_the_model_file(tmp_p
     metric = PolynomialMetric(basis, torch.eye(10)[None].double(), torch.zeros(1, 4, 10).double())
     record = {"config": config.model_dump() | {"error_box": 1.0, "clip_to_domain": True}}
     path = tmp_path / "q.safetensors"
-    save_model(path, RCCMModel(system, metric, 1.0, 1.0, 1e-3, record))
+    save_model(path, RCCMModel(system, metric, 1.0, 1.0, 1e-3, model_record(system, record)))
     back = load_model(path, trust_unverified=True)
     assert np.array_equal(back.system.X.low, system.X.low) and np.array_equal(back.system.X.high, system.X.high)
 

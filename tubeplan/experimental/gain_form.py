@@ -847,11 +847,10 @@ class GainFormModel(RecordViews):
     lam: float
     sigma: float
     w_lb: float
-    record: ModelRecord = None  # type: ignore[assignment]  # plain data or None is parsed by __post_init__
+    record: ModelRecord
     tensors_sha256: str | None = None
 
     def __post_init__(self) -> None:
-        super().__post_init__()
         self.controller = GainFeedback(self.gain_network)
 
     def gain(self, x: torch.Tensor) -> torch.Tensor:

@@ -69,14 +69,11 @@ def model_record(system: ControlAffineSystem, record: ModelRecord | dict[str, An
 
 
 class RecordViews:
-    """What every kind of model derives from its ``record`` (a :class:`ModelRecord`, given as one
-    or as the plain data of one): the tubes and the verification."""
+    """What every kind of model derives from its ``record`` (a :class:`ModelRecord`; build one
+    from plain data with :func:`model_record`): the tubes and the verification."""
 
     system: ControlAffineSystem
     record: ModelRecord
-
-    def __post_init__(self) -> None:
-        self.record = model_record(self.system, self.record)
 
     @property
     def tubes(self) -> dict[str, TubeRow]:
@@ -108,7 +105,7 @@ class LearnedModel(RecordViews):
     lam: float
     sigma: float
     w_lb: float
-    record: ModelRecord = None  # type: ignore[assignment]  # plain data or None is parsed by __post_init__
+    record: ModelRecord
     tensors_sha256: str | None = None
     """The digest of the tensors as loaded (None for a model built in memory)."""
     gain: ClassVar[None] = None
@@ -304,11 +301,10 @@ class RCCMModel(RecordViews):
     lam: float
     sigma: float
     w_lb: float
-    record: ModelRecord = None  # type: ignore[assignment]  # plain data or None is parsed by __post_init__
+    record: ModelRecord
     tensors_sha256: str | None = None
 
     def __post_init__(self) -> None:
-        super().__post_init__()
         self.controller = DifferentialGainController(self.metric)
 
     def gain(self, x: torch.Tensor) -> torch.Tensor:
