@@ -28,3 +28,19 @@ def test_a_rope_probe_runs_to_the_end():
     done = _run("experiments/rope_certificate_probes.py", "modes")
     assert done.returncode == 0, done.stderr
     assert "slowest closed-loop decay" in done.stdout
+
+
+EXPERIMENT_RECIPES = sorted((ROOT / "experiments").glob("**/*.yaml"))
+
+
+@pytest.mark.parametrize("path", EXPERIMENT_RECIPES, ids=[p.name for p in EXPERIMENT_RECIPES])
+def test_each_experiment_recipe_is_a_valid_recipe(path):
+    """The probes' recipes parse and build every stage's config (nothing is trained)."""
+    import yaml
+
+    from tubeplan.recipes import parse_recipe, stage_configs
+
+    recipe = parse_recipe(yaml.safe_load(path.read_text()), str(path))
+    configs = stage_configs(recipe, str(path), [Path(f"stage{i}.safetensors") for i in range(len(recipe.stages))])
+    assert len(configs) == len(recipe.stages) >= 1
+    assert str(recipe.model).startswith("runs/"), "a probe writes under runs/, never into models/"

@@ -1,0 +1,35 @@
+# the networks of pvtol_nnrccm_states_xcert certified on the box (vz +-0.9), no training
+#   .venv/bin/tubeplan train --recipe experiments/near_hover/learned_untrained.yaml
+system: pvtol
+model: runs/near_hover/learned_untrained.safetensors
+description: 'near-hover probe (docs/verification.md, "A near-hover certified domain"): the networks of pvtol_nnrccm_states_xcert
+  certified on the box (vz +-0.9), no training'
+stages:
+- name: hover-box-certify
+  outputs: [position, input, vx, vz, phidot]
+  output_weights: {position: 1.05, input: 1.1, vx: 0.5, vz: 0.6, phidot: 0.45}
+  certified_domain:
+    phi: [-0.6, 0.6]
+    vx: [-1.5, 1.5]
+    vz: [-0.9, 0.9]
+    phidot: [-1.5, 1.5]
+  error_box: {phidot: 1.45, vx: 1.1}
+  objective: tail
+  epochs: 0
+  tube_warmup_epochs: 0
+  lr_schedule: cosine
+  lr: 0.0001
+  lr_final: 5.0e-06
+  lam_margin: 0.05
+  margin: 0.08
+  tube_weight: 1.0
+  tail_fraction: 0.002
+  state_anchored_fraction: 0.3
+  boundary_fraction: 0.5
+  falsifier_starts: 8192
+  falsifier_tail_starts: 1024
+  falsifier_iters: 30
+  replay_size: 40000
+  q_weight: 1000.0
+  verify: {samples: 200000, falsifier_starts: 2000, falsifier_iters: 30}
+  init_from: models/pvtol_nnrccm_states_xcert.safetensors

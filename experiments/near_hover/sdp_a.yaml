@@ -1,0 +1,19 @@
+# RCCM-P (degree 4) with the state rows of recipes/pvtol_rccm_states.yaml on the near-hover box, vz +-0.8
+#   .venv/bin/tubeplan train --recipe experiments/near_hover/sdp_a.yaml
+system: pvtol
+model: runs/near_hover/sdp_a.safetensors
+description: 'near-hover probe (docs/verification.md, "A near-hover certified domain"): RCCM-P (degree 4) with the
+  state rows of recipes/pvtol_rccm_states.yaml on the near-hover box, vz +-0.8'
+stages:
+- name: sdp
+  method: rccm
+  outputs: [position, input, vx, vz, phidot]
+  output_weights: {vx: 0.5, vz: 0.67, phidot: 0.64}
+  certified_domain:
+    phi: [-0.6, 0.6]
+    vx: [-1.5, 1.5]
+    vz: [-0.8, 0.8]
+    phidot: [-1.5, 1.5]
+  c2_grid: 25
+  margin: 0.03
+  verify: {samples: 200000, falsifier_starts: 2000, falsifier_iters: 30}
