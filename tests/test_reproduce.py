@@ -516,6 +516,30 @@ def test_the_planning_figure_uses_an_nnccm_model_that_has_a_ccm_tube():
     assert rp.ccm_tube(base, with_tube) == 19.9 and rp.ccm_tube(fast, without) is None
 
 
+def test_the_ccm_claim_reads_the_nnccm_record_tube_at_its_budget():
+    def ccm(tube: float | None) -> dict:
+        tubes = {"0.01": {"w_bar": 1.0, "tube_all_states": tube}}
+        return {"samples": 10, "tubes": {}, "ccm": {"ccm_violation_fraction": 0.0, "tubes": tubes}}
+
+    entries = [
+        rp.ModelEntry("pvtol_nnrccm_position", "p", "pvtol", "nnrccm", ["position"], 0.5, 0.01, "-", 0.5, None),
+        rp.ModelEntry("pvtol_nnccm_position", "c", "pvtol", "nnccm", ["position"], 0.5, 0.01, "-", None, None),
+    ]
+    table = rp.Table2(rows=[], seed=0, horizon=10, dt=0.01, sigma=1)
+
+    def claim(tube: float | None):
+        records = {"pvtol_nnccm_position": _record("nnccm", ["position"], verification=ccm(tube))}
+        found = rp.unreproduced_claims(table, None, [], [], entries, records=records)
+        return [c for c in found if "CCM tube for all states" in (c.tubeplan or "")]
+
+    (smaller,) = claim(19.9)
+    assert "0.5 (pvtol_nnrccm_position" in smaller.tubeplan and "states 19.9 (pvtol_nnccm_position" in smaller.tubeplan
+    assert smaller.verdict == "reproduced"
+    (larger,) = claim(0.3)
+    assert larger.verdict == "not reproduced"
+    assert claim(None) == []  # no CCM tube recorded: no claim to compare
+
+
 def test_the_reproduction_runs_numpy_blas_on_one_thread(monkeypatch):
     # OpenBLAS moves results in the last bit with its thread count: the report must not depend on
     # the machine's cores, so the command runs its sections with BLAS limited to one thread

@@ -65,21 +65,13 @@ def figure(value: Any, absent: float = math.inf) -> float:
     return absent if value is None else float(value)
 
 
-def _none_is_infinite(value: Any) -> Any:
-    return math.inf if value is None else value
-
-
-NoTubeIsInf = Annotated[float, BeforeValidator(_none_is_infinite)]
+NoTubeIsInf = Annotated[float, BeforeValidator(lambda value: figure(value, math.inf))]
 """A tube gain, radius or bound in memory: ``inf`` where there is none, so that comparisons and
 ``math.isfinite`` say "uncertified". Files hold ``null`` there (strict JSON); files written
 before that rule hold JSON's ``Infinity``, and both read back as ``inf``."""
 
 
-def _none_is_minus_infinite(value: Any) -> Any:
-    return -math.inf if value is None else value
-
-
-NoRoomIsMinusInf = Annotated[float, BeforeValidator(_none_is_minus_infinite)]
+NoRoomIsMinusInf = Annotated[float, BeforeValidator(lambda value: figure(value, -math.inf))]
 """The room a nominal keeps inside X: ``-inf`` in memory where a state has no tube (so no room is
 certified), ``null`` in the files."""
 

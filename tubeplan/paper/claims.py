@@ -7,7 +7,7 @@ from typing import TYPE_CHECKING, Any
 
 from tubeplan.paper.data import METHOD_LABELS, PAPER_SYSTEMS, budget_label, fmt, paper_claim
 from tubeplan.paper.models import ModelEntry
-from tubeplan.paper.planning import PlanningFigure
+from tubeplan.paper.planning import PlanningFigure, ccm_tube
 from tubeplan.paper.table2 import Table2, TrackingRow, cell_models
 from tubeplan.paper.timing import ControllerTiming
 from tubeplan.paper.tube_sweeps import TubeFigure
@@ -206,15 +206,14 @@ def unreproduced_claims(
         if nn is None or ccm is None:
             continue
         ccm_record = records.get(ccm.name)
-        ccm_report = None if ccm_record is None or ccm_record.verification is None else ccm_record.verification.ccm
-        ccm_tube = None if ccm_report is None else ccm_report.tube_all_states(ccm.tube_budget or 0.01)
-        if nn.position_tube is not None and ccm_tube is not None:
+        all_states = None if ccm_record is None else ccm_tube(ccm, ccm_record)
+        if nn.position_tube is not None and all_states is not None:
             claims.append(
                 Claim(
                     **paper_claim("tube_smaller_than_ccm", system=system),
                     tubeplan=f"{fmt(nn.position_tube)} ({nn.name}, {budget_label(nn.tube_budget)}) against "
-                    f"NN-CCM's CCM tube for all states {fmt(ccm_tube)} ({ccm.name}, {budget_label(ccm.tube_budget)})",
-                    verdict="reproduced" if nn.position_tube < ccm_tube else "not reproduced",
+                    f"NN-CCM's CCM tube for all states {fmt(all_states)} ({ccm.name}, {budget_label(ccm.tube_budget)})",
+                    verdict="reproduced" if nn.position_tube < all_states else "not reproduced",
                     reason="both from the recorded verification; neither is a budget-0 certificate unless it says so",
                     source="the model files' recorded verification",
                 )
