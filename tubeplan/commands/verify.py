@@ -160,14 +160,19 @@ def _continuum_certificate(model, report: dict, args: argparse.Namespace):
     return continuum
 
 
+def _recorded_budget(model) -> float:
+    """The violation budget the model's tubes were recorded at (1% for a record without one)."""
+    return 0.01 if model.record.tube_budget is None else float(model.record.tube_budget)
+
+
 def cmd_verify(args: argparse.Namespace) -> int:
     from tubeplan.certify.certification.verify import DEFAULT_BUDGETS, verify
     from tubeplan.certify.models.model_file import load_model, save_model
 
     single_threaded_torch()
     model = load_model(args.model, trust_unverified=args.trust_unverified)
-    if args.budget is None:  # the budget the model's tubes were recorded at
-        args.budget = 0.01 if model.record.tube_budget is None else model.record.tube_budget
+    if args.budget is None:
+        args.budget = _recorded_budget(model)
     budgets = tuple(sorted(set(DEFAULT_BUDGETS) | {args.budget}))
     samples = args.samples if args.samples is not None else (100_000 if args.quick else 1_000_000)
     if samples < 1:
@@ -213,8 +218,7 @@ def cmd_refine(args: argparse.Namespace) -> int:
     outputs = [part.strip() for part in args.outputs.split(",") if part.strip()]
     for name in outputs:
         model.system.output(name)  # unknown names fail before any work
-    recorded_budget = 0.01 if model.record.tube_budget is None else model.record.tube_budget
-    budget = recorded_budget if args.budget is None else args.budget
+    budget = _recorded_budget(model) if args.budget is None else args.budget
     report = verify(
         model,
         samples=args.samples,
