@@ -137,6 +137,8 @@ class TubeRow(Record):
     c2_violation: float | None = None
     q_not_negative: float | None = None
     statistical: bool | None = None
+    certificate: str | None = None
+    """For a model with several certificates: the one (metric) this tube comes from."""
 
     @property
     def certified(self) -> bool:
@@ -246,6 +248,8 @@ class VerificationReport(Record):
     c3_violation_fraction: float | None = None
     c4_max_abs: float | None = None
     seconds: dict[str, float] = Field(default_factory=dict)
+    certificates: list[str] = Field(default_factory=list)
+    """For a model with several certificates: the names of those this verification combines."""
 
     @property
     def certified(self) -> bool:
@@ -293,6 +297,11 @@ class ModelRecord(Record):
     distillation: dict[str, Any] | None = None
     refinements: list[dict[str, Any]] = Field(default_factory=list)
     """``tubeplan verify --record`` of tubes for further outputs, one report per run."""
+    certificates: dict[str, ModelRecord] = Field(default_factory=dict)
+    """Several certificates for one controller: each metric's own record, by name (the record a
+    model file of the controller and that metric alone would carry: its config, rate, tubes,
+    verification and tensor digest). Empty for a model with one metric. Where it is not empty,
+    ``tubes`` and ``verification`` are their combination (``certify.certification.several``)."""
 
     @property
     def method(self) -> str:

@@ -165,6 +165,54 @@ def _recorded_budget(model) -> float:
     return 0.01 if model.record.tube_budget is None else float(model.record.tube_budget)
 
 
+def print_combination(model) -> None:
+    """Which certificate each output's tube of a model with several comes from, and the sigma_c
+    of the combination."""
+    sigma = model.sigma
+    print(
+        f"combined: each output's tube is the smallest of the {len(model.certificates)} certificates' (budget "
+        f"{_recorded_budget(model):g})"
+    )
+    for name, row in model.tubes.items():
+        alpha = "none" if not row.certified else f"{row.alpha * sigma:.4g}"
+        print(f"  {name:<10} {alpha:>10}  from {row.certificate!r}")
+    consistency = model.verification.consistent_sigma if model.verification is not None else None
+    if consistency is not None:
+        print(
+            f"  consistent sigma of the combination: sigma_c = {consistency.sigma_c:.3g}, bound by "
+            f"{consistency.binding} (the smallest tubes against the smallest error set)"
+        )
+
+
+def _verify_certificates(args: argparse.Namespace, model, budgets, samples, outputs) -> int:
+    """``verify`` of a model with several certificates: each one's own verification, printed in
+    turn, then their combination from these verifications (written into the file with --record)."""
+    from tubeplan.certify.certification.verify import verify
+    from tubeplan.certify.models.model_file import save_model
+    from tubeplan.certify.models.values import with_certificates
+    from tubeplan.fitting import record_verification
+
+    reports = {}
+    for name, view in model.certificates.items():
+        report = verify(
+            view, samples=samples, seed=args.seed, budgets=budgets, outputs=outputs, falsifier=falsifier_settings(args)
+        )
+        reports[name] = report
+        record_verification(view, report, args.budget)  # in memory; the file only with --record
+        if not args.json:
+            print(f"certificate {name!r} (its own metric, the shared controller):")
+            print_report(report, args.budget)
+    combined = with_certificates(next(iter(model.certificates)), model.certificates)
+    if args.record:
+        save_model(args.model, combined)
+    if args.json:
+        data = {"certificates": reports, "combined": combined.verification.to_data() if combined.verification else None}
+        print(json.dumps(json_safe(data), indent=2, allow_nan=False))
+    else:
+        print_combination(combined)
+    return 0
+
+
 def cmd_verify(args: argparse.Namespace) -> int:
     from tubeplan.certify.certification.verify import DEFAULT_BUDGETS, verify
     from tubeplan.certify.models.model_file import load_model, save_model
@@ -182,6 +230,8 @@ def cmd_verify(args: argparse.Namespace) -> int:
         model.system.output(name)  # unknown names fail before any work
     if args.record and outputs is not None:
         raise CommandError("--record verifies every output; drop --outputs")
+    if getattr(model, "certificates", None):
+        return _verify_certificates(args, model, budgets, samples, outputs)
     report = verify(
         model, samples=samples, seed=args.seed, budgets=budgets, outputs=outputs, falsifier=falsifier_settings(args)
     )
@@ -211,6 +261,11 @@ def cmd_refine(args: argparse.Namespace) -> int:
     from tubeplan.certify.models.model_file import load_model, save_model
 
     model = load_model(args.model, trust_unverified=args.trust_unverified)
+    if several := getattr(model, "certificates", None):
+        raise CommandError(
+            f"{args.model}: a model with several certificates ({', '.join(several)}); refine each "
+            "certificate's own file and combine them again"
+        )
     if args.lam is not None:
         if args.lam <= 0:
             raise CommandError(f"--lam must be positive, got {args.lam}")
@@ -239,6 +294,43 @@ def cmd_refine(args: argparse.Namespace) -> int:
         for lam, values in report["lambda_sweep"].items():
             print(f"    lambda {lam}: " + ", ".join(f"{k} {v * report['sigma']:.4g}" for k, v in values.items()))
     print(f"wrote {args.out or args.model}")
+    return 0
+
+
+def _certificate_argument(text: str) -> tuple[str, str]:
+    name, sep, path = text.partition("=")
+    if not sep or not name.strip() or not path.strip():
+        raise CommandError(f"--certificate {text!r}: expected NAME=MODEL_FILE")
+    return name.strip(), path.strip()
+
+
+def cmd_combine(args: argparse.Namespace) -> int:
+    """Several certificates for one controller into one model file (see
+    :mod:`tubeplan.certify.certification.several`)."""
+    from tubeplan.certify.certification.several import CertificateMismatch
+    from tubeplan.certify.models.model_file import LearnedModel, load_model, save_model
+    from tubeplan.certify.models.values import with_certificates
+
+    named = [_certificate_argument(text) for text in args.certificate]
+    if len({name for name, _ in named}) != len(named):
+        raise CommandError("--certificate: each certificate needs a name of its own")
+    views = {}
+    for name, path in named:
+        view = load_model(path)
+        if not isinstance(view, LearnedModel) or view.record.method != "nnrccm":
+            raise CommandError(
+                f"{path}: certificate {name!r}: only learned NN-RCCM models combine (this one is {view.record.method})"
+            )
+        if view.certificates:
+            raise CommandError(f"{path}: certificate {name!r} is itself a model with several certificates")
+        views[name] = view
+    try:
+        model = with_certificates(named[0][0], views)
+    except CertificateMismatch as error:
+        raise CommandError(f"{', '.join(path for _, path in named)}: {error}") from None
+    save_model(args.out, model)
+    print_combination(model)
+    print(f"wrote {args.out}")
     return 0
 
 
@@ -434,6 +526,22 @@ def register(commands: argparse._SubParsersAction) -> None:
         "--trust-unverified", action="store_true", help="load a file whose tensors do not match its recorded digest"
     )
     refine.set_defaults(handler=cmd_refine)
+
+    combine = commands.add_parser(
+        "combine",
+        help="one controller with several certificates: each output's tube from the metric "
+        "that bounds it best (the first certificate is the primary one)",
+    )
+    combine.add_argument(
+        "--certificate",
+        action="append",
+        required=True,
+        metavar="NAME=MODEL",
+        help="a verified model of the controller with its own metric (twice or more; the first "
+        "is the one trained with the controller)",
+    )
+    combine.add_argument("--out", required=True, help="the combined model file to write")
+    combine.set_defaults(handler=cmd_combine)
 
     export = commands.add_parser(
         "export",

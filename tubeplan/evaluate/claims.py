@@ -48,6 +48,8 @@ def backed_claims(model, source: str, outputs: list[str] | None = None, use_cach
     from the cache when this digest and claim were checked before; raises
     :class:`ClaimNotBacked` naming ``source`` with the claimed and the backed figures."""
     names = list(outputs or [*PLANNING_OUTPUTS, *(s for s in model.system.state_names if s in model.tubes)])
+    if getattr(model, "certificates", None):
+        return _backed_by_each(model, source, names, use_cache)
     path = cache_dir() / "claims" / f"{_cache_key(model, names)}.json"
     report = None
     if use_cache and model.tensors_sha256 and path.is_file():
@@ -68,3 +70,32 @@ def backed_claims(model, source: str, outputs: list[str] | None = None, use_cach
             f"{source}: the recorded tube is not backed by the model's networks: {first.describe(model.sigma)}"
         )
     return report
+
+
+def _backed_by_each(model, source: str, names: list[str], use_cache: bool) -> ClaimReport:
+    """A model with several certificates: each tube is checked against the certificate it comes
+    from (its own metric and claim), and the reports are joined."""
+    for output in names:
+        row = model.tubes.get(output)
+        if row is None:
+            continue
+        view = model.certificates.get(row.certificate or "")
+        own = None if view is None else view.tubes.get(output)
+        if own is None or own.alpha != row.alpha:
+            raise ClaimNotBacked(
+                f"{source}: the {output} tube {row.alpha * model.sigma:.4g} is not the one its certificate "
+                f"{row.certificate!r} records ({'none' if own is None else f'{own.alpha * model.sigma:.4g}'})"
+            )
+    reports = []
+    for name, view in model.certificates.items():
+        mine = [o for o in names if o in model.tubes and model.tubes[o].certificate == name]
+        if mine:
+            reports.append(backed_claims(view, f"{source} (certificate {name!r})", mine, use_cache))
+    return ClaimReport(
+        model.tensors_sha256,
+        sum(r.samples for r in reports),
+        sum(r.falsifier_points for r in reports),
+        sum(r.falsifier_q_failures for r in reports),
+        tuple(check for r in reports for check in r.checks),
+        sum(r.seconds for r in reports),
+    )

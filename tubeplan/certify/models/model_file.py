@@ -54,11 +54,34 @@ class ModelFileError(ValueError):
     """A model file that is missing, truncated, foreign or inconsistent."""
 
 
-def learned_tensors(model: LearnedModel) -> tuple[dict[str, Any], dict[str, Any]]:
-    """The tensors of a learned model (its metric and controller networks), no extra record fields."""
+CERTIFICATE_PREFIX = "certificates."
+"""Tensor names of a further certificate's metric: ``certificates.<name>.metric.<parameter>``."""
+
+
+def _single_tensors(model: LearnedModel) -> dict[str, Any]:
     tensors = {f"metric.{k}": v.detach().contiguous() for k, v in model.metric.state_dict().items()}
     tensors.update({f"controller.{k}": v.detach().contiguous() for k, v in model.controller.state_dict().items()})
-    return tensors, {}
+    return tensors
+
+
+def learned_tensors(model: LearnedModel) -> tuple[dict[str, Any], dict[str, Any]]:
+    """The tensors of a learned model (its metric and controller networks, and the metric of each
+    further certificate), and its certificates' records with their own digests (each that of the
+    file the controller and that metric alone would make)."""
+    tensors = _single_tensors(model)
+    if not model.certificates:
+        return tensors, {}
+    records = {}
+    for name, view in model.certificates.items():
+        own = _single_tensors(view)
+        if view.metric is not model.metric:
+            tensors.update({f"{CERTIFICATE_PREFIX}{name}.{k}": v for k, v in own.items() if k.startswith("metric.")})
+        record = view.record.to_data()
+        record.update(lam=view.lam, sigma=view.sigma, w_lb=view.w_lb, system=view.system.name)
+        if view.record.verification is not None:
+            record["integrity"] = {"algorithm": "sha256", "tensors_sha256": tensors_digest(own)}
+        records[name] = record
+    return tensors, {"certificates": records}
 
 
 def rccm_tensors(model: RCCMModel) -> tuple[dict[str, Any], dict[str, Any]]:
@@ -145,9 +168,57 @@ def load_learned(path: Path, system: ControlAffineSystem, tensors: dict, record:
         raise ModelFileError(f"{path}: weights do not match the recorded networks ({error})") from None
     metric.eval()
     controller.eval()
+    views = {
+        name: _certificate_view(path, system, metric, controller, tensors, name, data)
+        for name, data in (record.get("certificates") or {}).items()
+    }
     return LearnedModel(
-        system, metric, controller, record["lam"], record["sigma"], record["w_lb"], model_record(system, record), digest
+        system,
+        metric,
+        controller,
+        record["lam"],
+        record["sigma"],
+        record["w_lb"],
+        model_record(system, record),
+        digest,
+        views,
     )
+
+
+def _certificate_view(
+    path: Path,
+    system: ControlAffineSystem,
+    primary_metric: DualMetric,
+    controller: TrackingController,
+    tensors: dict,
+    name: str,
+    record: dict,
+) -> LearnedModel:
+    """One certificate of a model with several: the shared controller and its own metric (the
+    primary one's ``metric.*`` where it has no tensors of its own). Its digest is that of the
+    file the controller and this metric alone would make; the file's own digest, checked on
+    load, already binds every tensor, and the planner's gate re-checks each certificate's tubes."""
+    prefix = f"{CERTIFICATE_PREFIX}{name}.metric."
+    own = {k[len(prefix) :]: v for k, v in tensors.items() if k.startswith(prefix)}
+    try:
+        if own:
+            hidden = tuple(record["config"]["hidden"])
+            unactuated_only = bool(record["config"].get("metric_unactuated_only", False))
+            metric = DualMetric(system, record["w_lb"], hidden, unactuated_only).double()
+            metric.load_state_dict({k: v.double() for k, v in own.items()})
+            metric.eval()
+        else:  # the primary certificate: the file's own metric
+            metric = primary_metric
+            own = {k[7:]: v for k, v in tensors.items() if k.startswith("metric.")}
+        view = LearnedModel(
+            system, metric, controller, record["lam"], record["sigma"], record["w_lb"], model_record(system, record)
+        )
+    except (KeyError, RuntimeError, ValueError) as error:
+        raise ModelFileError(f"{path}: field 'certificates.{name}': {error}") from None
+    single = {f"metric.{k}": v for k, v in own.items()}
+    single.update({k: v for k, v in tensors.items() if k.startswith("controller.")})
+    view.tensors_sha256 = tensors_digest(single)
+    return view
 
 
 def load_rccm(path: Path, system: ControlAffineSystem, tensors: dict, record: dict, digest: str) -> RCCMModel:

@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import hashlib
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field, replace
 from typing import Any, ClassVar, Protocol, runtime_checkable
 
 import numpy as np
@@ -108,6 +108,10 @@ class LearnedModel(RecordViews):
     record: ModelRecord
     tensors_sha256: str | None = None
     """The digest of the tensors as loaded (None for a model built in memory)."""
+    certificates: dict[str, LearnedModel] = field(default_factory=dict)
+    """Several certificates for this controller (:func:`with_certificates`): each a model of the
+    same controller and its own metric and record, by name. Empty for a model with one metric;
+    otherwise ``record`` holds their combination and ``metric`` is the primary one's."""
     gain: ClassVar[None] = None
     """No explicit differential gain: the certificate uses the controller's Jacobian."""
 
@@ -119,6 +123,28 @@ class LearnedModel(RecordViews):
 
     def numpy_controller(self) -> NumpyController:
         return NumpyController.from_module(self.controller)
+
+
+def with_certificates(primary: str, certificates: dict[str, LearnedModel]) -> LearnedModel:
+    """One controller with several certificates: ``certificates`` are learned models of the same
+    controller (equal weights; the model built here shares the primary's module) and their own
+    verified metrics, by name; ``primary`` names the one whose metric was trained with the
+    controller. The result's tubes are the smallest of theirs per output, each labelled with the
+    certificate it comes from, and sigma_c is computed from those
+    (:mod:`tubeplan.certify.certification.several`)."""
+    from tubeplan.certify.certification.several import CertificateMismatch, combined_record
+
+    if primary not in certificates:
+        raise CertificateMismatch(f"the primary certificate {primary!r} is not among {', '.join(certificates)}")
+    main = certificates[primary]
+    reference = main.controller.state_dict()
+    for name, view in certificates.items():
+        weights = view.controller.state_dict()
+        if set(weights) != set(reference) or any(not torch.equal(weights[k], reference[k]) for k in reference):
+            raise CertificateMismatch(f"certificate {name!r} holds another controller than {primary!r}")
+    views = {name: replace(view, controller=main.controller, certificates={}) for name, view in certificates.items()}
+    record = combined_record(primary, {name: view.record for name, view in views.items()}, main.system)
+    return LearnedModel(main.system, main.metric, main.controller, main.lam, main.sigma, main.w_lb, record, None, views)
 
 
 def _mlp_layers(sequential: torch.nn.Sequential) -> list[tuple[np.ndarray, np.ndarray]]:
