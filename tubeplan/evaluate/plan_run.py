@@ -93,7 +93,8 @@ def certificate_kind(model_or_record: Any) -> str:
             return "none: the cell certificate does not prove the conditions over the continuum"
         if budget0 is not None and not budget0.certified:
             return "none: the verifier found points where the conditions fail"
-        return "budget 0: the conditions hold at every verification sample and falsifier point (no proof)"
+        several = f" for each of its {len(record.certificates)} certificates" if record.certificates else ""
+        return f"budget 0: the conditions hold at every verification sample and falsifier point{several} (no proof)"
     alphas = [row.alpha for row in record.tubes.values()]
     if alphas and not any(alpha is not None and math.isfinite(alpha) for alpha in alphas):
         return f"none: the conditions fail at more than {budget:.1%} of the samples, so there is no tube at any budget"
