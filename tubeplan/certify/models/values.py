@@ -12,6 +12,7 @@ from typing import Any, ClassVar, Protocol, runtime_checkable
 import numpy as np
 import torch
 
+from tubeplan.certify.certification.several import CertificateMismatch, combined_record
 from tubeplan.certify.learning.networks import DualMetric, TrackingController
 from tubeplan.certify.rccm.geodesic import GeodesicController
 from tubeplan.certify.rccm.polynomial import DifferentialGainController, PolynomialMetric
@@ -132,8 +133,6 @@ def with_certificates(primary: str, certificates: dict[str, LearnedModel]) -> Le
     controller. The result's tubes are the smallest of theirs per output, each labelled with the
     certificate it comes from, and sigma_c is computed from those
     (:mod:`tubeplan.certify.certification.several`)."""
-    from tubeplan.certify.certification.several import CertificateMismatch, combined_record
-
     if primary not in certificates:
         raise CertificateMismatch(f"the primary certificate {primary!r} is not among {', '.join(certificates)}")
     main = certificates[primary]
