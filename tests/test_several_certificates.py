@@ -204,9 +204,23 @@ def test_the_gate_checks_each_tube_against_the_certificate_it_comes_from(two_cer
     ]
     assert report.samples == 20
     # a combined tube edited below its certificate's own claim is refused before any check
-    both.record.tubes["input"] = both.record.tubes["input"].model_copy(update={"alpha": 0.3})
-    with pytest.raises(gate.ClaimNotBacked, match="the input tube 0.3 is not the one its certificate 'input' records"):
-        gate.backed_claims(both, str(path), use_cache=False)
+    edited = load_model(path)
+    edited.record.tubes["input"] = edited.record.tubes["input"].model_copy(update={"alpha": 0.3})
+    with pytest.raises(gate.ClaimNotBacked, match="the input tube 0.3 .from 'input'. is not the smallest"):
+        gate.backed_claims(edited, str(path), use_cache=False)
+    # so is a tube said to come from a certificate that does not give the smallest one
+    edited = load_model(path)
+    edited.record.tubes["position"] = (
+        edited.certificates["input"].tubes["position"].model_copy(update={"certificate": "input"})
+    )
+    with pytest.raises(gate.ClaimNotBacked, match="the position tube 1.5 .from 'input'. is not the smallest"):
+        gate.backed_claims(edited, str(path), use_cache=False)
+    # and a recorded sigma_c above what the certificates' tubes give
+    edited = load_model(path)
+    edited.record.verification.consistent_sigma.sigma_c = 0.99
+    with pytest.raises(gate.ClaimNotBacked, match="the recorded sigma_c 0.99 is above the 0.769"):
+        gate.backed_claims(edited, str(path), use_cache=False)
+    assert len(calls) == 2  # none of the edited records reached the networks' check
 
 
 def test_the_combine_command_writes_the_model_and_says_where_each_tube_comes_from(two_certificates, tmp_path, capsys):

@@ -73,19 +73,42 @@ def backed_claims(model, source: str, outputs: list[str] | None = None, use_cach
 
 
 def _backed_by_each(model, source: str, names: list[str], use_cache: bool) -> ClaimReport:
-    """A model with several certificates: each tube is checked against the certificate it comes
-    from (its own metric and claim), and the reports are joined."""
+    """A model with several certificates: its combined tubes and sigma_c must be the combination of
+    its certificates' own records (recomputed here), and each tube is checked against the
+    certificate it comes from (its own metric and claim); the reports are joined."""
+    from tubeplan.certify.certification.several import CertificateMismatch, combined_verification
+
+    try:
+        again = combined_verification({name: view.record for name, view in model.certificates.items()}, model.system)
+    except CertificateMismatch as error:
+        raise ClaimNotBacked(f"{source}: {error}") from None
+    budget = float(model.record.tube_budget or 0.0)
     for output in names:
         row = model.tubes.get(output)
         if row is None:
             continue
+        own = again.tube(output, budget)
         view = model.certificates.get(row.certificate or "")
-        own = None if view is None else view.tubes.get(output)
-        if own is None or own.alpha != row.alpha:
+        claimed = None if view is None else view.tubes.get(output)  # what the check below checks
+        if (
+            own is None
+            or own.alpha != row.alpha
+            or own.certificate != row.certificate
+            or claimed is None
+            or claimed.alpha != row.alpha
+        ):
             raise ClaimNotBacked(
-                f"{source}: the {output} tube {row.alpha * model.sigma:.4g} is not the one its certificate "
-                f"{row.certificate!r} records ({'none' if own is None else f'{own.alpha * model.sigma:.4g}'})"
+                f"{source}: the {output} tube {row.alpha * model.sigma:.4g} (from {row.certificate!r}) is not the "
+                "smallest of its certificates' own claims "
+                f"({'none' if own is None else f'{own.alpha * model.sigma:.4g} from {own.certificate!r}'})"
             )
+    recorded = model.verification.consistent_sigma if model.verification is not None else None
+    derived = again.consistent_sigma
+    if recorded is not None and derived is not None and recorded.sigma_c > derived.sigma_c * (1 + 1e-9):
+        raise ClaimNotBacked(
+            f"{source}: the recorded sigma_c {recorded.sigma_c:.4g} is above the {derived.sigma_c:.4g} its "
+            "certificates' tubes give"
+        )
     reports = []
     for name, view in model.certificates.items():
         mine = [o for o in names if o in model.tubes and model.tubes[o].certificate == name]
