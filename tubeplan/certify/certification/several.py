@@ -72,17 +72,15 @@ def combined_verification(records: Mapping[str, ModelRecord], system: ControlAff
     samples and falsifier points together); sigma_c from the smallest tubes against the
     smallest error set (see the module docstring). ``system``: the one over the common X_cert."""
     budget = check_combinable(records)
-    reports = {name: record.verification for name, record in records.items()}
-    assert all(report is not None for report in reports.values())  # check_combinable's promise
+    reports = {name: record.verification for name, record in records.items() if record.verification is not None}
     first = next(iter(reports.values()))
-    assert first is not None
-    outputs = list(dict.fromkeys(o for report in reports.values() if report for o in report.tubes))
+    outputs = list(dict.fromkeys(o for report in reports.values() for o in report.tubes))
     tubes: dict[str, dict[float, TubeRow]] = {}
     for output in outputs:
-        have = {name: report.tubes[output] for name, report in reports.items() if report and output in report.tubes}
+        have = {name: report.tubes[output] for name, report in reports.items() if output in report.tubes}
         budgets = set.intersection(*(set(rows) for rows in have.values()))
         tubes[output] = {b: smallest({name: rows[b] for name, rows in have.items()}) for b in sorted(budgets)}
-    zeros = [report.budget0 for report in reports.values() if report and report.budget0 is not None]
+    zeros = [report.budget0 for report in reports.values() if report.budget0 is not None]
     budget0 = None
     if len(zeros) == len(reports):
         worst = max(zeros, key=lambda z: -np.inf if z.worst_q_eigenvalue is None else z.worst_q_eigenvalue)
@@ -94,7 +92,7 @@ def combined_verification(records: Mapping[str, ModelRecord], system: ControlAff
             worst_q_point=worst.worst_q_point,
             points=sum(z.points or 0 for z in zeros),
         )
-    falsifiers = [report.falsifier for report in reports.values() if report and report.falsifier is not None]
+    falsifiers = [report.falsifier for report in reports.values() if report.falsifier is not None]
     falsifier = None
     if len(falsifiers) == len(reports):
         falsifier = FalsifierReport(
@@ -113,18 +111,18 @@ def combined_verification(records: Mapping[str, ModelRecord], system: ControlAff
     )
     return VerificationReport(
         gain=first.gain,
-        samples=min(report.samples for report in reports.values() if report),
+        samples=min(report.samples for report in reports.values()),
         seed=first.seed,
         lam=first.lam,
         sigma=first.sigma,
-        boundary_fraction=min(report.boundary_fraction for report in reports.values() if report),
+        boundary_fraction=min(report.boundary_fraction for report in reports.values()),
         tubes=tubes,
         budget0=budget0,
         falsifier=falsifier,
         consistent_sigma=ConsistentSigma.from_data(consistency | {"budget": budget}),
-        q_not_negative_fraction=max((r.q_not_negative_fraction or 0.0) for r in reports.values() if r),
+        q_not_negative_fraction=max((r.q_not_negative_fraction or 0.0) for r in reports.values()),
         worst_q_eigenvalue=max(
-            (r.worst_q_eigenvalue for r in reports.values() if r and r.worst_q_eigenvalue is not None), default=None
+            (r.worst_q_eigenvalue for r in reports.values() if r.worst_q_eigenvalue is not None), default=None
         ),
         certificates=list(records),
     )
