@@ -281,3 +281,24 @@ def test_refine_refuses_a_model_with_several_certificates(two_certificates, tmp_
     save_model(path, with_certificates("shared", {"shared": shared, "input": own}))
     assert main(["refine", str(path), "--outputs", "position", "--samples", "100"]) == 2
     assert "several certificates (shared, input)" in capsys.readouterr().err
+
+
+def test_the_gate_recomputes_the_sigma_c_of_a_model_with_one_metric(two_certificates, monkeypatch):
+    """The record is not under the tensors' digest: a sigma_c edited above what the recorded tubes
+    give (here 0.75 x 1 N / 1.1, bound by the input) is refused before the networks are checked."""
+    from tubeplan.certify.certification.tubes import recorded_consistent_sigma
+    from tubeplan.records import ConsistentSigma
+
+    shared, _, _ = two_certificates
+    derived = recorded_consistent_sigma(shared)
+    assert derived["sigma_c"] == pytest.approx(0.75 / 1.1) and derived["binding"] == "input: nominal keeps 25% of U"
+    shared.record.verification.consistent_sigma = ConsistentSigma.from_data(derived | {"budget": 0.0})
+    calls = []
+    monkeypatch.setattr(
+        gate, "check_claims", lambda model, outputs: calls.append(outputs) or gate.ClaimReport(None, 1, 0, 0, (), 0.0)
+    )
+    gate.backed_claims(shared, "shared.safetensors", use_cache=False)
+    shared.record.verification.consistent_sigma.sigma_c = 0.9
+    with pytest.raises(gate.ClaimNotBacked, match=r"shared.safetensors: the recorded sigma_c 0.9 is above the 0.6818"):
+        gate.backed_claims(shared, "shared.safetensors", use_cache=False)
+    assert len(calls) == 1

@@ -50,6 +50,7 @@ def backed_claims(model, source: str, outputs: list[str] | None = None, use_cach
     names = list(outputs or [*PLANNING_OUTPUTS, *(s for s in model.system.state_names if s in model.tubes)])
     if getattr(model, "certificates", None):
         return _backed_by_each(model, source, names, use_cache)
+    _refuse_an_inflated_sigma_c(model, source)
     path = cache_dir() / "claims" / f"{_cache_key(model, names)}.json"
     report = None
     if use_cache and model.tensors_sha256 and path.is_file():
@@ -70,6 +71,23 @@ def backed_claims(model, source: str, outputs: list[str] | None = None, use_cach
             f"{source}: the recorded tube is not backed by the model's networks: {first.describe(model.sigma)}"
         )
     return report
+
+
+def _refuse_an_inflated_sigma_c(model, source: str) -> None:
+    """The recorded sigma_c (what the planner compares sigma with) must be what the recorded tubes
+    give against the recorded error set and domain: the tensors' digest does not cover the record,
+    and the tubes themselves are checked below, so an edited sigma_c is the one figure left."""
+    from tubeplan.certify.certification.tubes import recorded_consistent_sigma
+
+    recorded = model.verification.consistent_sigma if model.verification is not None else None
+    if recorded is None:
+        return
+    derived = float(recorded_consistent_sigma(model)["sigma_c"])  # type: ignore[arg-type]
+    if recorded.sigma_c > derived * (1 + 1e-9):
+        raise ClaimNotBacked(
+            f"{source}: the recorded sigma_c {recorded.sigma_c:.4g} is above the {derived:.4g} its recorded "
+            "tubes give against its error set and certified domain"
+        )
 
 
 def _backed_by_each(model, source: str, names: list[str], use_cache: bool) -> ClaimReport:

@@ -199,6 +199,28 @@ def certified_tube(req: Requirements, output: str, budget: float = 0.0) -> Tube:
     )
 
 
+def reads_the_reference(model, clipped: bool) -> bool:
+    """Whether the tubes of every state (positions included) must fit the error set: yes for a
+    controller that reads x - x* (learned); no for a gain of x alone (RCCM-P) whose samples span
+    X, where the conditions do not depend on x* at all."""
+    return not (model.gain is not None and clipped)
+
+
+def recorded_consistent_sigma(model) -> dict[str, object]:
+    """:func:`consistent_sigma` of a model's recorded tubes against its recorded error set, the
+    figure its verification records (recomputed: the planner's gate compares the two)."""
+    config = model.record.config
+    clipped = bool(config.get("clip_to_domain", False))
+    return consistent_sigma(
+        model.system,
+        {name: row.alpha for name, row in model.tubes.items()},
+        error_half_widths(model.system, config.get("error_box", 1.0)),
+        clipped,
+        model.sigma,
+        error_states=tuple(range(model.system.n)) if reads_the_reference(model, clipped) else None,
+    )
+
+
 def consistent_sigma(
     system: ControlAffineSystem,
     alphas: dict[str, float],

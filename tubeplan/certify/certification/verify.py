@@ -32,6 +32,7 @@ from tubeplan.certify.certification.tubes import (
     consistent_sigma,
     draw_samples,
     error_half_widths,
+    reads_the_reference,
     requirements,
 )
 
@@ -221,7 +222,7 @@ def verify(
     width = system.X.high - system.X.low
     # A gain that depends on x alone (RCCM-P) makes the conditions independent of x*: then
     # every pair is covered once x ranges over X, whatever the box of x - x*.
-    reference_free = model.gain is not None and clip
+    reference_free = not reads_the_reference(model, clip)
     covered = {
         s: bool(
             reference_free
