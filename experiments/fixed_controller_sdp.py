@@ -33,7 +33,6 @@ import numpy as np  # noqa: E402
 import torch  # noqa: E402
 
 from tubeplan.certify.certification.conditions import closed_loop_output, sample_terms  # noqa: E402
-from tubeplan.certify.certification.falsifier import SampleDomain  # noqa: E402
 from tubeplan.certify.certification.verify import (  # noqa: E402
     certified_tube,
     draw_verification_samples,
@@ -149,10 +148,7 @@ def main(argv: list[str]) -> int:
     args = parser.parse_args(argv)
     torch.set_num_threads(1)
     model = load_model(args.model)
-    system, config, trained = model.system, model.record.config, model.metric
-    domain = SampleDomain.of_box(
-        system, config.get("error_box", 1.0), bool(config.get("clip_to_domain", False)), model.sigma
-    )
+    system, trained = model.system, model.metric
     states = tuple(int(s) for s in args.states.split(","))
     low, high = system.X.low, system.X.high
     basis = PolynomialBasis(
@@ -162,12 +158,12 @@ def main(argv: list[str]) -> int:
         args.degree,
     )
     sdp = FixedControllerSDP(model, args.output, basis, args.margin)
-    sdp.add(draw_verification_samples(model, args.points, 11, 0.5, domain=domain)[0])
+    sdp.add(draw_verification_samples(model, args.points, 11, 0.5)[0])
     print(
         f"{Path(args.model).stem}, {args.output}: W of degree {args.degree} in states {states} "
         f"({sdp.unknowns} unknowns), margin {args.margin}, lambda {model.lam}; per unit sigma"
     )
-    check = draw_verification_samples(model, args.check, 999, 0.25, domain=domain)[0]
+    check = draw_verification_samples(model, args.check, 999, 0.25)[0]
     trained_requirements = requirements_in_chunks(model, check, (model.lam,), list(MEASURED))[0][model.lam]
     print(
         "  the trained metric on the round-0 check samples: "
@@ -177,7 +173,7 @@ def main(argv: list[str]) -> int:
         began = time.perf_counter()
         status, metric, mu = sdp.solve()
         if round_number > 0:
-            check = draw_verification_samples(model, args.check, 1000 + round_number, 0.25, domain=domain)[0]
+            check = draw_verification_samples(model, args.check, 1000 + round_number, 0.25)[0]
         model.metric = metric
         requirements = requirements_in_chunks(model, check, (model.lam,), list(MEASURED))[0][model.lam]
         model.metric = trained

@@ -28,7 +28,6 @@ import torch  # noqa: E402
 from scipy.linalg import solve_continuous_lyapunov  # noqa: E402
 
 from tubeplan.certify.certification.conditions import closed_loop_output, sample_terms  # noqa: E402
-from tubeplan.certify.certification.falsifier import SampleDomain  # noqa: E402
 from tubeplan.certify.certification.verify import draw_verification_samples  # noqa: E402
 from tubeplan.certify.models.model_file import load_model  # noqa: E402
 
@@ -59,11 +58,7 @@ def main(argv: list[str]) -> int:
     args = parser.parse_args(argv)
     torch.set_num_threads(1)
     model = load_model(args.model)
-    config = model.record.config
-    domain = SampleDomain.of_box(
-        model.system, config.get("error_box", 1.0), bool(config.get("clip_to_domain", False)), model.sigma
-    )
-    samples, _ = draw_verification_samples(model, args.samples, args.seed, 0.25, domain=domain)
+    samples, _ = draw_verification_samples(model, args.samples, args.seed, 0.25)
     terms = sample_terms(
         model.system, model.metric, model.controller, samples.x, samples.x_ref, samples.u_ref, samples.w, model.lam
     )
