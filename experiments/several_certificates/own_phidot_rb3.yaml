@@ -1,4 +1,4 @@
-# own_phidot_rb2 trained 10 epochs more again against the points that set its budget-0 tube: the
+# own_phidot_rb2 trained 10 epochs more the same way, against the points that set its budget-0 tube: the
 # falsifier's restart round in training (as the verifier does), more tail starts, a thinner tail
 #   .venv/bin/tubeplan train --recipe experiments/several_certificates/own_phidot_rb3.yaml
 system: pvtol
