@@ -8,7 +8,9 @@ records. ``init_from`` is not compared (the record holds the path the stage was 
 which depends on where it ran). A config field that the record does not hold (older records
 predate newer fields) is reported as "default assumed" when the recipe leaves it at its default,
 and as a mismatch when the recipe sets it; a recorded field that is not a config field is
-reported as "recorded only". Every shipped model with a tubeplan record must have a recipe;
+reported as "recorded only". A recipe of several certificates is checked per certificate: each
+certificate's recorded config against the last stage of the recipe that makes it, and its recorded
+verification against the combining recipe's ``verify``. Every shipped model with a tubeplan record must have a recipe;
 safetensors files without one (the ground-effect network, made by `tubeplan fit-ground-effect`)
 are system components and are skipped.
 
@@ -30,7 +32,14 @@ if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
 from tubeplan.evaluate.model_table import read_record  # noqa: E402
-from tubeplan.recipes import Recipe, parse_recipe, stage_configs, stage_verification  # noqa: E402
+from tubeplan.recipes import (  # noqa: E402
+    Recipe,
+    StageVerification,
+    certificate_recipe_path,
+    parse_recipe,
+    stage_configs,
+    stage_verification,
+)
 
 IGNORED = {"init_from", "teacher"}  # paths that depend on where a stage ran
 
@@ -42,12 +51,15 @@ class Comparison:
     recipe: str
     model: str
     stages: int
+    """Stages of the recipe, or its certificates where ``certificates``."""
     mismatches: dict[str, tuple[Any, Any]] = field(default_factory=dict)
     """field -> (the recipe's value, the recorded value; '<not recorded>' where absent)."""
     defaults_assumed: list[str] = field(default_factory=list)
     recorded_only: list[str] = field(default_factory=list)
     problem: str | None = None
     """Why the comparison could not be made (no model file, no record, a bad recipe)."""
+    certificates: bool = False
+    """Whether the recipe combines certificates."""
 
     @property
     def ok(self) -> bool:
@@ -55,6 +67,8 @@ class Comparison:
 
     def line(self) -> str:
         head = f"{self.recipe} -> {self.model} ({self.stages} stage{'s' if self.stages != 1 else ''})"
+        if self.certificates:
+            head = f"{self.recipe} -> {self.model} ({self.stages} certificates)"
         if self.problem:
             return f"{head}: ERROR {self.problem}"
         notes = []
@@ -83,8 +97,11 @@ def _same(a: Any, b: Any) -> bool:
     return a == b
 
 
-def compare(recipe: Recipe, record: dict[str, Any], source: str = "recipe") -> Comparison:
-    """The last stage of ``recipe`` against ``record`` (a model file's record), field by field."""
+def compare(
+    recipe: Recipe, record: dict[str, Any], source: str = "recipe", verify: StageVerification | None = None
+) -> Comparison:
+    """The last stage of ``recipe`` against ``record`` (a model file's record), field by field;
+    ``verify``: the verification the record must hold (default the last stage's)."""
     result = Comparison(source, recipe.model, len(recipe.stages))
     stem = Path(source).stem
     paths = [Path("runs/recipes") / stem / f"{k + 1}-{s.name}.safetensors" for k, s in enumerate(recipe.stages[:-1])]
@@ -105,7 +122,7 @@ def compare(recipe: Recipe, record: dict[str, Any], source: str = "recipe") -> C
             result.mismatches[name] = (value, recorded[name])
     result.recorded_only = [name for name in recorded if name not in mine and name not in IGNORED]
     # the last stage's verification against the one the file records
-    verify = stage_verification(recipe, len(recipe.stages) - 1)
+    verify = stage_verification(recipe, len(recipe.stages) - 1) if verify is None else verify
     verification = record.get("verification", {})
     if "samples" in verification and verify.samples != verification["samples"]:
         result.mismatches["verify.samples"] = (verify.samples, verification["samples"])
@@ -118,6 +135,36 @@ def compare(recipe: Recipe, record: dict[str, Any], source: str = "recipe") -> C
     if verify.budget is not None and not _same(verify.budget, record.get("tube_budget")):
         result.mismatches["verify.budget"] = (verify.budget, record.get("tube_budget"))
     return result
+
+
+def compare_certificates(recipe: Recipe, record: dict[str, Any], source: str, root: Path) -> Comparison:
+    """A recipe of several certificates against a combined model's record: each certificate's
+    recorded config against the last stage of the recipe that makes it, and its recorded
+    verification against the combining recipe's ``verify``; mismatches are named
+    ``<certificate>.<field>``."""
+    import yaml
+
+    result = Comparison(source, recipe.model, len(recipe.certificates), certificates=True)
+    recorded = record.get("certificates", {})
+    if list(recorded) != list(recipe.certificates):
+        result.mismatches["certificates"] = (list(recipe.certificates), list(recorded))
+        return result
+    for name, named in recipe.certificates.items():
+        path = certificate_recipe_path(root / source, named, root)
+        own = parse_recipe(yaml.safe_load(path.read_text()), named)
+        part = compare(own, recorded[name], named, verify=recipe.combined_verification())
+        if part.problem:
+            result.problem = f"certificate {name!r}: {part.problem}"
+            return result
+        result.mismatches |= {f"{name}.{field}": values for field, values in part.mismatches.items()}
+        result.defaults_assumed += [f"{name}.{field}" for field in part.defaults_assumed]
+        result.recorded_only += [f"{name}.{field}" for field in part.recorded_only]
+    return result
+
+
+def _failed(source: str, recipe: Recipe, problem: str) -> Comparison:
+    parts = len(recipe.certificates) if recipe.combines else len(recipe.stages)
+    return Comparison(source, recipe.model, parts, problem=problem, certificates=recipe.combines)
 
 
 def check(root: Path = ROOT) -> tuple[list[Comparison], list[str]]:
@@ -137,18 +184,19 @@ def check(root: Path = ROOT) -> tuple[list[Comparison], list[str]]:
         model = Path(recipe.model) if Path(recipe.model).is_absolute() else root / recipe.model
         made.add(model.resolve())
         if not model.exists():
-            comparisons.append(Comparison(source, recipe.model, len(recipe.stages), problem="no such model file"))
+            comparisons.append(_failed(source, recipe, "no such model file"))
             continue
         record = read_record(model)
         if record is None:
-            comparisons.append(
-                Comparison(source, recipe.model, len(recipe.stages), problem="the model file has no tubeplan record")
-            )
+            comparisons.append(_failed(source, recipe, "the model file has no tubeplan record"))
             continue
         try:
-            comparisons.append(compare(recipe, record, source))
+            if recipe.combines:
+                comparisons.append(compare_certificates(recipe, record, source, root))
+            else:
+                comparisons.append(compare(recipe, record, source))
         except ValueError as error:
-            comparisons.append(Comparison(source, recipe.model, len(recipe.stages), problem=str(error)))
+            comparisons.append(_failed(source, recipe, str(error)))
     orphans = [
         path.relative_to(root).as_posix()
         for path in sorted((root / "models").glob("*.safetensors"))

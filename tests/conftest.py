@@ -75,3 +75,17 @@ def disc_scenario():
         return parse_scenario(data, "disc.yaml")
 
     return make
+
+
+@pytest.fixture(scope="session")
+def recipe_checker():
+    """``scripts/check_recipes.py`` as a module (a script, not part of the package)."""
+    import importlib.util
+    import sys
+
+    path = Path(__file__).resolve().parents[1] / "scripts" / "check_recipes.py"
+    spec = importlib.util.spec_from_file_location("check_recipes", path)
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = module  # its dataclasses look their module up
+    spec.loader.exec_module(module)
+    return module

@@ -60,7 +60,7 @@ def test_a_stage_may_name_its_own_start_and_an_rccm_stage_needs_none():
     "data, message",
     [
         ([1, 2], "expected a mapping"),
-        (recipe_data(stages=[]), "field 'stages'"),
+        (recipe_data(stages=[]), "either stages or certificates"),
         (recipe_data(stages=[{"name": "a", **TINY}, {"name": "a", **TINY}]), "repeated: a"),
         (recipe_data(stages=[{"name": "bad name!", **TINY}]), "field 'stages.0.name'"),
         (recipe_data(extra=1), "field 'extra'"),
@@ -180,3 +180,106 @@ def test_train_recipe_dry_run_lists_the_chain_without_training(capsys):
     out = capsys.readouterr().out
     assert "7 stages for pvtol" in out and "1. pvtol_nnccm_position.nnccm: from nothing" in out
     assert "7. cegis-strong" in out and "models/pvtol_nnrccm_position_cegis.safetensors" in out
+
+
+def combining_recipe(tmp_path: Path, **changes) -> Path:
+    """A shared certificate (controller and metric, one tiny epoch) and an input metric of its own
+    for that controller, each a recipe of its own, and the recipe that combines them."""
+    shared = tmp_path / "shared.safetensors"
+    checks = {"samples": 1000, "falsifier_starts": 8, "falsifier_iters": 2}
+    (tmp_path / "shared.yaml").write_text(
+        yaml.safe_dump(recipe_data(model=str(shared), stages=[{"name": "s", **TINY, "verify": checks}]))
+    )
+    own = {"name": "m", **TINY, "outputs": ["input"], "train_controller": False, "init_from": str(shared)}
+    (tmp_path / "own.yaml").write_text(
+        yaml.safe_dump(recipe_data(model=str(tmp_path / "own.safetensors"), stages=[own | {"verify": checks}]))
+    )
+    data = {
+        "system": "pvtol",
+        "model": str(tmp_path / "combined.safetensors"),
+        "certificates": {"shared": "shared.yaml", "input": "own.yaml"},
+        "verify": {"samples": 2000, "falsifier_starts": 16, "falsifier_iters": 2},
+    } | changes
+    (tmp_path / "combined.yaml").write_text(yaml.safe_dump(data, sort_keys=False))  # the order is the recipe's
+    return tmp_path / "combined.yaml"
+
+
+@pytest.mark.slow
+def test_a_recipe_of_certificates_trains_each_verifies_each_and_combines(tmp_path, monkeypatch, capsys, recipe_checker):
+    from tubeplan.certify.models.model_file import load_model
+
+    monkeypatch.chdir(tmp_path)
+    assert main(["train", "--recipe", str(combining_recipe(tmp_path))]) == 0
+    out = capsys.readouterr().out
+    assert out.index("certificate 'shared'") < out.index("certificate 'input'") < out.index("combined:")
+    combined = load_model(tmp_path / "combined.safetensors")
+    assert list(combined.certificates) == ["shared", "input"]
+    for name, view in combined.certificates.items():
+        # each certificate is verified with the combining recipe's settings, not its own recipe's
+        assert view.record.verification.samples == 2000, name
+        assert view.record.verification.falsifier.settings["starts"] == 16, name
+        assert view.record.tube_budget == 0.0
+    assert combined.tubes["input"].alpha == min(v.tubes["input"].alpha for v in combined.certificates.values())
+    # the certificates' own files are the ones their recipes name, written before the combination
+    assert (tmp_path / "shared.safetensors").exists() and (tmp_path / "own.safetensors").exists()
+    assert main(["train", "--recipe", str(tmp_path / "combined.yaml"), "--resume"]) == 0
+    again = capsys.readouterr().out
+    assert "stage 1/1 's': reusing" in again and "stage 1/1 'm': reusing" in again
+    # scripts/check_recipes.py: each certificate's record against the recipe that makes it
+    from tubeplan.evaluate.model_table import read_record
+
+    recipe = parse_recipe(yaml.safe_load((tmp_path / "combined.yaml").read_text()), "combined.yaml")
+    record = read_record(tmp_path / "combined.safetensors")
+    comparison = recipe_checker.compare_certificates(recipe, record, "combined.yaml", tmp_path)
+    assert comparison.ok and "combined.safetensors (2 certificates): match" in comparison.line()
+    own = yaml.safe_load((tmp_path / "own.yaml").read_text())
+    own["stages"][0]["epochs"] = 2
+    (tmp_path / "own.yaml").write_text(yaml.safe_dump(own))
+    changed = recipe_checker.compare_certificates(recipe, record, "combined.yaml", tmp_path)
+    assert changed.mismatches["input.epochs"] == (2, 1) and "shared.epochs" not in changed.mismatches
+    stricter = recipe.model_copy(update={"verify": recipe.verify.model_copy(update={"samples": 3000})})
+    assert recipe_checker.compare_certificates(stricter, record, "combined.yaml", tmp_path).mismatches[
+        "shared.verify.samples"
+    ] == (3000, 2000)
+
+
+def test_a_recipe_of_certificates_dry_run_lists_each_and_the_combination(tmp_path, capsys):
+    path = combining_recipe(tmp_path)
+    assert main(["train", "--recipe", str(path), "--dry-run"]) == 0
+    out = capsys.readouterr().out
+    assert "certificate 'shared'" in out and "certificate 'input'" in out
+    assert "then each of shared, input verified on 2,000 samples, 16 falsifier starts" in out
+    assert not (tmp_path / "combined.safetensors").exists()
+
+
+@pytest.mark.parametrize(
+    "changes, message",
+    [
+        ({"certificates": {"shared": "missing.yaml", "input": "own.yaml"}}, "field 'certificates.shared': no recipe"),
+        ({"certificates": {"shared": "shared.yaml", "input": "combined.yaml"}}, "combines certificates itself"),
+        ({"certificates": {"shared": "shared.yaml"}}, "name at least two"),
+        ({"stages": [{"name": "a", **TINY}]}, "either stages or certificates"),
+        ({"certificates": {"a b": "shared.yaml", "input": "own.yaml"}}, "certificate name 'a b'"),
+    ],
+)
+def test_a_bad_recipe_of_certificates_is_one_line_naming_the_field(tmp_path, capsys, changes, message):
+    path = combining_recipe(tmp_path, **changes)
+    assert main(["train", "--recipe", str(path), "--dry-run"]) != 0
+    err = capsys.readouterr().err
+    assert message in err and str(path) in err and "Traceback" not in err
+
+
+def test_verify_at_the_top_belongs_to_a_recipe_of_certificates():
+    with pytest.raises(RecipeError, match="'verify' at the top belongs to a recipe of certificates"):
+        parse_recipe(recipe_data(verify={"samples": 10}), "r.yaml")
+
+
+def test_the_models_page_says_what_a_recipe_of_certificates_combines(tmp_path):
+    from tubeplan.evaluate.model_table import render_recipe
+
+    recipe = parse_recipe(yaml.safe_load(combining_recipe(tmp_path).read_text()), "recipes/combined.yaml")
+    lines = render_recipe("combined", {"recipes/combined.yaml": recipe})
+    assert lines[0] == "    tubeplan train --recipe recipes/combined.yaml"
+    text = " ".join(lines[2:])
+    assert "2 certificates of one controller (shared from `shared.yaml`, input from `own.yaml`)" in text
+    assert "verified on 2,000 samples and 16 falsifier starts, then combined" in text

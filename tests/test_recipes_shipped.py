@@ -3,8 +3,6 @@ shipped model has one, and models/README.md is what `tubeplan models-readme` gen
 
 from __future__ import annotations
 
-import importlib.util
-import sys
 from pathlib import Path
 
 import pytest
@@ -15,28 +13,22 @@ from tubeplan.evaluate.model_table import load_recipes, load_records, models_rea
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def _checker():
-    spec = importlib.util.spec_from_file_location("check_recipes", ROOT / "scripts" / "check_recipes.py")
-    module = importlib.util.module_from_spec(spec)
-    sys.modules[spec.name] = module  # its dataclasses look their module up
-    spec.loader.exec_module(module)
-    return module
-
-
-CHECKER = _checker()
 RECIPES = load_recipes(ROOT / "recipes", ROOT)
 
 
 @pytest.mark.parametrize("source", sorted(RECIPES))
-def test_each_recipe_reproduces_its_models_recorded_config(source):
+def test_each_recipe_reproduces_its_models_recorded_config(source, recipe_checker):
     recipe = RECIPES[source]
     record = read_record(ROOT / recipe.model)
     assert record is not None, f"{recipe.model}: no tubeplan record"
-    comparison = CHECKER.compare(recipe, record, source)
+    if recipe.combines:
+        comparison = recipe_checker.compare_certificates(recipe, record, source, ROOT)
+    else:
+        comparison = recipe_checker.compare(recipe, record, source)
     assert comparison.ok, comparison.line()
 
 
-def test_every_shipped_model_has_a_recipe_except_the_ground_effect_network():
+def test_every_shipped_model_has_a_recipe_except_the_ground_effect_network(recipe_checker):
     made = {Path(recipe.model).name for recipe in RECIPES.values()}
     shipped = {path.name for path in (ROOT / "models").glob("*.safetensors")}
     components = {name for name in shipped if read_record(ROOT / "models" / name) is None}
@@ -44,24 +36,24 @@ def test_every_shipped_model_has_a_recipe_except_the_ground_effect_network():
     assert components == {"neural_lander_ground_effect.safetensors", "rope_dynamics.safetensors"}
     assert shipped - components - made == set()
     assert made <= shipped
-    comparisons, orphans = CHECKER.check(ROOT)
+    comparisons, orphans = recipe_checker.check(ROOT)
     assert orphans == [] and all(c.ok for c in comparisons), "\n".join(c.line() for c in comparisons)
 
 
-def test_a_recipe_that_departs_from_the_record_is_a_mismatch():
+def test_a_recipe_that_departs_from_the_record_is_a_mismatch(recipe_checker):
     source = "recipes/pvtol_nnrccm_position_input.yaml"
     recipe = RECIPES[source].model_copy(deep=True)
     setattr(recipe.stages[-1], "epochs", 11)
     record = read_record(ROOT / recipe.model)
-    comparison = CHECKER.compare(recipe, record, source)
+    comparison = recipe_checker.compare(recipe, record, source)
     assert not comparison.ok and comparison.mismatches["epochs"] == (11, 10)
     assert "MISMATCH epochs: recipe 11, recorded 10" in comparison.line()
     # a field the record predates: assumed at its default, a mismatch when the recipe sets it
     older = {**record, "config": {k: v for k, v in record["config"].items() if k != "q_weight"}}
-    assert "q_weight" in CHECKER.compare(RECIPES[source], older, source).defaults_assumed
+    assert "q_weight" in recipe_checker.compare(RECIPES[source], older, source).defaults_assumed
     setattr(recipe.stages[-1], "epochs", 10)
     setattr(recipe.stages[-1], "q_weight", 2.0)
-    assert CHECKER.compare(recipe, older, source).mismatches["q_weight"] == (2.0, "<not recorded>")
+    assert recipe_checker.compare(recipe, older, source).mismatches["q_weight"] == (2.0, "<not recorded>")
 
 
 def test_models_readme_is_generated_from_the_records():

@@ -19,7 +19,22 @@ previous stage's model unless it names ``init_from`` itself. Intermediate stages
 ``runs/recipes/<recipe>/<k>-<name>.safetensors`` and verified lightly (their ``verify``; default
 20,000 samples, no falsifier); the last stage is verified in full (10^6 samples and the
 falsifier, unless its ``verify`` says otherwise) and only then written to ``model``, so a model
-file never holds a half-trained model. This module parses and validates; the CLI runs stages.
+file never holds a half-trained model.
+
+A recipe may instead combine several certificates of one controller (see
+:mod:`tubeplan.certify.certification.several`): ``certificates`` names, per certificate, the
+recipe that makes it (each a recipe with stages, whose models hold the same controller), and
+``verify`` how each is verified before their tubes are intersected into ``model``:
+
+    # recipes/pvtol_example_combined.yaml
+    system: pvtol
+    model: models/pvtol_example_combined.safetensors
+    certificates:                                # the first is the primary
+      shared: recipes/certificates/shared.yaml   # relative to the repository or to this file
+      input: recipes/certificates/own_input.yaml
+    verify: {samples: 1000000, falsifier_starts: 40000}
+
+This module parses and validates; the CLI runs stages.
 """
 
 from __future__ import annotations
@@ -27,7 +42,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
 from tubeplan.certify.learning.trainer import TrainConfig
 from tubeplan.certify.methods import get_method
@@ -76,7 +91,34 @@ class Recipe(BaseModel):
     description: str = ""
     recommended: bool = False
     """The model to use for its system (``tubeplan models`` marks it): one recipe per system."""
-    stages: list[Stage] = Field(min_length=1)
+    stages: list[Stage] = Field(default_factory=list)
+    certificates: dict[str, str] = Field(default_factory=dict)
+    """Several certificates of one controller, combined: certificate name -> the recipe that
+    makes it (relative to the repository, or to this recipe's folder). The first is the primary."""
+    verify: StageVerification | None = None
+    """With ``certificates``: how each certificate is verified before they combine (default: in full)."""
+
+    @model_validator(mode="after")
+    def _stages_or_certificates(self) -> Recipe:
+        if bool(self.stages) == bool(self.certificates):
+            raise ValueError("a recipe has either stages or certificates to combine (one of the two, not both)")
+        if self.verify is not None and not self.certificates:
+            raise ValueError("'verify' at the top belongs to a recipe of certificates; a stage names its own")
+        if len(self.certificates) == 1:
+            raise ValueError("'certificates' combines several certificates: name at least two")
+        for name in self.certificates:
+            if not name or not name.replace("_", "").replace("-", "").isalnum():
+                raise ValueError(f"certificate name {name!r}: use letters, digits, '_' and '-'")
+        return self
+
+    @property
+    def combines(self) -> bool:
+        """Whether this recipe combines certificates rather than training stages."""
+        return bool(self.certificates)
+
+    def combined_verification(self) -> StageVerification:
+        """How each certificate of a combining recipe is verified (in full unless ``verify`` says)."""
+        return self.verify if self.verify is not None else StageVerification()
 
     @field_validator("stages")
     @classmethod
@@ -156,6 +198,8 @@ def from_scratch(recipe: Recipe, source: str, recipes: dict[str, Recipe], root: 
         if maker is None:
             return own
         maker_name, maker_recipe = maker
+        if maker_recipe.combines:  # a combined model starts the chain as a file: its certificates train apart
+            return own
         prefix = expand(maker_recipe, maker_name, (*seen, name))
         # The prefix's last stage made the maker's shipped model: keep the verification it had there.
         last_stem, last = prefix[-1]
@@ -167,6 +211,8 @@ def from_scratch(recipe: Recipe, source: str, recipes: dict[str, Recipe], root: 
         )
         return [*prefix, (stem, chained), *own[1:]]
 
+    if recipe.combines:  # each certificate's recipe is expanded when it runs
+        return recipe
     chain = expand(recipe, source, ())
     if len(chain) == len(recipe.stages):
         return recipe
@@ -176,6 +222,18 @@ def from_scratch(recipe: Recipe, source: str, recipes: dict[str, Recipe], root: 
         for stem, stage in chain
     ]
     return Recipe(system=recipe.system, model=recipe.model, description=recipe.description, stages=stages)
+
+
+def certificate_recipe_path(recipe_file: Path, named: str, root: Path) -> Path:
+    """The recipe file a combining recipe names for one certificate: relative to the repository
+    (``root``) where it exists there, else to the combining recipe's folder."""
+    path = Path(named)
+    if path.is_absolute():
+        return path
+    for base in (root, recipe_file.parent):
+        if (base / path).exists():
+            return base / path
+    return root / path
 
 
 def stage_verification(recipe: Recipe, index: int) -> StageVerification:
@@ -196,4 +254,5 @@ def parse_recipe(data: Any, source: str) -> Recipe:
     except ValidationError as error:
         first = error.errors()[0]
         field = ".".join(str(p) for p in first["loc"])
-        raise RecipeError(f"{source}: field {field!r}: {first['msg']}") from None
+        message = first["msg"].removeprefix("Value error, ")
+        raise RecipeError(f"{source}: field {field!r}: {message}" if field else f"{source}: {message}") from None

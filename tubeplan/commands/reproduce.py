@@ -170,7 +170,11 @@ def _retrain(
             str(out / "stages" / name),
             "--resume",
         ]
-        stages = f"{len(recipe.stages)} stage{'s' if len(recipe.stages) != 1 else ''}"
+        stages = (
+            f"{len(recipe.certificates)} certificates"
+            if recipe.combines
+            else f"{len(recipe.stages)} stage{'s' if len(recipe.stages) != 1 else ''}"
+        )
         _say(f"  training {name} ({stages}): {' '.join(command[1:])} > {log}")
         began = time.perf_counter()
         with open(log, "w") as handle:

@@ -205,6 +205,8 @@ def _run_recipe(args: argparse.Namespace) -> int:
         raise CommandError(str(error)) from None
     if args.system and args.system != recipe.system:
         raise CommandError(f"{path}: a recipe for {recipe.system!r}, not {args.system!r}")
+    if recipe.combines:
+        return _run_certificates(args, path, recipe)
     if args.from_scratch:
         from tubeplan.evaluate.model_table import load_recipes
         from tubeplan.recipes import from_scratch
@@ -267,6 +269,92 @@ def _run_recipe(args: argparse.Namespace) -> int:
         )
         _train_stage(config, settings, out, work / f"{index + 1}-{stage.name}.ckpt", args.resume)
         print(f"{label}: done at {time.perf_counter() - began:.0f} s", flush=True)
+    return 0
+
+
+def _run_certificates(args: argparse.Namespace, path: Path, recipe) -> int:
+    """A recipe of several certificates: each certificate's recipe run as a recipe of its own, in
+    the order named, into the model file it names (with this command's --resume, --from-scratch
+    and --dry-run; --stages-dir holds their intermediate stages), each certificate then verified
+    with this recipe's ``verify`` and the tubes intersected into its model, written only once all
+    of them are verified (see tubeplan.recipes)."""
+    import copy
+
+    from tubeplan.certify.certification.falsifier import FalsifierSettings
+    from tubeplan.certify.certification.several import CertificateMismatch
+    from tubeplan.certify.certification.verify import DEFAULT_BUDGETS, verify
+    from tubeplan.certify.models.model_file import LearnedModel, load_model, save_model
+    from tubeplan.certify.models.values import with_certificates
+    from tubeplan.commands.verify import print_combination
+    from tubeplan.files import PROJECT_ROOT, read_data_file
+    from tubeplan.fitting import record_verification
+    from tubeplan.recipes import RecipeError, certificate_recipe_path, parse_recipe
+
+    final = (
+        Path(args.out)
+        if args.out
+        else (Path(recipe.model) if Path(recipe.model).is_absolute() else PROJECT_ROOT / recipe.model)
+    )
+    made: dict[str, Path] = {}
+    for name, named in recipe.certificates.items():
+        source = certificate_recipe_path(path, named, PROJECT_ROOT)
+        where = f"{path}: field 'certificates.{name}'"
+        if not source.exists():
+            raise CommandError(f"{where}: no recipe file {named}")
+        try:
+            own = parse_recipe(read_data_file(source, "recipe", CommandError), str(source))
+        except RecipeError as error:
+            raise CommandError(f"{where}: {error}") from None
+        if own.combines:
+            raise CommandError(f"{where}: {named} combines certificates itself; a certificate's recipe has stages")
+        if own.system != recipe.system:
+            raise CommandError(f"{where}: {named} is a recipe for {own.system!r}, not {recipe.system!r}")
+        # a certificate is written where its own recipe says: the others may start from it there
+        made[name] = Path(own.model) if Path(own.model).is_absolute() else PROJECT_ROOT / own.model
+        print(f"certificate {name!r}: {source}", flush=True)
+        inner = copy.copy(args)
+        inner.recipe, inner.out = str(source), None
+        inner.stages_dir = str(Path(args.stages_dir) / "certificates" / name) if args.stages_dir else None
+        code = _run_recipe(inner)
+        if code:
+            return code
+    check = recipe.combined_verification()
+    if args.dry_run:
+        print(
+            f"{path}: then each of {', '.join(recipe.certificates)} verified on {check.samples:,} samples, "
+            f"{check.falsifier_starts:,} falsifier starts, and combined into {final}"
+        )
+        return 0
+    falsifier = None
+    if check.falsifier_starts:
+        falsifier = FalsifierSettings.scaled(check.falsifier_starts, iters=check.falsifier_iters)
+    budget = 0.0 if check.budget is None else check.budget
+    views = {}
+    for name, file in made.items():
+        view = load_model(file)
+        if not isinstance(view, LearnedModel) or view.record.method != "nnrccm" or view.certificates:
+            raise CommandError(f"{file}: certificate {name!r}: only learned NN-RCCM models of one metric combine")
+        print(
+            f"certificate {name!r}: verifying on {check.samples:,} samples"
+            f"{', falsifier ' + format(check.falsifier_starts, ',') + ' starts' if falsifier else ''}",
+            flush=True,
+        )
+        report = verify(
+            view,
+            samples=check.samples,
+            budgets=tuple(sorted(set(DEFAULT_BUDGETS) | {budget})),
+            falsifier=falsifier,
+        )
+        record_verification(view, report, budget)
+        print_report(report, budget)
+        views[name] = view
+    try:
+        model = with_certificates(next(iter(views)), views)
+    except CertificateMismatch as error:
+        raise CommandError(f"{path}: {error}") from None
+    save_model(final, model)
+    print_combination(model)
+    print(f"wrote {final}")
     return 0
 
 

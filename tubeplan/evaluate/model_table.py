@@ -142,6 +142,14 @@ def render_recipe(name: str, recipes: dict[str, Recipe]) -> list[str]:
     if found is None:
         return ["No recipe in recipes/ makes this model."]
     source, recipe = found
+    if recipe.combines:
+        check = recipe.combined_verification()
+        text = (
+            f"Recipe `{source}`: {len(recipe.certificates)} certificates of one controller "
+            f"({', '.join(f'{name} from `{named}`' for name, named in recipe.certificates.items())}), each "
+            f"verified on {check.samples:,} samples and {check.falsifier_starts:,} falsifier starts, then combined"
+        )
+        return [f"    tubeplan train --recipe {source}", "", *_wrap(text + ".")]
     stages = recipe.stages
     text = (
         f"Recipe `{source}`: {len(stages)} stage{'s' if len(stages) != 1 else ''} "

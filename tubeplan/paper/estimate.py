@@ -149,7 +149,11 @@ def full_run_estimate(
             total += training
         elif training is None:
             unknown.append(name)
-            basis = "no recorded or documented training time"
+            basis = (
+                f"combines {len(recipe.certificates)} certificates: their own recipes' training is not estimated"
+                if recipe.combines
+                else "no recorded or documented training time"
+            )
         else:
             total += training
         if verify_s is not None:
@@ -159,7 +163,7 @@ def full_run_estimate(
             RecipeEstimate(
                 recipe=name,
                 model=recipe.model,
-                stages=len(recipe.stages),
+                stages=len(recipe.certificates) if recipe.combines else len(recipe.stages),
                 sample_epochs=sample_epochs,
                 training_s=training,
                 verification_s=verify_s,
