@@ -250,6 +250,11 @@ def test_a_recipe_of_certificates_dry_run_lists_each_and_the_combination(tmp_pat
     assert "certificate 'shared'" in out and "certificate 'input'" in out
     assert "then each of shared, input verified on 2,000 samples, 16 falsifier starts" in out
     assert not (tmp_path / "combined.safetensors").exists()
+    # --from-scratch runs the chain the certificates share once, into its own file
+    assert main(["train", "--recipe", str(path), "--dry-run", "--from-scratch"]) == 0
+    out = capsys.readouterr().out
+    assert out.count("shared.yaml: 1 stage for pvtol") == 1 and out.count("own.yaml: 1 stage for pvtol") == 1
+    assert out.index("shared.yaml: 1 stage") < out.index("certificate 'input'")
 
 
 @pytest.mark.parametrize(
@@ -283,3 +288,18 @@ def test_the_models_page_says_what_a_recipe_of_certificates_combines(tmp_path):
     text = " ".join(lines[2:])
     assert "2 certificates of one controller (shared from `shared.yaml`, input from `own.yaml`)" in text
     assert "verified on 2,000 samples and 16 falsifier starts, then combined" in text
+
+
+def test_makers_lists_the_chain_a_recipe_starts_from_first_one_first(tmp_path):
+    from tubeplan.recipes import makers
+
+    def made(name, start=None):
+        stage = {"name": "s", **TINY} | ({"init_from": f"m/{start}.safetensors"} if start else {})
+        return parse_recipe(recipe_data(model=f"m/{name}.safetensors", stages=[stage]), f"{name}.yaml")
+
+    recipes = {"a.yaml": made("a"), "b.yaml": made("b", "a"), "c.yaml": made("c", "b")}
+    assert [name for name, _ in makers(recipes["c.yaml"], "c.yaml", recipes, tmp_path)] == ["a.yaml", "b.yaml"]
+    assert makers(recipes["a.yaml"], "a.yaml", recipes, tmp_path) == []
+    looped = recipes | {"a.yaml": made("a", "c")}
+    with pytest.raises(RecipeError, match="start from each other"):
+        makers(looped["c.yaml"], "c.yaml", looped, tmp_path)

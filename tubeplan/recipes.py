@@ -168,6 +168,38 @@ def stage_configs(
     return configs
 
 
+def recipe_making(model: str, recipes: dict[str, Recipe], root: Path) -> tuple[str, Recipe] | None:
+    """The recipe (source name, recipe) among ``recipes`` whose ``model`` is the file ``model``
+    (paths relative to ``root``), or None."""
+    wanted = (root / model).resolve() if not Path(model).is_absolute() else Path(model).resolve()
+    for name, other in recipes.items():
+        path = Path(other.model)
+        if (path if path.is_absolute() else root / path).resolve() == wanted:
+            return name, other
+    return None
+
+
+def makers(recipe: Recipe, source: str, recipes: dict[str, Recipe], root: Path) -> list[tuple[str, Recipe]]:
+    """The recipes that make ``recipe``'s starting model, recursively, first one first: the chain
+    a certificate of a combining recipe starts from, run once into its own model files (so the
+    certificates of one controller share it) rather than inlined per certificate as
+    :func:`from_scratch` does. A chain that loops raises RecipeError naming the recipes."""
+    chain: list[tuple[str, Recipe]] = []
+    seen = [source]
+    current = recipe
+    while current.stages:
+        start = current.stages[0].settings().get("init_from")
+        maker = recipe_making(start, recipes, root) if isinstance(start, str) and start != PREVIOUS else None
+        if maker is None:
+            break
+        if maker[0] in seen:
+            raise RecipeError(f"{source}: the recipes start from each other: {' -> '.join((*seen, maker[0]))}")
+        seen.append(maker[0])
+        chain.insert(0, maker)
+        current = maker[1]
+    return chain
+
+
 def from_scratch(recipe: Recipe, source: str, recipes: dict[str, Recipe], root: Path) -> Recipe:
     """``recipe`` with the stages of the recipes that make its starting model prepended, recursively,
     so that one run trains the whole chain from nothing.
@@ -180,12 +212,7 @@ def from_scratch(recipe: Recipe, source: str, recipes: dict[str, Recipe], root: 
     the file.  A chain that loops raises RecipeError naming the recipes."""
 
     def made_by(model: str) -> tuple[str, Recipe] | None:
-        wanted = (root / model).resolve() if not Path(model).is_absolute() else Path(model).resolve()
-        for name, other in recipes.items():
-            path = Path(other.model)
-            if (path if path.is_absolute() else root / path).resolve() == wanted:
-                return name, other
-        return None
+        return recipe_making(model, recipes, root)
 
     def expand(current: Recipe, name: str, seen: tuple[str, ...]) -> list[tuple[str, Stage]]:
         """(the recipe stem a stage comes from, the stage) for ``current``'s whole chain."""

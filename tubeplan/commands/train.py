@@ -296,6 +296,7 @@ def _run_certificates(args: argparse.Namespace, path: Path, recipe) -> int:
         else (Path(recipe.model) if Path(recipe.model).is_absolute() else PROJECT_ROOT / recipe.model)
     )
     made: dict[str, Path] = {}
+    ran: set[str] = set()
     for name, named in recipe.certificates.items():
         source = certificate_recipe_path(path, named, PROJECT_ROOT)
         where = f"{path}: field 'certificates.{name}'"
@@ -312,12 +313,26 @@ def _run_certificates(args: argparse.Namespace, path: Path, recipe) -> int:
         # a certificate is written where its own recipe says: the others may start from it there
         made[name] = Path(own.model) if Path(own.model).is_absolute() else PROJECT_ROOT / own.model
         print(f"certificate {name!r}: {source}", flush=True)
-        inner = copy.copy(args)
-        inner.recipe, inner.out = str(source), None
-        inner.stages_dir = str(Path(args.stages_dir) / "certificates" / name) if args.stages_dir else None
-        code = _run_recipe(inner)
-        if code:
-            return code
+        chain = [(str(source.resolve()), own)]
+        if args.from_scratch:  # the chain the certificates share runs once, into its own files
+            from tubeplan.evaluate.model_table import load_recipes
+            from tubeplan.recipes import makers
+
+            try:
+                found = makers(own, str(source), load_recipes(source.parent, source.parent.parent), PROJECT_ROOT)
+            except RecipeError as error:
+                raise CommandError(str(error)) from None
+            chain = [(str((source.parent.parent / maker).resolve()), recipe) for maker, recipe in found] + chain
+        for step, _ in chain:
+            if step in ran:
+                continue
+            ran.add(step)
+            inner = copy.copy(args)
+            inner.recipe, inner.out, inner.from_scratch = step, None, False
+            inner.stages_dir = str(Path(args.stages_dir) / Path(step).stem) if args.stages_dir else None
+            code = _run_recipe(inner)
+            if code:
+                return code
     check = recipe.combined_verification()
     if args.dry_run:
         print(
