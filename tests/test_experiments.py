@@ -40,7 +40,15 @@ def test_each_experiment_recipe_is_a_valid_recipe(path):
 
     from tubeplan.recipes import parse_recipe, stage_configs
 
+    from tubeplan.recipes import certificate_recipe_path
+
     recipe = parse_recipe(yaml.safe_load(path.read_text()), str(path))
-    configs = stage_configs(recipe, str(path), [Path(f"stage{i}.safetensors") for i in range(len(recipe.stages))])
-    assert len(configs) == len(recipe.stages) >= 1
+    if recipe.combines:  # each certificate's recipe is one of these files, checked on its own
+        for named in recipe.certificates.values():
+            own = certificate_recipe_path(path, named, ROOT)
+            assert own.exists() and own.is_relative_to(ROOT / "experiments"), named
+            assert not parse_recipe(yaml.safe_load(own.read_text()), named).combines
+    else:
+        configs = stage_configs(recipe, str(path), [Path(f"stage{i}.safetensors") for i in range(len(recipe.stages))])
+        assert len(configs) == len(recipe.stages) >= 1
     assert str(recipe.model).startswith("runs/"), "a probe writes under runs/, never into models/"

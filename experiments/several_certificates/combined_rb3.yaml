@@ -5,7 +5,7 @@ system: pvtol
 model: runs/several/combined_rb3_full.safetensors
 description: 'several certificates (docs/verification.md, "A stiffer controller, and a box widened in phidot"):
   rate_b with metrics of its own for position, input and phidot and its shared metric, on phidot +-1.8'
-certificates:
+certificates:  # in the order session 17 combined them by hand (position the primary)
   position: experiments/several_certificates/own_position_rb.yaml
   input: experiments/several_certificates/own_input_rb3.yaml
   phidot: experiments/several_certificates/own_phidot_rb3.yaml
