@@ -313,7 +313,7 @@ def _run_certificates(args: argparse.Namespace, path: Path, recipe) -> int:
         # a certificate is written where its own recipe says: the others may start from it there
         made[name] = Path(own.model) if Path(own.model).is_absolute() else PROJECT_ROOT / own.model
         print(f"certificate {name!r}: {source}", flush=True)
-        chain = [(str(source.resolve()), own)]
+        chain = [str(source.resolve())]
         if args.from_scratch:  # the chain the certificates share runs once, into its own files
             from tubeplan.evaluate.model_table import load_recipes
             from tubeplan.recipes import makers
@@ -322,8 +322,8 @@ def _run_certificates(args: argparse.Namespace, path: Path, recipe) -> int:
                 found = makers(own, str(source), load_recipes(source.parent, source.parent.parent), PROJECT_ROOT)
             except RecipeError as error:
                 raise CommandError(str(error)) from None
-            chain = [(str((source.parent.parent / maker).resolve()), recipe) for maker, recipe in found] + chain
-        for step, _ in chain:
+            chain = [str((source.parent.parent / maker).resolve()) for maker, _ in found] + chain
+        for step in chain:
             if step in ran:
                 continue
             ran.add(step)
