@@ -4,9 +4,11 @@ docs/verification.md): where does the budget-0 maximum sit?
 
     .venv/bin/python experiments/certified_domain_probe.py MODEL '{}' '{"vz": [-0.9, 0.9]}' ...
 
-Each JSON argument narrows the model's recorded ``certified_domain`` (state -> [low, high]); each
-is verified on 200,000 fresh samples (seed 2024) and a 2,000-start falsifier of 30 steps (with its
-restart round), so the figures are a probe, not the model's claim (``tubeplan verify`` is).
+Each JSON argument narrows (or widens) the model's recorded ``certified_domain`` (state -> [low,
+high]); an ``error_box`` entry in it replaces the named states' half-widths of the recorded error
+set as well (``'{"phidot": [-1.85, 1.85], "error_box": {"phidot": 1.39}}'``). Each is verified
+on 200,000 fresh samples (seed 2024) and a 2,000-start falsifier of 30 steps (with its restart
+round), so the figures are a probe, not the model's claim (``tubeplan verify`` is).
 """
 
 from __future__ import annotations
@@ -33,8 +35,16 @@ def main(argv: list[str]) -> int:
     for spec in domains:
         model = load_model(path)
         domain = dict(model.record.config.get("certified_domain") or {})
-        domain.update(json.loads(spec))
+        change = json.loads(spec)
+        error_change = change.pop("error_box", None)
+        domain.update(change)
         model.system = model.system.with_domain(domain)
+        if error_change:
+            recorded = model.record.config.get("error_box", 1.0)
+            error = dict(recorded) if isinstance(recorded, dict) else {}
+            if not isinstance(recorded, dict):  # one half-width for every state
+                error = {name: float(recorded) for name in model.system.state_names}
+            model.record.config["error_box"] = error | error_change
         began = time.perf_counter()
         falsifier = FalsifierSettings(starts=2000, mu_starts=500, output_starts=200, iters=30)
         report = verify(model, samples=200_000, falsifier=falsifier)
