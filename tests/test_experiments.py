@@ -38,9 +38,7 @@ def test_each_experiment_recipe_is_a_valid_recipe(path):
     """The probes' recipes parse and build every stage's config (nothing is trained)."""
     import yaml
 
-    from tubeplan.recipes import parse_recipe, stage_configs
-
-    from tubeplan.recipes import certificate_recipe_path
+    from tubeplan.recipes import certificate_recipe_path, parse_recipe, stage_configs
 
     recipe = parse_recipe(yaml.safe_load(path.read_text()), str(path))
     if recipe.combines:  # each certificate's recipe is one of these files, checked on its own
