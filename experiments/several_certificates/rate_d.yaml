@@ -1,7 +1,7 @@
-# rate_c without its phidot row change: rate_b's controller and metric trained 20 epochs on the wide
+# rate_c without its phidot row change: rate_b's controller and metric trained 10 epochs on the wide
 # box (phidot +-1.8, error set phidot 1.35) with the restart round, rate_b's rows (phidot 0.45), so
 # the box's effect is seen apart from the row's (rate_c: phidot 1.84 but the position loop softer)
-#   .venv/bin/tubeplan train --recipe experiments/several_certificates/rate_d.yaml   (not run yet)
+#   .venv/bin/tubeplan train --recipe experiments/several_certificates/rate_d.yaml
 system: pvtol
 model: runs/several/rate_d.safetensors
 description: 'several certificates (docs/verification.md, session 18): rate_b trained with its controller
@@ -18,7 +18,7 @@ stages:
     phidot: [-1.8, 1.8]
   error_box: {px: 0.6, pz: 0.6, phi: 0.4, vx: 0.8, vz: 0.75, phidot: 1.35}
   objective: tail
-  epochs: 20
+  epochs: 10
   tube_warmup_epochs: 0
   lr_schedule: cosine
   lr: 0.0001
