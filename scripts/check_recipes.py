@@ -9,10 +9,10 @@ which depends on where it ran). A config field that the record does not hold (ol
 predate newer fields) is reported as "default assumed" when the recipe leaves it at its default,
 and as a mismatch when the recipe sets it; a recorded field that is not a config field is
 reported as "recorded only". A recipe of several certificates is checked per certificate: each
-certificate's recorded config against the last stage of the recipe that makes it, and its recorded
-verification against the combining recipe's ``verify``. Every shipped model with a tubeplan record must have a recipe;
-safetensors files without one (the ground-effect network, made by `tubeplan fit-ground-effect`)
-are system components and are skipped.
+certificate's recorded config against the last stage of the recipe that makes it, and its
+recorded verification against the combining recipe's ``verify``. Every shipped model with a
+tubeplan record must have a recipe; safetensors files without one (the ground-effect network,
+made by `tubeplan fit-ground-effect`) are system components and are skipped.
 
     .venv/bin/python scripts/check_recipes.py          # one line per recipe; exit 1 on a mismatch
 
@@ -144,7 +144,7 @@ def compare_certificates(recipe: Recipe, record: dict[str, Any], source: str, ro
     ``<certificate>.<field>``."""
     import yaml
 
-    result = Comparison(source, recipe.model, len(recipe.certificates), certificates=True)
+    result = Comparison(source, recipe.model, recipe.parts, certificates=True)
     recorded = record.get("certificates", {})
     if list(recorded) != list(recipe.certificates):
         result.mismatches["certificates"] = (list(recipe.certificates), list(recorded))
@@ -163,8 +163,7 @@ def compare_certificates(recipe: Recipe, record: dict[str, Any], source: str, ro
 
 
 def _failed(source: str, recipe: Recipe, problem: str) -> Comparison:
-    parts = len(recipe.certificates) if recipe.combines else len(recipe.stages)
-    return Comparison(source, recipe.model, parts, problem=problem, certificates=recipe.combines)
+    return Comparison(source, recipe.model, recipe.parts, problem=problem, certificates=recipe.combines)
 
 
 def check(root: Path = ROOT) -> tuple[list[Comparison], list[str]]:

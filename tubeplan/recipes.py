@@ -116,6 +116,17 @@ class Recipe(BaseModel):
         """Whether this recipe combines certificates rather than training stages."""
         return bool(self.certificates)
 
+    @property
+    def parts(self) -> int:
+        """How many stages it trains, or for a combining recipe how many certificates it combines."""
+        return len(self.certificates) if self.combines else len(self.stages)
+
+    def parts_label(self) -> str:
+        """``"3 stages"``, ``"1 stage"`` or ``"4 certificates"``."""
+        if self.combines:
+            return f"{self.parts} certificates"
+        return f"{self.parts} stage{'s' if self.parts != 1 else ''}"
+
     def combined_verification(self) -> StageVerification:
         """How each certificate of a combining recipe is verified (in full unless ``verify`` says)."""
         return self.verify if self.verify is not None else StageVerification()

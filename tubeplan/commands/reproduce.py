@@ -170,11 +170,7 @@ def _retrain(
             str(out / "stages" / name),
             "--resume",
         ]
-        stages = (
-            f"{len(recipe.certificates)} certificates"
-            if recipe.combines
-            else f"{len(recipe.stages)} stage{'s' if len(recipe.stages) != 1 else ''}"
-        )
+        stages = recipe.parts_label()
         _say(f"  training {name} ({stages}): {' '.join(command[1:])} > {log}")
         began = time.perf_counter()
         with open(log, "w") as handle:

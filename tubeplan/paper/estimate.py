@@ -163,7 +163,7 @@ def full_run_estimate(
             RecipeEstimate(
                 recipe=name,
                 model=recipe.model,
-                stages=len(recipe.certificates) if recipe.combines else len(recipe.stages),
+                stages=recipe.parts,
                 sample_epochs=sample_epochs,
                 training_s=training,
                 verification_s=verify_s,
